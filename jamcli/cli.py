@@ -1,0 +1,148 @@
+"""Command-line interface: one thin command per stage. Stage modules are imported lazily so
+that ``jamcli --help`` never compiles numba kernels."""
+
+import json
+import sys
+
+import click
+
+from . import __version__
+
+CONFIG = click.option("-c", "--config", "config_path", type=click.Path(dir_okay=False),
+                      help="YAML scene file (one section per stage); defaults apply without it.")
+SET = click.option("--set", "sets", multiple=True, metavar="SECTION.KEY=VALUE",
+                   help="Override one config value (parsed as YAML), e.g. --set pack.N=58. "
+                        "Repeatable; wins over the file.")
+OUT = click.option("-o", "--out", required=True, type=click.Path(),
+                   help="Output zarr store (created atomically).")
+FORCE = click.option("--force", is_flag=True, help="Overwrite an existing output store.")
+QUIET = click.option("-q", "--quiet", is_flag=True, help="No progress bar on stderr.")
+
+
+def _say(summary):
+    click.echo(summary)
+
+
+@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(__version__, prog_name="jamcli")
+def main():
+    """Vibrational physics of jammed disk packings (Schreck, Bertrand, O'Hern & Shattuck,
+    PRL 2011). Units: energy ε, length σ (small diameter), time σ√(m/ε).
+
+    Stages hand results to each other as zarr stores:
+    pack → modes → deltac → perturb → spectrum.
+    """
+
+
+@main.command()
+@CONFIG
+@SET
+@OUT
+@FORCE
+@QUIET
+def pack(config_path, sets, out, force, quiet):
+    """Make MS bidisperse disk packings at φ = φ_J + Δφ.
+
+    Config section `pack`: N (disks), dphi (Δφ, dimensionless, 0 < Δφ < 1), potential
+    (spring | hertz | rlj), packings (ensemble size M), seed (first seed), tolerances
+    ftol / fire_ftol (largest force, ε/σ). See `jamcli config --help`.
+    """
+    from . import config
+    from .stages import pack as stage
+
+    cfg = config.load(config_path, sets)
+    _say(stage.run(cfg, out, force=force, quiet=quiet))
+
+
+#: Stages in pipeline order: (name, upstream stage whose store it reads).
+PIPELINE = (("pack", None),)
+
+
+@main.command()
+@click.argument("scene", type=click.Path(dir_okay=False))
+@click.option("-d", "--dir", "outdir", required=True, type=click.Path(file_okay=False),
+              help="Directory for the stores (<stage>.zarr each); created if missing.")
+@SET
+@FORCE
+@QUIET
+def run(scene, outdir, sets, force, quiet):
+    """Run every stage the SCENE file has a section for, in pipeline order."""
+    from pathlib import Path
+
+    from . import config
+    from .stages import pack as pack_stage
+
+    cfg = config.load(scene, sets)
+    wanted = set(config.read_yaml(scene)) | {s.split(".", 1)[0] for s in sets}
+    runners = {"pack": lambda out, up: pack_stage.run(cfg, out, force=force, quiet=quiet)}
+    Path(outdir).mkdir(parents=True, exist_ok=True)
+    done = {}
+    for name, upstream in PIPELINE:
+        if name not in wanted:
+            continue
+        out = str(Path(outdir) / f"{name}.zarr")
+        _say(runners[name](out, done.get(upstream)))
+        done[name] = out
+    if not done:
+        raise click.UsageError(f"{scene} names no stage ({', '.join(n for n, _ in PIPELINE)})")
+    _say("outputs: " + ", ".join(done.values()))
+
+
+@main.command()
+@click.argument("store", type=click.Path())
+@click.option("--json", "as_json", is_flag=True, help="Print the full description as JSON.")
+def info(store, as_json):
+    """Describe a store: stage, config, provenance, metrics and array shapes."""
+    from .store import describe
+
+    d = describe(store)
+    if as_json:
+        click.echo(json.dumps(d, indent=2))
+        return
+    click.echo(f"{d['path']}: `{d['stage']}` store (schema {d['schema']}, jamcli {d['version']})")
+    click.echo(f"  id {d['id']}, created {d['created']}, wall {d['wall_seconds']:.2f} s")
+    for inp in d.get("inputs", []):
+        click.echo(f"  input: {inp['path']} ({inp.get('stage', '?')}, id {inp['id']})")
+    click.echo("  config:")
+    for sec, body in d["config"].items():
+        click.echo(f"    {sec}: " + ", ".join(f"{k}={v}" for k, v in body.items()))
+    click.echo("  metrics:")
+    for k, v in d["metrics"].items():
+        click.echo(f"    {k}: {v}")
+    click.echo("  arrays:")
+    for name, a in d["arrays"].items():
+        dims = ", ".join(f"{n}={s}" for n, s in zip(a["dims"], a["shape"]))
+        click.echo(f"    {name:14s} {a['dtype']:8s} ({dims})")
+
+
+@main.command()
+@click.argument("stores", nargs=-1, required=True, type=click.Path())
+@OUT
+@FORCE
+def merge(stores, out, force):
+    """Join shards of one ensemble (same stage and config, disjoint seeds) into one store."""
+    from .merge import merge_stores
+
+    _say(merge_stores(stores, out, force=force))
+
+
+@main.command("config")
+@CONFIG
+@SET
+def show_config(config_path, sets):
+    """Print the fully resolved scene (defaults < file < --set) with each key's meaning."""
+    import yaml
+
+    from . import config
+
+    cfg = config.load(config_path, sets).as_dict()
+    for sec, keys in config.SCHEMA.items():
+        click.echo(f"{sec}:")
+        for k, key in keys.items():
+            val = yaml.safe_dump(cfg[sec][k], default_flow_style=True).strip()
+            val = val.removesuffix("...").strip()
+            click.echo(f"  {k}: {val:<14} # {key.doc}; {key.range_text()}")
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,235 @@
+"""Scene configuration: defaults in one place, YAML loading, ``--set`` overrides, validation.
+
+A scene is a mapping with one section per stage (``pack:``, ``modes:``, …). Precedence:
+built-in defaults < YAML file < ``--set section.key=value`` (value parsed as YAML). Every
+problem is reported at once with its key path; unknown keys name the closest valid key.
+Stages receive a frozen ``Config``.
+"""
+
+import difflib
+import math
+from dataclasses import dataclass
+from types import MappingProxyType
+
+import yaml
+
+from .errors import ConfigError
+
+
+@dataclass(frozen=True)
+class Key:
+    """One configuration key: default, type, allowed range/choices and a one-line doc."""
+
+    default: object
+    kind: str  # int | float | str | bool | select
+    doc: str
+    lo: float | None = None
+    hi: float | None = None
+    lo_open: bool = False
+    hi_open: bool = False
+    choices: tuple = ()
+
+    def range_text(self):
+        if self.choices:
+            return "one of " + ", ".join(map(str, self.choices))
+        lo = "-inf" if self.lo is None else f"{self.lo:g}"
+        hi = "inf" if self.hi is None else f"{self.hi:g}"
+        return f"{'(' if self.lo_open else '['}{lo}, {hi}{')' if self.hi_open else ']'}"
+
+
+SCHEMA = {
+    "pack": {
+        "N": Key(12, "int", "number of disks (N/3 of diameter 1.4σ, the rest σ)", lo=4, hi=100000),
+        "dphi": Key(1e-5, "float", "compression above jamming Δφ = φ − φ_J", lo=0, hi=1,
+                    lo_open=True, hi_open=True),
+        "potential": Key("spring", "str", "pair potential", choices=("spring", "hertz", "rlj")),
+        "packings": Key(1, "int", "ensemble size M (seeds seed … seed+M−1)", lo=1, hi=1_000_000),
+        "seed": Key(0, "int", "seed of the first packing", lo=0, hi=2**63 - 1),
+        "phi_init": Key(0.80, "float", "packing fraction of the random initial state", lo=0.05,
+                        hi=0.83),
+        "dphi_step": Key(2e-3, "float", "initial compression step in φ", lo=1e-6, hi=0.1),
+        "dphi_ref": Key(1e-6, "float", "Δφ at which φ_J is measured (then compress to dphi)",
+                        lo=1e-9, hi=1e-3),
+        "dphi_rtol": Key(1e-4, "float", "relative tolerance on the achieved Δφ", lo=1e-8,
+                         hi=1e-2),
+        "fire_ftol": Key(1e-11, "float", "FIRE stops at this largest force [ε/σ]", lo=1e-16,
+                         hi=1e-3),
+        "ftol": Key(1e-14, "float", "Newton polish target for the largest force [ε/σ]",
+                    lo=1e-17, hi=1e-6),
+        "max_fire_steps": Key(2_000_000, "int", "FIRE step limit per minimisation", lo=100,
+                              hi=10**9),
+        "workers": Key(0, "int", "worker processes (0: one per core)", lo=0, hi=1024),
+    },
+}
+
+
+class Config:
+    """A validated, frozen scene: ``cfg.pack.N``, ``cfg["pack"]["N"]``, ``cfg.as_dict()``."""
+
+    def __init__(self, data):
+        self._data = MappingProxyType({k: MappingProxyType(dict(v)) for k, v in data.items()})
+
+    def __getattr__(self, name):
+        try:
+            return _Section(self._data[name])
+        except KeyError:
+            raise AttributeError(name) from None
+
+    def __getitem__(self, name):
+        return self._data[name]
+
+    def as_dict(self):
+        return {k: dict(v) for k, v in self._data.items()}
+
+
+class _Section:
+    def __init__(self, data):
+        self._d = data
+
+    def __getattr__(self, name):
+        try:
+            return self._d[name]
+        except KeyError:
+            raise AttributeError(name) from None
+
+
+def defaults():
+    """The built-in default scene as a plain dict."""
+    return {sec: {k: key.default for k, key in keys.items()} for sec, keys in SCHEMA.items()}
+
+
+def _closest(word, options):
+    m = difflib.get_close_matches(word, list(options), n=1, cutoff=0.5)
+    return f" (did you mean '{m[0]}'?)" if m else ""
+
+
+def _coerce(path, key, value, problems):
+    """Check one value against its Key; return the coerced value or None (problem recorded)."""
+    kind = key.kind
+    if kind == "select":
+        return value
+    bad = f"{path}: {value!r} is not {{}}; allowed {key.range_text()}"
+    if kind == "bool":
+        if isinstance(value, bool):
+            return value
+        problems.append(bad.format("a boolean"))
+        return None
+    if kind == "str":
+        if not isinstance(value, str) or (key.choices and value not in key.choices):
+            problems.append(f"{path}: {value!r} is not allowed; must be {key.range_text()}"
+                            + (_closest(value, key.choices) if isinstance(value, str) else ""))
+            return None
+        return value
+    if isinstance(value, bool):
+        problems.append(bad.format("a number"))
+        return None
+    if kind == "int":
+        if isinstance(value, float) and value.is_integer():
+            value = int(value)
+        if not isinstance(value, int):
+            problems.append(bad.format("an integer"))
+            return None
+    else:
+        if isinstance(value, str):  # YAML 1.1 reads 1e-5 (no dot) as a string
+            try:
+                value = float(value)
+            except ValueError:
+                problems.append(bad.format("a number"))
+                return None
+        if not isinstance(value, int | float) or not math.isfinite(value):
+            problems.append(bad.format("a finite number"))
+            return None
+        value = float(value)
+    lo_bad = key.lo is not None and (value <= key.lo if key.lo_open else value < key.lo)
+    hi_bad = key.hi is not None and (value >= key.hi if key.hi_open else value > key.hi)
+    if lo_bad or hi_bad:
+        problems.append(f"{path}: {value!r} is out of range; allowed {key.range_text()}")
+        return None
+    return value
+
+
+def parse_set(item):
+    """Split ``section.key=value`` (value parsed as YAML) into (["section", "key"], value)."""
+    if "=" not in item:
+        raise ConfigError([f"--set {item!r}: expected section.key=value"])
+    path, raw = item.split("=", 1)
+    try:
+        value = yaml.safe_load(raw) if raw.strip() else ""
+    except yaml.YAMLError as exc:
+        raise ConfigError([f"--set {path}: cannot parse value {raw!r}: {exc}"]) from None
+    parts = path.strip().split(".")
+    if len(parts) != 2 or not all(parts):
+        raise ConfigError([f"--set {path!r}: expected section.key (e.g. pack.N)"])
+    return parts, value
+
+
+def read_yaml(path):
+    """Load a YAML scene file into a dict (empty file → {})."""
+    try:
+        with open(path, encoding="utf-8") as fh:
+            data = yaml.safe_load(fh)
+    except OSError as exc:
+        raise ConfigError([f"cannot read config {path}: {exc.strerror}"]) from None
+    except yaml.YAMLError as exc:
+        raise ConfigError([f"{path} is not valid YAML: {exc}"]) from None
+    if data is None:
+        return {}
+    if not isinstance(data, dict):
+        raise ConfigError([f"{path}: top level must be a mapping of sections "
+                           f"({', '.join(SCHEMA)})"])
+    return data
+
+
+def validate(data, sections=None):
+    """Merge ``data`` over the defaults and validate; return a frozen ``Config``.
+
+    ``sections`` limits the result to the named sections (others must still be valid).
+    """
+    problems = []
+    merged = defaults()
+    for sec, body in data.items():
+        if sec not in SCHEMA:
+            problems.append(f"unknown section '{sec}'{_closest(str(sec), SCHEMA)}; "
+                            f"sections are {', '.join(SCHEMA)}")
+            continue
+        if body is None:
+            continue
+        if not isinstance(body, dict):
+            problems.append(f"{sec}: must be a mapping of keys, got {body!r}")
+            continue
+        for k, v in body.items():
+            keys = SCHEMA[sec]
+            if k not in keys:
+                problems.append(f"unknown key '{sec}.{k}'{_closest(str(k), keys)}")
+                continue
+            val = _coerce(f"{sec}.{k}", keys[k], v, problems)
+            if val is not None:
+                merged[sec][k] = val
+    for sec, check in CHECKS.items():
+        if not any(p.startswith(sec) for p in problems):
+            check(merged[sec], problems)
+    if problems:
+        raise ConfigError(problems)
+    if sections is not None:
+        merged = {s: merged[s] for s in sections}
+    return Config(merged)
+
+
+def load(path=None, sets=(), sections=None):
+    """Defaults < YAML file at ``path`` < ``sets`` (``section.key=value`` strings)."""
+    data = read_yaml(path) if path else {}
+    for item in sets:
+        (sec, key), value = parse_set(item)
+        if not isinstance(data.get(sec), dict):
+            data[sec] = {}
+        data[sec][key] = value
+    return validate(data, sections)
+
+
+def _check_pack(sec, problems):
+    if sec["ftol"] > sec["fire_ftol"]:
+        problems.append(f"pack.ftol: {sec['ftol']:g} must not exceed pack.fire_ftol "
+                        f"{sec['fire_ftol']:g}")
+
+
+CHECKS = {"pack": _check_pack}

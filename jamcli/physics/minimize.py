@@ -1,0 +1,185 @@
+"""Energy minimisation: FIRE (numba) and a Newton polish with the analytic Hessian.
+
+FIRE: Bitzek, Bulatov, Gumbsch & Gaehler, PRL 97, 170201 (2006), with the FIRE 2.0
+refinements of Guénolé et al., Comput. Mater. Sci. 175, 109584 (2020): semi-implicit Euler,
+half-step back-off on uphill motion, and a delay before the time step grows. Unit masses.
+
+Newton: at a mechanically stable state the Hessian restricted to the backbone (non-rattlers)
+is positive definite apart from the two uniform translations. Pinning one backbone particle
+removes them; since Σ F_i = 0 the pinned particle's equation holds automatically. Each step
+solves H dx = F with a sparse LU factorisation and is accepted only if it lowers the largest
+force; rattlers are relaxed separately by FIRE with the backbone frozen.
+"""
+
+import numpy as np
+import scipy.sparse.linalg as spla
+from numba import njit
+
+from .forces import contact_mask, energy_forces, max_force
+from .hessian import hessian_csr
+from .neighbors import build_pairs, max_displacement
+from .rattlers import find_rattlers
+
+# FIRE 2.0 parameters (Guénolé et al. 2020, Table 1)
+_N_DELAY = 20
+_F_INC = 1.1
+_F_DEC = 0.5
+_ALPHA0 = 0.25
+_F_ALPHA = 0.99
+
+CONVERGED, ZERO_ENERGY, MAX_STEPS = 0, 1, 2
+
+
+@njit(cache=True)
+def fire(pos, L, diam, pot, mobile, ftol, etol, max_steps, dt_max, skin):
+    """Relax ``pos`` (N, 2, modified in place) by FIRE 2.0.
+
+    Stops when the largest force on a mobile particle is below ``ftol`` [ε/σ] (CONVERGED),
+    when the energy per particle falls below ``etol`` [ε] (ZERO_ENERGY: an unjammed state),
+    or after ``max_steps`` (MAX_STEPS). Returns (status, steps, V [ε], W [ε], max |F|).
+    """
+    n = pos.shape[0]
+    pairs = build_pairs(pos, diam, L, skin)
+    ref = pos.copy()
+    f = np.zeros((n, 2))
+    v = np.zeros((n, 2))
+    e, w, _ = energy_forces(pos, L, diam, pairs, pot, f)
+    for i in range(n):
+        if not mobile[i]:
+            f[i, 0] = 0.0
+            f[i, 1] = 0.0
+    dt = 0.1 * dt_max
+    dt_min = 0.02 * dt_max
+    alpha = _ALPHA0
+    npos = 0
+    fm = max_force(f)
+    for step in range(max_steps):
+        if fm < ftol:
+            return CONVERGED, step, e, w, fm
+        if e < etol * n:
+            return ZERO_ENERGY, step, e, w, fm
+        pw = 0.0
+        for i in range(n):
+            pw += f[i, 0] * v[i, 0] + f[i, 1] * v[i, 1]
+        if pw > 0.0:
+            npos += 1
+            if npos > _N_DELAY:
+                dt = min(dt * _F_INC, dt_max)
+                alpha *= _F_ALPHA
+        else:
+            npos = 0
+            if dt * _F_DEC >= dt_min:
+                dt *= _F_DEC
+            alpha = _ALPHA0
+            for i in range(n):
+                pos[i, 0] -= 0.5 * dt * v[i, 0]
+                pos[i, 1] -= 0.5 * dt * v[i, 1]
+                v[i, 0] = 0.0
+                v[i, 1] = 0.0
+        vv = 0.0
+        ff = 0.0
+        for i in range(n):
+            v[i, 0] += dt * f[i, 0]
+            v[i, 1] += dt * f[i, 1]
+            vv += v[i, 0] ** 2 + v[i, 1] ** 2
+            ff += f[i, 0] ** 2 + f[i, 1] ** 2
+        if pw > 0.0 and ff > 0.0:
+            c = alpha * np.sqrt(vv / ff)
+            for i in range(n):
+                v[i, 0] = (1.0 - alpha) * v[i, 0] + c * f[i, 0]
+                v[i, 1] = (1.0 - alpha) * v[i, 1] + c * f[i, 1]
+        for i in range(n):
+            pos[i, 0] += dt * v[i, 0]
+            pos[i, 1] += dt * v[i, 1]
+        if max_displacement(pos, ref) > 0.5 * skin:
+            pairs = build_pairs(pos, diam, L, skin)
+            ref[:] = pos
+        e, w, _ = energy_forces(pos, L, diam, pairs, pot, f)
+        for i in range(n):
+            if not mobile[i]:
+                f[i, 0] = 0.0
+                f[i, 1] = 0.0
+        fm = max_force(f)
+    return MAX_STEPS, max_steps, e, w, fm
+
+
+def state(pos, L, diam, pot):
+    """Energy V [ε], virial W [ε], forces (N, 2), pairs, contact mask at ``pos``."""
+    pairs = build_pairs(pos, diam, L, 0.0)
+    f = np.zeros_like(pos)
+    e, w, _ = energy_forces(pos, L, diam, pairs, pot, f)
+    return e, w, f, pairs, contact_mask(pos, L, diam, pairs)
+
+
+def newton_polish(pos, L, diam, pot, ftol, max_iter=12, fire_kw=None):
+    """Drive the largest force below ``ftol`` [ε/σ] by Newton steps on the backbone.
+
+    ``pos`` (N, 2) is modified in place. Returns (max |F| reached, iterations, rattler mask).
+    Stops early when a step no longer lowers the largest force (the round-off floor).
+    """
+    fire_kw = fire_kw or {}
+    n = pos.shape[0]
+    it = 0
+    while True:
+        e, w, f, pairs, touching = state(pos, L, diam, pot)
+        rattler, _ = find_rattlers(n, pairs, touching)
+        if rattler.any() and max_force(f[rattler]) > 0.01 * ftol:
+            # rattlers only touch through near-zero overlaps: FIRE pushes them free
+            fire(pos, L, diam, pot, rattler.copy(), 0.01 * ftol, 0.0,
+                 fire_kw.get("max_steps", 100000), fire_kw.get("dt_max", 0.2), 0.3)
+            e, w, f, pairs, touching = state(pos, L, diam, pot)
+            rattler, _ = find_rattlers(n, pairs, touching)
+        fcur = max_force(f)
+        keep = ~rattler
+        if fcur <= ftol or it >= max_iter or keep.sum() < 2:
+            return fcur, it, rattler
+        it += 1
+        H, dof = hessian_csr(pos, L, diam, pairs, pot, keep)
+        rhs = f.reshape(-1)[dof]
+        # pin the first backbone particle: removes the two translations
+        try:
+            dx = spla.spsolve(H[2:, 2:].tocsc(), rhs[2:])
+        except RuntimeError:
+            return fcur, it, rattler
+        if not np.all(np.isfinite(dx)):
+            return fcur, it, rattler
+        step = np.zeros(2 * n)
+        step[dof[2:]] = dx
+        step = step.reshape(n, 2)
+        # judge the step on backbone-backbone forces: a rattler it touches is relaxed next
+        bb = pairs[keep[pairs[:, 0]] & keep[pairs[:, 1]]]
+        fb = np.zeros_like(f)
+        energy_forces(pos, L, diam, bb, pot, fb)
+        fref = max_force(fb)
+        lam = 1.0
+        for _ in range(6):
+            trial = pos + lam * step
+            energy_forces(trial, L, diam, bb, pot, fb)
+            if max_force(fb) < fref:
+                pos[:] = trial
+                break
+            lam *= 0.5
+        else:
+            return fcur, it, rattler
+
+
+def lowest_mode(pos, L, diam, pot, rattler):
+    """Lowest eigenvalue [ε/σ²] and unit eigenvector (N, 2) of the backbone Hessian, with
+    the two translations removed by pinning one particle (a negative value marks a saddle)."""
+    n = pos.shape[0]
+    keep = ~rattler
+    pairs = build_pairs(pos, diam, L, 0.0)
+    H, dof = hessian_csr(pos, L, diam, pairs, pot, keep)
+    A = H[2:, 2:].tocsc()
+    vec = np.zeros(2 * n)
+    if A.shape[0] <= 20:
+        w, v = np.linalg.eigh(A.toarray())
+        lam, x = w[0], v[:, 0]
+    else:
+        try:
+            w, v = spla.eigsh(A, k=1, sigma=-1e-3 * abs(A.diagonal()).max(), which="LM")
+        except (RuntimeError, spla.ArpackNoConvergence):
+            return -np.inf, vec.reshape(n, 2)
+        lam, x = w[0], v[:, 0]
+    vec[dof[2:]] = x
+    return float(lam), vec.reshape(n, 2)

@@ -1,0 +1,191 @@
+"""Jamming protocol: bracket φ_J by compression/decompression, then go to φ_J + Δφ.
+
+After Gao, Blawzdziewicz & O'Hern, PRE 74, 061304 (2006): random positions at φ_init, then
+compression steps with energy minimisation after each; a step that jams (V/N above a floor
+after minimisation) is undone and halved, so φ_J is bracketed. We accelerate the bisection with
+an extrapolation that is exact on a fixed contact network near jamming: there V ∝ (φ − φ_J)^α
+(α = 2 spring/rlj, 5/2 hertz) and the work relation dV/dφ = p A/φ (A = L² the box area) give
+
+    φ − φ_J = α V φ / (p A)                                              (*)
+
+from a single force-balanced state. A jammed state therefore predicts φ_J; the protocol jumps to
+φ_J + Δφ_ref, re-minimises, and repeats until (*) agrees with Δφ_ref to ``dphi_rtol``. The
+reference Δφ_ref = min(Δφ, ``dphi_ref``) is small, so the nonlinear corrections to (*), of
+relative order Δφ_ref, are negligible. Targets above Δφ_ref are then reached by compressing the
+reference packing in steps of at most a decade in Δφ (minimising after each), keeping its φ_J.
+Every minimisation is FIRE followed by a Newton polish to machine-precision force balance.
+"""
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .forces import pressure
+from .minimize import MAX_STEPS, ZERO_ENERGY, fire, lowest_mode, newton_polish, state
+from .potentials import EXPONENT, STIFFNESS
+from .rattlers import find_rattlers
+
+LARGE_DIAMETER = 1.4
+
+
+@dataclass(frozen=True)
+class Protocol:
+    """Knobs of the jamming protocol (lengths in σ, energies in ε, forces in ε/σ)."""
+
+    phi_init: float = 0.80
+    dphi_step: float = 2e-3
+    dphi_ref: float = 1e-6
+    dphi_rtol: float = 1e-3
+    fire_ftol: float = 1e-11
+    ftol: float = 1e-14
+    jam_factor: float = 1e-3
+    max_fire_steps: int = 2_000_000
+    max_cycles: int = 400
+    skin: float = 0.3
+
+
+def bidisperse_diameters(n):
+    """(N,) diameters: N − round(N/3) small (σ = 1) first, then round(N/3) large (1.4σ)."""
+    nl = int(round(n / 3))
+    return np.concatenate([np.ones(n - nl), np.full(nl, LARGE_DIAMETER)])
+
+
+def box_side(diam, phi):
+    """Side L [σ] of the square box holding disks ``diam`` at packing fraction φ."""
+    return math.sqrt(np.pi * np.sum(diam**2) / 4.0 / phi)
+
+
+class PackingFailed(Exception):
+    """A packing that cannot be made; the message is the reason stored with it."""
+
+
+class _Jammer:
+    def __init__(self, n, pot, seed, proto):
+        self.n, self.pot, self.p = n, pot, proto
+        self.diam = bidisperse_diameters(n)
+        self.area = np.pi * np.sum(self.diam**2) / 4.0
+        rng = np.random.default_rng(seed)
+        self.L = box_side(self.diam, proto.phi_init)
+        self.pos = rng.uniform(0.0, self.L, size=(n, 2))
+        self.dt_max = 0.5 / math.sqrt(STIFFNESS[pot])
+        self.mobile = np.ones(n, dtype=np.bool_)
+        self.fire_steps = 0
+        self.newton_steps = 0
+        self.minimisations = 0
+        self.jam_energy = 0.0
+
+    def set_target(self, dphi_ref):
+        """States with V/N below jam_factor·Δφ_ref^α count as unjammed."""
+        self.jam_energy = self.p.jam_factor * dphi_ref ** EXPONENT[self.pot]
+
+    @property
+    def phi(self):
+        return self.area / self.L**2
+
+    def set_phi(self, phi):
+        newL = math.sqrt(self.area / phi)
+        self.pos *= newL / self.L
+        self.L = newL
+
+    def relax(self):
+        """Minimise: FIRE, then Newton polish, tightening FIRE until Newton reaches ``ftol``
+        at a true minimum (saddles are left along their unstable direction).
+
+        Returns (jammed, V, p, max |F|).
+        """
+        p = self.p
+        self.minimisations += 1
+        ftol_fire = p.fire_ftol
+        for _ in range(6):
+            status, steps, e, w, fm = fire(self.pos, self.L, self.diam, self.pot, self.mobile,
+                                           ftol_fire, 0.01 * self.jam_energy,
+                                           p.max_fire_steps, self.dt_max, p.skin)
+            self.fire_steps += steps
+            if status == ZERO_ENERGY or e < self.jam_energy * self.n:
+                return False, e, pressure(w, self.L), fm
+            if status == MAX_STEPS:
+                raise PackingFailed(f"FIRE did not converge in {p.max_fire_steps} steps "
+                                    f"(max force {fm:.2e} at phi={self.phi:.10f})")
+            fm, it, rattler = newton_polish(self.pos, self.L, self.diam, self.pot, p.ftol,
+                                            fire_kw={"dt_max": self.dt_max})
+            self.newton_steps += it
+            if fm <= p.ftol:
+                lam, vec = lowest_mode(self.pos, self.L, self.diam, self.pot, rattler)
+                if lam > 0:
+                    break
+                # a saddle: step off it along the unstable mode and keep minimising
+                self.pos += 1e-3 * math.sqrt(-lam) * vec
+            ftol_fire = max(0.01 * ftol_fire, 0.1 * p.ftol)
+        e, w, f, _, _ = state(self.pos, self.L, self.diam, self.pot)
+        return e >= self.jam_energy * self.n, e, pressure(w, self.L), fm
+
+    def dphi_estimate(self, e, p):
+        """Δφ from (*) for a force-balanced jammed state."""
+        return EXPONENT[self.pot] * e * self.phi / (p * self.L**2)
+
+    def find_reference(self, dphi_ref):
+        """Settle on a jammed state whose (*)-estimate of Δφ equals dphi_ref; return φ_J."""
+        p = self.p
+        step = p.dphi_step
+        lo, hi = None, None
+        for _ in range(p.max_cycles):
+            phi = self.phi
+            jammed, e, pr, fm = self.relax()
+            if jammed:
+                hi = phi if hi is None else min(hi, phi)
+                est = self.dphi_estimate(e, pr)
+                phi_j = phi - est
+                if abs(est / dphi_ref - 1.0) <= p.dphi_rtol and fm <= 1e3 * p.ftol:
+                    return phi_j
+                nxt = phi_j + dphi_ref
+                if lo is not None and nxt <= lo:
+                    nxt = 0.5 * (lo + phi)
+            else:
+                lo = phi if lo is None else max(lo, phi)
+                if hi is None:
+                    nxt = phi + step
+                else:
+                    nxt = 0.5 * (phi + hi) if hi - phi > 1e-15 else phi + dphi_ref
+                    hi = None if nxt >= hi else hi
+            self.set_phi(nxt)
+        raise PackingFailed(f"phi_J not bracketed within {p.max_cycles} compression cycles")
+
+    def run(self, dphi):
+        p = self.p
+        dphi_ref = min(dphi, p.dphi_ref)
+        self.set_target(dphi_ref)
+        phi_j = self.find_reference(dphi_ref)
+        cur = dphi_ref
+        while cur < dphi * (1 - 1e-12):
+            cur = min(10.0 * cur, dphi)
+            self.set_phi(phi_j + cur)
+            jammed, e, pr, fm = self.relax()
+            if not jammed:
+                raise PackingFailed(f"unjammed while compressing to dphi={cur:.3g}")
+        e, w, f, pairs, touching = state(self.pos, self.L, self.diam, self.pot)
+        fm = float(np.sqrt((f**2).sum(1)).max())
+        rattler, nc = find_rattlers(self.n, pairs, touching)
+        nb = int((~rattler).sum())
+        pos = self.pos - np.floor(self.pos / self.L) * self.L
+        pos[pos >= self.L] = 0.0
+        out = dict(positions=pos, diameters=self.diam, box=self.L, phi=self.phi, phi_J=phi_j,
+                   energy=e, pressure=pressure(w, self.L), max_force=fm,
+                   n_backbone=nb, n_contacts=nc, fire_steps=self.fire_steps,
+                   newton_steps=self.newton_steps, minimisations=self.minimisations)
+        if fm > p.ftol * 10:
+            out["reason"] = f"force balance {fm:.2e} above tolerance {p.ftol * 10:.1e}"
+        elif nc < 2 * nb - 1:
+            out["reason"] = f"hypostatic: {nc} contacts < 2N'-1 = {2 * nb - 1}"
+        return out
+
+
+def make_packing(n, dphi, pot, seed, proto=Protocol()):
+    """One MS packing of N bidisperse disks at φ = φ_J + Δφ (potential id ``pot``).
+
+    Returns a dict with positions (N, 2) in [0, L), diameters (N,), box L, phi, phi_J,
+    energy V [ε], pressure p [ε/σ²], max_force [ε/σ], backbone size N′ and contacts N_c,
+    work counters, and ``reason`` when the packing failed a check (then it must not be used).
+    Raises PackingFailed when no packing could be produced at all.
+    """
+    return _Jammer(n, pot, seed, proto).run(dphi)

@@ -1,0 +1,1 @@
+"""One module per subcommand: read inputs, call physics, write a store."""

@@ -1,0 +1,47 @@
+"""Run independent tasks over the cores with a progress bar and checkpointing.
+
+Each task is a picklable ``(name, args)``; ``fn(*args)`` returns a dict of arrays/scalars.
+Finished tasks are saved to a ``store.Checkpoint`` as they complete, so an interrupted run
+resumes with only the missing tasks. Worker processes are forked (numba's compiled kernels
+are inherited or loaded from its on-disk cache).
+"""
+
+import multiprocessing as mp
+import os
+import sys
+from concurrent.futures import ProcessPoolExecutor, as_completed
+
+from tqdm import tqdm
+
+
+def n_workers(requested, n_tasks):
+    """Worker count: ``requested`` or one per available core, never more than tasks."""
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    return max(1, min(requested or cores or 1, n_tasks))
+
+
+def run_tasks(fn, tasks, checkpoint, workers=0, quiet=False, desc="tasks"):
+    """Return {name: result} for all ``tasks`` (list of (name, args)), reusing checkpointed ones."""
+    done = checkpoint.done()
+    results = {name: checkpoint.load(name) for name, _ in tasks if name in done}
+    todo = [(name, args) for name, args in tasks if name not in done]
+    bar = tqdm(total=len(tasks), initial=len(results), desc=desc, unit="task",
+               file=sys.stderr, disable=True if quiet else None, dynamic_ncols=True)
+    try:
+        nw = n_workers(workers, len(todo))
+        if nw == 1:
+            for name, args in todo:
+                results[name] = fn(*args)
+                checkpoint.save(name, results[name])
+                bar.update()
+        elif todo:
+            with ProcessPoolExecutor(nw, mp_context=mp.get_context("fork")) as pool:
+                futs = {pool.submit(fn, *args): name for name, args in todo}
+                for fut in as_completed(futs):
+                    name = futs[fut]
+                    results[name] = fut.result()
+                    checkpoint.save(name, results[name])
+                    bar.update()
+    finally:
+        bar.close()
+    return results
