@@ -12,13 +12,15 @@ non-negative terms) the small-magnitude root is |δ| = |c|/q, the other q/a ≥ 
 * An existing contact (c < 0) breaks first at |δ| = |c|/q on the side δ ∝ sign(b) (b = 0: +);
   the other side breaks at q/a, never earlier. This replaces the paper's Eq. 3,
   (|b|/a)(√(1 + |c| a/b²) − 1), which loses all digits for tiny overlaps or b → 0.
-* A non-contact (c > 0) touches only if b² ≥ a c, at |δ| = c/q on the approaching side
-  δ ∝ −sign(b).
+* A non-contact (c ≥ 0) touches only if b ≠ 0 and b² ≥ a c, at |δ| = c/q on the approaching
+  side δ ∝ −sign(b) (both roots lie on that side; the nearer one is the first touch).
 * e^ij = 0 (a = 0, both disks move alike, or a disk and its own image): never changes.
 
-c is obtained without cancellation from the float64 separation and σ_ij by error-free
-transformations (Dekker's two-product, Knuth's two-sum): it is |R⁰|² − σ² correct to about
-one ulp of c itself, so an overlap of 1e-12 σ keeps ~16 digits; b is a compensated dot product.
+R⁰, σ_ij and c are formed from the float64 positions and diameters by error-free
+transformations (Dekker's two-product, Knuth's two-sum; ``pair_geometry``): c is |R⁰|² − σ²
+correct to ~1e-32 σ², so an overlap of 1e-12 σ keeps ~16 digits; b is a compensated dot
+product. Contacts are the pairs with this exact c < 0 (``forces.contact_mask`` decides in plain
+float64; the two can differ only for |c| ≲ 1e-16).
 Lengths in σ; ê_k dimensionless unit vectors (K, N, 2), zero on rattlers (which are removed from
 the packing, as in the paper, so their pairs are ignored). Since |e^ij| ≤ √2 |ê_k| = √2, a pair
 with gap h cannot touch before |δ| = h/√2 (h ≥ c/(r+σ)): forming is searched among pairs closer
@@ -62,34 +64,45 @@ def _two_sum(x, y):
 
 @njit(cache=True)
 def pair_geometry(pos, L, diam, pairs):
-    """Separations R⁰ (P, 2) [σ] and c = |R⁰|² − σ_ij² (P,) [σ²] without cancellation."""
+    """Separations R⁰ = x_j − x_i + sL as double-double (hi (P, 2), lo (P, 2)) [σ], and
+    c = |R⁰|² − σ_ij² (P,) [σ²] with σ_ij = (σ_i + σ_j)/2, all exact to ~1e-32 for the float64
+    inputs (error-free transformations; plain float64 would leave ~ulp(L) in R⁰ and ~ulp(σ)
+    in σ_ij, i.e. relative errors ~1e-16/overlap in δ)."""
     npair = pairs.shape[0]
-    R = np.empty((npair, 2))
+    hi = np.empty((npair, 2))
+    lo = np.empty((npair, 2))
     c = np.empty(npair)
     for p in range(npair):
         i = pairs[p, 0]
         j = pairs[p, 1]
-        dx = pos[j, 0] - pos[i, 0] + pairs[p, 2] * L
-        dy = pos[j, 1] - pos[i, 1] + pairs[p, 3] * L
-        s = 0.5 * (diam[i] + diam[j])
-        R[p, 0] = dx
-        R[p, 1] = dy
-        px, ex = _two_prod(dx, dx)
-        py, ey = _two_prod(dy, dy)
-        ps, es = _two_prod(s, s)
+        for d in range(2):
+            t, e1 = _two_sum(pos[j, d], -pos[i, d])
+            sl, e2 = _two_prod(np.float64(pairs[p, 2 + d]), L)
+            h, e3 = _two_sum(t, sl)
+            hh, e4 = _two_sum(h, (e1 + e2) + e3)
+            hi[p, d] = hh
+            lo[p, d] = e4
+        sh, sl = _two_sum(diam[i], diam[j])
+        sh *= 0.5
+        sl *= 0.5
+        px, ex = _two_prod(hi[p, 0], hi[p, 0])
+        py, ey = _two_prod(hi[p, 1], hi[p, 1])
+        ps, es = _two_prod(sh, sh)
         s1, t1 = _two_sum(px, py)
         s2, t2 = _two_sum(s1, -ps)
-        c[p] = s2 + (((t1 + t2) + (ex + ey)) - es)
-    return R, c
+        corr = 2.0 * (hi[p, 0] * lo[p, 0] + hi[p, 1] * lo[p, 1] - sh * sl)
+        corr += lo[p, 0] * lo[p, 0] + lo[p, 1] * lo[p, 1] - sl * sl
+        c[p] = s2 + ((((t1 + t2) + (ex + ey)) - es) + corr)
+    return hi, lo, c
 
 
 @njit(cache=True, inline="always")
-def _dot_comp(ex, ey, rx, ry):
-    """ex rx + ey ry, compensated (accurate even when the two terms cancel)."""
-    p1, e1 = _two_prod(ex, rx)
-    p2, e2 = _two_prod(ey, ry)
+def _dot_comp(ex, ey, hx, hy, lx, ly):
+    """e · (h + l) for a double-double vector, compensated (accurate when the terms cancel)."""
+    p1, e1 = _two_prod(ex, hx)
+    p2, e2 = _two_prod(ey, hy)
     s, t = _two_sum(p1, p2)
-    return s + (t + (e1 + e2))
+    return s + (t + (e1 + e2) + (ex * lx + ey * ly))
 
 
 @njit(cache=True, inline="always")
@@ -97,7 +110,8 @@ def event_root(a, b, c):
     """(|δ|, sign) of the first touching event of one pair: a = |e|², b = e·R⁰, c = |R⁰|² − σ².
 
     c < 0 (contact): breaks at |c|/q, sign +1 if b ≥ 0 else −1. c ≥ 0 (gap): forms at c/q on
-    the approaching side if b² ≥ a c, else never. q = |b| + √(b² − a c). Never: (inf, 0).
+    the approaching side (sign −sign(b)) if b ≠ 0 and b² ≥ a c, else never.
+    q = |b| + √(b² − a c). Never: (inf, 0).
     """
     if a == 0.0:
         return np.inf, 0
@@ -105,17 +119,16 @@ def event_root(a, b, c):
     if c < 0.0:
         q = abs(b) + np.sqrt(d)
         return -c / q, 1 if b >= 0.0 else -1
-    if b >= 0.0 or d < 0.0:
+    if b == 0.0 or d < 0.0:
         return np.inf, 0
-    q = -b + np.sqrt(d)
-    return c / q, 1
+    return c / (abs(b) + np.sqrt(d)), -1 if b > 0.0 else 1
 
 
 @njit(cache=True)
-def first_events(pairs, R, c, vectors, use):
+def first_events(pairs, hi, lo, c, vectors, use):
     """Per mode, the smallest |δ| over the pair entries where ``use`` is True.
 
-    vectors (K, N, 2) unit eigenvectors; R, c from ``pair_geometry``. Returns delta (K,) [σ],
+    vectors (K, N, 2) unit eigenvectors; hi, lo, c from ``pair_geometry``. Returns delta (K,) [σ],
     the entry index (K,) int64 (−1 if none) and the sign (K,) int8 of δ. Serial, modes outer
     (one eigenvector, N·16 bytes, stays in cache while the pairs stream past).
     """
@@ -138,7 +151,7 @@ def first_events(pairs, R, c, vectors, use):
             a = ex * ex + ey * ey
             if a == 0.0:
                 continue
-            b = _dot_comp(ex, ey, R[p, 0], R[p, 1])
+            b = _dot_comp(ex, ey, hi[p, 0], hi[p, 1], lo[p, 0], lo[p, 1])
             d, s = event_root(a, b, c[p])
             if d < best:
                 best = d
@@ -153,73 +166,64 @@ def first_events(pairs, R, c, vectors, use):
 def critical_amplitudes(pos, L, diam, vectors, omega=None, rattler=None, max_reach=None):
     """Contact-breaking and -forming amplitudes of every mode (Eq. 3 and beyond).
 
-    pos (N, 2) [σ]; L [σ]; diam (N,) [σ]; vectors (K, N, 2) unit eigenvectors (zero rows, e.g.
-    for absent modes, give inf); omega (K,) [√(ε/m)/σ] optional, for energy_c; rattler (N,) bool
-    optional (default: particles with zero displacement in every mode); max_reach [σ] caps the
-    forming search (default L/2).
+    pos (N, 2) [σ]; L [σ]; diam (N,) [σ]; vectors (K, N, 2) unit eigenvectors (all-zero rows,
+    e.g. for absent modes, give inf/−1); omega (K,) [√(ε/m)/σ] optional, for energy_c;
+    rattler (N,) bool optional (default: particles with zero displacement in every mode);
+    max_reach [σ] caps the forming search (default L/2).
 
-    Returns a dict of (K,) arrays: delta_break, delta_form (inf if no contact forms within
-    ``reach``), delta_c = min of the two, event (0 break / 1 form, −1 none), pair (K, 2) (i, j) of
-    the first event (−1 if none), sign (+1/−1 of δ at the first event, 0 none), energy_c
-    = ½ ω² δ_c² [ε] (NaN without omega), break_pair, form_pair (K, 2); and scalars
-    n_contacts (backbone contacts used), reach (forming is exact for |δ| ≤ reach), n_near.
+    Returns a dict of (K,) arrays: delta_break [σ], delta_form [σ] (inf if no contact forms
+    within ``reach``), delta_c = min of the two, event (0 break / 1 form / −1 none), pair (K, 2)
+    (i, j) of the first event (−1 if none), sign (+1/−1: the side of δ of the first event, 0 none),
+    energy_c = ½ ω² δ_c² [ε] (NaN without omega), break_pair and form_pair (K, 2), reach (K,)
+    [σ] (delta_form is exact up to it; reach ≥ delta_c whenever reach < max_reach); and the
+    scalar n_contacts (backbone contacts considered).
     """
     pos = np.ascontiguousarray(pos, dtype=np.float64)
     diam = np.ascontiguousarray(diam, dtype=np.float64)
     vectors = np.ascontiguousarray(vectors, dtype=np.float64)
     L = float(L)
-    n = pos.shape[0]
     nk = vectors.shape[0]
+    moving = np.any(vectors != 0.0, axis=2)
     if rattler is None:
-        rattler = ~np.any(vectors.reshape(nk, n * 2).reshape(nk, n, 2) != 0.0, axis=(0, 2))
+        rattler = ~np.any(moving, axis=0)
     active = ~np.asarray(rattler, dtype=bool)
+    live = np.any(moving, axis=1)
 
     def usable(pairs):
         return active[pairs[:, 0]] & active[pairs[:, 1]] & (pairs[:, 0] != pairs[:, 1])
 
-    cp = build_pairs(pos, diam, L, 0.0)
-    Rc, cc = pair_geometry(pos, L, diam, cp)
+    cp = build_pairs(pos, diam, L, 1e-9)  # contacts are then decided by the exact c < 0
+    hc, lc, cc = pair_geometry(pos, L, diam, cp)
     use_c = usable(cp) & (cc < 0.0)
-    d_b, w_b, s_b = first_events(cp, Rc, cc, vectors, use_c)
+    d_b, w_b, s_b = first_events(cp, hc, lc, cc, vectors, use_c)
+    bpair = np.full((nk, 2), -1, dtype=np.int64)
+    hb = w_b >= 0
+    bpair[hb] = cp[w_b[hb], :2]
 
     cap = 0.5 * L if max_reach is None else float(max_reach)
     finite = d_b[np.isfinite(d_b)]
-    reach = min(float(finite.max()) * (1.0 + 1e-9) if finite.size else cap, cap)
+    r = min(float(finite.max()) if finite.size else cap, cap)
     d_f = np.full(nk, np.inf)
-    w_f = np.full(nk, -1, dtype=np.int64)
     s_f = np.zeros(nk, dtype=np.int8)
-    todo = np.arange(nk)
-    near = cp[:0]
-    while todo.size:
-        near = build_pairs(pos, diam, L, _SQRT2 * reach * (1.0 + 1e-9) + 1e-12)
-        Rn, cn = pair_geometry(pos, L, diam, near)
-        use_n = usable(near) & (cn >= 0.0)
-        d, w, s = first_events(near, Rn, cn, vectors[todo], use_n)
-        ok = d <= reach
-        d_f[todo[ok]], s_f[todo[ok]] = d[ok], s[ok]
-        w_f[todo[ok]] = -1 - 0  # placeholder, set below
-        w_f[todo[ok]] = w[ok]
-        # modes whose first event lies beyond the reach may form earlier than found: widen
-        todo = todo[~ok & (np.minimum(d_b[todo], d) > reach)]
-        if reach >= cap or not todo.size:
-            break
-        reach = min(2.0 * reach, cap)
-    near_pairs = near
-    # a mode's forming entries index ``near`` of the last pass only when widened; recompute
-    # pair labels from the geometry of the pass that found them
-    out = _assemble(cp, near_pairs, d_b, w_b, s_b, d_f, w_f, s_f, omega)
-    out.update(n_contacts=int(use_c.sum()), reach=reach, n_near=int(near_pairs.shape[0]))
-    return out
-
-
-def _assemble(cp, near, d_b, w_b, s_b, d_f, w_f, s_f, omega):
-    nk = d_b.size
-    bpair = np.full((nk, 2), -1, dtype=np.int64)
     fpair = np.full((nk, 2), -1, dtype=np.int64)
-    hb = w_b >= 0
-    hf = w_f >= 0
-    bpair[hb] = cp[w_b[hb], :2]
-    fpair[hf] = near[w_f[hf], :2]
+    reach = np.zeros(nk)
+    todo = np.flatnonzero(live)
+    while todo.size:
+        near = build_pairs(pos, diam, L, _SQRT2 * r * (1.0 + 1e-9) + 1e-12)
+        hn, ln, cn = pair_geometry(pos, L, diam, near)
+        use_n = usable(near) & (cn >= 0.0)
+        d, w, s = first_events(near, hn, ln, cn, vectors[todo], use_n)
+        hit = d <= r
+        d_f[todo[hit]] = d[hit]
+        s_f[todo[hit]] = s[hit]
+        fpair[todo[hit]] = near[w[hit], :2]
+        reach[todo] = r
+        # a mode whose break and forming both lie beyond r may form between r and its break
+        todo = todo[~hit & (d_b[todo] > r)]
+        if r >= cap:
+            break
+        r = min(2.0 * r, cap)
+
     form = d_f < d_b
     delta_c = np.where(form, d_f, d_b)
     event = np.where(form, FORM, BREAK).astype(np.int8)
@@ -231,4 +235,5 @@ def _assemble(cp, near, d_b, w_b, s_b, d_f, w_f, s_f, omega):
     else:
         energy = 0.5 * np.asarray(omega, dtype=np.float64) ** 2 * delta_c**2
     return dict(delta_break=d_b, delta_form=d_f, delta_c=delta_c, event=event, pair=pair,
-                sign=sign, energy_c=energy, break_pair=bpair, form_pair=fpair)
+                sign=sign, energy_c=energy, break_pair=bpair, form_pair=fpair, reach=reach,
+                n_contacts=int(use_c.sum()))

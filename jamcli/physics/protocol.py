@@ -40,6 +40,8 @@ class Protocol:
     fire_ftol: float = 1e-11
     ftol: float = 1e-14
     jam_factor: float = 1e-3
+    frel_coarse: float = 1e-4
+    coarse_window: float = 0.05
     max_fire_steps: int = 2_000_000
     max_cycles: int = 400
     skin: float = 0.3
@@ -88,25 +90,30 @@ class _Jammer:
         self.pos *= newL / self.L
         self.L = newL
 
-    def relax(self):
-        """Minimise: FIRE, then Newton polish, tightening FIRE until Newton reaches ``ftol``
-        at a true minimum (saddles are left along their unstable direction).
+    def relax(self, full=True):
+        """Minimise; return (jammed, V, p, max |F|).
 
-        Returns (jammed, V, p, max |F|).
+        ``full=False`` stops FIRE once the largest force is below ``frel_coarse`` times the
+        state's own force scale sqrt(2V/N): enough to classify and to extrapolate φ_J.
+        ``full=True`` continues with Newton to ``ftol`` at a true minimum, tightening FIRE
+        when Newton fails; a saddle is left along its unstable mode.
         """
         p = self.p
         self.minimisations += 1
         ftol_fire = p.fire_ftol
+        frel = 0.0 if full else p.frel_coarse
         for _ in range(6):
             status, steps, e, w, fm = fire(self.pos, self.L, self.diam, self.pot, self.mobile,
-                                           ftol_fire, 0.01 * self.jam_energy,
-                                           p.max_fire_steps, self.dt_max, p.skin)
+                                           ftol_fire, self.jam_energy,
+                                           p.max_fire_steps, self.dt_max, p.skin, frel)
             self.fire_steps += steps
             if status == ZERO_ENERGY or e < self.jam_energy * self.n:
                 return False, e, pressure(w, self.L), fm
             if status == MAX_STEPS:
                 raise PackingFailed(f"FIRE did not converge in {p.max_fire_steps} steps "
                                     f"(max force {fm:.2e} at phi={self.phi:.10f})")
+            if not full:
+                return True, e, pressure(w, self.L), fm
             fm, it, rattler = newton_polish(self.pos, self.L, self.diam, self.pot, p.ftol,
                                             fire_kw={"dt_max": self.dt_max})
             self.newton_steps += it
@@ -125,18 +132,26 @@ class _Jammer:
         return EXPONENT[self.pot] * e * self.phi / (p * self.L**2)
 
     def find_reference(self, dphi_ref):
-        """Settle on a jammed state whose (*)-estimate of Δφ equals dphi_ref; return φ_J."""
+        """Settle on a jammed state whose (*)-estimate of Δφ equals dphi_ref; return φ_J.
+
+        Coarse minimisations bracket and extrapolate; once a coarse estimate is within
+        ``coarse_window`` of the target, the state is minimised fully and checked.
+        """
         p = self.p
         step = p.dphi_step
         lo, hi = None, None
         for _ in range(p.max_cycles):
             phi = self.phi
-            jammed, e, pr, fm = self.relax()
+            jammed, e, pr, fm = self.relax(full=False)
+            if jammed:
+                est = self.dphi_estimate(e, pr)
+                if abs(est / dphi_ref - 1.0) <= p.coarse_window:
+                    jammed, e, pr, fm = self.relax(full=True)
             if jammed:
                 hi = phi if hi is None else min(hi, phi)
                 est = self.dphi_estimate(e, pr)
                 phi_j = phi - est
-                if abs(est / dphi_ref - 1.0) <= p.dphi_rtol and fm <= 1e3 * p.ftol:
+                if abs(est / dphi_ref - 1.0) <= p.dphi_rtol and fm <= p.ftol:
                     return phi_j
                 nxt = phi_j + dphi_ref
                 if lo is not None and nxt <= lo:

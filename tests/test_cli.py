@@ -1,0 +1,136 @@
+"""The command line as a user meets it: help, version, errors and exit codes, pack/info/merge."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from jamcli import __version__
+from jamcli.cli import main
+from jamcli.store import Checkpoint, fingerprint, open_store
+
+
+def cli(*args):
+    return CliRunner().invoke(main, list(map(str, args)))
+
+
+def test_version_and_help():
+    r = cli("--version")
+    assert r.exit_code == 0 and __version__ in r.output
+    for cmd in ("pack", "info", "merge", "run", "config"):
+        r = cli(cmd, "--help")
+        assert r.exit_code == 0, cmd
+    assert "ε/σ" in cli("pack", "--help").output
+
+
+def test_help_does_not_compile_numba():
+    code = ("import sys; from jamcli.cli import main\n"
+            "try:\n    main(['--help'])\nexcept SystemExit:\n    pass\n"
+            "assert 'numba' not in sys.modules, 'numba imported by --help'")
+    subprocess.run([sys.executable, "-c", code], check=True, capture_output=True)
+
+
+@pytest.mark.parametrize("args, text", [
+    (["--set", "pack.N=3"], "pack.N"),
+    (["--set", "pack.dphi=0"], "pack.dphi"),
+    (["--set", "pack.dphi=1"], "pack.dphi"),
+    (["--set", "pack.potential=morse"], "pack.potential"),
+    (["--set", "pack.Nn=12"], "did you mean 'N'"),
+])
+def test_pack_bad_config_exit_2(tmp_path, args, text):
+    r = cli("pack", *args, "-o", tmp_path / "p.zarr")
+    assert r.exit_code == 2 and text in r.output
+    assert "Traceback" not in r.output
+    assert not (tmp_path / "p.zarr").exists()
+
+
+def test_pack_bad_yaml_exit_2(tmp_path):
+    f = tmp_path / "s.yaml"
+    f.write_text("pack: {N: 12\n")
+    r = cli("pack", "-c", f, "-o", tmp_path / "p.zarr")
+    assert r.exit_code == 2 and "not valid YAML" in r.output
+
+
+def test_subprocess_error_has_no_traceback(tmp_path):
+    p = subprocess.run([sys.executable, "-m", "jamcli.cli", "pack", "--set", "pack.N=2",
+                        "-o", str(tmp_path / "p.zarr")], capture_output=True, text=True)
+    assert p.returncode == 2 and "pack.N" in p.stderr and "Traceback" not in p.stderr
+
+
+def test_pack_info_and_existing_output(tmp_path):
+    out = tmp_path / "p.zarr"
+    r = cli("pack", "--set", "pack.N=12", "--set", "pack.packings=2", "-q", "-o", out)
+    assert r.exit_code == 0, r.output
+    assert "2/2 packings ok" in r.output and "max|F|=" in r.output and "wall" in r.output
+    g, meta = open_store(out, "pack")
+    assert g["positions"].shape == (2, 12, 2) and g["ok"][:].all()
+    assert meta["config"]["pack"]["N"] == 12 and meta["metrics"]["max_force"] <= 1e-13
+    assert not (tmp_path / "p.zarr.partial").exists()
+    r = cli("pack", "--set", "pack.N=12", "-o", out)
+    assert r.exit_code == 2 and "--force" in r.output
+    r = cli("info", out)
+    assert r.exit_code == 0 and "`pack` store" in r.output and "positions" in r.output
+    d = json.loads(cli("info", out, "--json").output)
+    assert d["arrays"]["positions"]["dims"] == ["packing", "particle", "xy"]
+    assert cli("info", tmp_path / "missing.zarr").exit_code == 2
+
+
+def test_resume_reuses_finished_packings(tmp_path):
+    """A rerun after an interruption takes finished packings from OUT.partial/."""
+    out = tmp_path / "p.zarr"
+    args = ["pack", "--set", "pack.N=12", "--set", "pack.packings=2", "-q", "-o", out]
+    assert cli(*args).exit_code == 0
+    g, _ = open_store(out)
+    first = {k: g[k][0] for k in ("positions", "diameters")}
+    # simulate an interrupted run: seed 0 finished and checkpointed, seed 1 not
+    from jamcli import config
+    section = config.load(None, ["pack.N=12", "pack.packings=2"]).as_dict()["pack"]
+    key = {"stage": "pack", "config": {k: v for k, v in section.items()
+                                       if k not in ("packings", "seed", "workers")}}
+    ck = Checkpoint(tmp_path / "q.zarr", fingerprint(key))
+    marker = dict(first, box=g["box"][0], phi=g["phi"][0], phi_J=g["phi_J"][0],
+                  energy=g["energy"][0], pressure=g["pressure"][0], max_force=1.25e-16,
+                  n_contacts=g["n_contacts"][0], n_backbone=g["n_backbone"][0],
+                  wall=0.0, seed=0, reason="")
+    ck.save("seed-0", marker)
+    args[-1] = tmp_path / "q.zarr"
+    r = cli(*args)
+    assert r.exit_code == 0, r.output
+    g2, _ = open_store(tmp_path / "q.zarr")
+    assert g2["max_force"][0] == 1.25e-16  # taken from the checkpoint, not recomputed
+    np.testing.assert_array_equal(g2["positions"][1], g["positions"][1])
+    assert not (tmp_path / "q.zarr.partial").exists()
+
+
+def test_all_failed_is_exit_1(tmp_path):
+    r = cli("pack", "--set", "pack.max_fire_steps=100", "-q", "-o", tmp_path / "p.zarr")
+    assert r.exit_code == 1 and "no packing succeeded" in r.output
+    assert not (tmp_path / "p.zarr").exists()
+
+
+def test_merge_shards(tmp_path):
+    a, b, m = tmp_path / "a.zarr", tmp_path / "b.zarr", tmp_path / "m.zarr"
+    assert cli("pack", "--set", "pack.packings=2", "-q", "-o", a).exit_code == 0
+    assert cli("pack", "--set", "pack.seed=2", "-q", "-o", b).exit_code == 0
+    r = cli("merge", a, b, "-o", m)
+    assert r.exit_code == 0, r.output
+    g, meta = open_store(m, "pack")
+    assert list(g["seed"][:]) == [0, 1, 2] and g["positions"].shape == (3, 12, 2)
+    assert len(meta["inputs"]) == 2
+    r = cli("merge", a, a, "-o", tmp_path / "dup.zarr")
+    assert r.exit_code == 2 and "overlap" in r.output
+    c = tmp_path / "c.zarr"
+    assert cli("pack", "--set", "pack.N=13", "-q", "-o", c).exit_code == 0
+    r = cli("merge", a, c, "-o", tmp_path / "bad.zarr")
+    assert r.exit_code == 2 and "different config" in r.output
+
+
+def test_run_scene(tmp_path):
+    scene = tmp_path / "s.yaml"
+    scene.write_text("pack:\n  N: 12\n  dphi: 1.0e-4\n")
+    r = cli("run", scene, "-d", tmp_path / "out", "-q")
+    assert r.exit_code == 0, r.output
+    assert (tmp_path / "out" / "pack.zarr").exists() and "outputs:" in r.output

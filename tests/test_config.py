@@ -1,0 +1,105 @@
+"""Config loading and validation: defaults, YAML, --set, and every kind of bad input."""
+
+import pytest
+
+from jamcli import config
+from jamcli.errors import ConfigError
+
+
+def problems(data=None, sets=()):
+    with pytest.raises(ConfigError) as ei:
+        if sets:
+            config.load(None, sets)
+        else:
+            config.validate(data)
+    assert ei.value.exit_code == 2
+    return ei.value.problems
+
+
+def test_defaults_are_a_valid_scene():
+    cfg = config.validate({})
+    assert cfg.pack.N == 12 and cfg.pack.potential == "spring"
+    assert cfg.as_dict() == config.defaults()
+
+
+def test_yaml_float_without_dot_is_a_number(tmp_path):
+    f = tmp_path / "s.yaml"
+    f.write_text("pack:\n  dphi: 1e-7\n  N: 58\n")
+    cfg = config.load(str(f))
+    assert cfg.pack.dphi == 1e-7 and isinstance(cfg.pack.dphi, float)
+
+
+def test_set_overrides_file(tmp_path):
+    f = tmp_path / "s.yaml"
+    f.write_text("pack:\n  N: 58\n")
+    cfg = config.load(str(f), ["pack.N=240", "pack.potential=hertz"])
+    assert cfg.pack.N == 240 and cfg.pack.potential == "hertz"
+
+
+def test_config_is_frozen():
+    cfg = config.validate({})
+    with pytest.raises(TypeError):
+        cfg["pack"]["N"] = 3
+
+
+@pytest.mark.parametrize("value", [3, 0, -5])
+def test_n_below_four(value):
+    (msg,) = problems({"pack": {"N": value}})
+    assert "pack.N" in msg and "[4, 100000]" in msg
+
+
+@pytest.mark.parametrize("value", [0, 0.0, -1e-3, 1, 1.5])
+def test_dphi_out_of_range(value):
+    (msg,) = problems({"pack": {"dphi": value}})
+    assert "pack.dphi" in msg and "(0, 1)" in msg
+
+
+def test_unknown_potential_names_the_choices():
+    (msg,) = problems({"pack": {"potential": "sprng"}})
+    assert "spring, hertz, rlj" in msg and "did you mean 'spring'" in msg
+
+
+def test_misspelled_key_names_the_closest():
+    (msg,) = problems({"pack": {"potentail": "spring"}})
+    assert "pack.potentail" in msg and "did you mean 'potential'" in msg
+
+
+def test_misspelled_section():
+    (msg,) = problems({"pakc": {"N": 12}})
+    assert "pakc" in msg and "did you mean 'pack'" in msg
+
+
+def test_wrong_types():
+    msgs = problems({"pack": {"N": "many", "dphi": "small", "packings": 2.5, "potential": 3}})
+    assert len(msgs) == 4  # every problem reported at once
+    assert any("pack.N" in m and "integer" in m for m in msgs)
+    assert any("pack.dphi" in m and "number" in m for m in msgs)
+
+
+def test_bool_is_not_an_int():
+    (msg,) = problems({"pack": {"N": True}})
+    assert "pack.N" in msg
+
+
+def test_set_syntax_errors():
+    assert "section.key=value" in problems(sets=["pack.N"])[0]
+    assert "section.key" in problems(sets=["N=5"])[0]
+    assert "pack.N" in problems(sets=["pack.N=[1,"])[0]
+
+
+def test_unreadable_and_invalid_yaml(tmp_path):
+    with pytest.raises(ConfigError, match="cannot read config"):
+        config.load(str(tmp_path / "missing.yaml"))
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("pack: [1, 2\n")
+    with pytest.raises(ConfigError, match="not valid YAML"):
+        config.load(str(bad))
+    top = tmp_path / "list.yaml"
+    top.write_text("- 1\n- 2\n")
+    with pytest.raises(ConfigError, match="top level must be a mapping"):
+        config.load(str(top))
+
+
+def test_cross_key_check():
+    (msg,) = problems({"pack": {"ftol": 1e-8, "fire_ftol": 1e-10}})
+    assert "pack.ftol" in msg
