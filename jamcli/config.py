@@ -14,6 +14,9 @@ from types import MappingProxyType
 import yaml
 
 from .errors import ConfigError
+from .physics.settings import Protocol
+
+_P = Protocol()
 
 
 @dataclass(frozen=True)
@@ -45,18 +48,18 @@ SCHEMA = {
         "potential": Key("spring", "str", "pair potential", choices=("spring", "hertz", "rlj")),
         "packings": Key(1, "int", "ensemble size M (seeds seed … seed+M−1)", lo=1, hi=1_000_000),
         "seed": Key(0, "int", "seed of the first packing", lo=0, hi=2**63 - 1),
-        "phi_init": Key(0.80, "float", "packing fraction of the random initial state", lo=0.05,
+        "phi_init": Key(_P.phi_init, "float", "packing fraction of the random initial state", lo=0.05,
                         hi=0.83),
-        "dphi_step": Key(2e-3, "float", "initial compression step in φ", lo=1e-6, hi=0.1),
-        "dphi_ref": Key(1e-6, "float", "Δφ at which φ_J is measured (then compress to dphi)",
+        "dphi_step": Key(_P.dphi_step, "float", "initial compression step in φ", lo=1e-6, hi=0.1),
+        "dphi_ref": Key(_P.dphi_ref, "float", "Δφ at which φ_J is measured (then compress to dphi)",
                         lo=1e-9, hi=1e-3),
-        "dphi_rtol": Key(1e-4, "float", "relative tolerance on the achieved Δφ", lo=1e-8,
+        "dphi_rtol": Key(_P.dphi_rtol, "float", "relative tolerance on the achieved Δφ", lo=1e-8,
                          hi=1e-2),
-        "fire_ftol": Key(1e-11, "float", "FIRE stops at this largest force [ε/σ]", lo=1e-16,
+        "fire_ftol": Key(_P.fire_ftol, "float", "FIRE stops at this largest force [ε/σ]", lo=1e-16,
                          hi=1e-3),
-        "ftol": Key(1e-14, "float", "Newton polish target for the largest force [ε/σ]",
+        "ftol": Key(_P.ftol, "float", "Newton polish target for the largest force [ε/σ]",
                     lo=1e-17, hi=1e-6),
-        "max_fire_steps": Key(2_000_000, "int", "FIRE step limit per minimisation", lo=100,
+        "max_fire_steps": Key(_P.max_fire_steps, "int", "FIRE step limit per minimisation", lo=100,
                               hi=10**9),
         "workers": Key(0, "int", "worker processes (0: one per core)", lo=0, hi=1024),
     },

@@ -24,7 +24,8 @@ float64; the two can differ only for |c| ≲ 1e-16).
 Lengths in σ; ê_k dimensionless unit vectors (K, N, 2), zero on rattlers (which are removed from
 the packing, as in the paper, so their pairs are ignored). Since |e^ij| ≤ √2 |ê_k| = √2, a pair
 with gap h cannot touch before |δ| = h/√2 (h ≥ c/(r+σ)): forming is searched among pairs closer
-than σ_ij + √2 δ_reach, with δ_reach grown until it covers every mode's δ_c (up to a cap).
+than σ_ij + √2 r, with r doubled (from the median δ_break) until it covers every mode's δ_c
+(up to a cap, default L/2).
 """
 
 import math
@@ -200,9 +201,12 @@ def critical_amplitudes(pos, L, diam, vectors, omega=None, rattler=None, max_rea
     hb = w_b >= 0
     bpair[hb] = cp[w_b[hb], :2]
 
+    # Forming is searched in passes of growing reach r (doubling from the median δ_break), each
+    # over the modes not yet settled: a mode is settled once a contact forms within r or its
+    # break lies within r (then nothing beyond r can come first).
     cap = 0.5 * L if max_reach is None else float(max_reach)
-    finite = d_b[np.isfinite(d_b)]
-    r = min(float(finite.max()) if finite.size else cap, cap)
+    finite = d_b[np.isfinite(d_b) & live]
+    r = min(float(np.median(finite)) if finite.size else cap, cap)
     d_f = np.full(nk, np.inf)
     s_f = np.zeros(nk, dtype=np.int8)
     fpair = np.full((nk, 2), -1, dtype=np.int64)
@@ -218,7 +222,6 @@ def critical_amplitudes(pos, L, diam, vectors, omega=None, rattler=None, max_rea
         s_f[todo[hit]] = s[hit]
         fpair[todo[hit]] = near[w[hit], :2]
         reach[todo] = r
-        # a mode whose break and forming both lie beyond r may form between r and its break
         todo = todo[~hit & (d_b[todo] > r)]
         if r >= cap:
             break

@@ -179,7 +179,7 @@ def steps_per_period(omega_k, omega_max, n_periods, integrator="verlet", phase_t
     om = np.atleast_1d(np.asarray(omega_k, float))
     out = np.empty(om.shape, dtype=np.int64)
     for idx, w in enumerate(om):
-        def ok(spp):
+        def ok(spp, w=w):
             x = 2.0 * np.pi / spp
             ph, en, st = harmonic_errors(np.array([x, x * omega_max / w]), integrator)
             return bool(st[1] and n_periods * spp * abs(ph[0]) <= phase_tol
@@ -239,7 +239,8 @@ class System:
         self.nc0 = int(c.sum())
         assert self.nc0 == nc
         self.ci, self.cj = new[i[c]], new[j[c]]
-        g0 = np.array([pair_terms(self.pot, r, ss)[1] / r for r, ss in zip(r0n[c], s[c])])
+        g0 = np.array([pair_terms(self.pot, r, ss)[1] / r
+                       for r, ss in zip(r0n[c], s[c], strict=True)])
         if law == TWO_SIDED:
             g0 = -(s[c] - r0n[c]) / (s[c] ** 2 * r0n[c])
         self.cg = np.ascontiguousarray(np.column_stack([
@@ -706,21 +707,22 @@ def run_batch(R0, diam, L, pot, contact, modes, omega_k, delta, n_periods, omega
     for key in results[0]:
         if key == "samples":
             out[key] = [None] * B
-            for g, r in zip(groups, results):
+            for g, r in zip(groups, results, strict=True):
                 for a, b in enumerate(g):
                     out[key][b] = r[key][a]
             continue
         arr = np.empty((B,) + np.shape(results[0][key])[1:], dtype=results[0][key].dtype)
-        for g, r in zip(groups, results):
+        for g, r in zip(groups, results, strict=True):
             arr[g] = r[key]
         out[key] = arr
     bad = np.flatnonzero(out["skin_bad"])
     if bad.size and sysm.law == ONE_SIDED:
         if sysm.skin > 0.5 * sysm.L:
             raise ValueError("displacements exceed half the box; the perturbation is too large")
-        again = run_batch(sysm.R0, sysm.diam, sysm.L, sysm.pot, sysm.law, modes[bad], omega_k[bad], delta[bad],
-                          n_periods, omega_max, integrator, dt, spp[bad], record, lanes,
-                          workers, stop_early, energy_every, 2.0 * sysm.skin, oversample)
+        again = run_batch(sysm.R0, sysm.diam, sysm.L, sysm.pot, sysm.law, modes[bad],
+                          omega_k[bad], delta[bad], n_periods, omega_max, integrator, dt,
+                          spp[bad], record, lanes, workers, stop_early, energy_every,
+                          2.0 * sysm.skin, oversample)
         for key in out:
             if key == "samples":
                 for a, b in enumerate(bad):
@@ -731,3 +733,72 @@ def run_batch(R0, diam, L, pot, contact, modes, omega_k, delta, n_periods, omega
     out["nc0"] = sysm.nc0
     out["n_backbone"] = sysm.n
     return out
+
+
+def linear_delta_c(system, modes):
+    """(K,) first-order estimate min_p ov⁰_p / |n⁰_p · (e_j − e_i)| [σ] over contacts of R⁰.
+
+    Only a starting guess for ``bisect_delta_c`` (the exact δ_c is paper Eq. 5).
+    """
+    m = system.modes_layout(modes)
+    de = m[:, system.cj] - m[:, system.ci]                      # (K, Pc, 2)
+    n0 = system.cg[:, 0:2] / system.cg[:, 2:3]
+    proj = np.abs((de * n0[None]).sum(-1))
+    with np.errstate(divide="ignore"):
+        est = np.where(proj > 0, system.cg[None, :, 4] / proj, np.inf)
+    return est.min(axis=1)
+
+
+def bisect_delta_c(R0, diam, L, pot, modes, omega_k, omega_max, n_b=2, rtol=1e-4,
+                   guess=None, integrator="verlet", steps_per_period=None, lanes=32,
+                   workers=1, system=None, max_rounds=100):
+    """Measured δ_c^a(k) [σ]: smallest δ whose one-sided run changes the contact network
+    within the first ``n_b`` periods, by geometric bisection to hi/lo − 1 ≤ ``rtol``.
+
+    All modes are bisected together: each round is one ``run_batch`` (with ``stop_early``)
+    over the modes still open, so lanes of similar ω share a SIMD batch. The bracket starts
+    at [guess/2, 2 guess] (``guess`` default ``linear_delta_c``) and widens by 4× until
+    valid. Returns dict of (K,) arrays ``delta_ca`` (= hi, a δ that changed), ``lo`` (a δ that
+    did not), and ``runs`` (trajectories per mode), plus ``rounds``.
+    """
+    omega_k = np.atleast_1d(np.asarray(omega_k, float))
+    K = len(omega_k)
+    sysm = system if system is not None else System(R0, diam, L, pot, ONE_SIDED)
+    modes = sysm.modes_layout(modes)
+    g = linear_delta_c(sysm, modes) if guess is None else np.broadcast_to(guess, (K,))
+    if steps_per_period is None:
+        steps_per_period = globals()["steps_per_period"](omega_k, omega_max, n_b, integrator)
+    spp = np.broadcast_to(np.asarray(steps_per_period, np.int64), (K,))
+    runs = np.zeros(K, np.int64)
+
+    def changes(idx, d):
+        runs[idx] += 1
+        r = run_batch(None, None, None, pot, ONE_SIDED, modes[idx], omega_k[idx], d, n_b,
+                      omega_max, integrator, steps_per_period=spp[idx], lanes=lanes,
+                      workers=workers, stop_early=True, system=sysm, energy_every=1 << 62)
+        return r["changed"]
+
+    lo = 0.5 * np.asarray(g, float)
+    hi = 2.0 * np.asarray(g, float)
+    for _ in range(max_rounds):  # widen until lo does not change and hi does
+        idx = np.arange(K)
+        both = np.concatenate([idx, idx])
+        c = changes(both, np.concatenate([lo, hi]))
+        lo_bad, hi_bad = c[:K], ~c[K:]
+        if not (lo_bad.any() or hi_bad.any()):
+            break
+        hi = np.where(lo_bad, lo, hi)
+        lo = np.where(lo_bad, lo / 4.0, lo)
+        lo = np.where(hi_bad, hi, lo)
+        hi = np.where(hi_bad, hi * 4.0, hi)
+    rounds = 0
+    while rounds < max_rounds:
+        open_ = np.flatnonzero(hi / lo - 1.0 > rtol)
+        if open_.size == 0:
+            break
+        mid = np.sqrt(lo[open_] * hi[open_])
+        c = changes(open_, mid)
+        hi[open_] = np.where(c, mid, hi[open_])
+        lo[open_] = np.where(c, lo[open_], mid)
+        rounds += 1
+    return dict(delta_ca=hi, lo=lo, runs=runs, rounds=rounds)

@@ -17,34 +17,15 @@ Every minimisation is FIRE followed by a Newton polish to machine-precision forc
 """
 
 import math
-from dataclasses import dataclass
-
 import numpy as np
 
 from .forces import pressure
 from .minimize import MAX_STEPS, ZERO_ENERGY, fire, lowest_mode, newton_polish, state
 from .potentials import EXPONENT, STIFFNESS
 from .rattlers import find_rattlers
+from .settings import Protocol
 
 LARGE_DIAMETER = 1.4
-
-
-@dataclass(frozen=True)
-class Protocol:
-    """Knobs of the jamming protocol (lengths in σ, energies in ε, forces in ε/σ)."""
-
-    phi_init: float = 0.80
-    dphi_step: float = 2e-3
-    dphi_ref: float = 1e-6
-    dphi_rtol: float = 1e-3
-    fire_ftol: float = 1e-11
-    ftol: float = 1e-14
-    jam_factor: float = 1e-3
-    frel_coarse: float = 1e-4
-    coarse_window: float = 0.05
-    max_fire_steps: int = 2_000_000
-    max_cycles: int = 400
-    skin: float = 0.3
 
 
 def bidisperse_diameters(n):
@@ -91,41 +72,50 @@ class _Jammer:
         self.L = newL
 
     def relax(self, full=True):
-        """Minimise; return (jammed, V, p, max |F|).
+        """Minimise; return (jammed, stable, V, p, max |F|).
 
         ``full=False`` stops FIRE once the largest force is below ``frel_coarse`` times the
         state's own force scale sqrt(2V/N): enough to classify and to extrapolate φ_J.
-        ``full=True`` continues with Newton to ``ftol`` at a true minimum, tightening FIRE
-        when Newton fails; a saddle is left along its unstable mode.
+        ``full=True`` continues with Newton to ``ftol``, tightening FIRE once when Newton
+        fails; ``stable`` says the result is a true minimum (Newton converged and the lowest
+        backbone eigenvalue is positive). Near jamming FIRE can stop at force ~fire_ftol on a
+        nearly flat, slightly unstable valley (a hypostatic backbone); such a state is
+        reported unstable and the caller moves φ instead of grinding FIRE further.
         """
         p = self.p
         self.minimisations += 1
         ftol_fire = p.fire_ftol
         frel = 0.0 if full else p.frel_coarse
-        for _ in range(6):
+        stable = False
+        for _ in range(2):
             status, steps, e, w, fm = fire(self.pos, self.L, self.diam, self.pot, self.mobile,
                                            ftol_fire, self.jam_energy,
                                            p.max_fire_steps, self.dt_max, p.skin, frel)
             self.fire_steps += steps
             if status == ZERO_ENERGY or e < self.jam_energy * self.n:
-                return False, e, pressure(w, self.L), fm
+                return False, False, e, pressure(w, self.L), fm
             if status == MAX_STEPS:
                 raise PackingFailed(f"FIRE did not converge in {p.max_fire_steps} steps "
                                     f"(max force {fm:.2e} at phi={self.phi:.10f})")
             if not full:
-                return True, e, pressure(w, self.L), fm
-            fm, it, rattler = newton_polish(self.pos, self.L, self.diam, self.pot, p.ftol,
+                return True, False, e, pressure(w, self.L), fm
+            ftol = self.ftol
+            fm, it, rattler = newton_polish(self.pos, self.L, self.diam, self.pot, ftol,
                                             fire_kw={"dt_max": self.dt_max})
             self.newton_steps += it
-            if fm <= p.ftol:
-                lam, vec = lowest_mode(self.pos, self.L, self.diam, self.pot, rattler)
-                if lam > 0:
-                    break
-                # a saddle: step off it along the unstable mode and keep minimising
-                self.pos += 1e-3 * math.sqrt(-lam) * vec
-            ftol_fire = max(0.01 * ftol_fire, 0.1 * p.ftol)
+            if fm <= ftol:
+                lam, _ = lowest_mode(self.pos, self.L, self.diam, self.pot, rattler)
+                stable = lam > 0
+                break
+            ftol_fire = max(0.01 * ftol_fire, 0.1 * ftol)
         e, w, f, _, _ = state(self.pos, self.L, self.diam, self.pot)
-        return e >= self.jam_energy * self.n, e, pressure(w, self.L), fm
+        return e >= self.jam_energy * self.n, stable, e, pressure(w, self.L), fm
+
+    @property
+    def ftol(self):
+        """Newton target: ``ftol``, raised to the round-off floor 4 ε_mach L k of the forces
+        (positions are only known to ε_mach L; k the contact stiffness)."""
+        return max(self.p.ftol, 4.0 * np.finfo(float).eps * self.L * STIFFNESS[self.pot])
 
     def dphi_estimate(self, e, p):
         """Δφ from (*) for a force-balanced jammed state."""
@@ -142,18 +132,24 @@ class _Jammer:
         lo, hi = None, None
         for _ in range(p.max_cycles):
             phi = self.phi
-            jammed, e, pr, fm = self.relax(full=False)
+            jammed, stable, e, pr, fm = self.relax(full=False)
             if jammed:
                 est = self.dphi_estimate(e, pr)
                 if abs(est / dphi_ref - 1.0) <= p.coarse_window:
-                    jammed, e, pr, fm = self.relax(full=True)
+                    jammed, stable, e, pr, fm = self.relax(full=True)
+                    if jammed and not stable:
+                        # marginal state: compress a little so it finds its missing contacts
+                        self.set_phi(phi + dphi_ref)
+                        continue
             if jammed:
                 hi = phi if hi is None else min(hi, phi)
                 est = self.dphi_estimate(e, pr)
                 phi_j = phi - est
-                if abs(est / dphi_ref - 1.0) <= p.dphi_rtol and fm <= p.ftol:
+                if abs(est / dphi_ref - 1.0) <= p.dphi_rtol and stable:
                     return phi_j
-                nxt = phi_j + dphi_ref
+                # approach from above by at most a factor jump_factor in Δφ at a time:
+                # jammed states relax much faster than unjammed ones next to φ_J
+                nxt = phi_j + max(dphi_ref, est / p.jump_factor)
                 if lo is not None and nxt <= lo:
                     nxt = 0.5 * (lo + phi)
             else:
@@ -172,10 +168,11 @@ class _Jammer:
         self.set_target(dphi_ref)
         phi_j = self.find_reference(dphi_ref)
         cur = dphi_ref
+        stable = True
         while cur < dphi * (1 - 1e-12):
             cur = min(10.0 * cur, dphi)
             self.set_phi(phi_j + cur)
-            jammed, e, pr, fm = self.relax()
+            jammed, stable, e, pr, fm = self.relax()
             if not jammed:
                 raise PackingFailed(f"unjammed while compressing to dphi={cur:.3g}")
         e, w, f, pairs, touching = state(self.pos, self.L, self.diam, self.pot)
@@ -188,8 +185,10 @@ class _Jammer:
                    energy=e, pressure=pressure(w, self.L), max_force=fm,
                    n_backbone=nb, n_contacts=nc, fire_steps=self.fire_steps,
                    newton_steps=self.newton_steps, minimisations=self.minimisations)
-        if fm > p.ftol * 10:
-            out["reason"] = f"force balance {fm:.2e} above tolerance {p.ftol * 10:.1e}"
+        if not stable:
+            out["reason"] = "not a stable minimum: Hessian has a negative eigenvalue"
+        elif fm > self.ftol * 10:
+            out["reason"] = f"force balance {fm:.2e} above tolerance {self.ftol * 10:.1e}"
         elif nc < 2 * nb - 1:
             out["reason"] = f"hypostatic: {nc} contacts < 2N'-1 = {2 * nb - 1}"
         return out
