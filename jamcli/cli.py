@@ -54,8 +54,29 @@ def pack(config_path, sets, out, force, quiet):
     _say(stage.run(cfg, out, force=force, quiet=quiet))
 
 
+@main.command()
+@click.argument("pack_store", type=click.Path())
+@CONFIG
+@SET
+@OUT
+@FORCE
+@QUIET
+def modes(pack_store, config_path, sets, out, force, quiet):
+    """Eigenfrequencies ω_k [√(ε/m)/σ] and unit eigenmodes ê_k of the packings in PACK_STORE.
+
+    Rattlers (< 3 contacts) are removed iteratively; the dynamical matrix is the analytic
+    Hessian [ε/σ²] (unit masses) with the two translations projected out. Config section
+    `modes`: select (all | [k, …] | 'a-b', 1-based from the lowest ω), zero_tol.
+    """
+    from . import config
+    from .stages import modes as stage
+
+    cfg = config.load(config_path, sets)
+    _say(stage.run(cfg, pack_store, out, force=force, quiet=quiet))
+
+
 #: Stages in pipeline order: (name, upstream stage whose store it reads).
-PIPELINE = (("pack", None),)
+PIPELINE = (("pack", None), ("modes", "pack"))
 
 
 @main.command()
@@ -70,11 +91,15 @@ def run(scene, outdir, sets, force, quiet):
     from pathlib import Path
 
     from . import config
+    from .stages import modes as modes_stage
     from .stages import pack as pack_stage
 
     cfg = config.load(scene, sets)
     wanted = set(config.read_yaml(scene)) | {s.split(".", 1)[0] for s in sets}
-    runners = {"pack": lambda out, up: pack_stage.run(cfg, out, force=force, quiet=quiet)}
+    runners = {
+        "pack": lambda out, up: pack_stage.run(cfg, out, force=force, quiet=quiet),
+        "modes": lambda out, up: modes_stage.run(cfg, up, out, force=force, quiet=quiet),
+    }
     Path(outdir).mkdir(parents=True, exist_ok=True)
     done = {}
     for name, upstream in PIPELINE:

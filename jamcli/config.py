@@ -48,8 +48,8 @@ SCHEMA = {
         "potential": Key("spring", "str", "pair potential", choices=("spring", "hertz", "rlj")),
         "packings": Key(1, "int", "ensemble size M (seeds seed … seed+M−1)", lo=1, hi=1_000_000),
         "seed": Key(0, "int", "seed of the first packing", lo=0, hi=2**63 - 1),
-        "phi_init": Key(_P.phi_init, "float", "packing fraction of the random initial state", lo=0.05,
-                        hi=0.83),
+        "phi_init": Key(_P.phi_init, "float", "packing fraction of the random initial state",
+                        lo=0.05, hi=0.83),
         "dphi_step": Key(_P.dphi_step, "float", "initial compression step in φ", lo=1e-6, hi=0.1),
         "dphi_ref": Key(_P.dphi_ref, "float", "Δφ at which φ_J is measured (then compress to dphi)",
                         lo=1e-9, hi=1e-3),
@@ -61,6 +61,13 @@ SCHEMA = {
                     lo=1e-17, hi=1e-6),
         "max_fire_steps": Key(_P.max_fire_steps, "int", "FIRE step limit per minimisation", lo=100,
                               hi=10**9),
+        "workers": Key(0, "int", "worker processes (0: one per core)", lo=0, hi=1024),
+    },
+    "modes": {
+        "select": Key("all", "select", "modes k (1-based, ascending ω) to compute and store: "
+                      "all, a list [1, 6, 40] or a range '1-10'"),
+        "zero_tol": Key(1e-12, "float", "|λ| ≤ zero_tol·λ_max counts as a zero mode (not MS)",
+                        lo=1e-16, hi=1e-3),
         "workers": Key(0, "int", "worker processes (0: one per core)", lo=0, hi=1024),
     },
 }
@@ -110,7 +117,12 @@ def _coerce(path, key, value, problems):
     """Check one value against its Key; return the coerced value or None (problem recorded)."""
     kind = key.kind
     if kind == "select":
-        return value
+        try:
+            parse_select(value)
+            return value
+        except ValueError as exc:
+            problems.append(f"{path}: {value!r} {exc}")
+            return None
     bad = f"{path}: {value!r} is not {{}}; allowed {key.range_text()}"
     if kind == "bool":
         if isinstance(value, bool):
@@ -149,6 +161,33 @@ def _coerce(path, key, value, problems):
         problems.append(f"{path}: {value!r} is out of range; allowed {key.range_text()}")
         return None
     return value
+
+
+def parse_select(value):
+    """Mode selection → None (all modes) or a sorted array of 1-based mode numbers.
+
+    Accepts ``all``, a list of positive integers, or an inclusive range string ``"a-b"``.
+    """
+    import numpy as np
+
+    if value == "all":
+        return None
+    if isinstance(value, str) and "-" in value:
+        a, _, b = value.partition("-")
+        try:
+            a, b = int(a), int(b)
+        except ValueError:
+            raise ValueError("is not a range 'a-b' of mode numbers") from None
+        if not 1 <= a <= b:
+            raise ValueError("must be a range 'a-b' with 1 <= a <= b")
+        return np.arange(a, b + 1)
+    if isinstance(value, int) and not isinstance(value, bool):
+        value = [value]
+    if (isinstance(value, list) and value
+            and all(isinstance(v, int) and not isinstance(v, bool) and v >= 1 for v in value)):
+        return np.unique(value)
+    raise ValueError("is not a mode selection: use all, a list of mode numbers >= 1 "
+                     "(e.g. [1, 6, 40]) or a range like '1-10'")
 
 
 def parse_set(item):

@@ -82,12 +82,18 @@ class StoreWriter:
         a[...] = data
         return a
 
+    def create(self, name, shape, dtype, dims, chunks, fill_value=None):
+        """An empty array to be filled piece by piece (e.g. one packing at a time)."""
+        chunks = tuple(max(1, min(c, s)) for c, s in zip(chunks, shape))
+        return self.group.create_array(name, shape=tuple(shape), dtype=dtype, chunks=chunks,
+                                       dimension_names=list(dims), fill_value=fill_value)
+
     def finish(self, metrics, wall_seconds):
         """Write provenance and move the store into place."""
         self.group.attrs["jamcli"] = jsonable({
             "stage": self.stage, "schema": SCHEMA[self.stage], "version": __version__,
             "id": uuid.uuid4().hex,
-            "created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+            "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
             "wall_seconds": wall_seconds, "config": self.config, "inputs": self.inputs,
             "metrics": metrics})
         if self.out.exists():

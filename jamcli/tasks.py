@@ -21,27 +21,27 @@ def n_workers(requested, n_tasks):
 
 
 def run_tasks(fn, tasks, checkpoint, workers=0, quiet=False, desc="tasks"):
-    """Return {name: result} for all ``tasks`` (list of (name, args)), reusing checkpointed ones."""
+    """Run the ``tasks`` (list of (name, args)) not yet in ``checkpoint``; save each result there.
+
+    Results are not kept in memory: read them back with ``checkpoint.load(name)``.
+    Returns the number of tasks computed in this call.
+    """
     done = checkpoint.done()
-    results = {name: checkpoint.load(name) for name, _ in tasks if name in done}
     todo = [(name, args) for name, args in tasks if name not in done]
-    bar = tqdm(total=len(tasks), initial=len(results), desc=desc, unit="task",
+    bar = tqdm(total=len(tasks), initial=len(tasks) - len(todo), desc=desc, unit="task",
                file=sys.stderr, disable=True if quiet else None, dynamic_ncols=True)
     try:
         nw = n_workers(workers, len(todo))
         if nw == 1:
             for name, args in todo:
-                results[name] = fn(*args)
-                checkpoint.save(name, results[name])
+                checkpoint.save(name, fn(*args))
                 bar.update()
         elif todo:
             with ProcessPoolExecutor(nw, mp_context=mp.get_context("fork")) as pool:
                 futs = {pool.submit(fn, *args): name for name, args in todo}
                 for fut in as_completed(futs):
-                    name = futs[fut]
-                    results[name] = fut.result()
-                    checkpoint.save(name, results[name])
+                    checkpoint.save(futs[fut], fut.result())
                     bar.update()
     finally:
         bar.close()
-    return results
+    return len(todo)

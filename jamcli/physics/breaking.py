@@ -30,8 +30,9 @@ than σ_ij + √2 r, with r doubled (from the median δ_break) until it covers e
 
 import math
 
+import numba
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 from .neighbors import build_pairs
 
@@ -125,34 +126,32 @@ def event_root(a, b, c):
     return c / (abs(b) + np.sqrt(d)), -1 if b > 0.0 else 1
 
 
-@njit(cache=True)
-def first_events(pairs, hi, lo, c, vectors, use):
-    """Per mode, the smallest |δ| over the pair entries where ``use`` is True.
-
-    vectors (K, N, 2) unit eigenvectors; hi, lo, c from ``pair_geometry``. Returns delta (K,) [σ],
-    the entry index (K,) int64 (−1 if none) and the sign (K,) int8 of δ. Serial, modes outer
-    (one eigenvector, N·16 bytes, stays in cache while the pairs stream past).
-    """
+@njit(cache=True, parallel=True)
+def _first_events_kernel(ii, jj, hi, lo, c, vectors):
     nk = vectors.shape[0]
     delta = np.full(nk, np.inf)
     which = np.full(nk, -1, dtype=np.int64)
     sign = np.zeros(nk, dtype=np.int8)
-    for k in range(nk):
+    for k in prange(nk):  # modes are independent: no cross-thread reduction
         v = vectors[k]
         best = np.inf
         bp = -1
         bs = 0
-        for p in range(pairs.shape[0]):
-            if not use[p]:
-                continue
-            i = pairs[p, 0]
-            j = pairs[p, 1]
+        for p in range(ii.shape[0]):
+            i = ii[p]
+            j = jj[p]
             ex = v[j, 0] - v[i, 0]
             ey = v[j, 1] - v[i, 1]
             a = ex * ex + ey * ey
             if a == 0.0:
                 continue
-            b = _dot_comp(ex, ey, hi[p, 0], hi[p, 1], lo[p, 0], lo[p, 1])
+            tx = ex * hi[p, 0]
+            ty = ey * hi[p, 1]
+            b = tx + ty
+            if abs(b) < 1e-3 * (abs(tx) + abs(ty)):  # cancellation: redo error-free
+                b = _dot_comp(ex, ey, hi[p, 0], hi[p, 1], lo[p, 0], lo[p, 1])
+            else:
+                b += ex * lo[p, 0] + ey * lo[p, 1]
             d, s = event_root(a, b, c[p])
             if d < best:
                 best = d
@@ -162,6 +161,30 @@ def first_events(pairs, hi, lo, c, vectors, use):
         which[k] = bp
         sign[k] = bs
     return delta, which, sign
+
+
+def first_events(pairs, hi, lo, c, vectors, use, parallel=True):
+    """Per mode, the smallest |δ| over the pair entries where ``use`` is True.
+
+    vectors (K, N, 2) unit eigenvectors; hi, lo, c from ``pair_geometry``. Returns delta (K,)
+    [σ], the entry index (K,) int64 into ``pairs`` (−1 if none) and the sign (K,) int8 of δ.
+    Modes outer (one eigenvector, N·16 bytes, stays in cache while the pairs stream past),
+    threaded over modes when ``parallel`` (else one numba thread; the results are bitwise
+    identical since each mode is reduced by one thread).
+    b = e·R⁰ is summed plainly unless its two terms cancel to 1e-3, then error-free.
+    """
+    idx = np.flatnonzero(use)
+    args = (np.ascontiguousarray(pairs[idx, 0]), np.ascontiguousarray(pairs[idx, 1]),
+            np.ascontiguousarray(hi[idx]), np.ascontiguousarray(lo[idx]),
+            np.ascontiguousarray(c[idx]), np.ascontiguousarray(vectors))
+    nthreads = numba.get_num_threads()
+    if not parallel:
+        numba.set_num_threads(1)
+    try:
+        d, w, s = _first_events_kernel(*args)
+    finally:
+        numba.set_num_threads(nthreads)
+    return d, np.where(w >= 0, idx[np.maximum(w, 0)], -1), s
 
 
 def critical_amplitudes(pos, L, diam, vectors, omega=None, rattler=None, max_reach=None):

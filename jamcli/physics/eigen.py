@@ -18,14 +18,18 @@ iff λ_1 > τ λ_max with τ = ``ZERO_TOL`` = 1e-12. Rationale: dense symmetric 
 backward stable, |δλ| ≲ √(2N′) ε_mach λ_max ≈ 1e-14 λ_max at N′ = 1920, so anything below
 1e-12 λ_max is indistinguishable from zero. A genuine floppy mode of a repulsive packing is
 pushed *negative* by the stress term Σ (V′/r)|δr_⊥|², of relative size ~ the overlaps
-(~Δφ ≥ 1e-8), far above τ. Real MS packings have λ_1/λ_max ≳ 1e-6 at Δφ = 1e-8 (measured on
-spring packings N = 12 … 1920). λ_1 < −τ λ_max: "negative eigenvalue"; |λ_1| ≤ τ λ_max:
+(~Δφ ≥ 1e-8), far above τ. Real MS spring packings at Δφ = 1e-8 have λ_1/λ_max = 7e-3, 1e-4,
+7e-6 at N = 12, 58, 240 (seed 1); the ~N⁻² trend puts N = 1920 near 1e-7, still 1e5 τ.
+λ_1 < −τ λ_max: "negative eigenvalue"; |λ_1| ≤ τ λ_max:
 "extra zero mode".
 
-Subsets. ``select`` (1-based mode numbers) uses LAPACK's MRRR (``syevr``) on modes 1 … max(select)
-when that is cheaper than the full divide-and-conquer solve (max(select) ≤ ``SUBSET_FRACTION``
-of the modes); mode 1 is always computed so the MS check is the same either way. λ_max comes
-from the solve when the top mode is computed, else from sparse Lanczos (``eigsh``).
+Solver. All modes: LAPACK divide-and-conquer (``syevd``, scipy driver "evd"). On a 3504 × 3504
+backbone matrix it took 48 s against 69 s for MRRR ("evr") on this shared 2-core machine
+(same load), with orthonormality 9e-15 against 6e-12 for MRRR. With ``select`` (1-based mode
+numbers) whose largest entry is at most ``SUBSET_FRACTION`` of the modes, MRRR computes only
+modes 1 … max(select) (``subset_by_index``; the Householder tridiagonalisation is the common
+cost). Mode 1 is always computed, so the MS check is the same for every selection. λ_max comes
+from the solve when the top mode is computed, else from sparse Lanczos (``eigsh``) on D.
 """
 
 import numpy as np
@@ -39,8 +43,8 @@ from .rattlers import find_rattlers
 
 #: |λ| ≤ ZERO_TOL · λ_max counts as a zero mode (see module docstring).
 ZERO_TOL = 1e-12
-#: use the subset solver when the highest selected mode is at most this fraction of all modes.
-SUBSET_FRACTION = 0.5
+#: subset solver (MRRR) when the highest selected mode is at most this fraction of all modes.
+SUBSET_FRACTION = 0.25
 
 
 def _reflect_update(D, w):
@@ -97,7 +101,7 @@ def normal_modes(pos, L, diam, pot, select=None, zero_tol=ZERO_TOL, pairs=None):
       vectors (K, N, 2) unit eigenvectors, zeros on rattlers; lambda_min (λ_1), lambda_max;
       residual max_k |D v_k − λ_k v_k| / λ_max; orthonormality max |WᵀW − I| with
       W = [t_x, t_y, V] (so it also measures leakage into the translations);
-      ok bool, reason str ('' if ok); solver 'evd' or 'evr'.
+      ok bool, reason str ('' if ok); solver ('evd', or 'evr[1..m]' for a subset).
     """
     pos = np.ascontiguousarray(pos, dtype=np.float64)
     diam = np.ascontiguousarray(diam, dtype=np.float64)
@@ -139,7 +143,7 @@ def normal_modes(pos, L, diam, pot, select=None, zero_tol=ZERO_TOL, pairs=None):
     if top <= SUBSET_FRACTION * nmodes:
         lam, U = sla.eigh(Dp, subset_by_index=[0, top - 1], driver="evr",
                           overwrite_a=True, check_finite=False)
-        out["solver"] = "evr"
+        out["solver"] = f"evr[1..{top}]"
     else:
         lam, U = sla.eigh(Dp, driver="evd", overwrite_a=True, check_finite=False)
         out["solver"] = "evd"

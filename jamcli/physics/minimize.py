@@ -18,6 +18,7 @@ from numba import njit
 from .forces import contact_mask, energy_forces, max_force
 from .hessian import hessian_csr
 from .neighbors import build_pairs, max_displacement
+from .potentials import pair_terms
 from .rattlers import find_rattlers
 
 # FIRE 2.0 parameters (Guénolé et al. 2020, Table 1)
@@ -105,6 +106,24 @@ def fire(pos, L, diam, pot, mobile, ftol, etol, max_steps, dt_max, skin, frel=0.
     return MAX_STEPS, max_steps, e, w, fm
 
 
+@njit(cache=True)
+def max_stiffness(pos, L, diam, pairs, pot):
+    """Largest V″(r) over overlapping pairs [ε/σ²] (0 if none): sets FIRE's time step."""
+    k = 0.0
+    for p in range(pairs.shape[0]):
+        i = pairs[p, 0]
+        j = pairs[p, 1]
+        dx = pos[j, 0] - pos[i, 0] + pairs[p, 2] * L
+        dy = pos[j, 1] - pos[i, 1] + pairs[p, 3] * L
+        s = 0.5 * (diam[i] + diam[j])
+        r2 = dx * dx + dy * dy
+        if r2 < s * s:
+            d2v = pair_terms(pot, np.sqrt(r2), s)[2]
+            if d2v > k:
+                k = d2v
+    return k
+
+
 def state(pos, L, diam, pot):
     """Energy V [ε], virial W [ε], forces (N, 2), pairs, contact mask at ``pos``."""
     pairs = build_pairs(pos, diam, L, 0.0)
@@ -174,6 +193,8 @@ def lowest_mode(pos, L, diam, pot, rattler):
     H, dof = hessian_csr(pos, L, diam, pairs, pot, keep)
     A = H[2:, 2:].tocsc()
     vec = np.zeros(2 * n)
+    if A.shape[0] == 0:
+        return -np.inf, vec.reshape(n, 2)
     if A.shape[0] <= 20:
         w, v = np.linalg.eigh(A.toarray())
         lam, x = w[0], v[:, 0]

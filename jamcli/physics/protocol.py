@@ -17,11 +17,21 @@ Every minimisation is FIRE followed by a Newton polish to machine-precision forc
 """
 
 import math
+
 import numpy as np
 
 from .forces import pressure
-from .minimize import MAX_STEPS, ZERO_ENERGY, fire, lowest_mode, newton_polish, state
-from .potentials import EXPONENT, STIFFNESS
+from .minimize import (
+    MAX_STEPS,
+    ZERO_ENERGY,
+    fire,
+    lowest_mode,
+    max_stiffness,
+    newton_polish,
+    state,
+)
+from .neighbors import build_pairs
+from .potentials import EXPONENT, SPRING, STIFFNESS, pair_terms
 from .rattlers import find_rattlers
 from .settings import Protocol
 
@@ -51,16 +61,27 @@ class _Jammer:
         rng = np.random.default_rng(seed)
         self.L = box_side(self.diam, proto.phi_init)
         self.pos = rng.uniform(0.0, self.L, size=(n, 2))
-        self.dt_max = 0.5 / math.sqrt(STIFFNESS[pot])
+        self.dt_spring = 0.5 / math.sqrt(STIFFNESS[pot])
+        self.dt_max = self.dt_spring
         self.mobile = np.ones(n, dtype=np.bool_)
         self.fire_steps = 0
         self.newton_steps = 0
         self.minimisations = 0
         self.jam_energy = 0.0
+        self.fire_ftol = proto.fire_ftol
+        # soft start: remove the random overlaps with the spring potential first, so stiff
+        # potentials (rlj diverges as r → 0) never see near-coincident disks
+        status, steps, *_ = fire(self.pos, self.L, self.diam, SPRING, self.mobile,
+                                 proto.fire_ftol, 1e-20, proto.max_fire_steps, 0.5, proto.skin)
+        self.fire_steps += steps
 
     def set_target(self, dphi_ref):
-        """States with V/N below jam_factor·Δφ_ref^α count as unjammed."""
+        """Scale the thresholds to the reference state: V/N below jam_factor·Δφ_ref^α counts
+        as unjammed; FIRE's force tolerance is at most 2e-3 of the contact force at overlap
+        Δφ_ref/2 (Hertzian forces, ∝ overlap^{3/2}, are tiny near jamming)."""
         self.jam_energy = self.p.jam_factor * dphi_ref ** EXPONENT[self.pot]
+        f_ref = -pair_terms(self.pot, 1.0 - 0.5 * dphi_ref, 1.0)[1]
+        self.fire_ftol = min(self.p.fire_ftol, 2e-3 * f_ref)
 
     @property
     def phi(self):
@@ -84,9 +105,13 @@ class _Jammer:
         """
         p = self.p
         self.minimisations += 1
-        ftol_fire = p.fire_ftol
+        ftol_fire = self.fire_ftol
         frel = 0.0 if full else p.frel_coarse
         stable = False
+        # FIRE's step from the stiffest contact: Hertzian contacts soften as √overlap
+        pairs = build_pairs(self.pos, self.diam, self.L, 0.0)
+        k = max_stiffness(self.pos, self.L, self.diam, pairs, self.pot)
+        self.dt_max = min(0.5 / math.sqrt(k), 4.0 * self.dt_spring) if k > 0 else self.dt_spring
         for _ in range(2):
             status, steps, e, w, fm = fire(self.pos, self.L, self.diam, self.pot, self.mobile,
                                            ftol_fire, self.jam_energy,
@@ -100,9 +125,11 @@ class _Jammer:
             if not full:
                 return True, False, e, pressure(w, self.L), fm
             ftol = self.ftol
-            fm, it, rattler = newton_polish(self.pos, self.L, self.diam, self.pot, ftol,
+            fm, it, rattler = newton_polish(self.pos, self.L, self.diam, self.pot, p.ftol,
                                             fire_kw={"dt_max": self.dt_max})
             self.newton_steps += it
+            if rattler.all():
+                return False, False, e, pressure(w, self.L), fm
             if fm <= ftol:
                 lam, _ = lowest_mode(self.pos, self.L, self.diam, self.pot, rattler)
                 stable = lam > 0
@@ -194,7 +221,7 @@ class _Jammer:
         return out
 
 
-def make_packing(n, dphi, pot, seed, proto=Protocol()):
+def make_packing(n, dphi, pot, seed, proto=None):
     """One MS packing of N bidisperse disks at φ = φ_J + Δφ (potential id ``pot``).
 
     Returns a dict with positions (N, 2) in [0, L), diameters (N,), box L, phi, phi_J,
@@ -202,4 +229,4 @@ def make_packing(n, dphi, pot, seed, proto=Protocol()):
     work counters, and ``reason`` when the packing failed a check (then it must not be used).
     Raises PackingFailed when no packing could be produced at all.
     """
-    return _Jammer(n, pot, seed, proto).run(dphi)
+    return _Jammer(n, pot, seed, proto or Protocol()).run(dphi)

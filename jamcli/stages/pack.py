@@ -56,8 +56,8 @@ def run(cfg, out, force=False, quiet=False):
     with StoreWriter(out, "pack", {"pack": section}, force=force) as w:
         ckpt = Checkpoint(out, fingerprint(key))
         tasks = [(f"seed-{s}", (c.N, c.dphi, pot, s, proto)) for s in seeds]
-        res = run_tasks(one_packing, tasks, ckpt, c.workers, quiet, desc="pack")
-        rs = [res[name] for name, _ in tasks]
+        run_tasks(one_packing, tasks, ckpt, c.workers, quiet, desc="pack")
+        rs = [ckpt.load(name) for name, _ in tasks]
         ok = np.array([r["reason"] == "" for r in rs])
         if not ok.any():
             ckpt.clear()

@@ -1,0 +1,194 @@
+"""Ensemble statistics of critical amplitudes: means, log-binned P(δ_c), power-law fits.
+
+Plain numpy, no I/O. Inputs are arrays over packings (M) and modes (K), NaN where a packing has
+fewer modes (ignored everywhere). Lengths in σ, energies in ε, ω in √(ε/m)/σ.
+
+Errors. Modes of one packing are correlated, so the standard error of an ensemble mean is taken
+over packings: se = std(per-packing means, ddof=1)/√M (M ≥ 2; with one packing the naive
+std/√count over modes is returned and flagged by ``se_over='modes'``).
+
+Fits (paper Fig. 3) are weighted linear least squares in logs,
+    log⟨δ_c⟩ = c + a log Δφ − λ log N,      log E* = c + 2 log Δφ − β log N   (E* = ⟨ω² δ_c²⟩),
+with σ_log = se/mean per point. Parameter covariances are (XᵀWX)⁻¹ scaled by the reduced χ²
+(``scipy.optimize.curve_fit``'s default, absolute_sigma=False), so errors reflect the scatter
+about the power law as well as the ensemble noise. The E* fit is also done with the Δφ
+exponent free (``gamma``). Natural logs; exponents do not depend on the base.
+"""
+
+import numpy as np
+
+
+def ensemble_mean(values):
+    """Mean of finite entries of an (M, K) array, with its standard error.
+
+    Returns dict(mean, se, n_packings, n_values, se_over ('packings' or 'modes')).
+    """
+    v = np.atleast_2d(np.asarray(values, dtype=np.float64))
+    ok = np.isfinite(v)
+    n = int(ok.sum())
+    if n == 0:
+        return dict(mean=np.nan, se=np.nan, n_packings=0, n_values=0, se_over="packings")
+    mean = float(v[ok].mean())
+    rows = ok.any(axis=1)
+    per = np.array([v[i, ok[i]].mean() for i in np.flatnonzero(rows)])
+    if per.size >= 2:
+        se, over = float(per.std(ddof=1) / np.sqrt(per.size)), "packings"
+    else:
+        se = float(v[ok].std(ddof=1) / np.sqrt(n)) if n >= 2 else np.nan
+        over = "modes"
+    return dict(mean=mean, se=se, n_packings=int(per.size), n_values=n, se_over=over)
+
+
+def ensemble_summary(delta_c, omega):
+    """⟨δ_c⟩ [σ] and E* = ⟨ω² δ_c²⟩ [ε] with standard errors, from (M, K) arrays.
+
+    Returns dict(mean_delta, se_delta, E_star, se_E, n_packings, n_values); infinite δ_c
+    (a mode whose contacts never change) are excluded like NaN.
+    """
+    d = np.asarray(delta_c, dtype=np.float64)
+    w = np.asarray(omega, dtype=np.float64)
+    md = ensemble_mean(d)
+    me = ensemble_mean(w**2 * d**2)
+    return dict(mean_delta=md["mean"], se_delta=md["se"], E_star=me["mean"], se_E=me["se"],
+                n_packings=md["n_packings"], n_values=md["n_values"])
+
+
+def log_histogram(values, bins=40, range=None):
+    """P(δ) on logarithmic bins, normalised as a density in δ: Σ P_b Δδ_b = 1.
+
+    values: any shape (non-finite and non-positive entries dropped); bins: number of bins or
+    (B + 1,) edges; range: (lo, hi) for the edges (default: data min/max). Returns
+    dict(edges (B+1,), centers (B,) geometric, density (B,), counts (B,) int, n).
+    """
+    v = np.asarray(values, dtype=np.float64).ravel()
+    v = v[np.isfinite(v) & (v > 0.0)]
+    if np.ndim(bins) == 0:
+        if v.size == 0 and range is None:
+            raise ValueError("no positive finite values to bin and no range given")
+        lo, hi = (v.min(), v.max()) if range is None else range
+        if hi <= lo:
+            hi = lo * (1.0 + 1e-12) + 1e-300
+        edges = np.geomspace(lo, hi, int(bins) + 1)
+    else:
+        edges = np.asarray(bins, dtype=np.float64)
+    counts, _ = np.histogram(v, bins=edges)
+    widths = np.diff(edges)
+    density = counts / (max(v.size, 1) * widths)
+    return dict(edges=edges, centers=np.sqrt(edges[:-1] * edges[1:]), density=density,
+                counts=counts, n=int(v.size))
+
+
+def weighted_lstsq(X, y, sigma=None):
+    """Weighted linear least squares y ≈ X p.
+
+    X (n, q); y (n,); sigma (n,) standard errors of y (None: equal weights). Returns
+    dict(params (q,), cov (q, q) scaled by the reduced χ², errors (q,), chi2, dof,
+    chi2_red). With n = q the fit is exact and the errors are NaN.
+    """
+    X = np.asarray(X, dtype=np.float64)
+    y = np.asarray(y, dtype=np.float64)
+    n, q = X.shape
+    if n < q:
+        raise ValueError(f"{n} points cannot fix {q} parameters")
+    s = np.ones(n) if sigma is None else np.asarray(sigma, dtype=np.float64)
+    if np.any(~np.isfinite(s)) or np.any(s <= 0):
+        s = np.ones(n)  # unusable errors: fall back to equal weights
+    A = X / s[:, None]
+    b = y / s
+    params, *_ = np.linalg.lstsq(A, b, rcond=None)
+    r = b - A @ params
+    chi2 = float(r @ r)
+    dof = n - q
+    chi2_red = chi2 / dof if dof > 0 else np.nan
+    cov = np.linalg.pinv(A.T @ A) * (chi2_red if dof > 0 else np.nan)
+    return dict(params=params, cov=cov, errors=np.sqrt(np.abs(np.diag(cov))), chi2=chi2,
+                dof=dof, chi2_red=chi2_red)
+
+
+def _points(mean, se, N, dphi):
+    mean = np.asarray(mean, dtype=np.float64).ravel()
+    se = np.broadcast_to(np.asarray(np.nan if se is None else se, dtype=np.float64),
+                         mean.shape).ravel()
+    N = np.broadcast_to(np.asarray(N, dtype=np.float64), mean.shape).ravel()
+    dphi = np.broadcast_to(np.asarray(dphi, dtype=np.float64), mean.shape).ravel()
+    ok = np.isfinite(mean) & (mean > 0)
+    sig = se[ok] / mean[ok]
+    return np.log(mean[ok]), sig, np.log(N[ok]), np.log(dphi[ok])
+
+
+def fit_delta_scaling(mean, se, N, dphi):
+    """Fit log⟨δ_c⟩ = c + a log Δφ − λ log N (one point per ensemble).
+
+    mean, se (P,) ⟨δ_c⟩ and its standard error [σ]; N, dphi (P,) labels. Returns dict(a,
+    a_err, lam, lam_err, c, c_err, cov (3, 3) for (c, a, λ), chi2_red, n_points). If all points
+    share one N (or one Δφ) that exponent is not fitted (NaN).
+    """
+    y, sig, lN, ld = _points(mean, se, N, dphi)
+    cols, names = [np.ones_like(y)], ["c"]
+    if np.ptp(ld) > 0:
+        cols.append(ld)
+        names.append("a")
+    if np.ptp(lN) > 0:
+        cols.append(-lN)
+        names.append("lam")
+    f = weighted_lstsq(np.column_stack(cols), y, sig)
+    out = dict(a=np.nan, a_err=np.nan, lam=np.nan, lam_err=np.nan, chi2_red=f["chi2_red"],
+               n_points=int(y.size))
+    cov = np.full((3, 3), np.nan)
+    idx = [["c", "a", "lam"].index(m) for m in names]
+    cov[np.ix_(idx, idx)] = f["cov"]
+    for k, m in enumerate(names):
+        out[m] = float(f["params"][k])
+        out[m + "_err"] = float(f["errors"][k])
+    out["cov"] = cov
+    return out
+
+
+def fit_energy_scaling(E, se, N, dphi):
+    """Fit E* = ⟨ω² δ_c²⟩ ∝ Δφ² N^(−β) (Δφ exponent fixed at 2), and with it free.
+
+    E, se (P,) [ε]; N, dphi (P,). Returns dict(beta, beta_err, c, c_err, chi2_red, and the
+    free fit log E* = c + γ log Δφ − β log N: gamma, gamma_err, beta_free, beta_free_err,
+    chi2_red_free, n_points).
+    """
+    y, sig, lN, ld = _points(E, se, N, dphi)
+    out = dict(n_points=int(y.size))
+    if np.ptp(lN) > 0:
+        f = weighted_lstsq(np.column_stack([np.ones_like(y), -lN]), y - 2.0 * ld, sig)
+        out.update(c=float(f["params"][0]), c_err=float(f["errors"][0]),
+                   beta=float(f["params"][1]), beta_err=float(f["errors"][1]),
+                   chi2_red=f["chi2_red"])
+    else:
+        out.update(c=np.nan, c_err=np.nan, beta=np.nan, beta_err=np.nan, chi2_red=np.nan)
+    if np.ptp(lN) > 0 and np.ptp(ld) > 0 and y.size >= 3:
+        f = weighted_lstsq(np.column_stack([np.ones_like(y), ld, -lN]), y, sig)
+        out.update(gamma=float(f["params"][1]), gamma_err=float(f["errors"][1]),
+                   beta_free=float(f["params"][2]), beta_free_err=float(f["errors"][2]),
+                   chi2_red_free=f["chi2_red"])
+    else:
+        out.update(gamma=np.nan, gamma_err=np.nan, beta_free=np.nan, beta_free_err=np.nan,
+                   chi2_red_free=np.nan)
+    return out
+
+
+def tail_slope(values, bins=40, lower_quantile=0.5, upper_quantile=0.995, min_count=5):
+    """Slope α of log P(δ) vs log δ over the upper part of the distribution.
+
+    Bins (log-spaced over the data) whose centres lie between the given quantiles of the values
+    and that hold at least ``min_count`` entries; weighted by Poisson errors σ_logP = 1/√count.
+    The paper quotes P(δ_c) ∼ δ_c^α with α ≈ 2 (large Δφ) or 1.5 (small); the sign returned is
+    that of the fitted slope. Returns dict(alpha, alpha_err, n_bins, lo, hi).
+    """
+    h = log_histogram(values, bins=bins)
+    v = np.asarray(values, dtype=np.float64).ravel()
+    v = v[np.isfinite(v) & (v > 0)]
+    lo, hi = np.quantile(v, [lower_quantile, upper_quantile])
+    m = (h["centers"] >= lo) & (h["centers"] <= hi) & (h["counts"] >= min_count)
+    out = dict(alpha=np.nan, alpha_err=np.nan, n_bins=int(m.sum()), lo=float(lo), hi=float(hi))
+    if m.sum() < 3:
+        return out
+    x = np.log(h["centers"][m])
+    f = weighted_lstsq(np.column_stack([np.ones_like(x), x]), np.log(h["density"][m]),
+                       1.0 / np.sqrt(h["counts"][m]))
+    out.update(alpha=float(f["params"][1]), alpha_err=float(f["errors"][1]))
+    return out

@@ -1,0 +1,41 @@
+"""Helpers shared by the stages: reading packings from an upstream store, failure bookkeeping."""
+
+import numpy as np
+
+from ..errors import UsageError
+
+#: Arrays describing the packings, copied into every downstream store so a stage needs only
+#: its direct input.
+PACKING_ARRAYS = ("positions", "diameters", "box", "phi", "phi_J", "seed")
+
+
+def read_packings(g):
+    """Dict of the packing arrays of store group ``g`` (numpy, loaded)."""
+    return {k: g[k][...] for k in PACKING_ARRAYS + ("ok",)}
+
+
+def copy_packings(w, pk):
+    """Write the packing arrays ``pk`` (from ``read_packings``) into StoreWriter ``w``."""
+    M, N = pk["diameters"].shape
+    w.array("positions", pk["positions"], ("packing", "particle", "xy"), chunks=(1, N, 2))
+    w.array("diameters", pk["diameters"], ("packing", "particle"), chunks=(1, N))
+    for k in ("box", "phi", "phi_J", "seed"):
+        w.array(k, pk[k], ("packing",), chunks=(M,))
+
+
+def pick_packings(spec, m):
+    """Packing indices named by a config value: ``all`` or a list of 0-based indices."""
+    if spec == "all":
+        return np.arange(m)
+    idx = np.unique(np.asarray(spec, dtype=np.int64))
+    if idx.size and (idx[0] < 0 or idx[-1] >= m):
+        raise UsageError(f"packing index {idx[-1] if idx[-1] >= m else idx[0]} out of range: "
+                         f"the store holds {m} packing(s), indices 0 … {m - 1}")
+    return idx
+
+
+def worst(values, default=float("nan")):
+    """Largest finite value (NaN if none): the error metric an ensemble reports."""
+    v = np.asarray([x for x in values if x is not None], dtype=float)
+    v = v[np.isfinite(v)]
+    return float(v.max()) if v.size else default

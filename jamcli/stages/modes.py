@@ -1,0 +1,100 @@
+"""`modes` stage: rattler removal, analytic dynamical matrix, eigenfrequencies and eigenmodes.
+
+For each packing: rattlers (< 3 contacts, iteratively) are removed, the dynamical matrix is
+built from the analytic Hessian of the packing's potential, the two uniform translations are
+projected out exactly, and the selected modes k (1-based, ascending ω) are computed. A packing
+with a negative eigenvalue or an extra zero mode is flagged ``ok = false`` with the reason.
+"""
+
+import time
+
+import numpy as np
+
+from ..config import parse_select
+from ..physics.eigen import normal_modes
+from ..physics.potentials import potential_id
+from ..store import Checkpoint, StoreWriter, fingerprint, input_ref, open_store
+from ..tasks import run_tasks
+from .common import copy_packings, read_packings, worst
+
+
+def one_packing(pos, L, diam, pot, select, zero_tol):
+    """Normal modes of one packing as a dict of arrays (see ``physics.eigen.normal_modes``)."""
+    t0 = time.perf_counter()
+    res = normal_modes(pos, L, diam, pot, select=select, zero_tol=zero_tol)
+    res["wall"] = time.perf_counter() - t0
+    return res
+
+
+def run(cfg, pack_path, out, force=False, quiet=False):
+    """Run the stage on the pack store at ``pack_path``; return the summary line."""
+    t0 = time.perf_counter()
+    g, meta = open_store(pack_path, "pack")
+    c = cfg.modes
+    pk = read_packings(g)
+    M, N = pk["diameters"].shape
+    pot = potential_id(meta["config"]["pack"]["potential"])
+    select = parse_select(c.select)
+    section = cfg.as_dict()["modes"]
+    config = {"pack": meta["config"]["pack"], "modes": section}
+    key = {"stage": "modes", "input": meta["id"],
+           "config": {k: v for k, v in section.items() if k != "workers"}}
+    failures = {}
+    with StoreWriter(out, "modes", config, [input_ref(pack_path, meta)], force=force) as w:
+        ckpt = Checkpoint(out, fingerprint(key))
+        todo = [m for m in range(M) if pk["ok"][m]]
+        for m in range(M):
+            if not pk["ok"][m]:
+                failures[str(m)] = "packing failed in `pack`"
+        tasks = [(f"packing-{m}", (pk["positions"][m], float(pk["box"][m]), pk["diameters"][m],
+                                   pot, select, c.zero_tol)) for m in todo]
+        run_tasks(one_packing, tasks, ckpt, c.workers, quiet, desc="modes")
+        kmax = max([int(ckpt.load(f"packing-{m}")["mode"].size) for m in todo] or [0])
+        modes = np.arange(1, kmax + 1) if select is None else select
+        K = modes.size
+        copy_packings(w, pk)
+        w.array("mode", modes.astype(np.int64), ("mode",), chunks=(max(K, 1),))
+        omega = np.full((M, K), np.nan)
+        lam = np.full((M, K), np.nan)
+        rattler = np.zeros((M, N), bool)
+        ints = {k: np.full(M, -1, np.int64) for k in ("n_contacts", "n_backbone", "n_modes")}
+        errs = {k: np.full(M, np.nan) for k in ("residual", "orthonormality", "lambda_min",
+                                                 "lambda_max", "wall")}
+        ok = np.zeros(M, bool)
+        vec = w.create("vectors", (M, K, N, 2), "f8", ("packing", "mode", "particle", "xy"),
+                       chunks=(1, 1, N, 2), fill_value=0.0)
+        for m in todo:
+            r = ckpt.load(f"packing-{m}")
+            k = r["mode"].size
+            omega[m, :k] = r["omega"]
+            lam[m, :k] = r["eigenvalues"]
+            rattler[m] = r["rattler"]
+            for name in ints:
+                ints[name][m] = r[name]
+            for name in errs:
+                errs[name][m] = r[name]
+            ok[m] = bool(r["ok"])
+            if not ok[m]:
+                failures[str(m)] = str(r["reason"])
+            if k:
+                vec[m, :k] = r["vectors"]
+        w.array("omega", omega, ("packing", "mode"), chunks=(1, max(K, 1)))
+        w.array("eigenvalue", lam, ("packing", "mode"), chunks=(1, max(K, 1)))
+        w.array("rattler", rattler, ("packing", "particle"), chunks=(1, N))
+        for name, v in ints.items():
+            w.array(name, v, ("packing",), chunks=(M,))
+        for name in ("residual", "orthonormality", "lambda_min", "lambda_max"):
+            w.array(name, errs[name], ("packing",), chunks=(M,))
+        w.array("ok", ok, ("packing",), chunks=(M,))
+        res, orth = worst(errs["residual"][ok]), worst(errs["orthonormality"][ok])
+        metrics = {"packings": M, "ok": int(ok.sum()), "failures": failures, "modes": int(K),
+                   "eigen_residual": res, "orthonormality": orth,
+                   "wall_per_packing_median": float(np.nanmedian(errs["wall"]))
+                   if todo else float("nan")}
+        wall = time.perf_counter() - t0
+        w.finish(metrics, wall)
+        ckpt.clear()
+    nfail = M - int(ok.sum())
+    return (f"modes: {int(ok.sum())}/{M} packings MS, {K} modes"
+            f"{f', {nfail} FLAGGED (see jamcli info)' if nfail else ''}; "
+            f"eigen-residual ≤ {res:.1e}, orthonormality ≤ {orth:.1e}; wall {wall:.2f} s → {out}")
