@@ -75,8 +75,44 @@ def modes(pack_store, config_path, sets, out, force, quiet):
     _say(stage.run(cfg, pack_store, out, force=force, quiet=quiet))
 
 
+@main.command()
+@click.argument("modes_store", type=click.Path())
+@CONFIG
+@SET
+@OUT
+@FORCE
+@QUIET
+def deltac(modes_store, config_path, sets, out, force, quiet):
+    """Critical amplitudes δ_c(k) [σ] of the modes in MODES_STORE, and their statistics.
+
+    δ_break: first existing contact to break along ±ê_k (Eq. 3, cancellation-free);
+    δ_form: first new contact to form; δ_c the smaller; energy_c = ½ω_k²δ_c² [ε].
+    Config section `deltac`: form (search new contacts), bins (log bins of P(δ_c)).
+    """
+    from . import config
+    from .stages import deltac as stage
+
+    cfg = config.load(config_path, sets)
+    _say(stage.run(cfg, modes_store, out, force=force, quiet=quiet))
+
+
+@main.command()
+@click.argument("deltac_stores", nargs=-1, required=True, type=click.Path())
+@OUT
+@FORCE
+def scaling(deltac_stores, out, force):
+    """Fit ⟨δ_c⟩ ∝ Δφ^a N^-λ and E* = ⟨ω²δ_c²⟩ ∝ Δφ² N^-β over DELTAC_STORES.
+
+    Stores are grouped by (N, Δφ) from their provenance; prints a table and the fits with
+    their uncertainties.
+    """
+    from .stages import scaling as stage
+
+    _say(stage.run(deltac_stores, out, force=force))
+
+
 #: Stages in pipeline order: (name, upstream stage whose store it reads).
-PIPELINE = (("pack", None), ("modes", "pack"))
+PIPELINE = (("pack", None), ("modes", "pack"), ("deltac", "modes"))
 
 
 @main.command()
@@ -91,6 +127,7 @@ def run(scene, outdir, sets, force, quiet):
     from pathlib import Path
 
     from . import config
+    from .stages import deltac as deltac_stage
     from .stages import modes as modes_stage
     from .stages import pack as pack_stage
 
@@ -99,6 +136,7 @@ def run(scene, outdir, sets, force, quiet):
     runners = {
         "pack": lambda out, up: pack_stage.run(cfg, out, force=force, quiet=quiet),
         "modes": lambda out, up: modes_stage.run(cfg, up, out, force=force, quiet=quiet),
+        "deltac": lambda out, up: deltac_stage.run(cfg, up, out, force=force, quiet=quiet),
     }
     Path(outdir).mkdir(parents=True, exist_ok=True)
     done = {}

@@ -11,6 +11,7 @@ import math
 from dataclasses import dataclass
 from types import MappingProxyType
 
+import numpy as np
 import yaml
 
 from .errors import ConfigError
@@ -70,6 +71,40 @@ SCHEMA = {
                         lo=1e-16, hi=1e-3),
         "workers": Key(0, "int", "worker processes (0: one per core)", lo=0, hi=1024),
     },
+    "deltac": {
+        "form": Key(True, "bool", "also find the first new contact (not only breaking ones)"),
+        "bins": Key(24, "int", "log bins of P(δ_c)", lo=4, hi=1000),
+        "workers": Key(0, "int", "worker processes (0: one per core)", lo=0, hi=1024),
+    },
+    "perturb": {
+        "packings": Key("all", "packings", "packings (0-based indices into the store): all or "
+                        "a list"),
+        "modes": Key("all", "select", "modes k to perturb (1-based): all, a list or 'a-b'"),
+        "delta": Key([1e-9], "delta", "amplitudes δ [σ]: a list, {from, to, num} (log range), "
+                     "{ratio: [...]} (δ/δ_c) or {offset: [...]} (δ − δ_c [σ])"),
+        "oscillations": Key(100, "int", "run length n in periods T_k = 2π/ω_k", lo=1,
+                            hi=10**7),
+        "contact": Key("one-sided", "str", "contact law",
+                       choices=("one-sided", "two-sided")),
+        "integrator": Key("verlet", "str", "velocity Verlet or a 4th-order symplectic "
+                          "composition (bm4 Blanes–Moan, fr4 Forest–Ruth)",
+                          choices=("verlet", "bm4", "fr4")),
+        "dt": Key(0.0, "float", "time step [σ√(m/ε)]; 0 chooses it from ω_max and phase_tol",
+                  lo=0.0, hi=10.0),
+        "phase_tol": Key(0.05, "float", "automatic step: phase error of mode k over the run "
+                         "[rad]", lo=1e-8, hi=1.0),
+        "bisect": Key(False, "bool", "measure δ_c^a by bisection (the network changes within "
+                      "bisect_oscillations)"),
+        "bisect_oscillations": Key(2, "int", "n_b: oscillations a change must occur within",
+                                   lo=1, hi=10**6),
+        "bisect_rtol": Key(1e-4, "float", "relative tolerance of the bisection", lo=1e-12,
+                           hi=0.1),
+        "record": Key(False, "bool", "record ΔR(t) samples for a power spectrum (set "
+                      "automatically when a scene has a spectrum section)"),
+        "energy_tol": Key(1e-3, "float", "flag runs whose max|E(t) − E₀|/E₀ exceeds this",
+                          lo=1e-14, hi=1.0),
+        "workers": Key(0, "int", "worker processes (0: one per core)", lo=0, hi=1024),
+    },
 }
 
 
@@ -116,6 +151,12 @@ def _closest(word, options):
 def _coerce(path, key, value, problems):
     """Check one value against its Key; return the coerced value or None (problem recorded)."""
     kind = key.kind
+    if kind in ("packings", "delta"):
+        msg = (_check_packings if kind == "packings" else _check_delta)(value)
+        if msg:
+            problems.append(f"{path}: {value!r} {msg}")
+            return None
+        return value
     if kind == "select":
         try:
             parse_select(value)
@@ -168,8 +209,6 @@ def parse_select(value):
 
     Accepts ``all``, a list of positive integers, or an inclusive range string ``"a-b"``.
     """
-    import numpy as np
-
     if value == "all":
         return None
     if isinstance(value, str) and "-" in value:
@@ -188,6 +227,66 @@ def parse_select(value):
         return np.unique(value)
     raise ValueError("is not a mode selection: use all, a list of mode numbers >= 1 "
                      "(e.g. [1, 6, 40]) or a range like '1-10'")
+
+
+def _check_packings(value):
+    if value == "all":
+        return ""
+    if isinstance(value, int) and not isinstance(value, bool):
+        value = [value]
+    if (isinstance(value, list) and value
+            and all(isinstance(v, int) and not isinstance(v, bool) and v >= 0 for v in value)):
+        return ""
+    return "is not a packing selection: use all or a list of indices >= 0"
+
+
+def _positive_floats(seq):
+    try:
+        vals = [float(v) for v in seq]
+    except (TypeError, ValueError):
+        return None
+    return vals if vals and all(math.isfinite(v) and v > 0 for v in vals) else None
+
+
+def _check_delta(value):
+    if isinstance(value, int | float | str) and not isinstance(value, bool):
+        value = [value]
+    if isinstance(value, list):
+        return "" if _positive_floats(value) else "must hold positive amplitudes [σ]"
+    if isinstance(value, dict):
+        keys = set(value)
+        if keys == {"from", "to", "num"}:
+            lo_hi = _positive_floats([value["from"], value["to"]])
+            num = value["num"]
+            if not lo_hi or not isinstance(num, int) or num < 1:
+                return "needs from > 0, to > 0 [σ] and an integer num >= 1"
+            return ""
+        if keys == {"ratio"}:
+            return "" if _positive_floats(np.atleast_1d(value["ratio"]).tolist()) else \
+                "ratio must hold positive numbers δ/δ_c"
+        if keys == {"offset"}:
+            try:
+                vals = [float(v) for v in np.atleast_1d(value["offset"])]
+            except (TypeError, ValueError):
+                vals = []
+            return "" if vals and all(math.isfinite(v) for v in vals) else \
+                "offset must hold numbers δ − δ_c [σ]"
+        return ("has unknown keys: use {from, to, num}, {ratio: [...]} or {offset: [...]}"
+                + _closest(next(iter(keys - {"from", "to", "num", "ratio", "offset"}), ""),
+                           ("from", "to", "num", "ratio", "offset")))
+    return "is not an amplitude list or grid"
+
+
+def delta_grid(value):
+    """Amplitude grid → (kind, values): kind 'absolute' [σ], 'ratio' (δ/δ_c) or 'offset' [σ]."""
+    if isinstance(value, dict):
+        if "ratio" in value:
+            return "ratio", np.atleast_1d(np.asarray(value["ratio"], float))
+        if "offset" in value:
+            return "offset", np.atleast_1d(np.asarray(value["offset"], float))
+        return "absolute", np.geomspace(float(value["from"]), float(value["to"]),
+                                        int(value["num"]))
+    return "absolute", np.atleast_1d(np.asarray(value, float))
 
 
 def parse_set(item):

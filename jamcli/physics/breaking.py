@@ -174,6 +174,12 @@ def first_events(pairs, hi, lo, c, vectors, use, parallel=True):
     b = e·R⁰ is summed plainly unless its two terms cancel to 1e-3, then error-free.
     """
     idx = np.flatnonzero(use)
+    nk = vectors.shape[0]
+    if idx.size == 0:
+        return np.full(nk, np.inf), np.full(nk, -1, dtype=np.int64), np.zeros(nk, dtype=np.int8)
+    if idx.size == 0:  # no candidate pair: nothing ever changes
+        nk = vectors.shape[0]
+        return np.full(nk, np.inf), np.full(nk, -1, np.int64), np.zeros(nk, np.int8)
     args = (np.ascontiguousarray(pairs[idx, 0]), np.ascontiguousarray(pairs[idx, 1]),
             np.ascontiguousarray(hi[idx]), np.ascontiguousarray(lo[idx]),
             np.ascontiguousarray(c[idx]), np.ascontiguousarray(vectors))

@@ -1,0 +1,122 @@
+"""Throughput of the batched NVE kernel and wall time of a full N = 58 δ_c bisection.
+
+Usage: PYTHONPATH=. python benchmarks/perturb.py [--quick]
+
+Throughput counts backbone particle-steps (N′ × steps × lanes) per second on one core, one-sided
+spring, Δφ = 1e-5, δ = 1e-10 along a random backbone direction (δ ≪ δ_c: no contact change,
+checked), median of 3 repeats after a warm-up (compile) run. N = 1920 is a 4 × 4 tiling of an
+N = 120 packing (still exactly force balanced and periodic) because the protocol is slow there.
+"""
+
+import sys
+import time
+
+import numpy as np
+import scipy.sparse.linalg as sla
+
+from jamcli.physics import nve
+from jamcli.physics.hessian import hessian_csr
+from jamcli.physics.neighbors import build_pairs
+from jamcli.physics.potentials import SPRING
+from jamcli.physics.protocol import make_packing
+
+
+def packing(n, seed=1):
+    if n == 1920:
+        p = packing(120, seed)
+        L = p["box"]
+        shifts = np.array([(a, b) for a in range(4) for b in range(4)], float) * L
+        pos = (p["positions"][None] + shifts[:, None]).reshape(-1, 2)
+        return dict(positions=pos, diameters=np.tile(p["diameters"], 16), box=4 * L)
+    for sd in range(seed, seed + 5):
+        try:
+            p = make_packing(n, 1e-5, SPRING, sd)
+        except Exception:
+            continue
+        if "reason" not in p:
+            return p
+    raise RuntimeError(f"no packing for N={n}")
+
+
+def hessian(p, sysm):
+    R0, d, L = p["positions"], p["diameters"], p["box"]
+    H, _ = hessian_csr(R0, L, d, build_pairs(R0, d, L, 0.0), SPRING, sysm.keep)
+    return H
+
+
+def throughput(n, lanes, reps=3, target=3e7):
+    p = packing(n)
+    sysm = nve.System(p["positions"], p["diameters"], p["box"], SPRING, "one-sided")
+    wmax = float(np.sqrt(sla.eigsh(hessian(p, sysm), k=1, which="LA")[0][0]))
+    rng = np.random.default_rng(0)
+    modes = rng.normal(size=(lanes, 2 * sysm.n))
+    w = np.full(lanes, wmax / 10)
+    spp = nve.steps_per_period(w[:1], wmax, 10)[0]
+    nper = max(1, int(round(target / (sysm.n * lanes * spp))))
+    kw = dict(steps_per_period=spp, lanes=lanes, system=sysm)
+    nve.run_batch(None, None, None, SPRING, "one-sided", modes, w, 1e-10, 1, wmax, **kw)
+    ts = []
+    for _ in range(reps):
+        t = time.perf_counter()
+        r = nve.run_batch(None, None, None, SPRING, "one-sided", modes, w, 1e-10, nper, wmax,
+                          **kw)
+        ts.append(time.perf_counter() - t)
+        assert not r["changed"].any()
+    return sysm.n, sysm.n * lanes * spp * nper / np.median(ts), r["energy_error"].max()
+
+
+def brute_delta_c(sysm, modes):
+    """Smallest |δ| with |r⁰ + δ e_ij|² = σ² over every listed pair (quadratic roots)."""
+    m = sysm.modes_layout(modes)
+    best = np.full(len(m), np.inf)
+    for i, j, r0, s in ((sysm.ci, sysm.cj, sysm.cg[:, :2], sysm.cg[:, 7]),
+                        (sysm.ni, sysm.nj, sysm.ng[:, :2], sysm.ng[:, 6])):
+        de = m[:, j] - m[:, i]
+        a = (de * de).sum(-1)
+        b = (de * r0[None]).sum(-1)
+        c = (r0 * r0).sum(-1) - s**2
+        disc = b * b - a * c
+        ok = disc >= 0
+        sq = np.sqrt(np.where(ok, disc, 0.0))
+        q = -(b + np.copysign(sq, b))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            r1, r2 = np.abs(q / a), np.abs(c / q)
+        rr = np.where(ok, np.fmin(r1, r2), np.inf)
+        best = np.minimum(best, rr.min(axis=1))
+    return best
+
+
+def bisection(n=58, rtol=1e-4):
+    p = packing(n)
+    sysm = nve.System(p["positions"], p["diameters"], p["box"], SPRING, "one-sided")
+    H = hessian(p, sysm).toarray()
+    w2, V = np.linalg.eigh(H)
+    w, V = np.sqrt(w2[2:]), V[:, 2:].T.copy()
+    dc = brute_delta_c(sysm, V)
+    t = time.perf_counter()
+    b = nve.bisect_delta_c(None, None, None, SPRING, V, w, w.max(), n_b=2, rtol=rtol,
+                           system=sysm)
+    wall = time.perf_counter() - t
+    return wall, np.abs(b["delta_ca"] / dc - 1.0), b, dc
+
+
+def main():
+    quick = "--quick" in sys.argv
+    print("one-sided spring, Δφ = 1e-5, δ = 1e-10, Verlet; particle-steps/s per core "
+          "(median of 3)")
+    print(f"{'N':>6} {'N′':>6} {'lanes':>6} {'throughput':>12} {'energy err':>11}")
+    for n in (12, 58, 240) + (() if quick else (1920,)):
+        for lanes in (32, 64):
+            nb, tp, ee = throughput(n, lanes)
+            print(f"{n:>6} {nb:>6} {lanes:>6} {tp:>12.3g} {ee:>11.2e}", flush=True)
+    wall, err, b, dc = bisection()
+    print(f"\nN = 58 bisection over {len(err)} modes (n_b = 2, rtol = 1e-4): {wall:.1f} s, "
+          f"{b['runs'].sum()} runs")
+    print("|δ_c^a/δ_c − 1| quantiles 0/50/90/99/100%: "
+          + " ".join(f"{q:.2e}" for q in np.quantile(err, [0, .5, .9, .99, 1])))
+    bad = np.flatnonzero(err > 1e-3)
+    print(f"modes above 1e-3: {bad.tolist()} (δ_c = {dc[bad].tolist()})")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,33 @@
+"""Shared fixtures: a session-wide cache of packings so each one is made once per test run."""
+
+import pytest
+
+_PACKINGS = {}
+
+
+class PackingFactory:
+    """``get(n, dphi, pot=0, seed=0)`` → the ``make_packing`` dict, made once per session.
+
+    An exception (``PackingFailed`` or a kernel error) is cached too and re-raised on every
+    request, so one bad packing fails every test that needs it without being retried.
+    """
+
+    def get(self, n, dphi, pot=0, seed=0):
+        from jamcli.physics.protocol import make_packing
+
+        key = (int(n), float(dphi), int(pot), int(seed))
+        if key not in _PACKINGS:
+            try:
+                _PACKINGS[key] = make_packing(*key)
+            except Exception as exc:  # PackingFailed, or a kernel bug: fail every user once
+                _PACKINGS[key] = exc
+        res = _PACKINGS[key]
+        if isinstance(res, Exception):
+            raise res
+        return res
+
+
+@pytest.fixture(scope="session")
+def packings():
+    """Session-scoped :class:`PackingFactory` (in-memory cache keyed by (N, Δφ, pot, seed))."""
+    return PackingFactory()
