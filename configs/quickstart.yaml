@@ -1,9 +1,19 @@
-# Quickstart scene: one small packing, end to end in well under a minute.
-# Run it with `make demo` (or `jamcli run configs/quickstart.yaml -d demo-out`).
-# Each section names a stage to run; leave a section out and that stage is not run.
+# Quickstart scene: one small packing end to end in well under a minute.
+#   make demo            (or: jamcli run configs/quickstart.yaml -d demo-out)
+# Each section names a stage to run; a stage without a section is not run, and nothing a
+# scene does not ask for is computed or stored (trajectories only because of `spectrum`).
 pack:
   N: 12            # disks: round(N/3) of diameter 1.4σ, the rest σ
   dphi: 1.0e-5     # Δφ = φ − φ_J
   potential: spring
   packings: 1
   seed: 1
+modes:
+  select: all      # all 2N'−2 modes (needed for δ_c statistics)
+deltac:
+  form: true       # also look for new contacts forming first
+perturb:
+  modes: [6]       # the mode of the paper's Fig. 1b
+  delta: {ratio: [0.01, 0.1, 0.5, 0.9, 0.99, 1.01, 1.1, 2, 10, 100, 1000]}   # δ/δ_c across δ_c
+  oscillations: 170
+  contact: one-sided

@@ -111,8 +111,32 @@ def scaling(deltac_stores, out, force):
     _say(stage.run(deltac_stores, out, force=force))
 
 
+@main.command()
+@click.argument("modes_store", type=click.Path())
+@click.option("--deltac", "deltac_store", type=click.Path(),
+              help="deltac store of MODES_STORE: needed for δ grids relative to δ_c and bisect.")
+@CONFIG
+@SET
+@OUT
+@FORCE
+@QUIET
+def perturb(modes_store, deltac_store, config_path, sets, out, force, quiet):
+    """Constant-energy runs from R⁰ + δ ê_k [σ]: harmonicity A_k^k, contact changes, δ_c^a.
+
+    Config section `perturb`: packings, modes, delta (list [σ] | {from, to, num} |
+    {ratio: […]} δ/δ_c | {offset: […]} δ − δ_c [σ]), oscillations n, contact
+    (one-sided | two-sided), integrator (verlet | bm4 | fr4), dt [σ√(m/ε)] (0 = automatic),
+    bisect, record. Time in σ√(m/ε).
+    """
+    from . import config
+    from .stages import perturb as stage
+
+    cfg = config.load(config_path, sets)
+    _say(stage.run(cfg, modes_store, out, deltac_path=deltac_store, force=force, quiet=quiet))
+
+
 #: Stages in pipeline order: (name, upstream stage whose store it reads).
-PIPELINE = (("pack", None), ("modes", "pack"), ("deltac", "modes"))
+PIPELINE = (("pack", None), ("modes", "pack"), ("deltac", "modes"), ("perturb", "modes"))
 
 
 @main.command()
@@ -130,13 +154,18 @@ def run(scene, outdir, sets, force, quiet):
     from .stages import deltac as deltac_stage
     from .stages import modes as modes_stage
     from .stages import pack as pack_stage
+    from .stages import perturb as perturb_stage
 
-    cfg = config.load(scene, sets)
     wanted = set(config.read_yaml(scene)) | {s.split(".", 1)[0] for s in sets}
+    if "spectrum" in wanted:  # a spectrum needs trajectories: only then are they recorded
+        sets = (*sets, "perturb.record=true")
+    cfg = config.load(scene, sets)
     runners = {
         "pack": lambda out, up: pack_stage.run(cfg, out, force=force, quiet=quiet),
         "modes": lambda out, up: modes_stage.run(cfg, up, out, force=force, quiet=quiet),
         "deltac": lambda out, up: deltac_stage.run(cfg, up, out, force=force, quiet=quiet),
+        "perturb": lambda out, up: perturb_stage.run(cfg, up, out, deltac_path=done.get(
+            "deltac"), force=force, quiet=quiet),
     }
     Path(outdir).mkdir(parents=True, exist_ok=True)
     done = {}

@@ -56,6 +56,56 @@ def brute_delta_break(pos, diam, L, vectors, backbone):
     return out
 
 
+def brute_delta_c(pos, diam, L, vectors, backbone, margin=0.2):
+    """Smallest |δ| at which the contact *set* changes (a contact opens or a new one closes)
+    along ±ê_k: bisection on "every candidate pair (all images, gap < margin) keeps its
+    contact state". Plain numpy, extended precision; valid while δ_c < margin/2."""
+    pos = np.asarray(pos, dtype=np.float64)
+    n = len(pos)
+    iu, ju = np.triu_indices(n, k=1)
+    I, J, D = [], [], []
+    m = int(np.ceil((diam.max() + margin) / L)) + 1
+    for nx in range(-m, m + 1):
+        for ny in range(-m, m + 1):
+            d = pos[ju] - pos[iu] + np.array([nx, ny]) * L
+            s = 0.5 * (diam[iu] + diam[ju])
+            near = np.hypot(d[:, 0], d[:, 1]) < s + margin
+            I.append(iu[near]); J.append(ju[near])
+            D.append(pos[ju[near]].astype(LD) - pos[iu[near]].astype(LD)
+                     + np.array([nx, ny], dtype=LD) * LD(L))
+    i, j, d = np.concatenate(I), np.concatenate(J), np.concatenate(D)
+    keep = backbone[i] & backbone[j]
+    i, j, d = i[keep], j[keep], d[keep]
+    s2 = ((diam[i].astype(LD) + diam[j].astype(LD)) / 2) ** 2
+    state0 = (d * d).sum(1) < s2
+    e = vectors.astype(LD)[:, j] - vectors.astype(LD)[:, i]
+
+    def same(delta):
+        out = np.ones(delta.shape, dtype=bool)
+        for sg in (1, -1):
+            x = d[None] + (sg * delta)[:, None, None] * e
+            out &= np.all(((x * x).sum(-1) < s2[None]) == state0[None], axis=1)
+        return out
+
+    k = vectors.shape[0]
+    lo = np.zeros(k, dtype=LD)
+    hi = np.full(k, LD(1e-14))
+    for _ in range(60):
+        grow = same(hi) & (hi < margin / 2)
+        if not grow.any():
+            break
+        lo = np.where(grow, hi, lo)
+        hi = np.where(grow, 2 * hi, hi)
+    for _ in range(200):
+        mid = (lo + hi) / 2
+        ok = same(mid)
+        lo = np.where(ok, mid, lo)
+        hi = np.where(ok, hi, mid)
+        if np.all(hi - lo <= 1e-17 * hi):
+            break
+    return ((lo + hi) / 2).astype(np.float64)
+
+
 @pytest.mark.parametrize("dphi", [1e-7, 1e-2])
 def test_delta_break_matches_brute_force(packings, dphi):
     p = ms_packing(packings, 58, dphi)
@@ -67,8 +117,11 @@ def test_delta_break_matches_brute_force(packings, dphi):
     assert res["n_contacts"] == m["n_contacts"]
     rel = np.abs(res["delta_break"] / ref - 1.0)
     assert rel.max() <= 1e-9, f"worst relative error {rel.max():.2e} (mode {rel.argmax() + 1})"
-    # delta_c, event and energy are consistent; the first event is a change of the network
+    # delta_c (breaking or forming, whichever first) against the contact-set bisection
     dc = res["delta_c"]
+    ref_c = brute_delta_c(pos, diam, L, m["vectors"], ~m["rattler"])
+    rel_c = np.abs(dc / ref_c - 1.0)
+    assert rel_c.max() <= 1e-9, f"delta_c worst relative error {rel_c.max():.2e}"
     assert np.all(dc == np.minimum(res["delta_break"], res["delta_form"]))
     assert np.all(res["reach"] >= dc)
     np.testing.assert_allclose(res["energy_c"], 0.5 * m["omega"] ** 2 * dc**2, rtol=1e-15)

@@ -1,0 +1,192 @@
+"""`perturb` stage: constant-energy response to a displacement δ along eigenmode ê_k.
+
+R(0) = R⁰ + δ ê_k (rattlers removed), zero velocities, then Newton's equations at constant
+energy for n periods T_k = 2π/ω_k (an exact whole number of steps per period). Measured on the
+fly (``physics.nve``): the harmonicity A_k^k (paper Eq. 4), ⟨N_c⟩_t and ΔN_c = N_c⁰ − ⟨N_c⟩_t,
+whether and when (in periods) the contact network first changed, and the energy error
+max|E(t) − E₀|/E₀, which is the stage's error measure: runs above ``energy_tol`` are flagged.
+Optionally δ_c^a(k) by bisection, compared with the analytic δ_c(k) of a deltac store.
+Trajectory samples ΔR(t) are stored only when ``record`` is set (for a power spectrum).
+"""
+
+import time
+
+import numpy as np
+
+from ..config import delta_grid, parse_select
+from ..errors import UsageError
+from ..physics.nve import bisect_delta_c, check_step, run_batch
+from ..physics.potentials import potential_id
+from ..store import Checkpoint, StoreWriter, fingerprint, input_ref, open_store
+from ..tasks import run_tasks
+from .common import pick_packings, worst
+
+#: modes per task: one task = one checkpoint unit and one SIMD-batched run.
+MODES_PER_TASK = 16
+RESULTS = ("A", "nc_mean", "changed", "t_change", "energy_error", "dt", "steps_per_period")
+
+
+def one_task(R0, diam, L, pot, c, vectors, rattler, omega, amp, omega_max, delta_c):
+    """All amplitudes of a few modes of one packing. vectors (k, N, 2); amp (k, D) [σ]."""
+    t0 = time.perf_counter()
+    keep = ~rattler
+    modes = vectors[:, keep, :]
+    k, D = amp.shape
+    lanes = np.repeat(np.arange(k), D)
+    res = run_batch(R0, diam, L, pot, c["contact"], modes[lanes], omega[lanes], amp.ravel(),
+                    c["oscillations"], omega_max, integrator=c["integrator"],
+                    dt=c["dt"] or None, phase_tol=c["phase_tol"], record=c["record"])
+    out = {name: np.asarray(res[name]).reshape(k, D) for name in RESULTS}
+    out["nc0"] = res["nc0"]
+    if c["record"]:
+        for b, s in enumerate(res["samples"]):
+            out[f"samples_{b // D}_{b % D}"] = s
+        out["sample_dt"] = np.asarray(res["sample_dt"]).reshape(k, D)
+    if c["bisect"]:
+        # the bracket starts around 1.1 δ_c so that no bisection point sits on δ_c itself;
+        # δ_c^a is the geometric centre of the final bracket [lo, hi] (hi/lo − 1 ≤ rtol)
+        guess = 1.1 * delta_c if np.all(np.isfinite(delta_c)) else None
+        bis = bisect_delta_c(R0, diam, L, pot, modes, omega, omega_max,
+                             n_b=c["bisect_oscillations"], rtol=c["bisect_rtol"],
+                             guess=guess, integrator=c["integrator"])
+        out["delta_ca"] = np.sqrt(bis["lo"] * bis["delta_ca"])
+    out["wall"] = time.perf_counter() - t0
+    return out
+
+
+def run(cfg, modes_path, out, deltac_path=None, force=False, quiet=False):
+    """Run the stage; return the summary text."""
+    t0 = time.perf_counter()
+    g, meta = open_store(modes_path, "modes")
+    c = cfg.as_dict()["perturb"]
+    pot = potential_id(meta["config"]["pack"]["potential"])
+    M = g["ok"].shape[0]
+    packs = [p for p in pick_packings(c["packings"], M) if g["ok"][p]]
+    if not packs:
+        raise UsageError(f"{modes_path}: none of the chosen packings is mechanically stable")
+    stored = g["mode"][...]
+    want = parse_select(c["modes"])
+    want = stored if want is None else want
+    missing = np.setdiff1d(want, stored)
+    if missing.size:
+        raise UsageError(f"mode(s) {missing[:5].tolist()} are not in {modes_path} (it holds "
+                         f"{stored.size} modes); rerun `modes` with them in modes.select")
+    col = np.searchsorted(stored, want)
+    kind, grid = delta_grid(c["delta"])
+    inputs = [input_ref(modes_path, meta)]
+    delta_c = None
+    if kind != "absolute" or c["bisect"]:
+        if deltac_path is None:
+            raise UsageError("this scene needs δ_c (a ratio/offset δ grid or bisect): "
+                             "pass --deltac DELTAC.zarr")
+        gd, md = open_store(deltac_path, "deltac")
+        if md["inputs"][0]["id"] != meta["id"]:
+            raise UsageError(f"{deltac_path} was computed from another modes store "
+                             f"(id {md['inputs'][0]['id']}, not {meta['id']})")
+        delta_c = gd["delta_c"][...][:, np.searchsorted(gd["mode"][...], want)]
+        inputs.append(input_ref(deltac_path, md))
+    P, K, D = len(packs), want.size, grid.size
+    amp = np.empty((P, K, D))
+    for a, p in enumerate(packs):
+        if kind == "absolute":
+            amp[a] = grid[None, :]
+        else:
+            dc = delta_c[p][:, None]
+            amp[a] = dc * grid[None, :] if kind == "ratio" else dc + grid[None, :]
+    if not np.all(np.isfinite(amp) & (amp > 0)):
+        raise UsageError("some amplitudes δ are not positive and finite (δ − δ_c ≤ 0, or a "
+                         "mode whose contacts never change); adjust perturb.delta")
+    omega_all = g["omega"][...]
+    if c["dt"]:
+        for p in packs:  # a step beyond the stability limit is refused, never run
+            try:
+                check_step(c["dt"], float(np.sqrt(g["lambda_max"][p])), c["integrator"])
+            except ValueError as exc:
+                raise UsageError(f"perturb.dt: {exc} (packing {p})") from None
+    section = dict(c)
+    config = {**meta["config"], "perturb": section}
+    key = {"stage": "perturb", "inputs": [i["id"] for i in inputs],
+           "config": {k: v for k, v in section.items() if k != "workers"}}
+    with StoreWriter(out, "perturb", config, inputs, force=force) as w:
+        ckpt = Checkpoint(out, fingerprint(key))
+        tasks = []
+        for a, p in enumerate(packs):
+            vec = g["vectors"]
+            omega_max = float(np.sqrt(g["lambda_max"][p]))
+            for k0 in range(0, K, MODES_PER_TASK):
+                ks = np.arange(k0, min(K, k0 + MODES_PER_TASK))
+                dc = delta_c[p][ks] if delta_c is not None else np.full(ks.size, np.nan)
+                tasks.append((f"p{p}-k{k0}", (
+                    g["positions"][p], g["diameters"][p], float(g["box"][p]), pot, c,
+                    np.stack([vec[p, col[k]] for k in ks]), g["rattler"][p],
+                    omega_all[p, col[ks]], amp[a, ks], omega_max, dc)))
+        run_tasks(one_task, tasks, ckpt, c["workers"], quiet, desc="perturb")
+        res = {name: np.full((P, K, D), np.nan) for name in RESULTS}
+        res["changed"] = np.zeros((P, K, D), bool)
+        nc0 = np.zeros(P, np.int64)
+        delta_ca = np.full((P, K), np.nan)
+        sample_dt = np.full((P, K, D), np.nan)
+        walls = []
+        traj = w.group.create_group("trajectories") if c["record"] else None
+        for name, args in tasks:
+            p = int(name[1:].split("-")[0])
+            a = packs.index(p)
+            k0 = int(name.split("-k")[1])
+            r = ckpt.load(name)
+            kk = slice(k0, k0 + r["A"].shape[0])
+            for n in RESULTS:
+                res[n][a, kk] = r[n]
+            nc0[a] = r["nc0"]
+            walls.append(r["wall"])
+            if c["bisect"]:
+                delta_ca[a, kk] = r["delta_ca"]
+            if traj is not None:
+                sample_dt[a, kk] = r["sample_dt"]
+                for kl in range(r["A"].shape[0]):
+                    for d in range(D):
+                        s = r[f"samples_{kl}_{d}"]
+                        arr = traj.create_array(f"p{a}_k{k0 + kl}_d{d}", shape=s.shape,
+                                                dtype="f8", chunks=s.shape,
+                                                dimension_names=["sample", "particle", "xy"])
+                        arr[...] = s
+        dims = ("packing", "mode", "delta")
+        for n in RESULTS:
+            w.array(n, res[n], dims, chunks=(1, K, D))
+        w.array("delta_nc", nc0[:, None, None] - res["nc_mean"], dims, chunks=(1, K, D))
+        w.array("amplitude", amp, dims, chunks=(1, K, D))
+        w.array("delta", grid, ("delta",), chunks=(D,))
+        w.array("mode", want.astype(np.int64), ("mode",), chunks=(K,))
+        w.array("packing", np.asarray(packs, np.int64), ("packing",), chunks=(P,))
+        w.array("nc0", nc0, ("packing",), chunks=(P,))
+        w.array("omega", omega_all[np.ix_(packs, col)], ("packing", "mode"), chunks=(P, K))
+        flag = res["energy_error"] > c["energy_tol"]
+        w.array("flag", flag, dims, chunks=(1, K, D))
+        if c["record"]:
+            w.array("sample_dt", sample_dt, dims, chunks=(1, K, D))
+        metrics = {"runs": int(P * K * D), "packings": P, "modes": K, "deltas": D,
+                   "delta_kind": kind, "energy_error": worst(res["energy_error"].ravel()),
+                   "flagged": int(flag.sum()), "changed": int(res["changed"].sum()),
+                   "dt_min": float(np.nanmin(res["dt"])),
+                   "wall_per_task_median": float(np.median(walls))}
+        if c["bisect"]:
+            err = delta_ca / delta_c[packs] - 1.0
+            w.array("delta_ca", delta_ca, ("packing", "mode"), chunks=(P, K))
+            w.array("delta_c", delta_c[packs], ("packing", "mode"), chunks=(P, K))
+            w.array("delta_ca_error", err, ("packing", "mode"), chunks=(P, K))
+            ae = np.abs(err[np.isfinite(err)])
+            metrics.update(delta_ca_error_max=worst(ae),
+                           delta_ca_error_median=float(np.median(ae)) if ae.size else np.nan,
+                           delta_ca_error_quantiles=np.quantile(ae, [0.5, 0.9, 0.99]).tolist()
+                           if ae.size else [])
+        wall = time.perf_counter() - t0
+        w.finish(metrics, wall)
+        ckpt.clear()
+    flagged = (f" ({metrics['flagged']} FLAGGED above {c['energy_tol']:g})"
+               if metrics["flagged"] else "")
+    line = (f"perturb: {P * K * D} runs ({P} packings × {K} modes × {D} δ), n = "
+            f"{c['oscillations']}, {c['contact']}, {c['integrator']}; energy error ≤ "
+            f"{metrics['energy_error']:.1e}{flagged}; network changed in {metrics['changed']}")
+    if c["bisect"]:
+        line += (f"; |δ_c^a/δ_c − 1| median {metrics['delta_ca_error_median']:.1e}, "
+                 f"max {metrics['delta_ca_error_max']:.1e}")
+    return line + f"; wall {wall:.2f} s → {out}"
