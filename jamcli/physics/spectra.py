@@ -134,13 +134,17 @@ def _chirp_z(xw, theta0, dtheta, F):
     return out
 
 
-def fourier_transform(samples, sample_dt, omega_grid, method="auto"):
+def fourier_transform(samples, sample_dt, omega_grid, method="auto", window=None):
     """(F, C) complex R_c(ω_f) = Δt Σ_m w_m ΔR_{c,m} e^{iω_f t_m} [σ²√(m/ε)], trapezoid rule.
 
     samples (S,), (S, 2N′) or (S, N′, 2) displacements u [σ] at t_m = m Δt (``sample_dt`` Δt);
-    the trapezoid time mean is subtracted. ``method``: ``"czt"`` (uniform grid only, Bluestein chirp-z
-    transform, O((S + F) log(S + F)) per coordinate), ``"direct"`` (blocked matrix product, any grid, O(S F C)), or
-    ``"auto"`` (czt when the grid is uniform).
+    the trapezoid time mean is subtracted. ``method``: ``"czt"`` (uniform grid only, Bluestein
+    chirp-z transform, O((S + F) log(S + F)) per coordinate), ``"direct"`` (blocked matrix product, any grid, O(S F C)), or
+    ``"auto"`` (czt when the grid is uniform). ``window``: None (the paper's plain integral over
+    [0, T]) or ``"hann"``: ΔR(t) multiplied by 2 sin²(πt/T) (mean-one taper; the line peak
+    height is then 1/4 of the plain one). The taper trades a 2× wider line (main lobe
+    ±4π/T) for leakage that falls as (ω − ω_k)⁻⁶ instead of ⁻², which makes the quantifiers
+    sharp; the mean is still the plain trapezoid mean.
     """
     x = _as_signal(samples)
     dt = float(sample_dt)
@@ -153,6 +157,10 @@ def fourier_transform(samples, sample_dt, omega_grid, method="auto"):
     w = np.ones(S)
     w[0] = w[-1] = 0.5
     x = x - (w @ x) / w.sum()
+    if window == "hann":
+        w = w * 2.0 * np.sin(np.pi * np.arange(S) / (S - 1)) ** 2
+    elif window is not None:
+        raise ValueError(f"window must be None or 'hann', got {window!r}")
     xw = x * (w * dt)[:, None]
     step = _uniform_step(om)
     if method == "auto":
@@ -172,14 +180,15 @@ def fourier_transform(samples, sample_dt, omega_grid, method="auto"):
     return out
 
 
-def power_spectrum(samples, sample_dt, omega_grid, method="auto"):
+def power_spectrum(samples, sample_dt, omega_grid, method="auto", window=None):
     """(F,) |R(ω)|² = Σ_c |R_c(ω)|² [σ⁴ m/ε] on ``omega_grid`` (see ``fourier_transform``).
 
     samples (S, N′, 2) or (S, 2N′) (or (S,)) displacements u(t) [σ] sampled every
     ``sample_dt`` [σ√(m/ε)], as ``nve.run_batch(record=True)`` returns them. Exact for the
     trapezoid-rule integral of the sampled signal; meaningful up to the Nyquist frequency π/Δt.
+    ``window="hann"`` tapers the signal first (see ``fourier_transform``; for the quantifiers).
     """
-    R = fourier_transform(samples, sample_dt, omega_grid, method)
+    R = fourier_transform(samples, sample_dt, omega_grid, method, window)
     return (R.real ** 2 + R.imag ** 2).sum(axis=1)
 
 
@@ -208,9 +217,10 @@ def power_fraction_at(omega_grid, power, omega_k, halfwidth):
     """Fraction of the power within |ω − ω_k| ≤ halfwidth: ∫_{window} P dω / ∫_grid P dω.
 
     omega_grid (F,), power (..., F) → (...) in [0, 1] (NaN where the total power is 0).
-    A pure cosine over T puts a fraction ≈ 1 − 2/(π² T halfwidth) within the window (sinc²
-    tails), so take halfwidth ≳ 10 · 2π/T for a baseline near 1 — but below the gap to the
-    nearest other harmonic line, or spreading into it will not show.
+    A pure cosine over T puts a fraction ≈ 1 − 2/(π T halfwidth) of the plain spectrum within
+    the window (sinc² tails: 0.99 needs halfwidth ≈ 10 · 2π/T), but > 0.999 of a
+    ``window="hann"`` spectrum already at halfwidth = 3 · 2π/T. Keep halfwidth below the gap to
+    the nearest other harmonic line, or spreading into that line will not show.
     """
     om, P = _grid_power(omega_grid, power)
     w = _trapz_weights(om)

@@ -128,7 +128,7 @@ def run(cfg, modes_path, out, deltac_path=None, force=False, quiet=False):
         sample_dt = np.full((P, K, D), np.nan)
         walls = []
         traj = w.group.create_group("trajectories") if c["record"] else None
-        for name, args in tasks:
+        for name, _ in tasks:
             p = int(name[1:].split("-")[0])
             a = packs.index(p)
             k0 = int(name.split("-k")[1])

@@ -1,0 +1,164 @@
+"""modes → deltac → perturb through the CLI: stores, cross-checks against the physics modules,
+errors for wrong inputs, interruption and resume."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from jamcli.cli import main
+from jamcli.physics.breaking import critical_amplitudes
+from jamcli.physics.eigen import normal_modes
+from jamcli.store import open_store
+
+
+def cli(*args):
+    r = CliRunner().invoke(main, list(map(str, args)))
+    return r
+
+
+@pytest.fixture(scope="module")
+def chain(tmp_path_factory):
+    d = tmp_path_factory.mktemp("chain")
+    p, m, dc = d / "pack.zarr", d / "modes.zarr", d / "deltac.zarr"
+    assert cli("pack", "--set", "pack.N=12", "--set", "pack.packings=2", "-q",
+               "-o", p).exit_code == 0
+    r = cli("modes", p, "-q", "-o", m)
+    assert r.exit_code == 0, r.output
+    assert "eigen-residual" in r.output and "orthonormality" in r.output
+    r = cli("deltac", m, "-q", "-o", dc)
+    assert r.exit_code == 0, r.output
+    return d, p, m, dc
+
+
+def test_modes_store_matches_physics(chain):
+    _, p, m, _ = chain
+    gp, _ = open_store(p, "pack")
+    g, meta = open_store(m, "modes")
+    assert meta["inputs"][0]["stage"] == "pack"
+    for i in range(2):
+        ref = normal_modes(gp["positions"][i], gp["box"][i], gp["diameters"][i], 0)
+        k = ref["mode"].size
+        assert k == 2 * g["n_backbone"][i] - 2
+        np.testing.assert_allclose(g["omega"][i, :k], ref["omega"], rtol=1e-12)
+        v = g["vectors"][i, :k]
+        assert np.all(v[:, g["rattler"][i]] == 0)
+        gram = np.einsum("kna,lna->kl", v, v)
+        assert np.abs(gram - np.eye(k)).max() < 1e-12
+    assert g["ok"][:].all() and meta["metrics"]["eigen_residual"] < 1e-10
+
+
+def test_modes_subset_equals_full(chain):
+    d, p, m, _ = chain
+    sub = d / "sub.zarr"
+    r = cli("modes", p, "--set", "modes.select=[1,3,7]", "-q", "-o", sub)
+    assert r.exit_code == 0, r.output
+    gs, _ = open_store(sub)
+    gf, _ = open_store(m)
+    assert list(gs["mode"][:]) == [1, 3, 7] and gs["vectors"].shape[1] == 3
+    np.testing.assert_allclose(gs["omega"][:], gf["omega"][:, [0, 2, 6]], rtol=1e-10)
+
+
+def test_deltac_store_matches_physics(chain):
+    _, _, m, dc = chain
+    g, _ = open_store(m)
+    gd, meta = open_store(dc, "deltac")
+    ref = critical_amplitudes(g["positions"][0], g["box"][0], g["diameters"][0],
+                              g["vectors"][0], omega=g["omega"][0], rattler=g["rattler"][0])
+    k = int(np.isfinite(g["omega"][0]).sum())
+    np.testing.assert_array_equal(gd["delta_c"][0, :k], ref["delta_c"][:k])
+    np.testing.assert_allclose(gd["energy_c"][0, :k],
+                               0.5 * g["omega"][0, :k] ** 2 * ref["delta_c"][:k] ** 2)
+    assert meta["metrics"]["root_residual"] < 1e-6
+    assert np.isfinite(meta["metrics"]["mean_delta_c"])
+
+
+def test_wrong_input_stage(chain):
+    _, p, m, dc = chain
+    r = cli("deltac", p, "-o", chain[0] / "x.zarr")
+    assert r.exit_code == 2 and "`pack` store, `modes` needed" in r.output
+    r = cli("perturb", dc, "-o", chain[0] / "x.zarr")
+    assert r.exit_code == 2 and "`deltac` store, `modes` needed" in r.output
+    r = cli("perturb", m, "--set", "perturb.delta={ratio: [1.0]}", "-o", chain[0] / "x.zarr")
+    assert r.exit_code == 2 and "--deltac" in r.output
+    r = cli("perturb", m, "--set", "perturb.modes=[99]", "-o", chain[0] / "x.zarr")
+    assert r.exit_code == 2 and "not in" in r.output
+
+
+def test_perturb_tiny_delta_is_harmonic(chain):
+    d, _, m, dc = chain
+    out = d / "pert.zarr"
+    r = cli("perturb", m, "--deltac", dc, "--set", "perturb.modes=[1,6,20]",
+            "--set", "perturb.delta=[1e-12, 1e-9]", "--set", "perturb.packings=[0]",
+            "--set", "perturb.oscillations=20", "-q", "-o", out)
+    assert r.exit_code == 0, r.output
+    g, meta = open_store(out, "perturb")
+    assert g["A"].shape == (1, 3, 2)
+    np.testing.assert_allclose(g["A"][:], 1.0, atol=1e-3)
+    assert not g["changed"][:].any() and np.all(g["delta_nc"][:] == 0)
+    assert "trajectories" not in list(g.group_keys())  # nothing recorded unless asked
+    assert meta["metrics"]["energy_error"] < 1e-3
+
+
+def test_perturb_too_large_step_refused(chain):
+    _, _, m, _ = chain
+    r = cli("perturb", m, "--set", "perturb.dt=3.0", "-o", chain[0] / "x.zarr")
+    assert r.exit_code == 2 and "stability limit" in r.output
+
+
+def test_perturb_ratio_grid_and_bisection(chain):
+    d, _, m, dc = chain
+    out = d / "bis.zarr"
+    r = cli("perturb", m, "--deltac", dc, "--set", "perturb.delta={ratio: [0.999, 1.001]}",
+            "--set", "perturb.bisect=true", "--set", "perturb.packings=[0]", "-q", "-o", out)
+    assert r.exit_code == 0, r.output
+    g, meta = open_store(out)
+    gd, _ = open_store(dc)
+    delta_c = gd["delta_c"][0]
+    # Along the straight path R⁰ + δ ê_k nothing breaks below δ_c. The dynamics leaves that
+    # path at second order in δ, so modes with a large δ_c (the softest, δ_c ≫ median) can
+    # break a contact at 0.999 δ_c after tens of periods; never within the bisection window.
+    typical = delta_c < 5 * np.median(delta_c)
+    assert not g["changed"][0, typical, 0].any()
+    assert np.all(g["t_change"][0, ~typical, 0][g["changed"][0, ~typical, 0]] > 2)
+    assert g["changed"][0, :, 1].all() and np.nanmax(g["t_change"][0, :, 1]) <= 2
+    assert np.nanmax(np.abs(g["delta_ca_error"][:])) < 1e-3
+    assert meta["metrics"]["delta_ca_error_max"] < 1e-3
+
+
+@pytest.mark.slow
+def test_perturb_killed_and_resumed_is_identical(tmp_path):
+    """SIGKILL mid-run, rerun the same command: only missing tasks run, result identical."""
+    p, m = tmp_path / "p.zarr", tmp_path / "m.zarr"
+    assert cli("pack", "--set", "pack.N=58", "-q", "-o", p).exit_code == 0
+    assert cli("modes", p, "-q", "-o", m).exit_code == 0
+    args = [sys.executable, "-m", "jamcli.cli", "perturb", str(m), "-q",
+            "--set", "perturb.delta=[1e-9, 1e-7]", "--set", "perturb.oscillations=200",
+            "--set", "perturb.workers=1"]
+    ref = tmp_path / "ref.zarr"
+    subprocess.run(args + ["-o", str(ref)], check=True, capture_output=True)
+    out = tmp_path / "out.zarr"
+    proc = subprocess.Popen(args + ["-o", str(out)], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
+    partial = tmp_path / "out.zarr.partial"
+    t0 = time.time()
+    while time.time() - t0 < 120:
+        if partial.exists() and len(list(partial.glob("*.npz"))) >= 2:
+            break
+        time.sleep(0.05)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    assert not out.exists()  # no half-written store
+    done_before = len(list(partial.glob("*.npz")))
+    assert 2 <= done_before < 7
+    subprocess.run(args + ["-o", str(out)], check=True, capture_output=True)
+    assert not partial.exists()
+    ga, _ = open_store(ref)
+    gb, _ = open_store(out)
+    for name in ("A", "nc_mean", "changed", "t_change", "energy_error", "dt"):
+        np.testing.assert_array_equal(ga[name][:], gb[name][:], err_msg=name)
