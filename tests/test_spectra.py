@@ -25,11 +25,12 @@ def direct_power(x, dt, om):
 
 
 def test_cosine_matches_closed_form():
-    wk, n, spp = 1.3, 20, 4000
+    wk, n, spp = 1.3, 20, 8000  # trapezoid error ~ (ω Δt)²/12 ≲ 3e-7
     T = n * 2 * np.pi / wk
     dt = T / (n * spp)
     t = dt * np.arange(n * spp + 1)
-    om = np.array([0.37, 0.9, wk - 0.5 * wk / n, wk, wk + 0.013, 1.77, 2.47])  # avoid exact zeros (ω = 2ω_k)
+    # away from the exact zeros at ω ± ω_k = j ω_k/n
+    om = np.array([0.37, 0.9, wk - 0.5 * wk / n, wk, wk + 0.013, 1.77, 2.501])
     P = sp.power_spectrum(np.cos(wk * t), dt, om)
     ref = np.array([abs(cos_transform(wk, T, w)) ** 2 for w in om])
     np.testing.assert_allclose(P, ref, rtol=1e-6)

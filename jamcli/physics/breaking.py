@@ -19,8 +19,9 @@ non-negative terms) the small-magnitude root is |δ| = |c|/q, the other q/a ≥ 
 R⁰, σ_ij and c are formed from the float64 positions and diameters by error-free
 transformations (Dekker's two-product, Knuth's two-sum; ``pair_geometry``): c is |R⁰|² − σ²
 correct to ~1e-32 σ², so an overlap of 1e-12 σ keeps ~16 digits; b = e·R⁰ is summed plainly
-and redone error-free when its two terms cancel (to 1e-3). Contacts are the pairs with this exact c < 0 (``forces.contact_mask`` decides in plain
-float64; the two can differ only for |c| ≲ 1e-16).
+and redone error-free when its two terms cancel (to 1e-3). Contacts are the pairs with this
+exact c < 0 (``forces.contact_mask`` decides in plain float64; the two can differ only for
+|c| ≲ 1e-16).
 Lengths in σ; ê_k dimensionless unit vectors (K, N, 2), zero on rattlers (which are removed from
 the packing, as in the paper, so their pairs are ignored). Since |e^ij| ≤ √2 |ê_k| = √2, a pair
 with gap h cannot touch before |δ| = h/√2 (h ≥ c/(r+σ)): forming is searched among pairs closer

@@ -139,12 +139,13 @@ def fourier_transform(samples, sample_dt, omega_grid, method="auto", window=None
 
     samples (S,), (S, 2N′) or (S, N′, 2) displacements u [σ] at t_m = m Δt (``sample_dt`` Δt);
     the trapezoid time mean is subtracted. ``method``: ``"czt"`` (uniform grid only, Bluestein
-    chirp-z transform, O((S + F) log(S + F)) per coordinate), ``"direct"`` (blocked matrix product, any grid, O(S F C)), or
-    ``"auto"`` (czt when the grid is uniform). ``window``: None (the paper's plain integral over
-    [0, T]) or ``"hann"``: ΔR(t) multiplied by 2 sin²(πt/T) (mean-one taper; the line peak
-    height is then 1/4 of the plain one). The taper trades a 2× wider line (main lobe
-    ±4π/T) for leakage that falls as (ω − ω_k)⁻⁶ instead of ⁻², which makes the quantifiers
-    sharp; the mean is still the plain trapezoid mean.
+    chirp-z transform, O((S + F) log(S + F)) per coordinate), ``"direct"`` (blocked matrix
+    product, any grid, O(S F C)), or ``"auto"`` (czt when the grid is uniform).
+
+    ``window``: None (the paper's plain integral over [0, T]) or ``"hann"``: ΔR(t) times
+    2 sin²(πt/T), a mean-one taper (a line's peak height is unchanged) that trades a 2× wider
+    line (main lobe ±4π/T) for leakage falling as (ω − ω_k)⁻⁶ instead of ⁻²: it makes the
+    quantifiers sharp. The subtracted mean is the plain trapezoid mean either way.
     """
     x = _as_signal(samples)
     dt = float(sample_dt)
@@ -232,7 +233,7 @@ def power_fraction_at(omega_grid, power, omega_k, halfwidth):
 
 
 def onset_amplitude(delta, fraction, drop=0.1):
-    """First δ [σ] (ascending) at which ``fraction`` falls more than ``drop`` below its small-δ value.
+    """First δ [σ] (ascending) at which ``fraction`` falls > ``drop`` below its small-δ value.
 
     delta (D,), fraction (..., D) → (...) float; the small-δ value is the fraction at the
     smallest δ with a finite fraction. NaN if the fraction never drops (or is all NaN). The
@@ -361,12 +362,11 @@ def band_merge_amplitude(delta, contrasts, threshold=1.0, after=None):
         fin = np.isfinite(row)
         if not fin.any() or np.nanmax(row) < threshold:
             continue
-        if after is None:
-            start = int(np.nanargmax(np.where(fin, row, -np.inf)))
-        else:
-            start = int(np.searchsorted(d, float(after), side="left"))
-        idx = np.flatnonzero(fin & (np.arange(d.size) > start - (after is not None))
-                             & (row < threshold))
+        if after is None:  # strictly beyond the maximum
+            first = int(np.nanargmax(np.where(fin, row, -np.inf))) + 1
+        else:  # from the first δ ≥ after
+            first = int(np.searchsorted(d, float(after), side="left"))
+        idx = np.flatnonzero(fin & (np.arange(d.size) >= first) & (row < threshold))
         if idx.size:
             out[r] = d[idx[0]]
     out = out.reshape(c.shape[:-1])
