@@ -196,12 +196,20 @@ class _Jammer:
         phi_j = self.find_reference(dphi_ref)
         cur = dphi_ref
         stable = True
+        restarts = 0
         while cur < dphi * (1 - 1e-12):
-            cur = min(10.0 * cur, dphi)
+            cur = min(p.compress_factor * cur, dphi)
             self.set_phi(phi_j + cur)
             jammed, stable, e, pr, fm = self.relax()
-            if not jammed:
-                raise PackingFailed(f"unjammed while compressing to dphi={cur:.3g}")
+            moved = jammed and cur <= 1e-3 and abs(self.dphi_estimate(e, pr) / cur - 1) > 0.1
+            if not jammed or moved:
+                # the packing rearranged under compression and its jamming point moved:
+                # measure φ_J of the new packing and compress it again
+                restarts += 1
+                if restarts > p.max_restarts:
+                    raise PackingFailed(f"phi_J kept moving while compressing to dphi={cur:.3g}")
+                phi_j = self.find_reference(dphi_ref)
+                cur = dphi_ref
         e, w, f, pairs, touching = state(self.pos, self.L, self.diam, self.pot)
         fm = float(np.sqrt((f**2).sum(1)).max())
         rattler, nc = find_rattlers(self.n, pairs, touching)
