@@ -105,6 +105,16 @@ SCHEMA = {
                           lo=1e-14, hi=1.0),
         "workers": Key(0, "int", "worker processes (0: one per core)", lo=0, hi=1024),
     },
+    "spectrum": {
+        "window": Key("hann", "str", "taper of ΔR(t) before the transform: hann (line heights "
+                      "kept, leakage ∝ Δω⁻⁶) or none (the paper's plain integral)",
+                      choices=("hann", "none")),
+        "oversample": Key(4, "int", "grid points per resolution 2π/(n T_k)", lo=1, hi=64),
+        "drop": Key(0.1, "float", "onset: the power fraction at ω_k falls this far below its "
+                    "small-δ value", lo=1e-4, hi=0.9),
+        "contrast": Key(1.0, "float", "lines count as merged into a band below this "
+                        "peak-to-valley contrast [decades]", lo=0.01, hi=10.0),
+    },
 }
 
 

@@ -112,7 +112,7 @@ class _Jammer:
         pairs = build_pairs(self.pos, self.diam, self.L, 0.0)
         k = max_stiffness(self.pos, self.L, self.diam, pairs, self.pot)
         self.dt_max = min(0.5 / math.sqrt(k), 4.0 * self.dt_spring) if k > 0 else self.dt_spring
-        for _ in range(2):
+        for attempt in range(2):
             status, steps, e, w, fm = fire(self.pos, self.L, self.diam, self.pot, self.mobile,
                                            ftol_fire, self.jam_energy,
                                            p.max_fire_steps, self.dt_max, p.skin, frel)
@@ -120,6 +120,8 @@ class _Jammer:
             if status == ZERO_ENERGY or e < self.jam_energy * self.n:
                 return False, False, e, pressure(w, self.L), fm
             if status == MAX_STEPS:
+                if attempt:  # the tightened round: report unstable, let the caller move φ
+                    break
                 raise PackingFailed(f"FIRE did not converge in {p.max_fire_steps} steps "
                                     f"(max force {fm:.2e} at phi={self.phi:.10f})")
             if not full:
@@ -134,7 +136,8 @@ class _Jammer:
                 lam, _ = lowest_mode(self.pos, self.L, self.diam, self.pot, rattler)
                 stable = lam > 0
                 break
-            ftol_fire = max(0.01 * ftol_fire, 0.1 * ftol)
+            # once more with FIRE 100× tighter, but never below 10× the round-off floor
+            ftol_fire = max(0.01 * ftol_fire, 10.0 * ftol)
         e, w, f, _, _ = state(self.pos, self.L, self.diam, self.pot)
         return e >= self.jam_energy * self.n, stable, e, pressure(w, self.L), fm
 
@@ -201,7 +204,8 @@ class _Jammer:
             cur = min(p.compress_factor * cur, dphi)
             self.set_phi(phi_j + cur)
             jammed, stable, e, pr, fm = self.relax()
-            moved = jammed and cur <= 1e-3 and abs(self.dphi_estimate(e, pr) / cur - 1) > 0.1
+            # (*) holds to O(Δφ) on a fixed network; a larger miss means the packing rearranged
+            moved = jammed and abs(self.dphi_estimate(e, pr) / cur - 1) > 0.1 + 3.0 * cur
             if not jammed or moved:
                 # the packing rearranged under compression and its jamming point moved:
                 # measure φ_J of the new packing and compress it again

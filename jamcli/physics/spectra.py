@@ -134,6 +134,33 @@ def _chirp_z(xw, theta0, dtheta, F):
     return out
 
 
+def _weighted_signal(samples, sample_dt, window=None):
+    """(S, C) Δt w_m ΔR_{c,m}: trapezoid weights (× the taper), mean subtracted."""
+    x = _as_signal(samples)
+    dt = float(sample_dt)
+    if not (np.isfinite(dt) and dt > 0):
+        raise ValueError(f"sample_dt must be a positive time, got {sample_dt}")
+    S = x.shape[0]
+    w = np.ones(S)
+    w[0] = w[-1] = 0.5
+    x = x - (w @ x) / w.sum()
+    if window == "hann":
+        w = w * 2.0 * np.sin(np.pi * np.arange(S) / (S - 1)) ** 2
+    elif window is not None:
+        raise ValueError(f"window must be None or 'hann', got {window!r}")
+    return x * (w * dt)[:, None]
+
+
+def parseval_total(samples, sample_dt, window=None):
+    """∫₀^{π/Δt} |R(ω)|² dω [σ⁴ m/ε · √(ε/m)/σ] of the sampled signal, exactly: π/Δt Σ|Δt w x|².
+
+    The discrete Parseval identity; the power a grid up to ω_top captures, divided by this,
+    measures what the grid misses (power above ω_top, or a grid too coarse for the lines).
+    """
+    xw = _weighted_signal(samples, sample_dt, window)
+    return float(np.pi / float(sample_dt) * np.sum(xw * xw))
+
+
 def fourier_transform(samples, sample_dt, omega_grid, method="auto", window=None):
     """(F, C) complex R_c(ω_f) = Δt Σ_m w_m ΔR_{c,m} e^{iω_f t_m} [σ²√(m/ε)], trapezoid rule.
 
@@ -147,22 +174,12 @@ def fourier_transform(samples, sample_dt, omega_grid, method="auto", window=None
     line (main lobe ±4π/T) for leakage falling as (ω − ω_k)⁻⁶ instead of ⁻²: it makes the
     quantifiers sharp. The subtracted mean is the plain trapezoid mean either way.
     """
-    x = _as_signal(samples)
+    xw = _weighted_signal(samples, sample_dt, window)
     dt = float(sample_dt)
-    if not (np.isfinite(dt) and dt > 0):
-        raise ValueError(f"sample_dt must be a positive time, got {sample_dt}")
     om = np.atleast_1d(np.asarray(omega_grid, float))
     if om.ndim != 1 or not np.all(np.isfinite(om)):
         raise ValueError(f"omega_grid must be a finite 1-D array, got shape {om.shape}")
-    S = x.shape[0]
-    w = np.ones(S)
-    w[0] = w[-1] = 0.5
-    x = x - (w @ x) / w.sum()
-    if window == "hann":
-        w = w * 2.0 * np.sin(np.pi * np.arange(S) / (S - 1)) ** 2
-    elif window is not None:
-        raise ValueError(f"window must be None or 'hann', got {window!r}")
-    xw = x * (w * dt)[:, None]
+    S = xw.shape[0]
     step = _uniform_step(om)
     if method == "auto":
         method = "czt" if step is not None else "direct"
@@ -173,7 +190,7 @@ def fourier_transform(samples, sample_dt, omega_grid, method="auto", window=None
     if method != "direct":
         raise ValueError(f"method must be 'auto', 'czt' or 'direct', got {method!r}")
     t = dt * np.arange(S)
-    out = np.empty((om.size, x.shape[1]), complex)
+    out = np.empty((om.size, xw.shape[1]), complex)
     nb = max(1, _BLOCK // S)
     for a in range(0, om.size, nb):
         ph = np.outer(om[a:a + nb], t)

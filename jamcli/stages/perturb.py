@@ -161,8 +161,13 @@ def run(cfg, modes_path, out, deltac_path=None, force=False, quiet=False):
         w.array("omega", omega_all[np.ix_(packs, col)], ("packing", "mode"), chunks=(P, K))
         flag = res["energy_error"] > c["energy_tol"]
         w.array("flag", flag, dims, chunks=(1, K, D))
-        if c["record"]:
+        w.array("omega_max", np.sqrt(g["lambda_max"][...][packs]), ("packing",), chunks=(P,))
+        if c["record"]:  # what a spectrum needs: sampling steps and every harmonic line
             w.array("sample_dt", sample_dt, dims, chunks=(1, K, D))
+            w.array("omega_harmonic", omega_all[packs], ("packing", "harmonic"),
+                    chunks=(P, omega_all.shape[1]))
+        if delta_c is not None:
+            w.array("delta_c", delta_c[packs], ("packing", "mode"), chunks=(P, K))
         metrics = {"runs": int(P * K * D), "packings": P, "modes": K, "deltas": D,
                    "delta_kind": kind, "energy_error": worst(res["energy_error"].ravel()),
                    "flagged": int(flag.sum()), "changed": int(res["changed"].sum()),
@@ -171,7 +176,6 @@ def run(cfg, modes_path, out, deltac_path=None, force=False, quiet=False):
         if c["bisect"]:
             err = delta_ca / delta_c[packs] - 1.0
             w.array("delta_ca", delta_ca, ("packing", "mode"), chunks=(P, K))
-            w.array("delta_c", delta_c[packs], ("packing", "mode"), chunks=(P, K))
             w.array("delta_ca_error", err, ("packing", "mode"), chunks=(P, K))
             ae = np.abs(err[np.isfinite(err)])
             metrics.update(delta_ca_error_max=worst(ae),
