@@ -4,10 +4,11 @@ Usage: PYTHONPATH=. python benchmarks/perturb.py [--quick]
 
 Throughput counts backbone particle-steps (N′ × steps × lanes) per second on one core, one-sided
 spring, Δφ = 1e-5, δ = 1e-10 along a random backbone direction (δ ≪ δ_c: no contact change,
-checked), median of 3 repeats after a warm-up (compile) run. N = 1920 is a 4 × 4 tiling of an
-N = 120 packing (still exactly force balanced and periodic) because the protocol is slow there.
+checked), median of 3 repeats after a warm-up (compile) run. Packings (N = 1920 included) are
+real ``make_packing`` packings, cached in benchmarks/.cache/ (``cached_packing``).
 """
 
+import os
 import sys
 import time
 
@@ -20,22 +21,34 @@ from jamcli.physics.neighbors import build_pairs
 from jamcli.physics.potentials import SPRING
 from jamcli.physics.protocol import make_packing
 
+CACHE = os.path.join(os.path.dirname(os.path.abspath(__file__)), ".cache")
 
-def packing(n, seed=1):
-    if n == 1920:
-        p = packing(120, seed)
-        L = p["box"]
-        shifts = np.array([(a, b) for a in range(4) for b in range(4)], float) * L
-        pos = (p["positions"][None] + shifts[:, None]).reshape(-1, 2)
-        return dict(positions=pos, diameters=np.tile(p["diameters"], 16), box=4 * L)
-    for sd in range(seed, seed + 5):
+
+def cached_packing(n, dphi=1e-5, seed=0, pot=SPRING, tries=5):
+    """A stable spring packing from ``make_packing(n, dphi, pot, seed')`` for the first seed'
+    ≥ seed that passes its checks, cached as benchmarks/.cache/pack_<n>_<dphi>_s<seed>.npz
+    (N = 1920 takes ≈ 1 min). Returns (dict, wall seconds of the make_packing call that made it,
+    NaN when read from the cache)."""
+    os.makedirs(CACHE, exist_ok=True)
+    for sd in range(seed, seed + tries):
+        path = os.path.join(CACHE, f"pack_{n}_{dphi:.0e}_s{sd}.npz")
+        if os.path.exists(path):
+            with np.load(path) as z:
+                return {k: (z[k] if z[k].ndim else z[k].item()) for k in z.files}, float("nan")
+        t = time.perf_counter()
         try:
-            p = make_packing(n, 1e-5, SPRING, sd)
+            p = make_packing(n, dphi, pot, sd)
         except Exception:
             continue
+        wall = time.perf_counter() - t
         if "reason" not in p:
-            return p
+            np.savez(path, **{k: np.asarray(v) for k, v in p.items()})
+            return p, wall
     raise RuntimeError(f"no packing for N={n}")
+
+
+def packing(n, seed=0):
+    return cached_packing(n, 1e-5, seed)[0]
 
 
 def hessian(p, sysm):

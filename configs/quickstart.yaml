@@ -14,6 +14,8 @@ deltac:
   form: true       # also look for new contacts forming first
 perturb:
   modes: [6]       # the mode of the paper's Fig. 1b
-  delta: {ratio: [0.01, 0.1, 0.5, 0.9, 0.99, 1.01, 1.1, 2, 10, 100, 1000]}   # δ/δ_c across δ_c
+  delta: {from: 1.0e-8, to: 1.0e-2, num: 49}   # δ [σ], log-spaced across δ_c
   oscillations: 170
   contact: one-sided
+spectrum:
+  window: hann     # taper before the transform (line heights kept, leakage suppressed)

@@ -135,8 +135,55 @@ def perturb(modes_store, deltac_store, config_path, sets, out, force, quiet):
     _say(stage.run(cfg, modes_store, out, deltac_path=deltac_store, force=force, quiet=quiet))
 
 
+@main.command()
+@click.argument("perturb_store", type=click.Path())
+@click.option("--reference", "reference", type=click.Path(),
+              help="Another spectrum store of the same modes (e.g. two-sided contacts): "
+                   "stores the ratio of its onset amplitude to this one's.")
+@click.option("--png", type=click.Path(dir_okay=False),
+              help="Also draw log10|R(ω)|² over (log10 δ, ω) (needs the `plot` extra).")
+@CONFIG
+@SET
+@OUT
+@FORCE
+def spectrum(perturb_store, reference, png, config_path, sets, out, force):
+    """Power spectra |R(ω)|² [σ⁴m/ε] of the runs recorded in PERTURB_STORE, ω in √(ε/m)/σ.
+
+    Config section `spectrum`: window (hann | none), oversample (grid points per 2π/(nT_k)),
+    drop (onset threshold on the power fraction at ω_k), contrast (band threshold, decades).
+    """
+    from . import config
+    from .stages import spectrum as stage
+
+    cfg = config.load(config_path, sets)
+    _say(stage.run(cfg, perturb_store, out, reference=reference, force=force))
+    if png:
+        from .figures import draw
+
+        _say(draw([out], png))
+
+
+@main.command()
+@click.argument("stores", nargs=-1, required=True, type=click.Path())
+@OUT
+@click.option("--packing", default=0, show_default=True, help="Packing index to draw.")
+@click.option("--mode", "mode", default=None, type=int,
+              help="Mode k (1-based) to draw: arrows on a packing, the map of a spectrum.")
+def plot(stores, out, packing, mode):
+    """Draw the natural figure of a store as a PNG (several deltac stores: Fig. 3).
+
+    pack/modes: the packing (rattlers marked, a mode's displacement field); perturb: A_k^k and
+    ΔN_c against δ, δ_c^a against δ_c; spectrum: log10|R(ω)|² over (log10 δ, ω); deltac:
+    P(δ_c) scaled by Δφ/N; scaling: ⟨δ_c⟩ and E* against N. Needs the `plot` extra.
+    """
+    from .figures import draw
+
+    _say(draw(stores, out, packing=packing, mode=mode))
+
+
 #: Stages in pipeline order: (name, upstream stage whose store it reads).
-PIPELINE = (("pack", None), ("modes", "pack"), ("deltac", "modes"), ("perturb", "modes"))
+PIPELINE = (("pack", None), ("modes", "pack"), ("deltac", "modes"), ("perturb", "modes"),
+            ("spectrum", "perturb"))
 
 
 @main.command()
@@ -155,6 +202,7 @@ def run(scene, outdir, sets, force, quiet):
     from .stages import modes as modes_stage
     from .stages import pack as pack_stage
     from .stages import perturb as perturb_stage
+    from .stages import spectrum as spectrum_stage
 
     wanted = set(config.read_yaml(scene)) | {s.split(".", 1)[0] for s in sets}
     if "spectrum" in wanted:  # a spectrum needs trajectories: only then are they recorded
@@ -166,6 +214,7 @@ def run(scene, outdir, sets, force, quiet):
         "deltac": lambda out, up: deltac_stage.run(cfg, up, out, force=force, quiet=quiet),
         "perturb": lambda out, up: perturb_stage.run(cfg, up, out, deltac_path=done.get(
             "deltac"), force=force, quiet=quiet),
+        "spectrum": lambda out, up: spectrum_stage.run(cfg, up, out, force=force),
     }
     Path(outdir).mkdir(parents=True, exist_ok=True)
     done = {}
@@ -177,7 +226,17 @@ def run(scene, outdir, sets, force, quiet):
         done[name] = out
     if not done:
         raise click.UsageError(f"{scene} names no stage ({', '.join(n for n, _ in PIPELINE)})")
-    _say("outputs: " + ", ".join(done.values()))
+    outputs = list(done.values())
+    last = next(n for n, _ in reversed(PIPELINE) if n in done)
+    try:
+        from .figures import draw
+
+        png = str(Path(outdir) / f"{last}.png")
+        _say(draw([done[last]], png))
+        outputs.append(png)
+    except ImportError as exc:  # the plot extra is optional
+        _say(f"no figure: {exc}")
+    _say("outputs: " + ", ".join(outputs))
 
 
 @main.command()

@@ -75,7 +75,7 @@ def run(cfg, modes_path, out, deltac_path=None, force=False, quiet=False):
     kind, grid = delta_grid(c["delta"])
     inputs = [input_ref(modes_path, meta)]
     delta_c = None
-    if kind != "absolute" or c["bisect"]:
+    if deltac_path is not None or kind != "absolute" or c["bisect"]:
         if deltac_path is None:
             raise UsageError("this scene needs δ_c (a ratio/offset δ grid or bisect): "
                              "pass --deltac DELTAC.zarr")

@@ -1,0 +1,83 @@
+"""Each store's natural figure (``jamcli plot``): read the store, call ``plots``, save a PNG.
+
+Stores are read here and only arrays go to ``plots``, which knows nothing about zarr.
+"""
+
+import numpy as np
+
+from .errors import UsageError
+from .store import open_store
+
+
+def _packing_fig(g, packing, mode, plots):
+    m = packing
+    if m >= g["positions"].shape[0]:
+        raise UsageError(f"packing {m} out of range (the store holds "
+                         f"{g['positions'].shape[0]})")
+    names = list(g.array_keys())
+    rattler = g["rattler"][m] if "rattler" in names else None
+    vec, title = None, f"packing {m}"
+    if mode is not None:
+        if "vectors" not in names:
+            raise UsageError("--mode needs a modes store (this one holds no eigenvectors)")
+        k = np.searchsorted(g["mode"][...], mode)
+        if k >= g["mode"].shape[0] or g["mode"][k] != mode:
+            raise UsageError(f"mode {mode} is not in this store")
+        vec = g["vectors"][m, k]
+        title += f", mode {mode} (ω = {g['omega'][m, k]:.4g} √(ε/m)/σ)"
+    return plots.packing_figure(g["positions"][m], g["diameters"][m], float(g["box"][m]),
+                                rattler=rattler, mode=vec, title=title)
+
+
+def draw(stores, out, packing=0, mode=None):
+    """Draw the figure for ``stores`` (one store, or several deltac stores) into ``out``."""
+    from . import plots
+
+    opened = [open_store(s) for s in stores]
+    stage = opened[0][1]["stage"]
+    if len(opened) > 1 and {m["stage"] for _, m in opened} != {"deltac"}:
+        raise UsageError("several stores can only be drawn together when all are deltac stores")
+    g, meta = opened[0]
+    a = packing
+    if stage in ("pack", "modes"):
+        fig = _packing_fig(g, packing, mode, plots)
+    elif stage == "spectrum":
+        ks = g["mode"][...]
+        k = 0 if mode is None else int(np.searchsorted(ks, mode))
+        if k >= ks.size or (mode is not None and ks[k] != mode):
+            raise UsageError(f"mode {mode} is not in this store (it holds {ks.tolist()})")
+        names = list(g.array_keys())
+        amp = g["amplitude"][a, k]
+        order = np.argsort(amp)
+        dc = float(g["delta_c"][a, k]) if "delta_c" in names else None
+        fig = plots.spectrum_map_figure(
+            amp[order], g["omega_grid"][...], g["power"][a, k][order],
+            g["omega_harmonic"][a][np.isfinite(g["omega_harmonic"][a])],
+            omega_k=float(g["omega"][a, k]), delta_c=dc,
+            title=f"mode {int(ks[k])}, {meta['config']['perturb']['contact']}, "
+                  f"n = {meta['config']['perturb']['oscillations']}")
+    elif stage == "perturb":
+        names = list(g.array_keys())
+        if "delta_ca" in names:
+            fig = plots.deltac_comparison_figure(g["delta_c"][a], g["delta_ca"][a])
+        else:
+            amp = g["amplitude"][a]
+            order = np.argsort(amp[0])
+            fig = plots.harmonicity_figure(amp[0][order], g["A"][a][:, order],
+                                           g["delta_nc"][a][:, order], g["mode"][...])
+    elif stage == "deltac":
+        groups = []
+        for gg, mm in opened:
+            pk = mm["config"]["pack"]
+            groups.append({"N": pk["N"], "dphi": pk["dphi"], "delta_c": gg["delta_c"][...]})
+        fig = plots.deltac_distribution_figure(groups)
+    elif stage == "scaling":
+        groups = [{"N": n, "dphi": d, "delta_c_mean": m, "delta_c_err": s, "E_star": e,
+                   "E_star_err": se} for n, d, m, s, e, se in zip(
+            g["N"][...], g["dphi"][...], g["mean_delta_c"][...], g["se_delta_c"][...],
+            g["E_star"][...], g["se_E_star"][...])]
+        fig = plots.deltac_scaling_figure(groups)
+    else:
+        raise UsageError(f"no figure for `{stage}` stores")
+    plots.save(fig, out)
+    return f"figure: {stage} → {out}"

@@ -1,0 +1,148 @@
+"""`spectrum` stage: power spectra |R(ω)|² of recorded perturbation runs, and what Fig. 1 shows.
+
+|R(ω)|² = Σ_coordinates |∫₀^{nT_k} e^{iωt} ΔR(t) dt|² (ΔR = R − ⟨R⟩_t), on one frequency grid
+fine enough to separate neighbouring harmonic eigenfrequencies (the run length is reported
+when it cannot). By default ΔR is tapered (Hann, mean one: line heights unchanged, leakage
+∝ Δω⁻⁶ instead of Δω⁻²) so that the quantifiers are sharp; ``window: none`` gives the paper's
+plain integral. Quantified per (packing, mode): the fraction of power at ω_k against δ, the
+onset amplitude where it first drops (against δ_c), the log-log slope of the power on the
+harmonic lines just above onset (the paper: ~ω⁻²), and the δ where the lines merge into a
+continuous band. The stage's error is the discrete-Parseval defect: the fraction of each run's
+power (∫₀^{π/Δt}|R|²dω, exact) that the grid up to 1.2 ω_max does not capture.
+"""
+
+import time
+
+import numpy as np
+
+from ..errors import UsageError
+from ..physics import spectra as sp
+from ..store import StoreWriter, input_ref, open_store
+from .common import worst
+
+
+def _halfwidth(omega_k, harmonic, resolution):
+    """Window around ω_k: 3 resolutions, at most half the gap to the nearest other line."""
+    other = harmonic[np.abs(harmonic - omega_k) > 1e-9 * harmonic.max()]
+    gap = np.min(np.abs(other - omega_k)) if other.size else np.inf
+    return min(3.0 * resolution, 0.5 * gap)
+
+
+def run(cfg, perturb_path, out, reference=None, force=False):
+    """Spectra of every recorded run in the perturb store; return the summary text."""
+    t0 = time.perf_counter()
+    g, meta = open_store(perturb_path, "perturb")
+    if "trajectories" not in list(g.group_keys()):
+        raise UsageError(f"{perturb_path} holds no trajectories: rerun perturb with "
+                         "--set perturb.record=true (a scene with a spectrum section sets it)")
+    c = cfg.as_dict()["spectrum"]
+    window = None if c["window"] == "none" else c["window"]
+    n = meta["config"]["perturb"]["oscillations"]
+    amp = g["amplitude"][...]
+    P, K, D = amp.shape
+    omega = g["omega"][...]
+    harm = g["omega_harmonic"][...]
+    omax = g["omega_max"][...]
+    sdt = g["sample_dt"][...]
+    t_total = n * 2 * np.pi / omega
+    grid, info = sp.frequency_grid(harm[np.isfinite(harm)], float(t_total.max()),
+                                   float(omax.max()), oversample=c["oversample"])
+    resolved = []
+    for a in range(P):
+        for k in range(K):
+            _, inf = sp.frequency_grid(harm[a][np.isfinite(harm[a])], float(t_total[a, k]),
+                                       float(omax[a]), oversample=1)
+            resolved.append((a, k, inf))
+    traj = g["trajectories"]
+    power = np.zeros((P, K, D, grid.size))
+    defect = np.zeros((P, K, D))
+    for a in range(P):
+        for k in range(K):
+            for d in range(D):
+                s = traj[f"p{a}_k{k}_d{d}"][...]
+                power[a, k, d] = sp.power_spectrum(s, sdt[a, k, d], grid, window=window)
+                tot = sp.parseval_total(s, sdt[a, k, d], window=window)
+                got = np.trapezoid(power[a, k, d], grid) if hasattr(np, "trapezoid") else \
+                    np.trapz(power[a, k, d], grid)
+                defect[a, k, d] = abs(1.0 - got / tot) if tot > 0 else 0.0
+    frac = np.full((P, K, D), np.nan)
+    onset = np.full((P, K), np.nan)
+    slope = np.full((P, K), np.nan)
+    merge = np.full((P, K), np.nan)
+    contrast = np.full((P, K, D), np.nan)
+    for a in range(P):
+        h = harm[a][np.isfinite(harm[a])]
+        for k in range(K):
+            res = 2 * np.pi / t_total[a, k]
+            hw = _halfwidth(omega[a, k], h, res)
+            order = np.argsort(amp[a, k])
+            frac[a, k] = sp.power_fraction_at(grid, power[a, k], omega[a, k], hw)
+            onset[a, k] = sp.onset_amplitude(amp[a, k][order], frac[a, k][order], c["drop"])
+            gaps = np.diff(np.unique(np.round(h, 12)))
+            hw_lines = min(3.0 * res, 0.5 * gaps.min()) if gaps.size else 3.0 * res
+            contrast[a, k] = sp.line_contrast(grid, power[a, k], h, hw_lines)
+            merge[a, k] = sp.band_merge_amplitude(amp[a, k], contrast[a, k], c["contrast"],
+                                                  after=onset[a, k] if np.isfinite(
+                                                      onset[a, k]) else None)
+            if np.isfinite(onset[a, k]):
+                d0 = int(np.flatnonzero(amp[a, k] >= onset[a, k])[0])
+                slope[a, k] = sp.line_power_slope(grid, power[a, k, d0], h, hw_lines,
+                                                  exclude=omega[a, k])[0]
+    has_dc = "delta_c" in list(g.array_keys())
+    ratio_dc = onset / g["delta_c"][...] if has_dc else None
+    ref_ratio = None
+    inputs = [input_ref(perturb_path, meta)]
+    if reference is not None:
+        rg, rmeta = open_store(reference, "spectrum")
+        ref_ratio = rg["onset"][...] / onset if rg["onset"].shape == onset.shape else None
+        if ref_ratio is None:
+            raise UsageError(f"{reference} has onsets of shape {rg['onset'].shape}, "
+                             f"this run {onset.shape}: compare runs of the same modes")
+        inputs.append(input_ref(reference, rmeta))
+    unresolved = [f"packing {a} mode {int(g['mode'][k])}: run {t_total[a, k]:.3g}, needs "
+                  f"{i['t_needed']:.3g} σ√(m/ε)" for a, k, i in resolved if not i["resolved"]]
+    config = {**meta["config"], "spectrum": c}
+    with StoreWriter(out, "spectrum", config, inputs, force=force) as w:
+        dims = ("packing", "mode", "delta")
+        w.array("omega_grid", grid, ("omega",), chunks=(grid.size,))
+        w.array("power", power, dims + ("omega",), chunks=(1, 1, D, grid.size))
+        w.array("omega_harmonic", harm, ("packing", "harmonic"), chunks=harm.shape)
+        w.array("omega", omega, ("packing", "mode"), chunks=omega.shape)
+        w.array("mode", g["mode"][...], ("mode",), chunks=(K,))
+        w.array("amplitude", amp, dims, chunks=(1, K, D))
+        w.array("fraction", frac, dims, chunks=(1, K, D))
+        w.array("line_contrast", contrast, dims, chunks=(1, K, D))
+        w.array("onset", onset, ("packing", "mode"), chunks=onset.shape)
+        w.array("line_slope", slope, ("packing", "mode"), chunks=slope.shape)
+        w.array("band_merge", merge, ("packing", "mode"), chunks=merge.shape)
+        w.array("parseval_defect", defect, dims, chunks=(1, K, D))
+        if has_dc:
+            w.array("delta_c", g["delta_c"][...], ("packing", "mode"), chunks=onset.shape)
+            w.array("onset_over_delta_c", ratio_dc, ("packing", "mode"), chunks=onset.shape)
+        if ref_ratio is not None:
+            w.array("reference_onset_ratio", ref_ratio, ("packing", "mode"), chunks=onset.shape)
+        metrics = {"runs": int(P * K * D), "grid_points": int(grid.size),
+                   "grid_spacing": info["spacing"], "resolved": not unresolved,
+                   "unresolved": unresolved[:20], "parseval_defect": worst(defect.ravel()),
+                   "onset_median": float(np.nanmedian(onset)) if np.isfinite(onset).any()
+                   else float("nan"),
+                   "line_slope_median": float(np.nanmedian(slope)) if np.isfinite(slope).any()
+                   else float("nan")}
+        if has_dc:
+            metrics["onset_over_delta_c"] = ratio_dc.ravel().tolist()[:50]
+        if ref_ratio is not None:
+            metrics["reference_onset_ratio"] = ref_ratio.ravel().tolist()[:50]
+        wall = time.perf_counter() - t0
+        w.finish(metrics, wall)
+    parts = [f"spectrum: {P * K * D} runs on {grid.size} frequencies (Δω = "
+             f"{info['spacing']:.2e})"]
+    if unresolved:
+        parts.append(f"RUN TOO SHORT to resolve neighbouring lines for {len(unresolved)} "
+                     f"mode(s) ({unresolved[0]})")
+    parts.append(f"onset δ = {metrics['onset_median']:.3g} σ"
+                 + (f" = {np.nanmedian(ratio_dc):.3g} δ_c" if has_dc else ""))
+    if ref_ratio is not None:
+        parts.append(f"reference/this onset = {np.nanmedian(ref_ratio):.3g}")
+    parts.append(f"line slope {metrics['line_slope_median']:.2f}")
+    parts.append(f"Parseval defect ≤ {metrics['parseval_defect']:.1e}")
+    return "; ".join(parts) + f"; wall {wall:.2f} s → {out}"
