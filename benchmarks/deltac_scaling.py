@@ -230,8 +230,9 @@ def main(argv=None):
           f"E* free fit {fe['chi2_red_free']:.1f}")
 
     print("\nper Δφ (fits over N only)")
-    print(f"{'Δφ':>7} {'λ':>7} {'± ':>6} {'β':>7} {'± ':>6} {'α pooled':>9} {'± ':>5}"
-          f"   [α pooled: tail slope of P(x), x = δ_c N/Δφ, all N pooled]")
+    print(f"{'Δφ':>7} {'λ':>7} {'± ':>6} {'β':>7} {'± ':>6} {'α pooled':>9} {'± ':>5} "
+          f"{'|α|−1':>6}   [α pooled: tail slope of P(x), x = δ_c N/Δφ, all N pooled; "
+          f"a tail δ^−|α| cut off below at Δφ/N gives ⟨δ_c⟩ ∝ N^−(|α|−1)]")
     for dphi in sorted(set(R["dphi"]), reverse=True):
         s = R["dphi"] == dphi
         if s.sum() >= 3:
@@ -243,7 +244,8 @@ def main(argv=None):
                             if r["dphi"] == dphi])
         t = tail_slope(x[np.isfinite(x)])
         print(f"{dphi:>7.0e} {fd['lam']:>7.3f} {fd['lam_err']:>6.3f} {fes['beta']:>7.3f} "
-              f"{fes['beta_err']:>6.3f} {t['alpha']:>9.2f} {t['alpha_err']:>5.2f}")
+              f"{fes['beta_err']:>6.3f} {t['alpha']:>9.2f} {t['alpha_err']:>5.2f} "
+              f"{abs(t['alpha']) - 1:>6.2f}")
     print("\nper N (fit over Δφ only)")
     print(f"{'N':>5} {'a':>7} {'± ':>6} {'γ (E* ∝ Δφ^γ)':>14} {'± ':>6}")
     for n in sorted(set(R["N"])):

@@ -206,3 +206,98 @@ def lowest_mode(pos, L, diam, pot, rattler):
         lam, x = w[0], v[:, 0]
     vec[dof[2:]] = x
     return float(lam), vec.reshape(n, 2)
+
+
+@njit(cache=True)
+def _pair_force(pos, L, diam, pairs, pot, p):
+    """Force on pair entry p's first particle i (the second gets minus it)."""
+    i = pairs[p, 0]
+    j = pairs[p, 1]
+    dx = pos[j, 0] - pos[i, 0] + pairs[p, 2] * L
+    dy = pos[j, 1] - pos[i, 1] + pairs[p, 3] * L
+    s = 0.5 * (diam[i] + diam[j])
+    r2 = dx * dx + dy * dy
+    if r2 >= s * s or r2 == 0.0:
+        return 0.0, 0.0
+    r = np.sqrt(r2)
+    dv = pair_terms(pot, r, s)[1]
+    return dv * dx / r, dv * dy / r
+
+
+@njit(cache=True)
+def _force_on(pos, L, diam, pairs, pot, count, inc, q):
+    """Net force on particle q from its incident pair entries."""
+    fx = 0.0
+    fy = 0.0
+    for a in range(count[q], count[q + 1]):
+        p = inc[a]
+        gx, gy = _pair_force(pos, L, diam, pairs, pot, p)
+        if pairs[p, 0] == q:
+            fx += gx
+            fy += gy
+        if pairs[p, 1] == q:
+            fx -= gx
+            fy -= gy
+    return fx, fy
+
+
+@njit(cache=True)
+def _local_sq(pos, L, diam, pairs, pot, count, inc, i, use_max):
+    """Σ |F_q|² (or max |F_q|² if ``use_max``) over q = i and its pair partners."""
+    fx, fy = _force_on(pos, L, diam, pairs, pot, count, inc, i)
+    tot = fx * fx + fy * fy
+    for a in range(count[i], count[i + 1]):
+        p = inc[a]
+        q = pairs[p, 1] if pairs[p, 0] == i else pairs[p, 0]
+        if q != i:
+            fx, fy = _force_on(pos, L, diam, pairs, pot, count, inc, q)
+            f2 = fx * fx + fy * fy
+            tot = max(tot, f2) if use_max else tot + f2
+    return tot
+
+
+@njit(cache=True)
+def ulp_polish(pos, L, diam, pairs, pot, sweeps):
+    """Greedy last-bit descent on the float64 grid of positions (modified in place).
+
+    Once Newton has reached the round-off floor (~ V″ ulp(L)), force balance is decided by
+    which representable positions are chosen: each coordinate is moved by one ulp along its
+    force while that lowers Σ|F|² over the particle and its partners. Matters for stiff
+    potentials (rlj, V″ = 72 ε/σ² at contact). Returns the number of accepted moves.
+    """
+    n = pos.shape[0]
+    npair = pairs.shape[0]
+    count = np.zeros(n + 1, dtype=np.int64)
+    for p in range(npair):
+        count[pairs[p, 0] + 1] += 1
+        count[pairs[p, 1] + 1] += 1
+    for i in range(n):
+        count[i + 1] += count[i]
+    fill = count[:-1].copy()
+    inc = np.empty(2 * npair, dtype=np.int64)
+    for p in range(npair):
+        inc[fill[pairs[p, 0]]] = p
+        fill[pairs[p, 0]] += 1
+        inc[fill[pairs[p, 1]]] = p
+        fill[pairs[p, 1]] += 1
+    moves = 0
+    for use_max in (False, True):  # first the sum of squares, then the local maximum
+        for _ in range(sweeps):
+            changed = False
+            for i in range(n):
+                for d in range(2):
+                    fx, fy = _force_on(pos, L, diam, pairs, pot, count, inc, i)
+                    fd = fx if d == 0 else fy
+                    if fd == 0.0:
+                        continue
+                    x0 = pos[i, d]
+                    before = _local_sq(pos, L, diam, pairs, pot, count, inc, i, use_max)
+                    pos[i, d] = np.nextafter(x0, np.inf if fd > 0 else -np.inf)
+                    if _local_sq(pos, L, diam, pairs, pot, count, inc, i, use_max) < before:
+                        moves += 1
+                        changed = True
+                    else:
+                        pos[i, d] = x0
+            if not changed:
+                break
+    return moves

@@ -29,6 +29,7 @@ from .minimize import (
     max_stiffness,
     newton_polish,
     state,
+    ulp_polish,
 )
 from .neighbors import build_pairs
 from .potentials import EXPONENT, SPRING, STIFFNESS, pair_terms
@@ -214,12 +215,16 @@ class _Jammer:
                     raise PackingFailed(f"phi_J kept moving while compressing to dphi={cur:.3g}")
                 phi_j = self.find_reference(dphi_ref)
                 cur = dphi_ref
-        e, w, f, pairs, touching = state(self.pos, self.L, self.diam, self.pot)
+        # the stored positions live in [0, L): wrap, then choose their last bits
+        pos = self.pos - np.floor(self.pos / self.L) * self.L
+        pos[pos >= self.L] = 0.0
+        ulp_polish(pos, self.L, self.diam, build_pairs(pos, self.diam, self.L, 0.0), self.pot,
+                   20)
+        self.pos = pos
+        e, w, f, pairs, touching = state(pos, self.L, self.diam, self.pot)
         fm = float(np.sqrt((f**2).sum(1)).max())
         rattler, nc = find_rattlers(self.n, pairs, touching)
         nb = int((~rattler).sum())
-        pos = self.pos - np.floor(self.pos / self.L) * self.L
-        pos[pos >= self.L] = 0.0
         out = dict(positions=pos, diameters=self.diam, box=self.L, phi=self.phi, phi_J=phi_j,
                    energy=e, pressure=pressure(w, self.L), max_force=fm,
                    n_backbone=nb, n_contacts=nc, fire_steps=self.fire_steps,
