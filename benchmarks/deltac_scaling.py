@@ -94,9 +94,10 @@ def cell(exe, out_dir, n, dphi, a, log):
     """Make (or reuse) the pack → modes → deltac chain of one (N, Δφ); return a row dict."""
     d = out_dir / f"N{n}_dphi{dphi:.0e}"
     d.mkdir(parents=True, exist_ok=True)
-    want = {"N": n, "dphi": dphi, "packings": a.packings, "seed": a.seed}
+    m = a.packings_for.get(n, a.packings)
+    want = {"N": n, "dphi": dphi, "packings": m, "seed": a.seed}
     sets = ["--set", f"pack.N={n}", "--set", f"pack.dphi={dphi!r}",
-            "--set", f"pack.packings={a.packings}", "--set", f"pack.seed={a.seed}"]
+            "--set", f"pack.packings={m}", "--set", f"pack.seed={a.seed}"]
     sets += wk("pack", a)
     P, Mo, D = d / "pack.zarr", d / "modes.zarr", d / "deltac.zarr"
     saved = d / "modes_meta.json"  # provenance of a modes store dropped by --drop-modes
@@ -132,7 +133,9 @@ def cell(exe, out_dir, n, dphi, a, log):
     row.update(
         pack_meta=mp, modes_meta=mm, deltac_meta=md, delta_c=dc,
         M=mt["packings"], ok=mt["ok"], K=mt["modes"],
-        mean=mt["mean_delta_c"], se=mt["se_delta_c"], E=mt["E_star"], seE=mt["se_E_star"],
+        mean=mt["mean_delta_c"], se=mt["se_delta_c"],
+        median=float(np.nanmedian(np.where(np.isfinite(dc), dc, np.nan))),
+        E=mt["E_star"], seE=mt["se_E_star"],
         alpha=mt["tail_slope"], alpha_err=mt["tail_slope_err"],
         n_form=int((ev == 1).sum()), n_events=int((ev >= 0).sum()),
         pack_ok=mp["metrics"]["ok"], pack_fail=mp["metrics"].get("failures", {}),
@@ -156,6 +159,8 @@ def main(argv=None):
     ap.add_argument("--N", type=int, nargs="+", default=[30, 60, 120, 240, 480, 960])
     ap.add_argument("--dphi", type=float, nargs="+", default=[1e-7, 1e-5, 1e-3, 1e-2])
     ap.add_argument("--packings", type=int, default=10, help="packings (seeds) per (N, Δφ)")
+    ap.add_argument("--packings-at", nargs="+", default=[], metavar="N:M",
+                    help="override --packings for some sizes, e.g. 960:4")
     ap.add_argument("--seed", type=int, default=0, help="first seed")
     ap.add_argument("--workers", type=int, default=None,
                     help="worker processes per stage (default: the stages' own, one per core)")
@@ -169,11 +174,13 @@ def main(argv=None):
     ap.add_argument("--drop-modes", action="store_true",
                     help="delete each modes store once its deltac store is written")
     a = ap.parse_args(argv)
+    a.packings_for = {int(k): int(v) for k, v in (x.split(":") for x in a.packings_at)}
     exe = jamcli_exe()
     a.out_dir.mkdir(parents=True, exist_ok=True)
     log = open(a.out_dir / "commands.log", "a")
     t_start = time.perf_counter()
-    print(f"deltac scaling: N = {a.N}, Δφ = {a.dphi}, {a.packings} packings from seed {a.seed}; "
+    print(f"deltac scaling: N = {a.N}, Δφ = {a.dphi}, {a.packings} packings from seed {a.seed}"
+          f"{' (' + ', '.join(a.packings_at) + ')' if a.packings_at else ''}; "
           f"stores in {a.out_dir}", flush=True)
     rows, crashes = [], []
     for n in a.N:
@@ -204,7 +211,8 @@ def main(argv=None):
     print("\nper (N, Δφ)   [⟨δ_c⟩ in σ, E* = ⟨ω_k² δ_c²⟩ in ε; se over packings; α = fitted slope "
           "of log P(δ_c) over the upper half of δ_c]")
     hdr = (f"{'N':>5} {'Δφ':>7} {'ok/M':>6} {'modes Σ':>7} {'⟨δ_c⟩':>10} {'± se':>8} "
-           f"{'⟨δ_c⟩N/Δφ':>10} {'E*':>10} {'± se':>8} {'E*/Δφ²':>9} {'α':>6} {'± ':>5} "
+           f"{'⟨δ_c⟩N/Δφ':>10} {'med N/Δφ':>9} {'E*':>10} {'± se':>8} {'E*/Δφ²':>9} "
+           f"{'α':>6} {'± ':>5} "
            f"{'form first':>12} {'eig res':>8} {'orth':>8}")
     print(hdr)
     print("-" * len(hdr))
@@ -212,6 +220,7 @@ def main(argv=None):
         frac = r["n_form"] / max(r["n_events"], 1)
         print(f"{r['N']:>5} {r['dphi']:>7.0e} {r['ok']:>2}/{r['M']:<3} {r['n_events']:>7d} "
               f"{r['mean']:>10.3e} {r['se']:>8.1e} {r['mean'] * r['N'] / r['dphi']:>10.3f} "
+              f"{r['median'] * r['N'] / r['dphi']:>9.3f} "
               f"{r['E']:>10.3e} {r['seE']:>8.1e} {r['E'] / r['dphi'] ** 2:>9.3f} "
               f"{r['alpha']:>6.2f} {r['alpha_err']:>5.2f} "
               f"{r['n_form']:>4d} ({frac:>5.1%}) "
@@ -228,9 +237,19 @@ def main(argv=None):
     print(fmt_fit("β′  (same free fit)", fe["beta_free"], fe["beta_free_err"], PAPER["beta"]))
     print(f"  χ²_red: ⟨δ_c⟩ fit {sm['chi2_red_delta']:.1f}, E* fit {sm['chi2_red_E']:.1f}, "
           f"E* free fit {fe['chi2_red_free']:.1f}")
+    med = np.array([r["median"] for r in rows])
+    fm = fit_delta_scaling(med, None, R["N"], R["dphi"])
+    print(fmt_fit("a_med (median δ_c, unweighted)", fm["a"], fm["a_err"], PAPER["a"]))
+    print(fmt_fit("λ_med", fm["lam"], fm["lam_err"], PAPER["lambda"]))
+    print("  if the paper's eigenvectors are normalised to Σ_i |e_i|² = N (δ' = δ/√N) and E* is\n"
+          "  per particle (E' = E*/N, the Fig. 3b caption), its exponents are λ' = λ + 1/2,\n"
+          "  β' = β + 1:")
+    print(fmt_fit("λ' = λ + 1/2", sm["lambda"] + 0.5, sm["lambda_err"], PAPER["lambda"]))
+    print(fmt_fit("β' = β + 1", sm["beta"] + 1.0, sm["beta_err"], PAPER["beta"]))
 
     print("\nper Δφ (fits over N only)")
-    print(f"{'Δφ':>7} {'λ':>7} {'± ':>6} {'β':>7} {'± ':>6} {'α pooled':>9} {'± ':>5} "
+    print(f"{'Δφ':>7} {'λ':>7} {'± ':>6} {'λ_med':>6} {'± ':>5} {'β':>7} {'± ':>6} "
+          f"{'α pooled':>9} {'± ':>5} "
           f"{'|α|−1':>6}   [α pooled: tail slope of P(x), x = δ_c N/Δφ, all N pooled; "
           f"a tail δ^−|α| cut off below at Δφ/N gives ⟨δ_c⟩ ∝ N^−(|α|−1)]")
     for dphi in sorted(set(R["dphi"]), reverse=True):
@@ -238,12 +257,15 @@ def main(argv=None):
         if s.sum() >= 3:
             fd = fit_delta_scaling(R["mean"][s], R["se"][s], R["N"][s], R["dphi"][s])
             fes = fit_energy_scaling(R["E"][s], R["seE"][s], R["N"][s], R["dphi"][s])
+            fdm = fit_delta_scaling(med[s], None, R["N"][s], R["dphi"][s])
         else:
-            fd = fes = {"lam": np.nan, "lam_err": np.nan, "beta": np.nan, "beta_err": np.nan}
+            fd = fes = fdm = {"lam": np.nan, "lam_err": np.nan, "beta": np.nan,
+                              "beta_err": np.nan}
         x = np.concatenate([(r["delta_c"] * r["N"] / r["dphi"]).ravel() for r in rows
                             if r["dphi"] == dphi])
         t = tail_slope(x[np.isfinite(x)])
-        print(f"{dphi:>7.0e} {fd['lam']:>7.3f} {fd['lam_err']:>6.3f} {fes['beta']:>7.3f} "
+        print(f"{dphi:>7.0e} {fd['lam']:>7.3f} {fd['lam_err']:>6.3f} {fdm['lam']:>6.3f} "
+              f"{fdm['lam_err']:>5.3f} {fes['beta']:>7.3f} "
               f"{fes['beta_err']:>6.3f} {t['alpha']:>9.2f} {t['alpha_err']:>5.2f} "
               f"{abs(t['alpha']) - 1:>6.2f}")
     print("\nper N (fit over Δφ only)")
@@ -291,7 +313,8 @@ def main(argv=None):
         sel = [r for r in rows if r["N"] in a.fig_N] or rows
         f1 = deltac_distribution_figure(
             [{"N": r["N"], "dphi": r["dphi"], "delta_c": r["delta_c"]} for r in sel],
-            title=rf"$P(\delta_c)$ collapse, {a.packings} packings per curve")
+            title=rf"$P(\delta_c)$ collapse ({a.packings} packings per curve"
+                  + (f"; N:M {', '.join(a.packings_at)}" if a.packings_at else "") + ")")
         f2 = deltac_scaling_figure(
             [{"N": r["N"], "dphi": r["dphi"], "delta_c_mean": r["mean"], "delta_c_err": r["se"],
               "E_star": r["E"], "E_star_err": r["seE"]} for r in rows])

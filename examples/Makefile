@@ -63,11 +63,13 @@ $(OUT)/fig2/a.zarr: $(OUT)/fig2/perturb.zarr
 $(OUT)/fig2/c-n%.zarr: $(OUT)/fig2/perturb.zarr
 	$(RUN) perturb $(OUT)/fig2/modes.zarr --deltac $(OUT)/fig2/deltac.zarr -c $(CONFIGS)/fig2.yaml \
 	  --set perturb.bisect=false --set perturb.oscillations=$* \
-	  --set "perturb.delta={ratio: [1.0001, 1.001, 1.003, 1.01, 1.03, 1.1, 1.3, 2.0]}" \
+	  --set "perturb.delta={offset: [1e-10, 3e-10, 1e-9, 3e-9, 1e-8, 3e-8, 1e-7, 3e-7, 1e-6, 3e-6, 1e-5, 3e-5, 1e-4]}" \
 	  -q -o $@ --force
-fig2: $(OUT)/fig2/a.zarr $(OUT)/fig2/c-n1.zarr $(OUT)/fig2/c-n100.zarr $(OUT)/fig2/c-n$(NLONG).zarr
+FIG2C := $(OUT)/fig2/c-n1.zarr $(OUT)/fig2/c-n100.zarr $(OUT)/fig2/c-n$(NLONG).zarr
+fig2: $(OUT)/fig2/a.zarr $(FIG2C)
 	$(RUN) plot $(OUT)/fig2/a.zarr -o $(OUT)/fig2a.png
 	$(RUN) plot $(OUT)/fig2/perturb.zarr -o $(OUT)/fig2b.png
+	$(abspath ../.venv/bin/python) delta_star.py $(FIG2C) --png $(OUT)/fig2c.png | tee $(OUT)/fig2/delta_star.txt
 
 # ---- Fig. 3: δ_c statistics over N and Δφ ------------------------------------------------
 $(OUT)/fig3/pack_%.zarr: $(CONFIGS)/fig3.yaml

@@ -127,6 +127,12 @@ class _Jammer:
                                     f"(max force {fm:.2e} at phi={self.phi:.10f})")
             if not full:
                 return True, False, e, pressure(w, self.L), fm
+            if attempt:
+                _, _, _, pairs, touching = state(self.pos, self.L, self.diam, self.pot)
+                rattler, nc = find_rattlers(self.n, pairs, touching)
+                if nc < 2 * int((~rattler).sum()) - 1:
+                    # still hypostatic after the tight FIRE: floppy, not an MS packing
+                    break
             ftol = self.ftol
             fm, it, rattler = newton_polish(self.pos, self.L, self.diam, self.pot, p.ftol,
                                             fire_kw={"dt_max": self.dt_max})
@@ -161,6 +167,7 @@ class _Jammer:
         p = self.p
         step = p.dphi_step
         lo, hi = None, None
+        failures = 0
         for _ in range(p.max_cycles):
             phi = self.phi
             jammed, stable, e, pr, fm = self.relax(full=False)
@@ -169,8 +176,14 @@ class _Jammer:
                 if abs(est / dphi_ref - 1.0) <= p.coarse_window:
                     jammed, stable, e, pr, fm = self.relax(full=True)
                     if jammed and not stable:
-                        # marginal state: compress a little so it finds its missing contacts
-                        self.set_phi(phi + dphi_ref)
+                        # energy left but no stable minimum (floppy or a saddle): compress,
+                        # by more each time, so that the packing finds its missing contacts
+                        failures += 1
+                        if failures > p.max_unstable:
+                            raise PackingFailed(
+                                f"no stable MS packing near dphi={dphi_ref:.1e}: {failures} "
+                                f"force-balanced states were floppy or saddles")
+                        self.set_phi(phi + dphi_ref * 2.0 ** failures)
                         continue
             if jammed:
                 hi = phi if hi is None else min(hi, phi)

@@ -20,6 +20,7 @@ class Protocol:
     jump_factor: float = 20.0
     compress_factor: float = 3.1622776601683795
     max_restarts: int = 5
+    max_unstable: int = 12
     max_fire_steps: int = 2_000_000
     max_cycles: int = 400
     skin: float = 0.3

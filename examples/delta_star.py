@@ -1,0 +1,65 @@
+"""Fig. 2c and its inset: ⟨A_k^k⟩ against δ − δ_c for several run lengths n, and δ* − δ_c
+(where ⟨A_k^k⟩ has decayed to 0.2) against n, with the fitted slope (the paper: −1).
+
+Usage: python delta_star.py C-N1.zarr C-N100.zarr … [--png FIG.png] [--level 0.2]
+Each store is a `perturb` store over the same modes with an offset grid (δ − δ_c [σ]).
+"""
+
+import argparse
+
+import numpy as np
+
+from jamcli.store import open_store
+
+
+def delta_star(offsets, mean_a, level):
+    """First offset where ⟨A⟩ falls below ``level`` (log-linear interpolation); NaN if never."""
+    below = np.flatnonzero(mean_a < level)
+    if below.size == 0:
+        return np.nan
+    i = below[0]
+    if i == 0:
+        return offsets[0]
+    x0, x1 = np.log(offsets[i - 1]), np.log(offsets[i])
+    y0, y1 = mean_a[i - 1], mean_a[i]
+    return float(np.exp(x0 + (level - y0) * (x1 - x0) / (y1 - y0)))
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("stores", nargs="+")
+    ap.add_argument("--level", type=float, default=0.2)
+    ap.add_argument("--png")
+    a = ap.parse_args()
+    rows, curves = [], []
+    for path in a.stores:
+        g, meta = open_store(path, "perturb")
+        if meta["metrics"]["delta_kind"] != "offset":
+            raise SystemExit(f"{path}: needs an offset grid (perturb.delta: {{offset: [...]}})")
+        n = meta["config"]["perturb"]["oscillations"]
+        off = g["delta"][...]
+        A = g["A"][0]  # (K, D), packing 0
+        mean_a = np.nanmean(A, axis=0)
+        ds = delta_star(off, mean_a, a.level)
+        rows.append((n, ds))
+        curves.append((n, off, A))
+        print(f"n = {n:>6}: ⟨A_k^k⟩ = " + " ".join(f"{v:.3f}" for v in mean_a)
+              + f"   δ* − δ_c = {ds:.3e} σ")
+    n = np.array([r[0] for r in rows], float)
+    ds = np.array([r[1] for r in rows])
+    ok = np.isfinite(ds)
+    if ok.sum() >= 2:
+        slope, icpt = np.polyfit(np.log(n[ok]), np.log(ds[ok]), 1)
+        print(f"fit δ* − δ_c ∝ n^s: s = {slope:.3f} (paper: −1), from {ok.sum()} run lengths")
+    if a.png:
+        from jamcli import plots
+
+        off = curves[0][1]
+        A = np.stack([c[2] for c in curves])
+        fig = plots.harmonicity_offset_figure(off, A, [c[0] for c in curves])
+        plots.save(fig, a.png)
+        print(f"figure → {a.png}")
+
+
+if __name__ == "__main__":
+    main()
