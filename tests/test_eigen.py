@@ -59,7 +59,7 @@ def test_ms_packings_have_2nprime_minus_2_positive_modes(packings, n, dphi):
 
 @pytest.mark.slow
 def test_n1920_all_modes(packings):
-    p = ms_packing(packings, 1920, 1e-4)
+    p = ms_packing(packings, 1920, 1e-7)  # shares the cached packing of test_pack_physics
     r = _modes(p)
     _check_full(p, r)
     assert r["solver"] == "evd"
