@@ -130,7 +130,8 @@ def harmonic_errors(x, integrator="verlet"):
     d = np.sqrt(np.maximum(0.25 * (a - c) ** 2 + b * b, 0.0))
     lam_max = np.abs(m) + d
     lam_min = np.maximum(np.abs(m) - d, 1e-300)
-    energy = np.where(stable, lam_max / lam_min - 1.0, np.inf)
+    with np.errstate(over="ignore", divide="ignore", invalid="ignore"):  # unstable x: inf
+        energy = np.where(stable, lam_max / lam_min - 1.0, np.inf)
     return phase, energy, stable
 
 
