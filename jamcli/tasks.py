@@ -2,8 +2,9 @@
 
 Each task is a picklable ``(name, args)``; ``fn(*args)`` returns a dict of arrays/scalars.
 Finished tasks are saved to a ``store.Checkpoint`` as they complete, so an interrupted run
-resumes with only the missing tasks. Worker processes are forked (numba's compiled kernels
-are inherited or loaded from its on-disk cache).
+resumes with only the missing tasks. Worker processes come from a fork server (a clean process
+started for the purpose): forking the caller itself would break once numba's thread pool is
+running there (the parallel kernels of ``breaking``); compiled kernels load from numba's cache.
 """
 
 import multiprocessing as mp
@@ -37,7 +38,7 @@ def run_tasks(fn, tasks, checkpoint, workers=0, quiet=False, desc="tasks"):
                 checkpoint.save(name, fn(*args))
                 bar.update()
         elif todo:
-            with ProcessPoolExecutor(nw, mp_context=mp.get_context("fork")) as pool:
+            with ProcessPoolExecutor(nw, mp_context=mp.get_context("forkserver")) as pool:
                 futs = {pool.submit(fn, *args): name for name, args in todo}
                 for fut in as_completed(futs):
                     checkpoint.save(futs[fut], fut.result())
