@@ -18,6 +18,10 @@ machine load (1-min average) before and after each row is printed: the machine m
 
     python benchmarks/modes_deltac.py                       # N = 240, 960, 1920, 3 repeats
     python benchmarks/modes_deltac.py --N 1920 --repeats 5
+    OPENBLAS_NUM_THREADS=1 python benchmarks/modes_deltac.py    # one BLAS thread
+
+On a loaded 2-core machine OpenBLAS's default of one thread per core makes the dense eigensolver
+several times slower (busy-waiting threads fighting other processes); compare both settings.
 """
 
 import argparse
@@ -98,7 +102,8 @@ def main(argv=None):
     critical_amplitudes(p, L, d, r["vectors"], omega=r["omega"], rattler=r["rattler"],
                         max_reach=0.0)
 
-    threads = {k: os.environ.get(k, "unset") for k in ("OMP_NUM_THREADS", "NUMBA_NUM_THREADS")}
+    threads = {k: os.environ.get(k, "unset")
+               for k in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "NUMBA_NUM_THREADS")}
     print(f"modes/deltac benchmark: {a.potential}, Δφ = {a.dphi:g}, median of {a.repeats}; "
           f"cores {len(os.sched_getaffinity(0))}, {threads}")
     print(f"targets at N = 1920: normal_modes ≤ {TARGETS['modes']:g} s, "

@@ -14,6 +14,9 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 
 from tqdm import tqdm
 
+_THREAD_VARS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS",
+                "NUMBA_NUM_THREADS")
+
 
 def n_workers(requested, n_tasks):
     """Worker count: ``requested`` or one per available core, never more than tasks."""
@@ -38,8 +41,22 @@ def run_tasks(fn, tasks, checkpoint, workers=0, quiet=False, desc="tasks"):
                 checkpoint.save(name, fn(*args))
                 bar.update()
         elif todo:
-            with ProcessPoolExecutor(nw, mp_context=mp.get_context("forkserver")) as pool:
+            # each worker gets its share of the cores for BLAS and numba threads; the fork
+            # server reads the environment when it starts, before it imports numpy
+            share = str(max(1, (n_workers(0, 1 << 30)) // nw))
+            saved = {k: os.environ.get(k) for k in _THREAD_VARS}
+            os.environ.update({k: share for k in _THREAD_VARS})
+            ctx = mp.get_context("forkserver")
+            try:
+                pool = ProcessPoolExecutor(nw, mp_context=ctx)
                 futs = {pool.submit(fn, *args): name for name, args in todo}
+            finally:
+                for k, v in saved.items():
+                    if v is None:
+                        os.environ.pop(k, None)
+                    else:
+                        os.environ[k] = v
+            with pool:
                 for fut in as_completed(futs):
                     checkpoint.save(futs[fut], fut.result())
                     bar.update()
