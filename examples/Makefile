@@ -1,5 +1,5 @@
-# The paper's figures from the CLI stages (long runs use the 4th-order integrator bm4: over
-# n = 1e4 periods Verlet's phase error, ∝ n (ω dt)², would need ~1400 steps per period). Stores are targets: `make -j2` runs independent
+# The paper's figures from the CLI stages. Runs that cross δ_c use velocity Verlet (the
+# 4th-order bm4 loses its order, and can blow up, once contacts break: docs/benchmarks.md). Stores are targets: `make -j2` runs independent
 # packings in parallel and a rerun redoes only what changed (a scene file is a prerequisite).
 #
 #   make -C examples            all figures at the small sizes (≈ 1 h on 2 cores)
@@ -16,11 +16,13 @@ ifeq ($(SIZE),paper)
   DPHIS := 1e-7 1e-6 1e-5 1e-4 1e-3 1e-2
   PACKINGS := 100
   NLONG := 10000
+  FIG2C_MODES := all
 else
   NS := 30 60 120 240
   DPHIS := 1e-7 1e-5 1e-3 1e-2
   PACKINGS := 6
-  NLONG := 10000
+  NLONG := 1000
+  FIG2C_MODES := [2,10,20,30,40,50,60,70,80,90,100]
 endif
 
 # stems are N_DPHI, e.g. 60_1e-5
@@ -60,10 +62,10 @@ $(OUT)/fig2/a.zarr: $(OUT)/fig2/perturb.zarr
 	$(RUN) perturb $(OUT)/fig2/modes.zarr --deltac $(OUT)/fig2/deltac.zarr -c $(CONFIGS)/fig2.yaml \
 	  --set perturb.modes=[5,40,80,106] --set perturb.bisect=false \
 	  --set "perturb.delta={from: 1.0e-8, to: 1.0e-3, num: 41}" \
-	  --set perturb.oscillations=$(NLONG) --set perturb.integrator=bm4 -q -o $@ --force
+	  --set perturb.oscillations=$(NLONG) -q -o $@ --force
 $(OUT)/fig2/c-n%.zarr: $(OUT)/fig2/perturb.zarr
 	$(RUN) perturb $(OUT)/fig2/modes.zarr --deltac $(OUT)/fig2/deltac.zarr -c $(CONFIGS)/fig2.yaml \
-	  --set perturb.bisect=false --set perturb.oscillations=$* --set perturb.integrator=bm4 \
+	  --set perturb.bisect=false --set perturb.oscillations=$* --set "perturb.modes=$(FIG2C_MODES)" \
 	  --set "perturb.delta={offset: [1e-10, 3e-10, 1e-9, 3e-9, 1e-8, 3e-8, 1e-7, 3e-7, 1e-6, 3e-6, 1e-5, 3e-5, 1e-4]}" \
 	  -q -o $@ --force
 FIG2C := $(OUT)/fig2/c-n1.zarr $(OUT)/fig2/c-n100.zarr $(OUT)/fig2/c-n$(NLONG).zarr

@@ -7,6 +7,8 @@ whether and when (in periods) the contact network first changed, and the energy 
 max|E(t) − E₀|/E₀, which is the stage's error measure: runs above ``energy_tol`` are flagged.
 Optionally δ_c^a(k) by bisection, compared with the analytic δ_c(k) of a deltac store.
 Trajectory samples ΔR(t) are stored only when ``record`` is set (for a power spectrum).
+A run whose displacements grow beyond half the box (a perturbation energy far above the
+packing's own, which melts it) is kept as NaN with ``escaped`` and ``flag`` set.
 """
 
 import time
@@ -33,10 +35,42 @@ def one_task(R0, diam, L, pot, c, vectors, rattler, omega, amp, omega_max, delta
     modes = vectors[:, keep, :]
     k, D = amp.shape
     lanes = np.repeat(np.arange(k), D)
-    res = run_batch(R0, diam, L, pot, c["contact"], modes[lanes], omega[lanes], amp.ravel(),
-                    c["oscillations"], omega_max, integrator=c["integrator"],
-                    dt=c["dt"] or None, phase_tol=c["phase_tol"], record=c["record"])
+
+    def batch(sel):
+        return run_batch(R0, diam, L, pot, c["contact"], modes[lanes[sel]], omega[lanes[sel]],
+                         amp.ravel()[sel], c["oscillations"], omega_max,
+                         integrator=c["integrator"], dt=c["dt"] or None,
+                         phase_tol=c["phase_tol"], record=c["record"])
+
+    escaped = np.zeros(k * D, bool)
+    try:
+        res = batch(np.arange(k * D))
+    except ValueError as exc:
+        if "half the box" not in str(exc):
+            raise
+        # some run left its basin (the perturbation melted the packing): run lanes one by
+        # one and keep the others; the escaped ones are NaN and flagged
+        parts = []
+        for b in range(k * D):
+            try:
+                parts.append(batch(np.array([b])))
+            except ValueError:
+                escaped[b] = True
+                parts.append(None)
+        ref = next((r for r in parts if r is not None), None)
+        if ref is None:
+            raise
+        res = {"nc0": ref["nc0"]}
+        for name in RESULTS:
+            res[name] = np.array([np.nan if r is None else r[name][0] for r in parts])
+        res["changed"] = np.array([True if r is None else r["changed"][0] for r in parts])
+        if c["record"]:
+            res["samples"] = [np.zeros((1, modes.shape[1], 2)) if r is None else
+                              r["samples"][0] for r in parts]
+            res["sample_dt"] = np.array([1.0 if r is None else r["sample_dt"][0]
+                                         for r in parts])
     out = {name: np.asarray(res[name]).reshape(k, D) for name in RESULTS}
+    out["escaped"] = escaped.reshape(k, D)
     out["nc0"] = res["nc0"]
     if c["record"]:
         for b, s in enumerate(res["samples"]):
@@ -123,6 +157,7 @@ def run(cfg, modes_path, out, deltac_path=None, force=False, quiet=False):
         run_tasks(one_task, tasks, ckpt, c["workers"], quiet, desc="perturb")
         res = {name: np.full((P, K, D), np.nan) for name in RESULTS}
         res["changed"] = np.zeros((P, K, D), bool)
+        escaped = np.zeros((P, K, D), bool)
         nc0 = np.zeros(P, np.int64)
         delta_ca = np.full((P, K), np.nan)
         sample_dt = np.full((P, K, D), np.nan)
@@ -137,6 +172,7 @@ def run(cfg, modes_path, out, deltac_path=None, force=False, quiet=False):
             for n in RESULTS:
                 res[n][a, kk] = r[n]
             nc0[a] = r["nc0"]
+            escaped[a, kk] = r["escaped"]
             walls.append(r["wall"])
             if c["bisect"]:
                 delta_ca[a, kk] = r["delta_ca"]
@@ -159,7 +195,8 @@ def run(cfg, modes_path, out, deltac_path=None, force=False, quiet=False):
         w.array("packing", np.asarray(packs, np.int64), ("packing",), chunks=(P,))
         w.array("nc0", nc0, ("packing",), chunks=(P,))
         w.array("omega", omega_all[np.ix_(packs, col)], ("packing", "mode"), chunks=(P, K))
-        flag = res["energy_error"] > c["energy_tol"]
+        flag = ~(res["energy_error"] <= c["energy_tol"])  # NaN (escaped) is flagged too
+        w.array("escaped", escaped, dims, chunks=(1, K, D))
         w.array("flag", flag, dims, chunks=(1, K, D))
         w.array("omega_max", np.sqrt(g["lambda_max"][...][packs]), ("packing",), chunks=(P,))
         if c["record"]:  # what a spectrum needs: sampling steps and every harmonic line
@@ -171,6 +208,7 @@ def run(cfg, modes_path, out, deltac_path=None, force=False, quiet=False):
         metrics = {"runs": int(P * K * D), "packings": P, "modes": K, "deltas": D,
                    "delta_kind": kind, "energy_error": worst(res["energy_error"].ravel()),
                    "flagged": int(flag.sum()), "changed": int(res["changed"].sum()),
+                   "escaped": int(escaped.sum()),
                    "dt_min": float(np.nanmin(res["dt"])),
                    "wall_per_task_median": float(np.median(walls))}
         if c["bisect"]:
@@ -185,8 +223,9 @@ def run(cfg, modes_path, out, deltac_path=None, force=False, quiet=False):
         wall = time.perf_counter() - t0
         w.finish(metrics, wall)
         ckpt.clear()
-    flagged = (f" ({metrics['flagged']} FLAGGED above {c['energy_tol']:g})"
-               if metrics["flagged"] else "")
+    flagged = (f" ({metrics['flagged']} FLAGGED above {c['energy_tol']:g}"
+               + (f", {metrics['escaped']} left the basin" if metrics["escaped"] else "")
+               + ")" if metrics["flagged"] else "")
     line = (f"perturb: {P * K * D} runs ({P} packings × {K} modes × {D} δ), n = "
             f"{c['oscillations']}, {c['contact']}, {c['integrator']}; energy error ≤ "
             f"{metrics['energy_error']:.1e}{flagged}; network changed in {metrics['changed']}")
