@@ -1,6 +1,6 @@
 # The paper's figures from the CLI stages. Runs that cross δ_c use velocity Verlet (the
-# 4th-order bm4 loses its order, and can blow up, once contacts break: docs/benchmarks.md). Stores are targets: `make -j2` runs independent
-# packings in parallel and a rerun redoes only what changed (a scene file is a prerequisite).
+# 4th-order bm4 loses its order, and can blow up, once contacts break: docs/benchmarks.md).
+# Stores are targets: `make -j2` runs independent packings in parallel and a rerun redoes only what changed (a scene file is a prerequisite).
 #
 #   make -C examples            all figures at the small sizes (≈ 1 h on 2 cores)
 #   make -C examples SIZE=paper the paper's sizes (N up to 1920, larger ensembles: days)
