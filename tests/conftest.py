@@ -26,6 +26,23 @@ class PackingFactory:
             raise res
         return res
 
+    def ms(self, n, dphi, pot=0, seeds=(0, 1, 2, 3)):
+        """The first seed's packing that ``pack`` made successfully (its failures are the
+        business of the pack tests; the others need *an* MS packing at each N, Δφ, potential)."""
+        from jamcli.physics.protocol import PackingFailed
+
+        errors = []
+        for seed in seeds:
+            try:
+                p = self.get(n, dphi, pot, seed)
+            except PackingFailed as exc:
+                errors.append(f"seed {seed}: {exc}")
+                continue
+            if "reason" not in p:
+                return p
+            errors.append(f"seed {seed}: {p['reason']}")
+        pytest.fail(f"no packing N={n} dphi={dphi} pot={pot}: " + "; ".join(errors))
+
 
 @pytest.fixture(scope="session")
 def packings():

@@ -6,7 +6,6 @@ from fractions import Fraction
 import numpy as np
 import pytest
 import reference
-from test_eigen import ms_packing
 
 from jamcli.physics.breaking import BREAK, FORM, critical_amplitudes, event_root
 from jamcli.physics.eigen import normal_modes
@@ -108,7 +107,7 @@ def brute_delta_c(pos, diam, L, vectors, backbone, margin=0.2):
 
 @pytest.mark.parametrize("dphi", [1e-7, 1e-2])
 def test_delta_break_matches_brute_force(packings, dphi):
-    p = ms_packing(packings, 58, dphi)
+    p = packings.ms(58, dphi)
     pos, L, diam = p["positions"], p["box"], p["diameters"]
     m = normal_modes(pos, L, diam, SPRING)
     assert m["ok"], m["reason"]

@@ -12,22 +12,6 @@ from jamcli.physics.protocol import bidisperse_diameters, box_side
 DPHIS = [1e-8, 1e-4, 1e-1]
 
 
-def ms_packing(packings, n, dphi, pot=SPRING, seeds=(0, 1, 2, 3)):
-    """The first seed's packing that ``pack`` made successfully (its failures are the business
-    of the pack tests; these tests need *an* MS packing at each N, Δφ, potential)."""
-    from jamcli.physics.protocol import PackingFailed
-
-    errors = []
-    for seed in seeds:
-        try:
-            p = packings.get(n, dphi, pot, seed)
-        except PackingFailed as exc:
-            errors.append(f"seed {seed}: {exc}")
-            continue
-        if "reason" not in p:
-            return p
-        errors.append(f"seed {seed}: {p['reason']}")
-    pytest.fail(f"no packing N={n} dphi={dphi} pot={pot}: " + "; ".join(errors))
 
 
 def _modes(p, pot=SPRING, **kw):
@@ -53,13 +37,13 @@ def _check_full(p, r):
 @pytest.mark.parametrize("dphi", DPHIS)
 @pytest.mark.parametrize("n", [12, 58, 240])
 def test_ms_packings_have_2nprime_minus_2_positive_modes(packings, n, dphi):
-    p = ms_packing(packings, n, dphi)
+    p = packings.ms(n, dphi)
     _check_full(p, _modes(p))
 
 
 @pytest.mark.slow
 def test_n1920_all_modes(packings):
-    p = ms_packing(packings, 1920, 1e-7)  # shares the cached packing of test_pack_physics
+    p = packings.ms(1920, 1e-7)  # shares the cached packing of test_pack_physics
     r = _modes(p)
     _check_full(p, r)
     assert r["solver"] == "evd"
@@ -67,7 +51,7 @@ def test_n1920_all_modes(packings):
 
 @pytest.mark.parametrize("dphi", [1e-8, 1e-1])
 def test_subset_equals_full_solve(packings, dphi):
-    p = ms_packing(packings, 58, dphi)
+    p = packings.ms(58, dphi)
     full = _modes(p)
     sel = [1, 3, 4, 17, 25]
     sub = _modes(p, select=[25, 3, 1, 17, 4, 3])  # unsorted with a duplicate
@@ -90,7 +74,7 @@ def test_subset_equals_full_solve(packings, dphi):
 
 
 def test_modes_beyond_the_spectrum_are_nan(packings):
-    p = ms_packing(packings, 12, 1e-4)
+    p = packings.ms(12, 1e-4)
     r = _modes(p, select=[1, 500])
     assert np.isfinite(r["omega"][0]) and np.isnan(r["omega"][1])
     assert np.all(r["vectors"][1] == 0.0)
@@ -113,7 +97,7 @@ def test_unrelaxed_random_configuration_is_not_ms():
 def test_packing_with_contacts_removed_is_not_ms(packings, dphi):
     """Dropping two contacts of a (near-)isostatic packing leaves a floppy mode, which the
     repulsive stress term −Σ|V′|/r |δr⊥|² pushes negative (by ~Δφ relative)."""
-    p = ms_packing(packings, 58, dphi)
+    p = packings.ms(58, dphi)
     pos, L, diam = p["positions"], p["box"], p["diameters"]
     pairs = build_pairs(pos, diam, L, 0.0)
     pairs = pairs[contact_mask(pos, L, diam, pairs)]

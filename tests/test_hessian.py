@@ -23,22 +23,6 @@ from jamcli.physics.potentials import HERTZ, RLJ, SPRING
 SKIN = 0.3
 
 
-def ms_packing(packings, n, dphi, pot=SPRING, seeds=(0, 1, 2, 3)):
-    """The first seed's packing that ``pack`` made successfully (its failures are the business
-    of the pack tests; these tests need *an* MS packing at each N, Δφ, potential)."""
-    from jamcli.physics.protocol import PackingFailed
-
-    errors = []
-    for seed in seeds:
-        try:
-            p = packings.get(n, dphi, pot, seed)
-        except PackingFailed as exc:
-            errors.append(f"seed {seed}: {exc}")
-            continue
-        if "reason" not in p:
-            return p
-        errors.append(f"seed {seed}: {p['reason']}")
-    pytest.fail(f"no packing N={n} dphi={dphi} pot={pot}: " + "; ".join(errors))
 M = 16  # stencil points each side
 
 
@@ -87,7 +71,7 @@ def fd_hessian(pos, L, diam, pot):
 @pytest.mark.parametrize("n", [12, 58])
 @pytest.mark.parametrize("dphi", [1e-8, 1e-4, 1e-1])
 def test_hessian_matches_finite_difference(packings, pot, n, dphi):
-    p = ms_packing(packings, n, dphi, pot)
+    p = packings.ms(n, dphi, pot)
     fd, an, steps = fd_hessian(p["positions"], p["box"], p["diameters"], pot)
     scale = np.abs(an).max()
     assert scale > 0
