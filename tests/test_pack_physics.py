@@ -29,10 +29,8 @@ def grid():
         for d in DPHIS:
             marks = [pytest.mark.slow] if n >= 240 else []
             cases.append(pytest.param(n, d, marks=marks, id=f"N{n}-{d:g}"))
-    # N = 1920 at Δφ = 1e-8 is not reached reliably yet (floppy, nearly singular states next
-    # to φ_J defeat the Newton polish; see README "Known limits"): the largest system is
-    # checked at the benchmark's Δφ = 1e-7 and at 1e-1.
-    for d in (1e-7, 1e-1):
+    # the largest system at both ends of the Δφ range and at the benchmark's 1e-7
+    for d in (1e-8, 1e-7, 1e-1):
         cases.append(pytest.param(1920, d, marks=pytest.mark.slow, id=f"N1920-{d:g}"))
     return cases
 

@@ -20,7 +20,7 @@ import math
 
 import numpy as np
 
-from .forces import pressure
+from .forces import max_force, pressure
 from .minimize import (
     MAX_STEPS,
     ZERO_ENERGY,
@@ -113,27 +113,33 @@ class _Jammer:
         pairs = build_pairs(self.pos, self.diam, self.L, 0.0)
         k = max_stiffness(self.pos, self.L, self.diam, pairs, self.pot)
         self.dt_max = min(0.5 / math.sqrt(k), 4.0 * self.dt_spring) if k > 0 else self.dt_spring
-        for attempt in range(2):
+        ftol = self.ftol
+        # FIRE then Newton; FIRE 100× tighter then Newton; last, FIRE alone to the target
+        # itself (next to φ_J large packings have nearly singular, floppy directions along
+        # which the Newton step leaves the basin while FIRE still creeps down)
+        tolerances = (ftol_fire, max(0.01 * ftol_fire, 10.0 * ftol), 0.5 * ftol)
+        for attempt, tol in enumerate(tolerances):
+            budget = p.max_fire_steps if attempt < 2 else min(p.max_fire_steps, 200_000)
             status, steps, e, w, fm = fire(self.pos, self.L, self.diam, self.pot, self.mobile,
-                                           ftol_fire, self.jam_energy,
-                                           p.max_fire_steps, self.dt_max, p.skin, frel)
+                                           tol, self.jam_energy, budget, self.dt_max, p.skin,
+                                           frel)
             self.fire_steps += steps
             if status == ZERO_ENERGY or e < self.jam_energy * self.n:
                 return False, False, e, pressure(w, self.L), fm
             if status == MAX_STEPS:
-                if attempt:  # the tightened round: report unstable, let the caller move φ
+                if attempt:  # a tightened round: report unstable, let the caller move φ
                     break
                 raise PackingFailed(f"FIRE did not converge in {p.max_fire_steps} steps "
                                     f"(max force {fm:.2e} at phi={self.phi:.10f})")
             if not full:
                 return True, False, e, pressure(w, self.L), fm
-            if attempt:
-                _, _, _, pairs, touching = state(self.pos, self.L, self.diam, self.pot)
+            if attempt == 2:
+                _, _, f, pairs, touching = state(self.pos, self.L, self.diam, self.pot)
                 rattler, nc = find_rattlers(self.n, pairs, touching)
-                if nc < 2 * int((~rattler).sum()) - 1:
-                    # still hypostatic after the tight FIRE: floppy, not an MS packing
-                    break
-            ftol = self.ftol
+                fm = max_force(f)
+                if fm <= ftol and nc >= 2 * int((~rattler).sum()) - 1:
+                    stable = lowest_mode(self.pos, self.L, self.diam, self.pot, rattler)[0] > 0
+                break
             fm, it, rattler = newton_polish(self.pos, self.L, self.diam, self.pot, p.ftol,
                                             fire_kw={"dt_max": self.dt_max})
             self.newton_steps += it
@@ -143,8 +149,6 @@ class _Jammer:
                 lam, _ = lowest_mode(self.pos, self.L, self.diam, self.pot, rattler)
                 stable = lam > 0
                 break
-            # once more with FIRE 100× tighter, but never below 10× the round-off floor
-            ftol_fire = max(0.01 * ftol_fire, 10.0 * ftol)
         e, w, f, _, _ = state(self.pos, self.L, self.diam, self.pot)
         return e >= self.jam_energy * self.n, stable, e, pressure(w, self.L), fm
 
