@@ -17,7 +17,7 @@ from numba import njit
 
 from .forces import contact_mask, energy_forces, max_force
 from .hessian import hessian_csr
-from .neighbors import build_pairs, max_displacement
+from .neighbors import build_pairs, max_displacement, pair_vector
 from .potentials import pair_terms
 from .rattlers import find_rattlers
 
@@ -111,11 +111,8 @@ def max_stiffness(pos, L, diam, pairs, pot):
     """Largest V″(r) over overlapping pairs [ε/σ²] (0 if none): sets FIRE's time step."""
     k = 0.0
     for p in range(pairs.shape[0]):
-        i = pairs[p, 0]
-        j = pairs[p, 1]
-        dx = pos[j, 0] - pos[i, 0] + pairs[p, 2] * L
-        dy = pos[j, 1] - pos[i, 1] + pairs[p, 3] * L
-        s = 0.5 * (diam[i] + diam[j])
+        dx, dy = pair_vector(pos, L, pairs, p)
+        s = 0.5 * (diam[pairs[p, 0]] + diam[pairs[p, 1]])
         r2 = dx * dx + dy * dy
         if r2 < s * s:
             d2v = pair_terms(pot, np.sqrt(r2), s)[2]
@@ -211,11 +208,8 @@ def lowest_mode(pos, L, diam, pot, rattler):
 @njit(cache=True)
 def _pair_force(pos, L, diam, pairs, pot, p):
     """Force on pair entry p's first particle i (the second gets minus it)."""
-    i = pairs[p, 0]
-    j = pairs[p, 1]
-    dx = pos[j, 0] - pos[i, 0] + pairs[p, 2] * L
-    dy = pos[j, 1] - pos[i, 1] + pairs[p, 3] * L
-    s = 0.5 * (diam[i] + diam[j])
+    dx, dy = pair_vector(pos, L, pairs, p)
+    s = 0.5 * (diam[pairs[p, 0]] + diam[pairs[p, 1]])
     r2 = dx * dx + dy * dy
     if r2 >= s * s or r2 == 0.0:
         return 0.0, 0.0

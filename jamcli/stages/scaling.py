@@ -11,7 +11,7 @@ import numpy as np
 
 from ..errors import UsageError
 from ..physics.statistics import (
-    ensemble_summary,
+    ensemble_mean,
     fit_delta_scaling,
     fit_energy_scaling,
     tail_slope,
@@ -29,9 +29,8 @@ def run(paths, out, force=False):
         key = (pk["N"], pk["dphi"], pk["potential"])
         dc = g["delta_c"][...]
         groups.setdefault(key, {"delta_c": [], "omega2d2": []})
-        energy = g["energy_c"][...]
         groups[key]["delta_c"].append(dc)
-        groups[key]["omega2d2"].append(2.0 * energy)
+        groups[key]["omega2d2"].append(2.0 * g["energy_c"][...])  # ω_k² δ_c² = 2 energy_c
         refs.append(input_ref(p, meta))
     pots = {k[2] for k in groups}
     if len(pots) > 1:
@@ -41,12 +40,12 @@ def run(paths, out, force=False):
     for key in keys:
         d = np.concatenate([np.atleast_2d(a) for a in _pad(groups[key]["delta_c"])])
         e = np.concatenate([np.atleast_2d(a) for a in _pad(groups[key]["omega2d2"])])
-        d = np.where(np.isfinite(d), d, np.nan)
-        omega = np.sqrt(np.where(np.isfinite(d), e, np.nan)) / d  # ω_k from 2 energy_c
-        s = ensemble_summary(d, omega)
-        t = tail_slope(d[np.isfinite(d)])
-        rows.append((key[0], key[1], s["mean_delta"], s["se_delta"], s["E_star"], s["se_E"],
-                     t["alpha"], s["n_packings"]))
+        finite = np.isfinite(d)  # a mode whose contacts never change has δ_c = inf
+        md = ensemble_mean(np.where(finite, d, np.nan))
+        me = ensemble_mean(np.where(finite, e, np.nan))
+        t = tail_slope(d[finite])
+        rows.append((key[0], key[1], md["mean"], md["se"], me["mean"], me["se"],
+                     t["alpha"], md["n_packings"]))
     R = np.array(rows, dtype=float)
     fd = fit_delta_scaling(R[:, 2], R[:, 3], R[:, 0], R[:, 1])
     fe = fit_energy_scaling(R[:, 4], R[:, 5], R[:, 0], R[:, 1])
