@@ -23,10 +23,18 @@ def _packing_fig(g, packing, mode, plots):
         k = np.searchsorted(g["mode"][...], mode)
         if k >= g["mode"].shape[0] or g["mode"][k] != mode:
             raise UsageError(f"mode {mode} is not in this store")
+        _check_present(g, m, k, mode)
         vec = g["vectors"][m, k]
         title += f", mode {mode} (ω = {g['omega'][m, k]:.4g} √(ε/m)/σ)"
     return plots.packing_figure(g["positions"][m], g["diameters"][m], float(g["box"][m]),
                                 rattler=rattler, mode=vec, title=title)
+
+
+def _check_present(g, a, k, mode):
+    """Refuse to draw an absent mode (one the packing does not have, see ``stages.modes``)."""
+    if not g["present"][a, k]:
+        raise UsageError(f"mode {mode} is absent in packing {a} (its backbone has fewer "
+                         "modes, or the packing failed): choose another --packing or --mode")
 
 
 def draw(stores, out, packing=0, mode=None):
@@ -39,6 +47,9 @@ def draw(stores, out, packing=0, mode=None):
         raise UsageError("several stores can only be drawn together when all are deltac stores")
     g, meta = opened[0]
     a = packing
+    if stage in ("perturb", "spectrum") and not 0 <= a < g["amplitude"].shape[0]:
+        raise UsageError(f"packing {a} out of range (the store holds "
+                         f"{g['amplitude'].shape[0]})")
     if stage in ("pack", "modes"):
         fig = _packing_fig(g, packing, mode, plots)
     elif stage == "spectrum":
@@ -46,12 +57,14 @@ def draw(stores, out, packing=0, mode=None):
         k = 0 if mode is None else int(np.searchsorted(ks, mode))
         if k >= ks.size or (mode is not None and ks[k] != mode):
             raise UsageError(f"mode {mode} is not in this store (it holds {ks.tolist()})")
+        _check_present(g, a, k, int(ks[k]))
         names = list(g.array_keys())
         amp = g["amplitude"][a, k]
         order = np.argsort(amp)
         dc = float(g["delta_c"][a, k]) if "delta_c" in names else None
+        F = int(g["grid_size"][a])
         fig = plots.spectrum_map_figure(
-            amp[order], g["omega_grid"][...], g["power"][a, k][order],
+            amp[order], g["omega_grid"][a, :F], g["power"][a, k][order][:, :F],
             g["omega_harmonic"][a][np.isfinite(g["omega_harmonic"][a])],
             omega_k=float(g["omega"][a, k]), delta_c=dc,
             title=f"mode {int(ks[k])}, {meta['config']['perturb']['contact']}, "
@@ -61,10 +74,12 @@ def draw(stores, out, packing=0, mode=None):
         if "delta_ca" in names:
             fig = plots.deltac_comparison_figure(g["delta_c"][a], g["delta_ca"][a])
         else:
-            amp = g["amplitude"][a]
+            have = g["present"][a]
+            amp = g["amplitude"][a][have]
             order = np.argsort(amp[0])
-            fig = plots.harmonicity_figure(amp[0][order], g["A"][a][:, order],
-                                           g["delta_nc"][a][:, order], g["mode"][...])
+            fig = plots.harmonicity_figure(amp[0][order], g["A"][a][have][:, order],
+                                           g["delta_nc"][a][have][:, order],
+                                           g["mode"][...][have])
     elif stage == "deltac":
         groups = []
         for gg, mm in opened:

@@ -24,7 +24,7 @@ from . import __version__
 from .errors import StoreError, UsageError
 
 #: Store layout version of each stage; bump when arrays or their meaning change.
-SCHEMA = {"pack": 1, "modes": 1, "deltac": 1, "scaling": 1, "perturb": 1, "spectrum": 1}
+SCHEMA = {"pack": 1, "modes": 2, "deltac": 2, "scaling": 1, "perturb": 2, "spectrum": 2}
 
 
 def jsonable(obj):

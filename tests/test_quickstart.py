@@ -25,7 +25,7 @@ def test_quickstart_scene_end_to_end(tmp_path):
         assert (out / f"{stage}.zarr").is_dir(), stage
     g, meta = open_store(out / "spectrum.zarr", "spectrum")
     P, K, D, F = g["power"].shape
-    assert (P, K) == (1, 1) and D == 49 and F == g["omega_grid"].shape[0]
+    assert (P, K) == (1, 1) and D == 49 and (1, F) == g["omega_grid"].shape
     assert meta["metrics"]["parseval_defect"] < 1e-3
     # below δ_c the response stays in the excited mode, above it spreads (Fig. 1b)
     frac, amp, dc = g["fraction"][0, 0], g["amplitude"][0, 0], g["delta_c"][0, 0]

@@ -5,6 +5,9 @@ breaks (paper Eq. 3, in a cancellation-free form) and, going past the paper, at 
 contact forms; δ_c is the smaller. Ensemble statistics (⟨δ_c⟩, E* = ⟨ω_k² δ_c²⟩, P(δ_c) on log
 bins and its tail slope) are stored and printed. Each event is verified in plain float64: the
 pair's gap at R⁰ ± δ_c ê_k divided by the distance it moved bounds the relative error of δ_c.
+Only the present modes of MS packings are computed (``present`` (M, K), carried over from the
+modes store; see ``stages.modes``): elsewhere δ_c and energy_c are NaN, event −1, and they
+enter no statistic. δ_c = inf is a present mode whose contacts never change.
 """
 
 import time
@@ -56,6 +59,7 @@ def run(cfg, modes_path, out, force=False, quiet=False):
     mode = g["mode"][...]
     ok_in = g["ok"][...]
     M, K = g["omega"].shape
+    present = g["present"][...] & ok_in[:, None]
     section = cfg.as_dict()["deltac"]
     config = {**meta["config"], "deltac": section}
     key = {"stage": "deltac", "input": meta["id"],
@@ -64,8 +68,8 @@ def run(cfg, modes_path, out, force=False, quiet=False):
         ckpt = Checkpoint(out, fingerprint(key))
         todo = np.flatnonzero(ok_in)
         tasks = [(f"packing-{m}", (g["positions"][m], float(g["box"][m]), g["diameters"][m],
-                                   g["vectors"][m], g["omega"][m], g["rattler"][m], c.form))
-                 for m in todo]
+                                   g["vectors"][m][present[m]], g["omega"][m][present[m]],
+                                   g["rattler"][m], c.form)) for m in todo]
         run_tasks(one_packing, tasks, ckpt, c.workers, quiet, desc="deltac")
         arr = {k: np.full((M, K), np.nan) for k in FIELDS}
         event = np.full((M, K), -1, np.int8)
@@ -74,9 +78,10 @@ def run(cfg, modes_path, out, force=False, quiet=False):
         resid, walls = [], []
         for m in todo:
             r = ckpt.load(f"packing-{m}")
+            have = present[m]
             for k in FIELDS:
-                arr[k][m] = r[k]
-            event[m], sign[m], pair[m] = r["event"], r["sign"], r["pair"]
+                arr[k][m, have] = r[k]
+            event[m, have], sign[m, have], pair[m, have] = r["event"], r["sign"], r["pair"]
             resid.append(r["root_residual"])
             walls.append(r["wall"])
         w.array("mode", mode, ("mode",), chunks=(max(K, 1),))
@@ -86,6 +91,7 @@ def run(cfg, modes_path, out, force=False, quiet=False):
         w.array("sign", sign, ("packing", "mode"), chunks=(M, max(K, 1)))
         w.array("pair", pair, ("packing", "mode", "end"), chunks=(M, max(K, 1), 2))
         w.array("ok", ok_in, ("packing",), chunks=(M,))
+        w.array("present", present, ("packing", "mode"), chunks=(M, max(K, 1)))
         dc = np.where(np.isfinite(arr["delta_c"]), arr["delta_c"], np.nan)
         summ = ensemble_summary(dc, g["omega"][...])
         good = dc[np.isfinite(dc) & (dc > 0)]
@@ -100,6 +106,7 @@ def run(cfg, modes_path, out, force=False, quiet=False):
         pk = meta["config"]["pack"]
         metrics = {
             "packings": M, "ok": int(ok_in.sum()), "modes": int(K),
+            "present": int(present.sum()),
             "N": pk["N"], "dphi": pk["dphi"], "potential": pk["potential"],
             "mean_delta_c": summ["mean_delta"], "se_delta_c": summ["se_delta"],
             "E_star": summ["E_star"], "se_E_star": summ["se_E"],
@@ -116,7 +123,8 @@ def run(cfg, modes_path, out, force=False, quiet=False):
              f"  {pk['N']:>6} {pk['dphi']:>8.1e} {summ['mean_delta']:>12.4e} "
              f"{summ['se_delta']:>9.1e} {summ['E_star']:>11.4e} {summ['se_E']:>9.1e} "
              f"{tail['alpha']:>6.2f} {n_form:>10d}")
-    return (f"deltac: {int(ok_in.sum())}/{M} packings, {K} modes; ⟨δ_c⟩ = "
+    return (f"deltac: {int(ok_in.sum())}/{M} packings, {K} modes, {int(present.sum())} "
+            f"present; ⟨δ_c⟩ = "
             f"{summ['mean_delta']:.3e} σ, E* = {summ['E_star']:.3e} ε, "
             f"{n_form} new-contact-first; root residual ≤ {metrics['root_residual']:.1e}; "
             f"wall {wall:.2f} s → {out}\n{table}")

@@ -4,6 +4,15 @@ For each packing: rattlers (< 3 contacts, iteratively) are removed, the dynamica
 built from the analytic Hessian of the packing's potential, the two uniform translations are
 projected out exactly, and the selected modes k (1-based, ascending ω) are computed. A packing
 with a negative eigenvalue or an extra zero mode is flagged ``ok = false`` with the reason.
+
+Absent modes. A packing has n_modes = 2N′ − 2 modes (N′ backbone disks), and N′ differs
+between the packings of an ensemble, so the mode axis (K,) runs to the largest count (or is the
+selection). ``present`` (M, K) bool says which (packing, mode) entries hold a result: mode k
+exists in packing m (k ≤ n_modes[m]) and packing m was computed (not failed in `pack`). Absent
+entries are NaN in ``omega``/``eigenvalue`` and zero in ``vectors``; every downstream stage
+skips them, stores NaN there and carries ``present`` on. A selection with a mode that no
+packing has is refused (exit 2, naming the mode counts); one that only some packings lack is
+run, and the summary says how many entries are absent.
 """
 
 import time
@@ -11,8 +20,12 @@ import time
 import numpy as np
 
 from ..config import parse_select
+from ..errors import UsageError
 from ..physics.eigen import normal_modes
+from ..physics.forces import contact_mask
+from ..physics.neighbors import build_pairs
 from ..physics.potentials import potential_id
+from ..physics.rattlers import find_rattlers
 from ..store import Checkpoint, StoreWriter, fingerprint, input_ref, open_store
 from ..tasks import run_tasks
 from .common import copy_packings, read_packings, worst
@@ -24,6 +37,30 @@ def one_packing(pos, L, diam, pot, select, zero_tol):
     res = normal_modes(pos, L, diam, pot, select=select, zero_tol=zero_tol)
     res["wall"] = time.perf_counter() - t0
     return res
+
+
+def mode_count(pos, L, diam):
+    """2N′ − 2: the number of vibrational modes of a packing's backbone (rattlers removed
+    iteratively as in ``normal_modes``); cheap next to the eigensolve."""
+    pos = np.ascontiguousarray(pos, dtype=np.float64)
+    diam = np.ascontiguousarray(diam, dtype=np.float64)
+    pairs = build_pairs(pos, diam, float(L), 0.0)
+    rattler, _ = find_rattlers(pos.shape[0], pairs, contact_mask(pos, float(L), diam, pairs))
+    return max(2 * int((~rattler).sum()) - 2, 0)
+
+
+def check_selection(select, counts, path):
+    """Refuse a selection with a mode that none of the packings (mode ``counts``) has."""
+    if select is None or not counts.size or select[-1] <= counts.max():
+        return
+    lo, hi = int(counts.min()), int(counts.max())
+    have = (f"the packing of {path} has {hi} modes" if counts.size == 1 else
+            f"the {counts.size} packings of {path} have {lo} to {hi} modes" if lo < hi else
+            f"each of the {counts.size} packings of {path} has {hi} modes")
+    raise UsageError(f"modes.select asks for mode {int(select[-1])}, but {have} (2N′ − 2, N′ "
+                     f"the disks left after removing rattlers): select within 1-{hi}"
+                     + (" (a mode only some packings lack is stored as absent)"
+                        if lo < hi else ""))
 
 
 def run(cfg, pack_path, out, force=False, quiet=False):
@@ -39,13 +76,13 @@ def run(cfg, pack_path, out, force=False, quiet=False):
     config = {"pack": meta["config"]["pack"], "modes": section}
     key = {"stage": "modes", "input": meta["id"],
            "config": {k: v for k, v in section.items() if k != "workers"}}
-    failures = {}
+    todo = [m for m in range(M) if pk["ok"][m]]
+    failures = {str(m): "packing failed in `pack`" for m in range(M) if not pk["ok"][m]}
+    check_selection(select, np.array([mode_count(pk["positions"][m], pk["box"][m],
+                                                 pk["diameters"][m]) for m in todo], np.int64),
+                    pack_path)
     with StoreWriter(out, "modes", config, [input_ref(pack_path, meta)], force=force) as w:
         ckpt = Checkpoint(out, fingerprint(key))
-        todo = [m for m in range(M) if pk["ok"][m]]
-        for m in range(M):
-            if not pk["ok"][m]:
-                failures[str(m)] = "packing failed in `pack`"
         tasks = [(f"packing-{m}", (pk["positions"][m], float(pk["box"][m]), pk["diameters"][m],
                                    pot, select, c.zero_tol)) for m in todo]
         run_tasks(one_packing, tasks, ckpt, c.workers, quiet, desc="modes")
@@ -81,13 +118,17 @@ def run(cfg, pack_path, out, force=False, quiet=False):
         w.array("omega", omega, ("packing", "mode"), chunks=(1, max(K, 1)))
         w.array("eigenvalue", lam, ("packing", "mode"), chunks=(1, max(K, 1)))
         w.array("rattler", rattler, ("packing", "particle"), chunks=(1, N))
+        present = modes[None, :] <= ints["n_modes"][:, None]  # n_modes = -1: not computed
+        w.array("present", present, ("packing", "mode"), chunks=(1, max(K, 1)))
         for name, v in ints.items():
             w.array(name, v, ("packing",), chunks=(M,))
         for name in ("residual", "orthonormality", "lambda_min", "lambda_max"):
             w.array(name, errs[name], ("packing",), chunks=(M,))
         w.array("ok", ok, ("packing",), chunks=(M,))
         res, orth = worst(errs["residual"][ok]), worst(errs["orthonormality"][ok])
+        absent = int((~present[todo]).sum())
         metrics = {"packings": M, "ok": int(ok.sum()), "failures": failures, "modes": int(K),
+                   "present": int(present.sum()), "absent": absent,
                    "eigen_residual": res, "orthonormality": orth,
                    "wall_per_packing_median": float(np.nanmedian(errs["wall"]))
                    if todo else float("nan")}
@@ -95,6 +136,9 @@ def run(cfg, pack_path, out, force=False, quiet=False):
         w.finish(metrics, wall)
         ckpt.clear()
     nfail = M - int(ok.sum())
-    return (f"modes: {int(ok.sum())}/{M} packings MS, {K} modes"
+    counts = ints["n_modes"][todo]
+    gaps = (f" ({absent} absent: the packings have {counts.min()} to {counts.max()} modes)"
+            if absent else "")
+    return (f"modes: {int(ok.sum())}/{M} packings MS, {K} modes{gaps}"
             f"{f', {nfail} FLAGGED (see jamcli info)' if nfail else ''}; "
             f"eigen-residual ≤ {res:.1e}, orthonormality ≤ {orth:.1e}; wall {wall:.2f} s → {out}")

@@ -9,6 +9,10 @@ Optionally δ_c^a(k) by bisection, compared with the analytic δ_c(k) of a delta
 Trajectory samples ΔR(t) are stored only when ``record`` is set (for a power spectrum).
 A run whose displacements grow beyond half the box (a perturbation energy far above the
 packing's own, which melts it) is kept as NaN with ``escaped`` and ``flag`` set.
+Only the present modes of each packing are run (``present`` (P, K), from the modes store; see
+``stages.modes``): an absent mode's results are NaN (``changed``, ``escaped``, ``flag`` false)
+and it enters no count, error or flag. Amplitudes are checked before any task starts: δ must
+be positive and finite, and (one-sided) move no disk by L/4 or more (``check_reach``).
 """
 
 import time
@@ -88,6 +92,23 @@ def one_task(R0, diam, L, pot, c, vectors, rattler, omega, amp, omega_max, delta
     return out
 
 
+def check_reach(vectors, amp, L, packing, modes):
+    """Refuse (exit 2) amplitudes whose start R⁰ + δ ê_k moves a disk by L/4 or more.
+
+    A one-sided run follows the contacts on a neighbour list built at R⁰ with a skin; it is
+    valid while every disk stays within skin/2 of R⁰, and the skin is at most about half the
+    box (``physics.nve``), so such a start cannot be run. vectors (k, N, 2), amp (k, D) [σ].
+    """
+    reach = np.sqrt((vectors * vectors).sum(axis=2)).max(axis=1)  # max_i |ê_k,i|
+    move = amp * reach[:, None]
+    if np.any(move >= 0.25 * L):
+        k, d = np.unravel_index(int(np.argmax(move >= 0.25 * L)), move.shape)
+        raise UsageError(f"perturb.delta: δ = {amp[k, d]:.3g} σ moves a disk of packing "
+                         f"{packing} by {move[k, d]:.3g} σ along mode {modes[k]}, beyond a "
+                         f"quarter of its box (L/4 = {0.25 * L:.3g} σ), the most a run can "
+                         f"follow; use δ < {0.25 * L / reach[k]:.3g} σ for that mode")
+
+
 def run(cfg, modes_path, out, deltac_path=None, force=False, quiet=False):
     """Run the stage; return the summary text."""
     t0 = time.perf_counter()
@@ -106,6 +127,12 @@ def run(cfg, modes_path, out, deltac_path=None, force=False, quiet=False):
         raise UsageError(f"mode(s) {missing[:5].tolist()} are not in {modes_path} (it holds "
                          f"{stored.size} modes); rerun `modes` with them in modes.select")
     col = np.searchsorted(stored, want)
+    present = g["present"][...][np.ix_(packs, col)]  # (P, K): the mode exists in the packing
+    held = present.any(axis=0)
+    if not held.all():
+        counts = g["n_modes"][...][packs]
+        raise UsageError(f"mode(s) {want[~held][:5].tolist()} exist in none of the chosen "
+                         f"packings (they have {counts.min()} to {counts.max()} modes)")
     kind, grid = delta_grid(c["delta"])
     inputs = [input_ref(modes_path, meta)]
     delta_c = None
@@ -127,9 +154,13 @@ def run(cfg, modes_path, out, deltac_path=None, force=False, quiet=False):
         else:
             dc = delta_c[p][:, None]
             amp[a] = dc * grid[None, :] if kind == "ratio" else dc + grid[None, :]
-    if not np.all(np.isfinite(amp) & (amp > 0)):
-        raise UsageError("some amplitudes δ are not positive and finite (δ − δ_c ≤ 0, or a "
-                         "mode whose contacts never change); adjust perturb.delta")
+    amp[~present] = np.nan  # absent modes are not run
+    bad = present[:, :, None] & ~(np.isfinite(amp) & (amp > 0))
+    if bad.any():
+        a, k, d = (int(i[0]) for i in np.nonzero(bad))
+        raise UsageError(f"some amplitudes δ are not positive and finite (first: packing "
+                         f"{packs[a]}, mode {want[k]}, δ = {amp[a, k, d]:g}; δ − δ_c ≤ 0, or "
+                         "a mode whose contacts never change); adjust perturb.delta")
     omega_all = g["omega"][...]
     if c["dt"]:
         for p in packs:  # a step beyond the stability limit is refused, never run
@@ -137,23 +168,30 @@ def run(cfg, modes_path, out, deltac_path=None, force=False, quiet=False):
                 check_step(c["dt"], float(np.sqrt(g["lambda_max"][p])), c["integrator"])
             except ValueError as exc:
                 raise UsageError(f"perturb.dt: {exc} (packing {p})") from None
+    tasks, columns = [], {}
+    vec = g["vectors"]
+    for a, p in enumerate(packs):
+        omega_max = float(np.sqrt(g["lambda_max"][p]))
+        have = np.flatnonzero(present[a])
+        for k0 in range(0, have.size, MODES_PER_TASK):
+            ks = have[k0:k0 + MODES_PER_TASK]
+            dc = delta_c[p][ks] if delta_c is not None else np.full(ks.size, np.nan)
+            name = f"p{p}-k{ks[0]}"
+            columns[name] = (a, ks)
+            tasks.append((name, (
+                g["positions"][p], g["diameters"][p], float(g["box"][p]), pot, c,
+                np.stack([vec[p, col[k]] for k in ks]), g["rattler"][p],
+                omega_all[p, col[ks]], amp[a, ks], omega_max, dc)))
+    if c["contact"] == "one-sided":
+        for name, args in tasks:
+            check_reach(args[5], args[8], args[2], packs[columns[name][0]],
+                        want[columns[name][1]])
     section = dict(c)
     config = {**meta["config"], "perturb": section}
     key = {"stage": "perturb", "inputs": [i["id"] for i in inputs],
            "config": {k: v for k, v in section.items() if k != "workers"}}
     with StoreWriter(out, "perturb", config, inputs, force=force) as w:
         ckpt = Checkpoint(out, fingerprint(key))
-        tasks = []
-        for a, p in enumerate(packs):
-            vec = g["vectors"]
-            omega_max = float(np.sqrt(g["lambda_max"][p]))
-            for k0 in range(0, K, MODES_PER_TASK):
-                ks = np.arange(k0, min(K, k0 + MODES_PER_TASK))
-                dc = delta_c[p][ks] if delta_c is not None else np.full(ks.size, np.nan)
-                tasks.append((f"p{p}-k{k0}", (
-                    g["positions"][p], g["diameters"][p], float(g["box"][p]), pot, c,
-                    np.stack([vec[p, col[k]] for k in ks]), g["rattler"][p],
-                    omega_all[p, col[ks]], amp[a, ks], omega_max, dc)))
         run_tasks(one_task, tasks, ckpt, c["workers"], quiet, desc="perturb")
         res = {name: np.full((P, K, D), np.nan) for name in RESULTS}
         res["changed"] = np.zeros((P, K, D), bool)
@@ -164,11 +202,8 @@ def run(cfg, modes_path, out, deltac_path=None, force=False, quiet=False):
         walls = []
         traj = w.group.create_group("trajectories") if c["record"] else None
         for name, _ in tasks:
-            p = int(name[1:].split("-")[0])
-            a = packs.index(p)
-            k0 = int(name.split("-k")[1])
+            a, kk = columns[name]
             r = ckpt.load(name)
-            kk = slice(k0, k0 + r["A"].shape[0])
             for n in RESULTS:
                 res[n][a, kk] = r[n]
             nc0[a] = r["nc0"]
@@ -178,10 +213,10 @@ def run(cfg, modes_path, out, deltac_path=None, force=False, quiet=False):
                 delta_ca[a, kk] = r["delta_ca"]
             if traj is not None:
                 sample_dt[a, kk] = r["sample_dt"]
-                for kl in range(r["A"].shape[0]):
+                for kl, k in enumerate(kk):
                     for d in range(D):
                         s = r[f"samples_{kl}_{d}"]
-                        arr = traj.create_array(f"p{a}_k{k0 + kl}_d{d}", shape=s.shape,
+                        arr = traj.create_array(f"p{a}_k{k}_d{d}", shape=s.shape,
                                                 dtype="f8", chunks=s.shape,
                                                 dimension_names=["sample", "particle", "xy"])
                         arr[...] = s
@@ -195,7 +230,9 @@ def run(cfg, modes_path, out, deltac_path=None, force=False, quiet=False):
         w.array("packing", np.asarray(packs, np.int64), ("packing",), chunks=(P,))
         w.array("nc0", nc0, ("packing",), chunks=(P,))
         w.array("omega", omega_all[np.ix_(packs, col)], ("packing", "mode"), chunks=(P, K))
+        w.array("present", present, ("packing", "mode"), chunks=(P, K))
         flag = ~(res["energy_error"] <= c["energy_tol"])  # NaN (escaped) is flagged too
+        flag &= present[:, :, None]  # an absent mode is no run
         w.array("escaped", escaped, dims, chunks=(1, K, D))
         w.array("flag", flag, dims, chunks=(1, K, D))
         w.array("omega_max", np.sqrt(g["lambda_max"][...][packs]), ("packing",), chunks=(P,))
@@ -205,7 +242,9 @@ def run(cfg, modes_path, out, deltac_path=None, force=False, quiet=False):
                     chunks=(P, omega_all.shape[1]))
         if delta_c is not None:
             w.array("delta_c", delta_c[packs], ("packing", "mode"), chunks=(P, K))
-        metrics = {"runs": int(P * K * D), "packings": P, "modes": K, "deltas": D,
+        runs = int(present.sum()) * D
+        metrics = {"runs": runs, "packings": P, "modes": K, "deltas": D,
+                   "absent": int((~present).sum()),
                    "delta_kind": kind, "energy_error": worst(res["energy_error"].ravel()),
                    "flagged": int(flag.sum()), "changed": int(res["changed"].sum()),
                    "escaped": int(escaped.sum()),
@@ -226,7 +265,9 @@ def run(cfg, modes_path, out, deltac_path=None, force=False, quiet=False):
     flagged = (f" ({metrics['flagged']} FLAGGED above {c['energy_tol']:g}"
                + (f", {metrics['escaped']} left the basin" if metrics["escaped"] else "")
                + ")" if metrics["flagged"] else "")
-    line = (f"perturb: {P * K * D} runs ({P} packings × {K} modes × {D} δ), n = "
+    skipped = (f", {metrics['absent']} absent (packing, mode) pairs skipped"
+               if metrics["absent"] else "")
+    line = (f"perturb: {runs} runs ({P} packings × {K} modes × {D} δ{skipped}), n = "
             f"{c['oscillations']}, {c['contact']}, {c['integrator']}; energy error ≤ "
             f"{metrics['energy_error']:.1e}{flagged}; network changed in {metrics['changed']}")
     if c["bisect"]:

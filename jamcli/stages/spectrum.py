@@ -9,6 +9,11 @@ onset amplitude where it first drops (against δ_c), the log-log slope of the po
 harmonic lines just above onset (the paper: ~ω⁻²), and the δ where the lines merge into a
 continuous band. The stage's error is the discrete-Parseval defect: the fraction of each run's
 power (∫₀^{π/Δt}|R|²dω, exact) that the grid up to 1.2 ω_max does not capture.
+
+Each packing has its own grid (``omega_grid`` (P, F), its first ``grid_size[a]`` entries;
+NaN beyond), set by its own harmonic lines, longest run and ω_max only, so a packing's
+spectrum does not depend on the ensemble it is in. Absent modes (``present`` false, see
+``stages.modes``) have no runs: their power and quantifiers are NaN.
 """
 
 import time
@@ -40,53 +45,60 @@ def run(cfg, perturb_path, out, reference=None, force=False):
     n = meta["config"]["perturb"]["oscillations"]
     amp = g["amplitude"][...]
     P, K, D = amp.shape
+    present = g["present"][...]
     omega = g["omega"][...]
     harm = g["omega_harmonic"][...]
     omax = g["omega_max"][...]
     sdt = g["sample_dt"][...]
-    t_total = n * 2 * np.pi / omega
-    grid, info = sp.frequency_grid(harm[np.isfinite(harm)], float(t_total.max()),
-                                   float(omax.max()), oversample=c["oversample"])
-    resolved = []
+    t_total = n * 2 * np.pi / omega  # NaN for absent modes
+    lines = [harm[a][np.isfinite(harm[a])] for a in range(P)]
+    grids, infos, resolved = [], [], []
     for a in range(P):
-        for k in range(K):
-            _, inf = sp.frequency_grid(harm[a][np.isfinite(harm[a])], float(t_total[a, k]),
-                                       float(omax[a]), oversample=1)
-            resolved.append((a, k, inf))
+        gr, inf = sp.frequency_grid(lines[a], np.max(t_total[a, present[a]]), omax[a],
+                                    oversample=c["oversample"])
+        grids.append(gr)
+        infos.append(inf)
+        for k in np.flatnonzero(present[a]):
+            resolved.append((a, k, sp.frequency_grid(lines[a], t_total[a, k], omax[a],
+                                                     oversample=1)[1]))
+    F = max(gr.size for gr in grids)
+    grid = np.full((P, F), np.nan)
+    for a, gr in enumerate(grids):
+        grid[a, :gr.size] = gr
     traj = g["trajectories"]
-    power = np.zeros((P, K, D, grid.size))
-    defect = np.zeros((P, K, D))
-    for a in range(P):
-        for k in range(K):
-            for d in range(D):
-                s = traj[f"p{a}_k{k}_d{d}"][...]
-                power[a, k, d] = sp.power_spectrum(s, sdt[a, k, d], grid, window=window)
-                tot = sp.parseval_total(s, sdt[a, k, d], window=window)
-                got = np.trapezoid(power[a, k, d], grid) if hasattr(np, "trapezoid") else \
-                    np.trapz(power[a, k, d], grid)
-                defect[a, k, d] = abs(1.0 - got / tot) if tot > 0 else 0.0
+    power = np.full((P, K, D, F), np.nan)
+    defect = np.full((P, K, D), np.nan)
     frac = np.full((P, K, D), np.nan)
     onset = np.full((P, K), np.nan)
     slope = np.full((P, K), np.nan)
     merge = np.full((P, K), np.nan)
     contrast = np.full((P, K, D), np.nan)
     for a in range(P):
-        h = harm[a][np.isfinite(harm[a])]
-        for k in range(K):
+        om, h = grids[a], lines[a]
+        gaps = np.diff(np.unique(np.round(h, 12)))
+        for k in np.flatnonzero(present[a]):
+            pw = np.empty((D, om.size))
+            for d in range(D):
+                s = traj[f"p{a}_k{k}_d{d}"][...]
+                pw[d] = sp.power_spectrum(s, sdt[a, k, d], om, window=window)
+                tot = sp.parseval_total(s, sdt[a, k, d], window=window)
+                got = np.trapezoid(pw[d], om) if hasattr(np, "trapezoid") else \
+                    np.trapz(pw[d], om)
+                defect[a, k, d] = abs(1.0 - got / tot) if tot > 0 else 0.0
+            power[a, k, :, :om.size] = pw
             res = 2 * np.pi / t_total[a, k]
             hw = _halfwidth(omega[a, k], h, res)
             order = np.argsort(amp[a, k])
-            frac[a, k] = sp.power_fraction_at(grid, power[a, k], omega[a, k], hw)
+            frac[a, k] = sp.power_fraction_at(om, pw, omega[a, k], hw)
             onset[a, k] = sp.onset_amplitude(amp[a, k][order], frac[a, k][order], c["drop"])
-            gaps = np.diff(np.unique(np.round(h, 12)))
             hw_lines = min(3.0 * res, 0.5 * gaps.min()) if gaps.size else 3.0 * res
-            contrast[a, k] = sp.line_contrast(grid, power[a, k], h, hw_lines)
+            contrast[a, k] = sp.line_contrast(om, pw, h, hw_lines)
             merge[a, k] = sp.band_merge_amplitude(amp[a, k], contrast[a, k], c["contrast"],
                                                   after=onset[a, k] if np.isfinite(
                                                       onset[a, k]) else None)
             if np.isfinite(onset[a, k]):
                 d0 = int(np.flatnonzero(amp[a, k] >= onset[a, k])[0])
-                slope[a, k] = sp.line_power_slope(grid, power[a, k, d0], h, hw_lines,
+                slope[a, k] = sp.line_power_slope(om, pw[d0], h, hw_lines,
                                                   exclude=omega[a, k])[0]
     has_dc = "delta_c" in list(g.array_keys())
     ratio_dc = onset / g["delta_c"][...] if has_dc else None
@@ -104,8 +116,10 @@ def run(cfg, perturb_path, out, reference=None, force=False):
     config = {**meta["config"], "spectrum": c}
     with StoreWriter(out, "spectrum", config, inputs, force=force) as w:
         dims = ("packing", "mode", "delta")
-        w.array("omega_grid", grid, ("omega",), chunks=(grid.size,))
-        w.array("power", power, dims + ("omega",), chunks=(1, 1, D, grid.size))
+        w.array("omega_grid", grid, ("packing", "omega"), chunks=(1, F))
+        w.array("grid_size", np.array([gr.size for gr in grids], np.int64), ("packing",))
+        w.array("power", power, dims + ("omega",), chunks=(1, 1, D, F))
+        w.array("present", present, ("packing", "mode"), chunks=present.shape)
         w.array("omega_harmonic", harm, ("packing", "harmonic"), chunks=harm.shape)
         w.array("omega", omega, ("packing", "mode"), chunks=omega.shape)
         w.array("mode", g["mode"][...], ("mode",), chunks=(K,))
@@ -121,21 +135,22 @@ def run(cfg, perturb_path, out, reference=None, force=False):
             w.array("onset_over_delta_c", ratio_dc, ("packing", "mode"), chunks=onset.shape)
         if ref_ratio is not None:
             w.array("reference_onset_ratio", ref_ratio, ("packing", "mode"), chunks=onset.shape)
-        metrics = {"runs": int(P * K * D), "grid_points": int(grid.size),
-                   "grid_spacing": info["spacing"], "resolved": not unresolved,
-                   "unresolved": unresolved[:20], "parseval_defect": worst(defect.ravel()),
+        spacing = [inf["spacing"] for inf in infos]
+        metrics = {"runs": int(present.sum()) * D, "grid_points": int(F),
+                   "grid_spacing": max(spacing), "resolved": not unresolved,
+                   "unresolved": unresolved[:20], "parseval_defect": worst(defect[present].ravel()),
                    "onset_median": float(np.nanmedian(onset)) if np.isfinite(onset).any()
                    else float("nan"),
                    "line_slope_median": float(np.nanmedian(slope)) if np.isfinite(slope).any()
                    else float("nan")}
         if has_dc:
-            metrics["onset_over_delta_c"] = ratio_dc.ravel().tolist()[:50]
+            metrics["onset_over_delta_c"] = ratio_dc[present].tolist()[:50]
         if ref_ratio is not None:
-            metrics["reference_onset_ratio"] = ref_ratio.ravel().tolist()[:50]
+            metrics["reference_onset_ratio"] = ref_ratio[present].tolist()[:50]
         wall = time.perf_counter() - t0
         w.finish(metrics, wall)
-    parts = [f"spectrum: {P * K * D} runs on {grid.size} frequencies (Δω = "
-             f"{info['spacing']:.2e})"]
+    parts = [f"spectrum: {metrics['runs']} runs on ≤ {F} frequencies (Δω ≤ "
+             f"{max(spacing):.2e})"]
     if unresolved:
         parts.append(f"RUN TOO SHORT to resolve neighbouring lines for {len(unresolved)} "
                      f"mode(s) ({unresolved[0]})")
