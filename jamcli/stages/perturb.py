@@ -130,9 +130,10 @@ def run(cfg, modes_path, out, deltac_path=None, force=False, quiet=False):
     present = g["present"][...][np.ix_(packs, col)]  # (P, K): the mode exists in the packing
     held = present.any(axis=0)
     if not held.all():
-        counts = g["n_modes"][...][packs]
+        counts = np.unique(g["n_modes"][...][packs])
+        have = f"{counts[0]}" if counts.size == 1 else f"{counts[0]} to {counts[-1]}"
         raise UsageError(f"mode(s) {want[~held][:5].tolist()} exist in none of the chosen "
-                         f"packings (they have {counts.min()} to {counts.max()} modes)")
+                         f"packings (they have {have} modes)")
     kind, grid = delta_grid(c["delta"])
     inputs = [input_ref(modes_path, meta)]
     delta_c = None
