@@ -36,6 +36,14 @@ def merge_stores(paths, out, force=False):
         seeds = np.concatenate([g["seed"][:] for g, _ in opened])
         if len(np.unique(seeds)) != len(seeds):
             raise UsageError("shards overlap: some seeds appear twice")
+    for name in sorted(g0.array_keys()):  # shared axes (mode, delta, …) must agree first
+        if list(g0[name].metadata.dimension_names or [])[:1] != ["packing"]:
+            for p, (g, _) in zip(paths[1:], opened[1:]):
+                if not np.array_equal(g[name][...], g0[name][...], equal_nan=True):
+                    raise UsageError(f"{p}: array `{name}` differs from {paths[0]}"
+                                     + ("; shards of different mode counts cannot be joined: "
+                                        "merge the pack shards and run `modes` on the result"
+                                        if name == "mode" else ""))
     cfg = m0["config"]
     with StoreWriter(out, m0["stage"], cfg, [input_ref(p, m) for p, (_, m) in zip(paths, opened)],
                      force=force) as w:
@@ -47,9 +55,6 @@ def merge_stores(paths, out, force=False):
                 chunks = (a0.chunks[0],) + tuple(a0.chunks[1:])
             else:
                 data = a0[...]
-                for p, (g, _) in zip(paths[1:], opened[1:]):
-                    if not np.array_equal(g[name][...], data, equal_nan=True):
-                        raise UsageError(f"{p}: array `{name}` differs from {paths[0]}")
                 chunks = a0.chunks
             w.array(name, data, dims, chunks=chunks)
         metrics = {"merged_from": len(paths),

@@ -392,3 +392,27 @@ def test_bisection_on_an_ensemble(ens, tmp_path):
     assert np.isnan(g["delta_ca"][:][~pres]).all()
     assert np.abs(g["delta_ca_error"][:][pres]).max() < 1e-3
     assert meta["metrics"]["delta_ca_error_max"] < 1e-3
+
+
+def test_packing_without_any_chosen_mode(ens, tmp_path):
+    """perturb.modes that one chosen packing lacks entirely: that packing has no runs (nc0 −1,
+    present false), the other is run, and its spectrum is made."""
+    pt, sp = tmp_path / "p.zarr", tmp_path / "s.zarr"
+    ok(cli("perturb", ens["modes"], "--deltac", ens["deltac"], *PERTURB, "--set",
+           "perturb.modes=[27, 28]", "--set", "perturb.packings=[0, 2]", "-q", "-o", pt))
+    g, meta = open_store(pt)
+    assert g["present"][:].tolist() == [[True, True], [False, False]]
+    assert g["nc0"][1] == -1 and g["nc0"][0] > 0 and meta["metrics"]["runs"] == 4
+    assert np.isnan(g["A"][1]).all() and np.isfinite(g["A"][0]).all()
+    ok(cli("spectrum", pt, "-o", sp))
+    s = G(sp)
+    assert s["grid_size"][1] == 0 and np.isnan(s["power"][1]).all()
+    assert np.isfinite(s["fraction"][0]).all()
+
+
+def test_merge_of_modes_shards_with_different_mode_counts_is_refused(singles, tmp_path):
+    """Shards of 28 and 26 modes: one line naming the way that works, nothing written."""
+    out = tmp_path / "m.zarr"
+    refused(cli("merge", singles[6]["modes"], singles[8]["modes"], "-o", out),
+            "array `mode` differs", "merge the pack shards")
+    assert not list(tmp_path.iterdir())

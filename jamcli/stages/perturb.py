@@ -197,7 +197,7 @@ def run(cfg, modes_path, out, deltac_path=None, force=False, quiet=False):
         res = {name: np.full((P, K, D), np.nan) for name in RESULTS}
         res["changed"] = np.zeros((P, K, D), bool)
         escaped = np.zeros((P, K, D), bool)
-        nc0 = np.zeros(P, np.int64)
+        nc0 = np.full(P, -1, np.int64)  # −1: none of the chosen modes exists in the packing
         delta_ca = np.full((P, K), np.nan)
         sample_dt = np.full((P, K, D), np.nan)
         walls = []

@@ -33,6 +33,13 @@ def _halfwidth(omega_k, harmonic, resolution):
     return min(3.0 * resolution, 0.5 * gap)
 
 
+def _median(x):
+    """Median of the finite entries (NaN if none): onsets that exist, present modes only."""
+    x = np.asarray(x, float)
+    x = x[np.isfinite(x)]
+    return float(np.median(x)) if x.size else float("nan")
+
+
 def run(cfg, perturb_path, out, reference=None, force=False):
     """Spectra of every recorded run in the perturb store; return the summary text."""
     t0 = time.perf_counter()
@@ -54,6 +61,9 @@ def run(cfg, perturb_path, out, reference=None, force=False):
     lines = [harm[a][np.isfinite(harm[a])] for a in range(P)]
     grids, infos, resolved = [], [], []
     for a in range(P):
+        if not present[a].any():  # none of the perturbed modes exists in this packing
+            grids.append(np.zeros(0))
+            continue
         gr, inf = sp.frequency_grid(lines[a], np.max(t_total[a, present[a]]), omax[a],
                                     oversample=c["oversample"])
         grids.append(gr)
@@ -139,10 +149,8 @@ def run(cfg, perturb_path, out, reference=None, force=False):
         metrics = {"runs": int(present.sum()) * D, "grid_points": int(F),
                    "grid_spacing": max(spacing), "resolved": not unresolved,
                    "unresolved": unresolved[:20], "parseval_defect": worst(defect[present].ravel()),
-                   "onset_median": float(np.nanmedian(onset)) if np.isfinite(onset).any()
-                   else float("nan"),
-                   "line_slope_median": float(np.nanmedian(slope)) if np.isfinite(slope).any()
-                   else float("nan")}
+                   "onset_median": _median(onset),
+                   "line_slope_median": _median(slope)}
         if has_dc:
             metrics["onset_over_delta_c"] = ratio_dc[present].tolist()[:50]
         if ref_ratio is not None:
@@ -155,9 +163,9 @@ def run(cfg, perturb_path, out, reference=None, force=False):
         parts.append(f"RUN TOO SHORT to resolve neighbouring lines for {len(unresolved)} "
                      f"mode(s) ({unresolved[0]})")
     parts.append(f"onset δ = {metrics['onset_median']:.3g} σ"
-                 + (f" = {np.nanmedian(ratio_dc):.3g} δ_c" if has_dc else ""))
+                 + (f" = {_median(ratio_dc):.3g} δ_c" if has_dc else ""))
     if ref_ratio is not None:
-        parts.append(f"reference/this onset = {np.nanmedian(ref_ratio):.3g}")
+        parts.append(f"reference/this onset = {_median(ref_ratio):.3g}")
     parts.append(f"line slope {metrics['line_slope_median']:.2f}")
     parts.append(f"Parseval defect ≤ {metrics['parseval_defect']:.1e}")
     return "; ".join(parts) + f"; wall {wall:.2f} s → {out}"
