@@ -416,3 +416,21 @@ def test_merge_of_modes_shards_with_different_mode_counts_is_refused(singles, tm
     refused(cli("merge", singles[6]["modes"], singles[8]["modes"], "-o", out),
             "array `mode` differs", "merge the pack shards")
     assert not list(tmp_path.iterdir())
+
+
+@pytest.mark.slow
+def test_run_quickstart_scene_as_an_ensemble(tmp_path):
+    """`jamcli run` of the quick-start scene with three packings (seeds 0–2: 22, 20, 22 modes)
+    and a mode (21) that seed 1 lacks: every stage, then the figure."""
+    from pathlib import Path
+
+    scene = Path(__file__).resolve().parents[1] / "configs" / "quickstart.yaml"
+    out = tmp_path / "run"
+    ok(cli("run", scene, "-d", out, "-q", "--set", "pack.packings=3", "--set", "pack.seed=0",
+           "--set", "perturb.modes=[6, 21]", "--set",
+           "perturb.delta={from: 1.0e-8, to: 1.0e-2, num: 7}", "--set", "perturb.oscillations=40"))
+    g = G(out / "spectrum.zarr")
+    assert g["present"][:].tolist() == [[True, True], [True, False], [True, True]]
+    assert np.isfinite(g["fraction"][:][g["present"][:]]).all()
+    assert np.isnan(g["fraction"][1, 1]).all()
+    assert (out / "spectrum.png").read_bytes()[:4] == b"\x89PNG"
