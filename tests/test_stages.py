@@ -88,6 +88,10 @@ def test_wrong_input_stage(chain):
     assert r.exit_code == 2 and "--deltac" in r.output
     r = cli("perturb", m, "--set", "perturb.modes=[99]", "-o", chain[0] / "x.zarr")
     assert r.exit_code == 2 and "not in" in r.output
+    # issue 9, bug 6: a selection beyond every packing's modes "computed 1000 modes"
+    r = cli("modes", p, "--set", "modes.select=1-1000", "-o", chain[0] / "x.zarr")
+    assert r.exit_code == 2 and "mode 1000" in r.output and "20 to 22 modes" in r.output
+    assert not (chain[0] / "x.zarr").exists()
 
 
 def test_perturb_tiny_delta_is_harmonic(chain):
