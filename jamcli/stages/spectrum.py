@@ -40,6 +40,38 @@ def _median(x):
     return float(np.median(x)) if x.size else float("nan")
 
 
+def _one_mode(samples, sdt, amp, omega_k, t_total, om, h, window, c):
+    """Spectra of the D runs of one (packing, mode) on grid ``om`` and what they show.
+
+    samples: D arrays (n_s, N′, 2) of u(t); sdt, amp (D,); omega_k, t_total (nT_k) scalars;
+    h the packing's harmonic lines. Returns power (D, F), fraction, line_contrast, defect (D,)
+    and onset, line_slope, band_merge (scalars, NaN where there is none).
+    """
+    D = len(samples)
+    pw = np.empty((D, om.size))
+    defect = np.empty(D)
+    for d, s in enumerate(samples):
+        pw[d] = sp.power_spectrum(s, sdt[d], om, window=window)
+        tot = sp.parseval_total(s, sdt[d], window=window)
+        got = np.trapezoid(pw[d], om) if hasattr(np, "trapezoid") else np.trapz(pw[d], om)
+        defect[d] = abs(1.0 - got / tot) if tot > 0 else 0.0
+    res = 2 * np.pi / t_total
+    order = np.argsort(amp)
+    frac = sp.power_fraction_at(om, pw, omega_k, _halfwidth(omega_k, h, res))
+    onset = sp.onset_amplitude(amp[order], frac[order], c["drop"])
+    gaps = np.diff(np.unique(np.round(h, 12)))
+    hw_lines = min(3.0 * res, 0.5 * gaps.min()) if gaps.size else 3.0 * res
+    contrast = sp.line_contrast(om, pw, h, hw_lines)
+    found = np.isfinite(onset)
+    merge = sp.band_merge_amplitude(amp, contrast, c["contrast"], after=onset if found else None)
+    slope = np.nan
+    if found:
+        d0 = int(np.flatnonzero(amp >= onset)[0])
+        slope = sp.line_power_slope(om, pw[d0], h, hw_lines, exclude=omega_k)[0]
+    return {"power": pw, "fraction": frac, "line_contrast": contrast, "defect": defect,
+            "onset": onset, "line_slope": slope, "band_merge": merge}
+
+
 def run(cfg, perturb_path, out, reference=None, force=False):
     """Spectra of every recorded run in the perturb store; return the summary text."""
     t0 = time.perf_counter()
@@ -77,39 +109,18 @@ def run(cfg, perturb_path, out, reference=None, force=False):
         grid[a, :gr.size] = gr
     traj = g["trajectories"]
     power = np.full((P, K, D, F), np.nan)
-    defect = np.full((P, K, D), np.nan)
-    frac = np.full((P, K, D), np.nan)
-    onset = np.full((P, K), np.nan)
-    slope = np.full((P, K), np.nan)
-    merge = np.full((P, K), np.nan)
-    contrast = np.full((P, K, D), np.nan)
+    q = {n: np.full((P, K, D), np.nan) for n in ("fraction", "line_contrast", "defect")}
+    q.update({n: np.full((P, K), np.nan) for n in ("onset", "line_slope", "band_merge")})
     for a in range(P):
-        om, h = grids[a], lines[a]
-        gaps = np.diff(np.unique(np.round(h, 12)))
         for k in np.flatnonzero(present[a]):
-            pw = np.empty((D, om.size))
-            for d in range(D):
-                s = traj[f"p{a}_k{k}_d{d}"][...]
-                pw[d] = sp.power_spectrum(s, sdt[a, k, d], om, window=window)
-                tot = sp.parseval_total(s, sdt[a, k, d], window=window)
-                got = np.trapezoid(pw[d], om) if hasattr(np, "trapezoid") else \
-                    np.trapz(pw[d], om)
-                defect[a, k, d] = abs(1.0 - got / tot) if tot > 0 else 0.0
-            power[a, k, :, :om.size] = pw
-            res = 2 * np.pi / t_total[a, k]
-            hw = _halfwidth(omega[a, k], h, res)
-            order = np.argsort(amp[a, k])
-            frac[a, k] = sp.power_fraction_at(om, pw, omega[a, k], hw)
-            onset[a, k] = sp.onset_amplitude(amp[a, k][order], frac[a, k][order], c["drop"])
-            hw_lines = min(3.0 * res, 0.5 * gaps.min()) if gaps.size else 3.0 * res
-            contrast[a, k] = sp.line_contrast(om, pw, h, hw_lines)
-            merge[a, k] = sp.band_merge_amplitude(amp[a, k], contrast[a, k], c["contrast"],
-                                                  after=onset[a, k] if np.isfinite(
-                                                      onset[a, k]) else None)
-            if np.isfinite(onset[a, k]):
-                d0 = int(np.flatnonzero(amp[a, k] >= onset[a, k])[0])
-                slope[a, k] = sp.line_power_slope(om, pw[d0], h, hw_lines,
-                                                  exclude=omega[a, k])[0]
+            samples = [traj[f"p{a}_k{k}_d{d}"][...] for d in range(D)]
+            r = _one_mode(samples, sdt[a, k], amp[a, k], omega[a, k], t_total[a, k],
+                          grids[a], lines[a], window, c)
+            power[a, k, :, :grids[a].size] = r.pop("power")
+            for name, v in r.items():
+                q[name][a, k] = v
+    frac, onset, slope, merge = q["fraction"], q["onset"], q["line_slope"], q["band_merge"]
+    contrast, defect = q["line_contrast"], q["defect"]
     has_dc = "delta_c" in list(g.array_keys())
     ratio_dc = onset / g["delta_c"][...] if has_dc else None
     ref_ratio = None
