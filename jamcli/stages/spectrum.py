@@ -9,6 +9,11 @@ onset amplitude where it first drops (against δ_c), the log-log slope of the po
 harmonic lines just above onset (the paper: ~ω⁻²), and the δ where the lines merge into a
 continuous band. The stage's error is the discrete-Parseval defect: the fraction of each run's
 power (∫₀^{π/Δt}|R|²dω, exact) that the grid up to 1.2 ω_max does not capture.
+
+Each packing has its own grid (``omega_grid`` (P, F), its first ``grid_size[a]`` entries;
+NaN beyond), set by its own harmonic lines, longest run and ω_max only, so a packing's
+spectrum does not depend on the ensemble it is in. Absent modes (``present`` false, see
+``stages.modes``) have no runs: their power and quantifiers are NaN.
 """
 
 import time
@@ -28,6 +33,45 @@ def _halfwidth(omega_k, harmonic, resolution):
     return min(3.0 * resolution, 0.5 * gap)
 
 
+def _median(x):
+    """Median of the finite entries (NaN if none): onsets that exist, present modes only."""
+    x = np.asarray(x, float)
+    x = x[np.isfinite(x)]
+    return float(np.median(x)) if x.size else float("nan")
+
+
+def _one_mode(samples, sdt, amp, omega_k, t_total, om, h, window, c):
+    """Spectra of the D runs of one (packing, mode) on grid ``om`` and what they show.
+
+    samples: D arrays (n_s, N′, 2) of u(t); sdt, amp (D,); omega_k, t_total (nT_k) scalars;
+    h the packing's harmonic lines. Returns power (D, F), fraction, line_contrast, defect (D,)
+    and onset, line_slope, band_merge (scalars, NaN where there is none).
+    """
+    D = len(samples)
+    pw = np.empty((D, om.size))
+    defect = np.empty(D)
+    for d, s in enumerate(samples):
+        pw[d] = sp.power_spectrum(s, sdt[d], om, window=window)
+        tot = sp.parseval_total(s, sdt[d], window=window)
+        got = np.trapezoid(pw[d], om) if hasattr(np, "trapezoid") else np.trapz(pw[d], om)
+        defect[d] = abs(1.0 - got / tot) if tot > 0 else 0.0
+    res = 2 * np.pi / t_total
+    order = np.argsort(amp)
+    frac = sp.power_fraction_at(om, pw, omega_k, _halfwidth(omega_k, h, res))
+    onset = sp.onset_amplitude(amp[order], frac[order], c["drop"])
+    gaps = np.diff(np.unique(np.round(h, 12)))
+    hw_lines = min(3.0 * res, 0.5 * gaps.min()) if gaps.size else 3.0 * res
+    contrast = sp.line_contrast(om, pw, h, hw_lines)
+    found = np.isfinite(onset)
+    merge = sp.band_merge_amplitude(amp, contrast, c["contrast"], after=onset if found else None)
+    slope = np.nan
+    if found:
+        d0 = int(np.flatnonzero(amp >= onset)[0])
+        slope = sp.line_power_slope(om, pw[d0], h, hw_lines, exclude=omega_k)[0]
+    return {"power": pw, "fraction": frac, "line_contrast": contrast, "defect": defect,
+            "onset": onset, "line_slope": slope, "band_merge": merge}
+
+
 def run(cfg, perturb_path, out, reference=None, force=False):
     """Spectra of every recorded run in the perturb store; return the summary text."""
     t0 = time.perf_counter()
@@ -40,54 +84,43 @@ def run(cfg, perturb_path, out, reference=None, force=False):
     n = meta["config"]["perturb"]["oscillations"]
     amp = g["amplitude"][...]
     P, K, D = amp.shape
+    present = g["present"][...]
     omega = g["omega"][...]
     harm = g["omega_harmonic"][...]
     omax = g["omega_max"][...]
     sdt = g["sample_dt"][...]
-    t_total = n * 2 * np.pi / omega
-    grid, info = sp.frequency_grid(harm[np.isfinite(harm)], float(t_total.max()),
-                                   float(omax.max()), oversample=c["oversample"])
-    resolved = []
+    t_total = n * 2 * np.pi / omega  # NaN for absent modes
+    lines = [harm[a][np.isfinite(harm[a])] for a in range(P)]
+    grids, infos, resolved = [], [], []
     for a in range(P):
-        for k in range(K):
-            _, inf = sp.frequency_grid(harm[a][np.isfinite(harm[a])], float(t_total[a, k]),
-                                       float(omax[a]), oversample=1)
-            resolved.append((a, k, inf))
+        if not present[a].any():  # none of the perturbed modes exists in this packing
+            grids.append(np.zeros(0))
+            continue
+        gr, inf = sp.frequency_grid(lines[a], np.max(t_total[a, present[a]]), omax[a],
+                                    oversample=c["oversample"])
+        grids.append(gr)
+        infos.append(inf)
+        for k in np.flatnonzero(present[a]):
+            resolved.append((a, k, sp.frequency_grid(lines[a], t_total[a, k], omax[a],
+                                                     oversample=1)[1]))
+    F = max(gr.size for gr in grids)
+    grid = np.full((P, F), np.nan)
+    for a, gr in enumerate(grids):
+        grid[a, :gr.size] = gr
     traj = g["trajectories"]
-    power = np.zeros((P, K, D, grid.size))
-    defect = np.zeros((P, K, D))
+    power = np.full((P, K, D, F), np.nan)
+    q = {n: np.full((P, K, D), np.nan) for n in ("fraction", "line_contrast", "defect")}
+    q.update({n: np.full((P, K), np.nan) for n in ("onset", "line_slope", "band_merge")})
     for a in range(P):
-        for k in range(K):
-            for d in range(D):
-                s = traj[f"p{a}_k{k}_d{d}"][...]
-                power[a, k, d] = sp.power_spectrum(s, sdt[a, k, d], grid, window=window)
-                tot = sp.parseval_total(s, sdt[a, k, d], window=window)
-                got = np.trapezoid(power[a, k, d], grid) if hasattr(np, "trapezoid") else \
-                    np.trapz(power[a, k, d], grid)
-                defect[a, k, d] = abs(1.0 - got / tot) if tot > 0 else 0.0
-    frac = np.full((P, K, D), np.nan)
-    onset = np.full((P, K), np.nan)
-    slope = np.full((P, K), np.nan)
-    merge = np.full((P, K), np.nan)
-    contrast = np.full((P, K, D), np.nan)
-    for a in range(P):
-        h = harm[a][np.isfinite(harm[a])]
-        for k in range(K):
-            res = 2 * np.pi / t_total[a, k]
-            hw = _halfwidth(omega[a, k], h, res)
-            order = np.argsort(amp[a, k])
-            frac[a, k] = sp.power_fraction_at(grid, power[a, k], omega[a, k], hw)
-            onset[a, k] = sp.onset_amplitude(amp[a, k][order], frac[a, k][order], c["drop"])
-            gaps = np.diff(np.unique(np.round(h, 12)))
-            hw_lines = min(3.0 * res, 0.5 * gaps.min()) if gaps.size else 3.0 * res
-            contrast[a, k] = sp.line_contrast(grid, power[a, k], h, hw_lines)
-            merge[a, k] = sp.band_merge_amplitude(amp[a, k], contrast[a, k], c["contrast"],
-                                                  after=onset[a, k] if np.isfinite(
-                                                      onset[a, k]) else None)
-            if np.isfinite(onset[a, k]):
-                d0 = int(np.flatnonzero(amp[a, k] >= onset[a, k])[0])
-                slope[a, k] = sp.line_power_slope(grid, power[a, k, d0], h, hw_lines,
-                                                  exclude=omega[a, k])[0]
+        for k in np.flatnonzero(present[a]):
+            samples = [traj[f"p{a}_k{k}_d{d}"][...] for d in range(D)]
+            r = _one_mode(samples, sdt[a, k], amp[a, k], omega[a, k], t_total[a, k],
+                          grids[a], lines[a], window, c)
+            power[a, k, :, :grids[a].size] = r.pop("power")
+            for name, v in r.items():
+                q[name][a, k] = v
+    frac, onset, slope, merge = q["fraction"], q["onset"], q["line_slope"], q["band_merge"]
+    contrast, defect = q["line_contrast"], q["defect"]
     has_dc = "delta_c" in list(g.array_keys())
     ratio_dc = onset / g["delta_c"][...] if has_dc else None
     ref_ratio = None
@@ -104,8 +137,10 @@ def run(cfg, perturb_path, out, reference=None, force=False):
     config = {**meta["config"], "spectrum": c}
     with StoreWriter(out, "spectrum", config, inputs, force=force) as w:
         dims = ("packing", "mode", "delta")
-        w.array("omega_grid", grid, ("omega",), chunks=(grid.size,))
-        w.array("power", power, dims + ("omega",), chunks=(1, 1, D, grid.size))
+        w.array("omega_grid", grid, ("packing", "omega"), chunks=(1, F))
+        w.array("grid_size", np.array([gr.size for gr in grids], np.int64), ("packing",))
+        w.array("power", power, dims + ("omega",), chunks=(1, 1, D, F))
+        w.array("present", present, ("packing", "mode"), chunks=present.shape)
         w.array("omega_harmonic", harm, ("packing", "harmonic"), chunks=harm.shape)
         w.array("omega", omega, ("packing", "mode"), chunks=omega.shape)
         w.array("mode", g["mode"][...], ("mode",), chunks=(K,))
@@ -121,28 +156,27 @@ def run(cfg, perturb_path, out, reference=None, force=False):
             w.array("onset_over_delta_c", ratio_dc, ("packing", "mode"), chunks=onset.shape)
         if ref_ratio is not None:
             w.array("reference_onset_ratio", ref_ratio, ("packing", "mode"), chunks=onset.shape)
-        metrics = {"runs": int(P * K * D), "grid_points": int(grid.size),
-                   "grid_spacing": info["spacing"], "resolved": not unresolved,
-                   "unresolved": unresolved[:20], "parseval_defect": worst(defect.ravel()),
-                   "onset_median": float(np.nanmedian(onset)) if np.isfinite(onset).any()
-                   else float("nan"),
-                   "line_slope_median": float(np.nanmedian(slope)) if np.isfinite(slope).any()
-                   else float("nan")}
+        spacing = [inf["spacing"] for inf in infos]
+        metrics = {"runs": int(present.sum()) * D, "grid_points": int(F),
+                   "grid_spacing": max(spacing), "resolved": not unresolved,
+                   "unresolved": unresolved[:20], "parseval_defect": worst(defect[present].ravel()),
+                   "onset_median": _median(onset),
+                   "line_slope_median": _median(slope)}
         if has_dc:
-            metrics["onset_over_delta_c"] = ratio_dc.ravel().tolist()[:50]
+            metrics["onset_over_delta_c"] = ratio_dc[present].tolist()[:50]
         if ref_ratio is not None:
-            metrics["reference_onset_ratio"] = ref_ratio.ravel().tolist()[:50]
+            metrics["reference_onset_ratio"] = ref_ratio[present].tolist()[:50]
         wall = time.perf_counter() - t0
         w.finish(metrics, wall)
-    parts = [f"spectrum: {P * K * D} runs on {grid.size} frequencies (Δω = "
-             f"{info['spacing']:.2e})"]
+    parts = [f"spectrum: {metrics['runs']} runs on ≤ {F} frequencies (Δω ≤ "
+             f"{max(spacing):.2e})"]
     if unresolved:
         parts.append(f"RUN TOO SHORT to resolve neighbouring lines for {len(unresolved)} "
                      f"mode(s) ({unresolved[0]})")
     parts.append(f"onset δ = {metrics['onset_median']:.3g} σ"
-                 + (f" = {np.nanmedian(ratio_dc):.3g} δ_c" if has_dc else ""))
+                 + (f" = {_median(ratio_dc):.3g} δ_c" if has_dc else ""))
     if ref_ratio is not None:
-        parts.append(f"reference/this onset = {np.nanmedian(ref_ratio):.3g}")
+        parts.append(f"reference/this onset = {_median(ref_ratio):.3g}")
     parts.append(f"line slope {metrics['line_slope_median']:.2f}")
     parts.append(f"Parseval defect ≤ {metrics['parseval_defect']:.1e}")
     return "; ".join(parts) + f"; wall {wall:.2f} s → {out}"
