@@ -32,12 +32,14 @@ CONVERGED, ZERO_ENERGY, MAX_STEPS = 0, 1, 2
 
 
 @njit(cache=True)
-def fire(pos, L, diam, pot, mobile, ftol, etol, max_steps, dt_max, skin, frel=0.0):
+def fire(pos, L, diam, pot, mobile, ftol, etol, max_steps, dt_max, skin, frel=0.0,
+         fcoef=2.0, fpow=1.0):
     """Relax ``pos`` (N, 2, modified in place) by FIRE 2.0.
 
     Stops when the largest force on a mobile particle is below ``ftol`` [ε/σ] or below
-    ``frel`` times the energy's own force scale sqrt(2V/N) (CONVERGED: a coarse but
-    size-independent criterion for jammed states),
+    ``frel`` times the energy's own force scale f_V = sqrt(fcoef (V/N)^fpow) (CONVERGED: a
+    coarse but size-independent criterion for jammed states; the defaults give the spring's
+    f_V = sqrt(2V/N), see ``protocol.force_scale_law`` for other laws),
     when the energy per particle falls below ``etol`` [ε] (ZERO_ENERGY: an unjammed state),
     or after ``max_steps`` (MAX_STEPS). Returns (status, steps, V [ε], W [ε], max |F|).
     """
@@ -57,7 +59,7 @@ def fire(pos, L, diam, pot, mobile, ftol, etol, max_steps, dt_max, skin, frel=0.
     npos = 0
     fm = max_force(f)
     for step in range(max_steps):
-        if fm < ftol or fm * fm < frel * frel * 2.0 * e / n:
+        if fm < ftol or fm * fm < frel * frel * fcoef * e**fpow / n**fpow:
             return CONVERGED, step, e, w, fm
         if e < etol * n:
             return ZERO_ENERGY, step, e, w, fm

@@ -32,11 +32,25 @@ from .minimize import (
     ulp_polish,
 )
 from .neighbors import build_pairs
-from .potentials import EXPONENT, SPRING, STIFFNESS, pair_terms
+from .potentials import EXPONENT, HERTZ, RLJ, SPRING, STIFFNESS, pair_terms
 from .rattlers import find_rattlers
 from .settings import Protocol
 
 LARGE_DIAMETER = 1.4
+#: leading coefficient c of V = c u^α at small overlap u (ε): spring ½, Hertz 2/5, rlj 36
+#: (q = (1 − u)^−6 − 1 ≈ 6u, V = q²)
+_LEADING = {SPRING: 0.5, HERTZ: 0.4, RLJ: 36.0}
+
+
+def force_scale_law(pot):
+    """(fcoef, fpow) with f_V² = fcoef (V/N)^fpow the contact force that goes with energy V/N
+    per particle at small overlap: V = c u^α, |V′| = α c u^(α−1) give f² = α² c^(2/α)
+    V^(2 − 2/α) (spring: 2V, Hertz: 6.25·0.4^0.8 V^1.2, rlj: 144 V). FIRE's coarse stop
+    compares the largest force with f_V, so it means the same for every law."""
+    a, c = EXPONENT[pot], _LEADING[pot]
+    if pot == SPRING:
+        return 2.0, 1.0
+    return a * a * c ** (2.0 / a), 2.0 - 2.0 / a
 
 
 def bidisperse_diameters(n):
@@ -70,6 +84,8 @@ class _Jammer:
         self.minimisations = 0
         self.jam_energy = 0.0
         self.fire_ftol = proto.fire_ftol
+        self.k_floor = self.k_max = STIFFNESS[pot]
+        self.ftol_target = proto.ftol
         # soft start: remove the random overlaps with the spring potential first, so stiff
         # potentials (rlj diverges as r → 0) never see near-coincident disks
         status, steps, *_ = fire(self.pos, self.L, self.diam, SPRING, self.mobile,
@@ -83,6 +99,16 @@ class _Jammer:
         self.jam_energy = self.p.jam_factor * dphi_ref ** EXPONENT[self.pot]
         f_ref = -pair_terms(self.pot, 1.0 - 0.5 * dphi_ref, 1.0)[1]
         self.fire_ftol = min(self.p.fire_ftol, 2e-3 * f_ref)
+        self.k_floor = pair_terms(self.pot, 1.0 - 0.5 * dphi_ref, 1.0)[2]
+        self.set_force_scale(dphi_ref)
+
+    def set_force_scale(self, dphi):
+        """Scale the Newton target to the contact forces at Δφ: ``ftol`` holds for the
+        spring's force −V′ at overlap Δφ/2; a softer law (Hertz: −V′ ∝ u^{3/2}) gets the same
+        force balance relative to its own contact forces."""
+        u = 0.5 * dphi
+        ratio = -pair_terms(self.pot, 1.0 - u, 1.0)[1] / -pair_terms(SPRING, 1.0 - u, 1.0)[1]
+        self.ftol_target = self.p.ftol * min(1.0, ratio)
 
     @property
     def phi(self):
@@ -112,7 +138,8 @@ class _Jammer:
         # FIRE's step from the stiffest contact: Hertzian contacts soften as √overlap
         pairs = build_pairs(self.pos, self.diam, self.L, 0.0)
         k = max_stiffness(self.pos, self.L, self.diam, pairs, self.pot)
-        self.dt_max = min(0.5 / math.sqrt(k), 4.0 * self.dt_spring) if k > 0 else self.dt_spring
+        self.k_max = max(k, self.k_floor)
+        self.dt_max = 0.5 / math.sqrt(self.k_max)
         ftol = self.ftol
         # FIRE then Newton; FIRE 100× tighter then Newton; last, FIRE alone to the target
         # itself (next to φ_J large packings have nearly singular, floppy directions along
@@ -122,7 +149,7 @@ class _Jammer:
             budget = p.max_fire_steps if attempt < 2 else min(p.max_fire_steps, 200_000)
             status, steps, e, w, fm = fire(self.pos, self.L, self.diam, self.pot, self.mobile,
                                            tol, self.jam_energy, budget, self.dt_max, p.skin,
-                                           frel)
+                                           frel, *force_scale_law(self.pot))
             self.fire_steps += steps
             if status == ZERO_ENERGY or e < self.jam_energy * self.n:
                 return False, False, e, pressure(w, self.L), fm
@@ -140,7 +167,7 @@ class _Jammer:
                 if fm <= ftol and nc >= 2 * int((~rattler).sum()) - 1:
                     stable = lowest_mode(self.pos, self.L, self.diam, self.pot, rattler)[0] > 0
                 break
-            fm, it, rattler = newton_polish(self.pos, self.L, self.diam, self.pot, p.ftol,
+            fm, it, rattler = newton_polish(self.pos, self.L, self.diam, self.pot, self.ftol_target,
                                             fire_kw={"dt_max": self.dt_max})
             self.newton_steps += it
             if rattler.all():
@@ -156,7 +183,7 @@ class _Jammer:
     def ftol(self):
         """Newton target: ``ftol``, raised to the round-off floor 4 ε_mach L k of the forces
         (positions are only known to ε_mach L; k the contact stiffness)."""
-        return max(self.p.ftol, 4.0 * np.finfo(float).eps * self.L * STIFFNESS[self.pot])
+        return max(self.ftol_target, 4.0 * np.finfo(float).eps * self.L * self.k_max)
 
     def dphi_estimate(self, e, p):
         """Δφ from (*) for a force-balanced jammed state."""
@@ -169,6 +196,7 @@ class _Jammer:
         ``coarse_window`` of the target, the state is minimised fully and checked.
         """
         p = self.p
+        self.set_force_scale(dphi_ref)
         step = p.dphi_step
         lo, hi = None, None
         failures = 0
@@ -199,7 +227,13 @@ class _Jammer:
                 # jammed states relax much faster than unjammed ones next to φ_J
                 nxt = phi_j + max(dphi_ref, est / p.jump_factor)
                 if lo is not None and nxt <= lo:
-                    nxt = 0.5 * (lo + phi)
+                    if phi - lo > dphi_ref:
+                        nxt = 0.5 * (lo + phi)
+                    else:
+                        # the bracket has closed below the target's scale while the state
+                        # still extrapolates below lo: lo belonged to an earlier contact
+                        # network (the packing rearranged since); trust the current one
+                        lo = None
             else:
                 lo = phi if lo is None else max(lo, phi)
                 if hi is None:
@@ -221,6 +255,7 @@ class _Jammer:
         while cur < dphi * (1 - 1e-12):
             cur = min(p.compress_factor * cur, dphi)
             self.set_phi(phi_j + cur)
+            self.set_force_scale(cur)
             jammed, stable, e, pr, fm = self.relax()
             # (*) holds to O(Δφ) on a fixed network; a larger miss means the packing rearranged
             moved = jammed and abs(self.dphi_estimate(e, pr) / cur - 1) > 0.1 + 3.0 * cur
