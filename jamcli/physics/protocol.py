@@ -84,7 +84,8 @@ class _Jammer:
         self.minimisations = 0
         self.jam_energy = 0.0
         self.fire_ftol = proto.fire_ftol
-        self.k_floor = self.k_max = STIFFNESS[pot]
+        self.k_floor = STIFFNESS[pot] / 16.0
+        self.k_max = STIFFNESS[pot]
         self.ftol_target = proto.ftol
         # soft start: remove the random overlaps with the spring potential first, so stiff
         # potentials (rlj diverges as r → 0) never see near-coincident disks
@@ -99,7 +100,11 @@ class _Jammer:
         self.jam_energy = self.p.jam_factor * dphi_ref ** EXPONENT[self.pot]
         f_ref = -pair_terms(self.pot, 1.0 - 0.5 * dphi_ref, 1.0)[1]
         self.fire_ftol = min(self.p.fire_ftol, 2e-3 * f_ref)
-        self.k_floor = pair_terms(self.pot, 1.0 - 0.5 * dphi_ref, 1.0)[2]
+        # FIRE's step is set by the stiffest contact but capped at 0.5/sqrt(k_floor): the
+        # stiffness at the target's overlap, and at most 4× the contact-law step (Hertz
+        # contacts at overlap 1e-8 are 10⁴ times softer than at 1)
+        self.k_floor = min(pair_terms(self.pot, 1.0 - 0.5 * dphi_ref, 1.0)[2],
+                           STIFFNESS[self.pot] / 16.0)
         self.set_force_scale(dphi_ref)
 
     def set_force_scale(self, dphi):
@@ -139,7 +144,7 @@ class _Jammer:
         pairs = build_pairs(self.pos, self.diam, self.L, 0.0)
         k = max_stiffness(self.pos, self.L, self.diam, pairs, self.pot)
         self.k_max = max(k, self.k_floor)
-        self.dt_max = 0.5 / math.sqrt(self.k_max)
+        self.dt_max = 0.5 / math.sqrt(self.k_max) if k > 0 else self.dt_spring
         ftol = self.ftol
         # FIRE then Newton; FIRE 100× tighter then Newton; last, FIRE alone to the target
         # itself (next to φ_J large packings have nearly singular, floppy directions along
@@ -183,7 +188,8 @@ class _Jammer:
     def ftol(self):
         """Newton target: ``ftol``, raised to the round-off floor 4 ε_mach L k of the forces
         (positions are only known to ε_mach L; k the contact stiffness)."""
-        return max(self.ftol_target, 4.0 * np.finfo(float).eps * self.L * self.k_max)
+        k = self.k_max if self.pot == HERTZ else STIFFNESS[self.pot]  # Hertz: V″(0⁺) = 0
+        return max(self.ftol_target, 4.0 * np.finfo(float).eps * self.L * k)
 
     def dphi_estimate(self, e, p):
         """Δφ from (*) for a force-balanced jammed state."""
