@@ -68,12 +68,21 @@ class PackingFailed(Exception):
     """A packing that cannot be made; the message is the reason stored with it."""
 
 
+def attempt_rng(seed, attempt):
+    """Random generator of attempt k for ``seed``: attempt 0 is ``default_rng(seed)`` (the
+    packing made before restarts existed), attempt k ≥ 1 the k-th child of SeedSequence(seed)
+    (spawn key k − 1): independent streams, a pure function of (seed, attempt)."""
+    if attempt == 0:
+        return np.random.default_rng(seed)
+    return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(attempt - 1,)))
+
+
 class _Jammer:
-    def __init__(self, n, pot, seed, proto):
+    def __init__(self, n, pot, seed, proto, attempt=0):
         self.n, self.pot, self.p = n, pot, proto
         self.diam = bidisperse_diameters(n)
         self.area = np.pi * np.sum(self.diam**2) / 4.0
-        rng = np.random.default_rng(seed)
+        rng = attempt_rng(seed, attempt)
         self.L = box_side(self.diam, proto.phi_init)
         self.pos = rng.uniform(0.0, self.L, size=(n, 2))
         self.dt_spring = 0.5 / math.sqrt(STIFFNESS[pot])
@@ -301,7 +310,31 @@ def make_packing(n, dphi, pot, seed, proto=None):
 
     Returns a dict with positions (N, 2) in [0, L), diameters (N,), box L, phi, phi_J,
     energy V [ε], pressure p [ε/σ²], max_force [ε/σ], backbone size N′ and contacts N_c,
-    work counters, and ``reason`` when the packing failed a check (then it must not be used).
-    Raises PackingFailed when no packing could be produced at all.
+    work counters, ``attempts`` (random starts used) and ``attempt_failures`` (the reasons
+    of the failed ones), and ``reason`` when the packing failed a check (then it must not be
+    used). A failed attempt restarts from the random state ``attempt_rng(seed, k)``, at most
+    ``max_attempts`` in all; the work counters add up over the attempts. Raises
+    PackingFailed (with ``attempts`` and ``attempt_failures``) when the last attempt could
+    not produce a packing at all.
     """
-    return _Jammer(n, pot, seed, proto or Protocol()).run(dphi)
+    proto = proto or Protocol()
+    failures = []
+    work = dict.fromkeys(("fire_steps", "newton_steps", "minimisations"), 0)
+    for attempt in range(max(1, proto.max_attempts)):
+        jam = _Jammer(n, pot, seed, proto, attempt)
+        try:
+            res = jam.run(dphi)
+        except PackingFailed as exc:
+            res = {"reason": str(exc)}
+        for k in work:
+            work[k] += getattr(jam, k)
+        if not res.get("reason"):
+            break
+        failures.append(f"attempt {attempt}: {res['reason']}")
+    res.update(work, attempts=attempt + 1, attempt_failures=failures)
+    if "positions" not in res:
+        exc = PackingFailed(res["reason"] if attempt == 0 else
+                            f"{attempt + 1} attempts failed; last: {res['reason']}")
+        exc.attempts, exc.attempt_failures = attempt + 1, failures
+        raise exc
+    return res

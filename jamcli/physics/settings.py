@@ -21,6 +21,7 @@ class Protocol:
     compress_factor: float = 3.1622776601683795
     max_restarts: int = 5
     max_unstable: int = 12
+    max_attempts: int = 4
     max_fire_steps: int = 2_000_000
     max_cycles: int = 400
     skin: float = 0.3

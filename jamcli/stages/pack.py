@@ -3,7 +3,10 @@
 Packings with seeds seed … seed+M−1 are made in parallel; each is independent, so large
 ensembles can be made in shards (disjoint seed ranges, by separate processes or machines) and
 joined with ``jamcli merge``. A packing that fails (no convergence, not jammed, hypostatic) is
-kept in the store with ``ok = false`` and its reason in ``metrics.failures``.
+kept in the store with ``ok = false`` and its reason in ``metrics.failures``. Each packing
+restarts from fresh random positions derived from (seed, attempt) when an attempt fails
+(``Protocol.max_attempts`` in all); ``attempts`` (M,) records how many it took and
+``metrics.attempt_failures`` the reasons of the failed attempts, by seed.
 """
 
 import math
@@ -33,7 +36,8 @@ def one_packing(n, dphi, pot, seed, proto):
     try:
         res = make_packing(n, dphi, pot, seed, proto)
     except PackingFailed as exc:
-        res = {"reason": str(exc)}
+        res = {"reason": str(exc), "attempts": getattr(exc, "attempts", 1),
+               "attempt_failures": getattr(exc, "attempt_failures", [str(exc)])}
     res["wall"] = time.perf_counter() - t0
     res["seed"] = seed
     if "positions" not in res:
@@ -41,6 +45,12 @@ def one_packing(n, dphi, pot, seed, proto):
                    **{k: math.nan for k in SCALARS})
     res.setdefault("reason", "")
     return res
+
+
+def reasons(r):
+    """The failed attempts' reasons of a result as a list of str (the checkpoint stores the
+    list as a numpy array)."""
+    return [str(x) for x in np.atleast_1d(r.get("attempt_failures", []))]
 
 
 def run(cfg, out, force=False, quiet=False):
@@ -75,12 +85,16 @@ def run(cfg, out, force=False, quiet=False):
                 ("packing",), chunks=(M,))
         w.array("n_backbone", np.array([int(r.get("n_backbone", -1)) for r in rs]),
                 ("packing",), chunks=(M,))
+        attempts = np.array([int(r.get("attempts", 1)) for r in rs], dtype=np.int64)
+        w.array("attempts", attempts, ("packing",), chunks=(M,))
         good = [r for r, g in zip(rs, ok) if g]
         dphi_err = max(abs((r["phi"] - r["phi_J"]) / c.dphi - 1.0) for r in good)
         walls = np.array([r["wall"] for r in rs])
         metrics = {
             "packings": M, "ok": int(ok.sum()),
             "failures": {str(r["seed"]): r["reason"] for r in rs if r["reason"]},
+            "attempt_failures": {str(r["seed"]): reasons(r) for r in rs if reasons(r)},
+            "attempts_max": int(attempts.max()),
             "max_force": max(r["max_force"] for r in good),
             "dphi_rel_error": dphi_err,
             "wall_per_packing_median": float(np.median(walls)),
@@ -92,6 +106,7 @@ def run(cfg, out, force=False, quiet=False):
         ckpt.clear()
     nfail = M - int(ok.sum())
     return (f"pack: {int(ok.sum())}/{M} packings ok (N={c.N}, {c.potential}, "
-            f"Δφ={c.dphi:g}){f', {nfail} FAILED (see jamcli info)' if nfail else ''}; "
+            f"Δφ={c.dphi:g}){f', {nfail} FAILED (see jamcli info)' if nfail else ''}"
+            f"{f', {int((attempts > 1).sum())} restarted' if (attempts > 1).any() else ''}; "
             f"max|F|={metrics['max_force']:.1e} ε/σ, |Δφ/target−1|≤{dphi_err:.1e}; "
             f"wall {wall:.2f} s ({metrics['wall_per_packing_median']:.2f} s/packing) → {out}")
