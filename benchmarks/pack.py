@@ -1,13 +1,15 @@
 """Benchmark of the `pack` protocol: wall time per packing and the residuals reached.
 
-For each (N, Δφ) it makes ``--repeats`` spring packings (seeds 0, 1, …, serially, one core) and
-prints the median wall time, median FIRE steps, the worst largest net force |F| (ε/σ) recomputed
-by the brute-force reference of tests/reference.py, the worst |Δφ/target − 1| and the smallest
-N_c − (2N′ − 1) after rattler removal (≥ 0 is isostatic or better). Failed packings are counted
-and their reasons printed. The first packing warms up numba's caches and is not timed.
+For each (potential, N, Δφ) it makes ``--repeats`` packings (seeds 0, 1, …, serially, one core)
+and prints the median wall time, median FIRE steps, the worst largest net force |F| (ε/σ)
+recomputed by the brute-force reference of tests/reference.py, the same relative to the mean
+contact force, the worst |Δφ/target − 1|, the smallest N_c − (2N′ − 1) after rattler removal
+(≥ 0 is isostatic or better) and the most random starts (attempts) a packing needed. Failed
+packings are counted and their reasons printed. The first packing warms up numba's caches and
+is not timed.
 
-    python benchmarks/pack.py                         # N ≤ 240 (the full grid: --N 12 58 240 1920)
-    python benchmarks/pack.py --N 1920 --dphi 1e-7 --repeats 1
+    python benchmarks/pack.py                         # 3 laws, N ≤ 240, Δφ = 1e-8 … 1e-1
+    python benchmarks/pack.py --N 1920 --dphi 1e-7 1e-2 --repeats 1
 """
 
 import argparse
@@ -38,8 +40,12 @@ def run_one(n, dphi, pot, seed, check):
         st = ref.evaluate(pk["positions"], pk["diameters"], pk["box"], pot)
         _, nb, nc = ref.remove_rattlers(n, st["contacts"])
         pk["ref_force"], pk["excess"] = st["max_force"], nc - (2 * nb - 1)
+        _, _, d, s = ref.contacts(pk["positions"], pk["diameters"], pk["box"])
+        fmean = float(np.mean(np.abs(ref.pair_v_dv(pot, np.sqrt((d * d).sum(1)), s)[1])))
+        pk["rel_force"] = st["max_force"] / fmean
     else:
         pk["ref_force"] = pk["max_force"]
+        pk["rel_force"] = float("nan")
         pk["excess"] = pk["n_contacts"] - (2 * pk["n_backbone"] - 1)
     pk["dphi_err"] = abs((pk["phi"] - pk["phi_J"]) / dphi - 1)
     return pk
@@ -48,21 +54,29 @@ def run_one(n, dphi, pot, seed, check):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--N", type=int, nargs="+", default=[12, 58, 240], help="system sizes")
-    ap.add_argument("--dphi", type=float, nargs="+", default=[1e-8, 1e-6, 1e-4, 1e-2, 1e-1],
+    ap.add_argument("--dphi", type=float, nargs="+",
+                    default=[1e-8, 1e-7, 1e-6, 1e-5, 1e-4, 1e-3, 1e-2, 1e-1],
                     help="targets Δφ = φ − φ_J")
     ap.add_argument("--repeats", type=int, default=3, help="packings (seeds) per cell")
     ap.add_argument("--seed", type=int, default=0, help="first seed")
-    ap.add_argument("--potential", default="spring", choices=sorted(POTENTIALS))
+    ap.add_argument("--potential", nargs="+", default=["spring", "hertz", "rlj"],
+                    choices=sorted(POTENTIALS))
     ap.add_argument("--no-check", action="store_true",
                     help="use the kernel's own max force and contacts (skip the brute-force check)")
     a = ap.parse_args(argv)
-    pot = POTENTIALS[a.potential]
+    for name in a.potential:
+        table(a, name)
 
+
+def table(a, name):
+    """Print the table of one potential."""
+    pot = POTENTIALS[name]
     run_one(12, 1e-4, pot, 10**6, check=False)  # compile / load numba caches
-    print(f"pack benchmark: {a.potential}, {a.repeats} seed(s) from {a.seed} per cell, serial")
+    print(f"pack benchmark: {name}, {a.repeats} seed(s) from {a.seed} per cell, serial")
     print(TARGETS)
     hdr = (f"{'N':>5} {'dphi':>7} {'ok':>5} {'wall med [s]':>12} {'wall max':>9} "
-           f"{'FIRE steps':>10} {'max|F| ref':>10} {'|dphi/t-1|':>10} {'Nc-(2N-1)':>9}")
+           f"{'FIRE steps':>10} {'max|F| ref':>10} {'|F|/<f>':>8} {'|dphi/t-1|':>10} "
+           f"{'Nc-(2N-1)':>9} {'attempts':>8}")
     print(hdr)
     print("-" * len(hdr))
     failures = []
@@ -78,13 +92,15 @@ def main(argv=None):
                 print(f"{n:>5} {d:>7.0e} {len(good):>2}/{len(rs):<2} {np.median(walls):>12.3f} "
                       f"{max(walls):>9.3f} {np.median([r['fire_steps'] for r in good]):>10.0f} "
                       f"{max(r['ref_force'] for r in good):>10.1e} "
+                      f"{max(r['rel_force'] for r in good):>8.0e} "
                       f"{max(r['dphi_err'] for r in good):>10.1e} "
-                      f"{min(r['excess'] for r in good):>9d}", flush=True)
+                      f"{min(r['excess'] for r in good):>9d} "
+                      f"{max(r['attempts'] for r in good):>8d}", flush=True)
             else:
                 print(f"{n:>5} {d:>7.0e} {0:>2}/{len(rs):<2} {np.median(walls):>12.3f} "
                       f"{max(walls):>9.3f} {'all failed':>10}", flush=True)
     for n, d, s, why in failures:
-        print(f"FAILED N={n} dphi={d:g} seed={s}: {why}")
+        print(f"FAILED {name} N={n} dphi={d:g} seed={s}: {why}")
 
 
 if __name__ == "__main__":
