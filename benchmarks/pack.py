@@ -64,8 +64,10 @@ def main(argv=None):
     ap.add_argument("--no-check", action="store_true",
                     help="use the kernel's own max force and contacts (skip the brute-force check)")
     a = ap.parse_args(argv)
+    print("load average at start: {:.2f} {:.2f} {:.2f}".format(*os.getloadavg()))
     for name in a.potential:
         table(a, name)
+    print("load average at end: {:.2f} {:.2f} {:.2f}".format(*os.getloadavg()))
 
 
 def table(a, name):

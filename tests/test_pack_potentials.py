@@ -108,7 +108,9 @@ def test_ms_packing_every_law(packings, name, n, dphi):
           f" N_c−(2N′−1) = {nc - 2 * nb + 1}, λ_min/λ_max = {lmin / lmax:.2e}, "
           f"attempts {pk['attempts']}")
     assert st["max_force"] <= max(FTOL, floor)
-    assert st["max_force"] <= 1e-6 * fmean  # also relative: Hertz forces at 1e-8 are ~1e-12
+    # also relative: Hertz forces at 1e-8 are ~1e-12 ε/σ; the spring target 1e-14 ε/σ is
+    # 2e-6 of its contact force at Δφ = 1e-8, and the Hertz target is scaled to match
+    assert st["max_force"] <= 1e-5 * fmean
     assert err <= 1e-4
     assert nc >= 2 * nb - 1
     assert lmin > 1e3 * EPS * lmax

@@ -14,6 +14,13 @@ reference Δφ_ref = min(Δφ, ``dphi_ref``) is small, so the nonlinear correcti
 relative order Δφ_ref, are negligible. Targets above Δφ_ref are then reached by compressing the
 reference packing in steps of at most a decade in Δφ (minimising after each), keeping its φ_J.
 Every minimisation is FIRE followed by a Newton polish to machine-precision force balance.
+
+Soft contact laws (Hertz, V ∝ u^{5/2}) get thresholds in the law's own scale: the unjammed
+floor ∝ Δφ_ref^α, FIRE's coarse stop relative to the force f_V that goes with the energy per
+particle (``force_scale_law``; sqrt(2V/N) is 100× too loose for Hertz at u = 1e-8), the Newton
+target scaled by the ratio of Hertz to spring contact forces at the current Δφ, and FIRE's
+step from the target's stiffness V″(Δφ_ref/2) ∝ √Δφ_ref. A packing that fails restarts from
+a new random state ``attempt_rng(seed, k)`` (``max_attempts`` in all).
 """
 
 import math
