@@ -142,6 +142,7 @@ def test_force_scale_law_matches_potential():
     """FIRE's coarse stop f_V² = fcoef (V/N)^fpow is the force of one contact of energy V."""
     from jamcli.physics.potentials import pair_terms
 
+    assert force_scale_law(ref.SPRING) == (2.0, 1.0)  # the spring's stop is the old sqrt(2V/N)
     for pot in POTS.values():
         fcoef, fpow = force_scale_law(pot)
         for u in (1e-8, 1e-6, 1e-4):

@@ -55,9 +55,7 @@ def force_scale_law(pot):
     V^(2 − 2/α) (spring: 2V, Hertz: 6.25·0.4^0.8 V^1.2, rlj: 144 V). FIRE's coarse stop
     compares the largest force with f_V, so it means the same for every law."""
     a, c = EXPONENT[pot], _LEADING[pot]
-    if pot == SPRING:
-        return 2.0, 1.0
-    return a * a * c ** (2.0 / a), 2.0 - 2.0 / a
+    return a * a * c ** (2.0 / a), 2.0 - 2.0 / a  # spring: exactly (2.0, 1.0)
 
 
 def bidisperse_diameters(n):
