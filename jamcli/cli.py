@@ -1,29 +1,115 @@
 """Command-line interface: one thin command per stage. Stage modules are imported lazily so
-that ``jamcli --help`` never compiles numba kernels."""
+that ``jamcli --help`` never compiles numba kernels.
 
+Errors: jamcli's own exceptions (``errors.py``, free of Click) are mapped here to one
+``Error: …`` line on stderr and their exit code (2 a user mistake, 1 a failed run); a
+permission or read-only-filesystem error names the path and exits 2, a full disk exits 1;
+Ctrl-C (SIGINT) exits 130 and keeps the finished tasks in ``OUT.partial/`` for a rerun.
+"""
+
+import errno
 import json
 import sys
+from pathlib import Path
 
 import click
 
 from . import __version__
+from .errors import JamcliError, UsageError
 
-CONFIG = click.option("-c", "--config", "config_path", type=click.Path(dir_okay=False),
-                      help="YAML scene file (one section per stage); defaults apply without it.")
-SET = click.option("--set", "sets", multiple=True, metavar="SECTION.KEY=VALUE",
-                   help="Override one config value (parsed as YAML), e.g. --set pack.N=58. "
-                        "Repeatable; wins over the file.")
-OUT = click.option("-o", "--out", required=True, type=click.Path(),
-                   help="Output zarr store (created atomically).")
-FORCE = click.option("--force", is_flag=True, help="Overwrite an existing output store.")
-QUIET = click.option("-q", "--quiet", is_flag=True, help="No progress bar on stderr.")
+#: Config sections each stage command reads (the others only need to be valid).
+READS = {"pack": ("pack",), "modes": ("modes",), "deltac": ("deltac",),
+         "perturb": ("perturb",), "spectrum": ("spectrum",)}
+
+
+class _Exit(click.ClickException):
+    """A jamcli error as Click shows it: ``Error: message`` on stderr, with its exit code."""
+
+    def __init__(self, message, code):
+        super().__init__(message)
+        self.exit_code = code
+
+
+def _os_error(exc):
+    """An OSError caused by the user's environment as (message, exit code), or None."""
+    where = exc.filename or "a file"
+    if isinstance(exc, PermissionError) or exc.errno == errno.EROFS:
+        return f"cannot write or read {where}: {exc.strerror}", 2
+    if exc.errno in (errno.ENOSPC, errno.EDQUOT):
+        return f"no space left writing {where}: {exc.strerror}", 1
+    return None
+
+
+class JamcliGroup(click.Group):
+    """The command group; maps jamcli's exceptions, environment errors and SIGINT to exits."""
+
+    def invoke(self, ctx):
+        try:
+            return super().invoke(ctx)
+        except JamcliError as exc:
+            raise _Exit(exc.message, exc.exit_code) from None
+        except KeyboardInterrupt:
+            click.echo("interrupted: finished tasks stay in OUT.partial/; rerun the same "
+                       "command to resume", err=True)
+            ctx.exit(130)
+        except OSError as exc:
+            mapped = _os_error(exc)
+            if mapped is None:
+                raise
+            raise _Exit(*mapped) from None
 
 
 def _say(summary):
     click.echo(summary)
 
 
-@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+def _stage_options(out=True, force=True, quiet=True, config=True):
+    """The options every stage command shares: -c/--config, --set, -o/--out, --force, -q."""
+    opts = []
+    if config:
+        opts.append(click.option(
+            "-c", "--config", "config_path", type=click.Path(),
+            help="YAML scene file (one section per stage); defaults apply without it."))
+        opts.append(click.option(
+            "--set", "sets", multiple=True, metavar="SECTION.KEY=VALUE",
+            help="Override one config value (parsed as YAML), e.g. --set pack.N=58. "
+                 "Repeatable; wins over the file."))
+    if out:
+        opts.append(click.option("-o", "--out", required=True, type=click.Path(),
+                                 help="Output zarr store (created atomically)."))
+    if force:
+        opts.append(click.option("--force", is_flag=True,
+                                 help="Replace an existing output, if it is a jamcli store "
+                                      "and not an input of this command."))
+    if quiet:
+        opts.append(click.option("-q", "--quiet", is_flag=True,
+                                 help="No progress bar on stderr."))
+
+    def deco(f):
+        for opt in reversed(opts):
+            f = opt(f)
+        return f
+
+    return deco
+
+
+def _load(command, config_path, sets, upstream=None):
+    """The validated config for ``command``; warns (stderr) about each ``--set`` no section
+    this command reads would see. ``upstream`` names where other sections come from."""
+    from . import config
+
+    cfg = config.load(config_path, sets)
+    reads = READS[command]
+    for item in sets:
+        (sec, key), _ = config.parse_set(item)
+        if sec not in reads:
+            came = f"; {sec}.* comes from {upstream}" if upstream and sec == "pack" else ""
+            click.echo(f"warning: --set {sec}.{key} is not read by `jamcli {command}` (it "
+                       f"reads {', '.join(s + '.*' for s in reads)}{came}): ignored", err=True)
+    return cfg
+
+
+@click.group(cls=JamcliGroup, context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(__version__, prog_name="jamcli")
 def main():
     """Vibrational physics of jammed disk packings (Schreck, Bertrand, O'Hern & Shattuck,
@@ -31,36 +117,30 @@ def main():
 
     Stages hand results to each other as zarr stores:
     pack → modes → deltac → perturb → spectrum.
+
+    Exit codes: 0 success, 1 a run that failed, 2 a usage mistake (config, paths, stores),
+    130 interrupted (finished tasks are kept for a rerun).
     """
 
 
 @main.command()
-@CONFIG
-@SET
-@OUT
-@FORCE
-@QUIET
+@_stage_options()
 def pack(config_path, sets, out, force, quiet):
     """Make MS bidisperse disk packings at φ = φ_J + Δφ.
 
-    Config section `pack`: N (disks), dphi (Δφ, dimensionless, 0 < Δφ < 1), potential
+    Config section `pack`: N (disks), dphi (Δφ, dimensionless, 0 < Δφ ≤ 0.15), potential
     (spring | hertz | rlj), packings (ensemble size M), seed (first seed), tolerances
     ftol / fire_ftol (largest force, ε/σ). See `jamcli config --help`.
     """
-    from . import config
     from .stages import pack as stage
 
-    cfg = config.load(config_path, sets)
+    cfg = _load("pack", config_path, sets)
     _say(stage.run(cfg, out, force=force, quiet=quiet))
 
 
 @main.command()
 @click.argument("pack_store", type=click.Path())
-@CONFIG
-@SET
-@OUT
-@FORCE
-@QUIET
+@_stage_options()
 def modes(pack_store, config_path, sets, out, force, quiet):
     """Eigenfrequencies ω_k [√(ε/m)/σ] and unit eigenmodes ê_k of the packings in PACK_STORE.
 
@@ -68,20 +148,15 @@ def modes(pack_store, config_path, sets, out, force, quiet):
     Hessian [ε/σ²] (unit masses) with the two translations projected out. Config section
     `modes`: select (all | [k, …] | 'a-b', 1-based from the lowest ω), zero_tol.
     """
-    from . import config
     from .stages import modes as stage
 
-    cfg = config.load(config_path, sets)
+    cfg = _load("modes", config_path, sets, upstream=pack_store)
     _say(stage.run(cfg, pack_store, out, force=force, quiet=quiet))
 
 
 @main.command()
 @click.argument("modes_store", type=click.Path())
-@CONFIG
-@SET
-@OUT
-@FORCE
-@QUIET
+@_stage_options()
 def deltac(modes_store, config_path, sets, out, force, quiet):
     """Critical amplitudes δ_c(k) [σ] of the modes in MODES_STORE, and their statistics.
 
@@ -89,22 +164,21 @@ def deltac(modes_store, config_path, sets, out, force, quiet):
     δ_form: first new contact to form; δ_c the smaller; energy_c = ½ω_k²δ_c² [ε].
     Config section `deltac`: form (search new contacts), bins (log bins of P(δ_c)).
     """
-    from . import config
     from .stages import deltac as stage
 
-    cfg = config.load(config_path, sets)
+    cfg = _load("deltac", config_path, sets, upstream=modes_store)
     _say(stage.run(cfg, modes_store, out, force=force, quiet=quiet))
 
 
 @main.command()
 @click.argument("deltac_stores", nargs=-1, required=True, type=click.Path())
-@OUT
-@FORCE
+@_stage_options(config=False, quiet=False)
 def scaling(deltac_stores, out, force):
     """Fit ⟨δ_c⟩ ∝ Δφ^a N^-λ and E* = ⟨ω²δ_c²⟩ ∝ Δφ² N^-β over DELTAC_STORES.
 
-    Stores are grouped by (N, Δφ) from their provenance; prints a table and the fits with
-    their uncertainties.
+    Stores are grouped by (N, Δφ) from their provenance (a packing given twice is refused);
+    prints a table and the fits with their uncertainties. An exponent is fitted only where
+    the groups vary in its variable (a, γ: ≥ 2 values of Δφ; λ, β: ≥ 2 values of N).
     """
     from .stages import scaling as stage
 
@@ -115,11 +189,7 @@ def scaling(deltac_stores, out, force):
 @click.argument("modes_store", type=click.Path())
 @click.option("--deltac", "deltac_store", type=click.Path(),
               help="deltac store of MODES_STORE: needed for δ grids relative to δ_c and bisect.")
-@CONFIG
-@SET
-@OUT
-@FORCE
-@QUIET
+@_stage_options()
 def perturb(modes_store, deltac_store, config_path, sets, out, force, quiet):
     """Constant-energy runs from R⁰ + δ ê_k [σ]: harmonicity A_k^k, contact changes, δ_c^a.
 
@@ -128,10 +198,9 @@ def perturb(modes_store, deltac_store, config_path, sets, out, force, quiet):
     (one-sided | two-sided), integrator (verlet | bm4 | fr4), dt [σ√(m/ε)] (0 = automatic),
     bisect, record. Time in σ√(m/ε).
     """
-    from . import config
     from .stages import perturb as stage
 
-    cfg = config.load(config_path, sets)
+    cfg = _load("perturb", config_path, sets, upstream=modes_store)
     _say(stage.run(cfg, modes_store, out, deltac_path=deltac_store, force=force, quiet=quiet))
 
 
@@ -140,22 +209,21 @@ def perturb(modes_store, deltac_store, config_path, sets, out, force, quiet):
 @click.option("--reference", "reference", type=click.Path(),
               help="Another spectrum store of the same modes (e.g. two-sided contacts): "
                    "stores the ratio of its onset amplitude to this one's.")
-@click.option("--png", type=click.Path(dir_okay=False),
+@click.option("--png", type=click.Path(),
               help="Also draw log10|R(ω)|² over (log10 δ, ω) (needs the `plot` extra).")
-@CONFIG
-@SET
-@OUT
-@FORCE
-def spectrum(perturb_store, reference, png, config_path, sets, out, force):
+@_stage_options()
+def spectrum(perturb_store, reference, png, config_path, sets, out, force, quiet):
     """Power spectra |R(ω)|² [σ⁴m/ε] of the runs recorded in PERTURB_STORE, ω in √(ε/m)/σ.
 
     Config section `spectrum`: window (hann | none), oversample (grid points per 2π/(nT_k)),
     drop (onset threshold on the power fraction at ω_k), contrast (band threshold, decades).
+    (The spectra take seconds and draw no progress bar; -q is accepted like every stage's.)
     """
-    from . import config
     from .stages import spectrum as stage
 
-    cfg = config.load(config_path, sets)
+    cfg = _load("spectrum", config_path, sets, upstream=perturb_store)
+    if png:
+        _check_png(png, [perturb_store, out] + ([reference] if reference else []))
     _say(stage.run(cfg, perturb_store, out, reference=reference, force=force))
     if png:
         from .figures import draw
@@ -163,9 +231,20 @@ def spectrum(perturb_store, reference, png, config_path, sets, out, force):
         _say(draw([out], png))
 
 
+def _check_png(png, stores):
+    """Refuse a figure path that is a directory or one of the stores."""
+    p = Path(png)
+    if p.is_dir():
+        raise UsageError(f"{png} is a directory; give the figure a file name (e.g. fig.png)")
+    if any(p.resolve() == Path(s).resolve() for s in stores):
+        raise UsageError(f"{png} is one of the stores of this command; give the figure its "
+                         "own file name")
+
+
 @main.command()
 @click.argument("stores", nargs=-1, required=True, type=click.Path())
-@OUT
+@click.option("-o", "--out", required=True, type=click.Path(),
+              help="Output PNG file (replaced if it exists).")
 @click.option("--packing", default=0, show_default=True, help="Packing index to draw.")
 @click.option("--mode", "mode", default=None, type=int,
               help="Mode k (1-based) to draw: arrows on a packing, the map of a spectrum.")
@@ -178,6 +257,7 @@ def plot(stores, out, packing, mode):
     """
     from .figures import draw
 
+    _check_png(out, stores)
     _say(draw(stores, out, packing=packing, mode=mode))
 
 
@@ -186,28 +266,80 @@ PIPELINE = (("pack", None), ("modes", "pack"), ("deltac", "modes"), ("perturb", 
             ("spectrum", "perturb"))
 
 
-@main.command()
-@click.argument("scene", type=click.Path(dir_okay=False))
-@click.option("-d", "--dir", "outdir", required=True, type=click.Path(file_okay=False),
-              help="Directory for the stores (<stage>.zarr each); created if missing.")
-@SET
-@FORCE
-@QUIET
-def run(scene, outdir, sets, force, quiet):
-    """Run every stage the SCENE file has a section for, in pipeline order."""
-    from pathlib import Path
-
+def _check_chain(scene, wanted, cfg):
+    """Refuse a scene whose stages cannot run in a chain (before anything runs)."""
     from . import config
+
+    names = [n for n, _ in PIPELINE]
+    if not wanted:
+        raise UsageError(f"{scene} names no stage ({', '.join(names)})")
+    for name, upstream in PIPELINE:
+        if name in wanted and upstream and upstream not in wanted:
+            raise UsageError(f"{scene}: `{name}` needs `{upstream}`, which the scene has no "
+                             f"section for; add `{upstream}:` (an empty section takes the "
+                             "defaults)")
+    if "perturb" in wanted and "deltac" not in wanted:
+        kind, _ = config.delta_grid(cfg.perturb.delta)
+        if kind != "absolute" or cfg.perturb.bisect:
+            why = "bisect" if cfg.perturb.bisect else f"a {kind} δ grid"
+            raise UsageError(f"{scene}: `perturb` with {why} needs δ_c from `deltac`, which "
+                             "the scene has no section for; add `deltac:`")
+
+
+def _remove_empty(dirs):
+    """Remove the directories in ``dirs`` (deepest first) that are empty."""
+    for d in sorted(dirs, key=lambda p: len(p.parts), reverse=True):
+        try:
+            d.rmdir()
+        except OSError:
+            pass
+
+
+@main.command()
+@click.argument("scene", type=click.Path())
+@click.option("-d", "--dir", "outdir", required=True, type=click.Path(),
+              help="Directory for the stores (<stage>.zarr each); created if missing.")
+@_stage_options(out=False, config=False)
+@click.option("--set", "sets", multiple=True, metavar="SECTION.KEY=VALUE",
+              help="Override one config value (parsed as YAML); naming a section adds its "
+                   "stage. Repeatable; wins over the scene.")
+def run(scene, outdir, sets, force, quiet):
+    """Run every stage the SCENE file has a section for, in pipeline order.
+
+    The chain is checked before anything runs: each stage needs the one it reads (modes
+    needs pack, deltac and perturb need modes, spectrum needs perturb).
+    """
+    from . import config
+    from .store import check_output
+
+    wanted = set(config.read_yaml(scene)) | {config.parse_set(s)[0][0] for s in sets}
+    if "spectrum" in wanted:  # a spectrum needs trajectories: only then are they recorded
+        sets = (*sets, "perturb.record=true")
+    cfg = config.load(scene, sets)
+    _check_chain(scene, wanted, cfg)
+    d = Path(outdir)
+    chain = [(n, up, d / f"{n}.zarr") for n, up in PIPELINE if n in wanted]
+    if d.exists() and not d.is_dir():
+        raise UsageError(f"{d} is a file; -d needs a directory")
+    for out in [o for _, _, o in chain] if d.exists() else [d]:
+        check_output(out, force=force, missing_parent_ok=not d.exists())
+    created = [p for p in (d, *d.parents) if not p.exists()]
+    try:
+        d.mkdir(parents=True, exist_ok=True)
+        _run_chain(cfg, chain, force, quiet)
+    except BaseException:
+        _remove_empty(created)
+        raise
+
+
+def _run_chain(cfg, chain, force, quiet):
     from .stages import deltac as deltac_stage
     from .stages import modes as modes_stage
     from .stages import pack as pack_stage
     from .stages import perturb as perturb_stage
     from .stages import spectrum as spectrum_stage
 
-    wanted = set(config.read_yaml(scene)) | {s.split(".", 1)[0] for s in sets}
-    if "spectrum" in wanted:  # a spectrum needs trajectories: only then are they recorded
-        sets = (*sets, "perturb.record=true")
-    cfg = config.load(scene, sets)
+    done = {}
     runners = {
         "pack": lambda out, up: pack_stage.run(cfg, out, force=force, quiet=quiet),
         "modes": lambda out, up: modes_stage.run(cfg, up, out, force=force, quiet=quiet),
@@ -216,22 +348,15 @@ def run(scene, outdir, sets, force, quiet):
             "deltac"), force=force, quiet=quiet),
         "spectrum": lambda out, up: spectrum_stage.run(cfg, up, out, force=force),
     }
-    Path(outdir).mkdir(parents=True, exist_ok=True)
-    done = {}
-    for name, upstream in PIPELINE:
-        if name not in wanted:
-            continue
-        out = str(Path(outdir) / f"{name}.zarr")
-        _say(runners[name](out, done.get(upstream)))
-        done[name] = out
-    if not done:
-        raise click.UsageError(f"{scene} names no stage ({', '.join(n for n, _ in PIPELINE)})")
+    for name, upstream, out in chain:
+        _say(runners[name](str(out), done.get(upstream)))
+        done[name] = str(out)
     outputs = list(done.values())
-    last = next(n for n, _ in reversed(PIPELINE) if n in done)
+    last = chain[-1][0]
     try:
         from .figures import draw
 
-        png = str(Path(outdir) / f"{last}.png")
+        png = str(Path(done[last]).with_suffix(".png"))
         _say(draw([done[last]], png))
         outputs.append(png)
     except ImportError as exc:  # the plot extra is optional
@@ -242,10 +367,22 @@ def run(scene, outdir, sets, force, quiet):
 @main.command()
 @click.argument("store", type=click.Path())
 @click.option("--json", "as_json", is_flag=True, help="Print the full description as JSON.")
-def info(store, as_json):
+@click.option("--check", is_flag=True,
+              help="Read every chunk of every array and report damage (exit 2 if any).")
+def info(store, as_json, check):
     """Describe a store: stage, config, provenance, metrics and array shapes."""
-    from .store import describe
+    from .store import check_store, describe
 
+    if check:
+        meta, problems = check_store(store)
+        for p in problems:
+            click.echo(f"{store}: {p}")
+        if problems:
+            raise UsageError(f"{store} is damaged ({len(problems)} problem(s) above); rerun "
+                             f"`jamcli {meta['stage']}` to remake it")
+        click.echo(f"{store}: sound — `{meta['stage']}` store, {meta['chunks_read']} chunks "
+                   "read and decoded")
+        return
     d = describe(store)
     if as_json:
         click.echo(json.dumps(d, indent=2))
@@ -264,22 +401,29 @@ def info(store, as_json):
     for name, a in d["arrays"].items():
         dims = ", ".join(f"{n}={s}" for n, s in zip(a["dims"], a["shape"]))
         click.echo(f"    {name:14s} {a['dtype']:8s} ({dims})")
+    for name, n in d["groups"].items():
+        click.echo(f"    {name + '/':14s} group of {n} arrays")
+    for p in d["damage"]:
+        click.echo(f"  DAMAGED: {p} (rerun `jamcli {d['stage']}`; `jamcli info --check` "
+                   "reads every chunk)")
 
 
 @main.command()
 @click.argument("stores", nargs=-1, required=True, type=click.Path())
-@OUT
-@FORCE
+@_stage_options(config=False, quiet=False)
 def merge(stores, out, force):
-    """Join shards of one ensemble (same stage and config, disjoint seeds) into one store."""
+    """Join shards of one ensemble (same stage and config, disjoint seeds) into one store.
+
+    Shards are ordered by their first seed, so seeds contiguous across shards give the store
+    a single run over all of them would make.
+    """
     from .merge import merge_stores
 
     _say(merge_stores(stores, out, force=force))
 
 
 @main.command("config")
-@CONFIG
-@SET
+@_stage_options(out=False, force=False, quiet=False)
 def show_config(config_path, sets):
     """Print the fully resolved scene (defaults < file < --set) with each key's meaning."""
     import yaml

@@ -20,6 +20,22 @@ from .physics.settings import Protocol
 _P = Protocol()
 
 
+#: Allowed forms of the keys that are not numbers.
+FORMS = {
+    "bool": "true or false",
+    "str": "a string",
+    "select": "all, a list of mode numbers ≥ 1 like [1, 6, 40], or a range like '1-10'",
+    "packings": "all, or a list of packing indices ≥ 0 like [0, 2]",
+    "delta": "a list of amplitudes > 0 [σ], {from, to, num}, {ratio: [...]} (δ/δ_c > 0) or "
+             "{offset: [...]} (δ − δ_c [σ])",
+}
+
+#: Largest Δφ: the paper's range (1e-8 … 1e-1) with a margin. φ = φ_J + Δφ (φ_J ≈ 0.83–0.84
+#: for this mixture) then stays at or below ≈ 1, the disks' areas summed no more than the box;
+#: beyond, rlj packings stop being stable (N = 58: 1 of 3 at Δφ = 0.2, none at 0.3).
+DPHI_MAX = 0.15
+
+
 @dataclass(frozen=True)
 class Key:
     """One configuration key: default, type, allowed range/choices and a one-line doc."""
@@ -34,8 +50,11 @@ class Key:
     choices: tuple = ()
 
     def range_text(self):
+        """The allowed values as a user would write them."""
         if self.choices:
             return "one of " + ", ".join(map(str, self.choices))
+        if self.kind in FORMS:
+            return FORMS[self.kind]
         lo = "-inf" if self.lo is None else f"{self.lo:g}"
         hi = "inf" if self.hi is None else f"{self.hi:g}"
         return f"{'(' if self.lo_open else '['}{lo}, {hi}{')' if self.hi_open else ']'}"
@@ -44,8 +63,9 @@ class Key:
 SCHEMA = {
     "pack": {
         "N": Key(12, "int", "number of disks (N/3 of diameter 1.4σ, the rest σ)", lo=4, hi=100000),
-        "dphi": Key(1e-5, "float", "compression above jamming Δφ = φ − φ_J", lo=0, hi=1,
-                    lo_open=True, hi_open=True),
+        "dphi": Key(1e-5, "float", "compression above jamming Δφ = φ − φ_J (at most 0.15: "
+                    "φ stays ≲ 1, the disks' summed area within the box)", lo=0, hi=DPHI_MAX,
+                    lo_open=True),
         "potential": Key("spring", "str", "pair potential", choices=("spring", "hertz", "rlj")),
         "packings": Key(1, "int", "ensemble size M (seeds seed … seed+M−1)", lo=1, hi=1_000_000),
         "seed": Key(0, "int", "seed of the first packing", lo=0, hi=2**63 - 1),
@@ -305,24 +325,73 @@ def parse_set(item):
         raise ConfigError([f"--set {item!r}: expected section.key=value"])
     path, raw = item.split("=", 1)
     try:
-        value = yaml.safe_load(raw) if raw.strip() else ""
+        value = yaml_value(raw) if raw.strip() else ""
     except yaml.YAMLError as exc:
-        raise ConfigError([f"--set {path}: cannot parse value {raw!r}: {exc}"]) from None
+        raise ConfigError([f"--set {path}: cannot parse value {raw!r}: "
+                           f"{_yaml_problem(exc)}"]) from None
     parts = path.strip().split(".")
     if len(parts) != 2 or not all(parts):
         raise ConfigError([f"--set {path!r}: expected section.key (e.g. pack.N)"])
     return parts, value
 
 
+class _DuplicateKey(yaml.YAMLError):
+    def __init__(self, key, line, first):
+        super().__init__(f"duplicate key '{key}' on line {line} (first on line {first}); "
+                         "each key may appear once")
+
+
+class _Loader(yaml.SafeLoader):
+    """YAML's safe loader, refusing a key that appears twice in one mapping."""
+
+    def construct_mapping(self, node, deep=False):
+        if isinstance(node, yaml.MappingNode):
+            seen = {}
+            for key_node, _ in node.value:
+                if key_node.tag == "tag:yaml.org,2002:merge":
+                    continue
+                key = self.construct_object(key_node, deep=True)
+                line = key_node.start_mark.line + 1
+                try:
+                    if key in seen:
+                        raise _DuplicateKey(key, line, seen[key])
+                    seen[key] = line
+                except TypeError:  # an unhashable key: the base loader explains it
+                    continue
+        return super().construct_mapping(node, deep=deep)
+
+
+def _yaml_problem(exc):
+    """A one-line description of a YAML error (its problem and where)."""
+    if isinstance(exc, _DuplicateKey):
+        return str(exc)
+    mark = getattr(exc, "problem_mark", None)
+    what = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+    return f"{what} (line {mark.line + 1}, column {mark.column + 1})" if mark else what
+
+
+def yaml_value(text):
+    """Parse YAML text (a file's or a --set value) with the duplicate-refusing loader."""
+    return yaml.load(text, Loader=_Loader)  # noqa: S506 - _Loader is a SafeLoader
+
+
 def read_yaml(path):
     """Load a YAML scene file into a dict (empty file → {})."""
     try:
-        with open(path, encoding="utf-8") as fh:
-            data = yaml.safe_load(fh)
+        with open(path, "rb") as fh:
+            raw = fh.read()
     except OSError as exc:
         raise ConfigError([f"cannot read config {path}: {exc.strerror}"]) from None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = raw[:exc.start].count(b"\n") + 1
+        raise ConfigError([f"{path} is not UTF-8 text (byte 0x{raw[exc.start]:02x} on line "
+                           f"{line}); save it as UTF-8"]) from None
+    try:
+        data = yaml_value(text)
     except yaml.YAMLError as exc:
-        raise ConfigError([f"{path} is not valid YAML: {exc}"]) from None
+        raise ConfigError([f"{path} is not valid YAML: {_yaml_problem(exc)}"]) from None
     if data is None:
         return {}
     if not isinstance(data, dict):

@@ -1,9 +1,11 @@
 """Join shards of one ensemble into a single store (``jamcli merge``).
 
 Shards are stores of the same stage and schema whose configs agree on everything except what
-selects the shard (``pack.seed``, ``pack.packings``, ``*.workers``). Arrays whose first
-dimension is ``packing`` are concatenated in the order given; every other array must be
-identical across shards. Duplicate seeds are refused.
+selects the shard (``pack.seed``, ``pack.packings``, ``*.workers``). Shards are ordered by
+their first seed; arrays whose first dimension is ``packing`` are concatenated in that order,
+every other array must be identical across shards. A seed in two shards is refused (naming
+it). The merged provenance holds the total ``pack.packings`` with ``pack.seed`` the first
+seed, and ``metrics.seeds`` every seed (which need not be contiguous).
 """
 
 import time
@@ -11,9 +13,11 @@ import time
 import numpy as np
 
 from .errors import UsageError
-from .store import StoreWriter, input_ref, open_store
+from .store import StoreWriter, check_disjoint_seeds, input_ref, open_store, seeds_of
 
 SHARD_KEYS = {"seed", "packings", "workers"}
+#: Stages whose stores are one row per packing (and nothing else along other axes).
+MERGEABLE = ("pack", "modes", "deltac")
 
 
 def _strip(cfg):
@@ -21,10 +25,11 @@ def _strip(cfg):
 
 
 def merge_stores(paths, out, force=False):
+    """Merge the shard stores at ``paths`` into ``out``; return the summary line."""
     t0 = time.perf_counter()
-    opened = [open_store(p) for p in paths]
-    g0, m0 = opened[0]
-    for p, (g, m) in zip(paths[1:], opened[1:]):
+    opened = [(p, *open_store(p)) for p in paths]
+    _, g0, m0 = opened[0]
+    for p, g, m in opened[1:]:
         if m["stage"] != m0["stage"]:
             raise UsageError(f"{p} is a `{m['stage']}` store, {paths[0]} is `{m0['stage']}`")
         if _strip(m["config"]) != _strip(m0["config"]):
@@ -32,28 +37,41 @@ def merge_stores(paths, out, force=False):
                              f"{', '.join(sorted(SHARD_KEYS))} may differ between shards")
         if set(g.array_keys()) != set(g0.array_keys()):
             raise UsageError(f"{p} holds different arrays than {paths[0]}")
-    if "seed" in g0.array_keys():
-        seeds = np.concatenate([g["seed"][:] for g, _ in opened])
-        if len(np.unique(seeds)) != len(seeds):
-            raise UsageError("shards overlap: some seeds appear twice")
-    cfg = m0["config"]
-    with StoreWriter(out, m0["stage"], cfg, [input_ref(p, m) for p, (_, m) in zip(paths, opened)],
-                     force=force) as w:
+    if m0["stage"] not in MERGEABLE:
+        raise UsageError(f"{paths[0]} is a `{m0['stage']}` store; merge joins "
+                         f"{', '.join(MERGEABLE)} shards (run later stages on the merged "
+                         "store)")
+    seeds = [seeds_of(g, m) for _, g, m in opened]
+    check_disjoint_seeds(paths, seeds)
+    order = sorted(range(len(opened)), key=lambda i: (int(seeds[i][0]) if seeds[i].size
+                                                      else 0, i))
+    opened = [opened[i] for i in order]
+    all_seeds = np.concatenate([seeds[i] for i in order])
+    _, g0, m0 = opened[0]
+    total = int(all_seeds.size)
+    cfg = {s: dict(body) for s, body in m0["config"].items()}
+    if "pack" in cfg:
+        cfg["pack"].update(packings=total, seed=int(all_seeds[0]))
+    inputs = [input_ref(p, m) for p, _, m in opened]
+    with StoreWriter(out, m0["stage"], cfg, inputs, force=force) as w:
         for name in sorted(g0.array_keys()):
             a0 = g0[name]
             dims = list(a0.metadata.dimension_names or [])
             if dims and dims[0] == "packing":
-                data = np.concatenate([g[name][...] for g, _ in opened])
-                chunks = (a0.chunks[0],) + tuple(a0.chunks[1:])
+                data = np.concatenate([g[name][...] for _, g, _ in opened])
             else:
                 data = a0[...]
-                for p, (g, _) in zip(paths[1:], opened[1:]):
+                for p, g, _ in opened[1:]:
                     if not np.array_equal(g[name][...], data, equal_nan=True):
-                        raise UsageError(f"{p}: array `{name}` differs from {paths[0]}")
-                chunks = a0.chunks
-            w.array(name, data, dims, chunks=chunks)
-        metrics = {"merged_from": len(paths),
-                   "shards": [m["metrics"] for _, m in opened]}
+                        raise UsageError(f"{p}: array `{name}` differs from {opened[0][0]}"
+                                         + (" (the shards hold different modes: merge the "
+                                            "pack shards and run the stage on the merged "
+                                            "store)" if name == "mode" else ""))
+            w.array(name, data, dims, chunks=a0.chunks)
+        ok = int(np.sum(w.group["ok"][...]))
+        metrics = {"merged_from": len(paths), "packings": total, "ok": ok,
+                   "seeds": all_seeds.tolist(),
+                   "seeds_contiguous": bool(np.all(np.diff(all_seeds) == 1)),
+                   "shards": [m["metrics"] for _, _, m in opened]}
         w.finish(metrics, time.perf_counter() - t0)
-    n = sum(g0["ok"].shape[0] if "ok" in g0.array_keys() else 0 for g0, _ in opened)
-    return f"merge: {len(paths)} `{m0['stage']}` shards, {n} packings → {out}"
+    return (f"merge: {len(paths)} `{m0['stage']}` shards, {total} packings ({ok} ok) → {out}")

@@ -1,30 +1,46 @@
-"""zarr v3 stores: atomic creation, provenance, checked opening, checkpoints and merging.
+"""zarr v3 stores: atomic creation, provenance, checked reading, damage checks, checkpoints.
 
 Every stage writes one zarr v3 group whose root attribute ``jamcli`` holds
-``{stage, schema, version, id, created, wall_seconds, config, inputs: [{path, id}], metrics}``.
-Stores are built in a hidden temporary sibling and renamed onto the output path only when the
-stage succeeded, so an interrupted run never leaves a half-written store where Make looks.
+``{stage, schema, version, id, created, wall_seconds, config, inputs: [{path, id}], metrics,
+layout}`` (``layout``: the arrays and subgroups written, so that a missing one is seen).
+Stores are built in a hidden temporary sibling ``.OUT.tmp-PID`` and renamed onto the output
+path only when the stage succeeded, so an interrupted run never leaves a half-written store
+where Make looks; ``--force`` replaces only a jamcli store that is not an input of the command.
 Finished tasks of long stages are checkpointed in ``OUT.partial/`` and reused by a rerun of
-the same command.
+the same command (a usage error discovered mid-run removes them: a rerun would fail alike).
+
+Every chunk is written (also one equal to the fill value) with a checksummed zstd codec, so a
+missing chunk file or a corrupted one is damage, never silently read as the fill value:
+reading through ``open_store`` raises a ``StoreError`` naming the array and what to do, and
+``check_store`` (``jamcli info --check``) reads every chunk.
 """
 
 import datetime as _dt
 import hashlib
+import itertools
 import json
 import math
 import os
+import re
 import shutil
 import uuid
 from pathlib import Path
 
 import numpy as np
 import zarr
+from zarr.codecs import ZstdCodec
 
 from . import __version__
-from .errors import StoreError, UsageError
+from .errors import RunError, StoreError, UsageError
 
 #: Store layout version of each stage; bump when arrays or their meaning change.
 SCHEMA = {"pack": 1, "modes": 1, "deltac": 1, "scaling": 1, "perturb": 1, "spectrum": 1}
+
+# zarr skips chunks equal to the fill value unless told otherwise; a store with every chunk
+# present lets a missing chunk file be recognised as damage
+zarr.config.set({"array.write_empty_chunks": True})
+#: zstd with its frame checksum: a corrupted chunk fails to decode instead of reading wrong.
+COMPRESSOR = ZstdCodec(level=0, checksum=True)
 
 
 def jsonable(obj):
@@ -47,26 +63,125 @@ def fingerprint(obj):
     return hashlib.sha256(json.dumps(jsonable(obj), sort_keys=True).encode()).hexdigest()[:16]
 
 
+# ----------------------------------------------------------------------------- output paths
+
+def _root_attrs(path):
+    """The root ``zarr.json`` of ``path`` as a dict, or None if it is missing or unreadable."""
+    try:
+        doc = json.loads((Path(path) / "zarr.json").read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+    return doc if isinstance(doc, dict) else None
+
+
+def _not_a_store(path):
+    """Why ``path`` (which exists) is not a jamcli store, or '' if it is one (damaged or not)."""
+    p = Path(path)
+    if not p.is_dir():
+        return "a file"
+    doc = _root_attrs(p)
+    if doc is None:
+        n = sum(1 for _ in itertools.islice(p.iterdir(), 1000))
+        return "an empty directory" if n == 0 else f"a directory ({n} entries, no zarr.json)"
+    meta = doc.get("attributes", {}).get("jamcli") if doc.get("node_type") == "group" else None
+    if not isinstance(meta, dict) or "stage" not in meta:
+        return "a zarr store not written by jamcli"
+    return ""
+
+
+def check_output(out, inputs=(), force=False, missing_parent_ok=False):
+    """Refuse an output path whose writing would lose data; return it as a ``Path``.
+
+    out may be new, or (with ``force``) an existing jamcli store that is not one of ``inputs``
+    (paths, compared resolved; an output containing an input is refused too). Anything else
+    that exists there — a file, a directory, a foreign zarr store — is left intact. An
+    output inside a zarr store is refused. ``missing_parent_ok``: the caller creates it.
+    """
+    out = Path(out)
+    parent = out.parent
+    if not parent.exists() and not missing_parent_ok:
+        raise UsageError(f"output directory {parent} does not exist")
+    if parent.exists() and not parent.is_dir():
+        raise UsageError(f"{parent} is not a directory, so {out} cannot be written")
+    res = out.resolve()
+    for inp in inputs:
+        ip = Path(inp).resolve()
+        if ip == res or ip.is_relative_to(res):
+            raise UsageError(f"{out} is an input of this command ({inp}); write the output "
+                             "to another path")
+    for anc in res.parents:
+        if (anc / "zarr.json").is_file():
+            raise UsageError(f"{out} is inside the zarr store {anc}; choose a path outside it")
+    if os.path.lexists(out):
+        what = _not_a_store(out)
+        if what:
+            raise UsageError(f"{out} exists and is {what}, not a jamcli store: refusing to "
+                             "replace it (choose another output, or remove it yourself)")
+        if not force:
+            raise UsageError(f"{out} exists; pass --force to replace it")
+    return out
+
+
+def _pid_alive(pid):
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # someone else's process
+        return True
+    return True
+
+
+def clean_stale(out):
+    """Remove what killed writers of ``out`` left: ``.NAME.tmp-PID`` and ``.NAME.old-PID``
+    directories whose PID is no longer alive (only that naming pattern, only for this
+    output). An ``.old`` store whose replacement never arrived is put back in place."""
+    out = Path(out)
+    pat = re.compile(rf"^\.{re.escape(out.name)}\.(tmp|old)-(\d+)$")
+    try:
+        entries = list(out.parent.iterdir())
+    except OSError:
+        return
+    for e in entries:
+        m = pat.match(e.name)
+        if not m or not e.is_dir() or e.is_symlink():
+            continue
+        pid = int(m.group(2))
+        if pid == os.getpid() or _pid_alive(pid):
+            continue
+        if m.group(1) == "old" and not os.path.lexists(out):
+            os.replace(e, out)
+        else:
+            shutil.rmtree(e, ignore_errors=True)
+
+
 class StoreWriter:
     """Build a stage store atomically: ``with StoreWriter(...) as w: w.array(...); w.finish(...)``.
 
-    out: output path; an existing one is refused unless ``force``.
+    out: output path, checked by ``check_output`` against ``inputs`` (provenance dicts with a
+    ``path``) and ``force``. A ``UsageError`` raised inside the ``with`` block also removes the
+    ``OUT.partial/`` checkpoint; any other failure keeps it for a rerun to resume.
     """
 
     def __init__(self, out, stage, config, inputs=(), force=False):
-        self.out = Path(out)
-        if self.out.exists() and not force:
-            raise UsageError(f"{self.out} exists; pass --force to overwrite it")
-        if not self.out.parent.is_dir():
-            raise UsageError(f"output directory {self.out.parent} does not exist")
         self.stage, self.config, self.inputs = stage, config, list(inputs)
+        self.out = check_output(out, [i["path"] for i in self.inputs], force)
+        self.force = force
+        clean_stale(self.out)
         self.tmp = self.out.parent / f".{self.out.name}.tmp-{os.getpid()}"
+        self.partial = Path(str(self.out) + ".partial")
         self.group = None
         self.finished = False
+        try:  # a read-only directory is a usage error, found before any work is done
+            if self.tmp.exists():
+                shutil.rmtree(self.tmp)
+            self.tmp.mkdir()
+            self.tmp.rmdir()
+        except OSError as exc:
+            raise UsageError(f"cannot write in {self.out.parent.resolve()}: "
+                             f"{exc.strerror or exc}; choose another output") from None
 
     def __enter__(self):
-        if self.tmp.exists():
-            shutil.rmtree(self.tmp)
         self.group = zarr.open_group(str(self.tmp), mode="w", zarr_format=3)
         return self
 
@@ -78,7 +193,7 @@ class StoreWriter:
         chunks = tuple(max(1, min(c, s)) for c, s in zip(chunks, data.shape))
         a = self.group.create_array(name, shape=data.shape, dtype=data.dtype,
                                     chunks=chunks or None, dimension_names=list(dims),
-                                    fill_value=fill_value)
+                                    fill_value=fill_value, compressors=COMPRESSOR)
         a[...] = data
         return a
 
@@ -86,7 +201,8 @@ class StoreWriter:
         """An empty array to be filled piece by piece (e.g. one packing at a time)."""
         chunks = tuple(max(1, min(c, s)) for c, s in zip(chunks, shape))
         return self.group.create_array(name, shape=tuple(shape), dtype=dtype, chunks=chunks,
-                                       dimension_names=list(dims), fill_value=fill_value)
+                                       dimension_names=list(dims), fill_value=fill_value,
+                                       compressors=COMPRESSOR)
 
     def finish(self, metrics, wall_seconds):
         """Write provenance and move the store into place."""
@@ -95,30 +211,183 @@ class StoreWriter:
             "id": uuid.uuid4().hex,
             "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
             "wall_seconds": wall_seconds, "config": self.config, "inputs": self.inputs,
-            "metrics": metrics})
-        if self.out.exists():
+            "metrics": metrics, "layout": _layout(self.group)})
+        if os.path.lexists(self.out):
+            what = _not_a_store(self.out)
+            if what or not self.force:  # appeared while this stage ran
+                raise RunError(f"{self.out} appeared while the stage ran ({what or 'a store'}); "
+                               f"nothing written — finished tasks are kept in {self.partial}, "
+                               "rerun to resume")
             trash = self.out.parent / f".{self.out.name}.old-{os.getpid()}"
             os.replace(self.out, trash)
-            os.replace(self.tmp, self.out)
+            try:
+                os.replace(self.tmp, self.out)
+            except BaseException:
+                os.replace(trash, self.out)
+                raise
             shutil.rmtree(trash, ignore_errors=True)
         else:
             os.replace(self.tmp, self.out)
         self.finished = True
 
-    def __exit__(self, *exc):
+    def __exit__(self, exc_type, exc, tb):
         if not self.finished and self.tmp.exists():
             shutil.rmtree(self.tmp, ignore_errors=True)
+        if exc_type is not None and issubclass(exc_type, UsageError) and self.partial.is_dir():
+            shutil.rmtree(self.partial, ignore_errors=True)
         return False
 
 
-def open_store(path, stage=None):
-    """Open a jamcli store read-only; check it is one, of ``stage`` (str or tuple), and current.
+def _layout(group):
+    """What a finished store holds: its top-level arrays, and the array count of each
+    subgroup; ``complete_chunks`` marks that every chunk was written."""
+    groups = {name: sum(1 for _, n in sub.members(max_depth=None) if isinstance(n, zarr.Array))
+              for name, sub in group.groups()}
+    return {"arrays": sorted(group.array_keys()), "groups": groups, "complete_chunks": True}
 
-    Returns (group, meta) with meta the ``jamcli`` attribute dict.
-    """
+
+# ----------------------------------------------------------------------------- reading
+
+def _damaged(path, stage, what):
+    redo = f"rerun `jamcli {stage}` to remake it" if stage else "remake it"
+    return StoreError(f"{path} is damaged: {what}; {redo} (`jamcli info --check {path}` "
+                      "lists all damage)")
+
+
+def _chunk_coords(sel, shape, chunks):
+    """Chunk grid coordinates a selection ``sel`` of an array reads (all of them for any
+    selection other than integers, slices and Ellipsis)."""
+    sel = sel if isinstance(sel, tuple) else (sel,)
+    if any(s is Ellipsis for s in sel):
+        i = next(k for k, s in enumerate(sel) if s is Ellipsis)
+        sel = sel[:i] + (slice(None),) * (len(shape) - len(sel) + 1) + sel[i + 1:]
+    sel = sel + (slice(None),) * (len(shape) - len(sel))
+    ranges = []
+    for s, n, c in zip(sel, shape, chunks):
+        if isinstance(s, int | np.integer):
+            ranges.append([(int(s) % n if n else 0) // c])
+        elif isinstance(s, slice):
+            idx = range(*s.indices(n))
+            ranges.append(sorted({i // c for i in idx}) if idx.step != 1 else
+                          range(idx.start // c, (idx.stop - 1) // c + 1) if idx else [])
+        else:
+            ranges.append(range(-(-n // c)))
+    return itertools.product(*ranges)
+
+
+class StoreArray:
+    """A zarr array of a store opened by ``open_store``: reading a missing or undecodable
+    chunk raises a ``StoreError`` naming the array (everything else is the zarr array's)."""
+
+    def __init__(self, array, store):
+        self._a, self._s = array, store
+
+    def __getattr__(self, name):
+        if name.startswith("_"):
+            raise AttributeError(name)
+        return getattr(self._a, name)
+
+    def __len__(self):
+        return len(self._a)
+
+    def __array__(self, dtype=None, copy=None):
+        return np.asarray(self[...], dtype=dtype)
+
+    def __repr__(self):
+        return repr(self._a)
+
+    def _chunk_file(self, coords):
+        key = self._a.metadata.chunk_key_encoding.encode_chunk_key(tuple(coords))
+        return os.path.join(self._s.root, self._a.path, key)
+
+    def missing_chunk(self, coords):
+        """Key of the first chunk among ``coords`` whose file is missing, or None."""
+        for c in coords:
+            if not os.path.exists(self._chunk_file(c)):
+                return "/".join(map(str, c)) or "0"
+        return None
+
+    def __getitem__(self, sel):
+        a, s = self._a, self._s
+        if s.complete_chunks:
+            gone = self.missing_chunk(_chunk_coords(sel, a.shape, a.chunks))
+            if gone is not None:
+                raise _damaged(s.path, s.stage, f"chunk {gone} of array `{a.path}` is missing")
+        try:
+            return a[sel]
+        except (IndexError, TypeError):
+            raise
+        except Exception as exc:  # noqa: BLE001 - codec errors have no common type
+            raise _damaged(s.path, s.stage, f"array `{a.path}` has an unreadable chunk "
+                           f"({type(exc).__name__}: {exc})") from None
+
+
+class StoreGroup:
+    """A zarr group of a store opened by ``open_store``: a missing member raises a
+    ``StoreError``; arrays come back as ``StoreArray``. Attributes are the zarr group's."""
+
+    def __init__(self, group, path, stage, root, complete_chunks):
+        self._g = group
+        self.path, self.stage, self.root, self.complete_chunks = path, stage, root, \
+            complete_chunks
+
+    def __getattr__(self, name):
+        if name.startswith("_"):
+            raise AttributeError(name)
+        return getattr(self._g, name)
+
+    def __contains__(self, key):
+        return key in self._g
+
+    def __iter__(self):
+        return iter(self._g)
+
+    def __len__(self):
+        return len(self._g)
+
+    def __repr__(self):
+        return repr(self._g)
+
+    def _wrap(self, node):
+        if isinstance(node, zarr.Array):
+            return StoreArray(node, self)
+        return StoreGroup(node, self.path, self.stage, self.root, self.complete_chunks)
+
+    def __getitem__(self, key):
+        try:
+            node = self._g[key]
+        except KeyError:
+            where = f"{self._g.path}/{key}" if self._g.path else key
+            raise _damaged(self.path, self.stage, f"`{where}` is missing") from None
+        except Exception as exc:  # noqa: BLE001 - unreadable member metadata
+            raise _damaged(self.path, self.stage, f"the metadata of `{key}` is unreadable "
+                           f"({type(exc).__name__})") from None
+        return self._wrap(node)
+
+    def arrays(self):
+        for name, a in self._g.arrays():
+            yield name, StoreArray(a, self)
+
+    def groups(self):
+        for name, g in self._g.groups():
+            yield name, self._wrap(g)
+
+
+def _open_root(path):
+    """(zarr group, jamcli attribute) of the store at ``path``; StoreError if it is none."""
     p = Path(path)
     if not p.exists():
         raise StoreError(f"{p} does not exist")
+    if not p.is_dir():
+        raise StoreError(f"{p} is a file, not a zarr store")
+    zj = p / "zarr.json"
+    if not zj.exists():
+        if any(p.glob("*/zarr.json")):
+            raise _damaged(p, None, "its root zarr.json is missing (the arrays are there)")
+        raise StoreError(f"{p} is not a zarr v3 store (no zarr.json)")
+    doc = _root_attrs(p)
+    if doc is None:
+        raise _damaged(p, None, "its root zarr.json is unreadable")
     try:
         g = zarr.open_group(str(p), mode="r", zarr_format=3)
         meta = g.attrs.get("jamcli")
@@ -126,6 +395,17 @@ def open_store(path, stage=None):
         raise StoreError(f"{p} is not a zarr v3 store") from None
     if not isinstance(meta, dict) or "stage" not in meta:
         raise StoreError(f"{p} is a zarr store but not one written by jamcli")
+    return g, meta
+
+
+def open_store(path, stage=None):
+    """Open a jamcli store read-only; check it is one, of ``stage`` (str or tuple), and current.
+
+    Returns (group, meta): a ``StoreGroup`` whose reads fail with a ``StoreError`` naming any
+    damage, and the ``jamcli`` attribute dict.
+    """
+    p = Path(path)
+    g, meta = _open_root(p)
     wanted = (stage,) if isinstance(stage, str) else stage
     if wanted and meta["stage"] not in wanted:
         raise StoreError(f"{p} is a `{meta['stage']}` store, "
@@ -135,12 +415,108 @@ def open_store(path, stage=None):
         raise StoreError(f"{p}: schema {meta.get('schema')} written by jamcli "
                          f"{meta.get('version')}, this is jamcli {__version__} "
                          f"(reads schema {have}); rerun the stage that made it")
-    return g, meta
+    complete = bool(meta.get("layout", {}).get("complete_chunks"))
+    return StoreGroup(g, p, meta["stage"], str(p.resolve()), complete), meta
 
 
 def input_ref(path, meta):
     """Provenance entry of an upstream store."""
     return {"path": str(Path(path).resolve()), "id": meta["id"], "stage": meta["stage"]}
+
+
+def seeds_of(g, meta):
+    """Seed of each packing (M,) int64: the ``seed`` array, else ``metrics.seeds`` (merged
+    stores), else ``pack.seed`` + 0 … M−1 from the provenance."""
+    if "seed" in g.array_keys():
+        return np.asarray(g["seed"][...], np.int64)
+    if "seeds" in meta.get("metrics", {}):
+        return np.asarray(meta["metrics"]["seeds"], np.int64)
+    pk = meta["config"]["pack"]
+    return pk["seed"] + np.arange(int(g["ok"].shape[0]), dtype=np.int64)
+
+
+def check_disjoint_seeds(paths, seeds, what="shards"):
+    """Refuse a seed that appears in more than one store, naming it and the stores.
+
+    paths: store paths; seeds: matching (M_i,) seed arrays (``seeds_of``)."""
+    where = {}
+    for p, ss in zip(paths, seeds):
+        for s in np.asarray(ss).tolist():
+            where.setdefault(s, []).append(str(p))
+    dup = {s: ps for s, ps in where.items() if len(ps) > 1}
+    if dup:
+        shown = sorted(dup)[:8]
+        more = f" and {len(dup) - len(shown)} more" if len(dup) > len(shown) else ""
+        raise UsageError(f"{what} overlap: seed(s) " + ", ".join(
+            f"{s} (in {' and '.join(dup[s])})" for s in shown) + more
+            + "; give each packing once")
+
+
+def _missing_members(g, meta):
+    """Damage visible from metadata alone: arrays and subgroup arrays the layout promised."""
+    lay = meta.get("layout") or {}
+    have = set(g.array_keys())
+    out = [f"array `{n}` is missing" for n in lay.get("arrays", []) if n not in have]
+    subs = dict(g.groups())
+    for name, n in lay.get("groups", {}).items():
+        if name not in subs:
+            out.append(f"group `{name}` ({n} arrays) is missing")
+            continue
+        got = sum(1 for _, a in subs[name].members(max_depth=None) if isinstance(a, zarr.Array))
+        if got < n:
+            out.append(f"group `{name}` holds {got} of its {n} arrays")
+    return out
+
+
+def _all_arrays(g, problems):
+    """(path, zarr.Array) of every array under ``g``; unreadable array metadata → problems."""
+    out = []
+    stack = [("", g)]
+    while stack:
+        prefix, grp = stack.pop()
+        for name in sorted(grp.keys()):
+            full = prefix + name
+            try:
+                node = grp[name]
+            except Exception as exc:  # noqa: BLE001
+                problems.append(f"`{full}`: unreadable metadata ({type(exc).__name__})")
+                continue
+            if isinstance(node, zarr.Array):
+                out.append((full, node))
+            else:
+                stack.append((full + "/", node))
+    return out
+
+
+def check_store(path):
+    """Read every chunk of the store at ``path``; return (meta, problems).
+
+    problems lists each damage found as a sentence: a missing array or subgroup array, a
+    missing chunk file (stores written with every chunk), a chunk that does not decode.
+    An unopenable store raises its ``StoreError`` (it names what is wrong).
+    """
+    g, meta = _open_root(path)
+    sg = StoreGroup(g, Path(path), meta["stage"], str(Path(path).resolve()),
+                    bool((meta.get("layout") or {}).get("complete_chunks")))
+    problems = _missing_members(g, meta)
+    n_chunks = 0
+    for name, a in _all_arrays(g, problems):
+        sa = StoreArray(a, sg)
+        for coords in itertools.product(*(range(-(-n // c)) for n, c in zip(a.shape, a.chunks))):
+            n_chunks += 1
+            if sg.complete_chunks and sa.missing_chunk([coords]) is not None:
+                problems.append(f"array `{name}`: chunk {'/'.join(map(str, coords)) or '0'} "
+                                "is missing")
+                continue
+            region = tuple(slice(i * c, min((i + 1) * c, n))
+                           for i, c, n in zip(coords, a.chunks, a.shape))
+            try:
+                a[region]
+            except Exception as exc:  # noqa: BLE001 - codec errors have no common type
+                problems.append(f"array `{name}`: chunk {'/'.join(map(str, coords)) or '0'} "
+                                f"does not decode ({type(exc).__name__})")
+    meta = {**meta, "chunks_read": n_chunks}
+    return meta, problems
 
 
 class Checkpoint:
@@ -185,10 +561,18 @@ class Checkpoint:
 
 
 def describe(path):
-    """Dict for ``jamcli info``: provenance attribute plus array shapes and dimension names."""
+    """Dict for ``jamcli info``: provenance attribute plus array shapes and dimension names,
+    subgroups with their array counts, and ``damage``: what the metadata shows missing."""
     g, meta = open_store(path)
-    arrays = {}
-    for name, a in sorted(g.arrays()):
+    arrays, problems = {}, []
+    for name, a in _all_arrays(g._g, problems):
+        if "/" in name:
+            continue
         arrays[name] = {"shape": list(a.shape), "dtype": str(a.dtype),
                         "dims": list(a.metadata.dimension_names or [])}
-    return {**meta, "path": str(Path(path).resolve()), "arrays": arrays}
+    groups = {name: sum(1 for _, n in sub.members(max_depth=None) if isinstance(n, zarr.Array))
+              for name, sub in g._g.groups()}
+    damage = _missing_members(g._g, meta) + problems
+    return {**meta, "path": str(Path(path).resolve()), "arrays": arrays, "groups": groups,
+            "damage": damage}
+

@@ -1,10 +1,14 @@
 """`scaling`: ⟨δ_c⟩ and E* across several deltac stores (e.g. all N and Δφ of a study).
 
 Stores are grouped by (N, Δφ, potential) from their provenance (shards of one ensemble pool
-together); per group ⟨δ_c⟩ and E* = ⟨ω_k² δ_c²⟩ with standard errors over packings, the tail
-slope α of P(δ_c); then the fits ⟨δ_c⟩ ∝ Δφ^a N^(−λ) and E* ∝ Δφ² N^(−β) (and Δφ^γ free).
+together; a packing, identified by its seed, given twice in a group is refused: it would be
+counted twice); per group ⟨δ_c⟩ and E* = ⟨ω_k² δ_c²⟩ with standard errors over packings, the
+tail slope α of P(δ_c); then the fits ⟨δ_c⟩ ∝ Δφ^a N^(−λ) and E* ∝ Δφ² N^(−β) (and Δφ^γ
+free). An exponent whose variable takes one value over the groups is not fitted and says so
+(stored as null with the reason); one group alone fits nothing and is refused (exit 2).
 """
 
+import math
 import time
 
 import numpy as np
@@ -16,26 +20,86 @@ from ..physics.statistics import (
     fit_energy_scaling,
     tail_slope,
 )
-from ..store import StoreWriter, input_ref, open_store
+from ..store import StoreWriter, check_disjoint_seeds, input_ref, open_store, seeds_of
+
+#: exponent → (fit: "d" ⟨δ_c⟩ or "e" E*, value key, error key, what the groups must vary in)
+EXPONENTS = (("a", "d", "a", "a_err", "dphi"), ("lambda", "d", "lam", "lam_err", "N"),
+             ("beta", "e", "beta", "beta_err", "N"), ("gamma", "e", "gamma", "gamma_err", "both"))
 
 
-def run(paths, out, force=False):
-    t0 = time.perf_counter()
-    groups = {}
-    refs = []
+def _finite(x):
+    return x is not None and math.isfinite(x)
+
+
+def _read_groups(paths):
+    """{(N, Δφ, potential): {delta_c: [...], omega2d2: [...], seeds: [...], paths: [...]}}."""
+    groups, refs = {}, []
     for p in paths:
         g, meta = open_store(p, "deltac")
         pk = meta["config"]["pack"]
         key = (pk["N"], pk["dphi"], pk["potential"])
-        dc = g["delta_c"][...]
-        groups.setdefault(key, {"delta_c": [], "omega2d2": []})
-        groups[key]["delta_c"].append(dc)
-        groups[key]["omega2d2"].append(2.0 * g["energy_c"][...])  # ω_k² δ_c² = 2 energy_c
+        grp = groups.setdefault(key, {"delta_c": [], "omega2d2": [], "seeds": [], "paths": []})
+        grp["delta_c"].append(g["delta_c"][...])
+        grp["omega2d2"].append(2.0 * g["energy_c"][...])  # ω_k² δ_c² = 2 energy_c
+        grp["seeds"].append(seeds_of(g, meta))
+        grp["paths"].append(p)
         refs.append(input_ref(p, meta))
+    for (n, dphi, pot), grp in groups.items():
+        check_disjoint_seeds(grp["paths"], grp["seeds"],
+                             f"stores of group N = {n}, Δφ = {dphi:g} ({pot})")
+    return groups, refs
+
+
+def _why_not(var, R):
+    """Why an exponent needing variation in ``var`` (N, dphi or both) cannot be fitted."""
+    Ns = ", ".join(sorted({f"{v:g}" for v in R[:, 0]}, key=float))
+    dphis = ", ".join(sorted({f"{v:g}" for v in R[:, 1]}, key=float))
+    if var == "N":
+        return f"not fitted: needs ≥ 2 values of N, the groups all have N = {Ns}"
+    if var == "dphi":
+        return f"not fitted: needs ≥ 2 values of Δφ, the groups all have Δφ = {dphis}"
+    return (f"not fitted: needs ≥ 3 groups spanning ≥ 2 values of both N ({Ns}) and "
+            f"Δφ ({dphis})")
+
+
+def _exponents(fd, fe, R):
+    """{name: (value, error or None) or None (not fitted)}, {name: the reason}."""
+    fits = {"d": fd, "e": fe}
+    out, notes = {}, {}
+    for name, which, vk, ek, var in EXPONENTS:
+        val, err = fits[which][vk], fits[which][ek]
+        if not _finite(val):
+            out[name], notes[name] = None, _why_not(var, R)
+            continue
+        if not _finite(err):
+            notes[name] = "exact through its points: no error estimate"
+            err = None
+        out[name] = (val, err)
+    return out, notes
+
+
+def _fmt(name, sym, exps, notes):
+    v = exps[name]
+    if v is None:
+        return f"{sym} {notes[name]}"
+    val, err = v
+    return f"{sym} = {val:.3f} ± {err:.3f}" if err is not None else \
+        f"{sym} = {val:.3f} ({notes[name]})"
+
+
+def run(paths, out, force=False):
+    t0 = time.perf_counter()
+    groups, refs = _read_groups(paths)
     pots = {k[2] for k in groups}
     if len(pots) > 1:
         raise UsageError(f"stores mix potentials ({', '.join(sorted(pots))}); fit one at a time")
     keys = sorted(groups)
+    if len(keys) < 2:
+        n, dphi, pot = keys[0]
+        raise UsageError(f"scaling fits exponents across ≥ 2 groups (N, Δφ); all {len(paths)} "
+                         f"store(s) are N = {n}, Δφ = {dphi:g} ({pot}): add stores at other N "
+                         "or Δφ (one group's ⟨δ_c⟩ and E* are in its deltac summary, "
+                         "`jamcli info`)")
     rows = []
     for key in keys:
         d = np.concatenate([np.atleast_2d(a) for a in _pad(groups[key]["delta_c"])])
@@ -49,29 +113,31 @@ def run(paths, out, force=False):
     R = np.array(rows, dtype=float)
     fd = fit_delta_scaling(R[:, 2], R[:, 3], R[:, 0], R[:, 1])
     fe = fit_energy_scaling(R[:, 4], R[:, 5], R[:, 0], R[:, 1])
+    exps, notes = _exponents(fd, fe, R)
     with StoreWriter(out, "scaling", {"scaling": {"stores": [str(p) for p in paths]}}, refs,
                      force=force) as w:
         names = ("N", "dphi", "mean_delta_c", "se_delta_c", "E_star", "se_E_star",
                  "tail_slope", "packings")
         for i, n in enumerate(names):
             w.array(n, R[:, i], ("group",))
-        metrics = {"groups": len(keys), "a": fd["a"], "a_err": fd["a_err"],
-                   "lambda": fd["lam"], "lambda_err": fd["lam_err"],
-                   "beta": fe["beta"], "beta_err": fe["beta_err"],
-                   "gamma": fe["gamma"], "gamma_err": fe["gamma_err"],
-                   "chi2_red_delta": fd["chi2_red"], "chi2_red_E": fe["chi2_red"]}
+        metrics = {"groups": len(keys), "not_fitted": notes}
+        for name, v in exps.items():
+            metrics[name] = None if v is None else v[0]
+            metrics[name + "_err"] = None if v is None else v[1]
+        metrics["chi2_red_delta"] = fd["chi2_red"] if _finite(fd["chi2_red"]) else None
+        metrics["chi2_red_E"] = fe["chi2_red"] if _finite(fe.get("chi2_red")) else None
         wall = time.perf_counter() - t0
         w.finish(metrics, wall)
     lines = [f"  {'N':>6} {'Δφ':>8} {'⟨δ_c⟩ [σ]':>11} {'± se':>8} {'E* [ε]':>11} {'± se':>8} "
              f"{'α':>6} {'M':>4}"]
     for r in rows:
+        alpha = f"{r[6]:>6.2f}" if math.isfinite(r[6]) else f"{'—':>6}"
         lines.append(f"  {r[0]:>6.0f} {r[1]:>8.1e} {r[2]:>11.3e} {r[3]:>8.1e} {r[4]:>11.3e} "
-                     f"{r[5]:>8.1e} {r[6]:>6.2f} {r[7]:>4.0f}")
-    lines.append(f"  fit ⟨δ_c⟩ ∝ Δφ^a N^-λ: a = {fd['a']:.3f} ± {fd['a_err']:.3f}, "
-                 f"λ = {fd['lam']:.3f} ± {fd['lam_err']:.3f}   (paper: a ≈ 1, 0.5 < λ < 1)")
-    lines.append(f"  fit E* ∝ Δφ² N^-β: β = {fe['beta']:.3f} ± {fe['beta_err']:.3f}; "
-                 f"free Δφ exponent γ = {fe['gamma']:.3f} ± {fe['gamma_err']:.3f}   "
-                 f"(paper: β ≈ 1.7)")
+                     f"{r[5]:>8.1e} {alpha} {r[7]:>4.0f}")
+    lines.append(f"  fit ⟨δ_c⟩ ∝ Δφ^a N^-λ: {_fmt('a', 'a', exps, notes)}, "
+                 f"{_fmt('lambda', 'λ', exps, notes)}   (paper: a ≈ 1, 0.5 < λ < 1)")
+    lines.append(f"  fit E* ∝ Δφ² N^-β: {_fmt('beta', 'β', exps, notes)}; free Δφ exponent "
+                 f"{_fmt('gamma', 'γ', exps, notes)}   (paper: β ≈ 1.7)")
     return (f"scaling: {len(keys)} groups from {len(paths)} stores; wall {wall:.2f} s → {out}\n"
             + "\n".join(lines))
 
