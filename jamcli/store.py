@@ -165,9 +165,9 @@ class StoreWriter:
 
     def __init__(self, out, stage, config, inputs=(), force=False):
         self.stage, self.config, self.inputs = stage, config, list(inputs)
+        clean_stale(out)
         self.out = check_output(out, [i["path"] for i in self.inputs], force)
         self.force = force
-        clean_stale(self.out)
         self.tmp = self.out.parent / f".{self.out.name}.tmp-{os.getpid()}"
         self.partial = Path(str(self.out) + ".partial")
         self.group = None
@@ -212,6 +212,7 @@ class StoreWriter:
             "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
             "wall_seconds": wall_seconds, "config": self.config, "inputs": self.inputs,
             "metrics": metrics, "layout": _layout(self.group)})
+        _fill_unwritten(self.group, self.tmp)
         if os.path.lexists(self.out):
             what = _not_a_store(self.out)
             if what or not self.force:  # appeared while this stage ran
@@ -238,6 +239,27 @@ class StoreWriter:
         return False
 
 
+def _chunk_grid(a):
+    """Every chunk coordinate of zarr array ``a``."""
+    return itertools.product(*(range(-(-n // c)) for n, c in zip(a.shape, a.chunks)))
+
+
+def _chunk_region(a, coords):
+    return tuple(slice(i * c, min((i + 1) * c, n)) for i, c, n in zip(coords, a.chunks, a.shape))
+
+
+def _fill_unwritten(group, root):
+    """Write the fill value into every chunk of ``group``'s arrays never written (an array
+    filled piece by piece), so that the finished store holds every chunk file."""
+    for _, a in group.members(max_depth=None):
+        if not isinstance(a, zarr.Array):
+            continue
+        enc = a.metadata.chunk_key_encoding
+        for coords in _chunk_grid(a):
+            if not os.path.exists(os.path.join(root, a.path, enc.encode_chunk_key(coords))):
+                a[_chunk_region(a, coords)] = a.fill_value
+
+
 def _layout(group):
     """What a finished store holds: its top-level arrays, and the array count of each
     subgroup; ``complete_chunks`` marks that every chunk was written."""
@@ -249,9 +271,10 @@ def _layout(group):
 # ----------------------------------------------------------------------------- reading
 
 def _damaged(path, stage, what):
-    redo = f"rerun `jamcli {stage}` to remake it" if stage else "remake it"
-    return StoreError(f"{path} is damaged: {what}; {redo} (`jamcli info --check {path}` "
-                      "lists all damage)")
+    if not stage:
+        return StoreError(f"{path} is damaged: {what}; remake it with the stage that made it")
+    return StoreError(f"{path} is damaged: {what}; rerun `jamcli {stage}` to remake it "
+                      f"(`jamcli info --check {path}` lists all damage)")
 
 
 def _chunk_coords(sel, shape, chunks):
@@ -502,16 +525,14 @@ def check_store(path):
     n_chunks = 0
     for name, a in _all_arrays(g, problems):
         sa = StoreArray(a, sg)
-        for coords in itertools.product(*(range(-(-n // c)) for n, c in zip(a.shape, a.chunks))):
+        for coords in _chunk_grid(a):
             n_chunks += 1
             if sg.complete_chunks and sa.missing_chunk([coords]) is not None:
                 problems.append(f"array `{name}`: chunk {'/'.join(map(str, coords)) or '0'} "
                                 "is missing")
                 continue
-            region = tuple(slice(i * c, min((i + 1) * c, n))
-                           for i, c, n in zip(coords, a.chunks, a.shape))
             try:
-                a[region]
+                a[_chunk_region(a, coords)]
             except Exception as exc:  # noqa: BLE001 - codec errors have no common type
                 problems.append(f"array `{name}`: chunk {'/'.join(map(str, coords)) or '0'} "
                                 f"does not decode ({type(exc).__name__})")

@@ -20,7 +20,14 @@ from ..physics.statistics import (
     fit_energy_scaling,
     tail_slope,
 )
-from ..store import StoreWriter, check_disjoint_seeds, input_ref, open_store, seeds_of
+from ..store import (
+    StoreWriter,
+    check_disjoint_seeds,
+    check_output,
+    input_ref,
+    open_store,
+    seeds_of,
+)
 
 #: exponent → (fit: "d" ⟨δ_c⟩ or "e" E*, value key, error key, what the groups must vary in)
 EXPONENTS = (("a", "d", "a", "a_err", "dphi"), ("lambda", "d", "lam", "lam_err", "N"),
@@ -89,6 +96,7 @@ def _fmt(name, sym, exps, notes):
 
 def run(paths, out, force=False):
     t0 = time.perf_counter()
+    check_output(out, paths, force)  # before any work: a refused output costs nothing
     groups, refs = _read_groups(paths)
     pots = {k[2] for k in groups}
     if len(pots) > 1:
