@@ -63,10 +63,11 @@ def merge_stores(paths, out, force=False):
                 data = a0[...]
                 for p, g, _ in opened[1:]:
                     if not np.array_equal(g[name][...], data, equal_nan=True):
-                        raise UsageError(f"{p}: array `{name}` differs from {opened[0][0]}"
-                                         + (" (the shards hold different modes: merge the "
-                                            "pack shards and run the stage on the merged "
-                                            "store)" if name == "mode" else ""))
+                        why = ("the shards hold different modes" if name == "mode" else
+                               "it is a statistic of the whole ensemble")
+                        raise UsageError(f"{p}: array `{name}` differs from {opened[0][0]} "
+                                         f"({why}): merge the shards of the stage before "
+                                         f"`{m0['stage']}` and run it on the merged store")
             w.array(name, data, dims, chunks=a0.chunks)
         ok = int(np.sum(w.group["ok"][...]))
         metrics = {"merged_from": len(paths), "packings": total, "ok": ok,

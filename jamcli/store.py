@@ -149,7 +149,7 @@ def clean_stale(out):
         pid = int(m.group(2))
         if pid == os.getpid() or _pid_alive(pid):
             continue
-        if m.group(1) == "old" and not os.path.lexists(out):
+        if m.group(1) == "old" and not os.path.lexists(out) and not _not_a_store(e):
             os.replace(e, out)
         else:
             shutil.rmtree(e, ignore_errors=True)

@@ -1,6 +1,7 @@
 """The command line as a user meets it: help, version, errors and exit codes, pack/info/merge."""
 
 import json
+import shutil
 import subprocess
 import sys
 
@@ -134,3 +135,137 @@ def test_run_scene(tmp_path):
     r = cli("run", scene, "-d", tmp_path / "out", "-q")
     assert r.exit_code == 0, r.output
     assert (tmp_path / "out" / "pack.zarr").exists() and "outputs:" in r.output
+
+
+def test_errors_module_is_free_of_click():
+    code = ("import sys, jamcli.errors, jamcli.store, jamcli.config\n"
+            "assert 'click' not in sys.modules, 'click imported'")
+    subprocess.run([sys.executable, "-c", code], check=True, capture_output=True)
+
+
+def test_set_of_a_key_the_command_does_not_read_warns(tmp_path):
+    r = cli("pack", "--set", "perturb.modes=[1]", "--set", "pack.N=12", "-q",
+            "-o", tmp_path / "p.zarr")
+    assert r.exit_code == 0, r.output
+    assert "warning: --set perturb.modes is not read by `jamcli pack`" in r.stderr
+    assert "pack.N" not in r.stderr
+    r = cli("modes", tmp_path / "p.zarr", "--set", "pack.N=58", "-q", "-o", tmp_path / "m.zarr")
+    assert r.exit_code == 0 and "pack.* comes from" in r.stderr and "pack.N" in r.stderr
+
+
+def test_config_lists_forms_not_infinite_ranges():
+    r = cli("config")
+    assert r.exit_code == 0 and "inf" not in r.output
+    line = next(ln for ln in r.output.splitlines() if ln.strip().startswith("select:"))
+    assert "'1-10'" in line
+    assert "(0, 0.15]" in next(ln for ln in r.output.splitlines() if "dphi:" in ln)
+
+
+def test_help_texts():
+    assert "PNG" in cli("plot", "--help").output
+    assert "zarr" not in cli("plot", "--help").output.split("-o, --out")[1].split("--")[0]
+    assert "-q, --quiet" in cli("spectrum", "--help").output
+    for cmd in ("pack", "modes", "deltac", "perturb", "spectrum"):
+        h = cli(cmd, "--help").output
+        assert all(o in h for o in ("-c, --config", "--set", "-o, --out", "--force", "-q"))
+
+
+def test_info_check_sound_and_damaged(tmp_path):
+    out = tmp_path / "p.zarr"
+    assert cli("pack", "--set", "pack.packings=2", "-q", "-o", out).exit_code == 0
+    r = cli("info", "--check", out)
+    assert r.exit_code == 0 and "sound" in r.output and "chunks read" in r.output
+    (out / "positions" / "c" / "1" / "0" / "0").unlink()
+    shutil.rmtree(out / "phi")
+    r = cli("info", out)  # still described, with the damage the metadata shows
+    assert r.exit_code == 0 and "DAMAGED: array `phi` is missing" in r.output
+    r = cli("info", "--check", out)
+    assert r.exit_code == 2
+    assert "array `phi` is missing" in r.output
+    assert "array `positions`: chunk 1/0/0 is missing" in r.output
+    assert r.output.strip().splitlines()[-1].startswith("Error:")
+
+
+def test_force_keeps_inputs_and_user_files(tmp_path):
+    p = tmp_path / "p.zarr"
+    assert cli("pack", "-q", "-o", p).exit_code == 0
+    r = cli("modes", p, "-q", "-o", p, "--force")
+    assert r.exit_code == 2 and "is an input" in r.output
+    assert open_store(p, "pack")
+    assert cli("modes", p, "-q", "-o", tmp_path / "m.zarr").exit_code == 0
+    r = cli("modes", p, "-q", "-o", tmp_path / "m.zarr", "--force")
+    assert r.exit_code == 0, r.output
+    assert sorted(f.name for f in tmp_path.iterdir()) == ["m.zarr", "p.zarr"]
+
+
+def test_run_leaves_no_empty_directory_after_a_failure(tmp_path):
+    scene = tmp_path / "s.yaml"
+    scene.write_text("pack:\n  N: 12\n  max_fire_steps: 100\n")  # every packing fails
+    r = cli("run", scene, "-d", tmp_path / "a" / "b", "-q")
+    assert r.exit_code == 1 and "no packing succeeded" in r.output
+    assert sorted(f.name for f in tmp_path.iterdir()) == ["s.yaml"]
+    (tmp_path / "mine").mkdir()
+    r = cli("run", scene, "-d", tmp_path / "mine", "-q")
+    assert r.exit_code == 1 and (tmp_path / "mine").is_dir()  # not ours to remove
+
+
+def test_merge_totals_order_and_overlap(tmp_path):
+    a, b, m = tmp_path / "a.zarr", tmp_path / "b.zarr", tmp_path / "m.zarr"
+    assert cli("pack", "--set", "pack.packings=2", "-q", "-o", a).exit_code == 0
+    assert cli("pack", "--set", "pack.seed=2", "--set", "pack.packings=2", "-q",
+               "-o", b).exit_code == 0
+    r = cli("merge", b, a, "-o", m)  # given out of order
+    assert r.exit_code == 0 and "4 packings" in r.output, r.output
+    g, meta = open_store(m, "pack")
+    assert g["seed"][:].tolist() == [0, 1, 2, 3]
+    assert meta["config"]["pack"]["packings"] == 4 and meta["config"]["pack"]["seed"] == 0
+    assert meta["metrics"]["packings"] == 4 and meta["metrics"]["seeds_contiguous"]
+    one = tmp_path / "one.zarr"
+    assert cli("pack", "--set", "pack.packings=4", "-q", "-o", one).exit_code == 0
+    g1, _ = open_store(one)
+    np.testing.assert_array_equal(g1["positions"][...], g["positions"][...])
+    r = cli("merge", a, m, "-o", tmp_path / "dup.zarr")
+    assert r.exit_code == 2
+    assert f"seed(s) 0 (in {a} and {m}), 1 (in {a} and {m})" in r.output
+
+
+@pytest.fixture(scope="module")
+def deltac_groups(tmp_path_factory):
+    """deltac stores at N = 12 and 16 (one Δφ), 3 packings each, the N = 12 one in 2 shards."""
+    d = tmp_path_factory.mktemp("scaling")
+    out = {}
+    for name, n, seed, m in (("a", 12, 0, 2), ("b", 12, 2, 1), ("c", 16, 0, 3)):
+        p = d / f"p{name}.zarr"
+        assert cli("pack", "--set", f"pack.N={n}", "--set", f"pack.seed={seed}", "--set",
+                   f"pack.packings={m}", "-q", "-o", p).exit_code == 0
+        assert cli("modes", p, "-q", "-o", d / f"m{name}.zarr").exit_code == 0
+        assert cli("deltac", d / f"m{name}.zarr", "-q", "-o", d / f"d{name}.zarr").exit_code == 0
+        out[name] = d / f"d{name}.zarr"
+    return d, out
+
+
+def test_scaling_fits_what_the_groups_determine(deltac_groups, tmp_path):
+    _, s = deltac_groups
+    r = cli("scaling", s["a"], s["b"], s["c"], "-o", tmp_path / "s.zarr")
+    assert r.exit_code == 0, r.output
+    assert "nan" not in r.output.lower()
+    assert "a not fitted: needs ≥ 2 values of Δφ, the groups all have Δφ = 1e-05" in r.output
+    assert "λ = " in r.output and "exact through its points" in r.output
+    g, meta = open_store(tmp_path / "s.zarr", "scaling")
+    assert g["packings"][...].tolist() == [3, 3]  # shards a and b pooled
+    m = meta["metrics"]
+    assert m["a"] is None and "Δφ" in m["not_fitted"]["a"] and m["gamma"] is None
+    assert np.isfinite(m["lambda"]) and m["lambda_err"] is None
+
+
+def test_scaling_refuses_a_packing_given_twice(deltac_groups, tmp_path):
+    d, s = deltac_groups
+    r = cli("merge", s["a"], s["b"], "-o", tmp_path / "x.zarr")
+    assert r.exit_code == 2 and "statistic of the whole ensemble" in r.output
+    assert cli("merge", d / "ma.zarr", d / "mb.zarr", "-o", tmp_path / "m.zarr").exit_code == 0
+    merged = tmp_path / "ab.zarr"
+    assert cli("deltac", tmp_path / "m.zarr", "-q", "-o", merged).exit_code == 0
+    r = cli("scaling", s["a"], s["b"], merged, s["c"], "-o", tmp_path / "s.zarr")
+    assert r.exit_code == 2 and "overlap: seed(s) 0 (in" in r.output and "2 (in" in r.output
+    r = cli("scaling", merged, s["c"], "-o", tmp_path / "s.zarr")
+    assert r.exit_code == 0, r.output

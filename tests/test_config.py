@@ -108,3 +108,57 @@ def test_unreadable_and_invalid_yaml(tmp_path):
 def test_cross_key_check():
     (msg,) = problems({"pack": {"ftol": 1e-8, "fire_ftol": 1e-10}})
     assert "pack.ftol" in msg
+
+
+@pytest.mark.parametrize("text, key, line, first", [
+    ("pack:\n  N: 12\n  dphi: 1e-4\n  N: 20\n", "N", 4, 2),
+    ("pack:\n  N: 12\nmodes: {}\npack:\n  N: 20\n", "pack", 4, 1),
+    ("perturb:\n  delta: {ratio: [0.5], ratio: [2]}\n", "ratio", 2, 2),
+])
+def test_duplicate_keys_are_refused_with_their_lines(tmp_path, text, key, line, first):
+    f = tmp_path / "s.yaml"
+    f.write_text(text)
+    with pytest.raises(ConfigError) as ei:
+        config.load(str(f))
+    (msg,) = ei.value.problems
+    assert f"duplicate key '{key}' on line {line} (first on line {first})" in msg
+    assert "\n" not in msg
+
+
+def test_duplicate_key_in_a_set_value():
+    (msg,) = problems(sets=["perturb.delta={from: 1e-9, to: 1e-6, num: 3, num: 4}"])
+    assert "perturb.delta" in msg and "duplicate key 'num'" in msg
+
+
+def test_a_key_in_two_sections_is_no_duplicate():
+    cfg = config.validate(config.yaml_value("pack: {workers: 1}\nmodes: {workers: 2}\n"))
+    assert (cfg.pack.workers, cfg.modes.workers) == (1, 2)
+
+
+def test_yaml_that_is_not_utf8(tmp_path):
+    f = tmp_path / "s.yaml"
+    f.write_bytes("pack:\n  N: 12\n  # réglage\n".encode("latin-1"))
+    with pytest.raises(ConfigError) as ei:
+        config.load(str(f))
+    assert "not UTF-8 text (byte 0xe9 on line 3)" in ei.value.message
+    g = tmp_path / "bom.yaml"
+    g.write_bytes("\ufeffpack:\n  N: 16\n".encode())  # a UTF-8 BOM is fine
+    assert config.load(str(g)).pack.N == 16
+
+
+def test_yaml_errors_are_one_line(tmp_path):
+    f = tmp_path / "s.yaml"
+    f.write_text("pack:\n  N: 12\n   dphi: 1e-4\n")
+    with pytest.raises(ConfigError) as ei:
+        config.load(str(f))
+    assert "\n" not in ei.value.message and "line 3" in ei.value.message
+
+
+def test_range_text_shows_the_allowed_forms():
+    texts = {f"{s}.{k}": key.range_text() for s, keys in config.SCHEMA.items()
+             for k, key in keys.items()}
+    assert not [k for k, t in texts.items() if "inf" in t], texts
+    assert texts["deltac.form"] == "true or false"
+    assert "'1-10'" in texts["modes.select"] and "{ratio: [...]}" in texts["perturb.delta"]
+    assert texts["perturb.packings"].startswith("all, or a list")
+    assert texts["pack.dphi"] == "(0, 0.15]" and texts["pack.N"] == "[4, 100000]"

@@ -208,7 +208,25 @@ CASES = {
 }
 
 
-@pytest.mark.parametrize("name", list(CASES))
+#: Bad inputs of issue 9 whose fix lives in another stage's module (bug 6 in `modes`, the
+#: δ beyond the basin in `perturb`): in the table so that the merged branches are held to
+#: the same rules; not failures of this branch.
+ELSEWHERE = {
+    "selection beyond the modes": (lambda t, s: [
+        "modes", _copy(s, t, "p.zarr"), "--set", "modes.select=1-1000", "-q",
+        "-o", t / "o.zarr"], 2, "modes"),
+    "delta beyond the basin": (lambda t, s: [
+        "perturb", _copy(s, t, "m.zarr"), "--set", "perturb.delta=[5]", "--set",
+        "perturb.packings=[0]", "--set", "perturb.oscillations=2", "-q", "-o", t / "o.zarr"],
+        2, "perturb.delta"),
+}
+CASES.update(ELSEWHERE)
+PARAMS = [pytest.param(n, id=n, marks=[pytest.mark.xfail(
+    reason="fixed by another helper of issue 9 in its stage", strict=False)]
+    if n in ELSEWHERE else []) for n in CASES]
+
+
+@pytest.mark.parametrize("name", PARAMS)
 def test_hostile_input(name, stores, tmp_path):
     setup, code, text = CASES[name]
     args = setup(tmp_path, stores)
