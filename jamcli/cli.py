@@ -128,7 +128,7 @@ def main():
 def pack(config_path, sets, out, force, quiet):
     """Make MS bidisperse disk packings at φ = φ_J + Δφ.
 
-    Config section `pack`: N (disks), dphi (Δφ, dimensionless, 0 < Δφ ≤ 0.15), potential
+    Config section `pack`: N (disks), dphi (Δφ, dimensionless, 0 < Δφ ≤ 0.1), potential
     (spring | hertz | rlj), packings (ensemble size M), seed (first seed), tolerances
     ftol / fire_ftol (largest force, ε/σ). See `jamcli config --help`.
     """

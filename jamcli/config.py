@@ -30,10 +30,12 @@ FORMS = {
              "{offset: [...]} (δ − δ_c [σ])",
 }
 
-#: Largest Δφ: the paper's range (1e-8 … 1e-1) with a margin. φ = φ_J + Δφ (φ_J ≈ 0.83–0.84
-#: for this mixture) then stays at or below ≈ 1, the disks' areas summed no more than the box;
-#: beyond, rlj packings stop being stable (N = 58: 1 of 3 at Δφ = 0.2, none at 0.3).
-DPHI_MAX = 0.15
+#: Largest Δφ: the paper's range ends at 1e-1, and that is as far as the packer reliably goes
+#: (measured, 10 seeds each: every packing MS for spring, hertz and rlj at N = 12 and 58 at
+#: Δφ = 0.1; at 0.15 one in ten N = 12 packings of each potential ends at a saddle, at 0.2 two
+#: of three rlj packings at N = 58). φ = φ_J + Δφ ≈ 0.93–0.94 there (φ_J ≈ 0.83–0.84), past
+#: hexagonal close packing 0.9069: soft disks overlap by ~5 % of σ, far from the jamming point.
+DPHI_MAX = 0.1
 
 
 @dataclass(frozen=True)
@@ -63,9 +65,9 @@ class Key:
 SCHEMA = {
     "pack": {
         "N": Key(12, "int", "number of disks (N/3 of diameter 1.4σ, the rest σ)", lo=4, hi=100000),
-        "dphi": Key(1e-5, "float", "compression above jamming Δφ = φ − φ_J (at most 0.15: "
-                    "φ stays ≲ 1, the disks' summed area within the box)", lo=0, hi=DPHI_MAX,
-                    lo_open=True),
+        "dphi": Key(1e-5, "float", "compression above jamming Δφ = φ − φ_J (at most 0.1: "
+                    "the paper's range, as far as packings come out MS; φ ≈ φ_J + Δφ ≈ 0.94 "
+                    "there)", lo=0, hi=DPHI_MAX, lo_open=True),
         "potential": Key("spring", "str", "pair potential", choices=("spring", "hertz", "rlj")),
         "packings": Key(1, "int", "ensemble size M (seeds seed … seed+M−1)", lo=1, hi=1_000_000),
         "seed": Key(0, "int", "seed of the first packing", lo=0, hi=2**63 - 1),

@@ -48,15 +48,15 @@ def test_n_below_four(value):
     assert "pack.N" in msg and "[4, 100000]" in msg
 
 
-@pytest.mark.parametrize("value", [0, 0.0, -1e-3, 0.1500001, 0.9, 1, 1.5])
+@pytest.mark.parametrize("value", [0, 0.0, -1e-3, 0.1000001, 0.9, 1, 1.5])
 def test_dphi_out_of_range(value):
     """Δφ is bounded by what a packing can reach: φ_J + Δφ ≲ 1 (config.DPHI_MAX)."""
     (msg,) = problems({"pack": {"dphi": value}})
-    assert "pack.dphi" in msg and "(0, 0.15]" in msg
+    assert "pack.dphi" in msg and "(0, 0.1]" in msg
 
 
 def test_dphi_bound_itself_is_allowed():
-    assert config.validate({"pack": {"dphi": 0.15}}).pack.dphi == 0.15
+    assert config.validate({"pack": {"dphi": 0.1}}).pack.dphi == 0.1
 
 
 def test_unknown_potential_names_the_choices():
@@ -161,4 +161,4 @@ def test_range_text_shows_the_allowed_forms():
     assert texts["deltac.form"] == "true or false"
     assert "'1-10'" in texts["modes.select"] and "{ratio: [...]}" in texts["perturb.delta"]
     assert texts["perturb.packings"].startswith("all, or a list")
-    assert texts["pack.dphi"] == "(0, 0.15]" and texts["pack.N"] == "[4, 100000]"
+    assert texts["pack.dphi"] == "(0, 0.1]" and texts["pack.N"] == "[4, 100000]"
