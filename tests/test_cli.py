@@ -269,3 +269,32 @@ def test_scaling_refuses_a_packing_given_twice(deltac_groups, tmp_path):
     assert r.exit_code == 2 and "overlap: seed(s) 0 (in" in r.output and "2 (in" in r.output
     r = cli("scaling", merged, s["c"], "-o", tmp_path / "s.zarr")
     assert r.exit_code == 0, r.output
+
+
+def fake_deltac(path, n, dphi, seed=0, m=3, k=4):
+    """A deltac store with δ_c ∝ Δφ N^-0.8 exactly (no physics: only what scaling reads)."""
+    from jamcli.store import StoreWriter
+
+    rng = np.random.default_rng(seed)
+    dc = dphi * n ** -0.8 * (1 + 0.1 * rng.standard_normal((m, k)))
+    cfg = {"pack": {"N": n, "dphi": dphi, "potential": "spring", "seed": seed, "packings": m}}
+    with StoreWriter(path, "deltac", cfg) as w:
+        w.array("delta_c", dc, ("packing", "mode"))
+        w.array("energy_c", 0.5 * dc**2, ("packing", "mode"))
+        w.array("ok", np.ones(m, bool), ("packing",))
+        w.finish({}, 0.0)
+    return path
+
+
+def test_scaling_groups_that_cannot_separate_the_exponents(tmp_path):
+    a = fake_deltac(tmp_path / "a.zarr", 12, 1e-5)
+    b = fake_deltac(tmp_path / "b.zarr", 16, 1e-4)
+    r = cli("scaling", a, b, "-o", tmp_path / "s.zarr")
+    assert r.exit_code == 2 and "cannot separate a from λ" in r.output
+    assert not (tmp_path / "s.zarr").exists()
+    c = fake_deltac(tmp_path / "c.zarr", 24, 1e-5)
+    r = cli("scaling", a, b, c, "-o", tmp_path / "s.zarr")
+    assert r.exit_code == 0 and "nan" not in r.output.lower(), r.output
+    m = open_store(tmp_path / "s.zarr")[1]["metrics"]
+    assert abs(m["a"] - 1) < 0.1 and abs(m["lambda"] - 0.8) < 0.1  # the law built in
+    assert m["a_err"] is None and m["gamma"] is not None  # 3 points, 3 parameters: exact

@@ -119,7 +119,12 @@ def run(paths, out, force=False):
         rows.append((key[0], key[1], md["mean"], md["se"], me["mean"], me["se"],
                      t["alpha"], md["n_packings"]))
     R = np.array(rows, dtype=float)
-    fd = fit_delta_scaling(R[:, 2], R[:, 3], R[:, 0], R[:, 1])
+    try:
+        fd = fit_delta_scaling(R[:, 2], R[:, 3], R[:, 0], R[:, 1])
+    except ValueError:  # fewer groups than parameters: a and λ cannot be told apart
+        raise UsageError(f"{len(keys)} groups that differ in both N and Δφ cannot separate "
+                         "a from λ in ⟨δ_c⟩ ∝ Δφ^a N^-λ: add a group at another N or Δφ") \
+            from None
     fe = fit_energy_scaling(R[:, 4], R[:, 5], R[:, 0], R[:, 1])
     exps, notes = _exponents(fd, fe, R)
     with StoreWriter(out, "scaling", {"scaling": {"stores": [str(p) for p in paths]}}, refs,
