@@ -93,6 +93,14 @@ def _stage_options(out=True, force=True, quiet=True, config=True):
     return deco
 
 
+def _check_out(out, force, *inputs):
+    """Refuse an output that would lose data before any work (``store.check_output``; the
+    store writer checks again when it starts)."""
+    from .store import check_output
+
+    check_output(out, [p for p in inputs if p], force)
+
+
 def _load(command, config_path, sets, upstream=None):
     """The validated config for ``command``; warns (stderr) about each ``--set`` no section
     this command reads would see. ``upstream`` names where other sections come from."""
@@ -135,6 +143,7 @@ def pack(config_path, sets, out, force, quiet):
     from .stages import pack as stage
 
     cfg = _load("pack", config_path, sets)
+    _check_out(out, force)
     _say(stage.run(cfg, out, force=force, quiet=quiet))
 
 
@@ -151,6 +160,7 @@ def modes(pack_store, config_path, sets, out, force, quiet):
     from .stages import modes as stage
 
     cfg = _load("modes", config_path, sets, upstream=pack_store)
+    _check_out(out, force, pack_store)
     _say(stage.run(cfg, pack_store, out, force=force, quiet=quiet))
 
 
@@ -167,6 +177,7 @@ def deltac(modes_store, config_path, sets, out, force, quiet):
     from .stages import deltac as stage
 
     cfg = _load("deltac", config_path, sets, upstream=modes_store)
+    _check_out(out, force, modes_store)
     _say(stage.run(cfg, modes_store, out, force=force, quiet=quiet))
 
 
@@ -201,6 +212,7 @@ def perturb(modes_store, deltac_store, config_path, sets, out, force, quiet):
     from .stages import perturb as stage
 
     cfg = _load("perturb", config_path, sets, upstream=modes_store)
+    _check_out(out, force, modes_store, deltac_store)
     _say(stage.run(cfg, modes_store, out, deltac_path=deltac_store, force=force, quiet=quiet))
 
 
@@ -222,6 +234,7 @@ def spectrum(perturb_store, reference, png, config_path, sets, out, force, quiet
     from .stages import spectrum as stage
 
     cfg = _load("spectrum", config_path, sets, upstream=perturb_store)
+    _check_out(out, force, perturb_store, reference)
     if png:
         _check_png(png, [perturb_store, out] + ([reference] if reference else []))
     _say(stage.run(cfg, perturb_store, out, reference=reference, force=force))
@@ -419,6 +432,7 @@ def merge(stores, out, force):
     """
     from .merge import merge_stores
 
+    _check_out(out, force, *stores)
     _say(merge_stores(stores, out, force=force))
 
 

@@ -82,7 +82,8 @@ def _not_a_store(path):
     doc = _root_attrs(p)
     if doc is None:
         n = sum(1 for _ in itertools.islice(p.iterdir(), 1000))
-        return "an empty directory" if n == 0 else f"a directory ({n} entries, no zarr.json)"
+        return "an empty directory" if n == 0 else \
+            f"a directory ({n} {'entry' if n == 1 else 'entries'}, no zarr.json)"
     meta = doc.get("attributes", {}).get("jamcli") if doc.get("node_type") == "group" else None
     if not isinstance(meta, dict) or "stage" not in meta:
         return "a zarr store not written by jamcli"
@@ -491,8 +492,9 @@ def _missing_members(g, meta):
     return out
 
 
-def _all_arrays(g, problems):
-    """(path, zarr.Array) of every array under ``g``; unreadable array metadata → problems."""
+def _all_arrays(g, problems, recursive=True):
+    """(path, zarr.Array) of every array under ``g`` (only its own if not ``recursive``);
+    unreadable member metadata → ``problems``."""
     out = []
     stack = [("", g)]
     while stack:
@@ -506,7 +508,7 @@ def _all_arrays(g, problems):
                 continue
             if isinstance(node, zarr.Array):
                 out.append((full, node))
-            else:
+            elif recursive:
                 stack.append((full + "/", node))
     return out
 
@@ -586,9 +588,7 @@ def describe(path):
     subgroups with their array counts, and ``damage``: what the metadata shows missing."""
     g, meta = open_store(path)
     arrays, problems = {}, []
-    for name, a in _all_arrays(g._g, problems):
-        if "/" in name:
-            continue
+    for name, a in _all_arrays(g._g, problems, recursive=False):
         arrays[name] = {"shape": list(a.shape), "dtype": str(a.dtype),
                         "dims": list(a.metadata.dimension_names or [])}
     groups = {name: sum(1 for _, n in sub.members(max_depth=None) if isinstance(n, zarr.Array))
