@@ -249,3 +249,19 @@ def test_seeds_of_merged_and_plain_stores(tmp_path):
     assert seeds_of(g, {**meta, "metrics": {"seeds": [1, 5, 9]}}).tolist() == [1, 5, 9]
     with pytest.raises(UsageError, match=r"seed\(s\) 8 \(in a and b\)"):
         check_disjoint_seeds(["a", "b"], [np.array([7, 8]), np.array([8, 9])])
+
+
+def test_output_that_appears_during_the_run_is_not_replaced(tmp_path):
+    from jamcli.errors import RunError
+
+    out = tmp_path / "a.zarr"
+    with pytest.raises(RunError, match="appeared while the stage ran"):
+        with StoreWriter(out, "pack", {}) as w:
+            Checkpoint(out, "k").save("t", {"a": 1})
+            out.mkdir()
+            (out / "theirs.txt").write_text("x")
+            w.array("x", np.zeros(3), ("packing",))
+            w.finish({}, 0.0)
+    assert (out / "theirs.txt").read_text() == "x"  # left alone, and the work kept:
+    assert (tmp_path / "a.zarr.partial" / "t.npz").exists()
+    assert not list(tmp_path.glob(".a.zarr.tmp-*"))
