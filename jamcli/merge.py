@@ -3,9 +3,12 @@
 Shards are stores of the same stage and schema whose configs agree on everything except what
 selects the shard (``pack.seed``, ``pack.packings``, ``*.workers``). Shards are ordered by
 their first seed; arrays whose first dimension is ``packing`` are concatenated in that order,
-every other array must be identical across shards. A seed in two shards is refused (naming
-it). The merged provenance holds the total ``pack.packings`` with ``pack.seed`` the first
-seed, and ``metrics.seeds`` every seed (which need not be contiguous).
+every other array must be identical across shards, except that `modes` shards computed
+with ``select: all`` may hold different numbers of modes (packings with different rattler
+counts): the merged store holds as many as the largest, the others padded as the modes stage
+pads them (ω NaN, ê 0), so it equals the store one run over all packings makes. A seed in
+two shards is refused (naming it). The merged provenance holds the total ``pack.packings``
+with ``pack.seed`` the first seed, and ``metrics.seeds`` every seed (not always contiguous).
 """
 
 import time
@@ -18,6 +21,26 @@ from .store import StoreWriter, check_disjoint_seeds, input_ref, open_store, see
 SHARD_KEYS = {"seed", "packings", "workers"}
 #: Stages whose stores are one row per packing (and nothing else along other axes).
 MERGEABLE = ("pack", "modes", "deltac")
+
+
+#: Value of an absent mode (a packing with fewer modes than the ensemble's most) in a `modes`
+#: store, as the modes stage writes it: NaN, zero eigenvectors.
+ABSENT_MODE = {"vectors": 0.0}
+
+
+def _common_modes(opened):
+    """The merged mode axis of `modes` shards computed with ``select: all``: each holds
+    1 … K_i, the merged store 1 … max K_i. None if the mode arrays are not such prefixes."""
+    ms = [g["mode"][...] for _, g, _ in opened]
+    longest = max(ms, key=len)
+    return longest if all(np.array_equal(m, longest[:m.size]) for m in ms) else None
+
+
+def _pad_modes(data, k, name):
+    """Pad the mode axis (1) of (M, K_i, …) ``data`` to ``k`` with the absent-mode value."""
+    pad = [(0, 0)] * data.ndim
+    pad[1] = (0, k - data.shape[1])
+    return np.pad(data, pad, constant_values=ABSENT_MODE.get(name, np.nan))
 
 
 def _strip(cfg):
@@ -53,12 +76,18 @@ def merge_stores(paths, out, force=False):
     if "pack" in cfg:
         cfg["pack"].update(packings=total, seed=int(all_seeds[0]))
     inputs = [input_ref(p, m) for p, _, m in opened]
+    modes = _common_modes(opened) if m0["stage"] == "modes" else None
     with StoreWriter(out, m0["stage"], cfg, inputs, force=force) as w:
         for name in sorted(g0.array_keys()):
             a0 = g0[name]
             dims = list(a0.metadata.dimension_names or [])
             if dims and dims[0] == "packing":
-                data = np.concatenate([g[name][...] for _, g, _ in opened])
+                parts = [g[name][...] for _, g, _ in opened]
+                if modes is not None and dims[1:2] == ["mode"]:
+                    parts = [_pad_modes(x, modes.size, name) for x in parts]
+                data = np.concatenate(parts)
+            elif name == "mode" and modes is not None:
+                data = modes
             else:
                 data = a0[...]
                 for p, g, _ in opened[1:]:

@@ -298,3 +298,24 @@ def test_scaling_groups_that_cannot_separate_the_exponents(tmp_path):
     m = open_store(tmp_path / "s.zarr")[1]["metrics"]
     assert abs(m["a"] - 1) < 0.1 and abs(m["lambda"] - 0.8) < 0.1  # the law built in
     assert m["a_err"] is None and m["gamma"] is not None  # 3 points, 3 parameters: exact
+
+
+def test_merged_modes_shards_equal_one_run(tmp_path):
+    """Shards whose packings have different numbers of modes (rattlers) merge into exactly
+    the store `modes` makes over the whole ensemble; deltac shards refuse (a histogram)."""
+    for s in range(3):
+        assert cli("pack", "--set", f"pack.seed={s}", "-q", "-o", tmp_path / f"p{s}.zarr"
+                   ).exit_code == 0
+        assert cli("modes", tmp_path / f"p{s}.zarr", "-q", "-o", tmp_path / f"m{s}.zarr"
+                   ).exit_code == 0
+    assert cli("pack", "--set", "pack.packings=3", "-q", "-o", tmp_path / "p.zarr"
+               ).exit_code == 0
+    assert cli("modes", tmp_path / "p.zarr", "-q", "-o", tmp_path / "m.zarr").exit_code == 0
+    r = cli("merge", *(tmp_path / f"m{s}.zarr" for s in (2, 0, 1)), "-o", tmp_path / "mm.zarr")
+    assert r.exit_code == 0, r.output
+    one, _ = open_store(tmp_path / "m.zarr")
+    merged, _ = open_store(tmp_path / "mm.zarr")
+    assert len({open_store(tmp_path / f"m{s}.zarr")[0]["mode"].shape[0] for s in range(3)}) > 1
+    assert sorted(one.array_keys()) == sorted(merged.array_keys())
+    for name in one.array_keys():
+        np.testing.assert_array_equal(one[name][...], merged[name][...], err_msg=name)
