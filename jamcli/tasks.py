@@ -9,6 +9,7 @@ running there (the parallel kernels of ``breaking``); compiled kernels load from
 
 import multiprocessing as mp
 import os
+import signal
 import sys
 from concurrent.futures import ProcessPoolExecutor, as_completed
 
@@ -22,6 +23,12 @@ def n_workers(requested, n_tasks):
     """Worker count: ``requested`` or one per available core, never more than tasks."""
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
     return max(1, min(requested or cores or 1, n_tasks))
+
+
+def _quiet_sigint():
+    """Worker initializer: Ctrl-C (SIGINT to the whole process group) ends a worker at once
+    and without a traceback; the driver reports the interruption (exit 130)."""
+    signal.signal(signal.SIGINT, lambda *_: os._exit(130))
 
 
 def run_tasks(fn, tasks, checkpoint, workers=0, quiet=False, desc="tasks"):
@@ -48,7 +55,7 @@ def run_tasks(fn, tasks, checkpoint, workers=0, quiet=False, desc="tasks"):
             os.environ.update({k: share for k in _THREAD_VARS})
             ctx = mp.get_context("forkserver")
             try:
-                pool = ProcessPoolExecutor(nw, mp_context=ctx)
+                pool = ProcessPoolExecutor(nw, mp_context=ctx, initializer=_quiet_sigint)
                 futs = {pool.submit(fn, *args): name for name, args in todo}
             finally:
                 for k, v in saved.items():
@@ -57,9 +64,13 @@ def run_tasks(fn, tasks, checkpoint, workers=0, quiet=False, desc="tasks"):
                     else:
                         os.environ[k] = v
             with pool:
-                for fut in as_completed(futs):
-                    checkpoint.save(futs[fut], fut.result())
-                    bar.update()
+                try:
+                    for fut in as_completed(futs):
+                        checkpoint.save(futs[fut], fut.result())
+                        bar.update()
+                except BaseException:  # Ctrl-C or a failed task: queued tasks are not run
+                    pool.shutdown(wait=False, cancel_futures=True)
+                    raise
     finally:
         bar.close()
     return len(todo)

@@ -300,7 +300,7 @@ def test_permission_error_mid_run_is_one_line(tmp_path, monkeypatch):
 
 def _start(args, cwd):
     return subprocess.Popen(JAMCLI + list(map(str, args)), cwd=cwd, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+                            stderr=subprocess.PIPE, text=True, start_new_session=True)
 
 
 def _wait_for(cond, proc, timeout=120):
@@ -315,11 +315,18 @@ LONG_PACK = ["pack", "--set", "pack.N=40", "--set", "pack.packings=60", "--set",
              "pack.workers=1", "-q", "-o", "p.zarr"]
 
 
-def test_sigint_exits_130_and_keeps_the_checkpoint(tmp_path):
-    p = _start(LONG_PACK, tmp_path)
+@pytest.mark.parametrize("workers, to", [(1, "process"), (2, "group")])
+def test_sigint_exits_130_and_keeps_the_checkpoint(tmp_path, workers, to):
+    """Ctrl-C (SIGINT to the process group, workers included) or SIGINT to jamcli alone:
+    exit 130, one line, no worker tracebacks, finished tasks kept, no half-built store."""
+    args = [a.replace("workers=1", f"workers={workers}") for a in LONG_PACK]
+    p = _start(args, tmp_path)
     part = tmp_path / "p.zarr.partial"
     _wait_for(lambda: len(list(part.glob("*.npz"))) >= 2, p)
-    p.send_signal(signal.SIGINT)
+    if to == "group":
+        os.killpg(p.pid, signal.SIGINT)
+    else:
+        p.send_signal(signal.SIGINT)
     out, err = p.communicate(timeout=60)
     assert p.returncode == 130, err
     assert "interrupted" in err and "Traceback" not in err and err.count("\n") == 1
