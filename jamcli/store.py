@@ -108,8 +108,8 @@ def check_output(out, inputs=(), force=False, missing_parent_ok=False):
     for inp in inputs:
         ip = Path(inp).resolve()
         if ip == res or ip.is_relative_to(res):
-            raise UsageError(f"{out} is an input of this command ({inp}); write the output "
-                             "to another path")
+            raise UsageError(f"{out} is (or contains) an input of this command ({inp}); "
+                             "write the output to another path")
     for anc in res.parents:
         if (anc / "zarr.json").is_file():
             raise UsageError(f"{out} is inside the zarr store {anc}; choose a path outside it")
