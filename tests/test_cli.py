@@ -190,7 +190,7 @@ def test_force_keeps_inputs_and_user_files(tmp_path):
     p = tmp_path / "p.zarr"
     assert cli("pack", "-q", "-o", p).exit_code == 0
     r = cli("modes", p, "-q", "-o", p, "--force")
-    assert r.exit_code == 2 and "is an input" in r.output
+    assert r.exit_code == 2 and "an input of this command" in r.output
     assert open_store(p, "pack")
     assert cli("modes", p, "-q", "-o", tmp_path / "m.zarr").exit_code == 0
     r = cli("modes", p, "-q", "-o", tmp_path / "m.zarr", "--force")

@@ -148,15 +148,15 @@ CASES = {
     "-o is a foreign zarr store, --force": (_foreign_zarr, 2, "not written by jamcli"),
     "-o is the input, --force": (lambda t, s: [
         "modes", _copy(s, t, "p.zarr"), "-q", "-o", t / "p.zarr", "--force"], 2,
-        "is an input"),
+        "an input of this command"),
     "-o is the --deltac input, --force": (lambda t, s: [
         "perturb", _copy(s, t, "m.zarr"), "--deltac", _copy(s, t, "d.zarr"), "-q",
-        "-o", t / "d.zarr", "--force"], 2, "is an input"),
+        "-o", t / "d.zarr", "--force"], 2, "an input of this command"),
     "-o is a merge input, --force": (lambda t, s: [
         "merge", _copy(s, t, "p.zarr"), _copy(s, t, "p3.zarr"), "-o", t / "p3.zarr",
-        "--force"], 2, "is an input"),
+        "--force"], 2, "an input of this command"),
     "-o is a scaling input, --force": (lambda t, s: [
-        "scaling", _copy(s, t, "d.zarr"), "-o", t / "d.zarr", "--force"], 2, "is an input"),
+        "scaling", _copy(s, t, "d.zarr"), "-o", t / "d.zarr", "--force"], 2, "an input of this command"),
     "-o exists, no --force": (lambda t, s: ["pack", "-q", "-o", _copy(s, t, "p.zarr")], 2,
                               "--force"),
     "-o in a missing directory": (lambda t, s: ["pack", "-q", "-o", t / "no" / "p.zarr"], 2,

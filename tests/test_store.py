@@ -136,14 +136,14 @@ def test_force_never_replaces_what_is_not_a_store(tmp_path, kind):
 def test_output_may_not_be_or_contain_an_input(tmp_path):
     p = make(tmp_path / "a.zarr")
     inp = [{"path": str(p), "id": "x", "stage": "pack"}]
-    with pytest.raises(UsageError, match="is an input"):
+    with pytest.raises(UsageError, match="an input of this command"):
         make(tmp_path / "." / "a.zarr", inputs=inp, force=True)
     (tmp_path / "link.zarr").symlink_to(p)
-    with pytest.raises(UsageError, match="is an input"):
+    with pytest.raises(UsageError, match="an input of this command"):
         make(tmp_path / "link.zarr", inputs=inp, force=True)
     with pytest.raises(UsageError, match="inside the zarr store"):
         make(p / "b.zarr", inputs=inp)
-    with pytest.raises(UsageError, match="is an input"):
+    with pytest.raises(UsageError, match="an input of this command"):
         check_output(tmp_path, [p], force=True)
 
 
