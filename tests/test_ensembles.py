@@ -410,12 +410,19 @@ def test_packing_without_any_chosen_mode(ens, tmp_path):
     assert np.isfinite(s["fraction"][0]).all()
 
 
-def test_merge_of_modes_shards_with_different_mode_counts_is_refused(singles, tmp_path):
-    """Shards of 28 and 26 modes: one line naming the way that works, nothing written."""
+def test_merge_of_modes_shards_with_different_mode_counts(singles, tmp_path):
+    """Shards of 28 and 26 modes merge into one store whose shorter packing has its extra
+    modes absent: `present` false, NaN ω, zero vectors; the present rows are the shards'."""
     out = tmp_path / "m.zarr"
-    refused(cli("merge", singles[6]["modes"], singles[8]["modes"], "-o", out),
-            "array `mode` differs", "merge the pack shards")
-    assert not list(tmp_path.iterdir())
+    ok(cli("merge", singles[6]["modes"], singles[8]["modes"], "-o", out))
+    g, a, b = G(out), G(singles[6]["modes"]), G(singles[8]["modes"])
+    ka, kb = a["mode"].shape[0], b["mode"].shape[0]
+    assert (ka, kb) == (28, 26) and g["mode"][:].tolist() == list(range(1, 29))
+    assert g["present"][:].tolist() == [[True] * 28, [True] * 26 + [False] * 2]
+    assert np.isnan(g["omega"][1, kb:]).all() and not g["vectors"][1, kb:].any()
+    for name in ("omega", "vectors", "eigenvalue"):
+        assert_bits(g[name][0], a[name][0], name)
+        assert_bits(g[name][1, :kb], b[name][0], name)
 
 
 @pytest.mark.slow
