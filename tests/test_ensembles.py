@@ -329,14 +329,25 @@ def test_large_step_refused_on_an_ensemble(ens, tmp_path):
 # --------------------------------------------------------------------------------------------
 
 def test_scaling_counts_only_real_modes(ens, tmp_path):
+    """The ensemble's group (N = 16) beside a second group (N = 12, same Δφ): its ⟨δ_c⟩
+    is the mean over present modes of ok packings only."""
+    other = {}
+    for stage, args in (("pack", ("--set", "pack.N=12", "--set",
+                                  "pack.packings=2", "--set", "pack.workers=1")),
+                        ("modes", ("--set", "modes.workers=1")),
+                        ("deltac", ("--set", "deltac.workers=1"))):
+        other[stage] = tmp_path / f"{stage}.zarr"
+        up = {"modes": other.get("pack"), "deltac": other.get("modes")}.get(stage)
+        ok(cli(stage, *([up] if up else []), *args, "-q", "-o", other[stage]))
     out = tmp_path / "s.zarr"
-    ok(cli("scaling", ens["deltac"], "-o", out))
+    ok(cli("scaling", ens["deltac"], other["deltac"], "-o", out))
     d = G(ens["deltac"])
     dc = d["delta_c"][:][d["present"][:]]
     dc = dc[np.isfinite(dc)]
     g = G(out)
-    assert g["packings"][0] == 3
-    np.testing.assert_allclose(g["mean_delta_c"][0], dc.mean(), rtol=1e-12)
+    row = int(np.flatnonzero(g["N"][:] == N)[0])
+    assert g["packings"][row] == 3
+    np.testing.assert_allclose(g["mean_delta_c"][row], dc.mean(), rtol=1e-12)
 
 
 def test_plots_of_an_ensemble(ens, tmp_path):
