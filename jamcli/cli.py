@@ -1,6 +1,7 @@
 """Command-line interface: one thin command per stage. Stage modules are imported lazily so
 that ``jamcli --help`` never compiles numba kernels."""
 
+import functools
 import json
 import sys
 
@@ -17,6 +18,30 @@ OUT = click.option("-o", "--out", required=True, type=click.Path(),
                    help="Output zarr store (created atomically).")
 FORCE = click.option("--force", is_flag=True, help="Overwrite an existing output store.")
 QUIET = click.option("-q", "--quiet", is_flag=True, help="No progress bar on stderr.")
+
+
+def CLUSTER(command):
+    """Options --scheduler / --scheduler-file / --security: run the command's tasks on a Dask
+    cluster (``tasks.executor`` around the command body); without them, locally."""
+    @functools.wraps(command)
+    def body(*args, scheduler=None, scheduler_file=None, security=None, **kwargs):
+        from .tasks import executor
+
+        with executor(scheduler, scheduler_file, security):
+            return command(*args, **kwargs)
+
+    for opt in reversed((
+        click.option("--scheduler", envvar="JAMCLI_SCHEDULER", metavar="ADDRESS",
+                     help="Run the tasks on the Dask scheduler at ADDRESS (tcp://host:port, "
+                          "tls://…); also $JAMCLI_SCHEDULER. Needs the `dask` extra."),
+        click.option("--scheduler-file", type=click.Path(dir_okay=False),
+                     help="Run the tasks on the Dask scheduler described by this file "
+                          "(written by `dask scheduler --scheduler-file`)."),
+        click.option("--security", type=click.Path(dir_okay=False),
+                     help="YAML file of TLS settings for a tls:// scheduler: tls_ca_file, "
+                          "tls_client_cert, tls_client_key (distributed.Security).")),):
+        body = opt(body)
+    return body
 
 
 def _say(summary):
@@ -40,6 +65,7 @@ def main():
 @OUT
 @FORCE
 @QUIET
+@CLUSTER
 def pack(config_path, sets, out, force, quiet):
     """Make MS bidisperse disk packings at φ = φ_J + Δφ.
 
@@ -61,6 +87,7 @@ def pack(config_path, sets, out, force, quiet):
 @OUT
 @FORCE
 @QUIET
+@CLUSTER
 def modes(pack_store, config_path, sets, out, force, quiet):
     """Eigenfrequencies ω_k [√(ε/m)/σ] and unit eigenmodes ê_k of the packings in PACK_STORE.
 
@@ -82,6 +109,7 @@ def modes(pack_store, config_path, sets, out, force, quiet):
 @OUT
 @FORCE
 @QUIET
+@CLUSTER
 def deltac(modes_store, config_path, sets, out, force, quiet):
     """Critical amplitudes δ_c(k) [σ] of the modes in MODES_STORE, and their statistics.
 
@@ -120,6 +148,7 @@ def scaling(deltac_stores, out, force):
 @OUT
 @FORCE
 @QUIET
+@CLUSTER
 def perturb(modes_store, deltac_store, config_path, sets, out, force, quiet):
     """Constant-energy runs from R⁰ + δ ê_k [σ]: harmonicity A_k^k, contact changes, δ_c^a.
 
@@ -193,6 +222,7 @@ PIPELINE = (("pack", None), ("modes", "pack"), ("deltac", "modes"), ("perturb", 
 @SET
 @FORCE
 @QUIET
+@CLUSTER
 def run(scene, outdir, sets, force, quiet):
     """Run every stage the SCENE file has a section for, in pipeline order."""
     from pathlib import Path
@@ -252,6 +282,8 @@ def info(store, as_json):
         return
     click.echo(f"{d['path']}: `{d['stage']}` store (schema {d['schema']}, jamcli {d['version']})")
     click.echo(f"  id {d['id']}, created {d['created']}, wall {d['wall_seconds']:.2f} s")
+    if d.get("ran"):
+        click.echo(f"  ran on {d['ran']}")
     for inp in d.get("inputs", []):
         click.echo(f"  input: {inp['path']} ({inp.get('stage', '?')}, id {inp['id']})")
     click.echo("  config:")

@@ -88,14 +88,17 @@ class StoreWriter:
         return self.group.create_array(name, shape=tuple(shape), dtype=dtype, chunks=chunks,
                                        dimension_names=list(dims), fill_value=fill_value)
 
-    def finish(self, metrics, wall_seconds):
-        """Write provenance and move the store into place."""
-        self.group.attrs["jamcli"] = jsonable({
-            "stage": self.stage, "schema": SCHEMA[self.stage], "version": __version__,
-            "id": uuid.uuid4().hex,
-            "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
-            "wall_seconds": wall_seconds, "config": self.config, "inputs": self.inputs,
-            "metrics": metrics})
+    def finish(self, metrics, wall_seconds, runtime=None):
+        """Write provenance and move the store into place. ``runtime``: where the tasks ran
+        (``Checkpoint.runtime``: executor, scheduler, workers, per-task [worker, wall s])."""
+        meta = {"stage": self.stage, "schema": SCHEMA[self.stage], "version": __version__,
+                "id": uuid.uuid4().hex,
+                "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
+                "wall_seconds": wall_seconds, "config": self.config, "inputs": self.inputs,
+                "metrics": metrics}
+        if runtime is not None:
+            meta["runtime"] = runtime
+        self.group.attrs["jamcli"] = jsonable(meta)
         if self.out.exists():
             trash = self.out.parent / f".{self.out.name}.old-{os.getpid()}"
             os.replace(self.out, trash)
@@ -147,8 +150,12 @@ class Checkpoint:
     """Finished tasks of a run, kept in ``OUT.partial/`` until the store is complete.
 
     ``key`` identifies the command (config minus what does not change task results); a
-    checkpoint made under a different key is discarded. Tasks are saved as ``<name>.npz``.
+    checkpoint made under a different key is discarded. Tasks are saved as ``<name>.npz``
+    (by the client, or by cluster workers that share the filesystem: it is picklable).
+    ``runtime`` is where ``tasks.run_tasks`` last left its tasks' provenance.
     """
+
+    runtime = None
 
     def __init__(self, out, key):
         self.dir = Path(str(out) + ".partial")
@@ -171,8 +178,11 @@ class Checkpoint:
         """Names of the tasks already finished."""
         return {p.stem for p in self.dir.glob("*.npz")}
 
+    def has(self, name):
+        return self._path(name).exists()
+
     def save(self, name, result):
-        tmp = self.dir / f".{name}.tmp.npz"
+        tmp = self.dir / f".{name}.{uuid.uuid4().hex[:12]}.tmp.npz"  # writers never collide
         np.savez(tmp, **{k: np.asarray(v) for k, v in result.items()})
         os.replace(tmp, self._path(name))
 
@@ -191,4 +201,20 @@ def describe(path):
     for name, a in sorted(g.arrays()):
         arrays[name] = {"shape": list(a.shape), "dtype": str(a.dtype),
                         "dims": list(a.metadata.dimension_names or [])}
-    return {**meta, "path": str(Path(path).resolve()), "arrays": arrays}
+    return {**meta, "path": str(Path(path).resolve()), "arrays": arrays,
+            "ran": runtime_summary(meta.get("runtime"))}
+
+
+def runtime_summary(rt):
+    """One line on where a store's tasks ran (from its ``runtime`` provenance), or None."""
+    if not rt:
+        return None
+    walls = np.array([w for _, w in rt.get("task_log", {}).values()], float)
+    where = (f"Dask scheduler {rt['scheduler']}, {rt['workers']} workers "
+             f"({rt['workers_used']} used)" if rt["executor"] == "dask"
+             else f"this machine, {rt['workers']} worker process(es)")
+    text = f"{where}; {rt['tasks']} tasks ({rt['resumed']} from a checkpoint)"
+    if walls.size:
+        text += (f", task wall median {np.median(walls):.3g} s, max {walls.max():.3g} s, "
+                 f"sum {walls.sum():.3g} s in {rt['wall_seconds']:.3g} s")
+    return text

@@ -109,7 +109,7 @@ def run(cfg, modes_path, out, force=False, quiet=False):
             "wall_per_packing_median": float(np.median(walls)) if walls else float("nan"),
         }
         wall = time.perf_counter() - t0
-        w.finish(metrics, wall)
+        w.finish(metrics, wall, runtime=ckpt.runtime)
         ckpt.clear()
     table = (f"  {'N':>6} {'Δφ':>8} {'⟨δ_c⟩ [σ]':>12} {'± se':>9} {'E* [ε]':>11} {'± se':>9} "
              f"{'α':>6} {'form first':>10}\n"

@@ -92,7 +92,7 @@ def run(cfg, pack_path, out, force=False, quiet=False):
                    "wall_per_packing_median": float(np.nanmedian(errs["wall"]))
                    if todo else float("nan")}
         wall = time.perf_counter() - t0
-        w.finish(metrics, wall)
+        w.finish(metrics, wall, runtime=ckpt.runtime)
         ckpt.clear()
     nfail = M - int(ok.sum())
     return (f"modes: {int(ok.sum())}/{M} packings MS, {K} modes"

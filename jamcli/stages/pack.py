@@ -88,7 +88,7 @@ def run(cfg, out, force=False, quiet=False):
             "fire_steps_median": float(np.median([r.get("fire_steps", 0) for r in good])),
         }
         wall = time.perf_counter() - t0
-        w.finish(metrics, wall)
+        w.finish(metrics, wall, runtime=ckpt.runtime)
         ckpt.clear()
     nfail = M - int(ok.sum())
     return (f"pack: {int(ok.sum())}/{M} packings ok (N={c.N}, {c.potential}, "

@@ -221,7 +221,7 @@ def run(cfg, modes_path, out, deltac_path=None, force=False, quiet=False):
                            delta_ca_error_quantiles=np.quantile(ae, [0.5, 0.9, 0.99]).tolist()
                            if ae.size else [])
         wall = time.perf_counter() - t0
-        w.finish(metrics, wall)
+        w.finish(metrics, wall, runtime=ckpt.runtime)
         ckpt.clear()
     flagged = (f" ({metrics['flagged']} FLAGGED above {c['energy_tol']:g}"
                + (f", {metrics['escaped']} left the basin" if metrics["escaped"] else "")

@@ -1,0 +1,188 @@
+"""Tasks on a Dask cluster: connect to a running scheduler, submit, stream results back.
+
+Only imported when a scheduler is named (``--scheduler``, ``--scheduler-file``,
+``JAMCLI_SCHEDULER``); jamcli never starts a scheduler. Tasks are today's tasks (``fn`` of the
+stage, ``tasks.call`` around it for thread limits and timing). A worker that dies mid-task is
+handled by Dask itself: the scheduler reruns its tasks elsewhere (up to
+``distributed.scheduler.allowed-failures`` times); a task that raises is not retried (our
+tasks are deterministic). Results stream into the checkpoint as futures finish. When the
+workers see the checkpoint directory (a shared filesystem, found by a probe file), they write
+their result there themselves and only a receipt travels back, so large results (the modes
+vectors) never pass through the client.
+"""
+
+import logging
+import os
+import sys
+import time
+import uuid
+from contextlib import contextmanager
+from pathlib import Path
+
+from distributed import Client, KilledWorker, as_completed, get_worker
+
+from .errors import RunError, UsageError
+from .tasks import call
+
+#: Seconds to wait for the scheduler before giving up (exit 2).
+CONNECT_TIMEOUT = 5
+#: Arguments larger than this (bytes) go to the workers by ``scatter``, not in the task graph.
+SCATTER_BYTES = 1 << 20
+#: Keys a ``--security`` file may set (``distributed.Security`` keyword arguments).
+SECURITY_KEYS = ("tls_ca_file", "tls_client_cert", "tls_client_key", "require_encryption",
+                 "tls_min_version")
+
+
+def read_security(path):
+    """``distributed.Security`` from a YAML file of its keyword arguments (certificate paths
+    relative to the file)."""
+    import yaml
+    from distributed import Security
+
+    p = Path(path)
+    try:
+        kw = yaml.safe_load(p.read_text()) or {}
+    except (OSError, yaml.YAMLError) as exc:
+        raise UsageError(f"--security {p}: cannot read it ({exc})") from None
+    if not isinstance(kw, dict) or set(kw) - set(SECURITY_KEYS):
+        raise UsageError(f"--security {p}: a mapping of {', '.join(SECURITY_KEYS)} expected")
+    for k, v in kw.items():
+        if k.endswith(("_file", "_cert", "_key")):
+            f = (p.parent / str(v)).resolve()
+            if not f.is_file():
+                raise UsageError(f"--security {p}: {k} {f} does not exist")
+            kw[k] = str(f)
+    return Security(**kw)
+
+
+@contextmanager
+def _quiet_logs():
+    """Silence distributed's connection-retry log lines (our error says it in one line)."""
+    log = logging.getLogger("distributed")
+    level = log.level
+    log.setLevel(logging.CRITICAL)
+    try:
+        yield
+    finally:
+        log.setLevel(level)
+
+
+def _remote(fn, name, args, checkpoint, probe):
+    """Worker side of a task: run it; if the checkpoint directory is visible here (``probe``
+    exists), save the result into it and return only a receipt."""
+    res, wall = call(fn, args, 1)
+    where = get_worker().address
+    if probe is not None and os.path.exists(probe):
+        checkpoint.save(name, res)
+        return None, wall, where
+    return res, wall, where
+
+
+class DaskCluster:
+    """A client connection to a running Dask scheduler (use ``DaskCluster.connect``)."""
+
+    def __init__(self, client, address):
+        self.client, self.address = client, address
+
+    @classmethod
+    @contextmanager
+    def connect(cls, scheduler=None, scheduler_file=None, security=None):
+        """Connect within ``CONNECT_TIMEOUT`` s or raise UsageError naming the address."""
+        if scheduler and scheduler_file:
+            raise UsageError("give --scheduler or --scheduler-file, not both")
+        sec = read_security(security) if security else None
+        where = scheduler or f"the scheduler file {scheduler_file}"
+        if scheduler_file and not Path(scheduler_file).is_file():
+            raise UsageError(f"scheduler file {scheduler_file} does not exist")
+        kw = {"security": sec} if sec is not None else {}
+        try:
+            with _quiet_logs():
+                client = Client(scheduler, scheduler_file=scheduler_file,
+                                timeout=CONNECT_TIMEOUT, set_as_default=False, **kw)
+        except (OSError, TimeoutError, ValueError, TypeError) as exc:
+            reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+            raise UsageError(f"cannot reach the Dask scheduler at {where} within "
+                             f"{CONNECT_TIMEOUT} s: {reason}") from None
+        try:
+            yield cls(client, client.scheduler.address)
+        finally:
+            with _quiet_logs():
+                client.close()
+
+    def n_workers(self):
+        return len(self.client.scheduler_info(n_workers=-1)["workers"])
+
+    def _scatter(self, args):
+        """``args`` with large numpy arrays replaced by futures of data scattered to workers."""
+        import numpy as np
+
+        return tuple(self.client.scatter(a, hash=False)
+                     if isinstance(a, np.ndarray) and a.nbytes > SCATTER_BYTES else a
+                     for a in args)
+
+    def run(self, fn, todo, checkpoint, bar, log, desc):
+        """Run ``todo`` on the cluster, saving results to ``checkpoint``; runtime dict.
+
+        At most two tasks per worker thread are in flight (the rest wait on the client), so the
+        scheduler never holds the arguments of a whole ensemble and workers that join later
+        get work.
+        """
+        client = self.client
+        nw0 = self.n_workers()
+        if nw0 == 0 and todo:
+            bar.write(f"{desc}: no workers on {self.address} yet; waiting for them",
+                      file=sys.stderr)
+        probe = checkpoint.dir / f".probe-{uuid.uuid4().hex}"
+        probe.touch()
+        run_id = uuid.uuid4().hex[:8]
+        queue = list(reversed(todo))
+        with client.as_current():
+            pending = as_completed()
+        names = {}
+        shared = 0
+
+        def submit_more():
+            nthreads = sum(client.nthreads().values()) if queue else 0
+            while queue and pending.count() < 2 * max(nthreads, 1):
+                name, args = queue.pop()
+                fut = client.submit(_remote, fn, name, self._scatter(args), checkpoint,
+                                    str(probe), key=f"jamcli-{desc}-{name}-{run_id}",
+                                    pure=False, retries=0)
+                names[fut.key] = name
+                pending.add(fut)
+
+        try:
+            submit_more()
+            for fut in pending:  # as futures finish
+                name = names.pop(fut.key)
+                try:
+                    res, wall, where = fut.result()
+                except KilledWorker as exc:
+                    raise RunError(f"{desc} task {name}: {exc}; the workers keep dying "
+                                   "(memory? see the worker logs)") from None
+                if res is None:
+                    shared += 1
+                    _wait_visible(checkpoint, name)
+                else:
+                    checkpoint.save(name, res)
+                log[name] = [where, round(wall, 6)]
+                fut.release()
+                bar.update()
+                submit_more()
+        finally:
+            probe.unlink(missing_ok=True)
+            for fut in list(pending.futures):
+                fut.cancel()
+        used = sorted({w for w, _ in log.values()})
+        return {"executor": "dask", "scheduler": self.address, "workers": max(nw0, len(used)),
+                "workers_used": len(used), "written_by_workers": shared}
+
+
+def _wait_visible(checkpoint, name, timeout=30.0):
+    """A result a worker wrote on the shared filesystem must be visible here (NFS caches)."""
+    t_end = time.monotonic() + timeout
+    while not checkpoint.has(name):
+        if time.monotonic() > t_end:
+            raise RunError(f"task {name}: a worker wrote its result in {checkpoint.dir} but "
+                           f"it is not visible here after {timeout:g} s")
+        time.sleep(0.2)

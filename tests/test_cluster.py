@@ -1,0 +1,245 @@
+"""Stages on a real Dask cluster (loopback only): the same arrays as the local run, bit for bit;
+resume from a checkpoint; a worker killed mid-ensemble; an unreachable scheduler; and without a
+scheduler, `distributed` is never imported."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import zarr
+from click.testing import CliRunner
+
+from jamcli.cli import main
+from jamcli.store import Checkpoint, open_store
+
+distributed = pytest.importorskip("distributed")
+
+BIN = Path(sys.executable).parent
+#: pack → modes → deltac → perturb at N = 12: 3 packings, 2 perturb tasks per packing.
+CHAIN = ("--set", "pack.N=12", "--set", "pack.packings=3",
+         "--set", "perturb.modes=1-18", "--set", "perturb.delta={ratio: [0.5, 2.0]}",
+         "--set", "perturb.oscillations=5")
+
+
+def cli(*args):
+    return CliRunner().invoke(main, list(map(str, args)))
+
+
+def arrays(path):
+    """Every array of a store (recursively) as numpy, by path."""
+    out = {}
+
+    def walk(g, prefix):
+        for name, a in g.arrays():
+            out[prefix + name] = a[...]
+        for name, sub in g.groups():
+            walk(sub, prefix + name + "/")
+
+    walk(zarr.open_group(str(path), mode="r"), "")
+    return out
+
+
+def assert_same_arrays(a, b):
+    x, y = arrays(a), arrays(b)
+    assert x.keys() == y.keys()
+    for k in x:
+        assert x[k].dtype == y[k].dtype and x[k].shape == y[k].shape, k
+        assert np.array_equal(x[k], y[k], equal_nan=x[k].dtype.kind == "f"), k
+
+
+def chain(d, *opts, workers=2):
+    """Run the four task stages into directory ``d`` with CLI options ``opts``."""
+    d.mkdir(exist_ok=True)
+    w = [x for s in ("pack", "modes", "deltac", "perturb")
+         for x in ("--set", f"{s}.workers={workers}")]
+    sets = (*CHAIN, *w)
+    for cmd in (["pack"], ["modes", d / "pack.zarr"], ["deltac", d / "modes.zarr"],
+                ["perturb", d / "modes.zarr", "--deltac", d / "deltac.zarr"]):
+        r = cli(*cmd, *sets, *opts, "-q", "-o", d / f"{cmd[0]}.zarr")
+        assert r.exit_code == 0, r.output
+    return d
+
+
+@pytest.fixture(scope="module")
+def local_chain(tmp_path_factory):
+    return chain(tmp_path_factory.mktemp("local"))
+
+
+@pytest.fixture(scope="module")
+def cluster():
+    """LocalCluster on loopback: 2 worker processes of 1 thread, no dashboard."""
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  host="127.0.0.1", dashboard_address="127.0.0.1:0") as c:
+        assert_loopback_only([os.getpid()])
+        yield c
+
+
+def assert_loopback_only(pids):
+    """Every socket these processes (and their children) listen on is bound to 127.0.0.1."""
+    import psutil
+
+    procs = [psutil.Process(p) for p in pids]
+    procs += [c for p in procs for c in p.children(recursive=True)]
+    listening = [c.laddr for p in procs for c in p.net_connections(kind="inet")
+                 if c.status == psutil.CONN_LISTEN]
+    assert listening and all(a.ip == "127.0.0.1" for a in listening), listening
+
+
+def test_chain_on_cluster_equals_local(local_chain, cluster, tmp_path):
+    d = chain(tmp_path / "dask", "--scheduler", cluster.scheduler_address)
+    for stage in ("pack", "modes", "deltac", "perturb"):
+        assert_same_arrays(local_chain / f"{stage}.zarr", d / f"{stage}.zarr")
+        _, meta = open_store(d / f"{stage}.zarr", stage)
+        rt = meta["runtime"]
+        assert rt["executor"] == "dask" and rt["scheduler"] == cluster.scheduler_address
+        assert rt["workers"] == 2 and 1 <= rt["workers_used"] <= 2
+        assert rt["tasks"] == len(rt["task_log"]) and rt["resumed"] == 0
+        workers = set(cluster.scheduler_info["workers"])
+        assert all(w in workers and t > 0 for w, t in rt["task_log"].values())
+        # the workers share this filesystem: they wrote the results themselves
+        assert rt["written_by_workers"] == rt["tasks"]
+        _, lmeta = open_store(local_chain / f"{stage}.zarr", stage)
+        assert lmeta["runtime"]["executor"] == "local"
+    assert meta["runtime"]["tasks"] == 6  # perturb: 3 packings × 2 groups of modes
+    r = cli("info", d / "modes.zarr")
+    assert f"ran on Dask scheduler {cluster.scheduler_address}, 2 workers" in r.output
+
+
+def test_resume_on_cluster(local_chain, cluster, tmp_path):
+    """Half the tasks in the checkpoint from a local run: the cluster computes only the rest,
+    into the same checkpoint, and the store equals the local one."""
+    from jamcli import config, tasks
+    from jamcli.physics.potentials import potential_id
+    from jamcli.stages import pack
+
+    out = tmp_path / "pack.zarr"
+    r = cli("pack", *CHAIN, "--set", "pack.workers=1", "-q", "-o", out)
+    assert r.exit_code == 0
+    g, _ = open_store(out, "pack")
+    c = config.load(None, ["pack.N=12"]).pack
+    ckpt = Checkpoint(tmp_path / "x", {"test": "resume"})
+    job = [(f"seed-{s}", (c.N, c.dphi, potential_id(c.potential), s, pack.protocol_from(c)))
+           for s in range(3)]
+    assert tasks.run_tasks(pack.one_packing, job[:1], ckpt, 1, quiet=True) == 1
+    with tasks.executor(scheduler=cluster.scheduler_address):
+        assert tasks.run_tasks(pack.one_packing, job, ckpt, quiet=True) == 2
+    assert ckpt.runtime["resumed"] == 1 and sorted(ckpt.runtime["task_log"]) == ["seed-1",
+                                                                                 "seed-2"]
+    for m, (name, _) in enumerate(job):
+        assert np.array_equal(ckpt.load(name)["positions"], g["positions"][m])
+
+
+def test_unreachable_scheduler_exit_2(tmp_path):
+    import socket
+
+    with socket.socket() as s:  # a free loopback port nobody listens on
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    addr = f"tcp://127.0.0.1:{port}"
+    t0 = time.monotonic()
+    p = subprocess.run([BIN / "jamcli", "pack", "--scheduler", addr, "-o", tmp_path / "p.zarr"],
+                       capture_output=True, text=True, timeout=60)
+    took = time.monotonic() - t0
+    assert p.returncode == 2 and took < 10, (p.returncode, took)
+    lines = p.stderr.strip().splitlines()
+    assert len(lines) == 1 and addr in lines[0] and "Traceback" not in p.stderr
+    assert not (tmp_path / "p.zarr").exists()
+    env = {**os.environ, "JAMCLI_SCHEDULER": addr}  # the environment variable names it too
+    p = subprocess.run([BIN / "jamcli", "pack", "-o", tmp_path / "p.zarr"], env=env,
+                       capture_output=True, text=True, timeout=60)
+    assert p.returncode == 2 and addr in p.stderr
+
+
+def test_scheduler_usage_errors(tmp_path):
+    r = cli("pack", "--scheduler-file", tmp_path / "none.json", "-o", tmp_path / "p.zarr")
+    assert r.exit_code == 2 and "does not exist" in r.output
+    r = cli("pack", "--security", tmp_path / "none.yaml", "-o", tmp_path / "p.zarr")
+    assert r.exit_code == 2 and "--security needs --scheduler" in r.output
+    bad = tmp_path / "sec.yaml"
+    bad.write_text("tls_ca_file: missing.pem\n")
+    r = cli("pack", "--scheduler", "tls://127.0.0.1:1", "--security", bad,
+            "-o", tmp_path / "p.zarr")
+    assert r.exit_code == 2 and "missing.pem" in r.output
+
+
+def test_local_run_never_imports_distributed(tmp_path):
+    code = ("import sys; from jamcli.cli import main\n"
+            f"main(['pack', '--set', 'pack.N=12', '-q', '-o', {str(tmp_path / 'p.zarr')!r}],"
+            " standalone_mode=False)\n"
+            "assert 'distributed' not in sys.modules, 'distributed imported'\n"
+            "assert 'dask' not in sys.modules, 'dask imported'")
+    subprocess.run([sys.executable, "-c", code], check=True, capture_output=True)
+
+
+def _start(*args, **kw):
+    return subprocess.Popen([str(BIN / "dask"), *map(str, args)], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL, **kw)
+
+
+@pytest.fixture
+def dask_processes(tmp_path):
+    """`dask scheduler` on loopback with a scheduler file, two `dask worker --no-nanny`."""
+    sf = tmp_path / "scheduler.json"
+    # --no-dashboard alone still serves HTTP on 0.0.0.0:8787: bind that to loopback too
+    procs = [_start("scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
+                    "--dashboard-address", "127.0.0.1:0", "--scheduler-file", sf)]
+    try:
+        t_end = time.monotonic() + 60
+        while not sf.exists():
+            assert time.monotonic() < t_end, "dask scheduler did not start"
+            time.sleep(0.2)
+        procs += [_start("worker", "--scheduler-file", sf, "--nthreads", "1", "--no-nanny",
+                         "--host", "127.0.0.1", "--dashboard-address", "127.0.0.1:0",
+                         "--name", f"w{i}")
+                  for i in range(2)]
+        with distributed.Client(scheduler_file=str(sf), timeout=30) as c:
+            c.wait_for_workers(2, timeout=60)
+        assert_loopback_only([p.pid for p in procs])
+        yield sf, procs
+    finally:
+        for p in reversed(procs):
+            p.terminate()
+        for p in procs:
+            p.wait(timeout=30)
+
+
+@pytest.mark.slow
+def test_cli_scheduler_file_worker_killed(dask_processes, local_chain, tmp_path):
+    """Via the CLI and a scheduler file: `jamcli run` of the chain equals the local chain; then
+    an N = 240 ensemble with one worker SIGKILLed (no nanny) once the first results are in:
+    Dask reruns its task on the other, every packing is ok and equal to the local run."""
+    sf, procs = dask_processes
+    scene = tmp_path / "scene.yaml"
+    scene.write_text("pack: {}\nmodes: {}\ndeltac: {}\nperturb: {}\n")
+    sets = [x for x in CHAIN if x != "--set"]
+    p = subprocess.run([BIN / "jamcli", "run", scene, "-d", tmp_path / "run", "-q",
+                        "--scheduler-file", sf, *[f"--set={x}" for x in sets]],
+                       capture_output=True, text=True, timeout=600)
+    assert p.returncode == 0, p.stderr
+    for stage in ("pack", "modes", "deltac", "perturb"):
+        assert_same_arrays(local_chain / f"{stage}.zarr", tmp_path / "run" / f"{stage}.zarr")
+        assert open_store(tmp_path / "run" / f"{stage}.zarr")[1]["runtime"]["executor"] == "dask"
+
+    sets = ["--set", "pack.N=240", "--set", "pack.dphi=0.01", "--set", "pack.packings=4"]
+    local, remote = tmp_path / "local.zarr", tmp_path / "dask.zarr"
+    job = subprocess.Popen([BIN / "jamcli", "pack", *sets, "--scheduler-file", sf, "-q",
+                            "-o", remote], stderr=subprocess.PIPE, text=True)
+    partial = Path(f"{remote}.partial")
+    t_end = time.monotonic() + 300
+    while not (partial.exists() and list(partial.glob("seed-*.npz"))):
+        assert job.poll() is None and time.monotonic() < t_end, job.stderr.read()
+        time.sleep(0.05)
+    procs[1].send_signal(signal.SIGKILL)  # it holds a task: one is running on each worker
+    assert job.wait(timeout=600) == 0, job.stderr.read()
+    r = cli("pack", *sets, "--set", "pack.workers=2", "-q", "-o", local)
+    assert r.exit_code == 0
+    assert_same_arrays(local, remote)
+    g, meta = open_store(remote, "pack")
+    log = meta["runtime"]["task_log"]
+    assert g["ok"][...].all() and sorted(log) == [f"seed-{s}" for s in range(4)]
+    assert meta["runtime"]["workers"] == 2
