@@ -28,6 +28,9 @@ from .tasks import call
 CONNECT_TIMEOUT = 5
 #: Arguments larger than this (bytes) go to the workers by ``scatter``, not in the task graph.
 SCATTER_BYTES = 1 << 20
+#: Let workers that see the checkpoint directory save their results there (False: every
+#: result travels back to the client, which saves it; benchmarks/cluster.py compares both).
+WORKERS_WRITE = True
 #: Keys a ``--security`` file may set (``distributed.Security`` keyword arguments).
 SECURITY_KEYS = ("tls_ca_file", "tls_client_cert", "tls_client_key", "require_encryption",
                  "tls_min_version")
@@ -133,7 +136,8 @@ class DaskCluster:
             bar.write(f"{desc}: no workers on {self.address} yet; waiting for them",
                       file=sys.stderr)
         probe = checkpoint.dir / f".probe-{uuid.uuid4().hex}"
-        probe.touch()
+        if WORKERS_WRITE:
+            probe.touch()
         run_id = uuid.uuid4().hex[:8]
         queue = list(reversed(todo))
         with client.as_current():

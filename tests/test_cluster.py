@@ -110,9 +110,9 @@ def test_chain_on_cluster_equals_local(local_chain, cluster, tmp_path):
     assert f"ran on Dask scheduler {cluster.scheduler_address}, 2 workers" in r.output
 
 
-def test_resume_on_cluster(local_chain, cluster, tmp_path):
-    """Half the tasks in the checkpoint from a local run: the cluster computes only the rest,
-    into the same checkpoint, and the store equals the local one."""
+def test_resume_on_cluster(local_chain, cluster, tmp_path, capsys):
+    """A task in the checkpoint from a local run: the cluster computes only the rest, into the
+    same checkpoint, equal to the local store; the bar starts at 1/3 and counts futures."""
     from jamcli import config, tasks
     from jamcli.physics.potentials import potential_id
     from jamcli.stages import pack
@@ -126,8 +126,11 @@ def test_resume_on_cluster(local_chain, cluster, tmp_path):
     job = [(f"seed-{s}", (c.N, c.dphi, potential_id(c.potential), s, pack.protocol_from(c)))
            for s in range(3)]
     assert tasks.run_tasks(pack.one_packing, job[:1], ckpt, 1, quiet=True) == 1
+    capsys.readouterr()
     with tasks.executor(scheduler=cluster.scheduler_address):
-        assert tasks.run_tasks(pack.one_packing, job, ckpt, quiet=True) == 2
+        assert tasks.run_tasks(pack.one_packing, job, ckpt, desc="bar") == 2
+    bar = capsys.readouterr().err
+    assert "bar:  33%" in bar and "3/3" in bar and "4/3" not in bar
     assert ckpt.runtime["resumed"] == 1 and sorted(ckpt.runtime["task_log"]) == ["seed-1",
                                                                                  "seed-2"]
     for m, (name, _) in enumerate(job):
