@@ -94,8 +94,11 @@ def overhead(M, N):
 
 
 def fig3_ensemble(outdir, N, dphi, M, scheduler):
-    """pack → modes → deltac of one Fig. 3 cell; wall seconds of each stage."""
+    """pack → modes → deltac of one Fig. 3 cell; {stage: (stage wall s, task-phase wall s)}
+    (the task phase is ``run_tasks`` from the store's runtime provenance; the rest of a stage,
+    reading inputs and writing the store, runs on the client)."""
     from jamcli.stages import deltac, modes
+    from jamcli.store import open_store
 
     cfg = config.load(None, [f"pack.N={N}", f"pack.dphi={dphi}", f"pack.packings={M}"])
     out = {s: str(Path(outdir) / f"{s}.zarr") for s in ("pack", "modes", "deltac")}
@@ -108,7 +111,8 @@ def fig3_ensemble(outdir, N, dphi, M, scheduler):
                                                       force=True, quiet=True))):
             t0 = time.perf_counter()
             call()
-            walls[s] = time.perf_counter() - t0
+            walls[s] = (time.perf_counter() - t0,
+                        open_store(out[s])[1]["runtime"]["wall_seconds"])
     return walls
 
 
@@ -126,12 +130,14 @@ def scaling(M, N, dphi):
                 fig3_ensemble(d, 12, dphi, 2, cl.scheduler_address)  # warm the workers
                 res[nw] = fig3_ensemble(d, N, dphi, M, cl.scheduler_address)
             click.echo(f"  {nw} worker(s) done; {load()}")
-    click.echo("| stage | 1 worker [s] | 2 workers [s] | speed-up |")
-    click.echo("|---|---|---|---|")
+    click.echo("| stage | 1 worker [s] | 2 workers [s] | speed-up | tasks only: 1 → 2 [s] | "
+               "speed-up |")
+    click.echo("|---|---|---|---|---|---|")
     for s in (*res[1], "total"):
-        a = sum(res[1].values()) if s == "total" else res[1][s]
-        b = sum(res[2].values()) if s == "total" else res[2][s]
-        click.echo(f"| {s} | {a:.2f} | {b:.2f} | {a / b:.2f}× |")
+        (a, ta), (b, tb) = ((tuple(map(sum, zip(*r.values()))) if s == "total" else r[s])
+                            for r in (res[1], res[2]))
+        click.echo(f"| {s} | {a:.2f} | {b:.2f} | {a / b:.2f}× | {ta:.2f} → {tb:.2f} | "
+                   f"{ta / tb:.2f}× |")
     click.echo(f"after: {load()}")
 
 
@@ -154,10 +160,11 @@ def scale16(nw, M):
         logdir = Path(d) / "log"
         logdir.mkdir()
         job = [(name, (str(logdir), name, *args)) for name, args in pack_job(12, 1e-2, M)]
+        t0 = time.perf_counter()
         with local_cluster(nw) as cl:
-            t0 = time.perf_counter()
+            up = time.perf_counter() - t0
             el, rt, ckpt = timed(counted, job, scheduler=cl.scheduler_address, tmp=d)
-            click.echo(f"cluster up + run: {time.perf_counter() - t0:.1f} s, run {el:.1f} s")
+        click.echo(f"cluster start {up:.1f} s, run {el:.1f} s ({1e3 * el / M:.0f} ms per task)")
         runs = [ln for f in logdir.glob("*.log") for ln in f.read_text().split()]
         names = {n for n, _ in job}
         saved = ckpt.done() & names
@@ -316,8 +323,8 @@ PER_TASK = {60: (0.092, 0.010, 0.001), 120: (0.42, 0.024, 0.004), 240: (1.48, 0.
 @click.option("--cores", default=100, show_default=True)
 @click.option("--overhead-ms", default=10.0, show_default=True,
               help="per-task overhead measured by `overhead` (Dask, warm)")
-@click.option("--client-s-per-gb", default=3.0, show_default=True,
-              help="client-side seconds per GB of modes vectors (measured by `large`)")
+@click.option("--client-s-per-gb", default=34.0, show_default=True,
+              help="client-side s per GB of modes vectors: checkpoint load + zarr write (`large`)")
 def paper(cores, overhead_ms, client_s_per_gb):
     """`make -C examples SIZE=paper` on CORES Dask worker cores, from per-task costs: Fig. 3
     (6 N × 6 Δφ × 100 packings, pack → modes → deltac) dominates; Fig. 1/2 are N ≤ 58."""
@@ -336,15 +343,17 @@ def paper(cores, overhead_ms, client_s_per_gb):
     compute = (total + fig2c) * 3600 / cores
     tail = sum(PER_TASK[1920])  # the last N = 1920 packing's chain cannot be split
     over = n_tasks * overhead_ms / 1e3 / cores
-    client = gb_total * client_s_per_gb
-    click.echo(f"Fig. 3: {total:.1f} core-hours over {n_tasks} tasks; Fig. 2c (N = 58, all "
-               f"110 modes × 13 δ, n = 1, 100, 1e4): {fig2c:.2f} core-hours")
-    click.echo(f"on {cores} cores: compute {compute / 60:.1f} min + longest chain {tail:.0f} s "
-               f"+ task overhead {over:.1f} s + client-side I/O of {gb_total:.0f} GB of vectors "
-               f"(written once by modes, read once by deltac: ≈ {2 * client / 60:.1f} min "
-               f"serial on the clients of the {len(PER_TASK) * 6} modes/deltac commands) ⇒ "
-               f"≈ {(compute + tail + over) / 60:.0f} min with `make -j` running the cells "
-               "concurrently against one scheduler")
+    cell_gb = 100 * (2 * 1920) * 1920 * 2 * 8 / 1e9  # one N = 1920 modes store
+    client = 2 * cell_gb * client_s_per_gb  # modes assembles it, deltac reads it back
+    click.echo(f"Fig. 3: {total:.1f} core-hours over {n_tasks} tasks, {gb_total:.0f} GB of "
+               f"modes vectors; Fig. 2c (N = 58, all 110 modes × 13 δ, n = 1, 100, 1e4): "
+               f"{fig2c:.2f} core-hours")
+    click.echo(f"on {cores} cores, `make -j` running the 36 cells against one scheduler: "
+               f"compute {compute / 60:.1f} min + the last N = 1920 chain {tail:.0f} s + task "
+               f"overhead {over:.1f} s + client-side store I/O of one N = 1920 cell "
+               f"({cell_gb:.1f} GB written by modes, read by deltac, {client_s_per_gb:g} s/GB): "
+               f"{client / 60:.1f} min ⇒ ≈ {(compute + tail + over + client) / 60:.0f} min "
+               f"(on 2 cores: ≈ {(total + fig2c) / 2:.0f} h of compute)")
 
 
 if __name__ == "__main__":

@@ -16,6 +16,7 @@ import os
 import sys
 import time
 import uuid
+from concurrent.futures import CancelledError
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -164,6 +165,10 @@ class DaskCluster:
                 except KilledWorker as exc:
                     raise RunError(f"{desc} task {name}: {exc}; the workers keep dying "
                                    "(memory? see the worker logs)") from None
+                except CancelledError:
+                    raise RunError(f"{desc} task {name} was cancelled: lost the scheduler at "
+                                   f"{self.address}? Rerun the command to resume from the "
+                                   "checkpoint") from None
                 if res is None:
                     shared += 1
                     _wait_visible(checkpoint, name)

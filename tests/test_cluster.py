@@ -246,3 +246,33 @@ def test_cli_scheduler_file_worker_killed(dask_processes, local_chain, tmp_path)
     log = meta["runtime"]["task_log"]
     assert g["ok"][...].all() and sorted(log) == [f"seed-{s}" for s in range(4)]
     assert meta["runtime"]["workers"] == 2
+
+
+def test_tls_scheduler_with_security_file(tmp_path):
+    """A tls:// LocalCluster (self-signed certificate made by openssl): `--security` connects,
+    without it the TLS handshake fails → exit 2 naming the address."""
+    import shutil
+
+    if not shutil.which("openssl"):
+        pytest.skip("openssl not found")
+    cert, key = tmp_path / "cert.pem", tmp_path / "key.pem"
+    subprocess.run(["openssl", "req", "-x509", "-newkey", "rsa:2048", "-nodes", "-days", "1",
+                    "-subj", "/CN=localhost", "-keyout", key, "-out", cert],
+                   check=True, capture_output=True)
+    sec = {f"tls_{who}_{what}": str(f) for who in ("scheduler", "worker", "client")
+           for what, f in (("cert", cert), ("key", key))}
+    security = distributed.Security(tls_ca_file=str(cert), require_encryption=True, **sec)
+    yaml_file = tmp_path / "security.yaml"
+    yaml_file.write_text("tls_ca_file: cert.pem\ntls_client_cert: cert.pem\n"
+                         "tls_client_key: key.pem\nrequire_encryption: true\n")
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
+                                  host="127.0.0.1", dashboard_address="127.0.0.1:0",
+                                  protocol="tls://", security=security) as c:
+        addr = c.scheduler_address
+        assert addr.startswith("tls://127.0.0.1:")
+        r = cli("pack", "--set", "pack.N=12", "--scheduler", addr, "--security", yaml_file,
+                "-q", "-o", tmp_path / "p.zarr")
+        assert r.exit_code == 0, r.output
+        assert open_store(tmp_path / "p.zarr")[1]["runtime"]["scheduler"] == addr
+        r = cli("pack", "--set", "pack.N=12", "--scheduler", addr, "-o", tmp_path / "q.zarr")
+        assert r.exit_code == 2 and addr in r.output
