@@ -2,6 +2,7 @@
 resume from a checkpoint; a worker killed mid-ensemble; an unreachable scheduler; and without a
 scheduler, `distributed` is never imported."""
 
+import io
 import os
 import signal
 import subprocess
@@ -110,7 +111,7 @@ def test_chain_on_cluster_equals_local(local_chain, cluster, tmp_path):
     assert f"ran on Dask scheduler {cluster.scheduler_address}, 2 workers" in r.output
 
 
-def test_resume_on_cluster(local_chain, cluster, tmp_path, capsys):
+def test_resume_on_cluster(local_chain, cluster, tmp_path, monkeypatch):
     """A task in the checkpoint from a local run: the cluster computes only the rest, into the
     same checkpoint, equal to the local store; the bar starts at 1/3 and counts futures."""
     from jamcli import config, tasks
@@ -126,11 +127,21 @@ def test_resume_on_cluster(local_chain, cluster, tmp_path, capsys):
     job = [(f"seed-{s}", (c.N, c.dphi, potential_id(c.potential), s, pack.protocol_from(c)))
            for s in range(3)]
     assert tasks.run_tasks(pack.one_packing, job[:1], ckpt, 1, quiet=True) == 1
-    capsys.readouterr()
+    bars = []
+
+    class Bar(tasks.tqdm):  # the real bar, shown (not a TTY here) and its counts recorded
+        def __init__(self, **kw):
+            super().__init__(**{**kw, "disable": False, "file": io.StringIO()})
+            bars.append([self.n])
+
+        def update(self, n=1):
+            super().update(n)
+            bars[-1].append(self.n)
+
+    monkeypatch.setattr(tasks, "tqdm", Bar)
     with tasks.executor(scheduler=cluster.scheduler_address):
-        assert tasks.run_tasks(pack.one_packing, job, ckpt, desc="bar") == 2
-    bar = capsys.readouterr().err
-    assert "bar:  33%" in bar and "3/3" in bar and "4/3" not in bar
+        assert tasks.run_tasks(pack.one_packing, job, ckpt) == 2
+    assert bars == [[1, 2, 3]]
     assert ckpt.runtime["resumed"] == 1 and sorted(ckpt.runtime["task_log"]) == ["seed-1",
                                                                                  "seed-2"]
     for m, (name, _) in enumerate(job):
