@@ -91,14 +91,12 @@ class StoreWriter:
     def finish(self, metrics, wall_seconds, runtime=None):
         """Write provenance and move the store into place. ``runtime``: where the tasks ran
         (``Checkpoint.runtime``: executor, scheduler, workers, per-task [worker, wall s])."""
-        meta = {"stage": self.stage, "schema": SCHEMA[self.stage], "version": __version__,
-                "id": uuid.uuid4().hex,
-                "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
-                "wall_seconds": wall_seconds, "config": self.config, "inputs": self.inputs,
-                "metrics": metrics}
-        if runtime is not None:
-            meta["runtime"] = runtime
-        self.group.attrs["jamcli"] = jsonable(meta)
+        self.group.attrs["jamcli"] = jsonable({
+            "stage": self.stage, "schema": SCHEMA[self.stage], "version": __version__,
+            "id": uuid.uuid4().hex,
+            "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
+            "wall_seconds": wall_seconds, "config": self.config, "inputs": self.inputs,
+            "metrics": metrics, **({"runtime": runtime} if runtime is not None else {})})
         if self.out.exists():
             trash = self.out.parent / f".{self.out.name}.old-{os.getpid()}"
             os.replace(self.out, trash)
