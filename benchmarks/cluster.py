@@ -94,7 +94,8 @@ def overhead(M, N):
 
 
 def fig3_ensemble(outdir, N, dphi, M, scheduler):
-    """pack → modes → deltac of one Fig. 3 cell; {stage: (stage wall s, task-phase wall s)}
+    """pack → modes → deltac of one Fig. 3 cell; {stage: (stage wall, task-phase wall, Σ task
+    walls) [s]}
     (the task phase is ``run_tasks`` from the store's runtime provenance; the rest of a stage,
     reading inputs and writing the store, runs on the client)."""
     from jamcli.stages import deltac, modes
@@ -111,8 +112,9 @@ def fig3_ensemble(outdir, N, dphi, M, scheduler):
                                                       force=True, quiet=True))):
             t0 = time.perf_counter()
             call()
-            walls[s] = (time.perf_counter() - t0,
-                        open_store(out[s])[1]["runtime"]["wall_seconds"])
+            rt = open_store(out[s])[1]["runtime"]
+            walls[s] = (time.perf_counter() - t0, rt["wall_seconds"],
+                        sum(w for _, w in rt["task_log"].values()))
     return walls
 
 
@@ -130,14 +132,16 @@ def scaling(M, N, dphi):
                 fig3_ensemble(d, 12, dphi, 2, cl.scheduler_address)  # warm the workers
                 res[nw] = fig3_ensemble(d, N, dphi, M, cl.scheduler_address)
             click.echo(f"  {nw} worker(s) done; {load()}")
-    click.echo("| stage | 1 worker [s] | 2 workers [s] | speed-up | tasks only: 1 → 2 [s] | "
-               "speed-up |")
-    click.echo("|---|---|---|---|---|---|")
+    click.echo("| stage | 1 worker [s] | 2 workers [s] | speed-up | task phase 1 → 2 [s] | "
+               "speed-up | busy 1, 2 workers |")
+    click.echo("|---|---|---|---|---|---|---|")
     for s in (*res[1], "total"):
-        (a, ta), (b, tb) = ((tuple(map(sum, zip(*r.values()))) if s == "total" else r[s])
-                            for r in (res[1], res[2]))
+        (a, ta, sa), (b, tb, sb) = ((tuple(map(sum, zip(*r.values()))) if s == "total"
+                                     else r[s]) for r in (res[1], res[2]))
         click.echo(f"| {s} | {a:.2f} | {b:.2f} | {a / b:.2f}× | {ta:.2f} → {tb:.2f} | "
-                   f"{ta / tb:.2f}× |")
+                   f"{ta / tb:.2f}× | {sa / ta:.0%}, {sb / (2 * tb):.0%} |")
+    click.echo("busy: Σ task wall / (workers × task phase), the share of worker time in tasks; "
+               "on a loaded machine the speed-up is bounded by the CPU share the workers get")
     click.echo(f"after: {load()}")
 
 

@@ -62,24 +62,19 @@ def executor(scheduler=None, scheduler_file=None, security=None):
 def call(fn, args, threads):
     """``fn(*args)`` with at most ``threads`` BLAS/OpenMP and numba threads (None: no limit).
 
-    Returns (result, wall seconds). The limits hold for this call only (threadpoolctl acts on
-    the libraries loaded in this process, which unpickling ``fn`` has imported; numba's count
-    is per calling thread, so each thread of a Dask worker gets its own).
+    Returns (result, wall seconds). threadpoolctl acts on the libraries loaded in this process,
+    which unpickling ``fn`` has imported; numba's count is per calling thread, so each thread of
+    a Dask worker gets its own. The limits stay set (restoring them after every task costs a
+    few ms; a worker process runs tasks only), as Dask's nanny does with OMP_NUM_THREADS=1.
     """
-    t0 = time.perf_counter()
-    if threads is None:
-        return fn(*args), time.perf_counter() - t0
-    import numba
-    from threadpoolctl import threadpool_limits
+    if threads is not None:
+        import numba
+        from threadpoolctl import threadpool_limits
 
-    before = numba.get_num_threads()
-    numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
-    try:
-        with threadpool_limits(limits=threads):
-            res = fn(*args)
-    finally:
-        numba.set_num_threads(before)
-    return res, time.perf_counter() - t0
+        numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
+        threadpool_limits(limits=threads)
+    t0 = time.perf_counter()
+    return fn(*args), time.perf_counter() - t0
 
 
 def _local(fn, todo, checkpoint, workers, bar, log):
