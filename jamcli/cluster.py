@@ -94,6 +94,8 @@ class DaskCluster:
         """Connect within ``CONNECT_TIMEOUT`` s or raise UsageError naming the address."""
         if scheduler and scheduler_file:
             raise UsageError("give --scheduler or --scheduler-file, not both")
+        if not (scheduler or scheduler_file):  # Client() would start a LocalCluster: never
+            raise UsageError("no scheduler given")
         sec = read_security(security) if security else None
         where = scheduler or f"the scheduler file {scheduler_file}"
         if scheduler_file and not Path(scheduler_file).is_file():

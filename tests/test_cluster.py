@@ -91,7 +91,10 @@ def assert_loopback_only(pids):
     assert listening and all(a.ip == "127.0.0.1" for a in listening), listening
 
 
-def test_chain_on_cluster_equals_local(local_chain, cluster, tmp_path):
+def test_chain_on_cluster_equals_local(local_chain, cluster, tmp_path, monkeypatch):
+    from jamcli import cluster as executor
+
+    monkeypatch.setattr(executor, "SCATTER_BYTES", 1000)  # eigenvectors go by scatter too
     d = chain(tmp_path / "dask", "--scheduler", cluster.scheduler_address)
     for stage in ("pack", "modes", "deltac", "perturb"):
         assert_same_arrays(local_chain / f"{stage}.zarr", d / f"{stage}.zarr")
