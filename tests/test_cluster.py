@@ -142,9 +142,12 @@ def test_resume_on_cluster(local_chain, cluster, tmp_path, monkeypatch):
             bars[-1].append(self.n)
 
     monkeypatch.setattr(tasks, "tqdm", Bar)
+    from jamcli import cluster as executor
+
+    monkeypatch.setattr(executor, "WORKERS_WRITE", False)  # as without a shared filesystem
     with tasks.executor(scheduler=cluster.scheduler_address):
         assert tasks.run_tasks(pack.one_packing, job, ckpt) == 2
-    assert bars == [[1, 2, 3]]
+    assert bars == [[1, 2, 3]] and ckpt.runtime["written_by_workers"] == 0
     assert ckpt.runtime["resumed"] == 1 and sorted(ckpt.runtime["task_log"]) == ["seed-1",
                                                                                  "seed-2"]
     for m, (name, _) in enumerate(job):
