@@ -281,40 +281,55 @@ def compile_cost():
 @main.command()
 @click.option("--N", "N", default=480, show_default=True)
 @click.option("--packings", "M", default=6, show_default=True)
-@click.option("--repeats", default=2, show_default=True)
+@click.option("--repeats", default=3, show_default=True)
 def threads(N, M, repeats):
     """`modes` with 2 local workers: thread limits by environment variables around the fork
-    server (jamcli before) against threadpoolctl per task (now)."""
+    server (jamcli before, commit b082b51) against threadpoolctl per task (now). Each run is a
+    fresh process, so each starts its own fork server."""
+    with tempfile.TemporaryDirectory() as d:
+        cfg = config.load(None, [f"pack.N={N}", "pack.dphi=1e-2", f"pack.packings={M}",
+                                 "pack.workers=2"])
+        pack.run(cfg, f"{d}/pack.zarr", quiet=True)
+        click.echo(f"N = {N}, {M} packings, modes.workers = 2; {load()}")
+        res = {"environment (before)": [], "threadpoolctl (now)": []}
+        for _ in range(repeats):
+            for name, which in zip(res, ("old", "new")):
+                p = subprocess.run([sys.executable, __file__, "modes-once", which, d],
+                                   capture_output=True, text=True, check=True)
+                res[name].append(tuple(map(float, p.stdout.split()[-2:])))
+    click.echo("| thread limits | modes wall [s] (each run) | task median [s] (each run) |")
+    click.echo("|---|---|---|")
+    for name, r in res.items():
+        click.echo(f"| {name} | {', '.join(f'{w:.2f}' for w, _ in r)} | "
+                   f"{', '.join(f'{t:.3f}' for _, t in r)} |")
+    click.echo(load())
+
+
+@main.command("modes-once", hidden=True)
+@click.argument("which", type=click.Choice(["old", "new"]))
+@click.argument("d")
+def modes_once(which, d):
+    """One `modes` run on D/pack.zarr with the old or the new ``run_tasks``; prints the wall
+    and the median task wall [s]."""
     import importlib.util
 
     from jamcli.stages import modes
+    from jamcli.store import open_store
 
-    old_src = subprocess.run(["git", "-C", str(ROOT), "show", "b082b51:jamcli/tasks.py"],
+    if which == "old":
+        src = subprocess.run(["git", "-C", str(ROOT), "show", "b082b51:jamcli/tasks.py"],
                              capture_output=True, text=True, check=True).stdout
-    with tempfile.TemporaryDirectory() as d:
         f = Path(d) / "old_tasks.py"
-        f.write_text(old_src)
+        f.write_text(src)
         spec = importlib.util.spec_from_file_location("old_tasks", f)
         old = importlib.util.module_from_spec(spec)
         spec.loader.exec_module(old)
-        cfg = config.load(None, [f"pack.N={N}", "pack.dphi=1e-2", f"pack.packings={M}",
-                                 "pack.workers=2", "modes.workers=2"])
-        pack.run(cfg, f"{d}/pack.zarr", quiet=True)
-        click.echo(f"N = {N}, {M} packings, modes.workers = 2; {load()}")
-        walls = {"environment (before)": [], "threadpoolctl (now)": []}
-        for _ in range(repeats):
-            for name, fn in (("environment (before)", old.run_tasks),
-                             ("threadpoolctl (now)", tasks.run_tasks)):
-                modes.run_tasks = fn
-                t0 = time.perf_counter()
-                modes.run(cfg, f"{d}/pack.zarr", f"{d}/modes.zarr", force=True, quiet=True)
-                walls[name].append(time.perf_counter() - t0)
-        modes.run_tasks = tasks.run_tasks
-    click.echo("| thread limits | modes wall [s] (each repeat) | best [s] |")
-    click.echo("|---|---|---|")
-    for name, w in walls.items():
-        click.echo(f"| {name} | {', '.join(f'{x:.2f}' for x in w)} | {min(w):.2f} |")
-    click.echo(load())
+        modes.run_tasks = old.run_tasks
+    cfg = config.load(None, ["modes.workers=2"])
+    t0 = time.perf_counter()
+    modes.run(cfg, f"{d}/pack.zarr", f"{d}/modes.zarr", force=True, quiet=True)
+    wall = time.perf_counter() - t0
+    click.echo(f"{wall} {open_store(f'{d}/modes.zarr')[1]['metrics']['wall_per_packing_median']}")
 
 
 #: One-core seconds per packing, README "Scaling" table (Δφ = 1e-5, medians): N → stage → s.
