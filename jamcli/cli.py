@@ -8,6 +8,7 @@ Ctrl-C (SIGINT) exits 130 and keeps the finished tasks in ``OUT.partial/`` for a
 """
 
 import errno
+import functools
 import json
 import sys
 from pathlib import Path
@@ -57,6 +58,30 @@ class JamcliGroup(click.Group):
             if mapped is None:
                 raise
             raise _Exit(*mapped) from None
+
+
+def CLUSTER(command):
+    """Options --scheduler / --scheduler-file / --security: run the command's tasks on a Dask
+    cluster (``tasks.executor`` around the command body); without them, locally."""
+    @functools.wraps(command)
+    def body(*args, scheduler=None, scheduler_file=None, security=None, **kwargs):
+        from .tasks import executor
+
+        with executor(scheduler, scheduler_file, security):
+            return command(*args, **kwargs)
+
+    for opt in reversed((
+        click.option("--scheduler", envvar="JAMCLI_SCHEDULER", metavar="ADDRESS",
+                     help="Run the tasks on the Dask scheduler at ADDRESS (tcp://host:port, "
+                          "tls://…); also $JAMCLI_SCHEDULER. Needs the `dask` extra."),
+        click.option("--scheduler-file", type=click.Path(dir_okay=False),
+                     help="Run the tasks on the Dask scheduler described by this file "
+                          "(written by `dask scheduler --scheduler-file`)."),
+        click.option("--security", type=click.Path(dir_okay=False),
+                     help="YAML file of TLS settings for a tls:// scheduler: tls_ca_file, "
+                          "tls_client_cert, tls_client_key (distributed.Security).")),):
+        body = opt(body)
+    return body
 
 
 def _say(summary):
@@ -133,6 +158,7 @@ def main():
 
 @main.command()
 @_stage_options()
+@CLUSTER
 def pack(config_path, sets, out, force, quiet):
     """Make MS bidisperse disk packings at φ = φ_J + Δφ.
 
@@ -150,6 +176,7 @@ def pack(config_path, sets, out, force, quiet):
 @main.command()
 @click.argument("pack_store", type=click.Path())
 @_stage_options()
+@CLUSTER
 def modes(pack_store, config_path, sets, out, force, quiet):
     """Eigenfrequencies ω_k [√(ε/m)/σ] and unit eigenmodes ê_k of the packings in PACK_STORE.
 
@@ -167,6 +194,7 @@ def modes(pack_store, config_path, sets, out, force, quiet):
 @main.command()
 @click.argument("modes_store", type=click.Path())
 @_stage_options()
+@CLUSTER
 def deltac(modes_store, config_path, sets, out, force, quiet):
     """Critical amplitudes δ_c(k) [σ] of the modes in MODES_STORE, and their statistics.
 
@@ -201,6 +229,7 @@ def scaling(deltac_stores, out, force):
 @click.option("--deltac", "deltac_store", type=click.Path(),
               help="deltac store of MODES_STORE: needed for δ grids relative to δ_c and bisect.")
 @_stage_options()
+@CLUSTER
 def perturb(modes_store, deltac_store, config_path, sets, out, force, quiet):
     """Constant-energy runs from R⁰ + δ ê_k [σ]: harmonicity A_k^k, contact changes, δ_c^a.
 
@@ -316,6 +345,7 @@ def _remove_empty(dirs):
 @click.option("--set", "sets", multiple=True, metavar="SECTION.KEY=VALUE",
               help="Override one config value (parsed as YAML); naming a section adds its "
                    "stage. Repeatable; wins over the scene.")
+@CLUSTER
 def run(scene, outdir, sets, force, quiet):
     """Run every stage the SCENE file has a section for, in pipeline order.
 
@@ -402,6 +432,8 @@ def info(store, as_json, check):
         return
     click.echo(f"{d['path']}: `{d['stage']}` store (schema {d['schema']}, jamcli {d['version']})")
     click.echo(f"  id {d['id']}, created {d['created']}, wall {d['wall_seconds']:.2f} s")
+    if d.get("ran"):
+        click.echo(f"  ran on {d['ran']}")
     for inp in d.get("inputs", []):
         click.echo(f"  input: {inp['path']} ({inp.get('stage', '?')}, id {inp['id']})")
     click.echo("  config:")

@@ -156,7 +156,8 @@ CASES = {
         "merge", _copy(s, t, "p.zarr"), _copy(s, t, "p3.zarr"), "-o", t / "p3.zarr",
         "--force"], 2, "an input of this command"),
     "-o is a scaling input, --force": (lambda t, s: [
-        "scaling", _copy(s, t, "d.zarr"), "-o", t / "d.zarr", "--force"], 2, "an input of this command"),
+        "scaling", _copy(s, t, "d.zarr"), "-o", t / "d.zarr", "--force"], 2,
+        "an input of this command"),
     "-o exists, no --force": (lambda t, s: ["pack", "-q", "-o", _copy(s, t, "p.zarr")], 2,
                               "--force"),
     "-o in a missing directory": (lambda t, s: ["pack", "-q", "-o", t / "no" / "p.zarr"], 2,
