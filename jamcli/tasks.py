@@ -18,8 +18,11 @@ import signal
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures.process import BrokenProcessPool
 
 from tqdm import tqdm
+
+from .errors import RunError
 
 #: The cluster executor set by ``executor(...)``; None: local worker processes.
 _CLUSTER = None
@@ -31,10 +34,18 @@ def n_workers(requested, n_tasks):
     return max(1, min(requested or cores or 1, n_tasks))
 
 
-def _quiet_sigint():
-    """Worker initializer: Ctrl-C (SIGINT to the whole process group) ends a worker at once
-    and without a traceback; the driver reports the interruption (exit 130)."""
-    signal.signal(signal.SIGINT, lambda *_: os._exit(130))
+def _ignore_sigint():
+    """Worker initializer: Ctrl-C (SIGINT to the whole process group) is the driver's to
+    handle; it stops the workers itself (``_stop``), so no worker prints a traceback and no
+    dead worker can be mistaken for a crash."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _stop(pool):
+    """Cancel the queued tasks of ``pool`` and end its worker processes now."""
+    pool.shutdown(wait=False, cancel_futures=True)
+    for proc in list((getattr(pool, "_processes", None) or {}).values()):
+        proc.terminate()
 
 
 @contextlib.contextmanager
@@ -96,7 +107,7 @@ def _local(fn, todo, checkpoint, workers, bar, log):
         return {"executor": "local", "workers": 1 if todo else 0}
     share = max(1, n_workers(0, 1 << 30) // nw)  # each worker's share of the cores
     with ProcessPoolExecutor(nw, mp_context=mp.get_context("forkserver"),
-                             initializer=_quiet_sigint) as pool:
+                             initializer=_ignore_sigint) as pool:
         futs = {pool.submit(call, fn, args, share): name for name, args in todo}
         try:
             for fut in as_completed(futs):
@@ -104,8 +115,12 @@ def _local(fn, todo, checkpoint, workers, bar, log):
                 checkpoint.save(futs[fut], res)
                 log[futs[fut]] = ["local", round(wall, 6)]
                 bar.update()
+        except BrokenProcessPool:  # killed from outside (OOM killer, kill -9)
+            _stop(pool)
+            raise RunError("a worker process died (killed, or out of memory); the finished "
+                           "tasks are kept: rerun the same command to resume") from None
         except BaseException:  # Ctrl-C or a failed task: queued tasks are not run
-            pool.shutdown(wait=False, cancel_futures=True)
+            _stop(pool)
             raise
     return {"executor": "local", "workers": nw, "threads_per_worker": share}
 
