@@ -54,7 +54,7 @@ from numba import njit
 
 from .forces import contact_mask
 from .neighbors import build_pairs
-from .potentials import SPRING, pair_terms
+from .potentials import SPRING, derivative_change, pair_terms, taylor_remainder
 from .rattlers import find_rattlers
 
 ONE_SIDED, TWO_SIDED = 0, 1
@@ -64,8 +64,8 @@ U_SMALL = 2e-4
 PAD = 16
 CONTACTS = {"one-sided": ONE_SIDED, "two-sided": TWO_SIDED}
 
-# kernels: 0 = one-sided spring (specialised), 1 = two-sided spring, 2 = one-sided generic
-_K_SPRING1, _K_SPRING2, _K_GENERIC = 0, 1, 2
+# kernels: 0 = one-sided spring (specialised), 1 = two-sided (any potential), 2 = one-sided generic
+_K_SPRING1, _K_TWO, _K_GENERIC = 0, 1, 2
 
 
 def _bm4():
@@ -210,7 +210,8 @@ class System:
 
     Attributes: ``keep`` (N,) bool backbone mask; ``n`` = N′; ``nc0`` backbone contacts at R⁰;
     contact pair arrays ``ci, cj`` (Pc,) int64 and ``cg`` (Pc, 8) float64 =
-    (r⁰x, r⁰y, |r⁰|, |r⁰|², s − |r⁰|, 1/(s|r⁰|), g⁰ = V′(r⁰)/r⁰, s); near pairs ``ni, nj`` and
+    (r⁰x, r⁰y, |r⁰|, |r⁰|², s − |r⁰|, c5 = V″(r⁰) − g⁰, g⁰ = V′(r⁰)/r⁰, s) of the packing's
+    potential (spring: c5 = 1/(s|r⁰|)); near pairs ``ni, nj`` and
     ``ng`` (Pn, 8) = (r⁰x, r⁰y, |r⁰|, |r⁰|², |r⁰|² − s², 1/s², s, 0) (empty for two-sided);
     ``skin`` [σ]. Backbone coordinates are ordered as ``hessian_csr(..., keep)``:
     (x, y) of kept disks in increasing original index.
@@ -240,13 +241,13 @@ class System:
         self.nc0 = int(c.sum())
         assert self.nc0 == nc
         self.ci, self.cj = new[i[c]], new[j[c]]
-        g0 = np.array([pair_terms(self.pot, r, ss)[1] / r
-                       for r, ss in zip(r0n[c], s[c], strict=True)])
-        if law == TWO_SIDED:
-            g0 = -(s[c] - r0n[c]) / (s[c] ** 2 * r0n[c])
+        terms = np.array([pair_terms(self.pot, r, ss)
+                          for r, ss in zip(r0n[c], s[c], strict=True)]).reshape(-1, 3)
+        g0 = terms[:, 1] / r0n[c]
+        # c5 = V″(r⁰) − g⁰: the bond law's g − g⁰ = (dr/r) c5; for the spring 1/(s r⁰) exactly
+        c5 = 1.0 / (s[c] * r0n[c]) if self.pot == SPRING else terms[:, 2] - g0
         self.cg = np.ascontiguousarray(np.column_stack([
-            r0[c, 0], r0[c, 1], r0n[c], r0n[c] ** 2, s[c] - r0n[c], 1.0 / (s[c] * r0n[c]),
-            g0.reshape(-1), s[c]]))
+            r0[c, 0], r0[c, 1], r0n[c], r0n[c] ** 2, s[c] - r0n[c], c5, g0, s[c]]))
         if law == ONE_SIDED:
             f = ~c
             self.ni, self.nj = new[i[f]], new[j[f]]
@@ -258,7 +259,7 @@ class System:
             self.nj = np.zeros(0, np.int64)
             self.ng = np.zeros((0, 8))
         if law == TWO_SIDED:
-            self.kernel = _K_SPRING2
+            self.kernel = _K_TWO
         elif self.pot == SPRING:
             self.kernel = _K_SPRING1
         else:
@@ -291,7 +292,7 @@ def _forces(kernel, pot, u, f, ci, cj, cg, ni, nj, ng, brk, frm, small):
         r0 = cg[p, 2]
         r02 = cg[p, 3]
         ov0 = cg[p, 4]
-        isr0 = cg[p, 5]
+        isr0 = cg[p, 5]  # c5 = V″⁰ − g⁰ (1/(s r⁰) for the spring)
         g0 = cg[p, 6]
         s = cg[p, 7]
         if small and kernel != _K_GENERIC:
@@ -336,7 +337,7 @@ def _forces(kernel, pot, u, f, ci, cj, cg, ni, nj, ng, brk, frm, small):
                 f[j, 0, b] -= fx
                 f[j, 1, b] -= fy
                 brk[b] += 1.0 if ov <= 0.0 else 0.0
-        elif kernel == _K_SPRING2:
+        elif kernel == _K_TWO:
             for b in range(B):
                 dux = u[j, 0, b] - u[i, 0, b]
                 duy = u[j, 1, b] - u[i, 1, b]
@@ -356,17 +357,17 @@ def _forces(kernel, pot, u, f, ci, cj, cg, ni, nj, ng, brk, frm, small):
                 duy = u[j, 1, b] - u[i, 1, b]
                 t = 2.0 * (x0 * dux + y0 * duy) + (dux * dux + duy * duy)
                 r = np.sqrt(r02 + t)
-                rr = r0 + t / (r + r0)
-                _, dv, _ = pair_terms(pot, rr, s)
-                g = dv / rr
-                dg = g - g0
+                dr = t / (r + r0)
+                # g − g⁰ = (ΔV′ − g⁰ dr)/r, ΔV′ = V′(r) − V′(r⁰) without cancellation
+                dg = (derivative_change(pot, r0, dr, s, r) - g0 * dr) / r
+                g = g0 + dg
                 fx = dg * x0 + g * dux
                 fy = dg * y0 + g * duy
                 f[i, 0, b] += fx
                 f[i, 1, b] += fy
                 f[j, 0, b] -= fx
                 f[j, 1, b] -= fy
-                brk[b] += 1.0 if rr >= s else 0.0
+                brk[b] += 1.0 if dr >= ov0 else 0.0
     for p in range(ni.shape[0]):
         i = ni[p]
         j = nj[p]
@@ -406,7 +407,14 @@ def _forces(kernel, pot, u, f, ci, cj, cg, ni, nj, ng, brk, frm, small):
 
 @njit(cache=True, nogil=True, error_model="numpy")
 def _energy(kernel, pot, u, v, ci, cj, cg, ni, nj, ng, out):
-    """out[b] = K + V_sim [ε] of each lane, V_sim = Σ_p V(r) − V(r⁰) − g⁰ r⁰·du."""
+    """out[b] = K + V_sim [ε] of each lane, V_sim = Σ_p V(r) − V(r⁰) − g⁰ r⁰·du.
+
+    Per contact, without cancellation (the change is ~1e-16 of V(r⁰) at δ ~ 1e-12):
+    V(r) − V(r⁰) − g⁰ r⁰·du = ρ(dr) − g⁰ r⁰ x, with ρ = V(r⁰+dr) − V(r⁰) − V′(r⁰) dr
+    (``taylor_remainder``; ½V″(r⁰) dr² for the two-sided bond) and
+    x = (r⁰·du dr − r⁰ du²)/(r⁰(r + r⁰)) = (r⁰·du)/r⁰ − dr, of second order in du.
+    Near pairs that overlap add V(r) (zero at R⁰).
+    """
     B = u.shape[2]
     out[:] = 0.0
     for i in range(u.shape[0]):
@@ -420,10 +428,9 @@ def _energy(kernel, pot, u, v, ci, cj, cg, ni, nj, ng, out):
         y0 = cg[p, 1]
         r0 = cg[p, 2]
         r02 = cg[p, 3]
-        ov0 = cg[p, 4]
-        g0 = cg[p, 6]
+        half_k = 0.5 * (cg[p, 5] + cg[p, 6])  # ½V″(r⁰)
+        g0r0 = cg[p, 6] * r0                   # V′(r⁰)
         s = cg[p, 7]
-        is2 = 1.0 / (s * s)
         for b in range(B):
             dux = u[j, 0, b] - u[i, 0, b]
             duy = u[j, 1, b] - u[i, 1, b]
@@ -432,17 +439,12 @@ def _energy(kernel, pot, u, v, ci, cj, cg, ni, nj, ng, out):
             t = 2.0 * rdu + du2
             r = np.sqrt(r02 + t)
             dr = t / (r + r0)
-            if kernel == _K_GENERIC:
-                v1, _, _ = pair_terms(pot, r0 + dr, s)
-                v0, _, _ = pair_terms(pot, r0, s)
-                e = v1 - v0 - g0 * rdu
-            elif kernel == _K_SPRING2 or ov0 - dr > 0.0:
-                # ½(ov² − ov0²)/s² − g⁰ r⁰·du without first-order cancellation
-                x = (rdu * dr - r0 * du2) / (r0 * (r + r0))
-                e = 0.5 * dr * dr * is2 + ov0 * is2 * x
+            x = (rdu * dr - r0 * du2) / (r0 * (r + r0))
+            if kernel == _K_TWO:
+                rho = half_k * dr * dr
             else:
-                e = -0.5 * ov0 * ov0 * is2 - g0 * rdu
-            out[b] += e
+                rho = taylor_remainder(pot, r0, dr, s)
+            out[b] += rho - g0r0 * x
     for p in range(ni.shape[0]):
         i = ni[p]
         j = nj[p]
@@ -575,8 +577,8 @@ def _integrate(kernel, pot, u, v, dt, e, ci, cj, cg, ni, nj, ng, nc0, drifts, ki
                     ff = f[i, k]
                     for b in range(B):
                         vv[b] += hk[b] * ff[b]
-    for b in range(B):
-        emax[b] = emax[b] / e0[b]
+    for b in range(B):  # E₀ ≤ 0 (the start is not above R⁰): no scale, reported as inf
+        emax[b] = emax[b] / e0[b] if e0[b] > 0.0 else np.inf
     return m
 
 

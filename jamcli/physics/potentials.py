@@ -13,6 +13,10 @@ r ≥ σ_ij. With the dimensionless overlap u = 1 − r/σ_ij > 0:
 cancellation at tiny overlap: rlj uses q = (σ_ij/r)⁶ − 1 = expm1(−6 log1p(−u)), so
 V = ε q², V′ = −12ε (1+q) q / r, V″ = ε (1+q)(72 + 156 q) / r².
 
+``taylor_remainder`` gives V(r⁰ + dr) − V(r⁰) − V′(r⁰) dr, the part of a pair energy change
+beyond first order, in closed forms that do not cancel (MD energies at δ ~ 1e-12σ, where the
+change is 1e-16 of V(r⁰) itself).
+
 ``two_sided`` variants (the paper's comparison) keep the spring branch for u < 0 too:
 V = ε/2 u² for all r (a spring that also pulls).
 """
@@ -57,3 +61,59 @@ def pair_terms_two_sided(r, s):
     """Two-sided spring: V = ε/2 (1 − r/s)² for every r (it also pulls when stretched)."""
     u = (s - r) / s
     return 0.5 * u * u, -u / s, 1.0 / (s * s)
+
+
+@njit(cache=True)
+def taylor_remainder(pot, r0, dr, s):
+    """V(r⁰+dr) − V(r⁰) − V′(r⁰) dr [ε] of one-sided ``pot`` for a pair in contact at r⁰ < s.
+
+    Written without cancellation for every dr (relative error a few ulp, also for
+    |dr| ~ 1e-16 of the overlap). With the overlap ov = s − r⁰ > 0:
+    * still overlapping (dr < ov), z = −dr/ov, a = √(1+z) − 1 = z/(1 + √(1+z)):
+      spring ½(dr/s)²; hertz (2/5)(ov/s)^{5/2} a² (15/2 + 10a + 5a² + a³) (the exact
+      expansion of (1+a)⁵ − 1 − (5/2)((1+a)² − 1)); rlj, with q⁰ = (s/r⁰)⁶ − 1, h = dr/r⁰,
+      D = (1+q⁰) expm1(−6 log1p h): 2q⁰(1+q⁰) h² P(h)/(1+h)⁶ + D², P(h) = 21 + 70h + 105h²
+      + 84h³ + 35h⁴ + 6h⁵ (so that h² P/(1+h)⁶ = (1+h)⁻⁶ − 1 + 6h exactly);
+    * broken (dr ≥ ov): −V(r⁰) − V′(r⁰) dr (both terms of one sign: no cancellation).
+    """
+    ov = s - r0
+    if dr >= ov:
+        v0, d0, _ = pair_terms(pot, r0, s)
+        return -v0 - d0 * dr
+    if pot == SPRING:
+        x = dr / s
+        return 0.5 * x * x
+    if pot == HERTZ:
+        z = -dr / ov
+        a = z / (1.0 + np.sqrt(1.0 + z))
+        u0 = ov / s
+        return 0.4 * u0 * u0 * np.sqrt(u0) * a * a * (7.5 + a * (10.0 + a * (5.0 + a)))
+    q0 = np.expm1(-6.0 * np.log1p(-ov / s))
+    h = dr / r0
+    d = (1.0 + q0) * np.expm1(-6.0 * np.log1p(h))
+    ph = 21.0 + h * (70.0 + h * (105.0 + h * (84.0 + h * (35.0 + 6.0 * h))))
+    return 2.0 * q0 * (1.0 + q0) * h * h * ph * np.exp(-6.0 * np.log1p(h)) + d * d
+
+
+@njit(cache=True)
+def derivative_change(pot, r0, dr, s, r):
+    """V′(r⁰+dr) − V′(r⁰) [ε/σ] of one-sided ``pot``, contact at r⁰ < s, r = r⁰ + dr.
+
+    Without cancellation (r⁰ + dr itself would round dr to ulp(r⁰) ~ 1e-16σ): spring dr/s²;
+    hertz −(ov/s)^{3/2} a (3 + 3a + a²)/s with a = √(1+z) − 1, z = −dr/ov (from
+    (1+a)³ − 1); rlj, V′ = −12 q(1+q)/r with q = q⁰ + D (``taylor_remainder``):
+    −12 [D (1 + q⁰ + q)/r − q⁰(1+q⁰) dr/(r r⁰)]; broken (dr ≥ ov): −V′(r⁰).
+    """
+    ov = s - r0
+    if dr >= ov:
+        return -pair_terms(pot, r0, s)[1]
+    if pot == SPRING:
+        return dr / (s * s)
+    if pot == HERTZ:
+        z = -dr / ov
+        a = z / (1.0 + np.sqrt(1.0 + z))
+        u0 = ov / s
+        return -u0 * np.sqrt(u0) * a * (3.0 + a * (3.0 + a)) / s
+    q0 = np.expm1(-6.0 * np.log1p(-ov / s))
+    d = (1.0 + q0) * np.expm1(-6.0 * np.log1p(dr / r0))
+    return -12.0 * (d * (1.0 + 2.0 * q0 + d) - q0 * (1.0 + q0) * dr / r0) / r
