@@ -161,7 +161,8 @@ def check_step(dt, omega_max, integrator="verlet"):
         raise ValueError(
             f"time step dt = {worst:.4g} is beyond the stability limit of {integrator}: "
             f"need ω_max dt < {lim:.4g}, i.e. dt < {lim / omega_max:.4g} for ω_max = "
-            f"{omega_max:.4g}; pass a smaller dt or more steps per period")
+            f"{omega_max:.4g}; set a smaller perturb.dt, or perturb.dt: 0 for the automatic "
+            f"step")
 
 
 def steps_per_period(omega_k, omega_max, n_periods, integrator="verlet", phase_tol=0.05,
@@ -464,12 +465,12 @@ def _energy(kernel, pot, u, v, ci, cj, cg, ni, nj, ng, out):
 @njit(cache=True, nogil=True, error_model="numpy")
 def _integrate(kernel, pot, u, v, dt, e, ci, cj, cg, ni, nj, ng, nc0, drifts, kicks,
                n_steps, spp, cos_tab, energy_every, half_skin2, rec_stride, rec, stop_early,
-               sums, first, skin_bad, emax):
+               sums, first, skin_bad, emax, e0):
     """Advance all lanes n_steps from (u, v); fill running sums and flags; return steps done.
 
     sums (B, 6): Σw qc, Σw q, Σw c, Σw c², Σw N_c, Σw over the grid times visited.
     first / skin_bad (B,) int64: step of the first contact change / skin violation (−1: none).
-    emax (B,): max_m |E_m − E₀| / E₀ over m ≡ 0 mod energy_every. rec (n_s, N′, 2, B): u at
+    emax (B,): max_m |E_m − E₀| / E₀ over m ≡ 0 mod energy_every; e0 (B,): E₀. rec (n_s, N′, 2, B): u at
     every rec_stride-th step if rec_stride > 0. u, v are advanced in place.
     """
     n = u.shape[0]
@@ -479,7 +480,6 @@ def _integrate(kernel, pot, u, v, dt, e, ci, cj, cg, ni, nj, ng, nc0, drifts, ki
     brk = np.zeros(B)
     frm = np.zeros(B)
     en = np.empty(B)
-    e0 = np.empty(B)
     hk = np.empty(B)
     hd = np.empty(B)
     umax = np.zeros(B)
@@ -594,6 +594,13 @@ def record_stride(omega_max, dt, oversample=2.0):
     return max(1, int(math.floor(np.pi / (oversample * omega_max * float(np.max(dt))))))
 
 
+def energy_stride(spp, x_max):
+    """Steps between energy samples: ≥ 32 per period of the excited mode (spp steps) and
+    ≥ 8 per period 2π/ω_max of the fastest (x_max = ω_max dt), whose energy exchange is what
+    a contact change excites: stride = max(1, min(spp // 32, floor(2π / (8 x_max))))."""
+    return max(1, min(spp // 32, int(math.floor(2.0 * np.pi / (8.0 * x_max)))))
+
+
 def _run_group(sysm, modes, omega, delta, n_periods, integrator, spp, omega_max, record,
                stop_early, energy_every, oversample):
     nb = len(omega)
@@ -614,7 +621,7 @@ def _run_group(sysm, modes, omega, delta, n_periods, integrator, spp, omega_max,
     n_steps = int(n_periods * spp)
     cos_tab = np.cos(2.0 * np.pi * np.arange(spp) / spp)
     if energy_every is None:
-        energy_every = max(1, spp // 32)
+        energy_every = energy_stride(spp, float(np.max(dt)) * omega_max)
     if record:
         stride = record_stride(omega_max, dt, oversample)
         rec = np.zeros((n_steps // stride + 1, sysm.n, 2, B))
@@ -625,11 +632,12 @@ def _run_group(sysm, modes, omega, delta, n_periods, integrator, spp, omega_max,
     first = np.empty(B, np.int64)
     skin_bad = np.empty(B, np.int64)
     emax = np.empty(B)
+    e0 = np.empty(B)
     done = _integrate(sysm.kernel, sysm.pot, u, v, dt, e, sysm.ci, sysm.cj, sysm.cg,
                       sysm.ni, sysm.nj, sysm.ng, float(sysm.nc0), drifts, kicks, n_steps,
                       int(spp), cos_tab, int(energy_every),
                       (0.5 * sysm.skin) ** 2 if sysm.law == ONE_SIDED else 0.0, stride, rec,
-                      bool(stop_early), sums, first, skin_bad, emax)
+                      bool(stop_early), sums, first, skin_bad, emax, e0)
     W = sums[:, 5]
     full = done == n_steps
     A = np.abs(sums[:, 0] - sums[:, 1] * sums[:, 2] / W) / (delta * sums[:, 3])
@@ -638,7 +646,7 @@ def _run_group(sysm, modes, omega, delta, n_periods, integrator, spp, omega_max,
         nc_mean=sums[:, 4] / W if full else np.full(B, np.nan),
         changed=first >= 0,
         t_change=np.where(first >= 0, first / spp, np.nan),
-        energy_error=emax,
+        energy_error=emax, energy_start=e0,
         skin_bad=skin_bad >= 0,
         dt=dt, steps_per_period=np.full(B, spp), steps=np.full(B, done),
     )
@@ -648,10 +656,34 @@ def _run_group(sysm, modes, omega, delta, n_periods, integrator, spp, omega_max,
     return out
 
 
+#: times the automatic step of a run missing energy_tol is halved (spp doubled) and rerun.
+REFINE = 3
+#: ``flag_reason`` codes of a run (``flag_reasons``); 0 = not flagged.
+FLAG_REASONS = {
+    0: "ok",
+    1: "fixed step: energy error above energy_tol at the user's perturb.dt",
+    2: "unresolved: energy error still above energy_tol after the automatic step was halved "
+       f"{REFINE} times",
+    3: "escaped: the displacements left the box's half (the perturbation melted the packing)",
+    4: "no energy scale: E₀ ≤ 0 (the start is not above R⁰ in energy)",
+}
+
+
+def flag_reasons(energy_error, energy_tol, fixed_step, escaped=None):
+    """(…) int8 reason codes (``FLAG_REASONS``) from energy errors, the tolerance, whether the
+    user fixed the step, and an optional ``escaped`` mask. inf = E₀ ≤ 0; NaN counts as a miss."""
+    err = np.asarray(energy_error, float)
+    out = np.where(err <= energy_tol, 0, 1 if fixed_step else 2).astype(np.int8)
+    out[np.isposinf(err)] = 4
+    if escaped is not None:
+        out[np.asarray(escaped, bool)] = 3
+    return out
+
+
 def run_batch(R0, diam, L, pot, contact, modes, omega_k, delta, n_periods, omega_max,
               integrator="verlet", dt=None, steps_per_period=None, record=False, lanes=32,
               workers=1, stop_early=False, energy_every=None, skin=None, oversample=2.0,
-              system=None, phase_tol=0.05, energy_tol=1e-2):
+              system=None, phase_tol=0.05, energy_tol=None, refine=REFINE):
     """Run B perturbation trajectories R(0) = R⁰ + δ_b ê_b, v(0) = 0, for n periods T_b.
 
     R0 (N, 2) [σ], diam (N,) [σ], L [σ], pot id, contact ``"one-sided"``/``"two-sided"``;
@@ -659,8 +691,10 @@ def run_batch(R0, diam, L, pot, contact, modes, omega_k, delta, n_periods, omega
     their frequencies, delta (B,) amplitudes [σ]; omega_max the largest backbone frequency
     (sets the step bound and the sampling rate). Step: ``steps_per_period`` (int or (B,)), or
     ``dt`` (each lane takes spp = ceil(T_b/dt), dt_b = T_b/spp ≤ dt), or by default
-    ``steps_per_period(...)`` with ``phase_tol``/``energy_tol``. Raises ValueError if any lane's
-    ω_max dt_b is beyond the integrator's stability limit (2 for Verlet).
+    automatic: first ``steps_per_period(...)`` with ``phase_tol`` and ``energy_tol`` (the
+    harmonic bound), then every lane whose measured energy error misses ``energy_tol``
+    (contact changes are not harmonic) is rerun at twice its spp, up to ``refine`` times.
+    Raises ValueError if any lane's ω_max dt_b is beyond the integrator's stability limit.
 
     Lanes are grouped ``lanes`` at a time by descending spp (each group takes the largest spp of
     its members) and groups run on ``workers`` threads. ``stop_early`` ends a group once every
@@ -668,10 +702,13 @@ def run_batch(R0, diam, L, pot, contact, modes, omega_k, delta, n_periods, omega
     are rerun with twice the skin (default skin max(0.1σ, 4 max δ)).
 
     Returns dict of (B,) arrays in input order: ``A`` (Eq. 4), ``nc_mean`` ⟨N_c⟩_t, ``changed``
-    bool, ``t_change`` [periods] (NaN if unchanged), ``energy_error`` max|E − E₀|/E₀ (sampled
-    every ``energy_every`` steps, default spp/32), ``dt``, ``steps_per_period``, ``steps``; plus
-    ``nc0``, ``n_backbone``; with ``record`` also ``samples`` list of (n_s, N′, 2) displacement
-    samples u(t) = R − R⁰ (subtract the time mean for ΔR) and ``sample_dt`` (B,).
+    bool, ``t_change`` [periods] (NaN if unchanged), ``energy_error`` max_t|E − E₀|/E₀ with
+    E₀ > 0 the energy put in (relative to R⁰; inf if E₀ ≤ 0), sampled every ``energy_every``
+    steps (default ``energy_stride``), ``energy_start`` E₀ [ε], ``dt``, ``steps_per_period``,
+    ``steps``, ``refinements`` (halvings of the step), ``flag_reason`` int8 (``FLAG_REASONS``;
+    all 0 when ``energy_tol`` is None); plus ``nc0``, ``n_backbone``; with ``record`` also
+    ``samples`` list of (n_s, N′, 2) displacement samples u(t) = R − R⁰ (subtract the time
+    mean for ΔR) and ``sample_dt`` (B,).
     """
     delta = np.atleast_1d(np.asarray(delta, float))
     omega_k = np.atleast_1d(np.asarray(omega_k, float))
@@ -684,15 +721,46 @@ def run_batch(R0, diam, L, pot, contact, modes, omega_k, delta, n_periods, omega
     if len(modes) != B:
         raise ValueError(f"{len(modes)} modes but {B} frequencies")
     T = 2.0 * np.pi / omega_k
+    auto = steps_per_period is None and dt is None
     if steps_per_period is not None:
         spp = np.broadcast_to(np.asarray(steps_per_period, np.int64), (B,)).copy()
     elif dt is not None:
         check_step(dt, omega_max, integrator)
         spp = np.ceil(T / dt * (1 - 1e-12)).astype(np.int64)
     else:
-        spp = globals()["steps_per_period"](omega_k, omega_max, n_periods, integrator,
-                                              phase_tol, energy_tol)
+        spp = globals()["steps_per_period"](
+            omega_k, omega_max, n_periods, integrator, phase_tol,
+            1e-2 if energy_tol is None else energy_tol)
     check_step(T / spp, omega_max, integrator)
+    args = (n_periods, omega_max, integrator, record, lanes, workers, stop_early,
+            energy_every, oversample)
+    out = _run_lanes(sysm, modes, omega_k, delta, spp, *args)
+    out["refinements"] = np.zeros(B, np.int64)
+    if energy_tol is None:
+        out["flag_reason"] = np.zeros(B, np.int8)
+    else:
+        for _ in range(refine if auto else 0):
+            bad = np.flatnonzero(~(out["energy_error"] <= energy_tol)
+                                 & ~np.isposinf(out["energy_error"]))
+            if bad.size == 0:
+                break
+            again = _run_lanes(sysm, modes[bad], omega_k[bad], delta[bad], 2 * spp[bad], *args)
+            spp[bad] *= 2
+            out["refinements"][bad] += 1
+            for key, val in again.items():
+                if key == "samples":
+                    for a, b in enumerate(bad):
+                        out[key][b] = val[a]
+                elif isinstance(val, np.ndarray):
+                    out[key][bad] = val
+        out["flag_reason"] = flag_reasons(out["energy_error"], energy_tol, not auto)
+    return out
+
+
+def _run_lanes(sysm, modes, omega_k, delta, spp, n_periods, omega_max, integrator, record,
+               lanes, workers, stop_early, energy_every, oversample):
+    """``run_batch`` at given (B,) spp: group the lanes, run, gather, rerun skin violators."""
+    B = len(omega_k)
     order = np.argsort(-spp, kind="stable")
     groups = [order[a:a + lanes] for a in range(0, B, lanes)]
 
@@ -722,15 +790,15 @@ def run_batch(R0, diam, L, pot, contact, modes, omega_k, delta, n_periods, omega
     if bad.size and sysm.law == ONE_SIDED:
         if sysm.skin > 0.5 * sysm.L:
             raise ValueError("displacements exceed half the box; the perturbation is too large")
-        again = run_batch(sysm.R0, sysm.diam, sysm.L, sysm.pot, sysm.law, modes[bad],
-                          omega_k[bad], delta[bad], n_periods, omega_max, integrator, dt,
-                          spp[bad], record, lanes, workers, stop_early, energy_every,
-                          2.0 * sysm.skin, oversample)
+        wide = System(sysm.R0, sysm.diam, sysm.L, sysm.pot, sysm.law, 2.0 * sysm.skin)
+        again = _run_lanes(wide, modes[bad], omega_k[bad], delta[bad], spp[bad], n_periods,
+                           omega_max, integrator, record, lanes, workers, stop_early,
+                           energy_every, oversample)
         for key in out:
             if key == "samples":
                 for a, b in enumerate(bad):
                     out[key][b] = again[key][a]
-            elif key in again:
+            elif key in again and isinstance(again[key], np.ndarray):
                 out[key][bad] = again[key]
     del out["skin_bad"]
     out["nc0"] = sysm.nc0

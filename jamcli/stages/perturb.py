@@ -17,7 +17,7 @@ import numpy as np
 
 from ..config import delta_grid, parse_select
 from ..errors import UsageError
-from ..physics.nve import bisect_delta_c, check_step, run_batch
+from ..physics.nve import FLAG_REASONS, bisect_delta_c, check_step, flag_reasons, run_batch
 from ..physics.potentials import potential_id
 from ..store import Checkpoint, StoreWriter, fingerprint, input_ref, open_store
 from ..tasks import run_tasks
@@ -25,7 +25,8 @@ from .common import pick_packings, worst
 
 #: modes per task: one task = one checkpoint unit and one SIMD-batched run.
 MODES_PER_TASK = 16
-RESULTS = ("A", "nc_mean", "changed", "t_change", "energy_error", "dt", "steps_per_period")
+RESULTS = ("A", "nc_mean", "changed", "t_change", "energy_error", "dt", "steps_per_period",
+           "refinements")
 
 
 def one_task(R0, diam, L, pot, c, vectors, rattler, omega, amp, omega_max, delta_c):
@@ -40,7 +41,8 @@ def one_task(R0, diam, L, pot, c, vectors, rattler, omega, amp, omega_max, delta
         return run_batch(R0, diam, L, pot, c["contact"], modes[lanes[sel]], omega[lanes[sel]],
                          amp.ravel()[sel], c["oscillations"], omega_max,
                          integrator=c["integrator"], dt=c["dt"] or None,
-                         phase_tol=c["phase_tol"], record=c["record"])
+                         phase_tol=c["phase_tol"], energy_tol=c["energy_tol"],
+                         record=c["record"])
 
     escaped = np.zeros(k * D, bool)
     try:
@@ -195,9 +197,12 @@ def run(cfg, modes_path, out, deltac_path=None, force=False, quiet=False):
         w.array("packing", np.asarray(packs, np.int64), ("packing",), chunks=(P,))
         w.array("nc0", nc0, ("packing",), chunks=(P,))
         w.array("omega", omega_all[np.ix_(packs, col)], ("packing", "mode"), chunks=(P, K))
-        flag = ~(res["energy_error"] <= c["energy_tol"])  # NaN (escaped) is flagged too
+        reason = flag_reasons(res["energy_error"], c["energy_tol"], bool(c["dt"]), escaped)
+        flag = reason != 0
         w.array("escaped", escaped, dims, chunks=(1, K, D))
         w.array("flag", flag, dims, chunks=(1, K, D))
+        w.array("flag_reason", reason, dims, chunks=(1, K, D)).attrs["legend"] = {
+            str(k): v for k, v in FLAG_REASONS.items()}
         w.array("omega_max", np.sqrt(g["lambda_max"][...][packs]), ("packing",), chunks=(P,))
         if c["record"]:  # what a spectrum needs: sampling steps and every harmonic line
             w.array("sample_dt", sample_dt, dims, chunks=(1, K, D))
@@ -208,6 +213,9 @@ def run(cfg, modes_path, out, deltac_path=None, force=False, quiet=False):
         metrics = {"runs": int(P * K * D), "packings": P, "modes": K, "deltas": D,
                    "delta_kind": kind, "energy_error": worst(res["energy_error"].ravel()),
                    "flagged": int(flag.sum()), "changed": int(res["changed"].sum()),
+                   "flag_reasons": {FLAG_REASONS[k].split(":")[0]: int((reason == k).sum())
+                                    for k in FLAG_REASONS if k and (reason == k).any()},
+                   "refined": int((res["refinements"] > 0).sum()),
                    "escaped": int(escaped.sum()),
                    "dt_min": float(np.nanmin(res["dt"])),
                    "wall_per_task_median": float(np.median(walls))}
@@ -223,12 +231,14 @@ def run(cfg, modes_path, out, deltac_path=None, force=False, quiet=False):
         wall = time.perf_counter() - t0
         w.finish(metrics, wall)
         ckpt.clear()
-    flagged = (f" ({metrics['flagged']} FLAGGED above {c['energy_tol']:g}"
-               + (f", {metrics['escaped']} left the basin" if metrics["escaped"] else "")
-               + ")" if metrics["flagged"] else "")
+    why = ", ".join(f"{n} {k}" for k, n in metrics["flag_reasons"].items())
+    flagged = (f" ({metrics['flagged']} FLAGGED above {c['energy_tol']:g}: {why})"
+               if metrics["flagged"] else "")
+    refined = f", step refined in {metrics['refined']}" if metrics["refined"] else ""
     line = (f"perturb: {P * K * D} runs ({P} packings × {K} modes × {D} δ), n = "
             f"{c['oscillations']}, {c['contact']}, {c['integrator']}; energy error ≤ "
-            f"{metrics['energy_error']:.1e}{flagged}; network changed in {metrics['changed']}")
+            f"{metrics['energy_error']:.1e}{flagged}{refined}; network changed in "
+            f"{metrics['changed']}")
     if c["bisect"]:
         line += (f"; |δ_c^a/δ_c − 1| median {metrics['delta_ca_error_median']:.1e}, "
                  f"max {metrics['delta_ca_error_max']:.1e}")
