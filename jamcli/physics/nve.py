@@ -13,15 +13,24 @@ is exact to rounding even for |du| ~ 1e-12σ (no cancellation against |r⁰| ~ 1
 force is F(R) − F(R⁰), accumulated pair by pair as f_p(u) − f_p(0), so R⁰ is an *exact*
 equilibrium (u = 0 gives force 0 bit for bit) and a 1e-15 residual force cannot swamp a 1e-12
 perturbation. The conserved energy is E = K + Σ_p [V(r) − V(r⁰) − g⁰_p r⁰·du], g⁰ = V′(r⁰)/r⁰,
-written for the spring without first-order cancellation.
+evaluated as Σ_p ρ_p − g⁰_p r⁰_p x_p with the Taylor remainder ρ = V(r) − V(r⁰) − V′(r⁰) dr
+(``potentials.taylor_remainder``) and x = r⁰·du/r⁰ − dr, both of second order in du and
+free of cancellation, so E − E(R⁰) is accurate to ~1e-15 relative even at δ = 1e-12σ (the
+direct difference V(r) − V(r⁰) would lose everything). The generic force change likewise
+uses ``potentials.derivative_change`` instead of V′(r⁰ + dr) − V′(r⁰).
 
 Contact laws. ``one-sided`` (id 0): the potential of ``potentials.pair_terms`` on every pair
 of the neighbour list built at R⁰ with a skin; contacts of R⁰ and near pairs (gaps < skin) are
 looped separately, a near pair costing only a gap test until it overlaps in some trajectory.
 The list is valid while max_i |u_i| < skin/2, checked every step; a trajectory that violates it
 is rerun from scratch with twice the skin (so results never depend on a stale list).
-``two-sided`` (id 1): the contact network of R⁰ frozen, each bond a spring V = ε/2 (1 − r/σ_ij)²
-that also pulls (paper, comparison runs); N_c is the (constant) bond count.
+``two-sided`` (id 1): the contact network of R⁰ frozen (paper, comparison runs), each contact
+a bond whose energy is the second-order Taylor expansion of the packing's own potential about
+its R⁰ length, V_b(r) = V(r⁰) + V′(r⁰)(r − r⁰) + ½V″(r⁰)(r − r⁰)² for all r (it also pulls).
+It is exact for the spring (the paper's two-sided spring, V = ε/2 (1 − r/σ_ij)²), has the
+packing's dynamical matrix at R⁰ for every potential (so the harmonic modes are its linear
+modes and A_k^k → 1 as δ → 0), and is defined for every r. In the kernel's terms
+g − g⁰ = (dr/r)(V″⁰ − g⁰) = (dr/r) c5, c5 stored per contact. N_c is the (constant) bond count.
 
 Batching. ``B`` trajectories of one packing (different modes and/or amplitudes) advance together
 with the batch as the innermost, contiguous axis: arrays are (N′, 2, B), so the pair loop is a
@@ -42,7 +51,16 @@ t_m = m dt_b with trapezoid weights w_m (½ at both ends):
   A = |Σ w q c − (Σ w q)(Σ w c)/Σ w| / (δ Σ w c²), i.e. ΔR = R − ⟨R⟩_t expanded algebraically;
 * ⟨N_c⟩_t (overlapping backbone pairs, r < σ_ij) and the first step at which any contact of R⁰
   broke or any new one formed (``t_change`` in periods T_b; NaN if never);
-* energy error max_m |E_m − E₀| / E₀ over steps m ≡ 0 mod ``energy_every`` (E₀ = V at u = δ ê);
+* energy error max_m |E_m − E₀| / E₀ over steps m ≡ 0 mod ``energy_every`` (default
+  ``energy_stride``: ≥ 32 samples per period of the excited mode and ≥ 8 per period of the
+  fastest), E₀ = V_sim(δ ê) > 0 the energy the perturbation put in (inf if E₀ ≤ 0).
+
+Step control (``run_batch``): the automatic step is the ``steps_per_period`` harmonic guess
+for ``energy_tol``; a lane whose measured energy error still misses it (contact changes feed
+the fast modes and the one-sided force has a kink) is rerun at twice its spp, ≤ ``REFINE``
+times. Measured (``benchmarks/step_refine.py``): splitting steps at contact crossings instead
+changes the error little at N = 58 for up to 3× the force evaluations, so refinement it is.
+Runs that still miss, or whose step the user fixed, carry a ``flag_reason``.
 * optionally u_m at every ``stride``-th step (samples for the power spectrum).
 """
 
@@ -174,8 +192,10 @@ def steps_per_period(omega_k, omega_max, n_periods, integrator="verlet", phase_t
         most ``phase_tol`` rad (A_k^k − 1 ≈ −Φ²/6, so 0.05 rad costs ≲ 4e-4); for Verlet
         θ − x ≈ x³/24, i.e. Φ ≈ 2π n (ω_k dt)²/24, which grows as n (ω dt)²;
     (2) the relative energy fluctuation of the fastest mode, ω_max dt, is ≤ ``energy_tol``
-        (Verlet ≈ (ω dt)²/4, so 1e-2 ⇒ ω_max dt ≈ 0.2); this bounds the energy error once
-        contact changes spread energy over all modes, and keeps dt well inside 2/ω_max.
+        (Verlet ≈ (ω dt)²/4: 1e-3 ⇒ ω_max dt ≈ 0.063, the default 1e-2 (bisection) ⇒ 0.2);
+        for linear dynamics this bounds the energy error however the energy is spread over
+        the modes, and keeps dt well inside 2/ω_max. ``run_batch`` passes its
+        ``energy_tol`` and checks the measured error (contact changes are not linear).
     spp is even so that half periods (the −δ turning point) fall on the grid.
     """
     om = np.atleast_1d(np.asarray(omega_k, float))
