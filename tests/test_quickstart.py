@@ -34,6 +34,8 @@ def test_quickstart_scene_end_to_end(tmp_path):
     assert 1.0 <= g["onset"][0, 0] / dc < 1.5
     gp, mp = open_store(out / "perturb.zarr", "perturb")
     assert mp["config"]["perturb"]["record"] is True  # recorded only because of `spectrum`
+    # the automatic step meets energy_tol across δ_c (issue 9, bug 4: 13 runs were FLAGGED)
+    assert "FLAGGED" not in p.stdout and mp["metrics"]["flagged"] == 0
     png = out / "spectrum.png"
     assert png.stat().st_size > 10_000
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
