@@ -8,16 +8,21 @@ from decimal import Decimal, localcontext
 import numpy as np
 import pytest
 from click.testing import CliRunner
+from test_nve import brute_delta_c
 
 from jamcli.cli import main
 from jamcli.physics import nve
 from jamcli.physics.hessian import hessian_csr
 from jamcli.physics.neighbors import build_pairs
-from jamcli.physics.potentials import (HERTZ, RLJ, SPRING, derivative_change, pair_terms,
-                                       taylor_remainder)
+from jamcli.physics.potentials import (
+    HERTZ,
+    RLJ,
+    SPRING,
+    derivative_change,
+    pair_terms,
+    taylor_remainder,
+)
 from jamcli.store import open_store
-
-from test_nve import brute_delta_c
 
 POTS = {"spring": SPRING, "hertz": HERTZ, "rlj": RLJ}
 _CACHE = {}
@@ -240,7 +245,6 @@ def test_no_false_flags_at_tiny_delta(packings, name):
 def test_automatic_step_meets_energy_tol_across_delta_c(packings, name):
     # bug 4: contact changes spread energy into the fast modes; refinement must catch it
     sysm, w, V, dc, wmax = system(packings, name, "one-sided")
-    K = len(w)
     ratios = np.array([2.0, 5.0])
     modes = np.repeat(V, 2, axis=0)
     r = run(sysm, modes, np.repeat(w, 2), (dc[:, None] * ratios).ravel(), 100, wmax,
@@ -285,13 +289,18 @@ def test_user_step_near_and_beyond_stability_limit(tmp_path):
                              str(d / "m.zarr")]).exit_code == 0
     g, _ = open_store(d / "m.zarr", "modes")
     wmax = float(np.sqrt(g["lambda_max"][0]))
-    base = ["perturb", str(d / "m.zarr"), "--set", "perturb.modes=[1,2]",
+    K = int(g["mode"][-1])
+    base = ["perturb", str(d / "m.zarr"), "--set", f"perturb.modes=[{K}]",
             "--set", "perturb.oscillations=5"]
     r = cli.invoke(main, base + ["--set", f"perturb.dt={1.95 / wmax}", "-o", str(d / "a.zarr")])
     assert r.exit_code == 0, r.output
     g, meta = open_store(d / "a.zarr", "perturb")
     reason = g["flag_reason"][...]
-    assert np.all(g["flag"][...] == (reason != 0)) and np.all(np.isin(reason, [0, 1]))
+    assert np.all(g["flag"][...] == (reason != 0))
+    # the fastest mode at ω dt ≈ 1.95 runs (finite A) but its energy error is flagged, unrefined
+    assert reason[0, 0, 0] == 1 and np.isfinite(g["A"][0, 0, 0])
+    assert g["dt"][0, 0, 0] * wmax > 1.5  # spp = ceil(T/dt) = 4: ω dt = π/2, as asked
+    assert g["refinements"][...].max() == 0 and "1 fixed step" in r.output
     assert "fixed step" in g["flag_reason"].attrs["legend"]["1"]
     assert meta["metrics"]["flagged"] == int((reason == 1).sum())
     r = cli.invoke(main, base + ["--set", f"perturb.dt={2.05 / wmax}", "-o", str(d / "b.zarr")])

@@ -72,7 +72,7 @@ from numba import njit
 
 from .forces import contact_mask
 from .neighbors import build_pairs
-from .potentials import SPRING, derivative_change, pair_terms, taylor_remainder
+from .potentials import HERTZ, SPRING, derivative_change, hertz_dv, pair_terms, taylor_remainder
 from .rattlers import find_rattlers
 
 ONE_SIDED, TWO_SIDED = 0, 1
@@ -373,6 +373,9 @@ def _forces(kernel, pot, u, f, ci, cj, cg, ni, nj, ng, brk, frm, small):
                 f[j, 0, b] -= fx
                 f[j, 1, b] -= fy
         else:
+            hertz = pot == HERTZ
+            inv_ov = 1.0 / ov0
+            kh = (ov0 / s) * np.sqrt(ov0 / s) / s
             for b in range(B):
                 dux = u[j, 0, b] - u[i, 0, b]
                 duy = u[j, 1, b] - u[i, 1, b]
@@ -380,7 +383,8 @@ def _forces(kernel, pot, u, f, ci, cj, cg, ni, nj, ng, brk, frm, small):
                 r = np.sqrt(r02 + t)
                 dr = t / (r + r0)
                 # g − g⁰ = (ΔV′ − g⁰ dr)/r, ΔV′ = V′(r) − V′(r⁰) without cancellation
-                dg = (derivative_change(pot, r0, dr, s, r) - g0 * dr) / r
+                dv = hertz_dv(dr, inv_ov, kh) if hertz else derivative_change(pot, r0, dr, s, r)
+                dg = (dv - g0 * dr) / r
                 g = g0 + dg
                 fx = dg * x0 + g * dux
                 fy = dg * y0 + g * duy
@@ -490,8 +494,9 @@ def _integrate(kernel, pot, u, v, dt, e, ci, cj, cg, ni, nj, ng, nc0, drifts, ki
 
     sums (B, 6): Σw qc, Σw q, Σw c, Σw c², Σw N_c, Σw over the grid times visited.
     first / skin_bad (B,) int64: step of the first contact change / skin violation (−1: none).
-    emax (B,): max_m |E_m − E₀| / E₀ over m ≡ 0 mod energy_every; e0 (B,): E₀. rec (n_s, N′, 2, B): u at
-    every rec_stride-th step if rec_stride > 0. u, v are advanced in place.
+    emax (B,): max_m |E_m − E₀| / E₀ over m ≡ 0 mod energy_every; e0 (B,): E₀.
+    rec (n_s, N′, 2, B): u at every rec_stride-th step if rec_stride > 0. u, v are advanced
+    in place.
     """
     n = u.shape[0]
     B = u.shape[2]

@@ -77,12 +77,12 @@ def taylor_remainder(pot, r0, dr, s):
     * broken (dr ≥ ov): −V(r⁰) − V′(r⁰) dr (both terms of one sign: no cancellation).
     """
     ov = s - r0
+    if pot == SPRING:  # broken: −V⁰ − V′⁰ dr = (ov/s²)(dr − ov/2); a select, no branch
+        x = dr / s
+        return 0.5 * x * x if dr < ov else ov / (s * s) * (dr - 0.5 * ov)
     if dr >= ov:
         v0, d0, _ = pair_terms(pot, r0, s)
         return -v0 - d0 * dr
-    if pot == SPRING:
-        x = dr / s
-        return 0.5 * x * x
     if pot == HERTZ:
         z = -dr / ov
         a = z / (1.0 + np.sqrt(1.0 + z))
@@ -95,6 +95,16 @@ def taylor_remainder(pot, r0, dr, s):
     return 2.0 * q0 * (1.0 + q0) * h * h * ph * np.exp(-6.0 * np.log1p(h)) + d * d
 
 
+@njit(cache=True, inline="always")
+def hertz_dv(dr, inv_ov, k):
+    """Hertz V′(r⁰+dr) − V′(r⁰) from per-contact constants 1/ov and k = (ov/s)^{3/2}/s
+    (``derivative_change``); z = −dr/ov clamped at −1, where a = −1 gives −V′(r⁰) exactly
+    (broken contact), so the lane loop has no branch."""
+    z = max(-dr * inv_ov, -1.0)
+    a = z / (1.0 + np.sqrt(1.0 + z))
+    return -k * (a * (3.0 + a * (3.0 + a)))
+
+
 @njit(cache=True)
 def derivative_change(pot, r0, dr, s, r):
     """V′(r⁰+dr) − V′(r⁰) [ε/σ] of one-sided ``pot``, contact at r⁰ < s, r = r⁰ + dr.
@@ -105,15 +115,13 @@ def derivative_change(pot, r0, dr, s, r):
     −12 [D (1 + q⁰ + q)/r − q⁰(1+q⁰) dr/(r r⁰)]; broken (dr ≥ ov): −V′(r⁰).
     """
     ov = s - r0
+    if pot == HERTZ:
+        u0 = ov / s
+        return hertz_dv(dr, 1.0 / ov, u0 * np.sqrt(u0) / s)
     if dr >= ov:
         return -pair_terms(pot, r0, s)[1]
     if pot == SPRING:
         return dr / (s * s)
-    if pot == HERTZ:
-        z = -dr / ov
-        a = z / (1.0 + np.sqrt(1.0 + z))
-        u0 = ov / s
-        return -u0 * np.sqrt(u0) * a * (3.0 + a * (3.0 + a)) / s
     q0 = np.expm1(-6.0 * np.log1p(-ov / s))
     d = (1.0 + q0) * np.expm1(-6.0 * np.log1p(dr / r0))
     return -12.0 * (d * (1.0 + 2.0 * q0 + d) - q0 * (1.0 + q0) * dr / r0) / r
