@@ -72,7 +72,15 @@ from numba import njit
 
 from .forces import contact_mask
 from .neighbors import build_pairs
-from .potentials import HERTZ, SPRING, derivative_change, hertz_dv, pair_terms, taylor_remainder
+from .potentials import (
+    HERTZ,
+    SPRING,
+    derivative_change,
+    hertz_dv,
+    pair_terms,
+    spring_remainder,
+    taylor_remainder,
+)
 from .rattlers import find_rattlers
 
 ONE_SIDED, TWO_SIDED = 0, 1
@@ -456,6 +464,8 @@ def _energy(kernel, pot, u, v, ci, cj, cg, ni, nj, ng, out):
         half_k = 0.5 * (cg[p, 5] + cg[p, 6])  # ½V″(r⁰)
         g0r0 = cg[p, 6] * r0                   # V′(r⁰)
         s = cg[p, 7]
+        ov0 = cg[p, 4]
+        is2 = 1.0 / (s * s)
         for b in range(B):
             dux = u[j, 0, b] - u[i, 0, b]
             duy = u[j, 1, b] - u[i, 1, b]
@@ -467,6 +477,8 @@ def _energy(kernel, pot, u, v, ci, cj, cg, ni, nj, ng, out):
             x = (rdu * dr - r0 * du2) / (r0 * (r + r0))
             if kernel == _K_TWO:
                 rho = half_k * dr * dr
+            elif kernel == _K_SPRING1:
+                rho = spring_remainder(dr, ov0, is2)
             else:
                 rho = taylor_remainder(pot, r0, dr, s)
             out[b] += rho - g0r0 * x

@@ -63,6 +63,13 @@ def pair_terms_two_sided(r, s):
     return 0.5 * u * u, -u / s, 1.0 / (s * s)
 
 
+@njit(cache=True, inline="always")
+def spring_remainder(dr, ov, is2):
+    """Spring ``taylor_remainder`` from per-contact ov = s − r⁰ and is2 = 1/s²: ½ dr² is2 in
+    contact, −V⁰ − V′⁰ dr = ov is2 (dr − ov/2) broken (a select: the lane loop has no branch)."""
+    return 0.5 * dr * dr * is2 if dr < ov else ov * is2 * (dr - 0.5 * ov)
+
+
 @njit(cache=True)
 def taylor_remainder(pot, r0, dr, s):
     """V(r⁰+dr) − V(r⁰) − V′(r⁰) dr [ε] of one-sided ``pot`` for a pair in contact at r⁰ < s.
@@ -77,9 +84,8 @@ def taylor_remainder(pot, r0, dr, s):
     * broken (dr ≥ ov): −V(r⁰) − V′(r⁰) dr (both terms of one sign: no cancellation).
     """
     ov = s - r0
-    if pot == SPRING:  # broken: −V⁰ − V′⁰ dr = (ov/s²)(dr − ov/2); a select, no branch
-        x = dr / s
-        return 0.5 * x * x if dr < ov else ov / (s * s) * (dr - 0.5 * ov)
+    if pot == SPRING:
+        return spring_remainder(dr, ov, 1.0 / (s * s))
     if dr >= ov:
         v0, d0, _ = pair_terms(pot, r0, s)
         return -v0 - d0 * dr
