@@ -13,15 +13,24 @@ is exact to rounding even for |du| ~ 1e-12σ (no cancellation against |r⁰| ~ 1
 force is F(R) − F(R⁰), accumulated pair by pair as f_p(u) − f_p(0), so R⁰ is an *exact*
 equilibrium (u = 0 gives force 0 bit for bit) and a 1e-15 residual force cannot swamp a 1e-12
 perturbation. The conserved energy is E = K + Σ_p [V(r) − V(r⁰) − g⁰_p r⁰·du], g⁰ = V′(r⁰)/r⁰,
-written for the spring without first-order cancellation.
+evaluated as Σ_p ρ_p − g⁰_p r⁰_p x_p with the Taylor remainder ρ = V(r) − V(r⁰) − V′(r⁰) dr
+(``potentials.taylor_remainder``) and x = r⁰·du/r⁰ − dr, both of second order in du and
+free of cancellation, so E − E(R⁰) is accurate to ~1e-15 relative even at δ = 1e-12σ (the
+direct difference V(r) − V(r⁰) would lose everything). The generic force change likewise
+uses ``potentials.derivative_change`` instead of V′(r⁰ + dr) − V′(r⁰).
 
 Contact laws. ``one-sided`` (id 0): the potential of ``potentials.pair_terms`` on every pair
 of the neighbour list built at R⁰ with a skin; contacts of R⁰ and near pairs (gaps < skin) are
 looped separately, a near pair costing only a gap test until it overlaps in some trajectory.
 The list is valid while max_i |u_i| < skin/2, checked every step; a trajectory that violates it
 is rerun from scratch with twice the skin (so results never depend on a stale list).
-``two-sided`` (id 1): the contact network of R⁰ frozen, each bond a spring V = ε/2 (1 − r/σ_ij)²
-that also pulls (paper, comparison runs); N_c is the (constant) bond count.
+``two-sided`` (id 1): the contact network of R⁰ frozen (paper, comparison runs), each contact
+a bond whose energy is the second-order Taylor expansion of the packing's own potential about
+its R⁰ length, V_b(r) = V(r⁰) + V′(r⁰)(r − r⁰) + ½V″(r⁰)(r − r⁰)² for all r (it also pulls).
+It is exact for the spring (the paper's two-sided spring, V = ε/2 (1 − r/σ_ij)²), has the
+packing's dynamical matrix at R⁰ for every potential (so the harmonic modes are its linear
+modes and A_k^k → 1 as δ → 0), and is defined for every r. In the kernel's terms
+g − g⁰ = (dr/r)(V″⁰ − g⁰) = (dr/r) c5, c5 stored per contact. N_c is the (constant) bond count.
 
 Batching. ``B`` trajectories of one packing (different modes and/or amplitudes) advance together
 with the batch as the innermost, contiguous axis: arrays are (N′, 2, B), so the pair loop is a
@@ -42,7 +51,16 @@ t_m = m dt_b with trapezoid weights w_m (½ at both ends):
   A = |Σ w q c − (Σ w q)(Σ w c)/Σ w| / (δ Σ w c²), i.e. ΔR = R − ⟨R⟩_t expanded algebraically;
 * ⟨N_c⟩_t (overlapping backbone pairs, r < σ_ij) and the first step at which any contact of R⁰
   broke or any new one formed (``t_change`` in periods T_b; NaN if never);
-* energy error max_m |E_m − E₀| / E₀ over steps m ≡ 0 mod ``energy_every`` (E₀ = V at u = δ ê);
+* energy error max_m |E_m − E₀| / E₀ over steps m ≡ 0 mod ``energy_every`` (default
+  ``energy_stride``: ≥ 32 samples per period of the excited mode and ≥ 8 per period of the
+  fastest), E₀ = V_sim(δ ê) > 0 the energy the perturbation put in (inf if E₀ ≤ 0).
+
+Step control (``run_batch``): the automatic step is the ``steps_per_period`` harmonic guess
+for ``energy_tol``; a lane whose measured energy error still misses it (contact changes feed
+the fast modes and the one-sided force has a kink) is rerun at twice its spp, ≤ ``REFINE``
+times. Measured (``benchmarks/step_refine.py``): splitting steps at contact crossings instead
+changes the error little at N = 58 for up to 3× the force evaluations, so refinement it is.
+Runs that still miss, or whose step the user fixed, carry a ``flag_reason``.
 * optionally u_m at every ``stride``-th step (samples for the power spectrum).
 """
 
@@ -54,7 +72,15 @@ from numba import njit
 
 from .forces import contact_mask
 from .neighbors import build_pairs
-from .potentials import SPRING, pair_terms
+from .potentials import (
+    HERTZ,
+    SPRING,
+    derivative_change,
+    hertz_dv,
+    pair_terms,
+    spring_remainder,
+    taylor_remainder,
+)
 from .rattlers import find_rattlers
 
 ONE_SIDED, TWO_SIDED = 0, 1
@@ -64,8 +90,8 @@ U_SMALL = 2e-4
 PAD = 16
 CONTACTS = {"one-sided": ONE_SIDED, "two-sided": TWO_SIDED}
 
-# kernels: 0 = one-sided spring (specialised), 1 = two-sided spring, 2 = one-sided generic
-_K_SPRING1, _K_SPRING2, _K_GENERIC = 0, 1, 2
+# kernels: 0 = one-sided spring (specialised), 1 = two-sided (any potential), 2 = one-sided generic
+_K_SPRING1, _K_TWO, _K_GENERIC = 0, 1, 2
 
 
 def _bm4():
@@ -161,7 +187,8 @@ def check_step(dt, omega_max, integrator="verlet"):
         raise ValueError(
             f"time step dt = {worst:.4g} is beyond the stability limit of {integrator}: "
             f"need ω_max dt < {lim:.4g}, i.e. dt < {lim / omega_max:.4g} for ω_max = "
-            f"{omega_max:.4g}; pass a smaller dt or more steps per period")
+            f"{omega_max:.4g}; set a smaller perturb.dt, or perturb.dt: 0 for the automatic "
+            f"step")
 
 
 def steps_per_period(omega_k, omega_max, n_periods, integrator="verlet", phase_tol=0.05,
@@ -173,8 +200,10 @@ def steps_per_period(omega_k, omega_max, n_periods, integrator="verlet", phase_t
         most ``phase_tol`` rad (A_k^k − 1 ≈ −Φ²/6, so 0.05 rad costs ≲ 4e-4); for Verlet
         θ − x ≈ x³/24, i.e. Φ ≈ 2π n (ω_k dt)²/24, which grows as n (ω dt)²;
     (2) the relative energy fluctuation of the fastest mode, ω_max dt, is ≤ ``energy_tol``
-        (Verlet ≈ (ω dt)²/4, so 1e-2 ⇒ ω_max dt ≈ 0.2); this bounds the energy error once
-        contact changes spread energy over all modes, and keeps dt well inside 2/ω_max.
+        (Verlet ≈ (ω dt)²/4: 1e-3 ⇒ ω_max dt ≈ 0.063, the default 1e-2 (bisection) ⇒ 0.2);
+        for linear dynamics this bounds the energy error however the energy is spread over
+        the modes, and keeps dt well inside 2/ω_max. ``run_batch`` passes its
+        ``energy_tol`` and checks the measured error (contact changes are not linear).
     spp is even so that half periods (the −δ turning point) fall on the grid.
     """
     om = np.atleast_1d(np.asarray(omega_k, float))
@@ -210,7 +239,8 @@ class System:
 
     Attributes: ``keep`` (N,) bool backbone mask; ``n`` = N′; ``nc0`` backbone contacts at R⁰;
     contact pair arrays ``ci, cj`` (Pc,) int64 and ``cg`` (Pc, 8) float64 =
-    (r⁰x, r⁰y, |r⁰|, |r⁰|², s − |r⁰|, 1/(s|r⁰|), g⁰ = V′(r⁰)/r⁰, s); near pairs ``ni, nj`` and
+    (r⁰x, r⁰y, |r⁰|, |r⁰|², s − |r⁰|, c5 = V″(r⁰) − g⁰, g⁰ = V′(r⁰)/r⁰, s) of the packing's
+    potential (spring: c5 = 1/(s|r⁰|)); near pairs ``ni, nj`` and
     ``ng`` (Pn, 8) = (r⁰x, r⁰y, |r⁰|, |r⁰|², |r⁰|² − s², 1/s², s, 0) (empty for two-sided);
     ``skin`` [σ]. Backbone coordinates are ordered as ``hessian_csr(..., keep)``:
     (x, y) of kept disks in increasing original index.
@@ -240,13 +270,13 @@ class System:
         self.nc0 = int(c.sum())
         assert self.nc0 == nc
         self.ci, self.cj = new[i[c]], new[j[c]]
-        g0 = np.array([pair_terms(self.pot, r, ss)[1] / r
-                       for r, ss in zip(r0n[c], s[c], strict=True)])
-        if law == TWO_SIDED:
-            g0 = -(s[c] - r0n[c]) / (s[c] ** 2 * r0n[c])
+        terms = np.array([pair_terms(self.pot, r, ss)
+                          for r, ss in zip(r0n[c], s[c], strict=True)]).reshape(-1, 3)
+        g0 = terms[:, 1] / r0n[c]
+        # c5 = V″(r⁰) − g⁰: the bond law's g − g⁰ = (dr/r) c5; for the spring 1/(s r⁰) exactly
+        c5 = 1.0 / (s[c] * r0n[c]) if self.pot == SPRING else terms[:, 2] - g0
         self.cg = np.ascontiguousarray(np.column_stack([
-            r0[c, 0], r0[c, 1], r0n[c], r0n[c] ** 2, s[c] - r0n[c], 1.0 / (s[c] * r0n[c]),
-            g0.reshape(-1), s[c]]))
+            r0[c, 0], r0[c, 1], r0n[c], r0n[c] ** 2, s[c] - r0n[c], c5, g0, s[c]]))
         if law == ONE_SIDED:
             f = ~c
             self.ni, self.nj = new[i[f]], new[j[f]]
@@ -258,7 +288,7 @@ class System:
             self.nj = np.zeros(0, np.int64)
             self.ng = np.zeros((0, 8))
         if law == TWO_SIDED:
-            self.kernel = _K_SPRING2
+            self.kernel = _K_TWO
         elif self.pot == SPRING:
             self.kernel = _K_SPRING1
         else:
@@ -291,7 +321,7 @@ def _forces(kernel, pot, u, f, ci, cj, cg, ni, nj, ng, brk, frm, small):
         r0 = cg[p, 2]
         r02 = cg[p, 3]
         ov0 = cg[p, 4]
-        isr0 = cg[p, 5]
+        isr0 = cg[p, 5]  # c5 = V″⁰ − g⁰ (1/(s r⁰) for the spring)
         g0 = cg[p, 6]
         s = cg[p, 7]
         if small and kernel != _K_GENERIC:
@@ -336,7 +366,7 @@ def _forces(kernel, pot, u, f, ci, cj, cg, ni, nj, ng, brk, frm, small):
                 f[j, 0, b] -= fx
                 f[j, 1, b] -= fy
                 brk[b] += 1.0 if ov <= 0.0 else 0.0
-        elif kernel == _K_SPRING2:
+        elif kernel == _K_TWO:
             for b in range(B):
                 dux = u[j, 0, b] - u[i, 0, b]
                 duy = u[j, 1, b] - u[i, 1, b]
@@ -351,22 +381,26 @@ def _forces(kernel, pot, u, f, ci, cj, cg, ni, nj, ng, brk, frm, small):
                 f[j, 0, b] -= fx
                 f[j, 1, b] -= fy
         else:
+            hertz = pot == HERTZ
+            inv_ov = 1.0 / ov0
+            kh = (ov0 / s) * np.sqrt(ov0 / s) / s
             for b in range(B):
                 dux = u[j, 0, b] - u[i, 0, b]
                 duy = u[j, 1, b] - u[i, 1, b]
                 t = 2.0 * (x0 * dux + y0 * duy) + (dux * dux + duy * duy)
                 r = np.sqrt(r02 + t)
-                rr = r0 + t / (r + r0)
-                _, dv, _ = pair_terms(pot, rr, s)
-                g = dv / rr
-                dg = g - g0
+                dr = t / (r + r0)
+                # g − g⁰ = (ΔV′ − g⁰ dr)/r, ΔV′ = V′(r) − V′(r⁰) without cancellation
+                dv = hertz_dv(dr, inv_ov, kh) if hertz else derivative_change(pot, r0, dr, s, r)
+                dg = (dv - g0 * dr) / r
+                g = g0 + dg
                 fx = dg * x0 + g * dux
                 fy = dg * y0 + g * duy
                 f[i, 0, b] += fx
                 f[i, 1, b] += fy
                 f[j, 0, b] -= fx
                 f[j, 1, b] -= fy
-                brk[b] += 1.0 if rr >= s else 0.0
+                brk[b] += 1.0 if dr >= ov0 else 0.0
     for p in range(ni.shape[0]):
         i = ni[p]
         j = nj[p]
@@ -406,7 +440,14 @@ def _forces(kernel, pot, u, f, ci, cj, cg, ni, nj, ng, brk, frm, small):
 
 @njit(cache=True, nogil=True, error_model="numpy")
 def _energy(kernel, pot, u, v, ci, cj, cg, ni, nj, ng, out):
-    """out[b] = K + V_sim [ε] of each lane, V_sim = Σ_p V(r) − V(r⁰) − g⁰ r⁰·du."""
+    """out[b] = K + V_sim [ε] of each lane, V_sim = Σ_p V(r) − V(r⁰) − g⁰ r⁰·du.
+
+    Per contact, without cancellation (the change is ~1e-16 of V(r⁰) at δ ~ 1e-12):
+    V(r) − V(r⁰) − g⁰ r⁰·du = ρ(dr) − g⁰ r⁰ x, with ρ = V(r⁰+dr) − V(r⁰) − V′(r⁰) dr
+    (``taylor_remainder``; ½V″(r⁰) dr² for the two-sided bond) and
+    x = (r⁰·du dr − r⁰ du²)/(r⁰(r + r⁰)) = (r⁰·du)/r⁰ − dr, of second order in du.
+    Near pairs that overlap add V(r) (zero at R⁰).
+    """
     B = u.shape[2]
     out[:] = 0.0
     for i in range(u.shape[0]):
@@ -420,9 +461,10 @@ def _energy(kernel, pot, u, v, ci, cj, cg, ni, nj, ng, out):
         y0 = cg[p, 1]
         r0 = cg[p, 2]
         r02 = cg[p, 3]
-        ov0 = cg[p, 4]
-        g0 = cg[p, 6]
+        half_k = 0.5 * (cg[p, 5] + cg[p, 6])  # ½V″(r⁰)
+        g0r0 = cg[p, 6] * r0                   # V′(r⁰)
         s = cg[p, 7]
+        ov0 = cg[p, 4]
         is2 = 1.0 / (s * s)
         for b in range(B):
             dux = u[j, 0, b] - u[i, 0, b]
@@ -432,17 +474,14 @@ def _energy(kernel, pot, u, v, ci, cj, cg, ni, nj, ng, out):
             t = 2.0 * rdu + du2
             r = np.sqrt(r02 + t)
             dr = t / (r + r0)
-            if kernel == _K_GENERIC:
-                v1, _, _ = pair_terms(pot, r0 + dr, s)
-                v0, _, _ = pair_terms(pot, r0, s)
-                e = v1 - v0 - g0 * rdu
-            elif kernel == _K_SPRING2 or ov0 - dr > 0.0:
-                # ½(ov² − ov0²)/s² − g⁰ r⁰·du without first-order cancellation
-                x = (rdu * dr - r0 * du2) / (r0 * (r + r0))
-                e = 0.5 * dr * dr * is2 + ov0 * is2 * x
+            x = (rdu * dr - r0 * du2) / (r0 * (r + r0))
+            if kernel == _K_TWO:
+                rho = half_k * dr * dr
+            elif kernel == _K_SPRING1:
+                rho = spring_remainder(dr, ov0, is2)
             else:
-                e = -0.5 * ov0 * ov0 * is2 - g0 * rdu
-            out[b] += e
+                rho = taylor_remainder(pot, r0, dr, s)
+            out[b] += rho - g0r0 * x
     for p in range(ni.shape[0]):
         i = ni[p]
         j = nj[p]
@@ -462,13 +501,14 @@ def _energy(kernel, pot, u, v, ci, cj, cg, ni, nj, ng, out):
 @njit(cache=True, nogil=True, error_model="numpy")
 def _integrate(kernel, pot, u, v, dt, e, ci, cj, cg, ni, nj, ng, nc0, drifts, kicks,
                n_steps, spp, cos_tab, energy_every, half_skin2, rec_stride, rec, stop_early,
-               sums, first, skin_bad, emax):
+               sums, first, skin_bad, emax, e0):
     """Advance all lanes n_steps from (u, v); fill running sums and flags; return steps done.
 
     sums (B, 6): Σw qc, Σw q, Σw c, Σw c², Σw N_c, Σw over the grid times visited.
     first / skin_bad (B,) int64: step of the first contact change / skin violation (−1: none).
-    emax (B,): max_m |E_m − E₀| / E₀ over m ≡ 0 mod energy_every. rec (n_s, N′, 2, B): u at
-    every rec_stride-th step if rec_stride > 0. u, v are advanced in place.
+    emax (B,): max_m |E_m − E₀| / E₀ over m ≡ 0 mod energy_every; e0 (B,): E₀.
+    rec (n_s, N′, 2, B): u at every rec_stride-th step if rec_stride > 0. u, v are advanced
+    in place.
     """
     n = u.shape[0]
     B = u.shape[2]
@@ -477,7 +517,6 @@ def _integrate(kernel, pot, u, v, dt, e, ci, cj, cg, ni, nj, ng, nc0, drifts, ki
     brk = np.zeros(B)
     frm = np.zeros(B)
     en = np.empty(B)
-    e0 = np.empty(B)
     hk = np.empty(B)
     hd = np.empty(B)
     umax = np.zeros(B)
@@ -575,8 +614,8 @@ def _integrate(kernel, pot, u, v, dt, e, ci, cj, cg, ni, nj, ng, nc0, drifts, ki
                     ff = f[i, k]
                     for b in range(B):
                         vv[b] += hk[b] * ff[b]
-    for b in range(B):
-        emax[b] = emax[b] / e0[b]
+    for b in range(B):  # E₀ ≤ 0 (the start is not above R⁰): no scale, reported as inf
+        emax[b] = emax[b] / e0[b] if e0[b] > 0.0 else np.inf
     return m
 
 
@@ -590,6 +629,13 @@ def record_stride(omega_max, dt, oversample=2.0):
     Nyquist needs Δt_s < π/ω_max; stride = max(1, floor(π / (oversample ω_max dt))).
     """
     return max(1, int(math.floor(np.pi / (oversample * omega_max * float(np.max(dt))))))
+
+
+def energy_stride(spp, x_max):
+    """Steps between energy samples: ≥ 32 per period of the excited mode (spp steps) and
+    ≥ 8 per period 2π/ω_max of the fastest (x_max = ω_max dt), whose energy exchange is what
+    a contact change excites: stride = max(1, min(spp // 32, floor(2π / (8 x_max))))."""
+    return max(1, min(spp // 32, int(math.floor(2.0 * np.pi / (8.0 * x_max)))))
 
 
 def _run_group(sysm, modes, omega, delta, n_periods, integrator, spp, omega_max, record,
@@ -612,7 +658,7 @@ def _run_group(sysm, modes, omega, delta, n_periods, integrator, spp, omega_max,
     n_steps = int(n_periods * spp)
     cos_tab = np.cos(2.0 * np.pi * np.arange(spp) / spp)
     if energy_every is None:
-        energy_every = max(1, spp // 32)
+        energy_every = energy_stride(spp, float(np.max(dt)) * omega_max)
     if record:
         stride = record_stride(omega_max, dt, oversample)
         rec = np.zeros((n_steps // stride + 1, sysm.n, 2, B))
@@ -623,11 +669,12 @@ def _run_group(sysm, modes, omega, delta, n_periods, integrator, spp, omega_max,
     first = np.empty(B, np.int64)
     skin_bad = np.empty(B, np.int64)
     emax = np.empty(B)
+    e0 = np.empty(B)
     done = _integrate(sysm.kernel, sysm.pot, u, v, dt, e, sysm.ci, sysm.cj, sysm.cg,
                       sysm.ni, sysm.nj, sysm.ng, float(sysm.nc0), drifts, kicks, n_steps,
                       int(spp), cos_tab, int(energy_every),
                       (0.5 * sysm.skin) ** 2 if sysm.law == ONE_SIDED else 0.0, stride, rec,
-                      bool(stop_early), sums, first, skin_bad, emax)
+                      bool(stop_early), sums, first, skin_bad, emax, e0)
     W = sums[:, 5]
     full = done == n_steps
     A = np.abs(sums[:, 0] - sums[:, 1] * sums[:, 2] / W) / (delta * sums[:, 3])
@@ -636,7 +683,7 @@ def _run_group(sysm, modes, omega, delta, n_periods, integrator, spp, omega_max,
         nc_mean=sums[:, 4] / W if full else np.full(B, np.nan),
         changed=first >= 0,
         t_change=np.where(first >= 0, first / spp, np.nan),
-        energy_error=emax,
+        energy_error=emax, energy_start=e0,
         skin_bad=skin_bad >= 0,
         dt=dt, steps_per_period=np.full(B, spp), steps=np.full(B, done),
     )
@@ -646,10 +693,34 @@ def _run_group(sysm, modes, omega, delta, n_periods, integrator, spp, omega_max,
     return out
 
 
+#: times the automatic step of a run missing energy_tol is halved (spp doubled) and rerun.
+REFINE = 3
+#: ``flag_reason`` codes of a run (``flag_reasons``); 0 = not flagged.
+FLAG_REASONS = {
+    0: "ok",
+    1: "fixed step: energy error above energy_tol at the user's perturb.dt",
+    2: "unresolved: energy error still above energy_tol after the automatic step was halved "
+       f"{REFINE} times",
+    3: "escaped: the displacements left the box's half (the perturbation melted the packing)",
+    4: "no energy scale: E₀ ≤ 0 (the start is not above R⁰ in energy)",
+}
+
+
+def flag_reasons(energy_error, energy_tol, fixed_step, escaped=None):
+    """(…) int8 reason codes (``FLAG_REASONS``) from energy errors, the tolerance, whether the
+    user fixed the step, and an optional ``escaped`` mask. inf = E₀ ≤ 0; NaN counts as a miss."""
+    err = np.asarray(energy_error, float)
+    out = np.where(err <= energy_tol, 0, 1 if fixed_step else 2).astype(np.int8)
+    out[np.isposinf(err)] = 4
+    if escaped is not None:
+        out[np.asarray(escaped, bool)] = 3
+    return out
+
+
 def run_batch(R0, diam, L, pot, contact, modes, omega_k, delta, n_periods, omega_max,
               integrator="verlet", dt=None, steps_per_period=None, record=False, lanes=32,
               workers=1, stop_early=False, energy_every=None, skin=None, oversample=2.0,
-              system=None, phase_tol=0.05, energy_tol=1e-2):
+              system=None, phase_tol=0.05, energy_tol=None, refine=REFINE):
     """Run B perturbation trajectories R(0) = R⁰ + δ_b ê_b, v(0) = 0, for n periods T_b.
 
     R0 (N, 2) [σ], diam (N,) [σ], L [σ], pot id, contact ``"one-sided"``/``"two-sided"``;
@@ -657,8 +728,10 @@ def run_batch(R0, diam, L, pot, contact, modes, omega_k, delta, n_periods, omega
     their frequencies, delta (B,) amplitudes [σ]; omega_max the largest backbone frequency
     (sets the step bound and the sampling rate). Step: ``steps_per_period`` (int or (B,)), or
     ``dt`` (each lane takes spp = ceil(T_b/dt), dt_b = T_b/spp ≤ dt), or by default
-    ``steps_per_period(...)`` with ``phase_tol``/``energy_tol``. Raises ValueError if any lane's
-    ω_max dt_b is beyond the integrator's stability limit (2 for Verlet).
+    automatic: first ``steps_per_period(...)`` with ``phase_tol`` and ``energy_tol`` (the
+    harmonic bound), then every lane whose measured energy error misses ``energy_tol``
+    (contact changes are not harmonic) is rerun at twice its spp, up to ``refine`` times.
+    Raises ValueError if any lane's ω_max dt_b is beyond the integrator's stability limit.
 
     Lanes are grouped ``lanes`` at a time by descending spp (each group takes the largest spp of
     its members) and groups run on ``workers`` threads. ``stop_early`` ends a group once every
@@ -666,10 +739,13 @@ def run_batch(R0, diam, L, pot, contact, modes, omega_k, delta, n_periods, omega
     are rerun with twice the skin (default skin max(0.1σ, 4 max δ)).
 
     Returns dict of (B,) arrays in input order: ``A`` (Eq. 4), ``nc_mean`` ⟨N_c⟩_t, ``changed``
-    bool, ``t_change`` [periods] (NaN if unchanged), ``energy_error`` max|E − E₀|/E₀ (sampled
-    every ``energy_every`` steps, default spp/32), ``dt``, ``steps_per_period``, ``steps``; plus
-    ``nc0``, ``n_backbone``; with ``record`` also ``samples`` list of (n_s, N′, 2) displacement
-    samples u(t) = R − R⁰ (subtract the time mean for ΔR) and ``sample_dt`` (B,).
+    bool, ``t_change`` [periods] (NaN if unchanged), ``energy_error`` max_t|E − E₀|/E₀ with
+    E₀ > 0 the energy put in (relative to R⁰; inf if E₀ ≤ 0), sampled every ``energy_every``
+    steps (default ``energy_stride``), ``energy_start`` E₀ [ε], ``dt``, ``steps_per_period``,
+    ``steps``, ``refinements`` (halvings of the step), ``flag_reason`` int8 (``FLAG_REASONS``;
+    all 0 when ``energy_tol`` is None); plus ``nc0``, ``n_backbone``; with ``record`` also
+    ``samples`` list of (n_s, N′, 2) displacement samples u(t) = R − R⁰ (subtract the time
+    mean for ΔR) and ``sample_dt`` (B,).
     """
     delta = np.atleast_1d(np.asarray(delta, float))
     omega_k = np.atleast_1d(np.asarray(omega_k, float))
@@ -682,15 +758,46 @@ def run_batch(R0, diam, L, pot, contact, modes, omega_k, delta, n_periods, omega
     if len(modes) != B:
         raise ValueError(f"{len(modes)} modes but {B} frequencies")
     T = 2.0 * np.pi / omega_k
+    auto = steps_per_period is None and dt is None
     if steps_per_period is not None:
         spp = np.broadcast_to(np.asarray(steps_per_period, np.int64), (B,)).copy()
     elif dt is not None:
         check_step(dt, omega_max, integrator)
         spp = np.ceil(T / dt * (1 - 1e-12)).astype(np.int64)
     else:
-        spp = globals()["steps_per_period"](omega_k, omega_max, n_periods, integrator,
-                                              phase_tol, energy_tol)
+        spp = globals()["steps_per_period"](
+            omega_k, omega_max, n_periods, integrator, phase_tol,
+            1e-2 if energy_tol is None else energy_tol)
     check_step(T / spp, omega_max, integrator)
+    args = (n_periods, omega_max, integrator, record, lanes, workers, stop_early,
+            energy_every, oversample)
+    out = _run_lanes(sysm, modes, omega_k, delta, spp, *args)
+    out["refinements"] = np.zeros(B, np.int64)
+    if energy_tol is None:
+        out["flag_reason"] = np.zeros(B, np.int8)
+    else:
+        for _ in range(refine if auto else 0):
+            bad = np.flatnonzero(~(out["energy_error"] <= energy_tol)
+                                 & ~np.isposinf(out["energy_error"]))
+            if bad.size == 0:
+                break
+            again = _run_lanes(sysm, modes[bad], omega_k[bad], delta[bad], 2 * spp[bad], *args)
+            spp[bad] *= 2
+            out["refinements"][bad] += 1
+            for key, val in again.items():
+                if key == "samples":
+                    for a, b in enumerate(bad):
+                        out[key][b] = val[a]
+                elif isinstance(val, np.ndarray):
+                    out[key][bad] = val
+        out["flag_reason"] = flag_reasons(out["energy_error"], energy_tol, not auto)
+    return out
+
+
+def _run_lanes(sysm, modes, omega_k, delta, spp, n_periods, omega_max, integrator, record,
+               lanes, workers, stop_early, energy_every, oversample):
+    """``run_batch`` at given (B,) spp: group the lanes, run, gather, rerun skin violators."""
+    B = len(omega_k)
     order = np.argsort(-spp, kind="stable")
     groups = [order[a:a + lanes] for a in range(0, B, lanes)]
 
@@ -720,15 +827,15 @@ def run_batch(R0, diam, L, pot, contact, modes, omega_k, delta, n_periods, omega
     if bad.size and sysm.law == ONE_SIDED:
         if sysm.skin > 0.5 * sysm.L:
             raise ValueError("displacements exceed half the box; the perturbation is too large")
-        again = run_batch(sysm.R0, sysm.diam, sysm.L, sysm.pot, sysm.law, modes[bad],
-                          omega_k[bad], delta[bad], n_periods, omega_max, integrator, dt,
-                          spp[bad], record, lanes, workers, stop_early, energy_every,
-                          2.0 * sysm.skin, oversample)
+        wide = System(sysm.R0, sysm.diam, sysm.L, sysm.pot, sysm.law, 2.0 * sysm.skin)
+        again = _run_lanes(wide, modes[bad], omega_k[bad], delta[bad], spp[bad], n_periods,
+                           omega_max, integrator, record, lanes, workers, stop_early,
+                           energy_every, oversample)
         for key in out:
             if key == "samples":
                 for a, b in enumerate(bad):
                     out[key][b] = again[key][a]
-            elif key in again:
+            elif key in again and isinstance(again[key], np.ndarray):
                 out[key][bad] = again[key]
     del out["skin_bad"]
     out["nc0"] = sysm.nc0
