@@ -166,3 +166,27 @@ def test_perturb_killed_and_resumed_is_identical(tmp_path):
     gb, _ = open_store(out)
     for name in ("A", "nc_mean", "changed", "t_change", "energy_error", "dt"):
         np.testing.assert_array_equal(ga[name][:], gb[name][:], err_msg=name)
+
+
+def test_a_task_whose_every_run_leaves_the_basin_is_flagged_not_a_crash(tmp_path):
+    """δ = 0.9σ along mode 1 of an N = 12 packing (below the L/4 refusal, far above any
+    basin): the one run escapes; the stage finishes with it NaN, escaped and flagged."""
+    from click.testing import CliRunner
+
+    from jamcli.cli import main
+    from jamcli.store import open_store
+
+    def cli(*args):
+        r = CliRunner().invoke(main, [str(a) for a in args])
+        assert r.exit_code == 0 and r.exception is None, r.output
+        return r.output
+
+    p, m, t = (tmp_path / f"{s}.zarr" for s in ("p", "m", "t"))
+    cli("pack", "-q", "-o", p)
+    cli("modes", p, "-q", "-o", m)
+    out = cli("perturb", m, "--set", "perturb.delta=[0.9]", "--set", "perturb.modes=[1]",
+              "--set", "perturb.oscillations=5", "--set", "perturb.workers=1", "-q", "-o", t)
+    assert "1 FLAGGED" in out and "escaped" in out and "nan" not in out
+    g, meta = open_store(t)
+    assert g["escaped"][...].all() and g["flag"][...].all() and np.isnan(g["A"][...]).all()
+    assert g["nc0"][0] > 0 and meta["metrics"]["escaped"] == 1

@@ -90,6 +90,11 @@ U_SMALL = 2e-4
 PAD = 16
 CONTACTS = {"one-sided": ONE_SIDED, "two-sided": TWO_SIDED}
 
+
+class LeftBasin(ValueError):
+    """A one-sided run whose displacements outgrew every neighbour list the box allows (skin
+    beyond L/2): the perturbation melted the packing, the run has no result."""
+
 # kernels: 0 = one-sided spring (specialised), 1 = two-sided (any potential), 2 = one-sided generic
 _K_SPRING1, _K_TWO, _K_GENERIC = 0, 1, 2
 
@@ -826,7 +831,7 @@ def _run_lanes(sysm, modes, omega_k, delta, spp, n_periods, omega_max, integrato
     bad = np.flatnonzero(out["skin_bad"])
     if bad.size and sysm.law == ONE_SIDED:
         if sysm.skin > 0.5 * sysm.L:
-            raise ValueError("displacements exceed half the box; the perturbation is too large")
+            raise LeftBasin("displacements exceed half the box; the perturbation is too large")
         wide = System(sysm.R0, sysm.diam, sysm.L, sysm.pot, sysm.law, 2.0 * sysm.skin)
         again = _run_lanes(wide, modes[bad], omega_k[bad], delta[bad], spp[bad], n_periods,
                            omega_max, integrator, record, lanes, workers, stop_early,

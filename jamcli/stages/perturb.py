@@ -21,7 +21,15 @@ import numpy as np
 
 from ..config import delta_grid, parse_select
 from ..errors import UsageError
-from ..physics.nve import FLAG_REASONS, bisect_delta_c, check_step, flag_reasons, run_batch
+from ..physics.nve import (
+    FLAG_REASONS,
+    LeftBasin,
+    System,
+    bisect_delta_c,
+    check_step,
+    flag_reasons,
+    run_batch,
+)
 from ..physics.potentials import potential_id
 from ..store import Checkpoint, StoreWriter, fingerprint, input_ref, open_store
 from ..tasks import run_tasks
@@ -51,22 +59,19 @@ def one_task(R0, diam, L, pot, c, vectors, rattler, omega, amp, omega_max, delta
     escaped = np.zeros(k * D, bool)
     try:
         res = batch(np.arange(k * D))
-    except ValueError as exc:
-        if "half the box" not in str(exc):
-            raise
+    except LeftBasin:
         # some run left its basin (the perturbation melted the packing): run lanes one by
-        # one and keep the others; the escaped ones are NaN and flagged
+        # one and keep the others; the escaped ones are NaN and flagged (all of them may be)
         parts = []
         for b in range(k * D):
             try:
                 parts.append(batch(np.array([b])))
-            except ValueError:
+            except LeftBasin:
                 escaped[b] = True
                 parts.append(None)
         ref = next((r for r in parts if r is not None), None)
-        if ref is None:
-            raise
-        res = {"nc0": ref["nc0"]}
+        nc0 = ref["nc0"] if ref is not None else System(R0, diam, L, pot, c["contact"]).nc0
+        res = {"nc0": nc0}
         for name in RESULTS:
             res[name] = np.array([np.nan if r is None else r[name][0] for r in parts])
         res["changed"] = np.array([True if r is None else r["changed"][0] for r in parts])
@@ -257,7 +262,7 @@ def run(cfg, modes_path, out, deltac_path=None, force=False, quiet=False):
                                     for k in FLAG_REASONS if k and (reason == k).any()},
                    "refined": int((res["refinements"] > 0).sum()),
                    "escaped": int(escaped.sum()),
-                   "dt_min": float(np.nanmin(res["dt"])),
+                   "dt_min": -worst(-res["dt"].ravel()),
                    "wall_per_task_median": float(np.median(walls))}
         if c["bisect"]:
             err = delta_ca / delta_c[packs] - 1.0
@@ -278,8 +283,10 @@ def run(cfg, modes_path, out, deltac_path=None, force=False, quiet=False):
     skipped = (f", {metrics['absent']} absent (packing, mode) pairs skipped"
                if metrics["absent"] else "")
     line = (f"perturb: {runs} runs ({P} packings × {K} modes × {D} δ{skipped}), n = "
-            f"{c['oscillations']}, {c['contact']}, {c['integrator']}; energy error ≤ "
-            f"{metrics['energy_error']:.1e}{flagged}{refined}; network changed in "
+            f"{c['oscillations']}, {c['contact']}, {c['integrator']}; energy error "
+            + (f"≤ {metrics['energy_error']:.1e}" if np.isfinite(metrics["energy_error"])
+               else "n/a (no run finished)")
+            + f"{flagged}{refined}; network changed in "
             f"{metrics['changed']}")
     if c["bisect"]:
         line += (f"; |δ_c^a/δ_c − 1| median {metrics['delta_ca_error_median']:.1e}, "
