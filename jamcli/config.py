@@ -84,6 +84,8 @@ SCHEMA = {
                     lo=1e-17, hi=1e-6),
         "max_fire_steps": Key(_P.max_fire_steps, "int", "FIRE step limit per minimisation", lo=100,
                               hi=10**9),
+        "max_attempts": Key(_P.max_attempts, "int", "attempts per packing: a failed one restarts "
+                            "from a new random state derived from (seed, attempt)", lo=1, hi=100),
         "workers": Key(0, "int", "worker processes (0: one per core)", lo=0, hi=1024),
     },
     "modes": {
@@ -111,7 +113,8 @@ SCHEMA = {
         "integrator": Key("verlet", "str", "velocity Verlet or a 4th-order symplectic "
                           "composition (bm4 Blanes–Moan, fr4 Forest–Ruth)",
                           choices=("verlet", "bm4", "fr4")),
-        "dt": Key(0.0, "float", "time step [σ√(m/ε)]; 0 chooses it from ω_max and phase_tol",
+        "dt": Key(0.0, "float", "time step [σ√(m/ε)]; 0 chooses it from phase_tol and "
+                  "energy_tol (refined where a run misses energy_tol)",
                   lo=0.0, hi=10.0),
         "phase_tol": Key(0.05, "float", "automatic step: phase error of mode k over the run "
                          "[rad]", lo=1e-8, hi=1.0),

@@ -27,7 +27,7 @@ def protocol_from(c):
     """The physics ``Protocol`` named by the ``pack`` config section."""
     return Protocol(phi_init=c.phi_init, dphi_step=c.dphi_step, dphi_ref=c.dphi_ref,
                     dphi_rtol=c.dphi_rtol, fire_ftol=c.fire_ftol, ftol=c.ftol,
-                    max_fire_steps=c.max_fire_steps)
+                    max_fire_steps=c.max_fire_steps, max_attempts=c.max_attempts)
 
 
 def one_packing(n, dphi, pot, seed, proto):
