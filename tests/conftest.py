@@ -1,6 +1,20 @@
-"""Shared fixtures: a session-wide cache of packings so each one is made once per test run."""
+"""Shared fixtures: a session-wide cache of packings so each one is made once per test run;
+and the hypothesis profiles of the property layer (``tests/test_properties.py``)."""
 
 import pytest
+from hypothesis import HealthCheck, Phase, settings
+
+_SLOW_OK = [HealthCheck.too_slow, HealthCheck.data_too_large, HealthCheck.filter_too_much]
+# ci (default): the same examples on every run, no example database, no deadline (a scene takes
+# ~1 s, more while numba loads its cache) and no shrinking, so a failure is reported at once
+# with the CLI commands of its scene; sized to keep the layer near a minute on 2 shared cores.
+settings.register_profile("ci", max_examples=40, derandomize=True, database=None,
+                          deadline=None, print_blob=True, suppress_health_check=_SLOW_OK,
+                          phases=[Phase.explicit, Phase.generate])
+# long (--hypothesis-profile=long): random, ≥ 2000 examples, shrinking on: it finds more.
+settings.register_profile("long", max_examples=2000, deadline=None, print_blob=True,
+                          suppress_health_check=_SLOW_OK)
+settings.load_profile("ci")
 
 _PACKINGS = {}
 
