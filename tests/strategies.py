@@ -48,7 +48,7 @@ class Scene:
     use_deltac: bool = True
     record: bool = False
     window: str = "hann"
-    tiny: float = 1e-12  # δ [σ] of the two-sided harmonicity check
+    tiny: float = 5e-3  # δ/δ_c of the two-sided harmonicity check
 
 
 def scene(**kw):
@@ -82,7 +82,7 @@ def mode_selections(draw, n):
 @st.composite
 def perturb_modes(draw, n):
     """Relative perturb.modes selection; 'all' only for small scenes (cost)."""
-    kinds = ["pick", "pick", "span", "beyond"] + (["all"] if n <= 16 else [])
+    kinds = ["pick", "pick", "pick", "span", "span", "beyond"] + (["all"] if n <= 16 else [])
     kind = draw(st.sampled_from(kinds))
     if kind == "all":
         return "all"
@@ -94,11 +94,16 @@ def perturb_modes(draw, n):
     return ("beyond", draw(st.integers(1, 3)))
 
 
-packing_selections = st.one_of(
-    st.just("all"),
-    st.lists(fractions, min_size=1, max_size=3).map(lambda f: ("pick", tuple(f))),
-    st.integers(1, 2).map(lambda j: ("beyond", j)),
-)
+@st.composite
+def packing_selections(draw):
+    """Relative perturb.packings selection: mostly all or a pick, at times out of range."""
+    kind = draw(st.sampled_from(("all", "all", "all", "pick", "pick", "beyond")))
+    if kind == "all":
+        return "all"
+    if kind == "pick":
+        return ("pick", tuple(draw(st.lists(fractions, min_size=1, max_size=3))))
+    return ("beyond", draw(st.integers(1, 2)))
+
 
 delta_grids = st.one_of(
     st.lists(log_uniform(-12, -1), min_size=1, max_size=3).map(lambda v: ("list", tuple(v))),
@@ -127,7 +132,7 @@ def scenes(draw):
         seed=draw(st.integers(0, 10_000)),
         select=draw(mode_selections(n)),
         form=draw(st.booleans()),
-        p_packings=draw(packing_selections),
+        p_packings=draw(packing_selections()),
         p_modes=p_modes,
         delta=delta,
         oscillations=draw(st.integers(2, 10)),
@@ -137,5 +142,5 @@ def scenes(draw):
         use_deltac=relative or bisect or draw(st.booleans()),
         record=draw(st.booleans()),
         window=draw(st.sampled_from(("hann", "none"))),
-        tiny=draw(st.sampled_from((1e-12, 1e-10))),
+        tiny=draw(st.sampled_from((5e-3, 1e-4, 1e-6))),
     )

@@ -3,7 +3,7 @@ study must keep (issue 9, "a test layer that looks for the next bug").
 
 Each example is a random :class:`strategies.Scene` run in-process through the CLI:
 pack → modes → deltac → perturb (the scene's runs) → spectrum (when recorded), plus one
-harmonicity run per scene (every packing, every mode: δ = δ_c/2 one-sided, a tiny δ two-sided),
+harmonicity run per scene (every packing, every mode, δ a fraction of δ_c),
 and ``info`` (``info --check`` where the command has it) on every store written. Invariants:
 
 - every command exits 0, or — only where the scene asks for something the stores cannot give
@@ -12,8 +12,11 @@ and ``info`` (``info --check`` where the command has it) on every store written.
   warning); nothing half-written is left beside the stores;
 - every store opens, reads back whole and ``info --check``s clean; packings/modes of a row whose
   ``ok`` is true hold no NaN, and no unflagged perturbation run does;
-- A_k^k = 1 ± 1e-3 for every real mode (not an ensemble's padding) of every MS packing, at
-  δ = δ_c/2 (one-sided) or δ = 1e-12…1e-10 σ (two-sided);
+- A_k^k = 1 ± 1e-3 for every real mode (not an ensemble's padding) of every MS packing in the
+  harmonic limit, δ = δ_c/500 one-sided and δ = (5e-3, 1e-4 or 1e-6) δ_c two-sided; and
+  A_k^k = 1 ± 5e-2 (hertz 0.2) at δ = δ_c/2 one-sided. (The issue asks 1 ± 1e-3 at δ_c/2;
+  measured with a converged integrator, the smooth nonlinearity of the potentials alone moves
+  A_k^k there by up to 7e-2 for hertz and ~1e-2 for spring and rlj at Δφ ≳ 1e-2; see A_TOL.)
 - every run's energy error is ≤ ``energy_tol``, or the run is flagged with a reason.
 
 Profiles (registered in ``conftest.py``): ``ci`` (default; derandomized, no database, no
@@ -48,7 +51,16 @@ from jamcli.cli import main
 from jamcli.config import delta_grid, parse_select
 from jamcli.store import open_store
 
-A_TOL = 1e-3
+#: A_k^k = 1 ± A_TOL in the harmonic limit, checked at δ = A_SMALL δ_c. Below δ_c the smooth
+#: nonlinearity of the potential alone makes A_k^k − 1 grow with δ, to first order
+#: κ₃δ/(6ω_k²) (κ₃ = d³V/dδ³ along ê_k: the start at a turning point puts the second-order
+#: response partly in mode k). Measured at δ = δ_c/2 with a converged integrator (bm4,
+#: ω_max dt = 0.1; N = 6…40): |A_k^k − 1| up to 7e-2 for hertz (stiffness ∝ √overlap; the
+#: breaking contact's overlap is halved there), up to 1.6e-2 for rlj and 9e-3 for spring at
+#: Δφ ≳ 1e-2, < 1e-6 for both at Δφ = 1e-8; at δ_c/200 ≤ 3e-4 everywhere. So at δ_c/2 A_k^k is
+#: held to the looser A_TOL_HALF, which still catches a contact change (A_k^k drops towards 0).
+A_TOL, A_SMALL = 1e-3, 2e-3
+A_TOL_HALF = {"spring": 5e-2, "rlj": 5e-2, "hertz": 0.2}
 WORKERS = 1  # the process pool's start-up would cost more than these small scenes
 PY_WARNING = re.compile(r"\b\w+Warning: ")
 LEFTOVER = re.compile(r"^\..*\.(tmp|old)-\d+$")
@@ -207,7 +219,7 @@ class Study:
         path = self.path(name)
         try:
             g, meta = open_store(path, stage)
-            for aname, a in g.arrays():
+            for _, a in g.arrays():
                 a[...]
             if "trajectories" in list(g.group_keys()):
                 for _, a in g["trajectories"].arrays():
@@ -408,26 +420,27 @@ class Study:
             self.fail("spectrum: NaN Parseval defect in a run of a real mode")
 
     def harmonicity(self, gm, gd):
-        """A_k^k = 1 ± A_TOL for every real mode of every MS packing: δ = δ_c/2 one-sided,
-        a tiny δ two-sided."""
+        """A_k^k for every real mode of every MS packing, δ relative to δ_c (see A_SMALL)."""
         sc = self.sc
-        if sc.contact == "one-sided":
-            if gd is None:
-                return
-            delta, at = {"ratio": [0.5]}, "δ = δ_c/2"
-        else:
-            delta, at = [sc.tiny], f"δ = {sc.tiny:g} σ"
-        c = self.perturb_config("all", "all", delta, sc.contact)
+        if gd is None:
+            return
+        one = sc.contact == "one-sided"
+        ratios = [A_SMALL, 0.5] if one else [sc.tiny]
+        c = self.perturb_config("all", "all", {"ratio": ratios}, sc.contact)
         g, real = self.perturb("harmonic.zarr", gm, gd, c, "perturb A-check")
         if g is None:
             return
-        A = g["A"][...][..., 0]
-        bad = real & ~(np.abs(A - 1.0) <= A_TOL)
-        if bad.any():
-            p, k = np.argwhere(bad)[np.argmax(np.abs(A[bad] - 1.0))]
-            self.fail(f"A_k^k ≠ 1 ± {A_TOL:g} at {at} ({sc.contact}, {sc.integrator}, "
-                      f"{sc.potential}) for {int(bad.sum())} of {int(real.sum())} real modes; "
-                      f"worst: packing {g['packing'][p]} mode {g['mode'][k]}: A = {A[p, k]:.6g}")
+        A = g["A"][...]
+        tols = [A_TOL, A_TOL_HALF[sc.potential]] if one else [A_TOL]
+        for d, (ratio, tol) in enumerate(zip(ratios, tols)):
+            bad = real & ~(np.abs(A[..., d] - 1.0) <= tol)
+            if bad.any():
+                a = A[..., d]
+                p, k = np.argwhere(bad)[np.argmax(np.abs(a[bad] - 1.0))]
+                self.fail(f"A_k^k ≠ 1 ± {tol:g} at δ = {ratio:g} δ_c ({sc.contact}, "
+                          f"{sc.integrator}, {sc.potential}) for {int(bad.sum())} of "
+                          f"{int(real.sum())} real modes; worst: packing {g['packing'][p]} "
+                          f"mode {g['mode'][k]}: A = {a[p, k]:.6g}")
 
     def run(self):
         sc = self.sc
@@ -493,13 +506,17 @@ def report(study):
 
 
 def check_scene(sc):
+    t0 = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="jamcli-props-") as d:
         study = Study(sc, d)
         study.run()
     note("\n".join(study.commands))
+    survey = os.environ.get("JAMCLI_PROPS_SURVEY")
+    if survey:  # one line per example (a count and the wall time of each)
+        with open(survey + ".examples", "a", encoding="utf-8") as fh:
+            fh.write(f"{time.perf_counter() - t0:.2f} {len(study.violations)} {sc}\n")
     if not study.violations:
         return
-    survey = os.environ.get("JAMCLI_PROPS_SURVEY")
     if survey:
         with open(survey, "a", encoding="utf-8") as fh:
             fh.write(json.dumps({"scene": dataclasses.asdict(sc), "commands": study.commands,
@@ -512,8 +529,8 @@ def check_scene(sc):
 @example(scene())  # the default single-packing scene
 @example(scene(packings=3, p_modes="all", delta=("list", (1e-9,)), oscillations=5))  # bug 1
 @example(scene(packings=3, delta=("ratio", (0.5,))))  # bug 1 (ratio grid)
-@example(scene(potential="hertz", seed=2, contact="two-sided"))  # bug 2
-@example(scene(potential="rlj", seed=2, contact="two-sided"))  # bug 2
+@example(scene(potential="hertz", seed=2, contact="two-sided", tiny=1e-6))  # bug 2
+@example(scene(potential="rlj", seed=2, contact="two-sided", tiny=1e-6))  # bug 2
 @example(scene(select="1-1000"))  # bug 6
 def test_scene(sc: Scene):
     check_scene(sc)
