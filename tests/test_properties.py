@@ -532,5 +532,8 @@ def check_scene(sc):
 @example(scene(potential="hertz", seed=2, contact="two-sided", tiny=1e-6))  # bug 2
 @example(scene(potential="rlj", seed=2, contact="two-sided", tiny=1e-6))  # bug 2
 @example(scene(select="1-1000"))  # bug 6
+@example(scene(N=4, dphi=1e-3, packings=2, p_modes=("pick", (0.0, 0.5)),
+               delta=("ratio", (0.5, 2.0)), oscillations=5, record=True))  # spectrum warning
+@pytest.mark.slow
 def test_scene(sc: Scene):
     check_scene(sc)
