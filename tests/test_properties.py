@@ -360,8 +360,10 @@ class Study:
             return {0, 2}, " (two-sided " + self.sc.potential + " may be refused)", real
         return {0}, "", real
 
-    def perturb(self, name, gm, gd, c, what):
+    def perturb(self, name, gm, gd, c, what, may_fail=False):
         allowed, why, real = self.expect_perturb(gm, gd, c)
+        if may_fail and allowed != {2}:  # a scene's own runs may fail on valid input (exit 1)
+            allowed = allowed | {1}
         args = ["perturb", self.path("modes.zarr"), "-q", *sets("perturb", c),
                 "-o", self.path(name)]
         if gd is not None:
@@ -462,7 +464,7 @@ class Study:
                                     resolve_packings(sc.p_packings, gm["ok"].shape[0]),
                                     delta_value(sc.delta), sc.contact, sc.bisect, sc.record)
             g, real = self.perturb("perturb.zarr", gm, gd if sc.use_deltac else None, c,
-                                   "perturb")
+                                   "perturb", may_fail=True)
             if g is not None and sc.record:
                 self.spectrum(real)
         self.harmonicity(gm, gd)
@@ -534,6 +536,17 @@ def check_scene(sc):
 @example(scene(select="1-1000"))  # bug 6
 @example(scene(N=4, dphi=1e-3, packings=2, p_modes=("pick", (0.0, 0.5)),
                delta=("ratio", (0.5, 2.0)), oscillations=5, record=True))  # spectrum warning
+# found by the long profile: the automatic step of fr4 misses A_k^k = 1 ± 1e-3 on short runs
+# (A − 1 has a term −(phase error per period)/4π that the phase_tol criterion does not bound)
+@example(scene(N=11, dphi=1.16e-8, seed=423, integrator="fr4", oscillations=2))
+# found by the long profile: an escaped run (record=true) crashes `spectrum` (1-sample
+# placeholder trajectory); and when every run of a task escapes, `perturb` crashes
+@example(scene(N=17, dphi=5.28e-5, potential="hertz", packings=3, seed=4188, select="13-16",
+               p_packings=("pick", (0.0, 0.745)), p_modes=("pick", (0.0,)),
+               delta=("range", 4.57e-5, 0.0076, 3), oscillations=5, integrator="bm4",
+               use_deltac=False, record=True))
+@example(scene(N=17, dphi=5.28e-5, potential="hertz", seed=4188, select=[13],
+               delta=("list", (0.0076,)), oscillations=5, integrator="bm4"))
 @pytest.mark.slow
 def test_scene(sc: Scene):
     check_scene(sc)
