@@ -44,7 +44,9 @@ import numpy as np
 import pytest
 import yaml
 from click.testing import CliRunner
-from hypothesis import event, example, given, note
+from hypothesis import event as _event
+from hypothesis import example, given, note
+from hypothesis.control import currently_in_test_context
 from strategies import Scene, scene, scenes
 
 from jamcli.cli import main
@@ -67,6 +69,12 @@ LEFTOVER = re.compile(r"^\..*\.(tmp|old)-\d+$")
 #: warning categories Python does not show a user by default
 QUIET_WARNINGS = (DeprecationWarning, PendingDeprecationWarning, ImportWarning, ResourceWarning)
 _CHECK = {}
+
+
+def event(text):
+    """hypothesis.event, also callable outside a test (scripts reuse ``Study``)."""
+    if currently_in_test_context():
+        _event(text)
 
 
 def info_has_check():
