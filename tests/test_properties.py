@@ -440,16 +440,19 @@ class Study:
         g, real = self.perturb("harmonic.zarr", gm, gd, c, "perturb A-check")
         if g is None:
             return
-        A = g["A"][...]
+        A, changed = g["A"][...], g["changed"][...]
         tols = [A_TOL, A_TOL_HALF[sc.potential]] if one else [A_TOL]
         for d, (ratio, tol) in enumerate(zip(ratios, tols)):
-            bad = real & ~(np.abs(A[..., d] - 1.0) <= tol)
+            # with deltac.form false δ_c is the first *breaking* amplitude: a contact may form
+            # below it, so only runs whose network stayed intact are held to harmonicity
+            cells = real if sc.form else real & ~changed[..., d]
+            bad = cells & ~(np.abs(A[..., d] - 1.0) <= tol)
             if bad.any():
                 a = A[..., d]
                 p, k = np.argwhere(bad)[np.argmax(np.abs(a[bad] - 1.0))]
                 self.fail(f"A_k^k ≠ 1 ± {tol:g} at δ = {ratio:g} δ_c ({sc.contact}, "
                           f"{sc.integrator}, {sc.potential}) for {int(bad.sum())} of "
-                          f"{int(real.sum())} real modes; worst: packing {g['packing'][p]} "
+                          f"{int(cells.sum())} real modes; worst: packing {g['packing'][p]} "
                           f"mode {g['mode'][k]}: A = {a[p, k]:.6g}")
 
     def run(self):
