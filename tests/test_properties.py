@@ -16,7 +16,9 @@ and ``info`` (``info --check`` where the command has it) on every store written.
   harmonic limit, δ = δ_c/500 one-sided and δ = (5e-3, 1e-4 or 1e-6) δ_c two-sided; and
   A_k^k = 1 ± 5e-2 (hertz 0.2) at δ = δ_c/2 one-sided. (The issue asks 1 ± 1e-3 at δ_c/2;
   measured with a converged integrator, the smooth nonlinearity of the potentials alone moves
-  A_k^k there by up to 7e-2 for hertz and ~1e-2 for spring and rlj at Δφ ≳ 1e-2; see A_TOL.)
+  A_k^k there by up to 7e-2 for hertz and ~1e-2 for spring and rlj at Δφ ≳ 1e-2; see A_TOL.
+  With ``deltac.form: false`` δ_c only bounds breaking, so only runs whose network stayed
+  intact are held to these);
 - every run's energy error is ≤ ``energy_tol``, or the run is flagged with a reason.
 
 Profiles (registered in ``conftest.py``): ``ci`` (default; derandomized, no database, no
