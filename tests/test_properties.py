@@ -48,8 +48,9 @@ import yaml
 from click.testing import CliRunner
 from hypothesis import event as _event
 from hypothesis import example, given, note
+from hypothesis import strategies as st
 from hypothesis.control import currently_in_test_context
-from strategies import Scene, scene, scenes
+from strategies import INTEGRATORS, Scene, scene, scenes
 
 from jamcli.cli import main
 from jamcli.config import delta_grid, parse_select
@@ -563,3 +564,33 @@ def check_scene(sc):
 @pytest.mark.slow
 def test_scene(sc: Scene):
     check_scene(sc)
+
+
+def harmonic_A(integrator, spp, n):
+    """A_k^k of an exactly harmonic mode integrated at spp steps per period for n periods:
+    q_m = cos(mθ) with cos θ = tr M/2 of the integrator's one-step map (symmetric splittings
+    keep M₁₁ = M₂₂, so q_m is exact), summed as ``physics.nve`` does (trapezoid, mean removed)."""
+    from jamcli.physics.nve import harmonic_propagator
+
+    M = harmonic_propagator(2 * np.pi / spp, integrator)
+    theta = np.arccos(0.5 * (M[0, 0] + M[1, 1]))
+    m = np.arange(n * spp + 1)
+    q, c = np.cos(m * theta), np.cos(2 * np.pi * m / spp)
+    w = np.ones(m.size)
+    w[0] = w[-1] = 0.5
+    W = w.sum()
+    return abs((w * q * c).sum() - (w * q).sum() * (w * c).sum() / W) / (w * c * c).sum()
+
+
+@given(st.sampled_from(INTEGRATORS), st.integers(1, 200), st.floats(1.0, 100.0))
+@example("fr4", 2, 1.17)  # found by test_scene: A − 1 = −1.5e-3 (spp = 14)
+def test_automatic_step_keeps_harmonic_A(integrator, n, ratio):
+    """The automatic step (phase_tol 0.05) keeps A_k^k = 1 ± 1e-3 on an exactly harmonic mode,
+    for any run length n and ω_max/ω_k. Besides the −Φ²/6 of the total phase error Φ (what
+    phase_tol bounds), A − 1 has a first-order term ≈ −φ_T/4π in the phase error per period
+    φ_T, independent of n: it dominates short runs."""
+    from jamcli.physics.nve import steps_per_period
+
+    spp = int(steps_per_period(np.array([1.0]), ratio, n, integrator)[0])
+    A = harmonic_A(integrator, spp, n)
+    assert abs(A - 1) <= A_TOL, f"{integrator} n={n} ω_max/ω={ratio:.3g}: spp={spp}, A={A:.6f}"
