@@ -427,7 +427,10 @@ class Study:
         gp = open_store(self.path("perturb.zarr"), "perturb")[0]
         cells = np.broadcast_to(real[..., None], gp["A"].shape) & ~gp["escaped"][...]
         power, defect = g["power"][...], g["parseval_defect"][...]
-        if np.any(cells & ~np.all(np.isfinite(power) & (power >= 0), axis=-1)):
+        # each packing has its own grid of grid_size[a] frequencies; the rest is padding
+        on_grid = np.arange(power.shape[-1]) < g["grid_size"][...][:, None, None, None]
+        good = np.isfinite(power) & (power >= 0) | ~on_grid
+        if np.any(cells & ~np.all(good, axis=-1)):
             self.fail("spectrum: NaN or negative power in a run of a real mode")
         if np.any(cells & ~np.isfinite(defect)):
             self.fail("spectrum: NaN Parseval defect in a run of a real mode")

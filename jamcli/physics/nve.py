@@ -196,9 +196,38 @@ def check_step(dt, omega_max, integrator="verlet"):
             f"step")
 
 
+def _trapezoid_cos(alpha, M):
+    """Σ_{m=0}^{M} w_m cos(α m), trapezoid weights (½ at both ends), in closed form."""
+    a = math.remainder(alpha, 2.0 * math.pi)
+    h = math.sin(0.5 * a)
+    if abs(h) < 1e-9:  # α ≡ 0 (mod 2π): every term is 1
+        return float(M)
+    full = math.sin(0.5 * (M + 1) * a) * math.cos(0.5 * M * a) / h
+    return full - 0.5 * (1.0 + math.cos(M * a))
+
+
+def harmonic_A(spp, n_periods, integrator="verlet"):
+    """A_k^k (paper Eq. 4, as the kernel sums it) of an exactly harmonic mode integrated at
+    ``spp`` steps per period for ``n_periods`` periods, from the integrator's one-step map.
+
+    A symmetric splitting keeps M₁₁ = M₂₂, so from rest at δ the orbit is q_m = δ cos(θ m)
+    exactly, cos θ = tr M/2; with c_m = cos(x m), x = 2π/spp, every sum of Eq. 4 is a
+    trapezoid sum of cosines: A = |S(θ − x) + S(θ + x)| / (S(0) + S(2x)) (Σ w c = 0 over
+    whole periods). Holds the run-length-independent first-order term −φ_T/4π of the phase
+    error per period φ_T, which dominates short runs, and the −Φ²/6 of the total Φ.
+    """
+    M = harmonic_propagator(2.0 * np.pi / spp, integrator)
+    tr = 0.5 * (M[0, 0] + M[1, 1])
+    if not abs(tr) < 1.0:
+        return math.nan
+    theta, x, m = math.acos(tr), 2.0 * math.pi / spp, int(n_periods * spp)
+    num = _trapezoid_cos(theta - x, m) + _trapezoid_cos(theta + x, m)
+    return abs(num) / (_trapezoid_cos(0.0, m) + _trapezoid_cos(2.0 * x, m))
+
+
 def steps_per_period(omega_k, omega_max, n_periods, integrator="verlet", phase_tol=0.05,
                      energy_tol=1e-2):
-    """(K,) int: smallest even number of steps per period T_k = 2π/ω_k meeting both targets.
+    """(K,) int: smallest even number of steps per period T_k = 2π/ω_k meeting the targets.
 
     With dt = T_k/spp, exact for harmonic modes (``harmonic_errors``):
     (1) the excited mode's phase error over the whole run, n·spp·|θ(ω_k dt) − ω_k dt|, is at
@@ -209,16 +238,21 @@ def steps_per_period(omega_k, omega_max, n_periods, integrator="verlet", phase_t
         for linear dynamics this bounds the energy error however the energy is spread over
         the modes, and keeps dt well inside 2/ω_max. ``run_batch`` passes its
         ``energy_tol`` and checks the measured error (contact changes are not linear).
+    (3) the harmonic A_k^k of the excited mode (``harmonic_A``) is within phase_tol²/6 of 1,
+        the cost (1) promises; on short runs the phase error per period, not the total,
+        sets it.
     spp is even so that half periods (the −δ turning point) fall on the grid.
     """
     om = np.atleast_1d(np.asarray(omega_k, float))
+    a_tol = phase_tol * phase_tol / 6.0
     out = np.empty(om.shape, dtype=np.int64)
     for idx, w in enumerate(om):
         def ok(spp, w=w):
             x = 2.0 * np.pi / spp
             ph, en, st = harmonic_errors(np.array([x, x * omega_max / w]), integrator)
             return bool(st[1] and n_periods * spp * abs(ph[0]) <= phase_tol
-                        and en[1] <= energy_tol)
+                        and en[1] <= energy_tol
+                        and abs(harmonic_A(spp, n_periods, integrator) - 1.0) <= a_tol)
         hi = 2
         while not ok(hi):
             hi *= 2

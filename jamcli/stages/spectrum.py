@@ -40,36 +40,48 @@ def _median(x):
     return float(np.median(x)) if x.size else float("nan")
 
 
-def _one_mode(samples, sdt, amp, omega_k, t_total, om, h, window, c):
+def _one_mode(samples, sdt, amp, omega_k, t_total, om, h, window, c, usable=None):
     """Spectra of the D runs of one (packing, mode) on grid ``om`` and what they show.
 
     samples: D arrays (n_s, N′, 2) of u(t); sdt, amp (D,); omega_k, t_total (nT_k) scalars;
-    h the packing's harmonic lines. Returns power (D, F), fraction, line_contrast, defect (D,)
-    and onset, line_slope, band_merge (scalars, NaN where there is none).
+    h the packing's harmonic lines; usable (D,) bool: runs with a trajectory (an escaped run
+    has none: its entries are NaN and it takes no part in onset, slope or band). Returns
+    power (D, F), fraction, line_contrast, defect (D,) and onset, line_slope, band_merge
+    (scalars, NaN where there is none).
     """
     D = len(samples)
-    pw = np.empty((D, om.size))
-    defect = np.empty(D)
-    for d, s in enumerate(samples):
+    use = np.ones(D, bool) if usable is None else np.asarray(usable, bool)
+    pw = np.full((D, om.size), np.nan)
+    defect = np.full(D, np.nan)
+    frac = np.full(D, np.nan)
+    contrast = np.full(D, np.nan)
+    out = {"power": pw, "fraction": frac, "line_contrast": contrast, "defect": defect,
+           "onset": np.nan, "line_slope": np.nan, "band_merge": np.nan}
+    idx = np.flatnonzero(use)
+    if idx.size == 0:
+        return out
+    for d in idx:
+        s = samples[d]
         pw[d] = sp.power_spectrum(s, sdt[d], om, window=window)
         tot = sp.parseval_total(s, sdt[d], window=window)
         got = np.trapezoid(pw[d], om) if hasattr(np, "trapezoid") else np.trapz(pw[d], om)
         defect[d] = abs(1.0 - got / tot) if tot > 0 else 0.0
+    a, p = amp[idx], pw[idx]
     res = 2 * np.pi / t_total
-    order = np.argsort(amp)
-    frac = sp.power_fraction_at(om, pw, omega_k, _halfwidth(omega_k, h, res))
-    onset = sp.onset_amplitude(amp[order], frac[order], c["drop"])
+    order = np.argsort(a)
+    frac[idx] = sp.power_fraction_at(om, p, omega_k, _halfwidth(omega_k, h, res))
+    onset = sp.onset_amplitude(a[order], frac[idx][order], c["drop"])
     gaps = np.diff(np.unique(np.round(h, 12)))
     hw_lines = min(3.0 * res, 0.5 * gaps.min()) if gaps.size else 3.0 * res
-    contrast = sp.line_contrast(om, pw, h, hw_lines)
+    contrast[idx] = sp.line_contrast(om, p, h, hw_lines)
     found = np.isfinite(onset)
-    merge = sp.band_merge_amplitude(amp, contrast, c["contrast"], after=onset if found else None)
-    slope = np.nan
+    out["band_merge"] = sp.band_merge_amplitude(a, contrast[idx], c["contrast"],
+                                                after=onset if found else None)
     if found:
-        d0 = int(np.flatnonzero(amp >= onset)[0])
-        slope = sp.line_power_slope(om, pw[d0], h, hw_lines, exclude=omega_k)[0]
-    return {"power": pw, "fraction": frac, "line_contrast": contrast, "defect": defect,
-            "onset": onset, "line_slope": slope, "band_merge": merge}
+        d0 = int(np.flatnonzero(a >= onset)[0])
+        out["line_slope"] = sp.line_power_slope(om, p[d0], h, hw_lines, exclude=omega_k)[0]
+    out["onset"] = onset
+    return out
 
 
 def run(cfg, perturb_path, out, reference=None, force=False):
@@ -85,6 +97,7 @@ def run(cfg, perturb_path, out, reference=None, force=False):
     amp = g["amplitude"][...]
     P, K, D = amp.shape
     present = g["present"][...]
+    escaped = g["escaped"][...] & present[:, :, None]  # runs that left the basin: no trajectory
     omega = g["omega"][...]
     harm = g["omega_harmonic"][...]
     omax = g["omega_max"][...]
@@ -115,7 +128,7 @@ def run(cfg, perturb_path, out, reference=None, force=False):
         for k in np.flatnonzero(present[a]):
             samples = [traj[f"p{a}_k{k}_d{d}"][...] for d in range(D)]
             r = _one_mode(samples, sdt[a, k], amp[a, k], omega[a, k], t_total[a, k],
-                          grids[a], lines[a], window, c)
+                          grids[a], lines[a], window, c, usable=~escaped[a, k])
             power[a, k, :, :grids[a].size] = r.pop("power")
             for name, v in r.items():
                 q[name][a, k] = v
@@ -157,7 +170,9 @@ def run(cfg, perturb_path, out, reference=None, force=False):
         if ref_ratio is not None:
             w.array("reference_onset_ratio", ref_ratio, ("packing", "mode"), chunks=onset.shape)
         spacing = [inf["spacing"] for inf in infos]
-        metrics = {"runs": int(present.sum()) * D, "grid_points": int(F),
+        w.array("escaped", escaped, dims, chunks=(1, K, D))
+        metrics = {"runs": int(present.sum()) * D, "escaped": int(escaped.sum()),
+                   "grid_points": int(F),
                    "grid_spacing": max(spacing), "resolved": not unresolved,
                    "unresolved": unresolved[:20], "parseval_defect": worst(defect[present].ravel()),
                    "onset_median": _median(onset),
@@ -173,10 +188,17 @@ def run(cfg, perturb_path, out, reference=None, force=False):
     if unresolved:
         parts.append(f"RUN TOO SHORT to resolve neighbouring lines for {len(unresolved)} "
                      f"mode(s) ({unresolved[0]})")
-    parts.append(f"onset δ = {metrics['onset_median']:.3g} σ"
-                 + (f" = {_median(ratio_dc):.3g} δ_c" if has_dc else ""))
-    if ref_ratio is not None:
+    if metrics["escaped"]:
+        parts.append(f"{metrics['escaped']} escaped run(s) skipped (no trajectory)")
+    if np.isfinite(metrics["onset_median"]):
+        parts.append(f"onset δ = {metrics['onset_median']:.3g} σ"
+                     + (f" = {_median(ratio_dc):.3g} δ_c" if has_dc else ""))
+    elif metrics["escaped"] < metrics["runs"]:
+        parts.append("no onset within the δ grid (the power stays at ω_k)")
+    if ref_ratio is not None and np.isfinite(_median(ref_ratio)):
         parts.append(f"reference/this onset = {_median(ref_ratio):.3g}")
-    parts.append(f"line slope {metrics['line_slope_median']:.2f}")
-    parts.append(f"Parseval defect ≤ {metrics['parseval_defect']:.1e}")
+    if np.isfinite(metrics["line_slope_median"]):
+        parts.append(f"line slope {metrics['line_slope_median']:.2f}")
+    if np.isfinite(metrics["parseval_defect"]):
+        parts.append(f"Parseval defect ≤ {metrics['parseval_defect']:.1e}")
     return "; ".join(parts) + f"; wall {wall:.2f} s → {out}"
