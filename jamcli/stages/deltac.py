@@ -122,7 +122,8 @@ def run(cfg, modes_path, out, force=False, quiet=False):
              f"{'α':>6} {'form first':>10}\n"
              f"  {pk['N']:>6} {pk['dphi']:>8.1e} {summ['mean_delta']:>12.4e} "
              f"{summ['se_delta']:>9.1e} {summ['E_star']:>11.4e} {summ['se_E']:>9.1e} "
-             f"{tail['alpha']:>6.2f} {n_form:>10d}")
+             + (f"{tail['alpha']:>6.2f}" if np.isfinite(tail["alpha"]) else f"{'—':>6}")
+             + f" {n_form:>10d}")
     return (f"deltac: {int(ok_in.sum())}/{M} packings, {K} modes, {int(present.sum())} "
             f"present; ⟨δ_c⟩ = "
             f"{summ['mean_delta']:.3e} σ, E* = {summ['E_star']:.3e} ε, "
