@@ -546,6 +546,10 @@ def check_scene(sc):
 
 @given(scenes())
 @example(scene())  # the default single-packing scene
+# found by the long profile on the merged code: a selection (41) only one packing has gave the
+# other (ok) packing NaN eigen-residual/orthonormality
+@example(scene(N=23, dphi=1e-3, packings=2, seed=0, select="41-41", form=False,
+               p_modes=("pick", (0.0,)), delta=("list", (0.1,)), oscillations=2, bisect=True))
 @example(scene(packings=3, p_modes="all", delta=("list", (1e-9,)), oscillations=5))  # bug 1
 @example(scene(packings=3, delta=("ratio", (0.5,))))  # bug 1 (ratio grid)
 @example(scene(potential="hertz", seed=2, contact="two-sided", tiny=1e-6))  # bug 2

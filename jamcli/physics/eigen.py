@@ -171,17 +171,17 @@ def normal_modes(pos, L, diam, pot, select=None, zero_tol=ZERO_TOL, pairs=None):
     big = np.argmax(np.abs(Y), axis=0)
     Y *= np.where(Y[big, np.arange(Y.shape[1])] < 0.0, -1.0, 1.0)
 
-    if idx.size:
-        res = H @ Y - Y * lam_k
-        out["residual"] = float(np.sqrt((res * res).sum(0)).max() / abs(lam_max))
-        del res
-        t = np.zeros((2 * nb, 2))
-        t[0::2, 0] = t[1::2, 1] = 1.0 / np.sqrt(nb)
-        W = np.hstack([t, Y])
-        G = W.T @ W
-        G[np.diag_indices_from(G)] -= 1.0
-        out["orthonormality"] = float(np.abs(G).max())
-        del G, W
+    # over the selected modes this packing has (none: residual 0, translations alone)
+    res = H @ Y - Y * lam_k
+    out["residual"] = float(np.sqrt((res * res).sum(0)).max(initial=0.0) / abs(lam_max))
+    del res
+    t = np.zeros((2 * nb, 2))
+    t[0::2, 0] = t[1::2, 1] = 1.0 / np.sqrt(nb)
+    W = np.hstack([t, Y])
+    G = W.T @ W
+    G[np.diag_indices_from(G)] -= 1.0
+    out["orthonormality"] = float(np.abs(G).max())
+    del G, W
     sel = mode <= nmodes
     out["eigenvalues"][sel] = lam_k
     with np.errstate(invalid="ignore"):
