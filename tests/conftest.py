@@ -1,6 +1,8 @@
 """Shared fixtures: a session-wide cache of packings so each one is made once per test run;
 and the hypothesis profiles of the property layer (``tests/test_properties.py``)."""
 
+import os
+
 import pytest
 from hypothesis import HealthCheck, Phase, settings
 
@@ -12,7 +14,9 @@ settings.register_profile("ci", max_examples=40, derandomize=True, database=None
                           deadline=None, print_blob=True, suppress_health_check=_SLOW_OK,
                           phases=[Phase.explicit, Phase.generate])
 # long (--hypothesis-profile=long): random, ≥ 2000 examples, shrinking on: it finds more.
-settings.register_profile("long", max_examples=2000, deadline=None, print_blob=True,
+# JAMCLI_LONG_EXAMPLES splits a long run over processes (each with its own --hypothesis-seed).
+settings.register_profile("long", max_examples=int(os.environ.get("JAMCLI_LONG_EXAMPLES", 2000)),
+                          deadline=None, print_blob=True,
                           suppress_health_check=_SLOW_OK)
 settings.load_profile("ci")
 
