@@ -73,6 +73,25 @@ def _translation_reflectors(nb):
     return wx, wy
 
 
+def reduced_matrix(H, nb):
+    """(D′, w_x, w_y): D′ (2N′ − 2, 2N′ − 2) dense = (Q D Q)[2:, 2:], D = H (2N′, 2N′) sparse,
+    Q = R_x R_y the translation reflections (module docstring); O(N′²)."""
+    D = H.toarray()
+    wx, wy = _translation_reflectors(nb)
+    _reflect_update(D, wx)
+    _reflect_update(D, wy)
+    return np.ascontiguousarray(D[2:, 2:]), wx, wy
+
+
+def _orthonormality(Y, nb):
+    """max |WᵀW − I| for W = [t_x, t_y, Y] (Y (2N′, K) the modes, t the unit translations):
+    YᵀY by a symmetric rank-k product (numpy's syrk path, K²·2N′ flops), tᵀY in O(N′K)."""
+    G = Y.T @ Y
+    G[np.diag_indices_from(G)] -= 1.0
+    tY = np.stack([Y[0::2].sum(0), Y[1::2].sum(0)]) / np.sqrt(nb)
+    return float(max(np.abs(G).max(), np.abs(tY).max()))
+
+
 def ms_check(lam_min, lam_max, n_negative, n_zero, zero_tol=ZERO_TOL):
     """(ok, reason) from the lowest eigenvalue and the counts below ∓τλ_max; reason '' if ok."""
     if not np.isfinite(lam_max) or lam_max <= 0.0:
@@ -131,12 +150,7 @@ def normal_modes(pos, L, diam, pot, select=None, zero_tol=ZERO_TOL, pairs=None):
         return out
 
     H, dof = hessian_csr(pos, float(L), diam, pairs[bb], pot, keep=keep)
-    D = H.toarray()
-    wx, wy = _translation_reflectors(nb)
-    _reflect_update(D, wx)
-    _reflect_update(D, wy)
-    Dp = np.ascontiguousarray(D[2:, 2:])
-    del D
+    Dp, wx, wy = reduced_matrix(H, nb)
 
     have = mode[mode <= nmodes]
     top = int(have[-1]) if have.size else 1
@@ -160,10 +174,10 @@ def normal_modes(pos, L, diam, pot, select=None, zero_tol=ZERO_TOL, pairs=None):
     out["ok"], out["reason"] = ms_check(float(lam[0]), lam_max, int((lam < -tau).sum()),
                                         int((np.abs(lam) <= tau).sum()), zero_tol)
 
-    idx = have - 1
+    idx = have - 1  # sorted indices into lam
     lam_k = lam[idx]
     Y = np.zeros((2 * nb, idx.size))
-    Y[2:] = U[:, idx]
+    Y[2:] = U if idx.size == U.shape[1] else U[:, idx]
     del U
     _reflect_vectors(Y, wx)
     _reflect_vectors(Y, wy)
@@ -175,17 +189,10 @@ def normal_modes(pos, L, diam, pot, select=None, zero_tol=ZERO_TOL, pairs=None):
         res = H @ Y - Y * lam_k
         out["residual"] = float(np.sqrt((res * res).sum(0)).max() / abs(lam_max))
         del res
-        t = np.zeros((2 * nb, 2))
-        t[0::2, 0] = t[1::2, 1] = 1.0 / np.sqrt(nb)
-        W = np.hstack([t, Y])
-        G = W.T @ W
-        G[np.diag_indices_from(G)] -= 1.0
-        out["orthonormality"] = float(np.abs(G).max())
-        del G, W
-    sel = mode <= nmodes
-    out["eigenvalues"][sel] = lam_k
+        out["orthonormality"] = _orthonormality(Y, nb)
+    k = idx.size  # the existing modes are a prefix of ``mode``
+    out["eigenvalues"][:k] = lam_k
     with np.errstate(invalid="ignore"):
-        out["omega"][sel] = np.where(lam_k >= 0.0, np.sqrt(np.maximum(lam_k, 0.0)), np.nan)
-    vec = out["vectors"].reshape(K, 2 * n)
-    vec[np.flatnonzero(sel)[:, None], dof[None, :]] = Y.T
+        out["omega"][:k] = np.where(lam_k >= 0.0, np.sqrt(np.maximum(lam_k, 0.0)), np.nan)
+    out["vectors"].reshape(K, 2 * n)[:k, dof] = Y.T
     return out
