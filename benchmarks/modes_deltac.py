@@ -189,7 +189,8 @@ def phase_walls(pos, L, diam, pot, chunks, walls):
     n = Dp.shape[0]
     A = Dp.copy()
     t = time.perf_counter()
-    sla.lapack.dsytrd(A, lower=1, overwrite_a=1)
+    sla.lapack.dsytrd(A, lower=1, overwrite_a=1,
+                      lwork=int(sla.lapack.dsytrd_lwork(n, lower=1)[0]))  # blocked
     t = lap("  dsytrd alone (tridiagonalisation, part of evd)", t)
     A = Dp.copy()
     t = time.perf_counter()

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from jamcli.physics.eigen import ZERO_TOL, ms_check, normal_modes
+from jamcli.physics.eigen import ZERO_TOL, _orthonormality, ms_check, normal_modes, reduced_matrix
 from jamcli.physics.forces import contact_mask
 from jamcli.physics.neighbors import build_pairs
 from jamcli.physics.potentials import SPRING
@@ -138,3 +138,49 @@ def test_empty_backbone():
     pos = np.random.default_rng(0).uniform(0.0, L, size=(12, 2))
     r = normal_modes(pos, L, diam, SPRING)
     assert not r["ok"] and r["n_modes"] == 0 and r["vectors"].shape == (0, 12, 2)
+
+
+def _translations(nb):
+    t = np.zeros((2 * nb, 2))
+    t[0::2, 0] = t[1::2, 1] = 1.0 / np.sqrt(nb)
+    return t
+
+
+def test_orthonormality_equals_brute_force_gram_of_w():
+    """max|WᵀW − I| with W = [t_x, t_y, Y], built explicitly, against the syrk + tᵀY shortcut,
+    for modes with a known defect: leakage ε_t into t_x and a tilt ε_o between two modes."""
+    nb, k = 40, 30
+    rng = np.random.default_rng(3)
+    t = _translations(nb)
+    q, _ = np.linalg.qr(np.hstack([t, rng.standard_normal((2 * nb, k))]))
+    Y = q[:, 2:].copy()
+    Y[:, 5] += 3e-9 * t[:, 0]     # leakage into the x translation
+    Y[:, 7] += 2e-10 * Y[:, 8]    # non-orthogonal pair
+    W = np.hstack([t, Y])
+    G = W.T @ W - np.eye(k + 2)
+    brute = np.abs(G).max()
+    assert brute > 2.9e-9  # the leakage dominates
+    assert _orthonormality(Y, nb) == pytest.approx(brute, rel=1e-6)
+
+
+def test_reduced_matrix_is_explicit_reflection_product(packings):
+    """D′ = (Q D Q)[2:, 2:] with Q = R_x R_y formed as dense matrices; Q e_0 = t_x, Q e_1 = t_y."""
+    from jamcli.physics.hessian import hessian_csr
+    from jamcli.physics.rattlers import find_rattlers
+    p = packings.ms(58, 1e-4)
+    pos, L, d = p["positions"], p["box"], p["diameters"]
+    pairs = build_pairs(pos, d, L, 0.0)
+    touch = contact_mask(pos, L, d, pairs)
+    ratt, _ = find_rattlers(pos.shape[0], pairs, touch)
+    keep = ~ratt
+    bb = touch & keep[pairs[:, 0]] & keep[pairs[:, 1]]
+    H, _ = hessian_csr(pos, L, d, pairs[bb], SPRING, keep=keep)
+    nb = int(keep.sum())
+    Dp, wx, wy = reduced_matrix(H, nb)
+    m = 2 * nb
+    Q = np.eye(m)
+    for w in (wx, wy):
+        Q = Q @ (np.eye(m) - 2.0 * np.outer(w, w) / (w @ w))
+    np.testing.assert_allclose(Q[:, :2], _translations(nb), atol=1e-15)
+    ref = (Q @ H.toarray() @ Q)[2:, 2:]
+    assert np.abs(Dp - ref).max() <= 1e-13 * np.abs(ref).max()

@@ -23,13 +23,17 @@ pushed *negative* by the stress term Σ (V′/r)|δr_⊥|², of relative size ~ 
 λ_1 < −τ λ_max: "negative eigenvalue"; |λ_1| ≤ τ λ_max:
 "extra zero mode".
 
-Solver. All modes: LAPACK divide-and-conquer (``syevd``, scipy driver "evd"). On a 3504 × 3504
-backbone matrix it took 48 s against 69 s for MRRR ("evr") on this shared 2-core machine
-(same load), with orthonormality 9e-15 against 6e-12 for MRRR. With ``select`` (1-based mode
+Solver. All modes: LAPACK divide-and-conquer (``syevd``, scipy driver "evd"). Measured on one
+core (OpenBLAS SkylakeX kernels, D′ of 3662², N = 1920; ``benchmarks/modes_deltac.py
+--solvers``, docs/benchmarks.md §5): evd 7.3 s, MRRR ("evr") 7.3 s with orthonormality 1e-12
+against 8e-15, numpy's syevd 7.3 s, "evx"/"ev" (both QR iteration with all modes) 48 s;
+LAPACK's two-stage drivers (``dsyevd_2stage``, 2.1 s for eigenvalues only, not wrapped by scipy)
+refuse eigenvectors. Of evd's 7.3 s the Householder tridiagonalisation (``sytrd``, half
+memory-bound symmetric matrix-vector products) is 3.3 s. With ``select`` (1-based mode
 numbers) whose largest entry is at most ``SUBSET_FRACTION`` of the modes, MRRR computes only
-modes 1 … max(select) (``subset_by_index``; the Householder tridiagonalisation is the common
-cost). Mode 1 is always computed, so the MS check is the same for every selection. λ_max comes
-from the solve when the top mode is computed, else from sparse Lanczos (``eigsh``) on D.
+modes 1 … max(select) (``subset_by_index``; the tridiagonalisation is the common cost). Mode 1 is
+always computed, so the MS check is the same for every selection. λ_max comes from the solve
+when the top mode is computed, else from sparse Lanczos (``eigsh``) on D.
 """
 
 import numpy as np

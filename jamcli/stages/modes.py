@@ -30,6 +30,11 @@ from ..store import Checkpoint, StoreWriter, fingerprint, input_ref, open_store
 from ..tasks import run_tasks
 from .common import copy_packings, read_packings, worst
 
+#: modes per chunk of the stored ``vectors`` (1, VECTOR_CHUNK, N, 2): one file per mode made
+#: writing N = 1920 (3662 files) take longer than reading; 16 matches perturb's MODES_PER_TASK
+#: (see docs/benchmarks.md, modes section, for the measured write and read times).
+VECTOR_CHUNK = 16
+
 
 def one_packing(pos, L, diam, pot, select, zero_tol):
     """Normal modes of one packing as a dict of arrays (see ``physics.eigen.normal_modes``)."""
@@ -99,7 +104,7 @@ def run(cfg, pack_path, out, force=False, quiet=False):
                                                  "lambda_max", "wall")}
         ok = np.zeros(M, bool)
         vec = w.create("vectors", (M, K, N, 2), "f8", ("packing", "mode", "particle", "xy"),
-                       chunks=(1, 1, N, 2), fill_value=0.0)
+                       chunks=(1, VECTOR_CHUNK, N, 2), fill_value=0.0)
         for m in todo:
             r = ckpt.load(f"packing-{m}")
             k = r["mode"].size
