@@ -30,9 +30,10 @@ from ..store import Checkpoint, StoreWriter, fingerprint, input_ref, open_store
 from ..tasks import run_tasks
 from .common import copy_packings, read_packings, worst
 
-#: modes per chunk of the stored ``vectors`` (1, VECTOR_CHUNK, N, 2): one file per mode made
-#: writing N = 1920 (3662 files) take longer than reading; 16 matches perturb's MODES_PER_TASK
-#: (see docs/benchmarks.md, modes section, for the measured write and read times).
+#: modes per chunk of the stored ``vectors`` (1, VECTOR_CHUNK, N, 2). One mode per chunk
+#: (3662 files at N = 1920) took 3.2 s to write against 0.49 s for 16 (one core); reading a
+#: single mode then decodes 16 (0.3 s against 0.19 s for every 16th mode of N = 1920), and 16
+#: is perturb's MODES_PER_TASK. docs/benchmarks.md §5.
 VECTOR_CHUNK = 16
 
 
