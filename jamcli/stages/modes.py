@@ -30,6 +30,12 @@ from ..store import Checkpoint, StoreWriter, fingerprint, input_ref, open_store
 from ..tasks import run_tasks
 from .common import copy_packings, read_packings, worst
 
+#: modes per chunk of the stored ``vectors`` (1, VECTOR_CHUNK, N, 2). One mode per chunk
+#: (3662 files at N = 1920) took 3.2 s to write against 0.49 s for 16 (one core); reading a
+#: single mode then decodes 16 (0.3 s against 0.19 s for every 16th mode of N = 1920), and 16
+#: is perturb's MODES_PER_TASK. docs/benchmarks.md §5.
+VECTOR_CHUNK = 16
+
 
 def one_packing(pos, L, diam, pot, select, zero_tol):
     """Normal modes of one packing as a dict of arrays (see ``physics.eigen.normal_modes``)."""
@@ -99,7 +105,7 @@ def run(cfg, pack_path, out, force=False, quiet=False):
                                                  "lambda_max", "wall")}
         ok = np.zeros(M, bool)
         vec = w.create("vectors", (M, K, N, 2), "f8", ("packing", "mode", "particle", "xy"),
-                       chunks=(1, 1, N, 2), fill_value=0.0)
+                       chunks=(1, VECTOR_CHUNK, N, 2), fill_value=0.0)
         for m in todo:
             r = ckpt.load(f"packing-{m}")
             k = r["mode"].size
