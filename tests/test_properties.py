@@ -13,10 +13,9 @@ and ``info`` (``info --check`` where the command has it) on every store written.
 - every store opens, reads back whole and ``info --check``s clean; packings/modes of a row whose
   ``ok`` is true hold no NaN, and no unflagged perturbation run does;
 - A_k^k = 1 ± 1e-3 for every real mode (not an ensemble's padding) of every MS packing in the
-  harmonic limit, δ = δ_c/500 one-sided and δ = (5e-3, 1e-4 or 1e-6) δ_c two-sided; and
-  A_k^k = 1 ± 5e-2 (hertz: finite only) at δ = δ_c/2 one-sided. (The issue asks 1 ± 1e-3 at δ_c/2;
-  measured with a converged integrator, the smooth nonlinearity of the potentials alone moves
-  A_k^k there by up to 7e-2 for hertz and ~1e-2 for spring and rlj at Δφ ≳ 1e-2; see A_TOL.
+  harmonic limit, δ = 1e-5 δ_c (two-sided: 1e-5 or 1e-6 δ_c); and a finite A_k^k at δ = δ_c/2
+  one-sided. (The issue asks 1 ± 1e-3 at δ_c/2; the smooth nonlinearity of the potentials
+  alone moves A_k^k there by κ₃δ/(6ω²) — up to 0.35 for a soft rlj mode — see A_TOL.
   With ``deltac.form: false`` δ_c only bounds breaking, so only runs whose network stayed
   intact are held to these);
 - every run's energy error is ≤ ``energy_tol``, or the run is flagged with a reason.
@@ -58,19 +57,17 @@ from jamcli.config import delta_grid, parse_select
 from jamcli.store import open_store
 
 #: A_k^k = 1 ± A_TOL in the harmonic limit, checked at δ = A_SMALL δ_c. Below δ_c the smooth
-#: nonlinearity of the potential alone makes A_k^k − 1 grow with δ, to first order
-#: κ₃δ/(6ω_k²) (κ₃ = d³V/dδ³ along ê_k: the start at a turning point puts the second-order
-#: response partly in mode k). Measured at δ = δ_c/2 with a converged integrator (bm4,
-#: ω_max dt = 0.1; N = 6…40): |A_k^k − 1| up to 7e-2 for hertz (stiffness ∝ √overlap; the
-#: breaking contact's overlap is halved there), up to 1.6e-2 for rlj and 9e-3 for spring at
-#: Δφ ≳ 1e-2, < 1e-6 for both at Δφ = 1e-8; at δ_c/200 ≤ 3e-4 everywhere. So at δ_c/2 A_k^k is
-#: held to the looser A_TOL_HALF, which still catches a contact change (A_k^k drops towards 0).
-A_TOL, A_SMALL = 1e-3, 2e-3
-#: Hertz has no bound at δ_c/2: its frequency depends on amplitude at first order in δ/overlap,
-#: so over n periods the phase drifts by ~2πn·Δω/ω and A_k^k falls with n (long profile: N = 6,
-#: Δφ = 1e-3, seed 15, n = 10, mode 4: A = 0.787 with the network intact); there only a
-#: finite A_k^k is required, and the harmonic limit at δ_c/500 is held to A_TOL as for all.
-A_TOL_HALF = {"spring": 5e-2, "rlj": 5e-2, "hertz": math.inf}
+#: nonlinearity of the potential (and the geometry) alone makes A_k^k − 1 grow linearly with δ,
+#: to first order κ₃δ/(6ω_k²) (κ₃ = d³V/dδ³ along ê_k: the start at a turning point puts the
+#: second-order response partly in mode k), so the bound is set by κ₃δ/ω², not by δ/δ_c: the
+#: long profile found a soft mode (rlj, N = 23, Δφ = 6.5e-3, seed 462, packing 2, mode 1,
+#: δ_c = 0.04σ) with A − 1 = 1.39e-3 at δ_c/500 and 1.39e-4 at δ_c/5000, the same for verlet
+#: and bm4 and for n = 2 and 20 — physics, not the integrator. Hence A_SMALL = 1e-5, and at
+#: δ = δ_c/2 only a finite A_k^k is required (Hertz there also drifts in phase, its frequency
+#: depending on amplitude at first order: N = 6, Δφ = 1e-3, seed 15, n = 10, mode 4: A = 0.787
+#: with the network intact).
+A_TOL, A_SMALL = 1e-3, 1e-5
+A_TOL_HALF = math.inf
 WORKERS = 1  # the process pool's start-up would cost more than these small scenes
 PY_WARNING = re.compile(r"\b\w+Warning: ")
 LEFTOVER = re.compile(r"^\..*\.(tmp|old)-\d+$")
@@ -446,13 +443,13 @@ class Study:
         if gd is None:
             return
         one = sc.contact == "one-sided"
-        ratios = [A_SMALL, 0.5] if one else [sc.tiny]
+        ratios = [A_SMALL, 0.5] if one else [min(sc.tiny, A_SMALL)]
         c = self.perturb_config("all", "all", {"ratio": ratios}, sc.contact)
         g, real = self.perturb("harmonic.zarr", gm, gd, c, "perturb A-check")
         if g is None:
             return
         A, changed = g["A"][...], g["changed"][...]
-        tols = [A_TOL, A_TOL_HALF[sc.potential]] if one else [A_TOL]
+        tols = [A_TOL, A_TOL_HALF] if one else [A_TOL]
         for d, (ratio, tol) in enumerate(zip(ratios, tols)):
             # with deltac.form false δ_c is the first *breaking* amplitude: a contact may form
             # below it, so only runs whose network stayed intact are held to harmonicity
@@ -551,9 +548,12 @@ def check_scene(sc):
 
 @given(scenes())
 @example(scene())  # the default single-packing scene
-# found by the long profile: Hertz at δ_c/2 drifts in phase (A = 0.787 at n = 10, network intact)
+# found by the long profile: Hertz at δ_c/2 drifts in phase (A = 0.787 at n = 10, network intact);
+# a soft rlj mode has A − 1 = 1.4e-3 at δ_c/500 (κ₃δ/6ω², linear in δ)
 @example(scene(N=6, dphi=1e-3, potential="hertz", seed=15, form=False, p_modes="all",
                delta=("ratio", (0.5,)), oscillations=10))
+@example(scene(N=23, dphi=6.46e-3, potential="rlj", packings=3, seed=462, form=False,
+               p_modes=("pick", (0.0,)), delta=("ratio", (0.5,)), oscillations=2))
 # found by the long profile on the merged code: a selection (41) only one packing has gave the
 # other (ok) packing NaN eigen-residual/orthonormality
 @example(scene(N=23, dphi=1e-3, packings=2, seed=0, select="41-41", form=False,
