@@ -358,8 +358,10 @@ class Study:
         if np.setdiff1d(want, stored).size:
             return {2}, " (modes not in the store)", None
         real = want[None, :] <= nm[packs][:, None]  # (P, K): not an ensemble's padding
-        if not real.any():
-            return {0, 2}, " (only padded modes)", real
+        if c["modes"] == "all":  # `all`: the modes the chosen packings have
+            want, real = want[real.any(axis=0)], real[:, real.any(axis=0)]
+        elif not real.any(axis=0).all():
+            return {2}, " (a chosen mode exists in none of the chosen packings)", None
         kind, grid = delta_grid(c["delta"])
         if kind != "absolute":
             dc = gd["delta_c"][...][packs][:, np.searchsorted(gd["mode"][...], want)]
@@ -549,11 +551,14 @@ def check_scene(sc):
 @given(scenes())
 @example(scene())  # the default single-packing scene
 # found by the long profile: Hertz at δ_c/2 drifts in phase (A = 0.787 at n = 10, network intact);
-# a soft rlj mode has A − 1 = 1.4e-3 at δ_c/500 (κ₃δ/6ω², linear in δ)
+# a soft rlj mode has A − 1 = 1.4e-3 at δ_c/500 (κ₃δ/6ω², linear in δ); `perturb.modes: all`
+# with a packing chosen that lacks the store's top modes (it meant: the modes it has)
 @example(scene(N=6, dphi=1e-3, potential="hertz", seed=15, form=False, p_modes="all",
                delta=("ratio", (0.5,)), oscillations=10))
 @example(scene(N=23, dphi=6.46e-3, potential="rlj", packings=3, seed=462, form=False,
                p_modes=("pick", (0.0,)), delta=("ratio", (0.5,)), oscillations=2))
+@example(scene(N=14, dphi=1e-2, packings=2, seed=3, form=False, p_packings=("pick", (0.0,)),
+               p_modes="all", delta=("ratio", (0.5,)), oscillations=2))
 # found by the long profile on the merged code: a selection (41) only one packing has gave the
 # other (ok) packing NaN eigen-residual/orthonormality
 @example(scene(N=23, dphi=1e-3, packings=2, seed=0, select="41-41", form=False,

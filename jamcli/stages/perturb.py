@@ -136,6 +136,8 @@ def run(cfg, modes_path, out, deltac_path=None, force=False, quiet=False):
     col = np.searchsorted(stored, want)
     present = g["present"][...][np.ix_(packs, col)]  # (P, K): the mode exists in the packing
     held = present.any(axis=0)
+    if c["modes"] == "all":  # all the modes the chosen packings have, not the others' padding
+        want, col, present, held = want[held], col[held], present[:, held], held[held]
     if not held.all():
         counts = np.unique(g["n_modes"][...][packs])
         have = f"{counts[0]}" if counts.size == 1 else f"{counts[0]} to {counts[-1]}"
