@@ -287,3 +287,20 @@ def test_statistics_recover_synthetic_exponents():
     assert abs(t["alpha"] + 2.5) < 0.05
     one = st.ensemble_mean(np.array([[1.0, 2.0, 3.0, np.inf]]))
     assert one["mean"] == 2.0 and one["se_over"] == "modes"
+
+
+@pytest.mark.parametrize("values", [[0.15633867228235654, 0.15633867228235657], [2.0, 2.0],
+                                    [1e-300, 1e-300]])
+def test_log_histogram_of_values_equal_to_rounding(values):
+    """Values one ulp apart (identical packings) still give finite bins that hold them all."""
+    import warnings
+
+    from jamcli.physics import statistics as st
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        h = st.log_histogram(np.array(values), bins=24)
+    assert np.all(np.diff(h["edges"]) > 0) and h["counts"].sum() == len(values)
+    assert np.all(np.isfinite(h["density"]))
+    assert (h["density"] * np.diff(h["edges"])).sum() == pytest.approx(1.0, rel=1e-9)
+    with pytest.raises(ValueError, match="increase"):
+        st.log_histogram(np.array(values), bins=np.array([1.0, 1.0, 2.0]))

@@ -568,6 +568,10 @@ def check_scene(sc):
 @example(scene(potential="hertz", seed=2, contact="two-sided", tiny=1e-6))  # bug 2
 @example(scene(potential="rlj", seed=2, contact="two-sided", tiny=1e-6))  # bug 2
 @example(scene(select="1-1000"))  # bug 6
+# found by the long profile: two packings whose δ_c agree to one ulp gave zero-width histogram
+# bins (0/0 warning from `deltac`)
+@example(scene(N=4, dphi=0.0794, potential="rlj", packings=2, seed=4, select="1-1", form=False,
+               p_modes=("pick", (0.0,)), delta=("list", (1e-12,)), oscillations=2, bisect=True))
 @example(scene(N=4, dphi=1e-3, packings=2, p_modes=("pick", (0.0, 0.5)),
                delta=("ratio", (0.5, 2.0)), oscillations=5, record=True))  # spectrum warning
 # found by the long profile: the automatic step of fr4 misses A_k^k = 1 ± 1e-3 on short runs

@@ -66,13 +66,15 @@ def log_histogram(values, bins=40, range=None):
         if v.size == 0 and range is None:
             raise ValueError("no positive finite values to bin and no range given")
         lo, hi = (v.min(), v.max()) if range is None else range
-        if hi <= lo:
-            hi = lo * (1.0 + 1e-12) + 1e-300
+        if hi <= lo * (1.0 + 1e-9):  # one value to rounding: bins of relative width ~1e-6/B
+            lo, hi = lo * (1.0 - 1e-6), hi * (1.0 + 1e-6)
         edges = np.geomspace(lo, hi, int(bins) + 1)
     else:
         edges = np.asarray(bins, dtype=np.float64)
-    counts, _ = np.histogram(v, bins=edges)
     widths = np.diff(edges)
+    if not np.all(widths > 0.0):
+        raise ValueError("histogram edges must increase strictly")
+    counts, _ = np.histogram(v, bins=edges)
     density = counts / (max(v.size, 1) * widths)
     return dict(edges=edges, centers=np.sqrt(edges[:-1] * edges[1:]), density=density,
                 counts=counts, n=int(v.size))
