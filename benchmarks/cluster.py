@@ -313,7 +313,7 @@ def modes_once(which, d):
     and the median task wall [s]."""
     import importlib.util
 
-    from jamcli.stages import modes
+    from jamcli.stages import modes, runner
     from jamcli.store import open_store
 
     if which == "old":
@@ -324,7 +324,7 @@ def modes_once(which, d):
         spec = importlib.util.spec_from_file_location("old_tasks", f)
         old = importlib.util.module_from_spec(spec)
         spec.loader.exec_module(old)
-        modes.run_tasks = old.run_tasks
+        runner.run_tasks = old.run_tasks  # the stage runner calls run_tasks
     cfg = config.load(None, ["modes.workers=2"])
     t0 = time.perf_counter()
     modes.run(cfg, f"{d}/pack.zarr", f"{d}/modes.zarr", force=True, quiet=True)

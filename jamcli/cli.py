@@ -156,57 +156,76 @@ def main():
     """
 
 
-@main.command()
-@_stage_options()
-@CLUSTER
-def pack(config_path, sets, out, force, quiet):
+def _run_stage(name, cfg, stores, out, force, quiet, **extra):
+    """Run stage ``name`` (its module imported now) on its input ``stores``; its summary."""
+    import importlib
+
+    stage = importlib.import_module(f"{__package__}.stages.{name}")
+    return stage.run(cfg, *stores, out, force=force, quiet=quiet, **extra)
+
+
+def stage_command(name, *stores, options=(), passes=(), cluster=True, check=None, then=None):
+    """Decorator making the command of stage ``name`` from a function that holds its help.
+
+    ``stores``: names of its input store arguments; ``options``: its own click options, those
+    named in ``passes`` go to the stage's ``run`` by keyword (and are inputs the output must
+    not overwrite); then the options every stage shares and, with ``cluster``, --scheduler.
+    ``check(params)`` runs after the output check, ``then(params)`` after the stage.
+    """
+    def make(f):
+        def command(config_path, sets, out, force, quiet, **params):
+            paths = [params[s] for s in stores]
+            extra = {k: params[k] for k in passes}
+            cfg = _load(name, config_path, sets, upstream=paths[0] if paths else None)
+            _check_out(out, force, *paths, *extra.values())
+            params["out"] = out
+            if check:
+                check(params)
+            _say(_run_stage(name, cfg, paths, out, force, quiet, **extra))
+            if then:
+                then(params)
+
+        command.__name__, command.__doc__ = f.__name__, f.__doc__
+        if cluster:
+            command = CLUSTER(command)
+        command = _stage_options()(command)
+        for opt in reversed(options):
+            command = opt(command)
+        for arg in reversed(stores):
+            command = click.argument(arg, type=click.Path())(command)
+        return main.command(name)(command)
+
+    return make
+
+
+@stage_command("pack")
+def pack():
     """Make MS bidisperse disk packings at φ = φ_J + Δφ.
 
     Config section `pack`: N (disks), dphi (Δφ, dimensionless, 0 < Δφ ≤ 0.1), potential
     (spring | hertz | rlj), packings (ensemble size M), seed (first seed), tolerances
     ftol / fire_ftol (largest force, ε/σ). See `jamcli config --help`.
     """
-    from .stages import pack as stage
-
-    cfg = _load("pack", config_path, sets)
-    _check_out(out, force)
-    _say(stage.run(cfg, out, force=force, quiet=quiet))
 
 
-@main.command()
-@click.argument("pack_store", type=click.Path())
-@_stage_options()
-@CLUSTER
-def modes(pack_store, config_path, sets, out, force, quiet):
+@stage_command("modes", "pack_store")
+def modes():
     """Eigenfrequencies ω_k [√(ε/m)/σ] and unit eigenmodes ê_k of the packings in PACK_STORE.
 
     Rattlers (< 3 contacts) are removed iteratively; the dynamical matrix is the analytic
     Hessian [ε/σ²] (unit masses) with the two translations projected out. Config section
     `modes`: select (all | [k, …] | 'a-b', 1-based from the lowest ω), zero_tol.
     """
-    from .stages import modes as stage
-
-    cfg = _load("modes", config_path, sets, upstream=pack_store)
-    _check_out(out, force, pack_store)
-    _say(stage.run(cfg, pack_store, out, force=force, quiet=quiet))
 
 
-@main.command()
-@click.argument("modes_store", type=click.Path())
-@_stage_options()
-@CLUSTER
-def deltac(modes_store, config_path, sets, out, force, quiet):
+@stage_command("deltac", "modes_store")
+def deltac():
     """Critical amplitudes δ_c(k) [σ] of the modes in MODES_STORE, and their statistics.
 
     δ_break: first existing contact to break along ±ê_k (Eq. 3, cancellation-free);
     δ_form: first new contact to form; δ_c the smaller; energy_c = ½ω_k²δ_c² [ε].
     Config section `deltac`: form (search new contacts), bins (log bins of P(δ_c)).
     """
-    from .stages import deltac as stage
-
-    cfg = _load("deltac", config_path, sets, upstream=modes_store)
-    _check_out(out, force, modes_store)
-    _say(stage.run(cfg, modes_store, out, force=force, quiet=quiet))
 
 
 @main.command()
@@ -224,13 +243,11 @@ def scaling(deltac_stores, out, force):
     _say(stage.run(deltac_stores, out, force=force))
 
 
-@main.command()
-@click.argument("modes_store", type=click.Path())
-@click.option("--deltac", "deltac_store", type=click.Path(),
-              help="deltac store of MODES_STORE: needed for δ grids relative to δ_c and bisect.")
-@_stage_options()
-@CLUSTER
-def perturb(modes_store, deltac_store, config_path, sets, out, force, quiet):
+@stage_command("perturb", "modes_store", passes=("deltac_path",), options=(
+    click.option("--deltac", "deltac_path", type=click.Path(),
+                 help="deltac store of MODES_STORE: needed for δ grids relative to δ_c and "
+                      "bisect."),))
+def perturb():
     """Constant-energy runs from R⁰ + δ ê_k [σ]: harmonicity A_k^k, contact changes, δ_c^a.
 
     Config section `perturb`: packings, modes, delta (list [σ] | {from, to, num} |
@@ -238,39 +255,36 @@ def perturb(modes_store, deltac_store, config_path, sets, out, force, quiet):
     (one-sided | two-sided), integrator (verlet | bm4 | fr4), dt [σ√(m/ε)] (0 = automatic),
     bisect, record. Time in σ√(m/ε).
     """
-    from .stages import perturb as stage
-
-    cfg = _load("perturb", config_path, sets, upstream=modes_store)
-    _check_out(out, force, modes_store, deltac_store)
-    _say(stage.run(cfg, modes_store, out, deltac_path=deltac_store, force=force, quiet=quiet))
 
 
-@main.command()
-@click.argument("perturb_store", type=click.Path())
-@click.option("--reference", "reference", type=click.Path(),
-              help="Another spectrum store of the same modes (e.g. two-sided contacts): "
-                   "stores the ratio of its onset amplitude to this one's.")
-@click.option("--png", type=click.Path(),
-              help="Also draw log10|R(ω)|² over (log10 δ, ω) (needs the `plot` extra).")
-@_stage_options()
-def spectrum(perturb_store, reference, png, config_path, sets, out, force, quiet):
+def _spectrum_png(p):
+    """``spectrum --png``: refuse a figure path that would clash with the stores."""
+    if p["png"]:
+        _check_png(p["png"], [p["perturb_store"], p["out"]]
+                   + ([p["reference"]] if p["reference"] else []))
+
+
+def _draw_spectrum(p):
+    if p["png"]:
+        from .figures import draw
+
+        _say(draw([p["out"]], p["png"]))
+
+
+@stage_command("spectrum", "perturb_store", passes=("reference",), cluster=False,
+               check=_spectrum_png, then=_draw_spectrum, options=(
+    click.option("--reference", "reference", type=click.Path(),
+                 help="Another spectrum store of the same modes (e.g. two-sided contacts): "
+                      "stores the ratio of its onset amplitude to this one's."),
+    click.option("--png", type=click.Path(),
+                 help="Also draw log10|R(ω)|² over (log10 δ, ω) (needs the `plot` extra).")))
+def spectrum():
     """Power spectra |R(ω)|² [σ⁴m/ε] of the runs recorded in PERTURB_STORE, ω in √(ε/m)/σ.
 
     Config section `spectrum`: window (hann | none), oversample (grid points per 2π/(nT_k)),
     drop (onset threshold on the power fraction at ω_k), contrast (band threshold, decades).
     (The spectra take seconds and draw no progress bar; -q is accepted like every stage's.)
     """
-    from .stages import spectrum as stage
-
-    cfg = _load("spectrum", config_path, sets, upstream=perturb_store)
-    _check_out(out, force, perturb_store, reference)
-    if png:
-        _check_png(png, [perturb_store, out] + ([reference] if reference else []))
-    _say(stage.run(cfg, perturb_store, out, reference=reference, force=force))
-    if png:
-        from .figures import draw
-
-        _say(draw([out], png))
 
 
 def _check_png(png, stores):
@@ -310,8 +324,6 @@ PIPELINE = (("pack", None), ("modes", "pack"), ("deltac", "modes"), ("perturb", 
 
 def _check_chain(scene, wanted, cfg):
     """Refuse a scene whose stages cannot run in a chain (before anything runs)."""
-    from . import config
-
     names = [n for n, _ in PIPELINE]
     if not wanted:
         raise UsageError(f"{scene} names no stage ({', '.join(names)})")
@@ -321,7 +333,7 @@ def _check_chain(scene, wanted, cfg):
                              f"section for; add `{upstream}:` (an empty section takes the "
                              "defaults)")
     if "perturb" in wanted and "deltac" not in wanted:
-        kind, _ = config.delta_grid(cfg.perturb.delta)
+        kind = cfg.perturb.delta.kind
         if kind != "absolute" or cfg.perturb.bisect:
             why = "bisect" if cfg.perturb.bisect else f"a {kind} δ grid"
             raise UsageError(f"{scene}: `perturb` with {why} needs δ_c from `deltac`, which "
@@ -376,23 +388,11 @@ def run(scene, outdir, sets, force, quiet):
 
 
 def _run_chain(cfg, chain, force, quiet):
-    from .stages import deltac as deltac_stage
-    from .stages import modes as modes_stage
-    from .stages import pack as pack_stage
-    from .stages import perturb as perturb_stage
-    from .stages import spectrum as spectrum_stage
-
     done = {}
-    runners = {
-        "pack": lambda out, up: pack_stage.run(cfg, out, force=force, quiet=quiet),
-        "modes": lambda out, up: modes_stage.run(cfg, up, out, force=force, quiet=quiet),
-        "deltac": lambda out, up: deltac_stage.run(cfg, up, out, force=force, quiet=quiet),
-        "perturb": lambda out, up: perturb_stage.run(cfg, up, out, deltac_path=done.get(
-            "deltac"), force=force, quiet=quiet),
-        "spectrum": lambda out, up: spectrum_stage.run(cfg, up, out, force=force),
-    }
     for name, upstream, out in chain:
-        _say(runners[name](str(out), done.get(upstream)))
+        extra = {"deltac_path": done.get("deltac")} if name == "perturb" else {}
+        stores = [done[upstream]] if upstream else []
+        _say(_run_stage(name, cfg, stores, str(out), force, quiet, **extra))
         done[name] = str(out)
     outputs = list(done.values())
     last = chain[-1][0]

@@ -3,18 +3,24 @@
 A scene is a mapping with one section per stage (``pack:``, ``modes:``, …). Precedence:
 built-in defaults < YAML file < ``--set section.key=value`` (value parsed as YAML). Every
 problem is reported at once with its key path; unknown keys name the closest valid key.
-Stages receive a frozen ``Config``.
+Stages receive a frozen ``Config``: one typed, parsed, frozen section per stage
+(``cfg.perturb.delta`` is a ``DeltaGrid``, ``cfg.modes.select`` an index array or None for all),
+and each section's ``raw`` values as the scene gave them (the store's provenance). The names
+of choices come from the physics registries.
 """
 
 import difflib
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field, make_dataclass
 from types import MappingProxyType
+from typing import NamedTuple
 
 import numpy as np
 import yaml
 
 from .errors import ConfigError
+from .physics.nve import CONTACTS, INTEGRATORS
+from .physics.potentials import POTENTIALS
 from .physics.settings import Protocol
 
 _P = Protocol()
@@ -68,7 +74,7 @@ SCHEMA = {
         "dphi": Key(1e-5, "float", "compression above jamming Δφ = φ − φ_J (at most 0.1: "
                     "the paper's range, as far as packings come out MS; φ ≈ φ_J + Δφ ≈ 0.94 "
                     "there)", lo=0, hi=DPHI_MAX, lo_open=True),
-        "potential": Key("spring", "str", "pair potential", choices=("spring", "hertz", "rlj")),
+        "potential": Key("spring", "str", "pair potential", choices=tuple(POTENTIALS)),
         "packings": Key(1, "int", "ensemble size M (seeds seed … seed+M−1)", lo=1, hi=1_000_000),
         "seed": Key(0, "int", "seed of the first packing", lo=0, hi=2**63 - 1),
         "phi_init": Key(_P.phi_init, "float", "packing fraction of the random initial state",
@@ -108,11 +114,10 @@ SCHEMA = {
                      "{ratio: [...]} (δ/δ_c) or {offset: [...]} (δ − δ_c [σ])"),
         "oscillations": Key(100, "int", "run length n in periods T_k = 2π/ω_k", lo=1,
                             hi=10**7),
-        "contact": Key("one-sided", "str", "contact law",
-                       choices=("one-sided", "two-sided")),
+        "contact": Key("one-sided", "str", "contact law", choices=tuple(CONTACTS)),
         "integrator": Key("verlet", "str", "velocity Verlet or a 4th-order symplectic "
                           "composition (bm4 Blanes–Moan, fr4 Forest–Ruth)",
-                          choices=("verlet", "bm4", "fr4")),
+                          choices=tuple(INTEGRATORS)),
         "dt": Key(0.0, "float", "time step [σ√(m/ε)]; 0 chooses it from phase_tol and "
                   "energy_tol (refined where a run misses energy_tol)",
                   lo=0.0, hi=10.0),
@@ -143,34 +148,67 @@ SCHEMA = {
 }
 
 
-class Config:
-    """A validated, frozen scene: ``cfg.pack.N``, ``cfg["pack"]["N"]``, ``cfg.as_dict()``."""
+class DeltaGrid(NamedTuple):
+    """The amplitude grid of ``perturb.delta``: kind ``absolute`` (values δ [σ]), ``ratio``
+    (δ/δ_c) or ``offset`` (δ − δ_c [σ]); values (D,) float64, read-only."""
 
-    def __init__(self, data):
-        self._data = MappingProxyType({k: MappingProxyType(dict(v)) for k, v in data.items()})
+    kind: str
+    values: np.ndarray
+
+    def amplitudes(self, delta_c):
+        """δ [σ] of modes with critical amplitudes ``delta_c`` (K,) [σ]: (K, D)."""
+        delta_c = np.asarray(delta_c, float)[:, None]
+        if self.kind == "absolute":
+            return np.broadcast_to(self.values, (delta_c.shape[0], self.values.size)).copy()
+        return delta_c * self.values if self.kind == "ratio" else delta_c + self.values
+
+
+def _frozen(a):
+    """``a`` as a read-only array (None stays None): a parsed value nobody can change."""
+    if a is not None:
+        a.setflags(write=False)
+    return a
+
+
+def _section_class(sec, keys):
+    """Frozen dataclass of one section: a typed attribute per key, ``raw`` the values as
+    the scene gave them (defaults filled in; what a store records as its config)."""
+    fields_ = [(k, object) for k in keys]
+    fields_.append(("raw", MappingProxyType, field(repr=False, compare=False)))
+    fields_.append(("name", str, field(default=sec, repr=False)))
+    cls = make_dataclass(f"{sec.capitalize()}Section", fields_, frozen=True, eq=False,
+                         namespace={"__reduce__": _reduce_section})
+    cls.__module__ = __name__  # picklable: a section may go to worker processes
+    globals()[cls.__name__] = cls
+    return cls
+
+
+def _reduce_section(self):
+    values = {k: getattr(self, k) for k in SCHEMA[self.name]}
+    return _make_section, (self.name, values, dict(self.raw))
+
+
+def _make_section(sec, values, raw):
+    return SECTIONS[sec](**values, raw=MappingProxyType(raw))
+
+
+class Config:
+    """A validated, frozen scene: one typed section per stage, ``cfg.pack.N``."""
+
+    def __init__(self, raw, parsed):
+        self._sections = MappingProxyType({
+            sec: SECTIONS[sec](**parsed[sec], raw=MappingProxyType(dict(raw[sec])))
+            for sec in raw})
 
     def __getattr__(self, name):
         try:
-            return _Section(self._data[name])
+            return self.__dict__["_sections"][name]
         except KeyError:
             raise AttributeError(name) from None
-
-    def __getitem__(self, name):
-        return self._data[name]
 
     def as_dict(self):
-        return {k: dict(v) for k, v in self._data.items()}
-
-
-class _Section:
-    def __init__(self, data):
-        self._d = data
-
-    def __getattr__(self, name):
-        try:
-            return self._d[name]
-        except KeyError:
-            raise AttributeError(name) from None
+        """The scene as written (``raw`` of every section), for ``jamcli config``."""
+        return {k: dict(v.raw) for k, v in self._sections.items()}
 
 
 def defaults():
@@ -184,21 +222,21 @@ def _closest(word, options):
 
 
 def _coerce(path, key, value, problems):
-    """Check one value against its Key; return the coerced value or None (problem recorded)."""
-    kind = key.kind
-    if kind in ("packings", "delta"):
-        msg = (_check_packings if kind == "packings" else _check_delta)(value)
-        if msg:
-            problems.append(f"{path}: {value!r} {msg}")
-            return None
-        return value
-    if kind == "select":
+    """Check one value against its Key; return (the value as stored, its parsed form), or
+    None (problem recorded). Only selections and δ grids have a parsed form of their own."""
+    if key.kind in PARSERS:
         try:
-            parse_select(value)
-            return value
+            return value, PARSERS[key.kind](value)
         except ValueError as exc:
             problems.append(f"{path}: {value!r} {exc}")
             return None
+    value = _scalar(path, key, value, problems)
+    return None if value is None else (value, value)
+
+
+def _scalar(path, key, value, problems):
+    """Check one bool, str or number against its Key; the coerced value or None."""
+    kind = key.kind
     bad = f"{path}: {value!r} is not {{}}; allowed {key.range_text()}"
     if kind == "bool":
         if isinstance(value, bool):
@@ -254,25 +292,26 @@ def parse_select(value):
             raise ValueError("is not a range 'a-b' of mode numbers") from None
         if not 1 <= a <= b:
             raise ValueError("must be a range 'a-b' with 1 <= a <= b")
-        return np.arange(a, b + 1)
+        return _frozen(np.arange(a, b + 1))
     if isinstance(value, int) and not isinstance(value, bool):
         value = [value]
     if (isinstance(value, list) and value
             and all(isinstance(v, int) and not isinstance(v, bool) and v >= 1 for v in value)):
-        return np.unique(value)
+        return _frozen(np.unique(np.asarray(value, np.int64)))
     raise ValueError("is not a mode selection: use all, a list of mode numbers >= 1 "
                      "(e.g. [1, 6, 40]) or a range like '1-10'")
 
 
-def _check_packings(value):
+def parse_packings(value):
+    """Packing selection → None (all packings) or a sorted array of 0-based indices."""
     if value == "all":
-        return ""
+        return None
     if isinstance(value, int) and not isinstance(value, bool):
         value = [value]
     if (isinstance(value, list) and value
             and all(isinstance(v, int) and not isinstance(v, bool) and v >= 0 for v in value)):
-        return ""
-    return "is not a packing selection: use all or a list of indices >= 0"
+        return _frozen(np.unique(np.asarray(value, np.int64)))
+    raise ValueError("is not a packing selection: use all or a list of indices >= 0")
 
 
 def _positive_floats(seq):
@@ -313,15 +352,26 @@ def _check_delta(value):
 
 
 def delta_grid(value):
-    """Amplitude grid → (kind, values): kind 'absolute' [σ], 'ratio' (δ/δ_c) or 'offset' [σ]."""
+    """Amplitude grid → ``DeltaGrid`` (kind 'absolute' [σ], 'ratio' (δ/δ_c) or 'offset' [σ],
+    values); ValueError naming the problem for a value that is not a grid."""
+    msg = _check_delta(value)
+    if msg:
+        raise ValueError(msg)
     if isinstance(value, dict):
         if "ratio" in value:
-            return "ratio", np.atleast_1d(np.asarray(value["ratio"], float))
-        if "offset" in value:
-            return "offset", np.atleast_1d(np.asarray(value["offset"], float))
-        return "absolute", np.geomspace(float(value["from"]), float(value["to"]),
-                                        int(value["num"]))
-    return "absolute", np.atleast_1d(np.asarray(value, float))
+            kind, values = "ratio", np.atleast_1d(np.asarray(value["ratio"], float))
+        elif "offset" in value:
+            kind, values = "offset", np.atleast_1d(np.asarray(value["offset"], float))
+        else:
+            kind, values = "absolute", np.geomspace(float(value["from"]), float(value["to"]),
+                                                    int(value["num"]))
+    else:
+        kind, values = "absolute", np.atleast_1d(np.asarray(value, float))
+    return DeltaGrid(kind, _frozen(np.array(values, float)))
+
+
+#: Parsers of the keys whose values have a form of their own (ValueError if malformed).
+PARSERS = {"select": parse_select, "packings": parse_packings, "delta": delta_grid}
 
 
 def parse_set(item):
@@ -412,6 +462,8 @@ def validate(data, sections=None):
     """
     problems = []
     merged = defaults()
+    parsed = {sec: {k: _coerce(f"{sec}.{k}", key, key.default, [])[1]
+                    for k, key in keys.items()} for sec, keys in SCHEMA.items()}
     for sec, body in data.items():
         if sec not in SCHEMA:
             problems.append(f"unknown section '{sec}'{_closest(str(sec), SCHEMA)}; "
@@ -429,7 +481,7 @@ def validate(data, sections=None):
                 continue
             val = _coerce(f"{sec}.{k}", keys[k], v, problems)
             if val is not None:
-                merged[sec][k] = val
+                merged[sec][k], parsed[sec][k] = val
     for sec, check in CHECKS.items():
         if not any(p.startswith(sec) for p in problems):
             check(merged[sec], problems)
@@ -437,7 +489,7 @@ def validate(data, sections=None):
         raise ConfigError(problems)
     if sections is not None:
         merged = {s: merged[s] for s in sections}
-    return Config(merged)
+    return Config(merged, parsed)
 
 
 def load(path=None, sets=(), sections=None):
@@ -458,3 +510,6 @@ def _check_pack(sec, problems):
 
 
 CHECKS = {"pack": _check_pack}
+
+#: The frozen section classes, one per stage section (``PackSection``, ``ModesSection``, …).
+SECTIONS = {sec: _section_class(sec, keys) for sec, keys in SCHEMA.items()}

@@ -88,7 +88,7 @@ def test_resume_reuses_finished_packings(tmp_path):
     first = {k: g[k][0] for k in ("positions", "diameters")}
     # simulate an interrupted run: seed 0 finished and checkpointed, seed 1 not
     from jamcli import config
-    section = config.load(None, ["pack.N=12", "pack.packings=2"]).as_dict()["pack"]
+    section = config.load(None, ["pack.N=12", "pack.packings=2"]).pack.raw
     key = {"stage": "pack", "config": {k: v for k, v in section.items()
                                        if k not in ("packings", "seed", "workers")}}
     ck = Checkpoint(tmp_path / "q.zarr", fingerprint(key))

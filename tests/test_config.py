@@ -1,5 +1,6 @@
 """Config loading and validation: defaults, YAML, --set, and every kind of bad input."""
 
+import numpy as np
 import pytest
 
 from jamcli import config
@@ -37,9 +38,35 @@ def test_set_overrides_file(tmp_path):
 
 
 def test_config_is_frozen():
-    cfg = config.validate({})
+    cfg = config.validate({"modes": {"select": [1, 3]}})
+    with pytest.raises(AttributeError):
+        cfg.pack.N = 3
     with pytest.raises(TypeError):
-        cfg["pack"]["N"] = 3
+        cfg.pack.raw["N"] = 3
+    with pytest.raises(ValueError):  # a parsed selection is a read-only array
+        cfg.modes.select[0] = 2
+
+
+def test_sections_are_parsed_once():
+    """Stages get parsed values: a selection is an index array, the δ grid a DeltaGrid."""
+    cfg = config.validate({"modes": {"select": "2-4"}, "perturb": {
+        "packings": [2, 0, 2], "delta": {"from": 1e-9, "to": 1e-7, "num": 3}}})
+    assert cfg.modes.select.tolist() == [2, 3, 4] and cfg.modes.raw["select"] == "2-4"
+    assert cfg.perturb.packings.tolist() == [0, 2] and cfg.perturb.modes is None
+    assert cfg.perturb.delta.kind == "absolute"
+    np.testing.assert_allclose(cfg.perturb.delta.values, [1e-9, 1e-8, 1e-7], rtol=1e-12)
+    ratio = config.validate({"perturb": {"delta": {"ratio": [0.5, 2]}}}).perturb.delta
+    np.testing.assert_allclose(ratio.amplitudes([1.0, 3.0]), [[0.5, 2.0], [1.5, 6.0]])
+
+
+def test_choices_come_from_the_physics_registries():
+    from jamcli.physics.nve import CONTACTS, INTEGRATORS
+    from jamcli.physics.potentials import POTENTIALS
+
+    pk, pt = config.SCHEMA["pack"], config.SCHEMA["perturb"]
+    assert pk["potential"].choices == tuple(POTENTIALS)
+    assert pt["integrator"].choices == tuple(INTEGRATORS)
+    assert pt["contact"].choices == tuple(CONTACTS)
 
 
 @pytest.mark.parametrize("value", [3, 0, -5])

@@ -23,11 +23,11 @@ def copy_packings(w, pk):
         w.array(k, pk[k], ("packing",), chunks=(M,))
 
 
-def pick_packings(spec, m):
-    """Packing indices named by a config value: ``all`` or a list of 0-based indices."""
-    if spec == "all":
+def pick_packings(idx, m):
+    """Packing indices of a parsed selection (``config.parse_packings``: None for all, else
+    sorted 0-based indices), checked against the ``m`` packings of a store."""
+    if idx is None:
         return np.arange(m)
-    idx = np.unique(np.asarray(spec, dtype=np.int64))
     if idx.size and (idx[0] < 0 or idx[-1] >= m):
         raise UsageError(f"packing index {idx[-1] if idx[-1] >= m else idx[0]} out of range: "
                          f"the store holds {m} packing(s), indices 0 … {m - 1}")

@@ -16,9 +16,8 @@ import numpy as np
 
 from ..physics.breaking import critical_amplitudes
 from ..physics.statistics import ensemble_summary, log_histogram, tail_slope
-from ..store import Checkpoint, StoreWriter, fingerprint, input_ref, open_store
-from ..tasks import run_tasks
 from .common import worst
+from .runner import Stage, Task
 
 FIELDS = ("delta_break", "delta_form", "delta_c", "energy_c")
 
@@ -51,40 +50,42 @@ def one_packing(pos, L, diam, vectors, omega, rattler, form):
     return out
 
 
-def run(cfg, modes_path, out, force=False, quiet=False):
-    """Run the stage on the modes store at ``modes_path``; return the summary text."""
-    t0 = time.perf_counter()
-    g, meta = open_store(modes_path, "modes")
-    c = cfg.deltac
-    mode = g["mode"][...]
-    ok_in = g["ok"][...]
-    M, K = g["omega"].shape
-    present = g["present"][...] & ok_in[:, None]
-    section = cfg.as_dict()["deltac"]
-    config = {**meta["config"], "deltac": section}
-    key = {"stage": "deltac", "input": meta["id"],
-           "config": {k: v for k, v in section.items() if k not in ("workers", "bins")}}
-    with StoreWriter(out, "deltac", config, [input_ref(modes_path, meta)], force=force) as w:
-        ckpt = Checkpoint(out, fingerprint(key))
-        todo = np.flatnonzero(ok_in)
-        tasks = [(f"packing-{m}", (g["positions"][m], float(g["box"][m]), g["diameters"][m],
-                                   g["vectors"][m][present[m]], g["omega"][m][present[m]],
-                                   g["rattler"][m], c.form)) for m in todo]
-        run_tasks(one_packing, tasks, ckpt, c.workers, quiet, desc="deltac")
+class Deltac(Stage):
+    """Tasks: the present modes of one MS packing each. Error: the root residual."""
+
+    name = "deltac"
+    fixed = ("workers", "bins")
+
+    @property
+    def task(self):  # looked up when the stage runs (a test may replace it)
+        return one_packing
+
+    def prepare(self, modes_path):
+        self.g, meta = g, meta = self.open(modes_path, "modes")
+        self.pk = meta["config"]["pack"]
+        self.ok = g["ok"][...]
+        self.present = present = g["present"][...] & self.ok[:, None]
+        return [Task(f"packing-{m}", (g["positions"][m], float(g["box"][m]), g["diameters"][m],
+                                      g["vectors"][m][present[m]], g["omega"][m][present[m]],
+                                      g["rattler"][m], self.c.form), m)
+                for m in np.flatnonzero(self.ok)]
+
+    def reduce(self, w, results):
+        g, present, ok_in, pk = self.g, self.present, self.ok, self.pk
+        M, K = present.shape
         arr = {k: np.full((M, K), np.nan) for k in FIELDS}
         event = np.full((M, K), -1, np.int8)
         sign = np.zeros((M, K), np.int8)
         pair = np.full((M, K, 2), -1, np.int64)
         resid, walls = [], []
-        for m in todo:
-            r = ckpt.load(f"packing-{m}")
-            have = present[m]
+        for t, r in results:
+            m, have = t.slot, present[t.slot]
             for k in FIELDS:
                 arr[k][m, have] = r[k]
             event[m, have], sign[m, have], pair[m, have] = r["event"], r["sign"], r["pair"]
             resid.append(r["root_residual"])
             walls.append(r["wall"])
-        w.array("mode", mode, ("mode",), chunks=(max(K, 1),))
+        w.array("mode", g["mode"][...], ("mode",), chunks=(max(K, 1),))
         for k in FIELDS:
             w.array(k, arr[k], ("packing", "mode"), chunks=(M, max(K, 1)))
         w.array("event", event, ("packing", "mode"), chunks=(M, max(K, 1)))
@@ -93,39 +94,43 @@ def run(cfg, modes_path, out, force=False, quiet=False):
         w.array("ok", ok_in, ("packing",), chunks=(M,))
         w.array("present", present, ("packing", "mode"), chunks=(M, max(K, 1)))
         dc = np.where(np.isfinite(arr["delta_c"]), arr["delta_c"], np.nan)
-        summ = ensemble_summary(dc, g["omega"][...])
-        good = dc[np.isfinite(dc) & (dc > 0)]
-        if good.size:
-            h = log_histogram(good, bins=c.bins)
-            w.array("hist_edges", h["edges"], ("bin_edge",))
-            w.array("hist_density", h["density"], ("bin",))
-            tail = tail_slope(good, bins=c.bins)
-        else:
-            tail = {"alpha": float("nan"), "alpha_err": float("nan")}
-        n_form = int((event == 1).sum())
-        pk = meta["config"]["pack"]
-        metrics = {
+        self.summ = summ = ensemble_summary(dc, g["omega"][...])
+        self.tail = tail = self._histogram(w, dc[np.isfinite(dc) & (dc > 0)])
+        return {
             "packings": M, "ok": int(ok_in.sum()), "modes": int(K),
             "present": int(present.sum()),
             "N": pk["N"], "dphi": pk["dphi"], "potential": pk["potential"],
             "mean_delta_c": summ["mean_delta"], "se_delta_c": summ["se_delta"],
             "E_star": summ["E_star"], "se_E_star": summ["se_E"],
             "tail_slope": tail["alpha"], "tail_slope_err": tail["alpha_err"],
-            "events_form_first": n_form, "events_total": int((event >= 0).sum()),
+            "events_form_first": int((event == 1).sum()), "events_total": int((event >= 0).sum()),
             "root_residual": worst(resid, 0.0),
             "wall_per_packing_median": float(np.median(walls)) if walls else float("nan"),
         }
-        wall = time.perf_counter() - t0
-        w.finish(metrics, wall, runtime=ckpt.runtime)
-        ckpt.clear()
-    table = (f"  {'N':>6} {'Δφ':>8} {'⟨δ_c⟩ [σ]':>12} {'± se':>9} {'E* [ε]':>11} {'± se':>9} "
-             f"{'α':>6} {'form first':>10}\n"
-             f"  {pk['N']:>6} {pk['dphi']:>8.1e} {summ['mean_delta']:>12.4e} "
-             f"{summ['se_delta']:>9.1e} {summ['E_star']:>11.4e} {summ['se_E']:>9.1e} "
-             + (f"{tail['alpha']:>6.2f}" if np.isfinite(tail["alpha"]) else f"{'—':>6}")
-             + f" {n_form:>10d}")
-    return (f"deltac: {int(ok_in.sum())}/{M} packings, {K} modes, {int(present.sum())} "
-            f"present; ⟨δ_c⟩ = "
-            f"{summ['mean_delta']:.3e} σ, E* = {summ['E_star']:.3e} ε, "
-            f"{n_form} new-contact-first; root residual ≤ {metrics['root_residual']:.1e}; "
-            f"wall {wall:.2f} s → {out}\n{table}")
+
+    def _histogram(self, w, good):
+        """Write P(δ_c) on log bins of the finite δ_c ``good``; return its tail slope."""
+        if not good.size:
+            return {"alpha": float("nan"), "alpha_err": float("nan")}
+        h = log_histogram(good, bins=self.c.bins)
+        w.array("hist_edges", h["edges"], ("bin_edge",))
+        w.array("hist_density", h["density"], ("bin",))
+        return tail_slope(good, bins=self.c.bins)
+
+    def summary(self, m, wall):
+        pk, summ, tail, n_form = self.pk, self.summ, self.tail, m["events_form_first"]
+        table = (f"  {'N':>6} {'Δφ':>8} {'⟨δ_c⟩ [σ]':>12} {'± se':>9} {'E* [ε]':>11} "
+                 f"{'± se':>9} {'α':>6} {'form first':>10}\n"
+                 f"  {pk['N']:>6} {pk['dphi']:>8.1e} {summ['mean_delta']:>12.4e} "
+                 f"{summ['se_delta']:>9.1e} {summ['E_star']:>11.4e} {summ['se_E']:>9.1e} "
+                 + (f"{tail['alpha']:>6.2f}" if np.isfinite(tail["alpha"]) else f"{'—':>6}")
+                 + f" {n_form:>10d}")
+        return (f"deltac: {m['ok']}/{m['packings']} packings, {m['modes']} modes, "
+                f"{m['present']} present; ⟨δ_c⟩ = {summ['mean_delta']:.3e} σ, E* = "
+                f"{summ['E_star']:.3e} ε, {n_form} new-contact-first; root residual ≤ "
+                f"{m['root_residual']:.1e}; wall {wall:.2f} s → {self.out}\n{table}")
+
+
+def run(cfg, modes_path, out, force=False, quiet=False):
+    """Run the stage on the modes store at ``modes_path``; return the summary text."""
+    return Deltac(cfg, out, force, quiet).run(modes_path)

@@ -19,16 +19,14 @@ import time
 
 import numpy as np
 
-from ..config import parse_select
 from ..errors import UsageError
 from ..physics.eigen import normal_modes
 from ..physics.forces import contact_mask
 from ..physics.neighbors import build_pairs
 from ..physics.potentials import potential_id
 from ..physics.rattlers import find_rattlers
-from ..store import Checkpoint, StoreWriter, fingerprint, input_ref, open_store
-from ..tasks import run_tasks
 from .common import copy_packings, read_packings, worst
+from .runner import Stage, Task
 
 #: modes per chunk of the stored ``vectors`` (1, VECTOR_CHUNK, N, 2). One mode per chunk
 #: (3662 files at N = 1920) took 3.2 s to write against 0.49 s for 16 (one core); reading a
@@ -69,61 +67,47 @@ def check_selection(select, counts, path):
                         if lo < hi else ""))
 
 
-def run(cfg, pack_path, out, force=False, quiet=False):
-    """Run the stage on the pack store at ``pack_path``; return the summary line."""
-    t0 = time.perf_counter()
-    g, meta = open_store(pack_path, "pack")
-    c = cfg.modes
-    pk = read_packings(g)
-    M, N = pk["diameters"].shape
-    pot = potential_id(meta["config"]["pack"]["potential"])
-    select = parse_select(c.select)
-    section = cfg.as_dict()["modes"]
-    config = {"pack": meta["config"]["pack"], "modes": section}
-    key = {"stage": "modes", "input": meta["id"],
-           "config": {k: v for k, v in section.items() if k != "workers"}}
-    todo = [m for m in range(M) if pk["ok"][m]]
-    failures = {str(m): "packing failed in `pack`" for m in range(M) if not pk["ok"][m]}
-    check_selection(select, np.array([mode_count(pk["positions"][m], pk["box"][m],
-                                                 pk["diameters"][m]) for m in todo], np.int64),
-                    pack_path)
-    with StoreWriter(out, "modes", config, [input_ref(pack_path, meta)], force=force) as w:
-        ckpt = Checkpoint(out, fingerprint(key))
-        tasks = [(f"packing-{m}", (pk["positions"][m], float(pk["box"][m]), pk["diameters"][m],
-                                   pot, select, c.zero_tol)) for m in todo]
-        run_tasks(one_packing, tasks, ckpt, c.workers, quiet, desc="modes")
-        kmax = max([int(ckpt.load(f"packing-{m}")["mode"].size) for m in todo] or [0])
+class Modes(Stage):
+    """Tasks: one packing each. Error: the eigen-residual and the orthonormality defect."""
+
+    name = "modes"
+    carries = ("pack",)
+
+    @property
+    def task(self):  # looked up when the stage runs (a test may replace it)
+        return one_packing
+
+    def prepare(self, pack_path):
+        g, meta = self.open(pack_path, "pack")
+        self.pk = pk = read_packings(g)
+        M = pk["ok"].size
+        pot = potential_id(meta["config"]["pack"]["potential"])
+        self.todo = todo = [m for m in range(M) if pk["ok"][m]]
+        select = self.c.select
+        check_selection(select, np.array([mode_count(pk["positions"][m], pk["box"][m],
+                                                     pk["diameters"][m]) for m in todo],
+                                         np.int64), pack_path)
+        return [Task(f"packing-{m}", (pk["positions"][m], float(pk["box"][m]),
+                                      pk["diameters"][m], pot, select, self.c.zero_tol), m)
+                for m in todo]
+
+    def reduce(self, w, results):
+        pk, todo, select = self.pk, self.todo, self.c.select
+        M, N = pk["diameters"].shape
+        kmax = max([int(r["mode"].size) for _, r in results] or [0])
         modes = np.arange(1, kmax + 1) if select is None else select
         K = modes.size
         copy_packings(w, pk)
         w.array("mode", modes.astype(np.int64), ("mode",), chunks=(max(K, 1),))
-        omega = np.full((M, K), np.nan)
-        lam = np.full((M, K), np.nan)
-        rattler = np.zeros((M, N), bool)
-        ints = {k: np.full(M, -1, np.int64) for k in ("n_contacts", "n_backbone", "n_modes")}
-        errs = {k: np.full(M, np.nan) for k in ("residual", "orthonormality", "lambda_min",
-                                                 "lambda_max", "wall")}
-        ok = np.zeros(M, bool)
         vec = w.create("vectors", (M, K, N, 2), "f8", ("packing", "mode", "particle", "xy"),
                        chunks=(1, VECTOR_CHUNK, N, 2), fill_value=0.0)
-        for m in todo:
-            r = ckpt.load(f"packing-{m}")
-            k = r["mode"].size
-            omega[m, :k] = r["omega"]
-            lam[m, :k] = r["eigenvalues"]
-            rattler[m] = r["rattler"]
-            for name in ints:
-                ints[name][m] = r[name]
-            for name in errs:
-                errs[name][m] = r[name]
-            ok[m] = bool(r["ok"])
-            if not ok[m]:
-                failures[str(m)] = str(r["reason"])
-            if k:
-                vec[m, :k] = r["vectors"]
-        w.array("omega", omega, ("packing", "mode"), chunks=(1, max(K, 1)))
-        w.array("eigenvalue", lam, ("packing", "mode"), chunks=(1, max(K, 1)))
-        w.array("rattler", rattler, ("packing", "particle"), chunks=(1, N))
+        a = _gather(results, M, K, N, vec)
+        failures = {str(m): "packing failed in `pack`" for m in range(M) if not pk["ok"][m]}
+        failures.update(a.pop("failures"))
+        ok, ints, errs = a["ok"], a["ints"], a["errs"]
+        w.array("omega", a["omega"], ("packing", "mode"), chunks=(1, max(K, 1)))
+        w.array("eigenvalue", a["lam"], ("packing", "mode"), chunks=(1, max(K, 1)))
+        w.array("rattler", a["rattler"], ("packing", "particle"), chunks=(1, N))
         present = modes[None, :] <= ints["n_modes"][:, None]  # n_modes = -1: not computed
         w.array("present", present, ("packing", "mode"), chunks=(1, max(K, 1)))
         for name, v in ints.items():
@@ -131,20 +115,48 @@ def run(cfg, pack_path, out, force=False, quiet=False):
         for name in ("residual", "orthonormality", "lambda_min", "lambda_max"):
             w.array(name, errs[name], ("packing",), chunks=(M,))
         w.array("ok", ok, ("packing",), chunks=(M,))
-        res, orth = worst(errs["residual"][ok]), worst(errs["orthonormality"][ok])
-        absent = int((~present[todo]).sum())
-        metrics = {"packings": M, "ok": int(ok.sum()), "failures": failures, "modes": int(K),
-                   "present": int(present.sum()), "absent": absent,
-                   "eigen_residual": res, "orthonormality": orth,
-                   "wall_per_packing_median": float(np.nanmedian(errs["wall"]))
-                   if todo else float("nan")}
-        wall = time.perf_counter() - t0
-        w.finish(metrics, wall, runtime=ckpt.runtime)
-        ckpt.clear()
-    nfail = M - int(ok.sum())
-    counts = ints["n_modes"][todo]
-    gaps = (f" ({absent} absent: the packings have {counts.min()} to {counts.max()} modes)"
-            if absent else "")
-    return (f"modes: {int(ok.sum())}/{M} packings MS, {K} modes{gaps}"
-            f"{f', {nfail} FLAGGED (see jamcli info)' if nfail else ''}; "
-            f"eigen-residual ≤ {res:.1e}, orthonormality ≤ {orth:.1e}; wall {wall:.2f} s → {out}")
+        self.counts = ints["n_modes"][todo]
+        return {"packings": M, "ok": int(ok.sum()), "failures": failures, "modes": int(K),
+                "present": int(present.sum()), "absent": int((~present[todo]).sum()),
+                "eigen_residual": worst(errs["residual"][ok]),
+                "orthonormality": worst(errs["orthonormality"][ok]),
+                "wall_per_packing_median": float(np.nanmedian(errs["wall"]))
+                if todo else float("nan")}
+
+    def summary(self, m, wall):
+        M, ok, absent, counts = m["packings"], m["ok"], m["absent"], self.counts
+        gaps = (f" ({absent} absent: the packings have {counts.min()} to {counts.max()} "
+                "modes)" if absent else "")
+        return (f"modes: {ok}/{M} packings MS, {m['modes']} modes{gaps}"
+                f"{f', {M - ok} FLAGGED (see jamcli info)' if M - ok else ''}; "
+                f"eigen-residual ≤ {m['eigen_residual']:.1e}, orthonormality ≤ "
+                f"{m['orthonormality']:.1e}; wall {wall:.2f} s → {self.out}")
+
+
+def _gather(results, M, K, N, vec):
+    """The packings' results as (M, K) / (M, N) / (M,) arrays; eigenvectors into ``vec``."""
+    omega, lam = np.full((M, K), np.nan), np.full((M, K), np.nan)
+    rattler = np.zeros((M, N), bool)
+    ints = {k: np.full(M, -1, np.int64) for k in ("n_contacts", "n_backbone", "n_modes")}
+    errs = {k: np.full(M, np.nan) for k in ("residual", "orthonormality", "lambda_min",
+                                             "lambda_max", "wall")}
+    ok, failures = np.zeros(M, bool), {}
+    for t, r in results:
+        m, k = t.slot, r["mode"].size
+        omega[m, :k], lam[m, :k], rattler[m] = r["omega"], r["eigenvalues"], r["rattler"]
+        for name in ints:
+            ints[name][m] = r[name]
+        for name in errs:
+            errs[name][m] = r[name]
+        ok[m] = bool(r["ok"])
+        if not ok[m]:
+            failures[str(m)] = str(r["reason"])
+        if k:
+            vec[m, :k] = r["vectors"]
+    return {"omega": omega, "lam": lam, "rattler": rattler, "ints": ints, "errs": errs,
+            "ok": ok, "failures": failures}
+
+
+def run(cfg, pack_path, out, force=False, quiet=False):
+    """Run the stage on the pack store at ``pack_path``; return the summary line."""
+    return Modes(cfg, out, force, quiet).run(pack_path)

@@ -11,23 +11,22 @@ restarts from fresh random positions derived from (seed, attempt) when an attemp
 
 import math
 import time
+from dataclasses import fields
 
 import numpy as np
 
 from ..errors import RunError
 from ..physics.potentials import potential_id
 from ..physics.protocol import PackingFailed, Protocol, bidisperse_diameters, make_packing
-from ..store import Checkpoint, StoreWriter, fingerprint
-from ..tasks import run_tasks
+from .runner import Stage, Task
 
 SCALARS = ("box", "phi", "phi_J", "energy", "pressure", "max_force")
 
 
 def protocol_from(c):
-    """The physics ``Protocol`` named by the ``pack`` config section."""
-    return Protocol(phi_init=c.phi_init, dphi_step=c.dphi_step, dphi_ref=c.dphi_ref,
-                    dphi_rtol=c.dphi_rtol, fire_ftol=c.fire_ftol, ftol=c.ftol,
-                    max_fire_steps=c.max_fire_steps, max_attempts=c.max_attempts)
+    """The physics ``Protocol`` named by the ``pack`` config section (its knobs that the
+    section sets; the others keep their defaults)."""
+    return Protocol(**{f.name: getattr(c, f.name) for f in fields(Protocol) if f.name in c.raw})
 
 
 def one_packing(n, dphi, pot, seed, proto):
@@ -53,24 +52,28 @@ def reasons(r):
     return [str(x) for x in np.atleast_1d(r.get("attempt_failures", []))]
 
 
-def run(cfg, out, force=False, quiet=False):
-    """Run the stage; return the one-line summary."""
-    c = cfg.pack
-    t0 = time.perf_counter()
-    pot = potential_id(c.potential)
-    proto = protocol_from(c)
-    seeds = list(range(c.seed, c.seed + c.packings))
-    section = cfg.as_dict()["pack"]
-    key = {"stage": "pack", "config": {k: v for k, v in section.items()
-                                       if k not in ("packings", "seed", "workers")}}
-    with StoreWriter(out, "pack", {"pack": section}, force=force) as w:
-        ckpt = Checkpoint(out, fingerprint(key))
-        tasks = [(f"seed-{s}", (c.N, c.dphi, pot, s, proto)) for s in seeds]
-        run_tasks(one_packing, tasks, ckpt, c.workers, quiet, desc="pack")
-        rs = [ckpt.load(name) for name, _ in tasks]
+class Pack(Stage):
+    """Tasks: one packing per seed. Error: the largest residual force and |Δφ/target − 1|."""
+
+    name = "pack"
+    fixed = ("packings", "seed", "workers")  # shards of one ensemble share their packings
+
+    @property
+    def task(self):  # looked up when the stage runs (a test may replace it)
+        return one_packing
+
+    def prepare(self):
+        c = self.c
+        proto, pot = protocol_from(c), potential_id(c.potential)
+        return [Task(f"seed-{s}", (c.N, c.dphi, pot, s, proto))
+                for s in range(c.seed, c.seed + c.packings)]
+
+    def reduce(self, w, results):
+        c = self.c
+        rs = [r for _, r in results]
         ok = np.array([r["reason"] == "" for r in rs])
         if not ok.any():
-            ckpt.clear()
+            results.discard()
             raise RunError("no packing succeeded: " + "; ".join(
                 f"seed {r['seed']}: {r['reason']}" for r in rs[:5]))
         M = len(rs)
@@ -79,34 +82,37 @@ def run(cfg, out, force=False, quiet=False):
         w.array("diameters", np.stack([r["diameters"] for r in rs]), ("packing", "particle"))
         for k in SCALARS:
             w.array(k, np.array([float(r[k]) for r in rs]), ("packing",), chunks=(M,))
-        w.array("seed", np.array(seeds, dtype=np.int64), ("packing",), chunks=(M,))
+        w.array("seed", np.arange(c.seed, c.seed + M, dtype=np.int64), ("packing",),
+                chunks=(M,))
         w.array("ok", ok, ("packing",), chunks=(M,))
-        w.array("n_contacts", np.array([int(r.get("n_contacts", -1)) for r in rs]),
-                ("packing",), chunks=(M,))
-        w.array("n_backbone", np.array([int(r.get("n_backbone", -1)) for r in rs]),
-                ("packing",), chunks=(M,))
+        for k in ("n_contacts", "n_backbone"):
+            w.array(k, np.array([int(r.get(k, -1)) for r in rs]), ("packing",), chunks=(M,))
         attempts = np.array([int(r.get("attempts", 1)) for r in rs], dtype=np.int64)
         w.array("attempts", attempts, ("packing",), chunks=(M,))
+        self.restarted = int((attempts > 1).sum())
         good = [r for r, g in zip(rs, ok) if g]
-        dphi_err = max(abs((r["phi"] - r["phi_J"]) / c.dphi - 1.0) for r in good)
         walls = np.array([r["wall"] for r in rs])
-        metrics = {
+        return {
             "packings": M, "ok": int(ok.sum()),
             "failures": {str(r["seed"]): r["reason"] for r in rs if r["reason"]},
             "attempt_failures": {str(r["seed"]): reasons(r) for r in rs if reasons(r)},
             "attempts_max": int(attempts.max()),
             "max_force": max(r["max_force"] for r in good),
-            "dphi_rel_error": dphi_err,
+            "dphi_rel_error": max(abs((r["phi"] - r["phi_J"]) / c.dphi - 1.0) for r in good),
             "wall_per_packing_median": float(np.median(walls)),
             "wall_per_packing_max": float(walls.max()),
             "fire_steps_median": float(np.median([r.get("fire_steps", 0) for r in good])),
         }
-        wall = time.perf_counter() - t0
-        w.finish(metrics, wall, runtime=ckpt.runtime)
-        ckpt.clear()
-    nfail = M - int(ok.sum())
-    return (f"pack: {int(ok.sum())}/{M} packings ok (N={c.N}, {c.potential}, "
-            f"Δφ={c.dphi:g}){f', {nfail} FAILED (see jamcli info)' if nfail else ''}"
-            f"{f', {int((attempts > 1).sum())} restarted' if (attempts > 1).any() else ''}; "
-            f"max|F|={metrics['max_force']:.1e} ε/σ, |Δφ/target−1|≤{dphi_err:.1e}; "
-            f"wall {wall:.2f} s ({metrics['wall_per_packing_median']:.2f} s/packing) → {out}")
+
+    def summary(self, m, wall):
+        c, M, ok, again = self.c, m["packings"], m["ok"], self.restarted
+        return (f"pack: {ok}/{M} packings ok (N={c.N}, {c.potential}, "
+                f"Δφ={c.dphi:g}){f', {M - ok} FAILED (see jamcli info)' if M - ok else ''}"
+                f"{f', {again} restarted' if again else ''}; "
+                f"max|F|={m['max_force']:.1e} ε/σ, |Δφ/target−1|≤{m['dphi_rel_error']:.1e}; "
+                f"wall {wall:.2f} s ({m['wall_per_packing_median']:.2f} s/packing) → {self.out}")
+
+
+def run(cfg, out, force=False, quiet=False):
+    """Run the stage; return the one-line summary."""
+    return Pack(cfg, out, force, quiet).run()

@@ -19,7 +19,6 @@ import time
 
 import numpy as np
 
-from ..config import delta_grid, parse_select
 from ..errors import UsageError
 from ..physics.nve import (
     FLAG_REASONS,
@@ -31,9 +30,8 @@ from ..physics.nve import (
     run_batch,
 )
 from ..physics.potentials import potential_id
-from ..store import Checkpoint, StoreWriter, fingerprint, input_ref, open_store
-from ..tasks import run_tasks
 from .common import pick_packings, worst
+from .runner import Stage, Task
 
 #: modes per task: one task = one checkpoint unit and one SIMD-batched run.
 MODES_PER_TASK = 16
@@ -41,59 +39,68 @@ RESULTS = ("A", "nc_mean", "changed", "t_change", "energy_error", "dt", "steps_p
            "refinements")
 
 
-def one_task(R0, diam, L, pot, c, vectors, rattler, omega, amp, omega_max, delta_c):
-    """All amplitudes of a few modes of one packing. vectors (k, N, 2); amp (k, D) [σ]."""
-    t0 = time.perf_counter()
-    keep = ~rattler
-    modes = vectors[:, keep, :]
+def _runs(R0, diam, L, pot, c, modes, omega, amp, omega_max):
+    """Every (mode, δ) run of one task: modes (k, N′, 2), omega (k,), amp (k, D) [σ].
+
+    One SIMD batch; if a run leaves its basin (``LeftBasin``: the perturbation melted the
+    packing) the lanes run one by one, the others are kept and the escaped ones are NaN,
+    ``changed`` and ``escaped`` (all of them may be). Returns (run_batch results, escaped).
+    """
     k, D = amp.shape
     lanes = np.repeat(np.arange(k), D)
 
     def batch(sel):
-        return run_batch(R0, diam, L, pot, c["contact"], modes[lanes[sel]], omega[lanes[sel]],
-                         amp.ravel()[sel], c["oscillations"], omega_max,
-                         integrator=c["integrator"], dt=c["dt"] or None,
-                         phase_tol=c["phase_tol"], energy_tol=c["energy_tol"],
-                         record=c["record"])
+        return run_batch(R0, diam, L, pot, c.contact, modes[lanes[sel]], omega[lanes[sel]],
+                         amp.ravel()[sel], c.oscillations, omega_max,
+                         integrator=c.integrator, dt=c.dt or None, phase_tol=c.phase_tol,
+                         energy_tol=c.energy_tol, record=c.record)
 
     escaped = np.zeros(k * D, bool)
     try:
-        res = batch(np.arange(k * D))
+        return batch(np.arange(k * D)), escaped
     except LeftBasin:
-        # some run left its basin (the perturbation melted the packing): run lanes one by
-        # one and keep the others; the escaped ones are NaN and flagged (all of them may be)
-        parts = []
-        for b in range(k * D):
-            try:
-                parts.append(batch(np.array([b])))
-            except LeftBasin:
-                escaped[b] = True
-                parts.append(None)
-        ref = next((r for r in parts if r is not None), None)
-        nc0 = ref["nc0"] if ref is not None else System(R0, diam, L, pot, c["contact"]).nc0
-        res = {"nc0": nc0}
-        for name in RESULTS:
-            res[name] = np.array([np.nan if r is None else r[name][0] for r in parts])
-        res["changed"] = np.array([True if r is None else r["changed"][0] for r in parts])
-        if c["record"]:
-            res["samples"] = [np.zeros((1, modes.shape[1], 2)) if r is None else
-                              r["samples"][0] for r in parts]
-            res["sample_dt"] = np.array([1.0 if r is None else r["sample_dt"][0]
-                                         for r in parts])
+        pass
+    parts = []
+    for b in range(k * D):
+        try:
+            parts.append(batch(np.array([b])))
+        except LeftBasin:
+            escaped[b] = True
+            parts.append(None)
+    ref = next((r for r in parts if r is not None), None)
+    nc0 = ref["nc0"] if ref is not None else System(R0, diam, L, pot, c.contact).nc0
+    res = {"nc0": nc0}
+    for name in RESULTS:
+        res[name] = np.array([np.nan if r is None else r[name][0] for r in parts])
+    res["changed"] = np.array([True if r is None else r["changed"][0] for r in parts])
+    if c.record:
+        res["samples"] = [np.zeros((1, modes.shape[1], 2)) if r is None else r["samples"][0]
+                          for r in parts]
+        res["sample_dt"] = np.array([1.0 if r is None else r["sample_dt"][0] for r in parts])
+    return res, escaped
+
+
+def one_task(R0, diam, L, pot, c, vectors, rattler, omega, amp, omega_max, delta_c):
+    """All amplitudes of a few modes of one packing. vectors (k, N, 2); amp (k, D) [σ];
+    c the ``perturb`` config section; delta_c (k,) [σ] (NaN: unknown)."""
+    t0 = time.perf_counter()
+    modes = vectors[:, ~rattler, :]
+    k, D = amp.shape
+    res, escaped = _runs(R0, diam, L, pot, c, modes, omega, amp, omega_max)
     out = {name: np.asarray(res[name]).reshape(k, D) for name in RESULTS}
     out["escaped"] = escaped.reshape(k, D)
     out["nc0"] = res["nc0"]
-    if c["record"]:
+    if c.record:
         for b, s in enumerate(res["samples"]):
             out[f"samples_{b // D}_{b % D}"] = s
         out["sample_dt"] = np.asarray(res["sample_dt"]).reshape(k, D)
-    if c["bisect"]:
+    if c.bisect:
         # the bracket starts around 1.1 δ_c so that no bisection point sits on δ_c itself;
         # δ_c^a is the geometric centre of the final bracket [lo, hi] (hi/lo − 1 ≤ rtol)
         guess = 1.1 * delta_c if np.all(np.isfinite(delta_c)) else None
         bis = bisect_delta_c(R0, diam, L, pot, modes, omega, omega_max,
-                             n_b=c["bisect_oscillations"], rtol=c["bisect_rtol"],
-                             guess=guess, integrator=c["integrator"])
+                             n_b=c.bisect_oscillations, rtol=c.bisect_rtol,
+                             guess=guess, integrator=c.integrator)
         out["delta_ca"] = np.sqrt(bis["lo"] * bis["delta_ca"])
     out["wall"] = time.perf_counter() - t0
     return out
@@ -116,54 +123,43 @@ def check_reach(vectors, amp, L, packing, modes):
                          f"follow; use δ < {0.25 * L / reach[k]:.3g} σ for that mode")
 
 
-def run(cfg, modes_path, out, deltac_path=None, force=False, quiet=False):
-    """Run the stage; return the summary text."""
-    t0 = time.perf_counter()
-    g, meta = open_store(modes_path, "modes")
-    c = cfg.as_dict()["perturb"]
-    pot = potential_id(meta["config"]["pack"]["potential"])
-    M = g["ok"].shape[0]
-    packs = [p for p in pick_packings(c["packings"], M) if g["ok"][p]]
+def _chosen_packings(g, c, path):
+    """The chosen packings that are MS (list of store indices); refuses none."""
+    packs = [p for p in pick_packings(c.packings, g["ok"].shape[0]) if g["ok"][p]]
     if not packs:
-        raise UsageError(f"{modes_path}: none of the chosen packings is mechanically stable")
+        raise UsageError(f"{path}: none of the chosen packings is mechanically stable")
+    return packs
+
+
+def _chosen_modes(g, c, packs, path):
+    """(mode numbers k (K,), their columns in the store (K,), present (P, K)).
+
+    ``all`` means the modes the chosen packings have (not the others' padding); an explicit
+    mode that is not stored, or that none of the chosen packings has, is refused."""
     stored = g["mode"][...]
-    want = parse_select(c["modes"])
-    want = stored if want is None else want
+    want = stored if c.modes is None else c.modes
     missing = np.setdiff1d(want, stored)
     if missing.size:
-        raise UsageError(f"mode(s) {missing[:5].tolist()} are not in {modes_path} (it holds "
+        raise UsageError(f"mode(s) {missing[:5].tolist()} are not in {path} (it holds "
                          f"{stored.size} modes); rerun `modes` with them in modes.select")
     col = np.searchsorted(stored, want)
     present = g["present"][...][np.ix_(packs, col)]  # (P, K): the mode exists in the packing
     held = present.any(axis=0)
-    if c["modes"] == "all":  # all the modes the chosen packings have, not the others' padding
-        want, col, present, held = want[held], col[held], present[:, held], held[held]
+    if c.modes is None:
+        return want[held], col[held], present[:, held]
     if not held.all():
         counts = np.unique(g["n_modes"][...][packs])
         have = f"{counts[0]}" if counts.size == 1 else f"{counts[0]} to {counts[-1]}"
         raise UsageError(f"mode(s) {want[~held][:5].tolist()} exist in none of the chosen "
                          f"packings (they have {have} modes)")
-    kind, grid = delta_grid(c["delta"])
-    inputs = [input_ref(modes_path, meta)]
-    delta_c = None
-    if deltac_path is not None or kind != "absolute" or c["bisect"]:
-        if deltac_path is None:
-            raise UsageError("this scene needs δ_c (a ratio/offset δ grid or bisect): "
-                             "pass --deltac DELTAC.zarr")
-        gd, md = open_store(deltac_path, "deltac")
-        if md["inputs"][0]["id"] != meta["id"]:
-            raise UsageError(f"{deltac_path} was computed from another modes store "
-                             f"(id {md['inputs'][0]['id']}, not {meta['id']})")
-        delta_c = gd["delta_c"][...][:, np.searchsorted(gd["mode"][...], want)]
-        inputs.append(input_ref(deltac_path, md))
-    P, K, D = len(packs), want.size, grid.size
-    amp = np.empty((P, K, D))
-    for a, p in enumerate(packs):
-        if kind == "absolute":
-            amp[a] = grid[None, :]
-        else:
-            dc = delta_c[p][:, None]
-            amp[a] = dc * grid[None, :] if kind == "ratio" else dc + grid[None, :]
+    return want, col, present
+
+
+def _amplitudes(grid, delta_c, packs, want, present):
+    """δ [σ] of every (packing, mode, δ) run (P, K, D); NaN where the mode is absent.
+    Refuses an amplitude that is not positive and finite (δ − δ_c ≤ 0, δ_c = inf)."""
+    amp = np.stack([grid.amplitudes(delta_c[p] if delta_c is not None else
+                                    np.zeros(want.size)) for p in packs])
     amp[~present] = np.nan  # absent modes are not run
     bad = present[:, :, None] & ~(np.isfinite(amp) & (amp > 0))
     if bad.any():
@@ -171,126 +167,184 @@ def run(cfg, modes_path, out, deltac_path=None, force=False, quiet=False):
         raise UsageError(f"some amplitudes δ are not positive and finite (first: packing "
                          f"{packs[a]}, mode {want[k]}, δ = {amp[a, k, d]:g}; δ − δ_c ≤ 0, or "
                          "a mode whose contacts never change); adjust perturb.delta")
-    omega_all = g["omega"][...]
-    if c["dt"]:
-        for p in packs:  # a step beyond the stability limit is refused, never run
-            try:
-                check_step(c["dt"], float(np.sqrt(g["lambda_max"][p])), c["integrator"])
-            except ValueError as exc:
-                raise UsageError(f"perturb.dt: {exc} (packing {p})") from None
-    tasks, columns = [], {}
-    vec = g["vectors"]
-    for a, p in enumerate(packs):
-        omega_max = float(np.sqrt(g["lambda_max"][p]))
-        have = np.flatnonzero(present[a])
-        for k0 in range(0, have.size, MODES_PER_TASK):
-            ks = have[k0:k0 + MODES_PER_TASK]
-            dc = delta_c[p][ks] if delta_c is not None else np.full(ks.size, np.nan)
-            name = f"p{p}-k{ks[0]}"
-            columns[name] = (a, ks)
-            tasks.append((name, (
-                g["positions"][p], g["diameters"][p], float(g["box"][p]), pot, c,
-                np.stack([vec[p, col[k]] for k in ks]), g["rattler"][p],
-                omega_all[p, col[ks]], amp[a, ks], omega_max, dc)))
-    if c["contact"] == "one-sided":
-        for name, args in tasks:
-            check_reach(args[5], args[8], args[2], packs[columns[name][0]],
-                        want[columns[name][1]])
-    section = dict(c)
-    config = {**meta["config"], "perturb": section}
-    key = {"stage": "perturb", "inputs": [i["id"] for i in inputs],
-           "config": {k: v for k, v in section.items() if k != "workers"}}
-    with StoreWriter(out, "perturb", config, inputs, force=force) as w:
-        ckpt = Checkpoint(out, fingerprint(key))
-        run_tasks(one_task, tasks, ckpt, c["workers"], quiet, desc="perturb")
+    return amp
+
+
+class Perturb(Stage):
+    """Tasks: up to ``MODES_PER_TASK`` modes of one packing, every δ. Error: the energy
+    error max|E(t) − E₀|/E₀ (runs above energy_tol flagged) and |δ_c^a/δ_c − 1|."""
+
+    name = "perturb"
+
+    @property
+    def task(self):  # looked up when the stage runs (a test may replace it)
+        return one_task
+
+    def prepare(self, modes_path, deltac_path=None):
+        c = self.c
+        self.g, meta = g, meta = self.open(modes_path, "modes")
+        packs = _chosen_packings(g, c, modes_path)
+        want, col, present = _chosen_modes(g, c, packs, modes_path)
+        delta_c = self._delta_c(deltac_path, meta, want)
+        amp = _amplitudes(c.delta, delta_c, packs, want, present)
+        omega_max = np.sqrt(g["lambda_max"][...][packs])
+        if c.dt:
+            for p, om in zip(packs, omega_max):  # beyond the stability limit: refused, not run
+                try:
+                    check_step(c.dt, float(om), c.integrator)
+                except ValueError as exc:
+                    raise UsageError(f"perturb.dt: {exc} (packing {p})") from None
+        self.packs, self.want, self.col, self.present = packs, want, col, present
+        self.delta_c, self.amp, self.omega_max = delta_c, amp, omega_max
+        tasks = self._tasks(potential_id(meta["config"]["pack"]["potential"]))
+        if c.contact == "one-sided":
+            for t in tasks:
+                check_reach(t.args[5], t.args[8], t.args[2], packs[t.slot[0]],
+                            want[t.slot[1]])
+        return tasks
+
+    def _delta_c(self, deltac_path, meta, want):
+        """δ_c (M, K) [σ] of the chosen modes from the deltac store, or None (not needed)."""
+        if deltac_path is None and self.c.delta.kind == "absolute" and not self.c.bisect:
+            return None
+        if deltac_path is None:
+            raise UsageError("this scene needs δ_c (a ratio/offset δ grid or bisect): "
+                             "pass --deltac DELTAC.zarr")
+        gd, md = self.open(deltac_path, "deltac")
+        if md["inputs"][0]["id"] != meta["id"]:
+            raise UsageError(f"{deltac_path} was computed from another modes store "
+                             f"(id {md['inputs'][0]['id']}, not {meta['id']})")
+        return gd["delta_c"][...][:, np.searchsorted(gd["mode"][...], want)]
+
+    def _tasks(self, pot):
+        """One task per packing and group of up to MODES_PER_TASK present modes; its slot is
+        (packing row, mode columns)."""
+        g, c, col, tasks = self.g, self.c, self.col, []
+        omega, vec = g["omega"][...], g["vectors"]
+        for a, p in enumerate(self.packs):
+            have = np.flatnonzero(self.present[a])
+            for k0 in range(0, have.size, MODES_PER_TASK):
+                ks = have[k0:k0 + MODES_PER_TASK]
+                dc = self.delta_c[p][ks] if self.delta_c is not None else np.full(ks.size,
+                                                                                   np.nan)
+                tasks.append(Task(f"p{p}-k{ks[0]}", (
+                    g["positions"][p], g["diameters"][p], float(g["box"][p]), pot, c,
+                    np.stack([vec[p, col[k]] for k in ks]), g["rattler"][p],
+                    omega[p, col[ks]], self.amp[a, ks], float(self.omega_max[a]), dc),
+                    (a, ks)))
+        return tasks
+
+    def _gather(self, w, results):
+        """The tasks' results as (P, K, D) arrays; trajectories written as they come."""
+        P, K, D = self.amp.shape
         res = {name: np.full((P, K, D), np.nan) for name in RESULTS}
         res["changed"] = np.zeros((P, K, D), bool)
-        escaped = np.zeros((P, K, D), bool)
-        nc0 = np.full(P, -1, np.int64)  # −1: none of the chosen modes exists in the packing
-        delta_ca = np.full((P, K), np.nan)
-        sample_dt = np.full((P, K, D), np.nan)
-        walls = []
-        traj = w.group.create_group("trajectories") if c["record"] else None
-        for name, _ in tasks:
-            a, kk = columns[name]
-            r = ckpt.load(name)
-            for n in RESULTS:
+        res["escaped"] = np.zeros((P, K, D), bool)
+        res["sample_dt"] = np.full((P, K, D), np.nan)
+        res["nc0"] = np.full(P, -1, np.int64)  # −1: none of the chosen modes is in the packing
+        res["delta_ca"] = np.full((P, K), np.nan)
+        res["walls"] = []
+        traj = w.group.create_group("trajectories") if self.c.record else None
+        for t, r in results:
+            a, kk = t.slot
+            for n in RESULTS + ("escaped",) + (("delta_ca",) if self.c.bisect else ()):
                 res[n][a, kk] = r[n]
-            nc0[a] = r["nc0"]
-            escaped[a, kk] = r["escaped"]
-            walls.append(r["wall"])
-            if c["bisect"]:
-                delta_ca[a, kk] = r["delta_ca"]
+            res["nc0"][a] = r["nc0"]
+            res["walls"].append(r["wall"])
             if traj is not None:
-                sample_dt[a, kk] = r["sample_dt"]
-                for kl, k in enumerate(kk):
-                    for d in range(D):
-                        s = r[f"samples_{kl}_{d}"]
-                        arr = traj.create_array(f"p{a}_k{k}_d{d}", shape=s.shape,
-                                                dtype="f8", chunks=s.shape,
-                                                dimension_names=["sample", "particle", "xy"])
-                        arr[...] = s
+                res["sample_dt"][a, kk] = r["sample_dt"]
+                _write_trajectories(traj, r, a, kk, D)
+        return res
+
+    def reduce(self, w, results):
+        c, present, packs, res = self.c, self.present, self.packs, self._gather(w, results)
+        P, K, D = self.amp.shape
+        omega = self.g["omega"][...]
         dims = ("packing", "mode", "delta")
         for n in RESULTS:
             w.array(n, res[n], dims, chunks=(1, K, D))
-        w.array("delta_nc", nc0[:, None, None] - res["nc_mean"], dims, chunks=(1, K, D))
-        w.array("amplitude", amp, dims, chunks=(1, K, D))
-        w.array("delta", grid, ("delta",), chunks=(D,))
-        w.array("mode", want.astype(np.int64), ("mode",), chunks=(K,))
+        w.array("delta_nc", res["nc0"][:, None, None] - res["nc_mean"], dims, chunks=(1, K, D))
+        w.array("amplitude", self.amp, dims, chunks=(1, K, D))
+        w.array("delta", c.delta.values, ("delta",), chunks=(D,))
+        w.array("mode", self.want.astype(np.int64), ("mode",), chunks=(K,))
         w.array("packing", np.asarray(packs, np.int64), ("packing",), chunks=(P,))
-        w.array("nc0", nc0, ("packing",), chunks=(P,))
-        w.array("omega", omega_all[np.ix_(packs, col)], ("packing", "mode"), chunks=(P, K))
+        w.array("nc0", res["nc0"], ("packing",), chunks=(P,))
+        w.array("omega", omega[np.ix_(packs, self.col)], ("packing", "mode"), chunks=(P, K))
         w.array("present", present, ("packing", "mode"), chunks=(P, K))
-        reason = flag_reasons(res["energy_error"], c["energy_tol"], bool(c["dt"]), escaped)
+        reason = flag_reasons(res["energy_error"], c.energy_tol, bool(c.dt), res["escaped"])
         reason = np.where(present[:, :, None], reason, 0).astype(reason.dtype)  # absent: no run
-        flag = reason != 0
-        w.array("escaped", escaped, dims, chunks=(1, K, D))
-        w.array("flag", flag, dims, chunks=(1, K, D))
+        w.array("escaped", res["escaped"], dims, chunks=(1, K, D))
+        w.array("flag", reason != 0, dims, chunks=(1, K, D))
         w.array("flag_reason", reason, dims, chunks=(1, K, D)).attrs["legend"] = {
             str(k): v for k, v in FLAG_REASONS.items()}
-        w.array("omega_max", np.sqrt(g["lambda_max"][...][packs]), ("packing",), chunks=(P,))
-        if c["record"]:  # what a spectrum needs: sampling steps and every harmonic line
-            w.array("sample_dt", sample_dt, dims, chunks=(1, K, D))
-            w.array("omega_harmonic", omega_all[packs], ("packing", "harmonic"),
-                    chunks=(P, omega_all.shape[1]))
-        if delta_c is not None:
-            w.array("delta_c", delta_c[packs], ("packing", "mode"), chunks=(P, K))
-        runs = int(present.sum()) * D
-        metrics = {"runs": runs, "packings": P, "modes": K, "deltas": D,
-                   "absent": int((~present).sum()),
-                   "delta_kind": kind, "energy_error": worst(res["energy_error"].ravel()),
-                   "flagged": int(flag.sum()), "changed": int(res["changed"].sum()),
-                   "flag_reasons": {FLAG_REASONS[k].split(":")[0]: int((reason == k).sum())
-                                    for k in FLAG_REASONS if k and (reason == k).any()},
-                   "refined": int((res["refinements"] > 0).sum()),
-                   "escaped": int(escaped.sum()),
-                   "dt_min": -worst(-res["dt"].ravel()),
-                   "wall_per_task_median": float(np.median(walls))}
-        if c["bisect"]:
-            err = delta_ca / delta_c[packs] - 1.0
-            w.array("delta_ca", delta_ca, ("packing", "mode"), chunks=(P, K))
-            w.array("delta_ca_error", err, ("packing", "mode"), chunks=(P, K))
-            ae = np.abs(err[np.isfinite(err)])
-            metrics.update(delta_ca_error_max=worst(ae),
-                           delta_ca_error_median=float(np.median(ae)) if ae.size else np.nan,
-                           delta_ca_error_quantiles=np.quantile(ae, [0.5, 0.9, 0.99]).tolist()
-                           if ae.size else [])
-        wall = time.perf_counter() - t0
-        w.finish(metrics, wall, runtime=ckpt.runtime)
-        ckpt.clear()
-    why = ", ".join(f"{n} {k}" for k, n in metrics["flag_reasons"].items())
-    flagged = (f" ({metrics['flagged']} FLAGGED above {c['energy_tol']:g}: {why})"
-               if metrics["flagged"] else "")
-    refined = f", step refined in {metrics['refined']}" if metrics["refined"] else ""
-    skipped = (f", {metrics['absent']} absent (packing, mode) pairs skipped"
-               if metrics["absent"] else "")
-    line = (f"perturb: {runs} runs ({P} packings × {K} modes × {D} δ{skipped}), n = "
-            f"{c['oscillations']}, {c['contact']}, {c['integrator']}; energy error "
-            + (f"≤ {metrics['energy_error']:.1e}" if np.isfinite(metrics["energy_error"])
-               else "n/a (no run finished)")
-            + f"{flagged}{refined}; network changed in "
-            f"{metrics['changed']}")
-    if c["bisect"]:
-        line += (f"; |δ_c^a/δ_c − 1| median {metrics['delta_ca_error_median']:.1e}, "
-                 f"max {metrics['delta_ca_error_max']:.1e}")
-    return line + f"; wall {wall:.2f} s → {out}"
+        w.array("omega_max", self.omega_max, ("packing",), chunks=(P,))
+        if c.record:  # what a spectrum needs: sampling steps and every harmonic line
+            w.array("sample_dt", res["sample_dt"], dims, chunks=(1, K, D))
+            w.array("omega_harmonic", omega[packs], ("packing", "harmonic"),
+                    chunks=(P, omega.shape[1]))
+        if self.delta_c is not None:
+            w.array("delta_c", self.delta_c[packs], ("packing", "mode"), chunks=(P, K))
+        metrics = _metrics(res, reason, present, c)
+        if c.bisect:
+            metrics.update(self._bisection(w, res["delta_ca"]))
+        return metrics
+
+    def _bisection(self, w, delta_ca):
+        """Write δ_c^a and its relative error against δ_c; their metrics."""
+        err = delta_ca / self.delta_c[self.packs] - 1.0
+        P, K = err.shape
+        w.array("delta_ca", delta_ca, ("packing", "mode"), chunks=(P, K))
+        w.array("delta_ca_error", err, ("packing", "mode"), chunks=(P, K))
+        ae = np.abs(err[np.isfinite(err)])
+        return dict(delta_ca_error_max=worst(ae),
+                    delta_ca_error_median=float(np.median(ae)) if ae.size else np.nan,
+                    delta_ca_error_quantiles=np.quantile(ae, [0.5, 0.9, 0.99]).tolist()
+                    if ae.size else [])
+
+    def summary(self, m, wall):
+        c = self.c
+        why = ", ".join(f"{n} {k}" for k, n in m["flag_reasons"].items())
+        flagged = (f" ({m['flagged']} FLAGGED above {c.energy_tol:g}: {why})"
+                   if m["flagged"] else "")
+        refined = f", step refined in {m['refined']}" if m["refined"] else ""
+        skipped = f", {m['absent']} absent (packing, mode) pairs skipped" if m["absent"] else ""
+        line = (f"perturb: {m['runs']} runs ({m['packings']} packings × {m['modes']} modes × "
+                f"{m['deltas']} δ{skipped}), n = {c.oscillations}, {c.contact}, "
+                f"{c.integrator}; energy error "
+                + (f"≤ {m['energy_error']:.1e}" if np.isfinite(m["energy_error"])
+                   else "n/a (no run finished)")
+                + f"{flagged}{refined}; network changed in {m['changed']}")
+        if c.bisect:
+            line += (f"; |δ_c^a/δ_c − 1| median {m['delta_ca_error_median']:.1e}, "
+                     f"max {m['delta_ca_error_max']:.1e}")
+        return line + f"; wall {wall:.2f} s → {self.out}"
+
+
+def _write_trajectories(traj, r, a, kk, D):
+    """Store the ΔR(t) samples of one task's runs as ``trajectories/p{a}_k{k}_d{d}``."""
+    for kl, k in enumerate(kk):
+        for d in range(D):
+            s = r[f"samples_{kl}_{d}"]
+            arr = traj.create_array(f"p{a}_k{k}_d{d}", shape=s.shape, dtype="f8",
+                                    chunks=s.shape, dimension_names=["sample", "particle", "xy"])
+            arr[...] = s
+
+
+def _metrics(res, reason, present, c):
+    """The stage's metrics: run counts, the worst energy error, flags and their reasons."""
+    P, K, D = reason.shape
+    return {"runs": int(present.sum()) * D, "packings": P, "modes": K, "deltas": D,
+            "absent": int((~present).sum()),
+            "delta_kind": c.delta.kind, "energy_error": worst(res["energy_error"].ravel()),
+            "flagged": int((reason != 0).sum()), "changed": int(res["changed"].sum()),
+            "flag_reasons": {FLAG_REASONS[k].split(":")[0]: int((reason == k).sum())
+                             for k in FLAG_REASONS if k and (reason == k).any()},
+            "refined": int((res["refinements"] > 0).sum()),
+            "escaped": int(res["escaped"].sum()),
+            "dt_min": -worst(-res["dt"].ravel()),
+            "wall_per_task_median": float(np.median(res["walls"]))}
+
+
+def run(cfg, modes_path, out, deltac_path=None, force=False, quiet=False):
+    """Run the stage; return the summary text."""
+    return Perturb(cfg, out, force, quiet).run(modes_path, deltac_path)

@@ -9,7 +9,6 @@ free). An exponent whose variable takes one value over the groups is not fitted 
 """
 
 import math
-import time
 
 import numpy as np
 
@@ -20,14 +19,8 @@ from ..physics.statistics import (
     fit_energy_scaling,
     tail_slope,
 )
-from ..store import (
-    StoreWriter,
-    check_disjoint_seeds,
-    check_output,
-    input_ref,
-    open_store,
-    seeds_of,
-)
+from ..store import check_disjoint_seeds, check_output, seeds_of
+from .runner import Stage
 
 #: exponent → (fit: "d" ⟨δ_c⟩ or "e" E*, value key, error key, what the groups must vary in)
 EXPONENTS = (("a", "d", "a", "a_err", "dphi"), ("lambda", "d", "lam", "lam_err", "N"),
@@ -38,11 +31,12 @@ def _finite(x):
     return x is not None and math.isfinite(x)
 
 
-def _read_groups(paths):
-    """{(N, Δφ, potential): {delta_c: [...], omega2d2: [...], seeds: [...], paths: [...]}}."""
-    groups, refs = {}, []
+def _read_groups(stage, paths):
+    """{(N, Δφ, potential): {delta_c: [...], omega2d2: [...], seeds: [...], paths: [...]}};
+    each store is opened as an input of ``stage``."""
+    groups = {}
     for p in paths:
-        g, meta = open_store(p, "deltac")
+        g, meta = stage.open(p, "deltac")
         pk = meta["config"]["pack"]
         key = (pk["N"], pk["dphi"], pk["potential"])
         grp = groups.setdefault(key, {"delta_c": [], "omega2d2": [], "seeds": [], "paths": []})
@@ -50,11 +44,10 @@ def _read_groups(paths):
         grp["omega2d2"].append(2.0 * g["energy_c"][...])  # ω_k² δ_c² = 2 energy_c
         grp["seeds"].append(seeds_of(g, meta))
         grp["paths"].append(p)
-        refs.append(input_ref(p, meta))
     for (n, dphi, pot), grp in groups.items():
         check_disjoint_seeds(grp["paths"], grp["seeds"],
                              f"stores of group N = {n}, Δφ = {dphi:g} ({pot})")
-    return groups, refs
+    return groups
 
 
 def _why_not(var, R):
@@ -94,65 +87,88 @@ def _fmt(name, sym, exps, notes):
         f"{sym} = {val:.3f} ({notes[name]})"
 
 
-def run(paths, out, force=False):
-    t0 = time.perf_counter()
-    check_output(out, paths, force)  # before any work: a refused output costs nothing
-    groups, refs = _read_groups(paths)
-    pots = {k[2] for k in groups}
-    if len(pots) > 1:
-        raise UsageError(f"stores mix potentials ({', '.join(sorted(pots))}); fit one at a time")
-    keys = sorted(groups)
-    if len(keys) < 2:
-        n, dphi, pot = keys[0]
-        raise UsageError(f"scaling fits exponents across ≥ 2 groups (N, Δφ); all {len(paths)} "
-                         f"store(s) are N = {n}, Δφ = {dphi:g} ({pot}): add stores at other N "
-                         "or Δφ (one group's ⟨δ_c⟩ and E* are in its deltac summary, "
-                         "`jamcli info`)")
-    rows = []
-    for key in keys:
-        d = np.concatenate([np.atleast_2d(a) for a in _pad(groups[key]["delta_c"])])
-        e = np.concatenate([np.atleast_2d(a) for a in _pad(groups[key]["omega2d2"])])
-        finite = np.isfinite(d)  # a mode whose contacts never change has δ_c = inf
-        md = ensemble_mean(np.where(finite, d, np.nan))
-        me = ensemble_mean(np.where(finite, e, np.nan))
-        t = tail_slope(d[finite])
-        rows.append((key[0], key[1], md["mean"], md["se"], me["mean"], me["se"],
-                     t["alpha"], md["n_packings"]))
-    R = np.array(rows, dtype=float)
-    try:
-        fd = fit_delta_scaling(R[:, 2], R[:, 3], R[:, 0], R[:, 1])
-    except ValueError:  # fewer groups than parameters: a and λ cannot be told apart
-        raise UsageError(f"{len(keys)} groups that differ in both N and Δφ cannot separate "
-                         "a from λ in ⟨δ_c⟩ ∝ Δφ^a N^-λ: add a group at another N or Δφ") \
-            from None
-    fe = fit_energy_scaling(R[:, 4], R[:, 5], R[:, 0], R[:, 1])
-    exps, notes = _exponents(fd, fe, R)
-    with StoreWriter(out, "scaling", {"scaling": {"stores": [str(p) for p in paths]}}, refs,
-                     force=force) as w:
+def _group_row(grp, key):
+    """(N, Δφ, ⟨δ_c⟩, se, E*, se, α, packings) of one group."""
+    d = np.concatenate([np.atleast_2d(a) for a in _pad(grp["delta_c"])])
+    e = np.concatenate([np.atleast_2d(a) for a in _pad(grp["omega2d2"])])
+    finite = np.isfinite(d)  # a mode whose contacts never change has δ_c = inf
+    md = ensemble_mean(np.where(finite, d, np.nan))
+    me = ensemble_mean(np.where(finite, e, np.nan))
+    t = tail_slope(d[finite])
+    return (key[0], key[1], md["mean"], md["se"], me["mean"], me["se"], t["alpha"],
+            md["n_packings"])
+
+
+class Scaling(Stage):
+    """No tasks and no config section: fits across deltac stores. Error: the exponents'
+    standard errors and the reduced χ² of the fits."""
+
+    name = "scaling"
+
+    def config(self):
+        return {"scaling": {"stores": [str(p) for p in self.paths]}}
+
+    def prepare(self, paths):
+        self.paths = paths
+        check_output(self.out, paths, self.force)  # before any work: a refusal costs nothing
+        groups = _read_groups(self, paths)
+        pots = {k[2] for k in groups}
+        if len(pots) > 1:
+            raise UsageError(f"stores mix potentials ({', '.join(sorted(pots))}); fit one at "
+                             "a time")
+        keys = sorted(groups)
+        if len(keys) < 2:
+            n, dphi, pot = keys[0]
+            raise UsageError(f"scaling fits exponents across ≥ 2 groups (N, Δφ); all "
+                             f"{len(paths)} store(s) are N = {n}, Δφ = {dphi:g} ({pot}): add "
+                             "stores at other N or Δφ (one group's ⟨δ_c⟩ and E* are in its "
+                             "deltac summary, `jamcli info`)")
+        self.rows = [_group_row(groups[key], key) for key in keys]
+        R = np.array(self.rows, dtype=float)
+        try:
+            self.fd = fit_delta_scaling(R[:, 2], R[:, 3], R[:, 0], R[:, 1])
+        except ValueError:  # fewer groups than parameters: a and λ cannot be told apart
+            raise UsageError(f"{len(keys)} groups that differ in both N and Δφ cannot "
+                             "separate a from λ in ⟨δ_c⟩ ∝ Δφ^a N^-λ: add a group at another "
+                             "N or Δφ") from None
+        self.fe = fit_energy_scaling(R[:, 4], R[:, 5], R[:, 0], R[:, 1])
+        self.exps, self.notes = _exponents(self.fd, self.fe, R)
+        self.R = R
+        return None
+
+    def reduce(self, w, results):
+        fd, fe = self.fd, self.fe
         names = ("N", "dphi", "mean_delta_c", "se_delta_c", "E_star", "se_E_star",
                  "tail_slope", "packings")
         for i, n in enumerate(names):
-            w.array(n, R[:, i], ("group",))
-        metrics = {"groups": len(keys), "not_fitted": notes}
-        for name, v in exps.items():
+            w.array(n, self.R[:, i], ("group",))
+        metrics = {"groups": len(self.rows), "not_fitted": self.notes}
+        for name, v in self.exps.items():
             metrics[name] = None if v is None else v[0]
             metrics[name + "_err"] = None if v is None else v[1]
         metrics["chi2_red_delta"] = fd["chi2_red"] if _finite(fd["chi2_red"]) else None
         metrics["chi2_red_E"] = fe["chi2_red"] if _finite(fe.get("chi2_red")) else None
-        wall = time.perf_counter() - t0
-        w.finish(metrics, wall)
-    lines = [f"  {'N':>6} {'Δφ':>8} {'⟨δ_c⟩ [σ]':>11} {'± se':>8} {'E* [ε]':>11} {'± se':>8} "
-             f"{'α':>6} {'M':>4}"]
-    for r in rows:
-        alpha = f"{r[6]:>6.2f}" if math.isfinite(r[6]) else f"{'—':>6}"
-        lines.append(f"  {r[0]:>6.0f} {r[1]:>8.1e} {r[2]:>11.3e} {r[3]:>8.1e} {r[4]:>11.3e} "
-                     f"{r[5]:>8.1e} {alpha} {r[7]:>4.0f}")
-    lines.append(f"  fit ⟨δ_c⟩ ∝ Δφ^a N^-λ: {_fmt('a', 'a', exps, notes)}, "
-                 f"{_fmt('lambda', 'λ', exps, notes)}   (paper: a ≈ 1, 0.5 < λ < 1)")
-    lines.append(f"  fit E* ∝ Δφ² N^-β: {_fmt('beta', 'β', exps, notes)}; free Δφ exponent "
-                 f"{_fmt('gamma', 'γ', exps, notes)}   (paper: β ≈ 1.7)")
-    return (f"scaling: {len(keys)} groups from {len(paths)} stores; wall {wall:.2f} s → {out}\n"
-            + "\n".join(lines))
+        return metrics
+
+    def summary(self, m, wall):
+        exps, notes = self.exps, self.notes
+        lines = [f"  {'N':>6} {'Δφ':>8} {'⟨δ_c⟩ [σ]':>11} {'± se':>8} {'E* [ε]':>11} "
+                 f"{'± se':>8} {'α':>6} {'M':>4}"]
+        for r in self.rows:
+            alpha = f"{r[6]:>6.2f}" if math.isfinite(r[6]) else f"{'—':>6}"
+            lines.append(f"  {r[0]:>6.0f} {r[1]:>8.1e} {r[2]:>11.3e} {r[3]:>8.1e} "
+                         f"{r[4]:>11.3e} {r[5]:>8.1e} {alpha} {r[7]:>4.0f}")
+        lines.append(f"  fit ⟨δ_c⟩ ∝ Δφ^a N^-λ: {_fmt('a', 'a', exps, notes)}, "
+                     f"{_fmt('lambda', 'λ', exps, notes)}   (paper: a ≈ 1, 0.5 < λ < 1)")
+        lines.append(f"  fit E* ∝ Δφ² N^-β: {_fmt('beta', 'β', exps, notes)}; free Δφ "
+                     f"exponent {_fmt('gamma', 'γ', exps, notes)}   (paper: β ≈ 1.7)")
+        return (f"scaling: {m['groups']} groups from {len(self.paths)} stores; wall "
+                f"{wall:.2f} s → {self.out}\n" + "\n".join(lines))
+
+
+def run(paths, out, force=False):
+    """Fit the scaling laws across the deltac stores ``paths``; return the summary text."""
+    return Scaling(None, out, force).run(paths)
 
 
 def _pad(arrays):
