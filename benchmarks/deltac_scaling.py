@@ -12,7 +12,7 @@ prints per (N, Δφ): ⟨δ_c⟩ ± se [σ], E* = ⟨ω_k² δ_c²⟩ ± se [ε]
 of P(δ_c) (the sign is that of the fitted slope: the tail decays, so α < 0; the paper quotes its
 magnitude, 2 or 1.5), and how many modes had a new contact form before an existing one broke. Then
 the fitted exponents ⟨δ_c⟩ ∝ Δφ^a N^−λ, E* ∝ Δφ² N^−β and E* ∝ Δφ^γ N^−β′ with errors beside the
-paper's values, per-Δφ λ and β, and the collapse figures (Fig. 3a, 3b) via ``jamcli.plots``.
+paper's values, per-Δφ λ and β, and the collapse figures (Fig. 3a, 3b) via ``jamcli.array_figures``.
 
 Caching: a store is reused when it exists, was written for the same N, Δφ, packings, seed and (for
 modes and deltac) from the current upstream store; otherwise it is rebuilt with ``--force``. A rerun
@@ -307,7 +307,7 @@ def main(argv=None):
     print("\n`jamcli scaling` printed:\n" + sc_out)
 
     if not a.no_figures:
-        from jamcli.plots import deltac_distribution_figure, deltac_scaling_figure, save
+        from jamcli.array_figures import deltac_distribution_figure, deltac_scaling_figure, save
 
         a.figures.mkdir(parents=True, exist_ok=True)
         sel = [r for r in rows if r["N"] in a.fig_N] or rows

@@ -52,12 +52,12 @@ def main():
         slope, icpt = np.polyfit(np.log(n[ok]), np.log(ds[ok]), 1)
         print(f"fit δ* − δ_c ∝ n^s: s = {slope:.3f} (paper: −1), from {ok.sum()} run lengths")
     if a.png:
-        from jamcli import plots
+        from jamcli import array_figures
 
         off = curves[0][1]
         A = np.stack([c[2] for c in curves])
-        fig = plots.harmonicity_offset_figure(off, A, [c[0] for c in curves])
-        plots.save(fig, a.png)
+        fig = array_figures.harmonicity_offset_figure(off, A, [c[0] for c in curves])
+        array_figures.save(fig, a.png)
         print(f"figure → {a.png}")
 
 

@@ -266,7 +266,7 @@ def _spectrum_png(p):
 
 def _draw_spectrum(p):
     if p["png"]:
-        from .figures import draw
+        from .store_figures import draw
 
         _say(draw([p["out"]], p["png"]))
 
@@ -311,7 +311,7 @@ def plot(stores, out, packing, mode):
     ΔN_c against δ, δ_c^a against δ_c; spectrum: log10|R(ω)|² over (log10 δ, ω); deltac:
     P(δ_c) scaled by Δφ/N; scaling: ⟨δ_c⟩ and E* against N. Needs the `plot` extra.
     """
-    from .figures import draw
+    from .store_figures import draw
 
     _check_png(out, stores)
     _say(draw(stores, out, packing=packing, mode=mode))
@@ -397,7 +397,7 @@ def _run_chain(cfg, chain, force, quiet):
     outputs = list(done.values())
     last = chain[-1][0]
     try:
-        from .figures import draw
+        from .store_figures import draw
 
         png = str(Path(done[last]).with_suffix(".png"))
         _say(draw([done[last]], png))

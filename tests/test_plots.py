@@ -1,11 +1,12 @@
-"""Figures (jamcli.plots): each draws a non-blank PNG from synthetic data; bad input raises."""
+"""Figures from arrays (jamcli.array_figures): each draws a non-blank PNG from synthetic
+data; bad input raises."""
 
 import numpy as np
 import pytest
 
 pytest.importorskip("matplotlib")
 
-from jamcli import plots  # noqa: E402
+from jamcli import array_figures as af  # noqa: E402
 
 RNG = np.random.default_rng(0)
 
@@ -13,7 +14,7 @@ RNG = np.random.default_rng(0)
 def check_png(fig, path):
     from matplotlib.image import imread
 
-    plots.save(fig, path)
+    af.save(fig, path)
     assert path.stat().st_size > 2000
     img = imread(path)
     assert img.ndim == 3 and img.shape[0] > 200 and img.shape[1] > 200
@@ -38,15 +39,15 @@ def test_packing(tmp_path):
     d = np.where(np.arange(n) < 8, 1.0, 1.4)
     rat = np.zeros(n, bool)
     rat[3] = True
-    check_png(plots.packing_figure(pos, d, L, rat, RNG.normal(size=(n, 2)), title="t"),
+    check_png(af.packing_figure(pos, d, L, rat, RNG.normal(size=(n, 2)), title="t"),
               tmp_path / "pack.png")
-    check_png(plots.packing_figure(pos, d, L), tmp_path / "pack0.png")
+    check_png(af.packing_figure(pos, d, L), tmp_path / "pack0.png")
 
 
 def test_spectrum_map(tmp_path):
     delta, om, P, lines = spectra()
     for norm in ("max", "delta2", None):
-        check_png(plots.spectrum_map_figure(delta, om, P, lines, omega_k=1.3, delta_c=1e-6,
+        check_png(af.spectrum_map_figure(delta, om, P, lines, omega_k=1.3, delta_c=1e-6,
                                             normalize=norm), tmp_path / f"map{norm}.png")
 
 
@@ -55,9 +56,9 @@ def test_harmonicity(tmp_path):
     dcs = np.array([1e-7, 1e-6, 1e-5])
     A = np.array([np.where(delta < d, 1.0, np.exp(-(delta - d) / d)) for d in dcs])
     dN = 1.0 - A
-    check_png(plots.harmonicity_figure(delta, A, dN, [3, 7, 11], delta_ca=dcs),
+    check_png(af.harmonicity_figure(delta, A, dN, [3, 7, 11], delta_ca=dcs),
               tmp_path / "harm.png")
-    check_png(plots.harmonicity_figure(delta, A, dN, [3, 7, 11], delta_ca=1e-6),
+    check_png(af.harmonicity_figure(delta, A, dN, [3, 7, 11], delta_ca=1e-6),
               tmp_path / "harm1.png")
 
 
@@ -65,17 +66,17 @@ def test_deltac_comparison(tmp_path):
     dc = 10 ** RNG.uniform(-8, -3, 40)
     da = dc * (1 + RNG.normal(0, 1e-4, 40))
     da[0] = np.nan  # skipped
-    check_png(plots.deltac_comparison_figure(dc, da), tmp_path / "cmp.png")
+    check_png(af.deltac_comparison_figure(dc, da), tmp_path / "cmp.png")
 
 
 def test_harmonicity_offset(tmp_path):
     off = np.logspace(-9, -3, 15)
     A = np.array([np.clip(1 - RNG.uniform(0.5, 2, (6, 1)) * off * n * 1e5, 0, 1)
                   for n in (1, 100, 10000)])
-    check_png(plots.harmonicity_offset_figure(off, A, [1, 100, 10000]), tmp_path / "off.png")
+    check_png(af.harmonicity_offset_figure(off, A, [1, 100, 10000]), tmp_path / "off.png")
     # per-mode offsets, some at or below δ_c: symmetric-log axis
     off2 = np.tile(np.linspace(-1e-6, 1e-4, 15), (6, 1))
-    check_png(plots.harmonicity_offset_figure(off2, A, [1, 100, 10000]), tmp_path / "off2.png")
+    check_png(af.harmonicity_offset_figure(off2, A, [1, 100, 10000]), tmp_path / "off2.png")
 
 
 def test_deltac_statistics(tmp_path):
@@ -86,33 +87,33 @@ def test_deltac_statistics(tmp_path):
             groups.append(dict(N=N, dphi=dp, delta_c=x * dp / N))
             means.append(dict(N=N, dphi=dp, delta_c_mean=dp / N ** 0.7, delta_c_err=dp / N,
                               E_star=dp ** 2 / N ** 1.7))
-    check_png(plots.deltac_distribution_figure(groups), tmp_path / "dist.png")
-    check_png(plots.deltac_scaling_figure(means), tmp_path / "scal.png")
+    check_png(af.deltac_distribution_figure(groups), tmp_path / "dist.png")
+    check_png(af.deltac_scaling_figure(means), tmp_path / "scal.png")
     for m in means:
         del m["E_star"]
-    check_png(plots.deltac_scaling_figure(means), tmp_path / "scal1.png")
+    check_png(af.deltac_scaling_figure(means), tmp_path / "scal1.png")
 
 
 @pytest.mark.parametrize("call, match", [
-    (lambda: plots.packing_figure(np.zeros((4, 3)), np.ones(4), 2.0), "positions"),
-    (lambda: plots.packing_figure(np.zeros((4, 2)), np.ones(5), 2.0), "diameters"),
-    (lambda: plots.packing_figure(np.zeros((4, 2)), np.ones(4), 2.0,
+    (lambda: af.packing_figure(np.zeros((4, 3)), np.ones(4), 2.0), "positions"),
+    (lambda: af.packing_figure(np.zeros((4, 2)), np.ones(5), 2.0), "diameters"),
+    (lambda: af.packing_figure(np.zeros((4, 2)), np.ones(4), 2.0,
                                   mode=np.zeros((3, 2))), "mode"),
-    (lambda: plots.packing_figure(np.zeros((4, 2)), np.ones(4), -1.0), "L"),
-    (lambda: plots.spectrum_map_figure(np.logspace(-8, -3, 5), np.arange(10.0),
+    (lambda: af.packing_figure(np.zeros((4, 2)), np.ones(4), -1.0), "L"),
+    (lambda: af.spectrum_map_figure(np.logspace(-8, -3, 5), np.arange(10.0),
                                        np.ones((10, 5)), [1.0]), "power"),
-    (lambda: plots.spectrum_map_figure(np.array([0.0, 1.0]), np.arange(3.0), np.ones((2, 3)),
+    (lambda: af.spectrum_map_figure(np.array([0.0, 1.0]), np.arange(3.0), np.ones((2, 3)),
                                        [1.0]), "positive"),
-    (lambda: plots.harmonicity_figure(np.logspace(-8, -3, 5), np.ones((2, 5)),
+    (lambda: af.harmonicity_figure(np.logspace(-8, -3, 5), np.ones((2, 5)),
                                       np.ones((2, 4)), [1, 2]), "dNc"),
-    (lambda: plots.harmonicity_figure(np.logspace(-8, -3, 5), np.ones((3, 5)),
+    (lambda: af.harmonicity_figure(np.logspace(-8, -3, 5), np.ones((3, 5)),
                                       np.ones((3, 5)), [1, 2]), "A"),
-    (lambda: plots.deltac_comparison_figure(np.ones(3), np.ones(4)), "delta_ca"),
-    (lambda: plots.harmonicity_offset_figure(np.ones(4), np.ones((2, 3, 5)), [1, 2]),
+    (lambda: af.deltac_comparison_figure(np.ones(3), np.ones(4)), "delta_ca"),
+    (lambda: af.harmonicity_offset_figure(np.ones(4), np.ones((2, 3, 5)), [1, 2]),
      "offsets"),
-    (lambda: plots.harmonicity_offset_figure(np.ones(5), np.ones((2, 3, 5)), [1]), "n_values"),
-    (lambda: plots.deltac_distribution_figure([dict(N=12, delta_c=[1.0])]), "dphi"),
-    (lambda: plots.deltac_scaling_figure([]), "empty"),
+    (lambda: af.harmonicity_offset_figure(np.ones(5), np.ones((2, 3, 5)), [1]), "n_values"),
+    (lambda: af.deltac_distribution_figure([dict(N=12, delta_c=[1.0])]), "dphi"),
+    (lambda: af.deltac_scaling_figure([]), "empty"),
 ])
 def test_bad_shapes_raise(call, match):
     with pytest.raises(ValueError, match=match):
@@ -131,4 +132,4 @@ def test_missing_matplotlib_message(monkeypatch):
 
     monkeypatch.setattr(builtins, "__import__", fake)
     with pytest.raises(ImportError, match=r"pip install 'jamcli\[plot\]'"):
-        plots.deltac_comparison_figure(np.ones(3), np.ones(3))
+        af.deltac_comparison_figure(np.ones(3), np.ones(3))

@@ -1,6 +1,7 @@
-"""Each store's natural figure (``jamcli plot``): read the store, call ``plots``, save a PNG.
+"""Each store's natural figure (``jamcli plot``): read the store, call ``array_figures``,
+save a PNG.
 
-Stores are read here and only arrays go to ``plots``, which knows nothing about zarr.
+Stores are read here and only arrays go to ``array_figures``, which knows nothing about zarr.
 """
 
 import numpy as np
@@ -9,7 +10,7 @@ from .errors import UsageError
 from .store import open_store
 
 
-def _packing_fig(g, packing, mode, plots):
+def _packing_fig(g, packing, mode, af):
     m = packing
     if m >= g["positions"].shape[0]:
         raise UsageError(f"packing {m} out of range (the store holds "
@@ -26,7 +27,7 @@ def _packing_fig(g, packing, mode, plots):
         _check_present(g, m, k, mode)
         vec = g["vectors"][m, k]
         title += f", mode {mode} (ω = {g['omega'][m, k]:.4g} √(ε/m)/σ)"
-    return plots.packing_figure(g["positions"][m], g["diameters"][m], float(g["box"][m]),
+    return af.packing_figure(g["positions"][m], g["diameters"][m], float(g["box"][m]),
                                 rattler=rattler, mode=vec, title=title)
 
 
@@ -39,7 +40,7 @@ def _check_present(g, a, k, mode):
 
 def draw(stores, out, packing=0, mode=None):
     """Draw the figure for ``stores`` (one store, or several deltac stores) into ``out``."""
-    from . import plots
+    from . import array_figures as af
 
     opened = [open_store(s) for s in stores]
     stage = opened[0][1]["stage"]
@@ -51,7 +52,7 @@ def draw(stores, out, packing=0, mode=None):
         raise UsageError(f"packing {a} out of range (the store holds "
                          f"{g['amplitude'].shape[0]})")
     if stage in ("pack", "modes"):
-        fig = _packing_fig(g, packing, mode, plots)
+        fig = _packing_fig(g, packing, mode, af)
     elif stage == "spectrum":
         ks = g["mode"][...]
         k = 0 if mode is None else int(np.searchsorted(ks, mode))
@@ -63,7 +64,7 @@ def draw(stores, out, packing=0, mode=None):
         order = np.argsort(amp)
         dc = float(g["delta_c"][a, k]) if "delta_c" in names else None
         F = int(g["grid_size"][a])
-        fig = plots.spectrum_map_figure(
+        fig = af.spectrum_map_figure(
             amp[order], g["omega_grid"][a, :F], g["power"][a, k][order][:, :F],
             g["omega_harmonic"][a][np.isfinite(g["omega_harmonic"][a])],
             omega_k=float(g["omega"][a, k]), delta_c=dc,
@@ -72,12 +73,12 @@ def draw(stores, out, packing=0, mode=None):
     elif stage == "perturb":
         names = list(g.array_keys())
         if "delta_ca" in names:
-            fig = plots.deltac_comparison_figure(g["delta_c"][a], g["delta_ca"][a])
+            fig = af.deltac_comparison_figure(g["delta_c"][a], g["delta_ca"][a])
         else:
             have = g["present"][a]
             amp = g["amplitude"][a][have]
             order = np.argsort(amp[0])
-            fig = plots.harmonicity_figure(amp[0][order], g["A"][a][have][:, order],
+            fig = af.harmonicity_figure(amp[0][order], g["A"][a][have][:, order],
                                            g["delta_nc"][a][have][:, order],
                                            g["mode"][...][have])
     elif stage == "deltac":
@@ -85,14 +86,14 @@ def draw(stores, out, packing=0, mode=None):
         for gg, mm in opened:
             pk = mm["config"]["pack"]
             groups.append({"N": pk["N"], "dphi": pk["dphi"], "delta_c": gg["delta_c"][...]})
-        fig = plots.deltac_distribution_figure(groups)
+        fig = af.deltac_distribution_figure(groups)
     elif stage == "scaling":
         groups = [{"N": n, "dphi": d, "delta_c_mean": m, "delta_c_err": s, "E_star": e,
                    "E_star_err": se} for n, d, m, s, e, se in zip(
             g["N"][...], g["dphi"][...], g["mean_delta_c"][...], g["se_delta_c"][...],
             g["E_star"][...], g["se_E_star"][...])]
-        fig = plots.deltac_scaling_figure(groups)
+        fig = af.deltac_scaling_figure(groups)
     else:
         raise UsageError(f"no figure for `{stage}` stores")
-    plots.save(fig, out)
+    af.save(fig, out)
     return f"figure: {stage} → {out}"
