@@ -190,3 +190,61 @@ def test_a_task_whose_every_run_leaves_the_basin_is_flagged_not_a_crash(tmp_path
     g, meta = open_store(t)
     assert g["escaped"][...].all() and g["flag"][...].all() and np.isnan(g["A"][...]).all()
     assert g["nc0"][0] > 0 and meta["metrics"]["escaped"] == 1
+
+
+def _cube(x):
+    """Toy task of the runner test: x³ and a count of the calls in this process."""
+    _cube.calls = getattr(_cube, "calls", 0) + 1
+    return {"y": float(x) ** 3}
+
+
+def test_runner_skeleton_writes_resumes_and_keys_on_results(tmp_path):
+    """The stage runner: a stage gives tasks, a task function, a reduction and a summary; the
+    runner writes the store (config as given, metrics), resumes an interrupted reduction
+    from the checkpoint without rerunning a task, and keys the checkpoint on the config
+    minus ``fixed`` (another worker count resumes, another N does not)."""
+    from jamcli import config
+    from jamcli.stages.runner import Stage, Task
+
+    class Cubes(Stage):
+        name = "pack"
+        task = staticmethod(_cube)
+        fail = False
+
+        def prepare(self):
+            return [Task(f"x-{x}", (x,), i) for i, x in enumerate((2, 3, 5))]
+
+        def reduce(self, w, results):
+            if self.fail:
+                raise RuntimeError("interrupted (test)")
+            y = np.zeros(len(results))
+            for t, r in results:
+                y[t.slot] = r["y"]
+            w.array("y", y, ("task",))
+            return {"sum": float(y.sum()), "N": self.c.N}
+
+        def summary(self, m, wall):
+            return f"cubes: Σ = {m['sum']:g}; wall {wall:.2f} s → {self.out}"
+
+    out = tmp_path / "c.zarr"
+    cfg = config.load(None, ["pack.workers=1"])
+    job = Cubes(cfg, out)
+    job.fail = True
+    with pytest.raises(RuntimeError):
+        job.run()
+    assert not out.exists() and len(list((tmp_path / "c.zarr.partial").glob("*.npz"))) == 3
+    _cube.calls = 0
+    cfg = config.load(None, ["pack.workers=2"])
+    line = Cubes(cfg, out).run()  # resumed: no task reruns
+    assert _cube.calls == 0 and line.startswith("cubes: Σ = 160;")
+    g, meta = open_store(out)
+    assert g["y"][...].tolist() == [8.0, 27.0, 125.0] and meta["metrics"] == {"sum": 160.0,
+                                                                             "N": 12}
+    assert meta["config"] == {"pack": dict(cfg.pack.raw)} and meta["runtime"]["resumed"] == 3
+    assert not (tmp_path / "c.zarr.partial").exists()
+    job = Cubes(config.load(None, ["pack.N=16", "pack.workers=1"]), tmp_path / "d.zarr")
+    job.fail = True
+    with pytest.raises(RuntimeError):
+        job.run()
+    Cubes(config.load(None, ["pack.N=20", "pack.workers=1"]), tmp_path / "d.zarr").run()
+    assert _cube.calls == 6  # another N: the checkpoint was discarded, every task ran again
