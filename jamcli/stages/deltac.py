@@ -61,7 +61,8 @@ class Deltac(Stage):
         return one_packing
 
     def prepare(self, modes_path):
-        self.g, meta = g, meta = self.open(modes_path, "modes")
+        g, meta = self.open(modes_path, "modes")
+        self.g = g
         self.pk = meta["config"]["pack"]
         self.ok = g["ok"][...]
         self.present = present = g["present"][...] & self.ok[:, None]

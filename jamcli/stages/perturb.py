@@ -182,7 +182,8 @@ class Perturb(Stage):
 
     def prepare(self, modes_path, deltac_path=None):
         c = self.c
-        self.g, meta = g, meta = self.open(modes_path, "modes")
+        g, meta = self.open(modes_path, "modes")
+        self.g = g
         packs = _chosen_packings(g, c, modes_path)
         want, col, present = _chosen_modes(g, c, packs, modes_path)
         delta_c = self._delta_c(deltac_path, meta, want)
