@@ -445,9 +445,10 @@ def info(store, as_json, check):
     click.echo("  arrays:")
     for name, a in d["arrays"].items():
         dims = ", ".join(f"{n}={s}" for n, s in zip(a["dims"], a["shape"]))
-        click.echo(f"    {name:14s} {a['dtype']:8s} ({dims})")
+        units = f" [{a['units']}] {a['long_name']}" if a["units"] else ""  # CF attributes
+        click.echo(f"    {name:14s} {a['dtype']:8s} ({dims}){units}")
     for name, n in d["groups"].items():
-        click.echo(f"    {name + '/':14s} group of {n} arrays")
+        click.echo(f"    {name + '/':14s} group of {n} arrays ({d['group_notes'][name]})")
     for p in d["damage"]:
         click.echo(f"  DAMAGED: {p} (rerun `jamcli {d['stage']}`; `jamcli info --check` "
                    "reads every chunk)")

@@ -13,6 +13,14 @@ Every chunk is written (also one equal to the fill value) with a checksummed zst
 missing chunk file or a corrupted one is damage, never silently read as the fill value:
 reading through ``open_store`` raises a ``StoreError`` naming the array and what to do, and
 ``check_store`` (``jamcli info --check``) reads every chunk.
+
+Stores explain themselves: every array carries CF ``long_name`` and ``units`` (reduced units,
+``variables``) and ``dimension_names``; coordinates (mode numbers, δ values, seeds) are named
+as their dimension or listed in a ``coordinates`` attribute; and the metadata is consolidated
+into the root ``zarr.json`` at ``finish``, so ``xarray.open_zarr(path)`` opens a store into a
+Dataset without a warning and without listing it. jamcli itself always reads the members'
+own metadata (``use_consolidated=False``), so its damage checks see the files as they are and a
+store written before consolidation reads alike.
 """
 
 import datetime as _dt
@@ -24,6 +32,7 @@ import os
 import re
 import shutil
 import uuid
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -32,9 +41,12 @@ from zarr.codecs import ZstdCodec
 
 from . import __version__
 from .errors import RunError, StoreError, UsageError
+from .variables import AUX_COORDS, TIME, TRAJECTORY, attributes, delta_attributes
 
 #: Store layout version of each stage; bump when arrays or their meaning change.
-SCHEMA = {"pack": 1, "modes": 2, "deltac": 2, "scaling": 1, "perturb": 2, "spectrum": 2}
+#: perturb 3 / spectrum 3: trajectories named by packing and mode NUMBER (was: position in
+#: the selection), with their own dimension names; spectrum's frequency axis is ``frequency``.
+SCHEMA = {"pack": 1, "modes": 2, "deltac": 2, "scaling": 1, "perturb": 3, "spectrum": 3}
 
 # zarr skips chunks equal to the fill value unless told otherwise; a store with every chunk
 # present lets a missing chunk file be recognised as damage
@@ -171,7 +183,7 @@ class StoreWriter:
         self.force = force
         self.tmp = self.out.parent / f".{self.out.name}.tmp-{os.getpid()}"
         self.partial = Path(str(self.out) + ".partial")
-        self.group = None
+        self.group = self._traj = None
         self.finished = False
         try:  # a read-only directory is a usage error, found before any work is done
             if self.tmp.exists():
@@ -186,36 +198,60 @@ class StoreWriter:
         self.group = zarr.open_group(str(self.tmp), mode="w", zarr_format=3)
         return self
 
-    def array(self, name, data, dims, chunks=None, fill_value=None):
-        """Write ``data`` as array ``name`` with dimension names ``dims``."""
+    def array(self, name, data, dims, chunks=None, fill_value=None, attrs=None):
+        """Write ``data`` as array ``name`` with dimension names ``dims``. ``attrs``: its own
+        attributes (kept by ``finish``, which adds long_name and units from ``variables``)."""
         data = np.ascontiguousarray(data)
         if chunks is None:
             chunks = (1,) + data.shape[1:] if data.ndim > 1 else data.shape or (1,)
         chunks = tuple(max(1, min(c, s)) for c, s in zip(chunks, data.shape))
-        a = self.group.create_array(name, shape=data.shape, dtype=data.dtype,
-                                    chunks=chunks or None, dimension_names=list(dims),
-                                    fill_value=fill_value, compressors=COMPRESSOR)
+        a = self.create(name, data.shape, data.dtype, dims, chunks, fill_value, attrs)
         a[...] = data
         return a
 
-    def create(self, name, shape, dtype, dims, chunks, fill_value=None):
+    def create(self, name, shape, dtype, dims, chunks, fill_value=None, attrs=None, group=None):
         """An empty array to be filled piece by piece (e.g. one packing at a time)."""
         chunks = tuple(max(1, min(c, s)) for c, s in zip(chunks, shape))
-        return self.group.create_array(name, shape=tuple(shape), dtype=dtype, chunks=chunks,
-                                       dimension_names=list(dims), fill_value=fill_value,
-                                       compressors=COMPRESSOR)
+        return (self.group if group is None else group).create_array(
+            name, shape=tuple(shape), dtype=dtype, chunks=chunks or None,
+            dimension_names=list(dims), fill_value=fill_value, compressors=COMPRESSOR,
+            attributes=jsonable(attrs) if attrs else None)
+
+    def _trajectories(self):
+        if self._traj is None:
+            self._traj = self.group.require_group("trajectories")
+        return self._traj
+
+    def trajectory(self, packing, mode, d, samples, sample_dt):
+        """Write one recorded run into the ``trajectories`` group, as ``trajectory_name``.
+
+        samples (n_s, N′, 2) displacements u(t) = R(t) − R⁰ [σ] of the backbone disks, taken
+        every ``sample_dt`` [σ√(m/ε)]. Its dimensions are its own (``<name>_sample``,
+        ``p<packing>_backbone``, ``xy``): runs differ in length and packings in N′."""
+        name = trajectory_name(packing, mode, d)
+        long_name, units = TRAJECTORY
+        s = np.ascontiguousarray(samples, dtype=np.float64)
+        a = self.create(name, s.shape, s.dtype, (f"{name}_sample", f"p{int(packing)}_backbone",
+                                                 "xy"), s.shape,
+                        attrs={"long_name": long_name, "units": units,
+                               "sample_dt": float(sample_dt), "sample_dt_units": TIME},
+                        group=self._trajectories())
+        a[...] = s
+        return a
 
     def finish(self, metrics, wall_seconds, runtime=None):
         """Write provenance and move the store into place. ``runtime``: where the tasks ran
         (``Checkpoint.runtime``: executor, scheduler, workers, per-task [worker, wall s])."""
+        _explain(self.group, self.stage, metrics)
         self.group.attrs["jamcli"] = jsonable({
             "stage": self.stage, "schema": SCHEMA[self.stage], "version": __version__,
             "id": uuid.uuid4().hex,
             "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
             "wall_seconds": wall_seconds, "config": self.config, "inputs": self.inputs,
-            "metrics": metrics, "layout": _layout(self.group),
+            "metrics": metrics, "layout": {**_layout(self.group), "consolidated": True},
             **({"runtime": runtime} if runtime is not None else {})})
         _fill_unwritten(self.group, self.tmp)
+        _consolidate(self.tmp)
         if os.path.lexists(self.out):
             what = _not_a_store(self.out)
             if what or not self.force:  # appeared while this stage ran
@@ -261,6 +297,41 @@ def _fill_unwritten(group, root):
         for coords in _chunk_grid(a):
             if not os.path.exists(os.path.join(root, a.path, enc.encode_chunk_key(coords))):
                 a[_chunk_region(a, coords)] = a.fill_value
+
+
+def trajectory_name(packing, mode, d):
+    """Name of a recorded run in a store's ``trajectories`` group: ``p<packing>_k<k>_d<d>``
+    with the packing's index (the store's ``packing`` coordinate), the mode NUMBER k (the
+    ``mode`` coordinate, not its position in the selection) and the δ index d."""
+    return f"p{int(packing)}_k{int(mode)}_d{int(d)}"
+
+
+def _explain(group, stage, metrics):
+    """Give every top-level array of ``group`` (a ``stage`` store) CF ``long_name`` and
+    ``units`` (``variables``; attributes already set are kept) and ``coordinates``: the
+    ``AUX_COORDS`` present whose dimensions are among its own."""
+    arrays = dict(group.arrays())
+    dims = {n: tuple(a.metadata.dimension_names or ()) for n, a in arrays.items()}
+    aux = [c for c in AUX_COORDS if c in arrays]
+    for name, a in arrays.items():
+        new = attributes(stage, name)
+        if name == "delta" and "delta_kind" in metrics:  # the perturb δ grid: by its kind
+            new = delta_attributes(metrics["delta_kind"])
+        if dims[name] != (name,) and name not in aux:
+            crd = [c for c in aux if set(dims[c]) <= set(dims[name])]
+            if crd:
+                new["coordinates"] = " ".join(crd)
+        new = {k: v for k, v in new.items() if k not in a.attrs}
+        if new:
+            a.attrs.update(new)
+
+
+def _consolidate(root):
+    """Consolidate the metadata of the store at ``root`` into its root ``zarr.json`` (what
+    ``xarray.open_zarr`` reads; zarr notes that v3 has no standard for it yet)."""
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", "Consolidated metadata", UserWarning)
+        zarr.consolidate_metadata(str(root), zarr_format=3)
 
 
 def _layout(group):
@@ -415,7 +486,7 @@ def _open_root(path):
     if doc is None:
         raise _damaged(p, None, "its root zarr.json is unreadable")
     try:
-        g = zarr.open_group(str(p), mode="r", zarr_format=3)
+        g = zarr.open_group(str(p), mode="r", zarr_format=3, use_consolidated=False)
         meta = g.attrs.get("jamcli")
     except Exception:  # noqa: BLE001 - any failure here means "not a zarr v3 group"
         raise StoreError(f"{p} is not a zarr v3 store") from None
@@ -525,7 +596,7 @@ def check_store(path):
     g, meta = _open_root(path)
     sg = StoreGroup(g, Path(path), meta["stage"], str(Path(path).resolve()),
                     bool((meta.get("layout") or {}).get("complete_chunks")))
-    problems = _missing_members(g, meta)
+    problems = _missing_members(g, meta) + _unconsolidated(path, meta)
     n_chunks = 0
     for name, a in _all_arrays(g, problems):
         sa = StoreArray(a, sg)
@@ -592,18 +663,51 @@ class Checkpoint:
         shutil.rmtree(self.dir, ignore_errors=True)
 
 
+def _unconsolidated(path, meta):
+    """Damage to the consolidated metadata xarray reads: promised by the layout, not there."""
+    if not (meta.get("layout") or {}).get("consolidated"):
+        return []  # written before jamcli consolidated its stores: jamcli reads it alike
+    if isinstance((_root_attrs(path) or {}).get("consolidated_metadata"), dict):
+        return []
+    return ["the consolidated metadata in its root zarr.json is missing "
+            "(xarray.open_zarr would warn and list every array)"]
+
+
+def _group_note(sub):
+    """What a subgroup holds, in a few words: its arrays' naming and first array's units."""
+    names = sorted(sub.array_keys())
+    if not names:
+        return ""
+    try:
+        a = sub[names[0]]
+    except Exception:  # noqa: BLE001 - unreadable metadata is reported as damage elsewhere
+        return ""
+    what = f"{a.attrs.get('long_name', '')} [{a.attrs.get('units', '?')}]"
+    if sub.basename == "trajectories":
+        return f"p<packing>_k<mode number>_d<δ index>, e.g. {names[0]}: {what}"
+    return f"e.g. {names[0]}: {what}"
+
+
 def describe(path):
-    """Dict for ``jamcli info``: provenance attribute plus array shapes and dimension names,
-    subgroups with their array counts, and ``damage``: what the metadata shows missing."""
+    """Dict for ``jamcli info``: provenance attribute plus array shapes, dimension names, units
+    and long names, subgroups with their array counts (``groups``) and what they hold
+    (``group_notes``), ``consolidated`` (xarray opens the store without listing it), and
+    ``damage``: what the metadata shows missing."""
     g, meta = open_store(path)
     arrays, problems = {}, []
     for name, a in _all_arrays(g._g, problems, recursive=False):
         arrays[name] = {"shape": list(a.shape), "dtype": str(a.dtype),
-                        "dims": list(a.metadata.dimension_names or [])}
+                        "dims": list(a.metadata.dimension_names or []),
+                        "units": a.attrs.get("units", ""),
+                        "long_name": a.attrs.get("long_name", "")}
+    subs = dict(g._g.groups())
     groups = {name: sum(1 for _, n in sub.members(max_depth=None) if isinstance(n, zarr.Array))
-              for name, sub in g._g.groups()}
-    damage = _missing_members(g._g, meta) + problems
+              for name, sub in subs.items()}
+    damage = _missing_members(g._g, meta) + _unconsolidated(path, meta) + problems
     return {**meta, "path": str(Path(path).resolve()), "arrays": arrays, "groups": groups,
+            "group_notes": {name: _group_note(sub) for name, sub in subs.items()},
+            "consolidated": isinstance((_root_attrs(path) or {}).get("consolidated_metadata"),
+                                       dict),
             "damage": damage, "ran": runtime_summary(meta.get("runtime"))}
 
 def runtime_summary(rt):

@@ -91,6 +91,7 @@ def run(cfg, modes_path, out, force=False, quiet=False):
         w.array("sign", sign, ("packing", "mode"), chunks=(M, max(K, 1)))
         w.array("pair", pair, ("packing", "mode", "end"), chunks=(M, max(K, 1), 2))
         w.array("ok", ok_in, ("packing",), chunks=(M,))
+        w.array("seed", g["seed"][...], ("packing",), chunks=(M,))
         w.array("present", present, ("packing", "mode"), chunks=(M, max(K, 1)))
         dc = np.where(np.isfinite(arr["delta_c"]), arr["delta_c"], np.nan)
         summ = ensemble_summary(dc, g["omega"][...])

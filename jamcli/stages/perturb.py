@@ -225,11 +225,8 @@ def run(cfg, modes_path, out, deltac_path=None, force=False, quiet=False):
                 sample_dt[a, kk] = r["sample_dt"]
                 for kl, k in enumerate(kk):
                     for d in range(D):
-                        s = r[f"samples_{kl}_{d}"]
-                        arr = traj.create_array(f"p{a}_k{k}_d{d}", shape=s.shape,
-                                                dtype="f8", chunks=s.shape,
-                                                dimension_names=["sample", "particle", "xy"])
-                        arr[...] = s
+                        w.trajectory(packs[a], want[k], d, r[f"samples_{kl}_{d}"],
+                                     r["sample_dt"][kl, d])
         dims = ("packing", "mode", "delta")
         for n in RESULTS:
             w.array(n, res[n], dims, chunks=(1, K, D))
@@ -238,6 +235,7 @@ def run(cfg, modes_path, out, deltac_path=None, force=False, quiet=False):
         w.array("delta", grid, ("delta",), chunks=(D,))
         w.array("mode", want.astype(np.int64), ("mode",), chunks=(K,))
         w.array("packing", np.asarray(packs, np.int64), ("packing",), chunks=(P,))
+        w.array("seed", g["seed"][...][packs], ("packing",), chunks=(P,))
         w.array("nc0", nc0, ("packing",), chunks=(P,))
         w.array("omega", omega_all[np.ix_(packs, col)], ("packing", "mode"), chunks=(P, K))
         w.array("present", present, ("packing", "mode"), chunks=(P, K))

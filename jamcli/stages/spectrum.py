@@ -22,7 +22,7 @@ import numpy as np
 
 from ..errors import UsageError
 from ..physics import spectra as sp
-from ..store import StoreWriter, input_ref, open_store
+from ..store import StoreWriter, input_ref, open_store, trajectory_name
 from .common import worst
 
 
@@ -120,13 +120,13 @@ def run(cfg, perturb_path, out, reference=None, force=False):
     grid = np.full((P, F), np.nan)
     for a, gr in enumerate(grids):
         grid[a, :gr.size] = gr
-    traj = g["trajectories"]
+    traj, pnum, mode = g["trajectories"], g["packing"][...], g["mode"][...]
     power = np.full((P, K, D, F), np.nan)
     q = {n: np.full((P, K, D), np.nan) for n in ("fraction", "line_contrast", "defect")}
     q.update({n: np.full((P, K), np.nan) for n in ("onset", "line_slope", "band_merge")})
     for a in range(P):
         for k in np.flatnonzero(present[a]):
-            samples = [traj[f"p{a}_k{k}_d{d}"][...] for d in range(D)]
+            samples = [traj[trajectory_name(pnum[a], mode[k], d)][...] for d in range(D)]
             r = _one_mode(samples, sdt[a, k], amp[a, k], omega[a, k], t_total[a, k],
                           grids[a], lines[a], window, c, usable=~escaped[a, k])
             power[a, k, :, :grids[a].size] = r.pop("power")
@@ -150,13 +150,15 @@ def run(cfg, perturb_path, out, reference=None, force=False):
     config = {**meta["config"], "spectrum": c}
     with StoreWriter(out, "spectrum", config, inputs, force=force) as w:
         dims = ("packing", "mode", "delta")
-        w.array("omega_grid", grid, ("packing", "omega"), chunks=(1, F))
+        w.array("omega_grid", grid, ("packing", "frequency"), chunks=(1, F))
         w.array("grid_size", np.array([gr.size for gr in grids], np.int64), ("packing",))
-        w.array("power", power, dims + ("omega",), chunks=(1, 1, D, F))
+        w.array("power", power, dims + ("frequency",), chunks=(1, 1, D, F))
         w.array("present", present, ("packing", "mode"), chunks=present.shape)
         w.array("omega_harmonic", harm, ("packing", "harmonic"), chunks=harm.shape)
         w.array("omega", omega, ("packing", "mode"), chunks=omega.shape)
         w.array("mode", g["mode"][...], ("mode",), chunks=(K,))
+        for n in ("packing", "seed", "delta"):  # the perturb store's coordinates
+            w.array(n, g[n][...], g[n].metadata.dimension_names, attrs=g[n].attrs.asdict())
         w.array("amplitude", amp, dims, chunks=(1, K, D))
         w.array("fraction", frac, dims, chunks=(1, K, D))
         w.array("line_contrast", contrast, dims, chunks=(1, K, D))
