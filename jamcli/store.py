@@ -47,6 +47,10 @@ from .variables import AUX_COORDS, TIME, TRAJECTORY, attributes, delta_attribute
 #: perturb 3 / spectrum 3: trajectories named by packing and mode NUMBER (was: position in
 #: the selection), with their own dimension names; spectrum's frequency axis is ``frequency``.
 SCHEMA = {"pack": 1, "modes": 2, "deltac": 2, "scaling": 1, "perturb": 3, "spectrum": 3}
+#: What the current schema of a stage changed, for the refusal of an older store.
+SCHEMA_CHANGE = {("perturb", 3): "trajectories are named by packing and mode number",
+                 ("spectrum", 3): "the frequency axis is `frequency`, from a perturb "
+                                  "store of schema 3"}
 
 # zarr skips chunks equal to the fill value unless told otherwise; a store with every chunk
 # present lets a missing chunk file be recognised as damage
@@ -509,9 +513,11 @@ def open_store(path, stage=None):
                          f"`{'` or `'.join(wanted)}` needed")
     have = SCHEMA.get(meta["stage"])
     if meta.get("schema") != have:
+        why = SCHEMA_CHANGE.get((meta["stage"], have), "")
         raise StoreError(f"{p}: schema {meta.get('schema')} written by jamcli "
                          f"{meta.get('version')}, this is jamcli {__version__} "
-                         f"(reads schema {have}); rerun the stage that made it")
+                         f"(reads schema {have}{': ' + why if why else ''}); "
+                         "rerun the stage that made it")
     complete = bool(meta.get("layout", {}).get("complete_chunks"))
     return StoreGroup(g, p, meta["stage"], str(p.resolve()), complete), meta
 

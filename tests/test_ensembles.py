@@ -13,7 +13,7 @@ from jamcli.cli import main
 from jamcli.physics.breaking import critical_amplitudes
 from jamcli.physics.eigen import normal_modes
 from jamcli.physics.protocol import PackingFailed
-from jamcli.store import open_store
+from jamcli.store import open_store, trajectory_name
 
 N, SEED, M = 16, 6, 4
 #: seeds 6, 8, 9 have 1, 2, 0 rattlers at N = 16, Δφ = 1e-5 (28, 26, 30 modes); seed 7 fails
@@ -195,7 +195,10 @@ def test_each_packing_equals_the_one_made_alone(ens, singles):
         assert len(list(te.array_keys())) == 2 * int(ge["perturb"]["present"][:].sum())
         for k in range(K):
             for d in range(2):
-                assert_bits(te[f"p{a}_k{k}_d{d}"][...], ts[f"p0_k{k}_d{d}"][...], "samples")
+                km = int(ge["perturb"]["mode"][k])  # runs are named by packing and mode number
+                assert km == int(gs["perturb"]["mode"][k])
+                assert_bits(te[trajectory_name(j, km, d)][...], ts[trajectory_name(0, km, d)][...],
+                            "samples")
         F = int(gs["spectrum"]["grid_size"][0])
         assert ge["spectrum"]["grid_size"][a] == F
         assert_bits(ge["spectrum"]["omega_grid"][a, :F], gs["spectrum"]["omega_grid"][0],
