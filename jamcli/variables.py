@@ -28,7 +28,7 @@ VARIABLES = {
     "attempts": ("attempts the packing took (fresh random start each)", ONE),
     "ok": ("packing made: jammed at phi_J + dphi and force-balanced", ONE),
     # modes
-    "mode": ("mode number k (1-based, ascending omega)", ONE),
+    "mode": ("mode number k (1-based, ascending omega_k)", ONE),
     "omega": ("eigenfrequency omega_k", FREQ),
     "eigenvalue": ("eigenvalue lambda_k = omega_k^2 of the dynamical matrix", LAMBDA),
     "vectors": ("unit eigenvector e_k (zero on rattlers)", ONE),
@@ -63,7 +63,7 @@ VARIABLES = {
     # perturb
     "packing": ("packing index in the modes store", ONE),
     "amplitude": ("amplitude delta of the start R0 + delta e_k", SIGMA),
-    "A": ("harmonicity A_k^k (paper Eq. 4; 1 for a harmonic mode)", ONE),
+    "A": ("harmonicity A_k^k (paper Eq. 4)", ONE),
     "nc_mean": ("time-averaged contact number <N_c>_t", ONE),
     "delta_nc": ("contacts lost on average, N_c0 - <N_c>_t", ONE),
     "nc0": ("contacts N_c0 at R0 (backbone)", ONE),
@@ -100,9 +100,9 @@ VARIABLES = {
 AUX_COORDS = ("seed", "amplitude", "omega_grid", "N", "dphi")
 
 #: The perturb δ grid (``delta`` (D,)) by the kind of ``perturb.delta``.
-DELTA_GRID = {"absolute": ("amplitude delta of the grid", SIGMA),
-              "ratio": ("amplitude grid as a ratio delta / delta_c", ONE),
-              "offset": ("amplitude grid as an offset delta - delta_c", SIGMA)}
+DELTA_GRID = {"absolute": ("amplitude delta (the perturb.delta grid)", SIGMA),
+              "ratio": ("amplitude grid delta / delta_c", ONE),
+              "offset": ("amplitude grid delta - delta_c", SIGMA)}
 
 TRAJECTORY = ("displacements u(t) = R(t) - R0 of the backbone disks (rattlers removed), "
               "sampled every sample_dt", SIGMA)

@@ -4,8 +4,11 @@ values and seeds as coordinates, and the values jamcli's own ``open_store`` read
 consolidated metadata xarray reads leaves jamcli's damage checks and old stores alone."""
 
 import json
+import runpy
 import shutil
+import sys
 import warnings
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -185,3 +188,18 @@ def test_force_replaces_a_consolidated_store_and_old_schemas_are_refused(stores,
     with pytest.raises(StoreError, match=r"schema 2 .*\(reads schema 3: trajectories are "
                        "named by packing and mode number"):
         open_store(old, "perturb")
+
+
+def test_explore_example_reads_a_study(stores, tmp_path, monkeypatch, capsys):
+    """examples/explore.py on the stores: ⟨δ_c⟩ as deltac reports it, a figure written."""
+    png = tmp_path / "explore.png"
+    script = Path(__file__).parent.parent / "examples" / "explore.py"
+    monkeypatch.setattr(sys, "argv", [str(script), str(stores["deltac"]),
+                                      str(stores["perturb"]), str(png)])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        runpy.run_path(str(script), run_name="__main__")
+    out = capsys.readouterr().out
+    mean = open_store(stores["deltac"])[1]["metrics"]["mean_delta_c"]
+    assert f"⟨δ_c⟩ = {mean:.4g} sigma" in out
+    assert png.stat().st_size > 10_000
