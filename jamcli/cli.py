@@ -414,7 +414,7 @@ def _run_chain(cfg, chain, force, quiet):
               help="Read every chunk of every array and report damage (exit 2 if any).")
 def info(store, as_json, check):
     """Describe a store: stage, config, provenance, metrics and array shapes."""
-    from .store import check_store, describe
+    from .storecheck import check_store, describe
 
     if check:
         meta, problems = check_store(store)

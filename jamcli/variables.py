@@ -104,8 +104,6 @@ DELTA_GRID = {"absolute": ("amplitude delta (the perturb.delta grid)", SIGMA),
               "ratio": ("amplitude grid delta / delta_c", ONE),
               "offset": ("amplitude grid delta - delta_c", SIGMA)}
 
-TRAJECTORY = ("displacements u(t) = R(t) - R0 of the backbone disks (rattlers removed), "
-              "sampled every sample_dt", SIGMA)
 
 
 def attributes(stage, name):
@@ -118,3 +116,10 @@ def delta_attributes(kind):
     """{long_name, units} of the δ grid of kind ``absolute``, ``ratio`` or ``offset``."""
     long_name, units = DELTA_GRID[kind]
     return {"long_name": long_name, "units": units}
+
+
+def trajectory_attributes(sample_dt):
+    """Attributes of a recorded run: u(t) [σ] of the backbone disks, every ``sample_dt``."""
+    return {"long_name": "displacements u(t) = R(t) - R0 of the backbone disks (rattlers "
+                         "removed), sampled every sample_dt", "units": SIGMA,
+            "sample_dt": float(sample_dt), "sample_dt_units": TIME}

@@ -19,12 +19,11 @@ from jamcli.store import (
     _chunk_coords,
     check_disjoint_seeds,
     check_output,
-    check_store,
-    describe,
     jsonable,
     open_store,
     seeds_of,
 )
+from jamcli.storecheck import check_store, describe
 
 
 def make(path, stage="pack", **kw):

@@ -17,7 +17,8 @@ from click.testing import CliRunner
 
 from jamcli.cli import main
 from jamcli.errors import StoreError
-from jamcli.store import check_store, describe, open_store, trajectory_name
+from jamcli.store import open_store, trajectory_name
+from jamcli.storecheck import check_store, describe
 
 N = 12
 MODES = (2, 5)
