@@ -12,7 +12,14 @@ the same command (a usage error discovered mid-run removes them: a rerun would f
 Every chunk is written (also one equal to the fill value) with a checksummed zstd codec, so a
 missing chunk file or a corrupted one is damage, never silently read as the fill value:
 reading through ``open_store`` raises a ``StoreError`` naming the array and what to do, and
-``check_store`` (``jamcli info --check``) reads every chunk.
+``storecheck.check_store`` (``jamcli info --check``) reads every chunk.
+
+Stores explain themselves: every array has CF ``long_name``/``units`` (``variables``) and
+``dimension_names``; coordinates (mode numbers, δ values, seeds) are named as their dimension
+or listed in a ``coordinates`` attribute; the metadata is consolidated into the root
+``zarr.json`` at ``finish``, so ``xarray.open_zarr(path)`` opens a Dataset without a warning or
+a listing. jamcli reads the members' own metadata (``use_consolidated=False``): its damage
+checks see the files as they are, and stores written before consolidation read alike.
 """
 
 import datetime as _dt
@@ -24,6 +31,7 @@ import os
 import re
 import shutil
 import uuid
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -32,9 +40,16 @@ from zarr.codecs import ZstdCodec
 
 from . import __version__
 from .errors import RunError, StoreError, UsageError
+from .variables import AUX_COORDS, attributes, delta_attributes, trajectory_attributes
 
 #: Store layout version of each stage; bump when arrays or their meaning change.
-SCHEMA = {"pack": 1, "modes": 2, "deltac": 2, "scaling": 1, "perturb": 2, "spectrum": 2}
+#: perturb 3 / spectrum 3: trajectories named by packing and mode NUMBER (was: position in
+#: the selection), with their own dimension names; spectrum's frequency axis is ``frequency``.
+SCHEMA = {"pack": 1, "modes": 2, "deltac": 2, "scaling": 1, "perturb": 3, "spectrum": 3}
+#: What the current schema of a stage changed, for the refusal of an older store.
+SCHEMA_CHANGE = {("perturb", 3): "trajectories are named by packing and mode number",
+                 ("spectrum", 3): "the frequency axis is `frequency`, from a perturb "
+                                  "store of schema 3"}
 
 # zarr skips chunks equal to the fill value unless told otherwise; a store with every chunk
 # present lets a missing chunk file be recognised as damage
@@ -171,7 +186,7 @@ class StoreWriter:
         self.force = force
         self.tmp = self.out.parent / f".{self.out.name}.tmp-{os.getpid()}"
         self.partial = Path(str(self.out) + ".partial")
-        self.group = None
+        self.group = self._traj = None
         self.finished = False
         try:  # a read-only directory is a usage error, found before any work is done
             if self.tmp.exists():
@@ -186,36 +201,57 @@ class StoreWriter:
         self.group = zarr.open_group(str(self.tmp), mode="w", zarr_format=3)
         return self
 
-    def array(self, name, data, dims, chunks=None, fill_value=None):
-        """Write ``data`` as array ``name`` with dimension names ``dims``."""
+    def array(self, name, data, dims, chunks=None, fill_value=None, attrs=None):
+        """Write ``data`` as array ``name`` with dimension names ``dims``. ``attrs``: its own
+        attributes (kept by ``finish``, which adds long_name and units from ``variables``)."""
         data = np.ascontiguousarray(data)
         if chunks is None:
             chunks = (1,) + data.shape[1:] if data.ndim > 1 else data.shape or (1,)
         chunks = tuple(max(1, min(c, s)) for c, s in zip(chunks, data.shape))
-        a = self.group.create_array(name, shape=data.shape, dtype=data.dtype,
-                                    chunks=chunks or None, dimension_names=list(dims),
-                                    fill_value=fill_value, compressors=COMPRESSOR)
+        a = self.create(name, data.shape, data.dtype, dims, chunks, fill_value, attrs)
         a[...] = data
         return a
 
-    def create(self, name, shape, dtype, dims, chunks, fill_value=None):
+    def create(self, name, shape, dtype, dims, chunks, fill_value=None, attrs=None, group=None):
         """An empty array to be filled piece by piece (e.g. one packing at a time)."""
         chunks = tuple(max(1, min(c, s)) for c, s in zip(chunks, shape))
-        return self.group.create_array(name, shape=tuple(shape), dtype=dtype, chunks=chunks,
-                                       dimension_names=list(dims), fill_value=fill_value,
-                                       compressors=COMPRESSOR)
+        return (self.group if group is None else group).create_array(
+            name, shape=tuple(shape), dtype=dtype, chunks=chunks or None,
+            dimension_names=list(dims), fill_value=fill_value, compressors=COMPRESSOR,
+            attributes=jsonable(attrs) if attrs else None)
+
+    def _trajectories(self):
+        if self._traj is None:
+            self._traj = self.group.require_group("trajectories")
+        return self._traj
+
+    def trajectory(self, packing, mode, d, samples, sample_dt):
+        """Write one recorded run into the ``trajectories`` group, as ``trajectory_name``.
+
+        samples (n_s, N′, 2) displacements u(t) = R(t) − R⁰ [σ] of the backbone disks, taken
+        every ``sample_dt`` [σ√(m/ε)]. Its dimensions are its own (``<name>_sample``,
+        ``p<packing>_backbone``, ``xy``): runs differ in length and packings in N′."""
+        name = trajectory_name(packing, mode, d)
+        s = np.ascontiguousarray(samples, dtype=np.float64)
+        dims = (f"{name}_sample", f"p{int(packing)}_backbone", "xy")
+        a = self.create(name, s.shape, s.dtype, dims, s.shape, group=self._trajectories(),
+                        attrs=trajectory_attributes(sample_dt))
+        a[...] = s
+        return a
 
     def finish(self, metrics, wall_seconds, runtime=None):
         """Write provenance and move the store into place. ``runtime``: where the tasks ran
         (``Checkpoint.runtime``: executor, scheduler, workers, per-task [worker, wall s])."""
+        _explain(self.group, self.stage, metrics)
         self.group.attrs["jamcli"] = jsonable({
             "stage": self.stage, "schema": SCHEMA[self.stage], "version": __version__,
             "id": uuid.uuid4().hex,
             "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
             "wall_seconds": wall_seconds, "config": self.config, "inputs": self.inputs,
-            "metrics": metrics, "layout": _layout(self.group),
+            "metrics": metrics, "layout": {**_layout(self.group), "consolidated": True},
             **({"runtime": runtime} if runtime is not None else {})})
         _fill_unwritten(self.group, self.tmp)
+        _consolidate(self.tmp)
         if os.path.lexists(self.out):
             what = _not_a_store(self.out)
             if what or not self.force:  # appeared while this stage ran
@@ -261,6 +297,41 @@ def _fill_unwritten(group, root):
         for coords in _chunk_grid(a):
             if not os.path.exists(os.path.join(root, a.path, enc.encode_chunk_key(coords))):
                 a[_chunk_region(a, coords)] = a.fill_value
+
+
+def trajectory_name(packing, mode, d):
+    """Name of a recorded run in a store's ``trajectories`` group: ``p<packing>_k<k>_d<d>``
+    with the packing's index (the store's ``packing`` coordinate), the mode NUMBER k (the
+    ``mode`` coordinate, not its position in the selection) and the δ index d."""
+    return f"p{int(packing)}_k{int(mode)}_d{int(d)}"
+
+
+def _explain(group, stage, metrics):
+    """Give every top-level array of ``group`` (a ``stage`` store) CF ``long_name`` and
+    ``units`` (``variables``; attributes already set are kept) and ``coordinates``: the
+    ``AUX_COORDS`` present whose dimensions are among its own."""
+    arrays = dict(group.arrays())
+    dims = {n: tuple(a.metadata.dimension_names or ()) for n, a in arrays.items()}
+    aux = [c for c in AUX_COORDS if c in arrays]
+    for name, a in arrays.items():
+        new = attributes(stage, name)
+        if name == "delta" and "delta_kind" in metrics:  # the perturb δ grid: by its kind
+            new = delta_attributes(metrics["delta_kind"])
+        if dims[name] != (name,) and name not in aux:
+            crd = [c for c in aux if set(dims[c]) <= set(dims[name])]
+            if crd:
+                new["coordinates"] = " ".join(crd)
+        new = {k: v for k, v in new.items() if k not in a.attrs}
+        if new:
+            a.attrs.update(new)
+
+
+def _consolidate(root):
+    """Consolidate the metadata of the store at ``root`` into its root ``zarr.json`` (what
+    ``xarray.open_zarr`` reads; zarr notes that v3 has no standard for it yet)."""
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", "Consolidated metadata", UserWarning)
+        zarr.consolidate_metadata(str(root), zarr_format=3)
 
 
 def _layout(group):
@@ -415,7 +486,7 @@ def _open_root(path):
     if doc is None:
         raise _damaged(p, None, "its root zarr.json is unreadable")
     try:
-        g = zarr.open_group(str(p), mode="r", zarr_format=3)
+        g = zarr.open_group(str(p), mode="r", zarr_format=3, use_consolidated=False)
         meta = g.attrs.get("jamcli")
     except Exception:  # noqa: BLE001 - any failure here means "not a zarr v3 group"
         raise StoreError(f"{p} is not a zarr v3 store") from None
@@ -438,9 +509,11 @@ def open_store(path, stage=None):
                          f"`{'` or `'.join(wanted)}` needed")
     have = SCHEMA.get(meta["stage"])
     if meta.get("schema") != have:
+        why = SCHEMA_CHANGE.get((meta["stage"], have), "")
         raise StoreError(f"{p}: schema {meta.get('schema')} written by jamcli "
                          f"{meta.get('version')}, this is jamcli {__version__} "
-                         f"(reads schema {have}); rerun the stage that made it")
+                         f"(reads schema {have}{': ' + why if why else ''}); "
+                         "rerun the stage that made it")
     complete = bool(meta.get("layout", {}).get("complete_chunks"))
     return StoreGroup(g, p, meta["stage"], str(p.resolve()), complete), meta
 
@@ -476,72 +549,6 @@ def check_disjoint_seeds(paths, seeds, what="shards"):
         raise UsageError(f"{what} overlap: seed(s) " + ", ".join(
             f"{s} (in {' and '.join(dup[s])})" for s in shown) + more
             + "; give each packing once")
-
-
-def _missing_members(g, meta):
-    """Damage visible from metadata alone: arrays and subgroup arrays the layout promised."""
-    lay = meta.get("layout") or {}
-    have = set(g.array_keys())
-    out = [f"array `{n}` is missing" for n in lay.get("arrays", []) if n not in have]
-    subs = dict(g.groups())
-    for name, n in lay.get("groups", {}).items():
-        if name not in subs:
-            out.append(f"group `{name}` ({n} arrays) is missing")
-            continue
-        got = sum(1 for _, a in subs[name].members(max_depth=None) if isinstance(a, zarr.Array))
-        if got < n:
-            out.append(f"group `{name}` holds {got} of its {n} arrays")
-    return out
-
-
-def _all_arrays(g, problems, recursive=True):
-    """(path, zarr.Array) of every array under ``g`` (only its own if not ``recursive``);
-    unreadable member metadata → ``problems``."""
-    out = []
-    stack = [("", g)]
-    while stack:
-        prefix, grp = stack.pop()
-        for name in sorted(grp.keys()):
-            full = prefix + name
-            try:
-                node = grp[name]
-            except Exception as exc:  # noqa: BLE001
-                problems.append(f"`{full}`: unreadable metadata ({type(exc).__name__})")
-                continue
-            if isinstance(node, zarr.Array):
-                out.append((full, node))
-            elif recursive:
-                stack.append((full + "/", node))
-    return out
-
-
-def check_store(path):
-    """Read every chunk of the store at ``path``; return (meta, problems).
-
-    problems lists each damage found as a sentence: a missing array or subgroup array, a
-    missing chunk file (stores written with every chunk), a chunk that does not decode.
-    An unopenable store raises its ``StoreError`` (it names what is wrong).
-    """
-    g, meta = _open_root(path)
-    sg = StoreGroup(g, Path(path), meta["stage"], str(Path(path).resolve()),
-                    bool((meta.get("layout") or {}).get("complete_chunks")))
-    problems = _missing_members(g, meta)
-    n_chunks = 0
-    for name, a in _all_arrays(g, problems):
-        sa = StoreArray(a, sg)
-        for coords in _chunk_grid(a):
-            n_chunks += 1
-            if sg.complete_chunks and sa.missing_chunk([coords]) is not None:
-                problems.append(f"array `{name}`: chunk {'/'.join(map(str, coords)) or '0'} "
-                                "is missing")
-                continue
-            try:
-                a[_chunk_region(a, coords)]
-            except Exception as exc:  # noqa: BLE001 - codec errors have no common type
-                problems.append(f"array `{name}`: chunk {'/'.join(map(str, coords)) or '0'} "
-                                f"does not decode ({type(exc).__name__})")
-    meta = {**meta, "chunks_read": n_chunks}
-    return meta, problems
 
 
 class Checkpoint:
@@ -590,33 +597,3 @@ class Checkpoint:
 
     def clear(self):
         shutil.rmtree(self.dir, ignore_errors=True)
-
-
-def describe(path):
-    """Dict for ``jamcli info``: provenance attribute plus array shapes and dimension names,
-    subgroups with their array counts, and ``damage``: what the metadata shows missing."""
-    g, meta = open_store(path)
-    arrays, problems = {}, []
-    for name, a in _all_arrays(g._g, problems, recursive=False):
-        arrays[name] = {"shape": list(a.shape), "dtype": str(a.dtype),
-                        "dims": list(a.metadata.dimension_names or [])}
-    groups = {name: sum(1 for _, n in sub.members(max_depth=None) if isinstance(n, zarr.Array))
-              for name, sub in g._g.groups()}
-    damage = _missing_members(g._g, meta) + problems
-    return {**meta, "path": str(Path(path).resolve()), "arrays": arrays, "groups": groups,
-            "damage": damage, "ran": runtime_summary(meta.get("runtime"))}
-
-def runtime_summary(rt):
-    """One line on where a store's tasks ran (from its ``runtime`` provenance), or None."""
-    if not rt:
-        return None
-    walls = np.array([w for _, w in rt.get("task_log", {}).values()], float)
-    where = (f"Dask scheduler {rt['scheduler']}, {rt['workers']} workers "
-             f"({rt['workers_used']} used)" if rt["executor"] == "dask"
-             else f"this machine, {rt['workers']} worker process(es)")
-    text = f"{where}; {rt['tasks']} tasks ({rt['resumed']} from a checkpoint)"
-    if walls.size:
-        text += (f", task wall median {np.median(walls):.3g} s, max {walls.max():.3g} s, "
-                 f"sum {walls.sum():.3g} s in {rt['wall_seconds']:.3g} s")
-    return text
-

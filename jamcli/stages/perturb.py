@@ -245,16 +245,15 @@ class Perturb(Stage):
         res["nc0"] = np.full(P, -1, np.int64)  # −1: none of the chosen modes is in the packing
         res["delta_ca"] = np.full((P, K), np.nan)
         res["walls"] = []
-        traj = w.group.create_group("trajectories") if self.c.record else None
         for t, r in results:
             a, kk = t.slot
             for n in RESULTS + ("escaped",) + (("delta_ca",) if self.c.bisect else ()):
                 res[n][a, kk] = r[n]
             res["nc0"][a] = r["nc0"]
             res["walls"].append(r["wall"])
-            if traj is not None:
+            if self.c.record:
                 res["sample_dt"][a, kk] = r["sample_dt"]
-                _write_trajectories(traj, r, a, kk, D)
+                _write_trajectories(w, r, self.packs[a], self.want[kk], D)
         return res
 
     def reduce(self, w, results):
@@ -269,6 +268,7 @@ class Perturb(Stage):
         w.array("delta", c.delta.values, ("delta",), chunks=(D,))
         w.array("mode", self.want.astype(np.int64), ("mode",), chunks=(K,))
         w.array("packing", np.asarray(packs, np.int64), ("packing",), chunks=(P,))
+        w.array("seed", self.g["seed"][...][packs], ("packing",), chunks=(P,))
         w.array("nc0", res["nc0"], ("packing",), chunks=(P,))
         w.array("omega", omega[np.ix_(packs, self.col)], ("packing", "mode"), chunks=(P, K))
         w.array("present", present, ("packing", "mode"), chunks=(P, K))
@@ -321,14 +321,12 @@ class Perturb(Stage):
         return line + f"; wall {wall:.2f} s → {self.out}"
 
 
-def _write_trajectories(traj, r, a, kk, D):
-    """Store the ΔR(t) samples of one task's runs as ``trajectories/p{a}_k{k}_d{d}``."""
-    for kl, k in enumerate(kk):
+def _write_trajectories(w, r, packing, modes, D):
+    """Store the u(t) samples of one task's runs (packing index, mode numbers k) as
+    ``trajectories/p<packing>_k<k>_d<d>`` (``store.trajectory_name``)."""
+    for kl, k in enumerate(modes):
         for d in range(D):
-            s = r[f"samples_{kl}_{d}"]
-            arr = traj.create_array(f"p{a}_k{k}_d{d}", shape=s.shape, dtype="f8",
-                                    chunks=s.shape, dimension_names=["sample", "particle", "xy"])
-            arr[...] = s
+            w.trajectory(packing, k, d, r[f"samples_{kl}_{d}"], r["sample_dt"][kl, d])
 
 
 def _metrics(res, reason, present, c):

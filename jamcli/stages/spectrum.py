@@ -21,6 +21,7 @@ import numpy as np
 
 from ..errors import UsageError
 from ..physics import spectra as sp
+from ..store import trajectory_name
 from .common import worst
 from .runner import Stage
 
@@ -143,12 +144,13 @@ class Spectrum(Stage):
         present = g["present"][...]
         self.escaped = escaped = g["escaped"][...] & present[:, :, None]  # no trajectory
         sdt, traj = g["sample_dt"][...], g["trajectories"]
+        pnum, mode = g["packing"][...], g["mode"][...]
         q = {n: np.full((P, K, D), np.nan) for n in ("fraction", "line_contrast", "defect")}
         q.update({n: np.full((P, K), np.nan) for n in ("onset", "line_slope", "band_merge")})
         q["power"] = np.full((P, K, D, self.F), np.nan)
         for a in range(P):
             for k in np.flatnonzero(present[a]):
-                samples = [traj[f"p{a}_k{k}_d{d}"][...] for d in range(D)]
+                samples = [traj[trajectory_name(pnum[a], mode[k], d)][...] for d in range(D)]
                 r = _one_mode(samples, sdt[a, k], amp[a, k], omega[a, k], t_total[a, k],
                               grids[a], lines[a], window, c, usable=~escaped[a, k])
                 q["power"][a, k, :, :grids[a].size] = r.pop("power")
@@ -174,13 +176,15 @@ class Spectrum(Stage):
         has_dc = "delta_c" in list(g.array_keys())
         self.ratio_dc = ratio_dc = onset / g["delta_c"][...] if has_dc else None
         dims = ("packing", "mode", "delta")
-        w.array("omega_grid", self.grid, ("packing", "omega"), chunks=(1, self.F))
+        w.array("omega_grid", self.grid, ("packing", "frequency"), chunks=(1, self.F))
         w.array("grid_size", self.grid_size, ("packing",))
-        w.array("power", q["power"], dims + ("omega",), chunks=(1, 1, D, self.F))
+        w.array("power", q["power"], dims + ("frequency",), chunks=(1, 1, D, self.F))
         w.array("present", present, ("packing", "mode"), chunks=present.shape)
         w.array("omega_harmonic", self.harm, ("packing", "harmonic"), chunks=self.harm.shape)
         w.array("omega", self.omega, ("packing", "mode"), chunks=self.omega.shape)
         w.array("mode", g["mode"][...], ("mode",), chunks=(K,))
+        for n in ("packing", "seed", "delta"):  # the perturb store's coordinates
+            w.array(n, g[n][...], g[n].metadata.dimension_names, attrs=g[n].attrs.asdict())
         w.array("amplitude", self.amp, dims, chunks=(1, K, D))
         w.array("fraction", q["fraction"], dims, chunks=(1, K, D))
         w.array("line_contrast", q["line_contrast"], dims, chunks=(1, K, D))
