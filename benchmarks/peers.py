@@ -11,30 +11,33 @@ is chaotic: round-off differences between the codes grow ≈ 10× per 500 steps 
 3e-13σ after 250 steps to 2e-11σ after 1000), so the 1e-10σ check at 1000 steps fails for
 u₀ = 1e-5σ at N = 1920 (2e-10σ) although all three codes integrate the same equations;
 velocity Verlet at dt = 1/16 √(m/ε)σ (ω_max dt ≈ 0.14; a power of two because JAX-MD rounds dt
-to float32 with f32(dt)). First the three trajectories are checked against each other:
-positions after 1000 steps must agree to 1e-10σ (minimum image). Throughput is particle-steps
-per second (median of 3); jamcli is run both as one trajectory (its SIMD group is 16 lanes, so
-one trajectory costs like 16) and as a batch of 32 independent trajectories (what the perturb
-stage does: throughput counts every lane).
+to float32 with f32(dt)). First the trajectories are checked against each other: positions
+after 1000 steps must agree to 1e-10σ (minimum image); a code that disagrees is not timed.
+Throughput is particle-steps per second; jamcli is run both as one trajectory and as a batch
+of 32 independent trajectories (what the perturb stage does: throughput counts every lane).
 Neighbour lists: LAMMPS bin + 0.3σ skin checked every step (default spatial sorting of atoms
-every 1000 steps); JAX-MD dense list with 0.3σ
-capacity/threshold, updated every step inside the jit-compiled ``lax.fori_loop``; jamcli a
-fixed list at R⁰ with a 0.1σ skin (valid because |u| stays ≪ skin/2, checked by the kernel).
+every 1000 steps); JAX-MD dense list with 0.3σ capacity/threshold, updated every step inside
+the jit-compiled ``lax.fori_loop``; jamcli a fixed list at R⁰ with a 0.1σ skin (valid because
+|u| stays ≪ skin/2, checked by the kernel).
 
 FIRE: from R⁰ + u₁ (u₁ Gaussian, 1e-2σ per component) to a largest force component below
 1e-10 ε/σ (LAMMPS ``min_style fire`` + ``min_modify norm inf``; JAX-MD ``minimize.fire_descent``
-in a jitted ``lax.while_loop`` on max |F_i,α|; jamcli ``minimize.fire`` on max |F_i| (slightly
-stricter)); dt₀ = 0.05, dt_max = 0.5 everywhere. The final max |F| of every code is recomputed
-by jamcli. Compile/allocation time is excluded for JAX-MD (warm-up run) and numba.
+in a jitted ``lax.while_loop`` on max |F_i,α|; jamcli ``minimise_packing`` on max |F_i|
+(slightly stricter)); dt₀ = 0.05, dt_max = 0.5 everywhere. The final max |F| of every code is
+recomputed by jamcli.
 
-A peer that cannot be imported or run is skipped with the reason printed.
+Timing: every measurement (jamcli MD × 1, jamcli MD × 32, each peer's MD, each code's FIRE) is
+run once untimed (compile, allocation, caches), then ``--rounds`` times in interleaved rounds
+A B C A B C …, so that load changes on a shared machine hit every code alike. Printed: the
+median and the spread (min–max over rounds, as a fraction of the median) of each, and the
+ratios of medians in the issue-11 table. A peer that cannot be imported or run is skipped with
+the reason printed.
 
     pip install "lammps[mpi]" jax jax-md        # the `bench` extra
-    python benchmarks/peers.py                  # N = 60, 240, 1920
-    python benchmarks/peers.py --N 60 --no-jax
+    python -m benchmarks.peers                  # N = 60, 240, 1920, from the repository root
+    python -m benchmarks.peers --N 60 --no-jax --rounds 7
 """
 
-import argparse
 import ctypes
 import dataclasses
 import glob
@@ -43,15 +46,14 @@ import sys
 import time
 import traceback
 
+import click
 import numpy as np
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from jamcli.physics.api import System, integrate_batch, minimise_packing
+from jamcli.physics.minimize import state
+from jamcli.physics.potentials import SPRING
 
-from perturb import cached_packing  # noqa: E402
-
-from jamcli.physics import nve  # noqa: E402
-from jamcli.physics.minimize import fire, state  # noqa: E402
-from jamcli.physics.potentials import SPRING  # noqa: E402
+from .perturb import cached_packing
 
 DT = 0.0625  # exactly representable in float32: JAX-MD casts dt with f32()
 CHECK_STEPS = 1000
@@ -60,7 +62,7 @@ FTOL = 1e-10
 
 def system(n):
     p, _ = cached_packing(n, 1e-5, 0)
-    s0 = nve.System(p["positions"], p["diameters"], p["box"], SPRING, "one-sided")
+    s0 = System(p["positions"], p["diameters"], p["box"], SPRING, "one-sided")
     R, d, L = p["positions"][s0.keep].copy(), p["diameters"][s0.keep].copy(), float(p["box"])
     rng = np.random.default_rng(0)
     return dict(R=R, d=d, L=L, n=len(R), u0=1e-6 * rng.normal(size=R.shape),
@@ -81,39 +83,33 @@ class Jamcli:
 
     def __init__(self, S):
         self.S = S
-        self.sysm = nve.System(S["R"], S["d"], S["L"], SPRING, "one-sided", skin=0.1)
+        self.sysm = System(S["R"], S["d"], S["L"], SPRING, "one-sided", skin=0.1)
         assert self.sysm.n == S["n"], "the backbone-only packing has rattlers"
 
-    def _args(self, steps, lanes):
+    def _run(self, steps, lanes):
+        """``lanes`` trajectories, lane 0 from u₀; one "period" of ``steps`` steps of DT."""
         u0 = self.S["u0"].reshape(1, -1)
         rng = np.random.default_rng(1)
         modes = np.concatenate([u0] + [1e-6 * rng.normal(size=u0.shape)
                                        for _ in range(lanes - 1)])
         delta = np.sqrt((modes**2).sum(1))
-        spp = steps                                    # one "period" of `steps` steps of DT
-        omega = np.full(lanes, 2 * np.pi / (spp * DT))
-        return modes, omega, delta, spp
+        omega = np.full(lanes, 2 * np.pi / (steps * DT))
+        t = time.perf_counter()
+        r = integrate_batch(self.sysm, modes, omega, delta, 1, steps, 2.5)
+        wall = time.perf_counter() - t
+        assert not r["skin_bad"].any()
+        return wall, r
 
     def trajectory(self, steps):
-        import work_precision as wp
-        modes, omega, delta, spp = self._args(steps, 1)
-        _, _, _, u = wp.run_final(self.sysm, modes, omega, delta, 1, "verlet", spp, 2.5)
-        return self.S["R"] + u[0]
+        return self.S["R"] + self._run(steps, 1)[1]["u"][0]
 
     def md(self, steps, lanes=1):
-        modes, omega, delta, spp = self._args(steps, lanes)
-        t = time.perf_counter()
-        nve.run_batch(None, None, None, SPRING, "one-sided", modes, omega, delta, 1, 2.5,
-                      steps_per_period=spp, system=self.sysm, lanes=max(lanes, 16))
-        return time.perf_counter() - t
+        return self._run(steps, lanes)[0]
 
     def fire(self):
-        pos = self.S["R"] + self.S["u1"]
-        mobile = np.ones(len(pos), np.bool_)
         t = time.perf_counter()
-        status, steps, *_ = fire(pos, self.S["L"], self.S["d"], SPRING, mobile, FTOL, 0.0,
-                                 10**7, 0.5, 0.3)
-        return time.perf_counter() - t, steps, pos
+        r = minimise_packing(self.S["R"] + self.S["u1"], self.S["L"], self.S["d"], SPRING, FTOL)
+        return time.perf_counter() - t, r["steps"], r["positions"]
 
 
 # ------------------------------------------------------------------------------------------
@@ -279,92 +275,107 @@ def maxforce(S, pos):
     return float(np.sqrt((f**2).sum(1)).max())
 
 
-def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--N", type=int, nargs="+", default=[60, 240, 1920])
-    ap.add_argument("--no-lammps", action="store_true")
-    ap.add_argument("--no-jax", action="store_true")
-    ap.add_argument("--repeats", type=int, default=3)
-    a = ap.parse_args(argv)
+def agreeing(codes, S, n):
+    """The codes whose positions after CHECK_STEPS agree with jamcli's to 1e-10σ."""
+    ref, ok = None, []
+    for c in codes:
+        try:
+            x = c.trajectory(CHECK_STEPS)
+        except Exception as exc:
+            print(f"SKIP {c.name} at N={n}: trajectory failed: {exc}")
+            traceback.print_exc()
+            continue
+        ref = x if ref is None else ref
+        dev = float(np.abs(min_image(x, ref, S["L"])).max())
+        moved = float(np.abs(min_image(x, S["R"] + S["u0"], S["L"])).max())
+        print(f"N={n} ({S['n']} backbone disks) {c.name:>7}: max |x − x_jamcli| after "
+              f"{CHECK_STEPS} steps = {dev:.1e} σ (max motion {moved:.1e} σ)"
+              + ("" if dev <= 1e-10 else "  ** DISAGREES: its speed is not compared **"),
+              flush=True)
+        if dev <= 1e-10:
+            ok.append(c)
+    return ok
+
+
+def interleaved(jobs, rounds):
+    """jobs {key: f() → (wall, extra)}: one untimed call each, then ``rounds`` rounds calling
+    every job once in turn. Returns {key: (walls (rounds,), extra of the last call)}."""
+    out = {}
+    for key, f in list(jobs.items()):
+        try:
+            f()
+        except Exception as exc:
+            print(f"SKIP {key}: {type(exc).__name__}: {exc}")
+            del jobs[key]
+    walls = {k: [] for k in jobs}
+    for _ in range(rounds):
+        for key, f in jobs.items():
+            w, extra = f()
+            walls[key].append(w)
+            out[key] = extra
+    return {k: (np.asarray(walls[k]), out[k]) for k in jobs}
+
+
+def spread(w):
+    """'median s (−a %/+b %)': the min and max over rounds relative to the median."""
+    m = float(np.median(w))
+    return f"{m:.3g} s ({100 * (w.min() / m - 1):+.0f}/{100 * (w.max() / m - 1):+.0f} %)"
+
+
+def measure(n, classes, rounds):
+    S = system(n)
+    codes = []
+    for cls in classes:
+        try:
+            codes.append(cls(S))
+        except Exception as exc:
+            print(f"SKIP {cls.name} at N={n}: cannot start: {type(exc).__name__}: {exc}")
+    codes = agreeing(codes, S, n)
+    steps = max(200, int(4e6 / S["n"]))
+    jobs, work = {}, {}
+    for c in codes:
+        for lanes in ((1, 32) if c.name == "jamcli" else (1,)):
+            st = steps if lanes == 1 else max(100, steps // 8)
+            jobs[("MD", c.name, lanes)] = (lambda c=c, st=st, lanes=lanes:
+                                           (c.md(st, lanes), None))
+            work[("MD", c.name, lanes)] = S["n"] * st * lanes
+    for c in codes:
+        jobs[("FIRE", c.name, 1)] = lambda c=c: (lambda r: (r[0], r[1:]))(c.fire())
+    res = interleaved(jobs, rounds)
+    for key, (w, extra) in res.items():
+        what = (f"{work[key] / np.median(w):.3g} particle-steps/s" if key[0] == "MD" else
+                f"{extra[0]} steps, max|F| {maxforce(S, extra[1]):.1e}")
+        print(f"N={n} {key[0]:>4} {key[1]:>7} ×{key[2]:<2} {spread(w)}  {what}", flush=True)
+    tp = {k[1:]: work[k] / float(np.median(w)) for k, (w, _) in res.items() if k[0] == "MD"}
+    fire = {k[1]: float(np.median(w)) for k, (w, _) in res.items() if k[0] == "FIRE"}
+    return S["n"], tp, fire
+
+
+def summary(rows, peers):
+    for p in peers:
+        print(f"\n{p}, {'interleaved rounds, medians; >1: jamcli faster'}")
+        print(f"| N (N′) | MD, 32 trajectories / {p} | MD, 1 trajectory / {p} "
+              f"| FIRE: {p} / jamcli |")
+        print("|---|---|---|---|")
+        for n, nb, tp, fire in rows:
+            peer = tp.get((p, 1), np.nan)
+            print(f"| {n} ({nb}) | {tp.get(('jamcli', 32), np.nan) / peer:.2f} "
+                  f"| {tp.get(('jamcli', 1), np.nan) / peer:.2f} "
+                  f"| {fire.get(p, np.nan) / fire.get('jamcli', np.nan):.2f} |")
+
+
+@click.command(help=__doc__.splitlines()[0])
+@click.option("--N", "sizes", type=int, multiple=True, default=(60, 240, 1920),
+              show_default=True, help="packing sizes (repeat the option)")
+@click.option("--no-lammps", is_flag=True, help="skip LAMMPS")
+@click.option("--no-jax", is_flag=True, help="skip JAX-MD")
+@click.option("--rounds", type=click.IntRange(1), default=5, show_default=True,
+              help="interleaved timed rounds per measurement (after one untimed)")
+def main(sizes, no_lammps, no_jax, rounds):
     print(f"uptime: {os.popen('uptime').read().strip()}")
-    classes = [Jamcli] + ([] if a.no_lammps else [Lammps]) + ([] if a.no_jax else [JaxMD])
-    rows = []
-    for n in a.N:
-        S = system(n)
-        codes = []
-        for cls in classes:
-            try:
-                codes.append(cls(S))
-            except Exception as exc:
-                print(f"SKIP {cls.name} at N={n}: cannot start: {type(exc).__name__}: {exc}")
-        # 1. agreement of the trajectories after CHECK_STEPS steps
-        ref = None
-        ok = {}
-        for c in codes:
-            try:
-                x = c.trajectory(CHECK_STEPS)
-            except Exception as exc:
-                print(f"SKIP {c.name} at N={n}: trajectory failed: {exc}")
-                traceback.print_exc()
-                continue
-            if ref is None:
-                ref = x
-            dev = float(np.abs(min_image(x, ref, S["L"])).max())
-            moved = float(np.abs(min_image(x, S["R"] + S["u0"], S["L"])).max())
-            ok[c.name] = dev
-            print(f"N={n} ({S['n']} backbone disks) {c.name:>7}: max |x − x_jamcli| after "
-                  f"{CHECK_STEPS} steps = {dev:.1e} σ (max motion {moved:.1e} σ)"
-                  + ("" if dev <= 1e-10 else "  ** DISAGREES: its speed is not compared **"),
-                  flush=True)
-        codes = [c for c in codes if ok.get(c.name, np.inf) <= 1e-10]
-        # 2. MD throughput
-        steps = max(200, int(4e6 / S["n"]))
-        tp = {}
-        for c in codes:
-            for lanes in ((1, 32) if c.name == "jamcli" else (1,)):
-                ts = [c.md(steps, lanes) for _ in range(a.repeats)]
-                tp[(c.name, lanes)] = S["n"] * steps * lanes / float(np.median(ts))
-        # 3. FIRE
-        fr = {}
-        for c in codes:
-            try:
-                res = [c.fire() for _ in range(a.repeats)]
-            except Exception as exc:
-                print(f"SKIP {c.name} FIRE at N={n}: {type(exc).__name__}: {exc}")
-                continue
-            wall = float(np.median([r[0] for r in res]))
-            fr[c.name] = (wall, res[0][1], maxforce(S, res[0][2]))
-        rows.append((n, S["n"], tp, fr))
-        print(f"N={n}: MD " + ", ".join(f"{k[0]}×{k[1]} {v:.3g}/s" for k, v in tp.items())
-              + "; FIRE " + ", ".join(f"{k} {v[0]:.3g} s ({v[1]} steps, max|F| {v[2]:.1e})"
-                                     for k, v in fr.items()), flush=True)
-    peers = [c.name for c in classes if c.name != "jamcli"]
-    print("\nMD throughput [particle-steps/s] and ratios jamcli/peer (>1: jamcli faster)")
-    hdr = (f"{'N':>5} {'N′':>5} {'jamcli 1':>9} {'jamcli 32':>9} "
-           + " ".join(f"{p:>9}" for p in peers)
-           + " " + " ".join(f"{'1/' + p:>10} {'32/' + p:>10}" for p in peers))
-    print(hdr)
-    print("-" * len(hdr))
-    for n, nb, tp, _ in rows:
-        j1, j32 = tp.get(("jamcli", 1), np.nan), tp.get(("jamcli", 32), np.nan)
-        line = f"{n:>5} {nb:>5} {j1:>9.3g} {j32:>9.3g} "
-        line += " ".join(f"{tp.get((p, 1), np.nan):>9.3g}" for p in peers)
-        line += " " + " ".join(f"{j1 / tp.get((p, 1), np.nan):>10.2f} "
-                               f"{j32 / tp.get((p, 1), np.nan):>10.2f}" for p in peers)
-        print(line)
-    print(f"\nFIRE to max force {FTOL:g} ε/σ: wall [s] (steps) and ratios peer/jamcli "
-          "(>1: jamcli faster)")
-    hdr = (f"{'N':>5} {'jamcli':>16} " + " ".join(f"{p:>16}" for p in peers) + " "
-           + " ".join(f"{p + '/jamcli':>14}" for p in peers) + "   max|F| (recomputed)")
-    print(hdr)
-    print("-" * len(hdr))
-    for n, _, _, fr in rows:
-        cell = {k: f"{v[0]:.3g} ({v[1]})" for k, v in fr.items()}
-        jw = fr.get("jamcli", (np.nan,))[0]
-        print(f"{n:>5} {cell.get('jamcli', '-'):>16} "
-              + " ".join(f"{cell.get(p, '-'):>16}" for p in peers) + " "
-              + " ".join(f"{fr.get(p, (np.nan,))[0] / jw:>14.2f}" for p in peers) + "   "
-              + " ".join(f"{k} {v[2]:.1e}" for k, v in fr.items()))
+    classes = [Jamcli] + ([] if no_lammps else [Lammps]) + ([] if no_jax else [JaxMD])
+    rows = [(n, *measure(n, classes, rounds)) for n in sizes]
+    summary(rows, [c.name for c in classes if c.name != "jamcli"])
     print(f"uptime: {os.popen('uptime').read().strip()}")
 
 

@@ -12,6 +12,7 @@ from jamcli.physics.hessian import hessian_csr
 from jamcli.physics.neighbors import build_pairs
 from jamcli.physics.potentials import RLJ, SPRING
 from jamcli.physics.protocol import make_packing
+from jamcli.physics.threshold import bisect_delta_c
 
 _CACHE = {}
 
@@ -95,7 +96,7 @@ def test_exact_harmonic_solution():
     p, w, V, _ = packing(12)
     k = [0, len(w) // 2, len(w) - 1]
     spp = 40
-    r = run(p, V[k], w[k], 1e-10, 3, "two-sided", steps_per_period=spp, record=True,
+    r = run(p, V[k], w[k], 1e-10, 3, "two-sided", spp=spp, record=True,
             oversample=1e-9, energy_every=1)  # oversample → stride 1: every step recorded
     for a, kk in enumerate(k):
         u = r["samples"][a].reshape(len(r["samples"][a]), -1)
@@ -116,7 +117,7 @@ def test_energy_error_order(integrator, order):
     errs = []
     for spp in (40, 80, 160):
         r = run(p, V[k], w[k], 1e-7, 5, "two-sided", integrator=integrator,
-                steps_per_period=spp, energy_every=1)
+                spp=spp, energy_every=1)
         errs.append(r["energy_error"][0])
     rates = np.log2(np.array(errs[:-1]) / np.array(errs[1:]))
     assert np.all(np.abs(rates - order) < 0.3), (errs, rates)
@@ -130,7 +131,7 @@ def test_step_beyond_stability_refused():
     with pytest.raises(ValueError, match="stability limit"):
         run(p, V[:1], w[:1], 1e-9, 1, dt=2.01 / w.max())
     with pytest.raises(ValueError, match="stability limit"):
-        run(p, V[-1:], w[-1:], 1e-9, 1, steps_per_period=3)  # ω dt = 2π/3 > 2
+        run(p, V[-1:], w[-1:], 1e-9, 1, spp=3)  # ω dt = 2π/3 > 2
     assert abs(nve.stability_limit("verlet") - 2.0) < 1e-3
 
 
@@ -166,8 +167,8 @@ def test_one_sided_threshold_every_mode():
 def test_bisection_matches_brute_force():
     p, w, V, sysm = packing(12)
     dc = brute_delta_c(sysm, V)
-    b = nve.bisect_delta_c(p["positions"], p["diameters"], p["box"], SPRING, V, w, w.max(),
-                           n_b=2, rtol=1e-5, system=sysm)
+    b = bisect_delta_c(p["positions"], p["diameters"], p["box"], SPRING, V, w, w.max(),
+                       n_b=2, rtol=1e-5, system=sysm)
     assert np.all(np.abs(b["delta_ca"] / dc - 1.0) < 1e-3), np.abs(b["delta_ca"] / dc - 1)
     assert np.all(b["lo"] < b["delta_ca"])
 

@@ -66,7 +66,7 @@ def _v(pot, r, s, d=0):
 
 
 def energy_ref(sysm, u):
-    """V_sim(u) [ε] of ``_energy``'s definition, exactly: per contact V(r) − V(r⁰) − V′(r⁰)dr
+    """V_sim(u) [ε] of ``lane_energy``'s definition, exactly: per contact V(r) − V(r⁰) − V′(r⁰)dr
     (two-sided: ½V″(r⁰)dr²) + g⁰(r⁰ dr − r⁰·du) with the stored g⁰ (the simulated force at R⁰
     is subtracted with it), plus V(r) of overlapping near pairs."""
     D = Decimal
@@ -96,8 +96,7 @@ def energy_ref(sysm, u):
 def kernel_energy(sysm, u):
     uu = np.ascontiguousarray(u[:, :, None])
     out = np.zeros(1)
-    nve._energy(sysm.kernel, sysm.pot, uu, np.zeros_like(uu), sysm.ci, sysm.cj, sysm.cg,
-                sysm.ni, sysm.nj, sysm.ng, out)
+    nve.lane_energy(sysm.tables, uu, np.zeros_like(uu), out)
     return out[0]
 
 
@@ -105,8 +104,7 @@ def kernel_force(sysm, u):
     uu = np.ascontiguousarray(u[:, :, None])
     f = np.zeros_like(uu)
     small = bool(np.max(np.sum(u * u, axis=1)) < nve.U_SMALL ** 2)
-    nve._forces(sysm.kernel, sysm.pot, uu, f, sysm.ci, sysm.cj, sysm.cg, sysm.ni, sysm.nj,
-                sysm.ng, np.zeros(1), np.zeros(1), small)
+    nve.lane_forces(sysm.tables, uu, f, np.zeros(1), np.zeros(1), small)
     return f[:, :, 0]
 
 
@@ -195,7 +193,7 @@ def test_harmonic_limit_and_half_delta_c(packings, name, law, integrator):
         assert not r["changed"].any()
         if name == "hertz" and law == "one-sided" and delta[0] > 1e-12:
             fine = run(sysm, V, w, delta, 30, wmax, integrator=integrator,
-                       steps_per_period=2 * r["steps_per_period"])
+                       spp=2 * r["steps_per_period"])
             assert np.abs(r["A"] - fine["A"]).max() < 1e-3
             assert np.abs(r["A"] - 1.0).max() > 1e-2  # the anharmonicity is real and large
         else:

@@ -10,6 +10,17 @@ from numba import njit
 from .potentials import pair_terms
 
 
+@njit(cache=True, inline="always")
+def pair_vector(pos, L, diam, pairs, p):
+    """Geometry of pair entry p: (i, j, dx, dy, s, r²) with (dx, dy) = x_j − x_i + shift·L [σ]
+    the image separation and s = σ_ij = (d_i + d_j)/2 [σ]."""
+    i = pairs[p, 0]
+    j = pairs[p, 1]
+    dx = pos[j, 0] - pos[i, 0] + pairs[p, 2] * L
+    dy = pos[j, 1] - pos[i, 1] + pairs[p, 3] * L
+    return i, j, dx, dy, 0.5 * (diam[i] + diam[j]), dx * dx + dy * dy
+
+
 @njit(cache=True)
 def energy_forces(pos, L, diam, pairs, pot, forces):
     """Fill ``forces`` (N, 2) and return (V [ε], W [ε], contacts).
@@ -21,12 +32,7 @@ def energy_forces(pos, L, diam, pairs, pot, forces):
     w = 0.0
     nc = 0
     for p in range(pairs.shape[0]):
-        i = pairs[p, 0]
-        j = pairs[p, 1]
-        dx = pos[j, 0] - pos[i, 0] + pairs[p, 2] * L
-        dy = pos[j, 1] - pos[i, 1] + pairs[p, 3] * L
-        s = 0.5 * (diam[i] + diam[j])
-        r2 = dx * dx + dy * dy
+        i, j, dx, dy, s, r2 = pair_vector(pos, L, diam, pairs, p)
         if r2 >= s * s:
             continue
         r = np.sqrt(r2)
@@ -59,12 +65,8 @@ def contact_mask(pos, L, diam, pairs):
     """(P,) bool: pair entry overlaps (r < σ_ij)."""
     out = np.zeros(pairs.shape[0], dtype=np.bool_)
     for p in range(pairs.shape[0]):
-        i = pairs[p, 0]
-        j = pairs[p, 1]
-        dx = pos[j, 0] - pos[i, 0] + pairs[p, 2] * L
-        dy = pos[j, 1] - pos[i, 1] + pairs[p, 3] * L
-        s = 0.5 * (diam[i] + diam[j])
-        out[p] = dx * dx + dy * dy < s * s
+        _, _, _, _, s, r2 = pair_vector(pos, L, diam, pairs, p)
+        out[p] = r2 < s * s
     return out
 
 

@@ -11,6 +11,7 @@ import numpy as np
 import scipy.sparse as sp
 from numba import njit
 
+from .forces import pair_vector
 from .potentials import pair_terms
 
 
@@ -23,12 +24,7 @@ def hessian_triplets(pos, L, diam, pairs, pot):
     vals = np.empty(16 * npair)
     m = 0
     for p in range(npair):
-        i = pairs[p, 0]
-        j = pairs[p, 1]
-        dx = pos[j, 0] - pos[i, 0] + pairs[p, 2] * L
-        dy = pos[j, 1] - pos[i, 1] + pairs[p, 3] * L
-        s = 0.5 * (diam[i] + diam[j])
-        r2 = dx * dx + dy * dy
+        i, j, dx, dy, s, r2 = pair_vector(pos, L, diam, pairs, p)
         if r2 >= s * s:
             continue
         r = np.sqrt(r2)

@@ -249,6 +249,18 @@ def power_fraction_at(omega_grid, power, omega_k, halfwidth):
     return frac[()] if frac.ndim == 0 else frac
 
 
+def _by_delta(delta, values, name):
+    """(δ ascending (D,), values (R, D) in that order, leading shape) from delta (D,) and
+    values (..., D); ValueError naming ``name`` if the last axis is not len(delta)."""
+    d = np.asarray(delta, float)
+    v = np.asarray(values, float)
+    if d.ndim != 1 or v.shape[-1:] != d.shape:
+        raise ValueError(f"{name} (..., D) must end with len(delta) = {d.size}, "
+                         f"got {name} {v.shape} and delta {d.shape}")
+    order = np.argsort(d, kind="stable")
+    return d[order], v[..., order].reshape(-1, d.size), v.shape[:-1]
+
+
 def onset_amplitude(delta, fraction, drop=0.1):
     """First δ [σ] (ascending) at which ``fraction`` falls > ``drop`` below its small-δ value.
 
@@ -256,14 +268,7 @@ def onset_amplitude(delta, fraction, drop=0.1):
     smallest δ with a finite fraction. NaN if the fraction never drops (or is all NaN). The
     onset lies in (previous δ, returned δ]: the resolution is the δ sweep's.
     """
-    d = np.asarray(delta, float)
-    f = np.asarray(fraction, float)
-    if d.ndim != 1 or f.shape[-1:] != d.shape:
-        raise ValueError(f"fraction (..., D) must end with len(delta) = {d.size}, "
-                         f"got fraction {f.shape} and delta {d.shape}")
-    order = np.argsort(d, kind="stable")
-    d, f = d[order], f[..., order]
-    flat = f.reshape(-1, d.size)
+    d, flat, shape = _by_delta(delta, fraction, "fraction")
     out = np.full(flat.shape[0], np.nan)
     for r, row in enumerate(flat):
         ok = np.flatnonzero(np.isfinite(row))
@@ -273,7 +278,7 @@ def onset_amplitude(delta, fraction, drop=0.1):
         below = ok[row[ok] < base - drop]
         if below.size:
             out[r] = d[below[0]]
-    out = out.reshape(f.shape[:-1])
+    out = out.reshape(shape)
     return float(out) if out.ndim == 0 else out
 
 
@@ -366,14 +371,7 @@ def band_merge_amplitude(delta, contrasts, threshold=1.0, after=None):
     given), at which the contrast falls below ``threshold``. NaN also when the contrast never
     exceeds ``threshold`` (lines never stood out).
     """
-    d = np.asarray(delta, float)
-    c = np.asarray(contrasts, float)
-    if d.ndim != 1 or c.shape[-1:] != d.shape:
-        raise ValueError(f"contrasts (..., D) must end with len(delta) = {d.size}, "
-                         f"got contrasts {c.shape} and delta {d.shape}")
-    order = np.argsort(d, kind="stable")
-    d, c = d[order], c[..., order]
-    flat = c.reshape(-1, d.size)
+    d, flat, shape = _by_delta(delta, contrasts, "contrasts")
     out = np.full(flat.shape[0], np.nan)
     for r, row in enumerate(flat):
         fin = np.isfinite(row)
@@ -386,5 +384,5 @@ def band_merge_amplitude(delta, contrasts, threshold=1.0, after=None):
         idx = np.flatnonzero(fin & (np.arange(d.size) >= first) & (row < threshold))
         if idx.size:
             out[r] = d[idx[0]]
-    out = out.reshape(c.shape[:-1])
+    out = out.reshape(shape)
     return float(out) if out.ndim == 0 else out

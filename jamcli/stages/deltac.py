@@ -16,29 +16,12 @@ import numpy as np
 
 from ..physics.breaking import critical_amplitudes
 from ..physics.statistics import ensemble_summary, log_histogram, tail_slope
+from ..physics.threshold import root_residual
 from ..store import Checkpoint, StoreWriter, fingerprint, input_ref, open_store
 from ..tasks import run_tasks
 from .common import worst
 
 FIELDS = ("delta_break", "delta_form", "delta_c", "energy_c")
-
-
-def root_residual(pos, L, diam, vectors, res):
-    """Largest relative error of δ_c implied by the first event's geometry: the pair's gap
-    | |R⁰ + δ_c e| − σ_ij | at the root, divided by the distance δ_c |e| it moved (float64)."""
-    worst_r = 0.0
-    imgs = np.array([[a, b] for a in (-1, 0, 1) for b in (-1, 0, 1)], float)
-    for k in range(vectors.shape[0]):
-        i, j = res["pair"][k]
-        d = res["delta_c"][k]
-        if i < 0 or not np.isfinite(d):
-            continue
-        e = vectors[k, j] - vectors[k, i]
-        s = 0.5 * (diam[i] + diam[j])
-        R = pos[j] - pos[i] - np.round((pos[j] - pos[i]) / L) * L + imgs * L
-        gap = np.abs(np.hypot(*(R + res["sign"][k] * d * e).T) - s)
-        worst_r = max(worst_r, float(gap.min() / (d * np.hypot(*e))))
-    return worst_r
 
 
 def one_packing(pos, L, diam, vectors, omega, rattler, form):

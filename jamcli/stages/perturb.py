@@ -25,12 +25,12 @@ from ..physics.nve import (
     FLAG_REASONS,
     LeftBasin,
     System,
-    bisect_delta_c,
     check_step,
     flag_reasons,
     run_batch,
 )
 from ..physics.potentials import potential_id
+from ..physics.threshold import bisect_delta_c
 from ..store import Checkpoint, StoreWriter, fingerprint, input_ref, open_store
 from ..tasks import run_tasks
 from .common import pick_packings, worst

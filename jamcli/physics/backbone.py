@@ -1,0 +1,308 @@
+"""The backbone of a packing and the force and energy kernels of its displacement lanes.
+
+Units: ε, σ, unit masses m; time √(m/ε)σ, frequencies in its inverse.
+
+State. Only the backbone (rattlers removed, N′ disks) moves. The state is the displacement
+u = R − R⁰ [σ] and velocity v [σ/time] of every backbone disk, never absolute positions. Each
+pair p = (i, j) keeps its reference vector r⁰ = x⁰_j − x⁰_i + s L (from ``build_pairs`` at R⁰), so
+r = r⁰ + du with du = u_j − u_i, and
+
+    r² − r⁰² = 2 r⁰·du + du²,   dr = r − r⁰ = (2 r⁰·du + du²) / (r + r⁰)
+
+is exact to rounding even for |du| ~ 1e-12σ (no cancellation against |r⁰| ~ 1σ). The simulated
+force is F(R) − F(R⁰), accumulated pair by pair as f_p(u) − f_p(0), so R⁰ is an *exact*
+equilibrium (u = 0 gives force 0 bit for bit) and a 1e-15 residual force cannot swamp a 1e-12
+perturbation. The conserved energy is E = K + Σ_p [V(r) − V(r⁰) − g⁰_p r⁰·du], g⁰ = V′(r⁰)/r⁰,
+evaluated as Σ_p ρ_p − g⁰_p r⁰_p x_p with the Taylor remainder ρ = V(r) − V(r⁰) − V′(r⁰) dr
+(``potentials.taylor_remainder``) and x = r⁰·du/r⁰ − dr, both of second order in du and
+free of cancellation, so E − E(R⁰) is accurate to ~1e-15 relative even at δ = 1e-12σ (the
+direct difference V(r) − V(r⁰) would lose everything). The generic force change likewise
+uses ``potentials.derivative_change`` instead of V′(r⁰ + dr) − V′(r⁰).
+
+Contact laws. ``one-sided`` (id 0): the potential of ``potentials.pair_terms`` on every pair
+of the neighbour list built at R⁰ with a skin; contacts of R⁰ and near pairs (gaps < skin) are
+looped separately, a near pair costing only a gap test until it overlaps in some trajectory.
+The list is valid while max_i |u_i| < skin/2, checked every step; a trajectory that violates it
+is rerun from scratch with twice the skin (so results never depend on a stale list).
+``two-sided`` (id 1): the contact network of R⁰ frozen (paper, comparison runs), each contact
+a bond whose energy is the second-order Taylor expansion of the packing's own potential about
+its R⁰ length, V_b(r) = V(r⁰) + V′(r⁰)(r − r⁰) + ½V″(r⁰)(r − r⁰)² for all r (it also pulls).
+It is exact for the spring (the paper's two-sided spring, V = ε/2 (1 − r/σ_ij)²), has the
+packing's dynamical matrix at R⁰ for every potential (so the harmonic modes are its linear
+modes and A_k^k → 1 as δ → 0), and is defined for every r. In the kernel's terms
+g − g⁰ = (dr/r)(V″⁰ − g⁰) = (dr/r) c5, c5 stored per contact. N_c is the (constant) bond count.
+"""
+
+from collections import namedtuple
+
+import numpy as np
+from numba import njit
+
+from .forces import contact_mask
+from .neighbors import build_pairs
+from .potentials import (
+    HERTZ,
+    SPRING,
+    derivative_change,
+    hertz_dv,
+    pair_terms,
+    spring_remainder,
+    taylor_remainder,
+)
+from .rattlers import find_rattlers
+
+ONE_SIDED, TWO_SIDED = 0, 1
+CONTACTS = {"one-sided": ONE_SIDED, "two-sided": TWO_SIDED}
+#: max |u_i| [σ] below which |r² − r⁰²|/r⁰² < 1e-3 for every pair (r⁰ > 0.9σ): series path.
+U_SMALL = 2e-4
+# kernels: 0 = one-sided spring (specialised), 1 = two-sided (any potential), 2 = one-sided generic
+_K_SPRING1, _K_TWO, _K_GENERIC = 0, 1, 2
+#: pair tables of a ``System`` as the kernels take them: kernel id, potential id, N_c⁰ (float),
+#: contacts ci, cj (Pc,) int64 with cg (Pc, 8), near pairs ni, nj (Pn,) with ng (Pn, 8).
+Tables = namedtuple("Tables", "kernel pot nc0 ci cj cg ni nj ng")
+
+# --------------------------------------------------------------------------------------------
+# the backbone system
+# --------------------------------------------------------------------------------------------
+
+class System:
+    """Backbone of a packing prepared for ``run_batch``.
+
+    Attributes: ``keep`` (N,) bool backbone mask; ``n`` = N′; ``nc0`` backbone contacts at R⁰;
+    contact pair arrays ``ci, cj`` (Pc,) int64 and ``cg`` (Pc, 8) float64 =
+    (r⁰x, r⁰y, |r⁰|, |r⁰|², s − |r⁰|, c5 = V″(r⁰) − g⁰, g⁰ = V′(r⁰)/r⁰, s) of the packing's
+    potential (spring: c5 = 1/(s|r⁰|)); near pairs ``ni, nj`` and
+    ``ng`` (Pn, 8) = (r⁰x, r⁰y, |r⁰|, |r⁰|², |r⁰|² − s², 1/s², s, 0) (empty for two-sided);
+    ``skin`` [σ]; ``tables`` all of them as the kernels take them (``Tables``). Backbone
+    coordinates are ordered as ``hessian_csr(..., keep)``: (x, y) of kept disks in increasing
+    original index.
+    """
+
+    def __init__(self, R0, diam, L, pot, contact, skin=0.1):
+        R0 = np.ascontiguousarray(R0, float)
+        diam = np.ascontiguousarray(diam, float)
+        law = CONTACTS[contact] if isinstance(contact, str) else int(contact)
+        self.pot, self.law, self.skin, self.L = int(pot), law, float(skin), float(L)
+        self.R0, self.diam = R0, diam
+        n = R0.shape[0]
+        pairs = build_pairs(R0, diam, L, self.skin if law == ONE_SIDED else 0.0)
+        touch = contact_mask(R0, L, diam, pairs)
+        rattler, nc = find_rattlers(n, pairs, touch)
+        self.keep = ~rattler
+        self.n = int(self.keep.sum())
+        new = -np.ones(n, dtype=np.int64)
+        new[self.keep] = np.arange(self.n)
+        both = self.keep[pairs[:, 0]] & self.keep[pairs[:, 1]]
+        pairs, c = pairs[both], touch[both]
+        i, j = pairs[:, 0], pairs[:, 1]
+        r0 = R0[j] - R0[i] + pairs[:, 2:4] * L
+        s = 0.5 * (diam[i] + diam[j])
+        r0n = np.sqrt(r0[:, 0] ** 2 + r0[:, 1] ** 2)
+        self.nc0 = int(c.sum())
+        assert self.nc0 == nc
+        self.ci, self.cj = new[i[c]], new[j[c]]
+        terms = np.array([pair_terms(self.pot, r, ss)
+                          for r, ss in zip(r0n[c], s[c], strict=True)]).reshape(-1, 3)
+        g0 = terms[:, 1] / r0n[c]
+        # c5 = V″(r⁰) − g⁰: the bond law's g − g⁰ = (dr/r) c5; for the spring 1/(s r⁰) exactly
+        c5 = 1.0 / (s[c] * r0n[c]) if self.pot == SPRING else terms[:, 2] - g0
+        self.cg = np.ascontiguousarray(np.column_stack([
+            r0[c, 0], r0[c, 1], r0n[c], r0n[c] ** 2, s[c] - r0n[c], c5, g0, s[c]]))
+        f = ~c if law == ONE_SIDED else np.zeros(len(c), bool)
+        self.ni, self.nj = new[i[f]], new[j[f]]
+        self.ng = np.ascontiguousarray(np.column_stack([
+            r0[f, 0], r0[f, 1], r0n[f], r0n[f] ** 2, r0n[f] ** 2 - s[f] ** 2,
+            1.0 / s[f] ** 2, s[f], np.zeros(f.sum())]).reshape(-1, 8))
+        self.kernel = (_K_TWO if law == TWO_SIDED else
+                       _K_SPRING1 if self.pot == SPRING else _K_GENERIC)
+        self.tables = Tables(self.kernel, self.pot, float(self.nc0), self.ci, self.cj,
+                             self.cg, self.ni, self.nj, self.ng)
+
+    def modes_layout(self, modes):
+        """(B, 2N′) or (B, N′, 2) mode vectors → unit-normalised (B, N′, 2) float64."""
+        m = np.asarray(modes, float).reshape(len(modes), self.n, 2)
+        return m / np.sqrt((m * m).sum(axis=(1, 2)))[:, None, None]
+
+
+# --------------------------------------------------------------------------------------------
+# kernels (no I/O). Arrays of lanes are (N′, 2, B) C-contiguous; the innermost loop is over B.
+# --------------------------------------------------------------------------------------------
+
+@njit(cache=True, inline="always")
+def _row(g, p):
+    """The 8 geometry entries of pair p (``System.cg`` / ``System.ng`` layout)."""
+    return g[p, 0], g[p, 1], g[p, 2], g[p, 3], g[p, 4], g[p, 5], g[p, 6], g[p, 7]
+
+
+@njit(cache=True, inline="always")
+def _pair_du(u, i, j, b, x0, y0):
+    """Pair geometry in lane b: du = u_j − u_i [σ] as (du_x, du_y), r⁰·du and |du|² [σ²]."""
+    dux = u[j, 0, b] - u[i, 0, b]
+    duy = u[j, 1, b] - u[i, 1, b]
+    return dux, duy, x0 * dux + y0 * duy, dux * dux + duy * duy
+
+
+@njit(cache=True, inline="always")
+def _add_pair(f, i, j, b, fx, fy):
+    """f_i += (fx, fy), f_j −= (fx, fy) in lane b (Newton's third law)."""
+    f[i, 0, b] += fx
+    f[i, 1, b] += fy
+    f[j, 0, b] -= fx
+    f[j, 1, b] -= fy
+
+
+@njit(cache=True, inline="always")
+def _add_bond(f, i, j, b, x0, y0, dux, duy, g0, dg):
+    """Force change of a contact with g = V′(r)/r = g⁰ + dg: g r − g⁰ r⁰ = dg r⁰ + g du."""
+    g = g0 + dg
+    _add_pair(f, i, j, b, dg * x0 + g * dux, dg * y0 + g * duy)
+
+
+@njit(cache=True, inline="always")
+def _series_dg(t, ir02, r0, ov0, c5):
+    """(overlap s − r, g − g⁰) of a spring/bond contact from t = r² − r⁰² when |t|/r⁰² < 1e-3:
+    dr/r⁰ = √(1+x) − 1 and r⁰/r = 1/√(1+x), x = t/r⁰², by their series to x⁵ (truncation
+    < 1e-16 relative; no sqrt or division)."""
+    x = t * ir02
+    dr = r0 * x * (0.5 + x * (-0.125 + x * (0.0625 + x * (-0.0390625 + x * 0.02734375))))
+    q = 1.0 + x * (-0.5 + x * (0.375 + x * (-0.3125 + x * (0.2734375 - x * 0.24609375))))
+    return ov0 - dr, dr * c5 * q / r0
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _contact_forces(tab, u, f, brk, small):
+    """f += F − F⁰ of the contacts of R⁰ [ε/σ] per lane; brk += contacts broken per lane."""
+    B = u.shape[2]
+    kernel, ci, cj, cg = tab.kernel, tab.ci, tab.cj, tab.cg
+    one = kernel == _K_SPRING1
+    for p in range(ci.shape[0]):
+        i = ci[p]
+        j = cj[p]
+        x0, y0, r0, r02, ov0, c5, g0, s = _row(cg, p)
+        if small and kernel != _K_GENERIC:
+            ir02 = 1.0 / r02
+            for b in range(B):
+                dux, duy, rdu, du2 = _pair_du(u, i, j, b, x0, y0)
+                ov, dg = _series_dg(2.0 * rdu + du2, ir02, r0, ov0, c5)
+                if one:
+                    dg = dg if ov > 0.0 else -g0
+                    brk[b] += 1.0 if ov <= 0.0 else 0.0
+                _add_bond(f, i, j, b, x0, y0, dux, duy, g0, dg)
+        elif kernel == _K_SPRING1:
+            for b in range(B):
+                dux, duy, rdu, du2 = _pair_du(u, i, j, b, x0, y0)
+                t = 2.0 * rdu + du2
+                r = np.sqrt(r02 + t)
+                den = r + r0
+                # in contact (dr = t/(r + r⁰) < ov⁰): g − g⁰ = dr / (s r r⁰); broken: g = 0
+                ov = ov0 * den - t
+                dg = t * c5 / (den * r) if ov > 0.0 else -g0
+                _add_bond(f, i, j, b, x0, y0, dux, duy, g0, dg)
+                brk[b] += 1.0 if ov <= 0.0 else 0.0
+        elif kernel == _K_TWO:
+            for b in range(B):
+                dux, duy, rdu, du2 = _pair_du(u, i, j, b, x0, y0)
+                t = 2.0 * rdu + du2
+                r = np.sqrt(r02 + t)
+                _add_bond(f, i, j, b, x0, y0, dux, duy, g0, t * c5 / ((r + r0) * r))
+        else:
+            hertz = tab.pot == HERTZ
+            inv_ov = 1.0 / ov0
+            kh = (ov0 / s) * np.sqrt(ov0 / s) / s
+            for b in range(B):
+                dux, duy, rdu, du2 = _pair_du(u, i, j, b, x0, y0)
+                t = 2.0 * rdu + du2
+                r = np.sqrt(r02 + t)
+                dr = t / (r + r0)
+                # g − g⁰ = (ΔV′ − g⁰ dr)/r, ΔV′ = V′(r) − V′(r⁰) without cancellation
+                dv = (hertz_dv(dr, inv_ov, kh) if hertz
+                      else derivative_change(tab.pot, r0, dr, s, r))
+                _add_bond(f, i, j, b, x0, y0, dux, duy, g0, (dv - g0 * dr) / r)
+                brk[b] += 1.0 if dr >= ov0 else 0.0
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _near_forces(tab, u, f, frm):
+    """f += F of near pairs (apart at R⁰) that overlap in some lane; frm += contacts formed."""
+    B = u.shape[2]
+    ni, nj, ng = tab.ni, tab.nj, tab.ng
+    for p in range(ni.shape[0]):
+        i = ni[p]
+        j = nj[p]
+        x0, y0, _, r02, gap0, is2, s, _ = _row(ng, p)
+        hit = 0
+        for b in range(B):
+            _, _, rdu, du2 = _pair_du(u, i, j, b, x0, y0)
+            hit += 1 if gap0 + 2.0 * rdu + du2 < 0.0 else 0
+        if hit == 0:
+            continue
+        for b in range(B):
+            dux, duy, rdu, du2 = _pair_du(u, i, j, b, x0, y0)
+            r = np.sqrt(r02 + 2.0 * rdu + du2)
+            ov = s - r
+            if tab.kernel == _K_SPRING1:
+                g = -ov * is2 / r if ov > 0.0 else 0.0
+            else:
+                g = pair_terms(tab.pot, r, s)[1] / r
+            _add_pair(f, i, j, b, g * (x0 + dux), g * (y0 + duy))
+            frm[b] += 1.0 if ov > 0.0 else 0.0
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def lane_forces(tab, u, f, brk, frm, small):
+    """Force change f = F(R⁰+u) − F(R⁰) [ε/σ] of every lane, exact at u = 0.
+
+    tab ``Tables``; u, f (N′, 2, B) float64 [σ], [ε/σ] (f overwritten); brk, frm (B,) float64:
+    += contacts of R⁰ broken / new contacts formed per lane. ``small``: every |u_i| < U_SMALL
+    [σ], so the spring and bond kernels may take the series path (no sqrt).
+    """
+    f[:] = 0.0
+    _contact_forces(tab, u, f, brk, small)
+    _near_forces(tab, u, f, frm)
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def lane_energy(tab, u, v, out):
+    """out (B,) = K + V_sim [ε] of every lane, V_sim = Σ_p V(r) − V(r⁰) − g⁰ r⁰·du.
+
+    tab ``Tables``; u, v (N′, 2, B) float64 [σ], [σ/time]. Per contact, without cancellation
+    (the change is ~1e-16 of V(r⁰) at δ ~ 1e-12): V(r) − V(r⁰) − g⁰ r⁰·du = ρ(dr) − g⁰ r⁰ x,
+    with ρ = V(r⁰+dr) − V(r⁰) − V′(r⁰) dr (``taylor_remainder``; ½V″(r⁰) dr² for the
+    two-sided bond) and x = (r⁰·du dr − r⁰ du²)/(r⁰(r + r⁰)) = (r⁰·du)/r⁰ − dr, of second
+    order in du. Near pairs that overlap add V(r) (zero at R⁰).
+    """
+    B = u.shape[2]
+    kernel, pot = tab.kernel, tab.pot
+    out[:] = 0.0
+    for i in range(u.shape[0]):
+        for c in range(2):
+            for b in range(B):
+                out[b] += 0.5 * v[i, c, b] * v[i, c, b]
+    for p in range(tab.ci.shape[0]):
+        i = tab.ci[p]
+        j = tab.cj[p]
+        x0, y0, r0, r02, ov0, c5, g0, s = _row(tab.cg, p)
+        half_k = 0.5 * (c5 + g0)  # ½V″(r⁰)
+        g0r0 = g0 * r0            # V′(r⁰)
+        is2 = 1.0 / (s * s)
+        for b in range(B):
+            _, _, rdu, du2 = _pair_du(u, i, j, b, x0, y0)
+            r = np.sqrt(r02 + (2.0 * rdu + du2))
+            dr = (2.0 * rdu + du2) / (r + r0)
+            x = (rdu * dr - r0 * du2) / (r0 * (r + r0))
+            if kernel == _K_TWO:
+                rho = half_k * dr * dr
+            elif kernel == _K_SPRING1:
+                rho = spring_remainder(dr, ov0, is2)
+            else:
+                rho = taylor_remainder(pot, r0, dr, s)
+            out[b] += rho - g0r0 * x
+    for p in range(tab.ni.shape[0]):
+        i = tab.ni[p]
+        j = tab.nj[p]
+        x0, y0, _, r02, _, _, s, _ = _row(tab.ng, p)
+        for b in range(B):
+            _, _, rdu, du2 = _pair_du(u, i, j, b, x0, y0)
+            r2 = r02 + 2.0 * rdu + du2
+            if r2 < s * s:
+                out[b] += pair_terms(pot, np.sqrt(r2), s)[0]
