@@ -1,12 +1,12 @@
 """Tasks on a Dask cluster against local worker processes (loopback LocalClusters only).
 
-    python benchmarks/cluster.py overhead   # per-task overhead [ms]: 2 Dask workers vs 2 processes
-    python benchmarks/cluster.py scaling    # strong scaling 1 → 2 workers, N = 240 Fig. 3 ensemble
-    python benchmarks/cluster.py scale16    # 16 workers, 1000 tasks of N = 12: none lost/repeated
-    python benchmarks/cluster.py large      # the client-side path of a 110 MB `modes` result
-    python benchmarks/cluster.py compile    # numba compile cost of a worker without the cache
-    python benchmarks/cluster.py threads    # `modes`, 2 local workers: thread limits old vs new
-    python benchmarks/cluster.py paper      # SIZE=paper on 100 cores, from per-task costs
+    python -m benchmarks.cluster overhead   # per-task overhead [ms]: 2 Dask workers vs 2 processes
+    python -m benchmarks.cluster scaling    # strong scaling 1 → 2 workers, N = 240 Fig. 3 ensemble
+    python -m benchmarks.cluster scale16    # 16 workers, 1000 tasks of N = 12: none lost/repeated
+    python -m benchmarks.cluster large      # the client-side path of a 110 MB `modes` result
+    python -m benchmarks.cluster compile    # numba compile cost of a worker without the cache
+    python -m benchmarks.cluster threads    # `modes`, 2 local workers: thread limits old vs new
+    python -m benchmarks.cluster paper      # SIZE=paper on 100 cores, from per-task costs
 
 Each prints a table and the load average (the machine may be shared). The clusters are
 ``LocalCluster(processes=True, threads_per_worker=1)`` bound to 127.0.0.1.

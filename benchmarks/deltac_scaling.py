@@ -19,11 +19,10 @@ modes and deltac) from the current upstream store; otherwise it is rebuilt with 
 of the same command therefore only re-prints the tables (seconds). ``--drop-modes`` deletes each
 modes store (≈ 0.3 GB at N = 960, M = 10) once its deltac store exists.
 
-    python benchmarks/deltac_scaling.py                                   # the full grid, M = 10
-    python benchmarks/deltac_scaling.py --N 30 60 120 --dphi 1e-5 1e-2 --packings 4 --out-dir /tmp/q
+    python -m benchmarks.deltac_scaling                                   # the full grid, M = 10
+    python -m benchmarks.deltac_scaling --N 30 --N 60 --N 120 --dphi 1e-5 --dphi 1e-2 --packings 4 --out-dir /tmp/q
 """
 
-import argparse
 import json
 import os
 import shutil
@@ -31,7 +30,9 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from types import SimpleNamespace
 
+import click
 import numpy as np
 import zarr
 
@@ -154,26 +155,30 @@ def fmt_fit(name, v, e, paper):
     return f"  {name:<28} {v:>8.3f} ± {e:<7.3f}  paper: {paper}"
 
 
-def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--N", type=int, nargs="+", default=[30, 60, 120, 240, 480, 960])
-    ap.add_argument("--dphi", type=float, nargs="+", default=[1e-7, 1e-5, 1e-3, 1e-2])
-    ap.add_argument("--packings", type=int, default=10, help="packings (seeds) per (N, Δφ)")
-    ap.add_argument("--packings-at", nargs="+", default=[], metavar="N:M",
-                    help="override --packings for some sizes, e.g. 960:4")
-    ap.add_argument("--seed", type=int, default=0, help="first seed")
-    ap.add_argument("--workers", type=int, default=None,
-                    help="worker processes per stage (default: the stages' own, one per core)")
-    ap.add_argument("--out-dir", type=Path, default=Path("deltac_scaling.out"),
-                    help="where the stores live (reused on a rerun)")
-    ap.add_argument("--figures", type=Path, default=Path("docs/figures"),
-                    help="directory for fig3a.png / fig3b.png")
-    ap.add_argument("--no-figures", action="store_true")
-    ap.add_argument("--fig-N", type=int, nargs="+", default=[60, 240, 960],
-                    help="system sizes drawn in the P(δ_c) collapse (those that were run)")
-    ap.add_argument("--drop-modes", action="store_true",
-                    help="delete each modes store once its deltac store is written")
-    a = ap.parse_args(argv)
+@click.command(help=__doc__.splitlines()[0])
+@click.option("--N", "N", type=int, multiple=True, default=(30, 60, 120, 240, 480, 960),
+              show_default=True, help="system sizes (repeat the option)")
+@click.option("--dphi", type=float, multiple=True, default=(1e-7, 1e-5, 1e-3, 1e-2),
+              show_default=True, help="Δφ values (repeat the option)")
+@click.option("--packings", type=int, default=10, show_default=True,
+              help="packings (seeds) per (N, Δφ)")
+@click.option("--packings-at", multiple=True, metavar="N:M",
+              help="override --packings for some sizes, e.g. 960:4 (repeat the option)")
+@click.option("--seed", type=int, default=0, show_default=True, help="first seed")
+@click.option("--workers", type=int, default=None,
+              help="worker processes per stage (default: the stages' own, one per core)")
+@click.option("--out-dir", type=click.Path(path_type=Path), default=Path("deltac_scaling.out"),
+              show_default=True, help="where the stores live (reused on a rerun)")
+@click.option("--figures", type=click.Path(path_type=Path), default=Path("docs/figures"),
+              show_default=True, help="directory for fig3a.png / fig3b.png")
+@click.option("--no-figures", is_flag=True)
+@click.option("--fig-N", "fig_N", type=int, multiple=True, default=(60, 240, 960),
+              show_default=True,
+              help="system sizes drawn in the P(δ_c) collapse (those that were run)")
+@click.option("--drop-modes", is_flag=True,
+              help="delete each modes store once its deltac store is written")
+def main(**kw):
+    a = SimpleNamespace(**kw)
     a.packings_for = {int(k): int(v) for k, v in (x.split(":") for x in a.packings_at)}
     exe = jamcli_exe()
     a.out_dir.mkdir(parents=True, exist_ok=True)

@@ -10,15 +10,15 @@ from ``--cache-dir/packing_N{N}_dphi{Δφ}_seed{s}.npz``; a failed seed is skipp
 * ``critical_amplitudes`` (breaking and forming amplitudes of every mode) is timed the same way,
   with forming (the `deltac` default) and without (``max_reach=0``, the paper's Eq. 3 only);
   beside it the largest relative error of δ_c implied by the event geometry (the `deltac`
-  stage's ``root_residual``: the pair's gap at R⁰ ± δ_c ê_k over the distance it moved).
+  ``threshold.root_residual``: the pair's gap at R⁰ ± δ_c ê_k over the distance it moved).
 
 Targets (issue 3, 2-core machine): N = 1920 ``normal_modes`` ≤ 30 s, ``critical_amplitudes``
 ≤ 1 s per packing. The first call of each kernel (numba compile / cache load) is not timed. The
 machine load (1-min average) before and after each row is printed: the machine may be shared.
 
-    python benchmarks/modes_deltac.py                       # N = 240, 960, 1920, 3 repeats
-    python benchmarks/modes_deltac.py --N 1920 --repeats 5
-    OPENBLAS_NUM_THREADS=1 python benchmarks/modes_deltac.py    # one BLAS thread
+    python -m benchmarks.modes_deltac                       # N = 240, 960, 1920, 3 repeats
+    python -m benchmarks.modes_deltac --N 1920 --repeats 5
+    OPENBLAS_NUM_THREADS=1 python -m benchmarks.modes_deltac    # one BLAS thread
 
 On a loaded 2-core machine OpenBLAS's default of one thread per core makes the dense eigensolver
 several times slower (busy-waiting threads fighting other processes); compare both settings.
@@ -35,7 +35,7 @@ OpenBLAS; LAPACK's two-stage drivers refuse JOBZ = 'V', which is checked and pri
 wall of every phase of `normal_modes` and of the `modes` stage's store writing of the vectors
 (chunks of ``--chunk`` modes), and a plain n × n dgemm for the core's GFLOP/s.
 
-    python benchmarks/modes_deltac.py --solvers --store-1920 p1920.zarr --repeats 5
+    python -m benchmarks.modes_deltac --solvers --store-1920 p1920.zarr --repeats 5
 """
 
 import ctypes
@@ -57,10 +57,10 @@ from jamcli.physics.eigen import normal_modes, reduced_matrix
 from jamcli.physics.forces import contact_mask
 from jamcli.physics.hessian import hessian_csr
 from jamcli.physics.neighbors import build_pairs
-from jamcli.physics.rattlers import find_rattlers
 from jamcli.physics.potentials import POTENTIALS
 from jamcli.physics.protocol import PackingFailed, make_packing
-from jamcli.stages.deltac import root_residual
+from jamcli.physics.rattlers import find_rattlers
+from jamcli.physics.threshold import root_residual
 from jamcli.store import COMPRESSOR
 
 TARGETS = {"modes": 30.0, "deltac": 1.0}  # seconds at N = 1920
@@ -255,7 +255,7 @@ def solver_table(ns, dphi, seed, rounds, pot, cache_dir, names, chunks):
                     acc[k] = accuracy(Dp, lam, U)
                 del A, U
         phases = {}
-        for r in range(rounds + 1):
+        for _r in range(rounds + 1):
             phase_walls(pos, L, diam, pot, chunks, phases)
         phases = {k: v[1:] for k, v in phases.items()}
         ref = statistics.median(walls[names[0]])

@@ -8,23 +8,20 @@ contact force, the worst |Δφ/target − 1|, the smallest N_c − (2N′ − 1)
 packings are counted and their reasons printed. The first packing warms up numba's caches and
 is not timed.
 
-    python benchmarks/pack.py                         # 3 laws, N ≤ 240, Δφ = 1e-8 … 1e-1
-    python benchmarks/pack.py --N 1920 --dphi 1e-7 1e-2 --repeats 1
+    python -m benchmarks.pack                         # 3 laws, N ≤ 240, Δφ = 1e-8 … 1e-1
+    python -m benchmarks.pack --N 1920 --dphi 1e-7 --dphi 1e-2 --repeats 1
 """
 
-import argparse
 import os
-import sys
 import time
+from types import SimpleNamespace
 
+import click
 import numpy as np
 
-sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "tests"))
-
-import reference as ref  # noqa: E402
-
-from jamcli.physics.potentials import POTENTIALS  # noqa: E402
-from jamcli.physics.protocol import make_packing  # noqa: E402
+from jamcli.physics.api import make_packing
+from jamcli.physics.potentials import POTENTIALS
+from tests import reference as ref
 
 TARGETS = "targets (2-core machine): N = 1920 at Δφ = 1e-7 ≤ 60 s per packing; N = 58 ≤ 1 s"
 
@@ -51,19 +48,21 @@ def run_one(n, dphi, pot, seed, check):
     return pk
 
 
-def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--N", type=int, nargs="+", default=[12, 58, 240], help="system sizes")
-    ap.add_argument("--dphi", type=float, nargs="+",
-                    default=[1e-8, 1e-7, 1e-6, 1e-5, 1e-4, 1e-3, 1e-2, 1e-1],
-                    help="targets Δφ = φ − φ_J")
-    ap.add_argument("--repeats", type=int, default=3, help="packings (seeds) per cell")
-    ap.add_argument("--seed", type=int, default=0, help="first seed")
-    ap.add_argument("--potential", nargs="+", default=["spring", "hertz", "rlj"],
-                    choices=sorted(POTENTIALS))
-    ap.add_argument("--no-check", action="store_true",
-                    help="use the kernel's own max force and contacts (skip the brute-force check)")
-    a = ap.parse_args(argv)
+@click.command(help=__doc__.splitlines()[0])
+@click.option("--N", "N", type=int, multiple=True, default=(12, 58, 240), show_default=True,
+              help="system sizes (repeat the option)")
+@click.option("--dphi", type=float, multiple=True,
+              default=(1e-8, 1e-7, 1e-6, 1e-5, 1e-4, 1e-3, 1e-2, 1e-1), show_default=True,
+              help="targets Δφ = φ − φ_J (repeat the option)")
+@click.option("--repeats", type=click.IntRange(1), default=3, show_default=True,
+              help="packings (seeds) per cell")
+@click.option("--seed", type=int, default=0, show_default=True, help="first seed")
+@click.option("--potential", type=click.Choice(sorted(POTENTIALS)), multiple=True,
+              default=("spring", "hertz", "rlj"), show_default=True)
+@click.option("--no-check", is_flag=True,
+              help="use the kernel's own max force and contacts (skip the brute-force check)")
+def main(**kw):
+    a = SimpleNamespace(**kw)
     print("load average at start: {:.2f} {:.2f} {:.2f}".format(*os.getloadavg()))
     for name in a.potential:
         table(a, name)

@@ -1,6 +1,6 @@
 """Throughput of the batched NVE kernel and wall time of a full N = 58 δ_c bisection.
 
-Usage: PYTHONPATH=. python benchmarks/perturb.py [--quick]
+Usage (from the repository root): python -m benchmarks.perturb [--quick]
 
 Throughput counts backbone particle-steps (N′ × steps × lanes) per second on one core, one-sided
 spring, Δφ = 1e-5, δ = 1e-10 along a random backbone direction (δ ≪ δ_c: no contact change,
@@ -9,13 +9,13 @@ real ``make_packing`` packings, cached in benchmarks/.cache/ (``cached_packing``
 """
 
 import os
-import sys
 import time
 
+import click
 import numpy as np
 import scipy.sparse.linalg as sla
 
-from jamcli.physics import nve
+from jamcli.physics.api import System, bisect_delta_c, run_batch, steps_per_period
 from jamcli.physics.hessian import hessian_csr
 from jamcli.physics.neighbors import build_pairs
 from jamcli.physics.potentials import SPRING
@@ -59,20 +59,19 @@ def hessian(p, sysm):
 
 def throughput(n, lanes, reps=3, target=3e7):
     p = packing(n)
-    sysm = nve.System(p["positions"], p["diameters"], p["box"], SPRING, "one-sided")
+    sysm = System(p["positions"], p["diameters"], p["box"], SPRING, "one-sided")
     wmax = float(np.sqrt(sla.eigsh(hessian(p, sysm), k=1, which="LA")[0][0]))
     rng = np.random.default_rng(0)
     modes = rng.normal(size=(lanes, 2 * sysm.n))
     w = np.full(lanes, wmax / 10)
-    spp = nve.steps_per_period(w[:1], wmax, 10)[0]
+    spp = steps_per_period(w[:1], wmax, 10)[0]
     nper = max(1, int(round(target / (sysm.n * lanes * spp))))
-    kw = dict(steps_per_period=spp, lanes=lanes, system=sysm)
-    nve.run_batch(None, None, None, SPRING, "one-sided", modes, w, 1e-10, 1, wmax, **kw)
+    kw = dict(spp=spp, lanes=lanes, system=sysm)
+    run_batch(None, None, None, SPRING, "one-sided", modes, w, 1e-10, 1, wmax, **kw)
     ts = []
     for _ in range(reps):
         t = time.perf_counter()
-        r = nve.run_batch(None, None, None, SPRING, "one-sided", modes, w, 1e-10, nper, wmax,
-                          **kw)
+        r = run_batch(None, None, None, SPRING, "one-sided", modes, w, 1e-10, nper, wmax, **kw)
         ts.append(time.perf_counter() - t)
         assert not r["changed"].any()
     return sysm.n, sysm.n * lanes * spp * nper / np.median(ts), r["energy_error"].max()
@@ -101,20 +100,20 @@ def brute_delta_c(sysm, modes):
 
 def bisection(n=58, rtol=1e-4):
     p = packing(n)
-    sysm = nve.System(p["positions"], p["diameters"], p["box"], SPRING, "one-sided")
+    sysm = System(p["positions"], p["diameters"], p["box"], SPRING, "one-sided")
     H = hessian(p, sysm).toarray()
     w2, V = np.linalg.eigh(H)
     w, V = np.sqrt(w2[2:]), V[:, 2:].T.copy()
     dc = brute_delta_c(sysm, V)
     t = time.perf_counter()
-    b = nve.bisect_delta_c(None, None, None, SPRING, V, w, w.max(), n_b=2, rtol=rtol,
-                           system=sysm)
+    b = bisect_delta_c(None, None, None, SPRING, V, w, w.max(), n_b=2, rtol=rtol, system=sysm)
     wall = time.perf_counter() - t
     return wall, np.abs(b["delta_ca"] / dc - 1.0), b, dc
 
 
-def main():
-    quick = "--quick" in sys.argv
+@click.command(help=__doc__.splitlines()[0])
+@click.option("--quick", is_flag=True, help="skip N = 1920")
+def main(quick):
     print("one-sided spring, Δφ = 1e-5, δ = 1e-10, Verlet; particle-steps/s per core "
           "(median of 3)")
     print(f"{'N':>6} {'N′':>6} {'lanes':>6} {'throughput':>12} {'energy err':>11}")

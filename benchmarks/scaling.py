@@ -13,23 +13,20 @@ The exponent is a least-squares fit of log t against log N over N ≥ 60. N = 76
 ``modes`` there is a dense 15000² eigenproblem (1.8 GB, tens of minutes on two cores) and
 ``pack`` several minutes per packing.
 
-    python benchmarks/scaling.py                       # N = 12, 30, 60, …, 1920
-    python benchmarks/scaling.py --N 12 30 60 120 --repeats 3
+    python -m benchmarks.scaling                       # N = 12, 30, 60, …, 1920
+    python -m benchmarks.scaling --N 12 --N 30 --N 60 --N 120 --repeats 3
 """
 
-import argparse
 import os
-import sys
 import time
 
 for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS"):
     os.environ.setdefault(_v, "1")  # one core: BLAS/LAPACK threads off (set before numpy loads)
 
+import click  # noqa: E402
 import numpy as np  # noqa: E402
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-
-from jamcli.physics import nve  # noqa: E402
+from jamcli.physics.api import System, run_batch  # noqa: E402
 from jamcli.physics.breaking import critical_amplitudes  # noqa: E402
 from jamcli.physics.eigen import normal_modes  # noqa: E402
 from jamcli.physics.potentials import SPRING  # noqa: E402
@@ -69,12 +66,12 @@ def one_size(n, reps, pack_reps):
                                                     m["rattler"]), reps)
     K = m["n_modes"]
     sel = np.arange(max(0, K - 32), K)
-    sysm = nve.System(R, d, L, SPRING, "one-sided")
+    sysm = System(R, d, L, SPRING, "one-sided")
     V = m["vectors"][sel][:, sysm.keep].reshape(len(sel), -1)
     om, wmax = m["omega"][sel], float(m["omega"][-1])
 
     def perturb():
-        return nve.run_batch(None, None, None, SPRING, "one-sided", V, om, 0.5 * ca["delta_c"][sel],
+        return run_batch(None, None, None, SPRING, "one-sided", V, om, 0.5 * ca["delta_c"][sel],
                              10, wmax, system=sysm)
 
     t_pt, r = med_time(perturb, reps)
@@ -91,13 +88,15 @@ def fit(ns, ts):
     return float(np.polyfit(np.log(ns[ok]), np.log(ts[ok]), 1)[0])
 
 
-def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--N", type=int, nargs="+", default=[12, 30, 60, 120, 240, 480, 960, 1920])
-    ap.add_argument("--repeats", type=int, default=3, help="repeats of modes/deltac/perturb")
-    ap.add_argument("--pack-repeats", type=int, default=3,
-                    help="packings (seeds) per N below 960 (one at N ≥ 960)")
-    a = ap.parse_args(argv)
+@click.command(help=__doc__.splitlines()[0])
+@click.option("--N", "sizes", type=int, multiple=True,
+              default=(12, 30, 60, 120, 240, 480, 960, 1920), show_default=True,
+              help="packing sizes (repeat the option)")
+@click.option("--repeats", type=click.IntRange(1), default=3, show_default=True,
+              help="repeats of modes/deltac/perturb")
+@click.option("--pack-repeats", type=click.IntRange(1), default=3, show_default=True,
+              help="packings (seeds) per N below 960 (one at N ≥ 960)")
+def main(sizes, repeats, pack_repeats):
     print(f"uptime: {os.popen('uptime').read().strip()}")
     one_size(12, 1, 1)  # warm-up: load numba caches
     rows = []
@@ -106,9 +105,9 @@ def main(argv=None):
     print("stage wall times (median), spring, Δφ = 1e-5, one core")
     print(hdr)
     print("-" * len(hdr))
-    for n in a.N:
+    for n in sizes:
         big = n >= 960
-        r = one_size(n, 1 if big else a.repeats, 1 if big else a.pack_repeats)
+        r = one_size(n, 1 if big else repeats, 1 if big else pack_repeats)
         rows.append(r)
         print(f"{r['n']:>5} {r['nb']:>5} {r['K']:>5} {r['pack']:>9.3f} {r['pack_n']:>2} "
               f"{r['modes']:>9.3f} {r['deltac']:>9.3f} {r['perturb']:>10.3f} "

@@ -1,6 +1,6 @@
 """How the automatic step meets ``energy_tol`` across δ_c: refinement vs event-driven steps.
 
-Usage: PYTHONPATH=. python benchmarks/step_refine.py [--quick]
+Usage (from the repository root): python -m benchmarks.step_refine [--quick]
 
 Part 1 (``events``): one trajectory of velocity Verlet on a one-sided spring packing at
 δ = 2…100 δ_c (contacts break and re-form twice a period), energy error max_m |E_m − E₀|/E₀
@@ -10,7 +10,7 @@ sampled at every step, against the number of force evaluations per period, for
     time τ (the root of |r⁰ + du + τ dv|² = σ² along the drift, dv = the half-kicked velocity
     difference), KDK(τ) then the rest of the step, so the force's kink falls on a sub-step
     boundary; every split costs one force evaluation.
-Both are the same scalar prototype (B = 1, the kernel's own ``_forces``/``_energy``), so the
+Both are the same scalar prototype (B = 1, the kernel's own ``lane_forces``/``lane_energy``), so the
 comparison is at equal implementation.
 
 Part 2 (``refine``): the tool's ``run_batch`` over every mode × δ/δ_c ∈ {0.5, 2, 5, 20}: the
@@ -20,25 +20,25 @@ energy_tol = 1e-3: wall time, lane-steps, refined runs, worst error, flagged run
 """
 
 import os
-import sys
 import time
 
+import click
 import numpy as np
 from numba import njit
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from perturb import brute_delta_c, cached_packing  # noqa: E402
+from jamcli.physics.api import PAD, System, lane_energy, lane_forces, run_batch, steps_per_period
+from jamcli.physics.hessian import hessian_csr
+from jamcli.physics.neighbors import build_pairs
+from jamcli.physics.nve import REFINE
+from jamcli.physics.potentials import SPRING
 
-from jamcli.physics import nve  # noqa: E402
-from jamcli.physics.hessian import hessian_csr  # noqa: E402
-from jamcli.physics.neighbors import build_pairs  # noqa: E402
-from jamcli.physics.potentials import SPRING  # noqa: E402
+from .perturb import brute_delta_c, cached_packing
 
 
 def setup(n, seed=1):
     p = cached_packing(n, 1e-5, seed)[0]
     R0, d, L = p["positions"], p["diameters"], p["box"]
-    sysm = nve.System(R0, d, L, SPRING, "one-sided", skin=0.2)
+    sysm = System(R0, d, L, SPRING, "one-sided", skin=0.2)
     H, _ = hessian_csr(R0, L, d, build_pairs(R0, d, L, 0.0), SPRING, sysm.keep)
     w2, V = np.linalg.eigh(H.toarray())
     w, V = np.sqrt(w2[2:]), np.ascontiguousarray(V[:, 2:].T)
@@ -92,9 +92,11 @@ def _first_crossing(u, dv, ci, cj, cg, ni, nj, ng, st0, st1, h):
 
 
 @njit(cache=True)
-def verlet_events(sysm_k, pot, u, v, ci, cj, cg, ni, nj, ng, h, n_steps, events):
+def verlet_events(tab, u, v, h, n_steps, events):
     """Velocity Verlet for n_steps of h (lane 0 of (N′, 2, 1) arrays); with ``events`` a step
-    is split at every contact crossing. Returns (max |E − E₀|/E₀ over steps, force calls)."""
+    is split at every contact crossing; tab ``System.tables``. Returns (max |E − E₀|/E₀ over
+    steps, force calls)."""
+    ci, cj, cg, ni, nj, ng = tab.ci, tab.cj, tab.cg, tab.ni, tab.nj, tab.ng
     f = np.zeros_like(u)
     brk = np.zeros(1)
     frm = np.zeros(1)
@@ -102,8 +104,8 @@ def verlet_events(sysm_k, pot, u, v, ci, cj, cg, ni, nj, ng, h, n_steps, events)
     nvec = ci.shape[0] + ni.shape[0]
     st0 = np.zeros(nvec, np.int64)
     st1 = np.zeros(nvec, np.int64)
-    nve._forces(sysm_k, pot, u, f, ci, cj, cg, ni, nj, ng, brk, frm, False)
-    nve._energy(sysm_k, pot, u, v, ci, cj, cg, ni, nj, ng, en)
+    lane_forces(tab, u, f, brk, frm, False)
+    lane_energy(tab, u, v, en)
     e0 = en[0]
     calls = 1
     emax = 0.0
@@ -126,7 +128,7 @@ def verlet_events(sysm_k, pot, u, v, ci, cj, cg, ni, nj, ng, h, n_steps, events)
                 for k in range(2):
                     v[i, k, 0] += 0.5 * tau * f[i, k, 0]
                     u[i, k, 0] += tau * v[i, k, 0]
-            nve._forces(sysm_k, pot, u, f, ci, cj, cg, ni, nj, ng, brk, frm, False)
+            lane_forces(tab, u, f, brk, frm, False)
             calls += 1
             for i in range(u.shape[0]):
                 for k in range(2):
@@ -134,14 +136,14 @@ def verlet_events(sysm_k, pot, u, v, ci, cj, cg, ni, nj, ng, h, n_steps, events)
             left -= tau
             if left <= 1e-12 * h:
                 break
-        nve._energy(sysm_k, pot, u, v, ci, cj, cg, ni, nj, ng, en)
+        lane_energy(tab, u, v, en)
         d = abs(en[0] - e0)
         emax = d if d > emax else emax
     return emax / e0, calls
 
 
 def events_table(sysm, w, V, dc, k, ratios, n, mults):
-    spp0 = int(nve.steps_per_period(w[k], w[-1], n, "verlet")[0])
+    spp0 = int(steps_per_period(w[k], w[-1], n, "verlet")[0])
     e = sysm.modes_layout(V[k:k + 1])[0]
     rows = []
     for ratio in ratios:
@@ -151,21 +153,20 @@ def events_table(sysm, w, V, dc, k, ratios, n, mults):
                 u = np.ascontiguousarray((ratio * dc[k] * e)[:, :, None])
                 v = np.zeros_like(u)
                 t = time.perf_counter()
-                err, calls = verlet_events(sysm.kernel, sysm.pot, u, v, sysm.ci, sysm.cj,
-                                           sysm.cg, sysm.ni, sysm.nj, sysm.ng,
-                                           2 * np.pi / w[k] / spp, n * spp, events)
+                err, calls = verlet_events(sysm.tables, u, v, 2 * np.pi / w[k] / spp,
+                                           n * spp, events)
                 rows.append((ratio, m, spp, events, calls / n, err, time.perf_counter() - t))
     return spp0, rows
 
 
 def padded_steps(spp, n, lanes=32):
     """Lane-steps run_batch executes for these spp: groups of ``lanes`` by descending spp, each
-    at its largest spp, padded to a multiple of nve.PAD lanes."""
+    at its largest spp, padded to a multiple of PAD lanes."""
     s = np.sort(spp)[::-1]
     tot = 0
     for a in range(0, len(s), lanes):
         g = s[a:a + lanes]
-        tot += int(-(-len(g) // nve.PAD) * nve.PAD * g[0] * n)
+        tot += int(-(-len(g) // PAD) * PAD * g[0] * n)
     return tot
 
 
@@ -176,16 +177,16 @@ def refine_table(sysm, w, V, dc, n, ratios=(0.5, 2.0, 5.0, 20.0), tol=1e-3):
     delta = (dc[:, None] * np.array(ratios)[None, :]).ravel()
     out = []
     for guess in (tol, 1e-2, tol, 1e-2):  # twice each, alternating (shared machine)
-        spp = nve.steps_per_period(om, w[-1], n, "verlet", 0.05, guess)
+        spp = steps_per_period(om, w[-1], n, "verlet", 0.05, guess)
         t = time.perf_counter()
         steps = 0
         r = None
         idx = np.arange(len(om))
         refined = np.zeros(len(om), bool)
         err = np.empty(len(om))
-        for _ in range(nve.REFINE + 1):
-            rr = nve.run_batch(None, None, None, SPRING, "one-sided", modes[idx], om[idx],
-                               delta[idx], n, w[-1], steps_per_period=spp[idx], system=sysm)
+        for _ in range(REFINE + 1):
+            rr = run_batch(None, None, None, SPRING, "one-sided", modes[idx], om[idx],
+                           delta[idx], n, w[-1], spp=spp[idx], system=sysm)
             steps += padded_steps(spp[idx], n)
             err[idx] = rr["energy_error"]
             r = rr if r is None else r
@@ -200,8 +201,9 @@ def refine_table(sysm, w, V, dc, n, ratios=(0.5, 2.0, 5.0, 20.0), tol=1e-3):
     return out
 
 
-def main():
-    quick = "--quick" in sys.argv
+@click.command(help=__doc__.splitlines()[0])
+@click.option("--quick", is_flag=True, help="fewer amplitudes, steps and periods")
+def main(quick):
     print("uptime:", os.popen("uptime").read().strip())
     for n_part, k_of, n_per in ((12, lambda K: 5, 170), (58, lambda K: K // 2, 100)):
         sysm, w, V, dc = setup(n_part)

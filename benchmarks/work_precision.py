@@ -25,31 +25,36 @@ estimate. Three tables, each also drawn to docs/figures/wp_<table>.png:
            |δ_c^a/δ_c − 1| against the exact static δ_c (``critical_amplitudes``, paper Eq. 5)
            and against a dynamic reference (rtol 1e-9, same n_b, 4× the steps per period).
 
-    python benchmarks/work_precision.py                 # all tables (≈ 15 min on 2 cores)
-    python benchmarks/work_precision.py --only step --quick
+    python -m benchmarks.work_precision                 # all tables (≈ 15 min on 2 cores)
+    python -m benchmarks.work_precision --only step --quick
 """
 
-import argparse
 import dataclasses
 import glob
 import json
 import os
 import sys
 import time
+from types import SimpleNamespace
 
+import click
 import numpy as np
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from jamcli.physics.api import (
+    System,
+    bisect_delta_c,
+    check_step,
+    integrate_batch,
+    make_packing,
+    steps_per_period,
+)
+from jamcli.physics.breaking import critical_amplitudes
+from jamcli.physics.eigen import normal_modes
+from jamcli.physics.minimize import newton_polish, state
+from jamcli.physics.potentials import SPRING
+from jamcli.physics.settings import Protocol
 
-from perturb import CACHE, cached_packing  # noqa: E402
-
-from jamcli.physics import nve  # noqa: E402
-from jamcli.physics.breaking import critical_amplitudes  # noqa: E402
-from jamcli.physics.eigen import normal_modes  # noqa: E402
-from jamcli.physics.minimize import newton_polish, state  # noqa: E402
-from jamcli.physics.potentials import SPRING  # noqa: E402
-from jamcli.physics.protocol import make_packing  # noqa: E402
-from jamcli.physics.settings import Protocol  # noqa: E402
+from .perturb import CACHE, cached_packing
 
 FIG = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "docs", "figures")
 
@@ -63,7 +68,7 @@ def setup(n=58, dphi=1e-5, seed=0):
     m = normal_modes(p["positions"], p["box"], p["diameters"], SPRING)
     ca = critical_amplitudes(p["positions"], p["box"], p["diameters"], m["vectors"], m["omega"],
                              m["rattler"])
-    sysm = nve.System(p["positions"], p["diameters"], p["box"], SPRING, "one-sided")
+    sysm = System(p["positions"], p["diameters"], p["box"], SPRING, "one-sided")
     assert np.array_equal(sysm.keep, ~m["rattler"])
     K = m["n_modes"]
     V = m["vectors"][:, sysm.keep].reshape(K, -1)
@@ -71,33 +76,14 @@ def setup(n=58, dphi=1e-5, seed=0):
 
 
 def run_final(sysm, modes, omega, delta, n_periods, integrator, spp, omega_max):
-    """One SIMD group (lanes padded to 16) of the NVE kernel from u = δ ê, v = 0 for n periods
-    at spp steps per period; returns A (B,), energy error (B,), changed (B,) and u(nT)
-    (B, N′, 2). Calls the kernel directly (run_batch does not return the final state)."""
-    B0 = len(omega)
-    idx = np.concatenate([np.arange(B0), np.zeros((-B0) % nve.PAD, np.int64)])
-    modes, omega, delta = sysm.modes_layout(modes)[idx], omega[idx], delta[idx]
-    B = len(idx)
-    drifts, kicks = (np.asarray(c, float) for c in nve.INTEGRATORS[integrator])
-    dt = np.ascontiguousarray(2.0 * np.pi / omega / spp)
-    nve.check_step(dt, omega_max, integrator)
-    e = np.ascontiguousarray(np.transpose(modes, (1, 2, 0)))
-    u = np.ascontiguousarray(e * delta[None, None, :])
-    v = np.zeros_like(u)
-    n_steps = int(n_periods * spp)
-    cos_tab = np.cos(2.0 * np.pi * np.arange(spp) / spp)
-    sums = np.zeros((B, 6))
-    first = np.empty(B, np.int64)
-    bad = np.empty(B, np.int64)
-    emax = np.empty(B)
-    nve._integrate(sysm.kernel, sysm.pot, u, v, dt, e, sysm.ci, sysm.cj, sysm.cg, sysm.ni,
-                   sysm.nj, sysm.ng, float(sysm.nc0), drifts, kicks, n_steps, int(spp), cos_tab,
-                   max(1, spp // 32), (0.5 * sysm.skin) ** 2, 0, np.zeros((1, 1, 1, 1)), False,
-                   sums, first, bad, emax)
-    assert not (bad[:B0] >= 0).any(), "skin exceeded: choose a smaller δ"
-    W = sums[:, 5]
-    A = np.abs(sums[:, 0] - sums[:, 1] * sums[:, 2] / W) / (delta * sums[:, 3])
-    return A[:B0], emax[:B0], (first >= 0)[:B0], np.transpose(u, (2, 0, 1))[:B0].copy()
+    """One SIMD group of the NVE kernel (``integrate_batch``) from u = δ ê, v = 0 for n periods
+    at spp steps per period, energy sampled 32 times a period; returns A (B,), energy error
+    (B,), changed (B,) and u(nT) (B, N′, 2)."""
+    check_step(2.0 * np.pi / np.asarray(omega) / spp, omega_max, integrator)
+    r = integrate_batch(sysm, modes, omega, delta, n_periods, spp, omega_max, integrator,
+                        energy_every=max(1, spp // 32))
+    assert not r["skin_bad"].any(), "skin exceeded: choose a smaller δ"
+    return r["A"], r["energy_error"], r["changed"], r["u"]
 
 
 def timed(f, *a, reps=1):
@@ -130,8 +116,8 @@ def step_table(S, quick=False, periods=(1, 100, 10_000)):
         fb = (1.0, 2.0, 4.0) if n < 10_000 else (1.0, 2.0)              # bm4 spp / auto(bm4)
         for g in groups:
             g = np.array(g)
-            auto_v = int(nve.steps_per_period(om[g], wmax, n, "verlet").max())
-            auto_b = int(nve.steps_per_period(om[g], wmax, n, "bm4").max())
+            auto_v = int(steps_per_period(om[g], wmax, n, "verlet").max())
+            auto_b = int(steps_per_period(om[g], wmax, n, "bm4").max())
             smooth = 0.5 * dc[g]
             # for n = 1 a second lane per mode at δ = 2δ_c (contact changes) rides along free
             deltas = np.concatenate([smooth, 2.0 * dc[g]]) if n == 1 else smooth
@@ -328,16 +314,16 @@ def bisect_table(S, quick=False):
     sysm, V, om, wmax, dc = S["sysm"], S["V"], S["m"]["omega"], S["wmax"], S["dc"]
     rtols = (1e-2, 1e-3, 1e-4, 1e-6) if not quick else (1e-2, 1e-4)
     nbs = (1, 2, 4) if not quick else (2,)
-    nve.bisect_delta_c(None, None, None, SPRING, V[:4], om[:4], wmax, n_b=1, rtol=1e-2,
+    bisect_delta_c(None, None, None, SPRING, V[:4], om[:4], wmax, n_b=1, rtol=1e-2,
                        system=sysm)  # warm-up
     rows = []
     for nb in nbs:
-        spp = nve.steps_per_period(om, wmax, nb)
-        ref = nve.bisect_delta_c(None, None, None, SPRING, V, om, wmax, n_b=nb, rtol=1e-9,
+        spp = steps_per_period(om, wmax, nb)
+        ref = bisect_delta_c(None, None, None, SPRING, V, om, wmax, n_b=nb, rtol=1e-9,
                                  steps_per_period=4 * spp, system=sysm)["delta_ca"]
         for rt in rtols:
             t = time.perf_counter()
-            b = nve.bisect_delta_c(None, None, None, SPRING, V, om, wmax, n_b=nb, rtol=rt,
+            b = bisect_delta_c(None, None, None, SPRING, V, om, wmax, n_b=nb, rtol=rt,
                                    system=sysm)
             wall = time.perf_counter() - t
             es = np.abs(b["delta_ca"] / dc - 1)
@@ -385,15 +371,16 @@ def plot_bisect(rows):
     plt.close(fig)
 
 
-def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--only", nargs="+", choices=("step", "pack", "bisect"),
-                    default=("step", "pack", "bisect"))
-    ap.add_argument("--quick", action="store_true", help="fewer rows (smoke test)")
-    ap.add_argument("--periods", type=int, nargs="+", default=[1, 100, 10_000],
-                    help="oscillation counts n of the step table")
-    ap.add_argument("--no-plot", action="store_true")
-    a = ap.parse_args(argv)
+@click.command(help=__doc__.splitlines()[0])
+@click.option("--only", type=click.Choice(("step", "pack", "bisect")), multiple=True,
+              default=("step", "pack", "bisect"), show_default=True,
+              help="tables to make (repeat the option)")
+@click.option("--quick", is_flag=True, help="fewer rows (smoke test)")
+@click.option("--periods", type=int, multiple=True, default=(1, 100, 10_000), show_default=True,
+              help="oscillation counts n of the step table (repeat the option)")
+@click.option("--no-plot", is_flag=True)
+def main(**kw):
+    a = SimpleNamespace(**kw)
     os.makedirs(FIG, exist_ok=True)
     print(f"uptime: {os.popen('uptime').read().strip()}")
     S = setup() if {"step", "bisect"} & set(a.only) else None
