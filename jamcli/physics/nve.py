@@ -212,17 +212,23 @@ def _integrate(tab, pl, u, v, e, rec, obs):
 # Python driver
 # --------------------------------------------------------------------------------------------
 
-def _plan(omega, n_periods, integrator, spp, omega_max, record, stop_early, energy_every,
-          oversample, half_skin2):
-    """``Plan`` of one group of lanes at a common spp (dt_b = T_b/spp)."""
-    drifts, kicks = (np.asarray(c, float) for c in INTEGRATORS[integrator])
+#: what a run asks of every group: periods n, ω_max [1/time], integrator name, record (bool),
+#: stop_early (bool), energy_every (None: ``energy_stride``), oversample of the recording.
+Settings = namedtuple("Settings", "n_periods omega_max integrator record stop_early "
+                                  "energy_every oversample")
+
+
+def _plan(omega, spp, cfg, half_skin2):
+    """``Plan`` of one group of lanes at a common spp (dt_b = T_b/spp) under ``Settings``."""
+    drifts, kicks = (np.asarray(c, float) for c in INTEGRATORS[cfg.integrator])
     dt = np.ascontiguousarray(2.0 * np.pi / omega / spp)
-    if energy_every is None:
-        energy_every = energy_stride(spp, float(np.max(dt)) * omega_max)
-    return Plan(drifts, kicks, dt, int(n_periods * spp), int(spp),
-                np.cos(2.0 * np.pi * np.arange(spp) / spp), int(energy_every),
-                float(half_skin2), record_stride(omega_max, dt, oversample) if record else 0,
-                bool(stop_early))
+    every = cfg.energy_every
+    if every is None:
+        every = energy_stride(spp, float(np.max(dt)) * cfg.omega_max)
+    return Plan(drifts, kicks, dt, int(cfg.n_periods * spp), int(spp),
+                np.cos(2.0 * np.pi * np.arange(spp) / spp), int(every), float(half_skin2),
+                record_stride(cfg.omega_max, dt, cfg.oversample) if cfg.record else 0,
+                bool(cfg.stop_early))
 
 
 def integrate_batch(system, modes, omega, delta, n_periods, spp, omega_max, integrator="verlet",
@@ -240,21 +246,21 @@ def integrate_batch(system, modes, omega, delta, n_periods, spp, omega_max, inte
     (B, n_s, N′, 2) and ``sample_dt`` (B,).
     """
     omega = np.asarray(omega, float)
+    cfg = Settings(n_periods, omega_max, integrator, record, stop_early, energy_every,
+                   oversample)
     return _group(system, system.modes_layout(modes), omega,
-                  np.broadcast_to(np.asarray(delta, float), omega.shape), n_periods, int(spp),
-                  omega_max, integrator, record, stop_early, energy_every, oversample)
+                  np.broadcast_to(np.asarray(delta, float), omega.shape), int(spp), cfg)
 
 
-def _group(system, modes, omega, delta, n_periods, spp, omega_max, integrator, record,
-           stop_early, energy_every, oversample):
+def _group(system, modes, omega, delta, spp, cfg):
     """``integrate_batch`` on unit modes (B, N′, 2) as ``System.modes_layout`` returns them."""
+    record = cfg.record
     nb = len(omega)
     idx = np.concatenate([np.arange(nb), np.zeros((-nb) % PAD, np.int64)])
     omega, delta = omega[idx], delta[idx]  # the lane loop is SIMD in blocks of 16: pad
     B = len(idx)
     half_skin2 = (0.5 * system.skin) ** 2 if system.law == ONE_SIDED else 0.0
-    pl = _plan(omega, n_periods, integrator, spp, omega_max, record, stop_early,
-               energy_every, oversample, half_skin2)
+    pl = _plan(omega, spp, cfg, half_skin2)
     e = np.ascontiguousarray(np.transpose(modes[idx], (1, 2, 0)))  # (N′, 2, B)
     u = np.ascontiguousarray(e * delta[None, None, :])
     v = np.zeros_like(u)
@@ -370,9 +376,9 @@ def run_batch(R0, diam, L, pot, contact, modes, omega_k, delta, n_periods, omega
     spp = _lane_spp(T, n_periods, omega_k, omega_max, integrator, dt, spp, phase_tol,
                     energy_tol)
     check_step(T / spp, omega_max, integrator)
-    args = (n_periods, omega_max, integrator, record, lanes, stop_early, energy_every,
-            oversample)
-    out = _run_lanes(sysm, modes, omega_k, delta, spp, *args)
+    cfg = Settings(n_periods, omega_max, integrator, record, stop_early, energy_every,
+                   oversample)
+    out = _run_lanes(sysm, modes, omega_k, delta, spp, cfg, lanes)
     out["refinements"] = np.zeros(B, np.int64)
     if energy_tol is None:
         out["flag_reason"] = np.zeros(B, np.int8)
@@ -384,7 +390,7 @@ def run_batch(R0, diam, L, pot, contact, modes, omega_k, delta, n_periods, omega
             break
         spp[bad] *= 2
         _scatter(out, bad, _run_lanes(sysm, modes[bad], omega_k[bad], delta[bad], spp[bad],
-                                      *args))
+                                      cfg, lanes))
         out["refinements"][bad] += 1
     out["flag_reason"] = flag_reasons(out["energy_error"], energy_tol, not auto)
     return out
@@ -395,20 +401,18 @@ _RESULTS = ("A", "nc_mean", "changed", "t_change", "energy_error", "energy_start
             "dt", "steps_per_period", "steps", "sample_dt")
 
 
-def _run_lanes(sysm, modes, omega_k, delta, spp, n_periods, omega_max, integrator, record,
-               lanes, stop_early, energy_every, oversample):
+def _run_lanes(sysm, modes, omega_k, delta, spp, cfg, lanes):
     """``run_batch`` at given (B,) spp: group the lanes, run, gather, rerun skin violators."""
     B = len(omega_k)
     order = np.argsort(-spp, kind="stable")
     out = {}
     for a in range(0, B, lanes):
         g = order[a:a + lanes]
-        r = _group(sysm, modes[g], omega_k[g], delta[g], n_periods, int(spp[g].max()),
-                   omega_max, integrator, record, stop_early, energy_every, oversample)
+        r = _group(sysm, modes[g], omega_k[g], delta[g], int(spp[g].max()), cfg)
         for key in _RESULTS:
             if key in r:
                 out.setdefault(key, np.empty(B, r[key].dtype))[g] = r[key]
-        if record:
+        if cfg.record:
             out.setdefault("samples", [None] * B)
             for a_, b in enumerate(g):
                 out["samples"][b] = r["samples"][a_]
@@ -418,8 +422,7 @@ def _run_lanes(sysm, modes, omega_k, delta, spp, n_periods, omega_max, integrato
             raise LeftBasin("displacements exceed half the box; the perturbation is too large")
         wide = System(sysm.R0, sysm.diam, sysm.L, sysm.pot, sysm.law, 2.0 * sysm.skin)
         _scatter(out, bad, _run_lanes(wide, modes[bad], omega_k[bad], delta[bad], spp[bad],
-                                      n_periods, omega_max, integrator, record, lanes,
-                                      stop_early, energy_every, oversample))
+                                      cfg, lanes))
     del out["skin_bad"]
     out["nc0"] = sysm.nc0
     out["n_backbone"] = sysm.n
