@@ -20,7 +20,7 @@ of the same command therefore only re-prints the tables (seconds). ``--drop-mode
 modes store (≈ 0.3 GB at N = 960, M = 10) once its deltac store exists.
 
     python -m benchmarks.deltac_scaling                                   # the full grid, M = 10
-    python -m benchmarks.deltac_scaling --N 30 --N 60 --N 120 --dphi 1e-5 --dphi 1e-2 --packings 4 --out-dir /tmp/q
+    python -m benchmarks.deltac_scaling --N 30 --N 60 --dphi 1e-5 --packings 4 --out-dir /tmp/q
 """
 
 import json

@@ -7,32 +7,35 @@ p = W / (2 L²) [ε/σ²] (2D, positive for repulsion). Pairs come from ``neighb
 import numpy as np
 from numba import njit
 
+from .neighbors import pair_vector
 from .potentials import pair_terms
 
 
 @njit(cache=True, inline="always")
-def pair_vector(pos, L, diam, pairs, p):
+def pair_geometry(pos, L, diam, pairs, p):
     """Geometry of pair entry p: (i, j, dx, dy, s, r²) with (dx, dy) = x_j − x_i + shift·L [σ]
-    the image separation and s = σ_ij = (d_i + d_j)/2 [σ]."""
+    the image separation (``neighbors.pair_vector``) and s = σ_ij = (d_i + d_j)/2 [σ]."""
     i = pairs[p, 0]
     j = pairs[p, 1]
-    dx = pos[j, 0] - pos[i, 0] + pairs[p, 2] * L
-    dy = pos[j, 1] - pos[i, 1] + pairs[p, 3] * L
+    dx, dy = pair_vector(pos, L, pairs, p)
     return i, j, dx, dy, 0.5 * (diam[i] + diam[j]), dx * dx + dy * dy
 
 
 @njit(cache=True)
 def energy_forces(pos, L, diam, pairs, pot, forces):
-    """Fill ``forces`` (N, 2) and return (V [ε], W [ε], contacts).
+    """Total pair energy, virial and forces of a configuration.
 
-    ``contacts`` counts image pairs with r < σ_ij (overlapping).
+    pos (N, 2) float64 [σ], L box side [σ], diam (N,) [σ], pairs (P, 4) int64 from
+    ``build_pairs``, pot potential id; ``forces`` (N, 2) float64 is overwritten with
+    F_i = −∂V/∂x_i [ε/σ]. Returns (V [ε], W = −Σ r V′(r) [ε], contacts = image pairs with
+    r < σ_ij).
     """
     forces[:] = 0.0
     e = 0.0
     w = 0.0
     nc = 0
     for p in range(pairs.shape[0]):
-        i, j, dx, dy, s, r2 = pair_vector(pos, L, diam, pairs, p)
+        i, j, dx, dy, s, r2 = pair_geometry(pos, L, diam, pairs, p)
         if r2 >= s * s:
             continue
         r = np.sqrt(r2)
@@ -51,7 +54,7 @@ def energy_forces(pos, L, diam, pairs, pot, forces):
 
 @njit(cache=True)
 def max_force(forces):
-    """Largest per-particle |F_i| [ε/σ]."""
+    """Largest per-particle |F_i| [ε/σ] of forces (N, 2) float64: the force-balance residual."""
     m = 0.0
     for i in range(forces.shape[0]):
         f = forces[i, 0] ** 2 + forces[i, 1] ** 2
@@ -62,14 +65,15 @@ def max_force(forces):
 
 @njit(cache=True)
 def contact_mask(pos, L, diam, pairs):
-    """(P,) bool: pair entry overlaps (r < σ_ij)."""
+    """(P,) bool: pair entry overlaps (r < σ_ij), i.e. is a contact; pos (N, 2) [σ], L [σ],
+    diam (N,) [σ], pairs (P, 4) int64 from ``build_pairs``."""
     out = np.zeros(pairs.shape[0], dtype=np.bool_)
     for p in range(pairs.shape[0]):
-        _, _, _, _, s, r2 = pair_vector(pos, L, diam, pairs, p)
+        _, _, _, _, s, r2 = pair_geometry(pos, L, diam, pairs, p)
         out[p] = r2 < s * s
     return out
 
 
 def pressure(w, L):
-    """p = W / (2 L²) [ε/σ²] from the virial W."""
+    """Pressure p = W / (2 L²) [ε/σ²] of a 2D box of side L [σ] from the virial W [ε]."""
     return w / (2.0 * L * L)

@@ -11,20 +11,24 @@ import numpy as np
 import scipy.sparse as sp
 from numba import njit
 
-from .forces import pair_vector
+from .forces import pair_geometry
 from .potentials import pair_terms
 
 
 @njit(cache=True)
 def hessian_triplets(pos, L, diam, pairs, pot):
-    """(rows, cols, vals) of the 2N×2N Hessian: 16 entries per overlapping pair."""
+    """COO triplets of the 2N×2N Hessian ∂²V/∂x∂x [ε/σ²]: 16 entries per overlapping pair.
+
+    pos (N, 2) float64 [σ], L [σ], diam (N,) [σ], pairs (P, 4) int64, pot id. Returns rows,
+    cols (M,) int64 and vals (M,) float64, M ≤ 16 P; duplicates are to be summed.
+    """
     npair = pairs.shape[0]
     rows = np.empty(16 * npair, dtype=np.int64)
     cols = np.empty(16 * npair, dtype=np.int64)
     vals = np.empty(16 * npair)
     m = 0
     for p in range(npair):
-        i, j, dx, dy, s, r2 = pair_vector(pos, L, diam, pairs, p)
+        i, j, dx, dy, s, r2 = pair_geometry(pos, L, diam, pairs, p)
         if r2 >= s * s:
             continue
         r = np.sqrt(r2)
@@ -47,9 +51,12 @@ def hessian_triplets(pos, L, diam, pairs, pot):
 
 
 def hessian_csr(pos, L, diam, pairs, pot, keep=None):
-    """Sparse CSR Hessian [ε/σ²], optionally restricted to particles where ``keep`` is True.
+    """Sparse CSR Hessian [ε/σ²] (= the dynamical matrix for unit masses), optionally
+    restricted to particles where ``keep`` (N,) bool is True.
 
-    Returns (H, dof) with dof the kept coordinate indices into the 2N vector.
+    pos (N, 2) float64 [σ], L [σ], diam (N,) [σ], pairs (P, 4) int64, pot id. Returns (H, dof):
+    H (2N′, 2N′) scipy CSR float64 with coordinates (x_1, y_1, x_2, …) of the kept disks, dof
+    (2N′,) int64 the kept coordinate indices into the 2N vector.
     """
     n = pos.shape[0]
     rows, cols, vals = hessian_triplets(pos, L, diam, pairs, pot)

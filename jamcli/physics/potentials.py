@@ -17,8 +17,9 @@ V = ε q², V′ = −12ε (1+q) q / r, V″ = ε (1+q)(72 + 156 q) / r².
 beyond first order, in closed forms that do not cancel (MD energies at δ ~ 1e-12σ, where the
 change is 1e-16 of V(r⁰) itself).
 
-``two_sided`` variants (the paper's comparison) keep the spring branch for u < 0 too:
-V = ε/2 u² for all r (a spring that also pulls).
+The two-sided contact law of the paper's comparison runs (a bond that also pulls) is not a
+pair potential here: ``backbone`` expands each contact's own potential to second order about its
+R⁰ length (for the spring that is V = ε/2 u² for all r).
 """
 
 import numpy as np
@@ -54,13 +55,6 @@ def pair_terms(pot, r, s):
     else:
         q = np.expm1(-6.0 * np.log1p(-u))
         return q * q, -12.0 * (1.0 + q) * q / r, (1.0 + q) * (72.0 + 156.0 * q) / (r * r)
-
-
-@njit(cache=True)
-def pair_terms_two_sided(r, s):
-    """Two-sided spring: V = ε/2 (1 − r/s)² for every r (it also pulls when stretched)."""
-    u = (s - r) / s
-    return 0.5 * u * u, -u / s, 1.0 / (s * s)
 
 
 @njit(cache=True, inline="always")
