@@ -26,7 +26,14 @@ import click
 import numpy as np
 from numba import njit
 
-from jamcli.physics.api import PAD, System, lane_energy, lane_forces, run_batch, steps_per_period
+from jamcli.physics.api import (
+    System,
+    lane_count,
+    lane_energy,
+    lane_forces,
+    run_batch,
+    steps_per_period,
+)
 from jamcli.physics.hessian import hessian_csr
 from jamcli.physics.neighbors import build_pairs
 from jamcli.physics.nve import REFINE
@@ -161,12 +168,12 @@ def events_table(sysm, w, V, dc, k, ratios, n, mults):
 
 def padded_steps(spp, n, lanes=32):
     """Lane-steps run_batch executes for these spp: groups of ``lanes`` by descending spp, each
-    at its largest spp, padded to a multiple of PAD lanes."""
+    at its largest spp, padded as ``lane_count`` pads them."""
     s = np.sort(spp)[::-1]
     tot = 0
     for a in range(0, len(s), lanes):
         g = s[a:a + lanes]
-        tot += int(-(-len(g) // PAD) * PAD * g[0] * n)
+        tot += int(lane_count(len(g)) * g[0] * n)
     return tot
 
 

@@ -19,13 +19,13 @@ import numpy as np
 from .backbone import System
 from .integrators import INTEGRATORS, check_step, steps_per_period
 from .minimize import fire
-from .nve import PAD, integrate_batch, lane_energy, lane_forces, run_batch
+from .nve import PAD, integrate_batch, lane_count, lane_energy, lane_forces, run_batch
 from .protocol import make_packing
 from .threshold import bisect_delta_c, linear_delta_c, root_residual
 
 __all__ = ["INTEGRATORS", "PAD", "System", "bisect_delta_c", "check_step", "integrate_batch",
-           "lane_energy", "lane_forces", "linear_delta_c", "make_packing", "minimise_packing",
-           "root_residual", "run_batch", "steps_per_period"]
+           "lane_count", "lane_energy", "lane_forces", "linear_delta_c", "make_packing",
+           "minimise_packing", "root_residual", "run_batch", "steps_per_period"]
 
 
 def minimise_packing(pos, L, diam, pot, ftol, max_steps=10**7, dt_max=0.5, skin=0.3):

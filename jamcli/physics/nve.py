@@ -59,8 +59,19 @@ from .integrators import (  # noqa: F401  (check_step, harmonic_*: re-exported f
     steps_per_period,
 )
 
-#: lanes are padded to a multiple of this (LLVM vectorises the lane loop 4 × 4 wide).
+#: the lane loop is SIMD in blocks of PAD (LLVM vectorises it 4 × 4 wide); the r = B mod PAD
+#: lanes left over run scalar, ≈ 3.5× the cost of a vector lane, so a group is padded up to a
+#: multiple of PAD only when r > PAD_ABOVE (measured, N′ = 57 and 1834: unpadded is faster up
+#: to r = 12, by 5× for one trajectory; results are the same bit for bit either way).
 PAD = 16
+PAD_ABOVE = 12
+
+
+def lane_count(nb):
+    """Lanes the kernel runs for ``nb`` trajectories: nb, or nb rounded up to a multiple of
+    ``PAD`` when nb mod PAD > ``PAD_ABOVE`` (padding lanes repeat lane 0 and are dropped)."""
+    return nb + (-nb) % PAD if nb % PAD > PAD_ABOVE else nb
+
 
 class LeftBasin(ValueError):
     """A one-sided run whose displacements outgrew every neighbour list the box allows (skin
@@ -256,8 +267,8 @@ def _group(system, modes, omega, delta, spp, cfg):
     """``integrate_batch`` on unit modes (B, N′, 2) as ``System.modes_layout`` returns them."""
     record = cfg.record
     nb = len(omega)
-    idx = np.concatenate([np.arange(nb), np.zeros((-nb) % PAD, np.int64)])
-    omega, delta = omega[idx], delta[idx]  # the lane loop is SIMD in blocks of 16: pad
+    idx = np.concatenate([np.arange(nb), np.zeros(lane_count(nb) - nb, np.int64)])
+    omega, delta = omega[idx], delta[idx]
     B = len(idx)
     half_skin2 = (0.5 * system.skin) ** 2 if system.law == ONE_SIDED else 0.0
     pl = _plan(omega, spp, cfg, half_skin2)
