@@ -96,7 +96,8 @@ def energy_ref(sysm, u):
 def kernel_energy(sysm, u):
     uu = np.ascontiguousarray(u[:, :, None])
     out = np.zeros(1)
-    nve.lane_energy(sysm.tables, uu, np.zeros_like(uu), out)
+    small = bool(np.max(np.sum(u * u, axis=1)) < nve.U_SMALL ** 2)  # as the integrator does
+    nve.lane_energy(sysm.tables, uu, np.zeros_like(uu), out, small)
     return out[0]
 
 

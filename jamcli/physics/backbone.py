@@ -159,12 +159,18 @@ def _add_bond(f, i, j, b, x0, y0, dux, duy, g0, dg):
 
 
 @njit(cache=True, inline="always")
+def _series_dr(x, r0):
+    """dr = r − r⁰ = r⁰ (√(1+x) − 1) [σ], x = (r² − r⁰²)/r⁰² with |x| < 1e-3, by the series to
+    x⁵ (truncation < 1e-16 relative; no sqrt or division)."""
+    return r0 * x * (0.5 + x * (-0.125 + x * (0.0625 + x * (-0.0390625 + x * 0.02734375))))
+
+
+@njit(cache=True, inline="always")
 def _series_dg(t, ir02, r0, ov0, c5):
     """(overlap s − r, g − g⁰) of a spring/bond contact from t = r² − r⁰² when |t|/r⁰² < 1e-3:
-    dr/r⁰ = √(1+x) − 1 and r⁰/r = 1/√(1+x), x = t/r⁰², by their series to x⁵ (truncation
-    < 1e-16 relative; no sqrt or division)."""
+    dr (``_series_dr``) and r⁰/r = 1/√(1+x), x = t/r⁰², by their series to x⁵."""
     x = t * ir02
-    dr = r0 * x * (0.5 + x * (-0.125 + x * (0.0625 + x * (-0.0390625 + x * 0.02734375))))
+    dr = _series_dr(x, r0)
     q = 1.0 + x * (-0.5 + x * (0.375 + x * (-0.3125 + x * (0.2734375 - x * 0.24609375))))
     return ov0 - dr, dr * c5 * q / r0
 
@@ -262,10 +268,12 @@ def lane_forces(tab, u, f, brk, frm, small):
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def lane_energy(tab, u, v, out):
+def lane_energy(tab, u, v, out, small=False):
     """out (B,) = K + V_sim [ε] of every lane, V_sim = Σ_p V(r) − V(r⁰) − g⁰ r⁰·du.
 
-    tab ``Tables``; u, v (N′, 2, B) float64 [σ], [σ/time]. Per contact, without cancellation
+    tab ``Tables``; u, v (N′, 2, B) float64 [σ], [σ/time]; ``small``: every |u_i| < U_SMALL
+    [σ], so spring and bond contacts may take dr from its series (no sqrt; the same to
+    rounding). Per contact, without cancellation
     (the change is ~1e-16 of V(r⁰) at δ ~ 1e-12): V(r) − V(r⁰) − g⁰ r⁰·du = ρ(dr) − g⁰ r⁰ x,
     with ρ = V(r⁰+dr) − V(r⁰) − V′(r⁰) dr (``taylor_remainder``; ½V″(r⁰) dr² for the
     two-sided bond) and x = (r⁰·du dr − r⁰ du²)/(r⁰(r + r⁰)) = (r⁰·du)/r⁰ − dr, of second
@@ -273,6 +281,7 @@ def lane_energy(tab, u, v, out):
     """
     B = u.shape[2]
     kernel, pot = tab.kernel, tab.pot
+    series = small and kernel != _K_GENERIC
     out[:] = 0.0
     for i in range(u.shape[0]):
         for c in range(2):
@@ -285,11 +294,17 @@ def lane_energy(tab, u, v, out):
         half_k = 0.5 * (c5 + g0)  # ½V″(r⁰)
         g0r0 = g0 * r0            # V′(r⁰)
         is2 = 1.0 / (s * s)
+        ir02 = 1.0 / r02
         for b in range(B):
             _, _, rdu, du2 = _pair_du(u, i, j, b, x0, y0)
-            r = np.sqrt(r02 + (2.0 * rdu + du2))
-            dr = (2.0 * rdu + du2) / (r + r0)
-            x = (rdu * dr - r0 * du2) / (r0 * (r + r0))
+            t = 2.0 * rdu + du2
+            if series:  # r + r⁰ = 2r⁰ + dr
+                dr = _series_dr(t * ir02, r0)
+                rr0 = 2.0 * r0 + dr
+            else:
+                rr0 = np.sqrt(r02 + t) + r0
+                dr = t / rr0
+            x = (rdu * dr - r0 * du2) / (r0 * rr0)
             if kernel == _K_TWO:
                 rho = half_k * dr * dr
             elif kernel == _K_SPRING1:

@@ -187,7 +187,7 @@ def _integrate(tab, pl, u, v, e, rec, obs):
     while True:
         _observe(m, pl, tab.nc0, q, brk, frm, umax, obs)
         if m > 0 and m % pl.energy_every == 0:
-            lane_energy(tab, u, v, en)
+            lane_energy(tab, u, v, en, umax.max() < U_SMALL * U_SMALL)
             for b in range(B):
                 d = abs(en[b] - obs.e0[b])
                 obs.emax[b] = d if d > obs.emax[b] else obs.emax[b]
