@@ -111,7 +111,7 @@ def verlet_events(tab, u, v, h, n_steps, events):
     nvec = ci.shape[0] + ni.shape[0]
     st0 = np.zeros(nvec, np.int64)
     st1 = np.zeros(nvec, np.int64)
-    lane_forces(tab, u, f, brk, frm, False)
+    lane_forces(tab, u, f, brk, frm)
     lane_energy(tab, u, v, en)
     e0 = en[0]
     calls = 1
@@ -135,7 +135,7 @@ def verlet_events(tab, u, v, h, n_steps, events):
                 for k in range(2):
                     v[i, k, 0] += 0.5 * tau * f[i, k, 0]
                     u[i, k, 0] += tau * v[i, k, 0]
-            lane_forces(tab, u, f, brk, frm, False)
+            lane_forces(tab, u, f, brk, frm)
             calls += 1
             for i in range(u.shape[0]):
                 for k in range(2):

@@ -96,16 +96,14 @@ def energy_ref(sysm, u):
 def kernel_energy(sysm, u):
     uu = np.ascontiguousarray(u[:, :, None])
     out = np.zeros(1)
-    small = bool(np.max(np.sum(u * u, axis=1)) < nve.U_SMALL ** 2)  # as the integrator does
-    nve.lane_energy(sysm.tables, uu, np.zeros_like(uu), out, small)
+    nve.lane_energy(sysm.tables, uu, np.zeros_like(uu), out)
     return out[0]
 
 
 def kernel_force(sysm, u):
     uu = np.ascontiguousarray(u[:, :, None])
     f = np.zeros_like(uu)
-    small = bool(np.max(np.sum(u * u, axis=1)) < nve.U_SMALL ** 2)
-    nve.lane_forces(sysm.tables, uu, f, np.zeros(1), np.zeros(1), small)
+    nve.lane_forces(sysm.tables, uu, f, np.zeros(1), np.zeros(1))
     return f[:, :, 0]
 
 
@@ -150,7 +148,7 @@ def test_energy_accurate_from_tiny_to_large_delta(packings, name, law):
 @pytest.mark.parametrize("law", ["one-sided", "two-sided"])
 @pytest.mark.parametrize("name", ["spring", "hertz", "rlj"])
 def test_force_is_minus_gradient_of_energy(packings, name, law):
-    # the force kernels (series path below U_SMALL, direct above) against central differences
+    # the force kernels against central differences
     # of the energy kernel, along random directions
     sysm, w, V, dc, _ = system(packings, name, law)
     rng = np.random.default_rng(1)

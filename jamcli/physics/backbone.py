@@ -53,8 +53,6 @@ from .rattlers import find_rattlers
 
 ONE_SIDED, TWO_SIDED = 0, 1
 CONTACTS = {"one-sided": ONE_SIDED, "two-sided": TWO_SIDED}
-#: max |u_i| [σ] below which |r² − r⁰²|/r⁰² < 1e-3 for every pair (r⁰ > 0.9σ): series path.
-U_SMALL = 2e-4
 # kernels: 0 = one-sided spring (specialised), 1 = two-sided (any potential), 2 = one-sided generic
 _K_SPRING1, _K_TWO, _K_GENERIC = 0, 1, 2
 #: pair tables of a ``System`` as the kernels take them: kernel id, potential id, N_c⁰ (float),
@@ -159,42 +157,26 @@ def _add_bond(f, i, j, b, x0, y0, dux, duy, g0, dg):
 
 
 @njit(cache=True, inline="always")
-def _series_dr(x, r0):
-    """dr = r − r⁰ = r⁰ (√(1+x) − 1) [σ], x = (r² − r⁰²)/r⁰² with |x| < 1e-3, by the series to
-    x⁵ (truncation < 1e-16 relative; no sqrt or division)."""
-    return r0 * x * (0.5 + x * (-0.125 + x * (0.0625 + x * (-0.0390625 + x * 0.02734375))))
-
-
-@njit(cache=True, inline="always")
-def _series_dg(t, ir02, r0, ov0, c5):
-    """(overlap s − r, g − g⁰) of a spring/bond contact from t = r² − r⁰² when |t|/r⁰² < 1e-3:
-    dr (``_series_dr``) and r⁰/r = 1/√(1+x), x = t/r⁰², by their series to x⁵."""
-    x = t * ir02
-    dr = _series_dr(x, r0)
-    q = 1.0 + x * (-0.5 + x * (0.375 + x * (-0.3125 + x * (0.2734375 - x * 0.24609375))))
-    return ov0 - dr, dr * c5 * q / r0
+def _stretch(u, i, j, b, x0, y0, r0, r02):
+    """(dr = r − r⁰ [σ], x = r⁰·du/r⁰ − dr [σ]) of a contact in lane b, both free of
+    cancellation: dr = t/(r + r⁰), x = (r⁰·du dr − r⁰ du²)/(r⁰(r + r⁰)), t = 2r⁰·du + du²."""
+    _, _, rdu, du2 = _pair_du(u, i, j, b, x0, y0)
+    t = 2.0 * rdu + du2
+    rr0 = np.sqrt(r02 + t) + r0
+    dr = t / rr0
+    return dr, (rdu * dr - r0 * du2) / (r0 * rr0)
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def _contact_forces(tab, u, f, brk, small):
+def _contact_forces(tab, u, f, brk):
     """f += F − F⁰ of the contacts of R⁰ [ε/σ] per lane; brk += contacts broken per lane."""
     B = u.shape[2]
     kernel, ci, cj, cg = tab.kernel, tab.ci, tab.cj, tab.cg
-    one = kernel == _K_SPRING1
     for p in range(ci.shape[0]):
         i = ci[p]
         j = cj[p]
         x0, y0, r0, r02, ov0, c5, g0, s = _row(cg, p)
-        if small and kernel != _K_GENERIC:
-            ir02 = 1.0 / r02
-            for b in range(B):
-                dux, duy, rdu, du2 = _pair_du(u, i, j, b, x0, y0)
-                ov, dg = _series_dg(2.0 * rdu + du2, ir02, r0, ov0, c5)
-                if one:
-                    dg = dg if ov > 0.0 else -g0
-                    brk[b] += 1.0 if ov <= 0.0 else 0.0
-                _add_bond(f, i, j, b, x0, y0, dux, duy, g0, dg)
-        elif kernel == _K_SPRING1:
+        if kernel == _K_SPRING1:
             for b in range(B):
                 dux, duy, rdu, du2 = _pair_du(u, i, j, b, x0, y0)
                 t = 2.0 * rdu + du2
@@ -255,25 +237,22 @@ def _near_forces(tab, u, f, frm):
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def lane_forces(tab, u, f, brk, frm, small):
+def lane_forces(tab, u, f, brk, frm):
     """Force change f = F(R⁰+u) − F(R⁰) [ε/σ] of every lane, exact at u = 0.
 
     tab ``Tables``; u, f (N′, 2, B) float64 [σ], [ε/σ] (f overwritten); brk, frm (B,) float64:
-    += contacts of R⁰ broken / new contacts formed per lane. ``small``: every |u_i| < U_SMALL
-    [σ], so the spring and bond kernels may take the series path (no sqrt).
+    += contacts of R⁰ broken / new contacts formed per lane.
     """
     f[:] = 0.0
-    _contact_forces(tab, u, f, brk, small)
+    _contact_forces(tab, u, f, brk)
     _near_forces(tab, u, f, frm)
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def lane_energy(tab, u, v, out, small=False):
+def lane_energy(tab, u, v, out):
     """out (B,) = K + V_sim [ε] of every lane, V_sim = Σ_p V(r) − V(r⁰) − g⁰ r⁰·du.
 
-    tab ``Tables``; u, v (N′, 2, B) float64 [σ], [σ/time]; ``small``: every |u_i| < U_SMALL
-    [σ], so spring and bond contacts may take dr from its series (no sqrt; the same to
-    rounding). Per contact, without cancellation
+    tab ``Tables``; u, v (N′, 2, B) float64 [σ], [σ/time]. Per contact, without cancellation
     (the change is ~1e-16 of V(r⁰) at δ ~ 1e-12): V(r) − V(r⁰) − g⁰ r⁰·du = ρ(dr) − g⁰ r⁰ x,
     with ρ = V(r⁰+dr) − V(r⁰) − V′(r⁰) dr (``taylor_remainder``; ½V″(r⁰) dr² for the
     two-sided bond) and x = (r⁰·du dr − r⁰ du²)/(r⁰(r + r⁰)) = (r⁰·du)/r⁰ − dr, of second
@@ -281,7 +260,6 @@ def lane_energy(tab, u, v, out, small=False):
     """
     B = u.shape[2]
     kernel, pot = tab.kernel, tab.pot
-    series = small and kernel != _K_GENERIC
     out[:] = 0.0
     for i in range(u.shape[0]):
         for c in range(2):
@@ -294,24 +272,18 @@ def lane_energy(tab, u, v, out, small=False):
         half_k = 0.5 * (c5 + g0)  # ½V″(r⁰)
         g0r0 = g0 * r0            # V′(r⁰)
         is2 = 1.0 / (s * s)
-        ir02 = 1.0 / r02
-        for b in range(B):
-            _, _, rdu, du2 = _pair_du(u, i, j, b, x0, y0)
-            t = 2.0 * rdu + du2
-            if series:  # r + r⁰ = 2r⁰ + dr
-                dr = _series_dr(t * ir02, r0)
-                rr0 = 2.0 * r0 + dr
-            else:
-                rr0 = np.sqrt(r02 + t) + r0
-                dr = t / rr0
-            x = (rdu * dr - r0 * du2) / (r0 * rr0)
-            if kernel == _K_TWO:
-                rho = half_k * dr * dr
-            elif kernel == _K_SPRING1:
-                rho = spring_remainder(dr, ov0, is2)
-            else:
-                rho = taylor_remainder(pot, r0, dr, s)
-            out[b] += rho - g0r0 * x
+        if kernel == _K_TWO:
+            for b in range(B):
+                dr, x = _stretch(u, i, j, b, x0, y0, r0, r02)
+                out[b] += half_k * dr * dr - g0r0 * x
+        elif kernel == _K_SPRING1:
+            for b in range(B):
+                dr, x = _stretch(u, i, j, b, x0, y0, r0, r02)
+                out[b] += spring_remainder(dr, ov0, is2) - g0r0 * x
+        else:
+            for b in range(B):
+                dr, x = _stretch(u, i, j, b, x0, y0, r0, r02)
+                out[b] += taylor_remainder(pot, r0, dr, s) - g0r0 * x
     for p in range(tab.ni.shape[0]):
         i = tab.ni[p]
         j = tab.nj[p]

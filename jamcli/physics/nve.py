@@ -41,7 +41,6 @@ from .backbone import (  # noqa: F401  (System, CONTACTS, …: the names callers
     CONTACTS,
     ONE_SIDED,
     TWO_SIDED,
-    U_SMALL,
     System,
     Tables,
     lane_energy,
@@ -91,7 +90,7 @@ Observed = namedtuple("Observed", "sums first skin_bad emax e0")
 
 @njit(cache=True, nogil=True, error_model="numpy")
 def _measure(u, e, q, umax):
-    """q (B,) = u·ê per lane, umax (B,) = max_i |u_i|² [σ²]; returns max over lanes of umax."""
+    """q (B,) = u·ê per lane, umax (B,) = max_i |u_i|² [σ²]."""
     q[:] = 0.0
     umax[:] = 0.0
     for i in range(u.shape[0]):
@@ -101,7 +100,6 @@ def _measure(u, e, q, umax):
         for b in range(u.shape[2]):
             d = u[i, 0, b] * u[i, 0, b] + u[i, 1, b] * u[i, 1, b]
             umax[b] = d if d > umax[b] else umax[b]
-    return umax.max()
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -175,8 +173,8 @@ def _integrate(tab, pl, u, v, e, rec, obs):
     hd = np.empty(B)
     q = np.zeros(B)
     umax = np.zeros(B)
-    small = _measure(u, e, q, umax) < U_SMALL * U_SMALL
-    lane_forces(tab, u, f, brk, frm, small)
+    _measure(u, e, q, umax)
+    lane_forces(tab, u, f, brk, frm)
     lane_energy(tab, u, v, obs.e0)
     obs.first[:] = -1
     obs.skin_bad[:] = -1
@@ -187,7 +185,7 @@ def _integrate(tab, pl, u, v, e, rec, obs):
     while True:
         _observe(m, pl, tab.nc0, q, brk, frm, umax, obs)
         if m > 0 and m % pl.energy_every == 0:
-            lane_energy(tab, u, v, en, umax.max() < U_SMALL * U_SMALL)
+            lane_energy(tab, u, v, en)
             for b in range(B):
                 d = abs(en[b] - obs.e0[b])
                 obs.emax[b] = d if d > obs.emax[b] else obs.emax[b]
@@ -195,9 +193,7 @@ def _integrate(tab, pl, u, v, e, rec, obs):
             rec[m // pl.rec_stride] = u
         if m == pl.n_steps or (pl.stop_early and _all_changed(obs.first)):
             break
-        # one step K₀ D₀ K₁ … D_{S−1} K_S; series path if |u| < U_SMALL/2 at t_m: within
-        # one step |u| grows far less than 2×
-        small = umax.max() < 0.25 * U_SMALL * U_SMALL
+        # one step K₀ D₀ K₁ … D_{S−1} K_S
         for s in range(S):
             kc = kicks[s] + (kicks[S] if (s == 0 and pending) else 0.0)
             for b in range(B):
@@ -206,7 +202,7 @@ def _integrate(tab, pl, u, v, e, rec, obs):
             _kick_drift(v, u, f, hk, hd)
             brk[:] = 0.0
             frm[:] = 0.0
-            lane_forces(tab, u, f, brk, frm, small)
+            lane_forces(tab, u, f, brk, frm)
         _measure(u, e, q, umax)
         m += 1
         pending = not (m % pl.energy_every == 0 or m == pl.n_steps or pl.stop_early)
