@@ -24,7 +24,7 @@ import numpy as np
 import scipy.linalg as sla
 from scipy.linalg.blas import dsyrk
 
-from .eigen import _reflect_update, _reflect_vectors, _translation_reflectors
+from .eigen import reflect_update, reflect_vectors, translation_reflectors
 
 
 def thermal_start(modes, omega, energy, rng):
@@ -97,8 +97,8 @@ def _symmetric(lower):
 def _reduce(M, wx, wy):
     """(Q M Q)[2:, 2:] of a dense symmetric M (copy), Q the translation reflections."""
     M = np.array(M, dtype=float, order="C")
-    _reflect_update(M, wx)
-    _reflect_update(M, wy)
+    reflect_update(M, wx)
+    reflect_update(M, wy)
     return np.ascontiguousarray(M[2:, 2:])
 
 
@@ -112,7 +112,7 @@ def effective_modes(C, K):
     """
     D = C.shape[0]
     nb = D // 2
-    wx, wy = _translation_reflectors(nb)
+    wx, wy = translation_reflectors(nb)
     Cr, Kr = _reduce(C, wx, wy), _reduce(K, wx, wy)
     try:
         lam, Y = sla.eigh(Kr, Cr, check_finite=False)
@@ -121,8 +121,8 @@ def effective_modes(C, K):
                          f"({exc})") from None
     V = np.zeros((D, Y.shape[1]))
     V[2:] = Y
-    _reflect_vectors(V, wx)
-    _reflect_vectors(V, wy)
+    reflect_vectors(V, wx)
+    reflect_vectors(V, wy)
     V /= np.linalg.norm(V, axis=0)
     return np.sqrt(np.maximum(lam, 0.0)), np.ascontiguousarray(V.T)
 

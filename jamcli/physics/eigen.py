@@ -51,7 +51,7 @@ ZERO_TOL = 1e-12
 SUBSET_FRACTION = 0.25
 
 
-def _reflect_update(D, w):
+def reflect_update(D, w):
     """D ← R D R in place for R = I − 2 w wᵀ/|w|² (D symmetric); O(m²)."""
     beta = 2.0 / (w @ w)
     p = D @ w
@@ -60,12 +60,12 @@ def _reflect_update(D, w):
     D -= np.outer(q, w)
 
 
-def _reflect_vectors(Y, w):
+def reflect_vectors(Y, w):
     """Y ← R Y in place for R = I − 2 w wᵀ/|w|²."""
     Y -= np.outer((2.0 / (w @ w)) * w, w @ Y)
 
 
-def _translation_reflectors(nb):
+def translation_reflectors(nb):
     """w_x, w_y (2N′,) for the reflections mapping e_0 → t_x, e_1 → t_y."""
     m = 2 * nb
     wx = np.zeros(m)
@@ -81,9 +81,9 @@ def reduced_matrix(H, nb):
     """(D′, w_x, w_y): D′ (2N′ − 2, 2N′ − 2) dense = (Q D Q)[2:, 2:], D = H (2N′, 2N′) sparse,
     Q = R_x R_y the translation reflections (module docstring); O(N′²)."""
     D = H.toarray()
-    wx, wy = _translation_reflectors(nb)
-    _reflect_update(D, wx)
-    _reflect_update(D, wy)
+    wx, wy = translation_reflectors(nb)
+    reflect_update(D, wx)
+    reflect_update(D, wy)
     return np.ascontiguousarray(D[2:, 2:]), wx, wy
 
 
@@ -183,8 +183,8 @@ def normal_modes(pos, L, diam, pot, select=None, zero_tol=ZERO_TOL, pairs=None):
     Y = np.zeros((2 * nb, idx.size))
     Y[2:] = U if idx.size == U.shape[1] else U[:, idx]
     del U
-    _reflect_vectors(Y, wx)
-    _reflect_vectors(Y, wy)
+    reflect_vectors(Y, wx)
+    reflect_vectors(Y, wy)
     # deterministic sign: the largest-magnitude component of each vector is positive
     big = np.argmax(np.abs(Y), axis=0)
     Y *= np.where(Y[big, np.arange(Y.shape[1])] < 0.0, -1.0, 1.0)
