@@ -17,7 +17,7 @@ from numba import njit
 
 from .forces import contact_mask, energy_forces, max_force
 from .hessian import hessian_csr
-from .neighbors import build_pairs, max_displacement, pair_vector
+from .neighbors import build_pairs, pair_vector
 from .potentials import pair_terms
 from .rattlers import find_rattlers
 
@@ -29,6 +29,12 @@ _ALPHA0 = 0.25
 _F_ALPHA = 0.99
 
 CONVERGED, ZERO_ENERGY, MAX_STEPS = 0, 1, 2
+
+#: FIRE budget and neighbour skin [σ] of the rattler relaxation inside ``newton_polish``
+RATTLER_STEPS = 100_000
+RATTLER_SKIN = 0.3
+#: backtracking halvings of a Newton step before it counts as failed
+NEWTON_HALVINGS = 6
 
 
 @njit(cache=True)
@@ -42,30 +48,31 @@ def fire(pos, L, diam, pot, mobile, ftol, etol, max_steps, dt_max, skin, frel=0.
     f_V = sqrt(2V/N), see ``protocol.force_scale_law`` for other laws),
     when the energy per particle falls below ``etol`` [ε] (ZERO_ENERGY: an unjammed state),
     or after ``max_steps`` (MAX_STEPS). Returns (status, steps, V [ε], W [ε], max |F|).
+
+    Frozen particles (``mobile`` false) never move, so only the pairs with a mobile particle
+    and the mobile particles' loops are visited (relaxing 88 rattlers of N = 1920 costs 1/20
+    of a full step); V and W then count those pairs only. The trajectory is the same, bit for
+    bit, as with every pair and particle visited: the others only ever add exact zeros.
     """
     n = pos.shape[0]
-    pairs = build_pairs(pos, diam, L, skin)
+    idx = np.nonzero(mobile)[0]
+    partial = idx.shape[0] < n
+    pairs = _fire_pairs(pos, diam, L, skin, mobile, partial)
     ref = pos.copy()
-    f = np.zeros((n, 2))
+    f = np.empty((n, 2))
     v = np.zeros((n, 2))
     e, w, _ = energy_forces(pos, L, diam, pairs, pot, f)
-    for i in range(n):
-        if not mobile[i]:
-            f[i, 0] = 0.0
-            f[i, 1] = 0.0
+    fm, pw = _fm_power(f, v, idx)
     dt = 0.1 * dt_max
     dt_min = 0.02 * dt_max
     alpha = _ALPHA0
     npos = 0
-    fm = max_force(f)
+    half_skin2 = 0.25 * skin * skin
     for step in range(max_steps):
         if fm < ftol or fm * fm < frel * frel * fcoef * e**fpow / n**fpow:
             return CONVERGED, step, e, w, fm
         if e < etol * n:
             return ZERO_ENERGY, step, e, w, fm
-        pw = 0.0
-        for i in range(n):
-            pw += f[i, 0] * v[i, 0] + f[i, 1] * v[i, 1]
         if pw > 0.0:
             npos += 1
             if npos > _N_DELAY:
@@ -76,36 +83,60 @@ def fire(pos, L, diam, pot, mobile, ftol, etol, max_steps, dt_max, skin, frel=0.
             if dt * _F_DEC >= dt_min:
                 dt *= _F_DEC
             alpha = _ALPHA0
-            for i in range(n):
+            for i in idx:
                 pos[i, 0] -= 0.5 * dt * v[i, 0]
                 pos[i, 1] -= 0.5 * dt * v[i, 1]
                 v[i, 0] = 0.0
                 v[i, 1] = 0.0
         vv = 0.0
         ff = 0.0
-        for i in range(n):
+        for i in idx:
             v[i, 0] += dt * f[i, 0]
             v[i, 1] += dt * f[i, 1]
             vv += v[i, 0] ** 2 + v[i, 1] ** 2
             ff += f[i, 0] ** 2 + f[i, 1] ** 2
-        if pw > 0.0 and ff > 0.0:
-            c = alpha * np.sqrt(vv / ff)
-            for i in range(n):
+        mix = pw > 0.0 and ff > 0.0
+        c = alpha * np.sqrt(vv / ff) if mix else 0.0
+        disp2 = 0.0
+        for i in idx:  # FIRE mixing, drift and the largest displacement in one pass
+            if mix:
                 v[i, 0] = (1.0 - alpha) * v[i, 0] + c * f[i, 0]
                 v[i, 1] = (1.0 - alpha) * v[i, 1] + c * f[i, 1]
-        for i in range(n):
             pos[i, 0] += dt * v[i, 0]
             pos[i, 1] += dt * v[i, 1]
-        if max_displacement(pos, ref) > 0.5 * skin:
-            pairs = build_pairs(pos, diam, L, skin)
+            dx = pos[i, 0] - ref[i, 0]
+            dy = pos[i, 1] - ref[i, 1]
+            disp2 = max(disp2, dx * dx + dy * dy)
+        if disp2 > half_skin2:
+            pairs = _fire_pairs(pos, diam, L, skin, mobile, partial)
             ref[:] = pos
         e, w, _ = energy_forces(pos, L, diam, pairs, pot, f)
-        for i in range(n):
-            if not mobile[i]:
-                f[i, 0] = 0.0
-                f[i, 1] = 0.0
-        fm = max_force(f)
+        fm, pw = _fm_power(f, v, idx)
     return MAX_STEPS, max_steps, e, w, fm
+
+
+@njit(cache=True)
+def _fire_pairs(pos, diam, L, skin, mobile, partial):
+    """Neighbour list for FIRE: all pairs, or (``partial``) those with a mobile particle, in
+    build order."""
+    pairs = build_pairs(pos, diam, L, skin)
+    if not partial:
+        return pairs
+    keep = np.zeros(pairs.shape[0], dtype=np.bool_)
+    for p in range(pairs.shape[0]):
+        keep[p] = mobile[pairs[p, 0]] or mobile[pairs[p, 1]]
+    return pairs[keep]
+
+
+@njit(cache=True)
+def _fm_power(f, v, idx):
+    """Largest |F_i| and the power Σ F·v over the mobile particles ``idx``."""
+    m = 0.0
+    pw = 0.0
+    for i in idx:
+        m = max(m, f[i, 0] ** 2 + f[i, 1] ** 2)
+        pw += f[i, 0] * v[i, 0] + f[i, 1] * v[i, 1]
+    return np.sqrt(m), pw
 
 
 @njit(cache=True)
@@ -131,22 +162,24 @@ def state(pos, L, diam, pot):
     return e, w, f, pairs, contact_mask(pos, L, diam, pairs)
 
 
-def newton_polish(pos, L, diam, pot, ftol, max_iter=12, fire_kw=None):
+def newton_polish(pos, L, diam, pot, ftol, max_iter=12, dt_max=0.2):
     """Drive the largest force below ``ftol`` [ε/σ] by Newton steps on the backbone.
 
-    ``pos`` (N, 2) is modified in place. Returns (max |F| reached, iterations, rattler mask).
+    ``pos`` (N, 2) is modified in place. Rattlers are relaxed by FIRE (time step ≤ ``dt_max``,
+    the backbone frozen) to ``0.01 ftol`` in at most RATTLER_STEPS steps.
+    Returns (max |F| reached, iterations, rattler mask).
     Stops early when a step no longer lowers the largest force (the round-off floor).
     """
-    fire_kw = fire_kw or {}
+    rattler_ftol = 0.01 * ftol
     n = pos.shape[0]
     it = 0
     while True:
         e, w, f, pairs, touching = state(pos, L, diam, pot)
         rattler, _ = find_rattlers(n, pairs, touching)
-        if rattler.any() and max_force(f[rattler]) > 0.01 * ftol:
+        if rattler.any() and max_force(f[rattler]) > rattler_ftol:
             # rattlers only touch through near-zero overlaps: FIRE pushes them free
-            fire(pos, L, diam, pot, rattler.copy(), 0.01 * ftol, 0.0,
-                 fire_kw.get("max_steps", 100000), fire_kw.get("dt_max", 0.2), 0.3)
+            fire(pos, L, diam, pot, rattler.copy(), rattler_ftol, 0.0, RATTLER_STEPS, dt_max,
+                 RATTLER_SKIN)
             e, w, f, pairs, touching = state(pos, L, diam, pot)
             rattler, _ = find_rattlers(n, pairs, touching)
         fcur = max_force(f)
@@ -172,7 +205,7 @@ def newton_polish(pos, L, diam, pot, ftol, max_iter=12, fire_kw=None):
         energy_forces(pos, L, diam, bb, pot, fb)
         fref = max_force(fb)
         lam = 1.0
-        for _ in range(6):
+        for _ in range(NEWTON_HALVINGS):
             trial = pos + lam * step
             energy_forces(trial, L, diam, bb, pot, fb)
             if max_force(fb) < fref:

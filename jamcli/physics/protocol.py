@@ -187,7 +187,7 @@ class _Jammer:
                     stable = lowest_mode(self.pos, self.L, self.diam, self.pot, rattler)[0] > 0
                 break
             fm, it, rattler = newton_polish(self.pos, self.L, self.diam, self.pot, self.ftol_target,
-                                            fire_kw={"dt_max": self.dt_max})
+                                            dt_max=self.dt_max)
             self.newton_steps += it
             if rattler.all():
                 return False, False, e, pressure(w, self.L), fm
