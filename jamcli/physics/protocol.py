@@ -44,6 +44,11 @@ from .rattlers import find_rattlers
 from .settings import Protocol
 
 LARGE_DIAMETER = 1.4
+#: FIRE's largest step is DT_FACTOR / sqrt(k) for contact stiffness k [ε/σ²] (unit masses)
+DT_FACTOR = 0.5
+#: the soft start stops as unjammed below this energy per particle [ε]: far below any
+#: jammed state's, so in practice it runs to ``fire_ftol``
+SOFT_START_ETOL = 1e-20
 #: leading coefficient c of V = c u^α at small overlap u (ε): spring ½, Hertz 2/5, rlj 36
 #: (q = (1 − u)^−6 − 1 ≈ 6u, V = q²)
 _LEADING = {SPRING: 0.5, HERTZ: 0.4, RLJ: 36.0}
@@ -84,13 +89,13 @@ def attempt_rng(seed, attempt):
 
 class _Jammer:
     def __init__(self, n, pot, seed, proto, attempt=0):
-        self.n, self.pot, self.p = n, pot, proto
+        self.n, self.pot, self.proto = n, pot, proto
         self.diam = bidisperse_diameters(n)
         self.area = np.pi * np.sum(self.diam**2) / 4.0
         rng = attempt_rng(seed, attempt)
         self.L = box_side(self.diam, proto.phi_init)
         self.pos = rng.uniform(0.0, self.L, size=(n, 2))
-        self.dt_spring = 0.5 / math.sqrt(STIFFNESS[pot])
+        self.dt_spring = DT_FACTOR / math.sqrt(STIFFNESS[pot])
         self.dt_max = self.dt_spring
         self.mobile = np.ones(n, dtype=np.bool_)
         self.fire_steps = 0
@@ -104,16 +109,19 @@ class _Jammer:
         # soft start: remove the random overlaps with the spring potential first, so stiff
         # potentials (rlj diverges as r → 0) never see near-coincident disks
         status, steps, *_ = fire(self.pos, self.L, self.diam, SPRING, self.mobile,
-                                 proto.fire_ftol, 1e-20, proto.max_fire_steps, 0.5, proto.skin)
+                                 ftol=proto.fire_ftol, etol=SOFT_START_ETOL,
+                                 max_steps=proto.max_fire_steps,
+                                 dt_max=DT_FACTOR / math.sqrt(STIFFNESS[SPRING]),
+                                 skin=proto.skin)
         self.fire_steps += steps
 
     def set_target(self, dphi_ref):
         """Scale the thresholds to the reference state: V/N below jam_factor·Δφ_ref^α counts
         as unjammed; FIRE's force tolerance is at most 2e-3 of the contact force at overlap
         Δφ_ref/2 (Hertzian forces, ∝ overlap^{3/2}, are tiny near jamming)."""
-        self.jam_energy = self.p.jam_factor * dphi_ref ** EXPONENT[self.pot]
+        self.jam_energy = self.proto.jam_factor * dphi_ref ** EXPONENT[self.pot]
         f_ref = -pair_terms(self.pot, 1.0 - 0.5 * dphi_ref, 1.0)[1]
-        self.fire_ftol = min(self.p.fire_ftol, 2e-3 * f_ref)
+        self.fire_ftol = min(self.proto.fire_ftol, 2e-3 * f_ref)
         # FIRE's step is set by the stiffest contact but capped at 0.5/sqrt(k_floor): the
         # stiffness at the target's overlap, and at most 4× the contact-law step (Hertz
         # contacts at overlap 1e-8 are 10⁴ times softer than at 1)
@@ -127,7 +135,7 @@ class _Jammer:
         force balance relative to its own contact forces."""
         u = 0.5 * dphi
         ratio = -pair_terms(self.pot, 1.0 - u, 1.0)[1] / -pair_terms(SPRING, 1.0 - u, 1.0)[1]
-        self.ftol_target = self.p.ftol * min(1.0, ratio)
+        self.ftol_target = self.proto.ftol * min(1.0, ratio)
 
     @property
     def phi(self):
@@ -149,33 +157,35 @@ class _Jammer:
         nearly flat, slightly unstable valley (a hypostatic backbone); such a state is
         reported unstable and the caller moves φ instead of grinding FIRE further.
         """
-        p = self.p
+        proto = self.proto
         self.minimisations += 1
         ftol_fire = self.fire_ftol
-        frel = 0.0 if full else p.frel_coarse
+        frel = 0.0 if full else proto.frel_coarse
         stable = False
         # FIRE's step from the stiffest contact: Hertzian contacts soften as √overlap
         pairs = build_pairs(self.pos, self.diam, self.L, 0.0)
         k = max_stiffness(self.pos, self.L, self.diam, pairs, self.pot)
         self.k_max = max(k, self.k_floor)
-        self.dt_max = 0.5 / math.sqrt(self.k_max) if k > 0 else self.dt_spring
+        self.dt_max = DT_FACTOR / math.sqrt(self.k_max) if k > 0 else self.dt_spring
         ftol = self.ftol
         # FIRE then Newton; FIRE 100× tighter then Newton; last, FIRE alone to the target
         # itself (next to φ_J large packings have nearly singular, floppy directions along
         # which the Newton step leaves the basin while FIRE still creeps down)
         tolerances = (ftol_fire, max(0.01 * ftol_fire, 10.0 * ftol), 0.5 * ftol)
         for attempt, tol in enumerate(tolerances):
-            budget = p.max_fire_steps if attempt < 2 else min(p.max_fire_steps, 200_000)
+            budget = proto.max_fire_steps if attempt < 2 else min(proto.max_fire_steps, 200_000)
+            fcoef, fpow = force_scale_law(self.pot)
             status, steps, e, w, fm = fire(self.pos, self.L, self.diam, self.pot, self.mobile,
-                                           tol, self.jam_energy, budget, self.dt_max, p.skin,
-                                           frel, *force_scale_law(self.pot))
+                                           ftol=tol, etol=self.jam_energy, max_steps=budget,
+                                           dt_max=self.dt_max, skin=proto.skin, frel=frel,
+                                           fcoef=fcoef, fpow=fpow)
             self.fire_steps += steps
             if status == ZERO_ENERGY or e < self.jam_energy * self.n:
                 return False, False, e, pressure(w, self.L), fm
             if status == MAX_STEPS:
                 if attempt:  # a tightened round: report unstable, let the caller move φ
                     break
-                raise PackingFailed(f"FIRE did not converge in {p.max_fire_steps} steps "
+                raise PackingFailed(f"FIRE did not converge in {proto.max_fire_steps} steps "
                                     f"(max force {fm:.2e} at phi={self.phi:.10f})")
             if not full:
                 return True, False, e, pressure(w, self.L), fm
@@ -205,9 +215,9 @@ class _Jammer:
         k = self.k_max if self.pot == HERTZ else STIFFNESS[self.pot]  # Hertz: V″(0⁺) = 0
         return max(self.ftol_target, 4.0 * np.finfo(float).eps * self.L * k)
 
-    def dphi_estimate(self, e, p):
-        """Δφ from (*) for a force-balanced jammed state."""
-        return EXPONENT[self.pot] * e * self.phi / (p * self.L**2)
+    def dphi_estimate(self, e, pres):
+        """Δφ from (*) for a force-balanced jammed state (energy e [ε], pressure pres [ε/σ²])."""
+        return EXPONENT[self.pot] * e * self.phi / (pres * self.L**2)
 
     def find_reference(self, dphi_ref):
         """Settle on a jammed state whose (*)-estimate of Δφ equals dphi_ref; return φ_J.
@@ -215,23 +225,23 @@ class _Jammer:
         Coarse minimisations bracket and extrapolate; once a coarse estimate is within
         ``coarse_window`` of the target, the state is minimised fully and checked.
         """
-        p = self.p
+        proto = self.proto
         self.set_force_scale(dphi_ref)
-        step = p.dphi_step
+        step = proto.dphi_step
         lo, hi = None, None
         failures = 0
-        for _ in range(p.max_cycles):
+        for _ in range(proto.max_cycles):
             phi = self.phi
-            jammed, stable, e, pr, fm = self.relax(full=False)
+            jammed, stable, e, pres, fm = self.relax(full=False)
             if jammed:
-                est = self.dphi_estimate(e, pr)
-                if abs(est / dphi_ref - 1.0) <= p.coarse_window:
-                    jammed, stable, e, pr, fm = self.relax(full=True)
+                est = self.dphi_estimate(e, pres)
+                if abs(est / dphi_ref - 1.0) <= proto.coarse_window:
+                    jammed, stable, e, pres, fm = self.relax(full=True)
                     if jammed and not stable:
                         # energy left but no stable minimum (floppy or a saddle): compress,
                         # by more each time, so that the packing finds its missing contacts
                         failures += 1
-                        if failures > p.max_unstable:
+                        if failures > proto.max_unstable:
                             raise PackingFailed(
                                 f"no stable MS packing near dphi={dphi_ref:.1e}: {failures} "
                                 f"force-balanced states were floppy or saddles")
@@ -239,13 +249,13 @@ class _Jammer:
                         continue
             if jammed:
                 hi = phi if hi is None else min(hi, phi)
-                est = self.dphi_estimate(e, pr)
+                est = self.dphi_estimate(e, pres)
                 phi_j = phi - est
-                if abs(est / dphi_ref - 1.0) <= p.dphi_rtol and stable:
+                if abs(est / dphi_ref - 1.0) <= proto.dphi_rtol and stable:
                     return phi_j
                 # approach from above by at most a factor jump_factor in Δφ at a time:
                 # jammed states relax much faster than unjammed ones next to φ_J
-                nxt = phi_j + max(dphi_ref, est / p.jump_factor)
+                nxt = phi_j + max(dphi_ref, est / proto.jump_factor)
                 if lo is not None and nxt <= lo:
                     if phi - lo > dphi_ref:
                         nxt = 0.5 * (lo + phi)
@@ -262,28 +272,28 @@ class _Jammer:
                     nxt = 0.5 * (phi + hi) if hi - phi > 1e-15 else phi + dphi_ref
                     hi = None if nxt >= hi else hi
             self.set_phi(nxt)
-        raise PackingFailed(f"phi_J not bracketed within {p.max_cycles} compression cycles")
+        raise PackingFailed(f"phi_J not bracketed within {proto.max_cycles} compression cycles")
 
     def run(self, dphi):
-        p = self.p
-        dphi_ref = min(dphi, p.dphi_ref)
+        proto = self.proto
+        dphi_ref = min(dphi, proto.dphi_ref)
         self.set_target(dphi_ref)
         phi_j = self.find_reference(dphi_ref)
         cur = dphi_ref
         stable = True
         restarts = 0
         while cur < dphi * (1 - 1e-12):
-            cur = min(p.compress_factor * cur, dphi)
+            cur = min(proto.compress_factor * cur, dphi)
             self.set_phi(phi_j + cur)
             self.set_force_scale(cur)
-            jammed, stable, e, pr, fm = self.relax()
+            jammed, stable, e, pres, fm = self.relax()
             # (*) holds to O(Δφ) on a fixed network; a larger miss means the packing rearranged
-            moved = jammed and abs(self.dphi_estimate(e, pr) / cur - 1) > 0.1 + 3.0 * cur
+            moved = jammed and abs(self.dphi_estimate(e, pres) / cur - 1) > 0.1 + 3.0 * cur
             if not jammed or moved:
                 # the packing rearranged under compression and its jamming point moved:
                 # measure φ_J of the new packing and compress it again
                 restarts += 1
-                if restarts > p.max_restarts:
+                if restarts > proto.max_restarts:
                     raise PackingFailed(f"phi_J kept moving while compressing to dphi={cur:.3g}")
                 phi_j = self.find_reference(dphi_ref)
                 cur = dphi_ref
