@@ -68,8 +68,11 @@ def fire(pos, L, diam, pot, mobile, ftol, etol, max_steps, dt_max, skin, frel=0.
     alpha = _ALPHA0
     npos = 0
     half_skin2 = 0.25 * skin * skin
+    coarse = frel > 0.0  # the relative test cannot pass otherwise (fm² ≥ 0)
+    frel2 = frel * frel * fcoef
+    npow = n**fpow
     for step in range(max_steps):
-        if fm < ftol or fm * fm < frel * frel * fcoef * e**fpow / n**fpow:
+        if fm < ftol or (coarse and fm * fm < frel2 * (e if fpow == 1.0 else e**fpow) / npow):
             return CONVERGED, step, e, w, fm
         if e < etol * n:
             return ZERO_ENERGY, step, e, w, fm
