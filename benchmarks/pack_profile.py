@@ -1,11 +1,13 @@
-"""Where the time of one `pack` packing goes: a table of wall time and call/step counts per phase.
+"""Where the time of one `pack` packing goes: a table of CPU time and call/step counts per phase.
 
-The protocol's building blocks (FIRE, Newton polish, lowest Hessian mode, neighbour builds,
-stiffness scan, ulp polish) are wrapped with timers in ``jamcli.physics.protocol``'s namespace
-for the duration of a run, and each FIRE call is attributed to the phase it runs in: the soft
-start, the coarse minimisations of the bracketing (``relax(full=False)``), the full ones of the
-reference state, and the compression from Δφ_ref to Δφ. Times are inclusive (a FIRE called by
-Newton for rattlers counts under Newton). The first packing (N = 12) warms numba's caches.
+Run it on one thread (NUMBA_NUM_THREADS=1, OPENBLAS_NUM_THREADS=1): the CPU time of the thread
+then measures the work also on a shared machine, where wall time does not. The protocol's
+building blocks (FIRE, Newton polish, lowest Hessian mode, neighbour builds, stiffness scan,
+ulp polish) and, inside ``minimize``, the rattlers' FIRE, the Hessian and the sparse solves are
+wrapped with timers for the duration of a run and attributed to the phase they run in: the
+soft start, the coarse minimisations of the bracketing (``relax(full=False)``), the full ones
+of the reference state, and the compression from Δφ_ref to Δφ. Times are inclusive (the
+rattlers' FIRE also counts under Newton). The first packing (N = 12) warms numba's caches.
 
     python -m benchmarks.pack_profile --N 1920 --dphi 1e-7 --seed 5
 """
@@ -16,7 +18,6 @@ from collections import defaultdict
 from contextlib import contextmanager
 
 import click
-import numpy as np
 
 from jamcli.physics import minimize, protocol
 from jamcli.physics.potentials import POTENTIALS
@@ -28,7 +29,8 @@ INNER = ("fire", "hessian_csr", "spla")
 
 
 class Profile:
-    """Inclusive CPU time (one thread: robust on a shared machine), calls and FIRE steps by (phase, function)."""
+    """Inclusive CPU time (one thread: robust on a shared machine), calls and FIRE/Newton
+    steps by (phase, function)."""
 
     def __init__(self):
         self.t = defaultdict(float)
@@ -150,7 +152,6 @@ def main(n, dphi, seed, potential):
               f"{(pk['phi'] - pk['phi_J']) / dphi - 1:+.1e}, attempts {pk['attempts']}"
               f"{', FAILED: ' + pk['reason'] if pk.get('reason') else ''}")
         print_table(prof, cpu)
-    np.seterr(all="warn")
 
 
 if __name__ == "__main__":
