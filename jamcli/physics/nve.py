@@ -79,9 +79,9 @@ class LeftBasin(ValueError):
 
 #: step plan of one group: drifts (S,), kicks (S+1,), dt (B,) [time], n_steps, spp,
 #: cos_tab (spp,), energy_every, half_skin2 = (skin/2)² [σ²] (0: no check), rec_stride
-#: (0: no recording), stop_early (bool).
+#: (0: no recording), stop_early (bool), rec_v (bool: record v too, recorded steps observed).
 Plan = namedtuple("Plan", "drifts kicks dt n_steps spp cos_tab energy_every half_skin2 "
-                          "rec_stride stop_early")
+                          "rec_stride stop_early rec_v")
 #: what ``_integrate`` fills per lane: sums (B, 6) = Σw qc, Σw q, Σw c, Σw c², Σw N_c, Σw;
 #: first, skin_bad (B,) int64 step of the first contact change / skin violation (−1: none);
 #: emax (B,) max |E − E₀|/E₀; e0 (B,) E₀ [ε].
@@ -154,13 +154,14 @@ def _all_changed(first):
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def _integrate(tab, pl, u, v, e, rec, obs):
+def _integrate(tab, pl, u, v, e, rec, recv, obs):
     """Advance all lanes pl.n_steps from (u, v) (in place); fill ``obs``; return steps done.
 
     tab ``Tables``, pl ``Plan``, obs ``Observed``; u, v, e (N′, 2, B) displacement [σ],
-    velocity, unit mode vector; rec (n_s, N′, 2, B): u at every pl.rec_stride-th step if
-    pl.rec_stride > 0. The last kick of a step is deferred into the next step's first kick
-    except where v is observed (energy) or returned (end, early stop).
+    velocity, unit mode vector; rec, recv (n_s, N′, 2, B): u (and, if pl.rec_v, v) at every
+    pl.rec_stride-th step if pl.rec_stride > 0. The last kick of a step is deferred into the
+    next step's first kick except where v is observed (energy, recorded v) or returned (end,
+    early stop).
     """
     B = u.shape[2]
     S = pl.drifts.shape[0]
@@ -191,6 +192,8 @@ def _integrate(tab, pl, u, v, e, rec, obs):
                 obs.emax[b] = d if d > obs.emax[b] else obs.emax[b]
         if pl.rec_stride > 0 and m % pl.rec_stride == 0:
             rec[m // pl.rec_stride] = u
+            if pl.rec_v:
+                recv[m // pl.rec_stride] = v
         if m == pl.n_steps or (pl.stop_early and _all_changed(obs.first)):
             break
         # one step K₀ D₀ K₁ … D_{S−1} K_S
@@ -205,7 +208,8 @@ def _integrate(tab, pl, u, v, e, rec, obs):
             lane_forces(tab, u, f, brk, frm)
         _measure(u, e, q, umax)
         m += 1
-        pending = not (m % pl.energy_every == 0 or m == pl.n_steps or pl.stop_early)
+        pending = not (m % pl.energy_every == 0 or m == pl.n_steps or pl.stop_early
+                       or (pl.rec_v and m % pl.rec_stride == 0))
         if not pending:
             for b in range(B):
                 hk[b] = kicks[S] * dt[b]
@@ -220,9 +224,11 @@ def _integrate(tab, pl, u, v, e, rec, obs):
 # --------------------------------------------------------------------------------------------
 
 #: what a run asks of every group: periods n, ω_max [1/time], integrator name, record (bool),
-#: stop_early (bool), energy_every (None: ``energy_stride``), oversample of the recording.
+#: stop_early (bool), energy_every (None: ``energy_stride``), oversample of the recording,
+#: record_v (bool: record v with u), rec_stride (None: ``record_stride``; else steps).
 Settings = namedtuple("Settings", "n_periods omega_max integrator record stop_early "
-                                  "energy_every oversample")
+                                  "energy_every oversample record_v rec_stride",
+                      defaults=(False, None))
 
 
 def _plan(omega, spp, cfg, half_skin2):
@@ -232,14 +238,16 @@ def _plan(omega, spp, cfg, half_skin2):
     every = cfg.energy_every
     if every is None:
         every = energy_stride(spp, float(np.max(dt)) * cfg.omega_max)
+    stride = (0 if not cfg.record else int(cfg.rec_stride) if cfg.rec_stride
+              else record_stride(cfg.omega_max, dt, cfg.oversample))
     return Plan(drifts, kicks, dt, int(cfg.n_periods * spp), int(spp),
                 np.cos(2.0 * np.pi * np.arange(spp) / spp), int(every), float(half_skin2),
-                record_stride(cfg.omega_max, dt, cfg.oversample) if cfg.record else 0,
-                bool(cfg.stop_early))
+                stride, bool(cfg.stop_early), bool(cfg.record and cfg.record_v))
 
 
 def integrate_batch(system, modes, omega, delta, n_periods, spp, omega_max, integrator="verlet",
-                    record=False, stop_early=False, energy_every=None, oversample=2.0):
+                    record=False, stop_early=False, energy_every=None, oversample=2.0,
+                    start=None, record_v=False, rec_stride=None):
     """Integrate B trajectories of one ``System`` at a common ``spp`` steps per period.
 
     Lane b starts at u = δ_b ê_b, v = 0 and takes dt_b = T_b/spp, T_b = 2π/ω_b, for n_periods
@@ -251,15 +259,26 @@ def integrate_batch(system, modes, omega, delta, n_periods, spp, omega_max, inte
     exceeded skin/2: the result is void), ``dt``, ``steps_per_period``, ``steps``; the final
     state ``u``, ``v`` (B, N′, 2) [σ], [σ/time]; with ``record`` also ``samples``
     (B, n_s, N′, 2) and ``sample_dt`` (B,).
+
+    ``start`` = (u0, v0), each (B, N′, 2) [σ], [σ/time], starts lane b there instead (A is
+    then still measured against δ_b ê_b, E₀ is the energy of the start). ``record_v`` also
+    records v at the recorded steps (``velocities``, like ``samples``; those steps then end
+    with their full kick, so v is synchronous with u). ``rec_stride`` fixes the recording
+    stride in steps (default ``record_stride``).
     """
     omega = np.asarray(omega, float)
     cfg = Settings(n_periods, omega_max, integrator, record, stop_early, energy_every,
-                   oversample)
+                   oversample, record_v, rec_stride)
     return _group(system, system.modes_layout(modes), omega,
-                  np.broadcast_to(np.asarray(delta, float), omega.shape), int(spp), cfg)
+                  np.broadcast_to(np.asarray(delta, float), omega.shape), int(spp), cfg, start)
 
 
-def _group(system, modes, omega, delta, spp, cfg):
+def _lanes(x, idx):
+    """(B, N′, 2) per-trajectory states → (N′, 2, B′) C-contiguous lanes x[idx]."""
+    return np.ascontiguousarray(np.transpose(np.asarray(x, float)[idx], (1, 2, 0)))
+
+
+def _group(system, modes, omega, delta, spp, cfg, start=None):
     """``integrate_batch`` on unit modes (B, N′, 2) as ``System.modes_layout`` returns them."""
     record = cfg.record
     nb = len(omega)
@@ -268,14 +287,18 @@ def _group(system, modes, omega, delta, spp, cfg):
     B = len(idx)
     half_skin2 = (0.5 * system.skin) ** 2 if system.law == ONE_SIDED else 0.0
     pl = _plan(omega, spp, cfg, half_skin2)
-    e = np.ascontiguousarray(np.transpose(modes[idx], (1, 2, 0)))  # (N′, 2, B)
-    u = np.ascontiguousarray(e * delta[None, None, :])
-    v = np.zeros_like(u)
-    rec = (np.zeros((pl.n_steps // pl.rec_stride + 1, system.n, 2, B)) if record
-           else np.zeros((1, 1, 1, 1)))
+    e = _lanes(modes, idx)  # (N′, 2, B)
+    if start is None:
+        u = np.ascontiguousarray(e * delta[None, None, :])
+        v = np.zeros_like(u)
+    else:
+        u, v = _lanes(start[0], idx), _lanes(start[1], idx)
+    n_rec = pl.n_steps // pl.rec_stride + 1 if record else 0
+    rec = np.zeros((n_rec, system.n, 2, B)) if record else np.zeros((1, 1, 1, 1))
+    recv = np.zeros((n_rec, system.n, 2, B)) if pl.rec_v else np.zeros((1, 1, 1, 1))
     obs = Observed(np.zeros((B, 6)), np.empty(B, np.int64), np.empty(B, np.int64),
                    np.empty(B), np.empty(B))
-    done = _integrate(system.tables, pl, u, v, e, rec, obs)
+    done = _integrate(system.tables, pl, u, v, e, rec, recv, obs)
     s, first = obs.sums[:nb], obs.first[:nb]
     full = done == pl.n_steps
     out = dict(
@@ -289,6 +312,8 @@ def _group(system, modes, omega, delta, spp, cfg):
     if record:
         out["samples"] = np.ascontiguousarray(np.transpose(rec, (3, 0, 1, 2))[:nb])
         out["sample_dt"] = pl.dt[:nb] * pl.rec_stride
+    if pl.rec_v:
+        out["velocities"] = np.ascontiguousarray(np.transpose(recv, (3, 0, 1, 2))[:nb])
     return out
 
 
