@@ -11,21 +11,25 @@ benchmark measures the code the pipeline runs. Names:
 * ``run_batch(...)`` — the perturb stage's driver (step choice, refinement, skin retries);
 * ``lane_forces`` / ``lane_energy`` — the force and energy kernels on (N′, 2, B) lanes;
 * ``steps_per_period``, ``check_step``, ``INTEGRATORS`` — the integrators' step choice;
-* ``bisect_delta_c``, ``linear_delta_c``, ``root_residual`` — thresholds δ_c.
+* ``bisect_delta_c``, ``linear_delta_c``, ``root_residual`` — thresholds δ_c;
+* ``effective_run(system, modes, omega, energy, n_periods, seed)`` — one thermal run (equal
+  energy in every mode, random phases) and its effective modes K ê = ω² C ê.
 """
 
 import numpy as np
 
 from .backbone import System
+from .effective_run import effective_run
 from .integrators import INTEGRATORS, check_step, steps_per_period
 from .minimize import fire
 from .nve import PAD, integrate_batch, lane_count, lane_energy, lane_forces, run_batch
 from .protocol import make_packing
 from .threshold import bisect_delta_c, linear_delta_c, root_residual
 
-__all__ = ["INTEGRATORS", "PAD", "System", "bisect_delta_c", "check_step", "integrate_batch",
-           "lane_count", "lane_energy", "lane_forces", "linear_delta_c", "make_packing",
-           "minimise_packing", "root_residual", "run_batch", "steps_per_period"]
+__all__ = ["INTEGRATORS", "PAD", "System", "bisect_delta_c", "check_step", "effective_run",
+           "integrate_batch", "lane_count", "lane_energy", "lane_forces", "linear_delta_c",
+           "make_packing", "minimise_packing", "root_residual", "run_batch",
+           "steps_per_period"]
 
 
 def minimise_packing(pos, L, diam, pot, ftol, max_steps=10**7, dt_max=0.5, skin=0.3):
