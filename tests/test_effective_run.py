@@ -10,7 +10,7 @@ import pytest
 
 from jamcli.physics import api
 from jamcli.physics.breaking import critical_amplitudes
-from jamcli.physics.effective_run import discrete_frequency, effective_run
+from jamcli.physics.effective_run import discrete_frequency, effective_run, min_periods
 from jamcli.physics.eigen import normal_modes
 from jamcli.physics.potentials import SPRING
 
@@ -102,6 +102,10 @@ def test_refuses_a_partial_mode_set(packings):
     sysm, V, om, e_star = _setup(packings, "two-sided")
     with pytest.raises(ValueError, match="all"):
         effective_run(sysm, V[:-1], om[:-1], 1e-6, 5, 0)
+    # shorter than the time-bandwidth count π K/Δω: C is singular, and the error says why
+    assert 0.3 < min_periods(om) < 1.0
+    with pytest.raises(ValueError, match="independent directions"):
+        effective_run(sysm, V, om, 1e-4 * e_star / sysm.n, 0.3 * min_periods(om), 0)
 
 
 def test_group_from_a_given_state_with_synchronous_velocities(packings):

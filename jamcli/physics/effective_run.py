@@ -53,6 +53,16 @@ def discrete_frequency(omega, dt, integrator="verlet"):
         return np.asarray(omega, float) * np.sqrt(-M[..., 1, 0] / M[..., 0, 1])
 
 
+def min_periods(omega):
+    """Run length [periods of the slowest mode] below which C cannot be full rank: a signal
+    of band Δω = ω_max − ω_min over a time T has ≈ T Δω/π independent degrees of freedom
+    (Slepian–Landau–Pollak), so T ≥ π (K + 1)/Δω for K = ``len(omega)`` modes. C is
+    reliably invertible, and the 1/n law holds, only well above it (≳ 10×)."""
+    omega = np.asarray(omega, float)
+    w_min, w_max = float(omega.min()), float(omega.max())
+    return np.pi * (omega.size + 1) / (w_max - w_min) * w_min / (2.0 * np.pi)
+
+
 def thermal_step(omega_max, integrator="verlet", energy_tol=1e-3):
     """Step dt [time] = T_max / spp, spp the smallest ``steps_per_period`` of the fastest
     mode (T_max = 2π/ω_max, one period) whose harmonic energy fluctuation is ≤ energy_tol."""
@@ -148,7 +158,13 @@ def effective_run(system, modes, omega, energy, n_periods, seed, integrator="ver
     else:
         raise LeftBasin(f"displacements outgrew the skin {SKIN_RETRIES} times")
     ubar, C, K = mom.covariances()
-    w_eff, vecs = effective_modes(C, K)
+    try:
+        w_eff, vecs = effective_modes(C, K)
+    except ValueError as exc:
+        raise ValueError(f"{exc}; a run of T = {n_steps * dt:.4g} spans only about "
+                         f"T Δω/π = {n_steps * dt * (w_max - w_min) / np.pi:.0f} independent "
+                         f"directions of the {2 * system.n - 2} (time-bandwidth count): run "
+                         f"≫ {min_periods(omega):.3g} periods of the slowest mode") from None
     best, part = overlaps(flat, vecs)
     return dict(omega_eff=w_eff, overlap=best, participation=part, mean_shift=mean_shift(ubar),
                 energy_error=err, energy_start=e0, energy_harmonic=energy * system.n,
