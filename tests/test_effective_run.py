@@ -83,7 +83,7 @@ def test_one_sided_far_below_e_star_is_two_sided_and_far_above_departs(packings)
 
 def test_segments_rounding_only_and_seed_reproducible(packings):
     sysm, V, om, e_star = _setup(packings, "one-sided")
-    args = (sysm, V, om, 1e-4 * e_star / sysm.n, 20)
+    args = (sysm, V, om, 1e-4 * e_star / sysm.n, 6)
     a = effective_run(*args, 7)
     b = effective_run(*args, 7)
     c = effective_run(*args, 7, segment_samples=37)

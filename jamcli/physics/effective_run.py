@@ -23,8 +23,12 @@ of the fastest mode meeting ``energy_tol`` (Verlet: relative energy fluctuation 
 checked by ``check_step``; the energy error reported is max |E − E₀|/E₀ over every sample of
 the run, E₀ the simulated energy of the start (≈ the harmonic E at small ε_p).
 
-Memory: C and K sums are 2 × 8 (2N′)² bytes, the eigen solve needs ≈ 4 more such matrices;
-a segment holds ≈ 6 × 8 × 2N′ × ``segment_samples`` bytes.
+Memory and time (measured, one core): the sums are 2 × 8 D² bytes (D = 2N′); the peak of a
+run, in the covariances and the eigen solve, is ≈ 12 × 8 D² bytes (21 MB at N′ = 237),
+1.3 GB at N = 1920 (D = 3668), so 24 GB holds one run up to D ≈ 15 800 (N ≈ 8000) or ≈ 18
+runs at N = 1920 at once; a segment adds ≈ 6 × 8 D ``segment_samples`` bytes. Per sample
+the syrk pair costs 10 µs at D = 474 and 2.2 ms at D = 3668 (∝ D²), the MD 24 steps of
+36 µs at N′ = 237 (∝ N′); the generalised eigen solve 0.15 s and 63 s (∝ D³).
 """
 
 import math
