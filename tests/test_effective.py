@@ -8,8 +8,7 @@ effective modes from the harmonic ones is the finite-run averaging error whose l
 import numpy as np
 import pytest
 
-from jamcli.physics.effective import (Moments, effective_modes, mean_shift, overlaps,
-                                      thermal_start)
+from jamcli.physics.effective import Moments, effective_modes, mean_shift, overlaps, thermal_start
 
 
 def _harmonic_system(nb, rng, omega_range=(0.5, 3.0)):
