@@ -18,8 +18,8 @@ import math
 
 import click
 import numpy as np
-
 from fig3_groups import load_groups
+
 from jamcli.physics.statistics import (
     ensemble_mean,
     fit_delta_scaling,

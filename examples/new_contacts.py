@@ -16,9 +16,9 @@ one of the original contacts opens (forming ignored). It prints the pair, its ga
 
 import click
 import numpy as np
-
 from fig3_groups import load_groups
-from jamcli.store import open_store
+
+from jamcli.store import open_store, seeds_of
 
 
 @click.group()
@@ -86,7 +86,7 @@ def _first_change(pos, L, diam, e, active, sign, which, hi):
 @click.option("--mode", "mode", type=int, default=None, help="Mode k, 1-based (default: first).")
 def check(modes_store, deltac_store, packing, mode):
     """Brute-force check of one new-contact-first mode."""
-    gm, _ = open_store(modes_store, "modes")
+    gm, mm = open_store(modes_store, "modes")
     gd, _ = open_store(deltac_store, "deltac")
     ev = gd["event"][...]
     ks = gd["mode"][...]
@@ -107,7 +107,7 @@ def check(modes_store, deltac_store, packing, mode):
     bb_pos = _first_change(pos, L, diam, e, active, 1, "break", 2.0 * d_break)
     bb_neg = _first_change(pos, L, diam, e, active, -1, "break", 2.0 * d_break)
     bb = min(bb_pos, bb_neg, key=lambda t: t[0])
-    click.echo(f"packing {m} (seed of the store's packing {m}), mode k = {int(ks[kk])}, side "
+    click.echo(f"packing {m} (seed {int(seeds_of(gm, mm)[m])}), mode k = {int(ks[kk])}, side "
                f"{sign:+d}, N = {gm['positions'].shape[1]}, ω_k = {float(gm['omega'][m, kk]):.6g}")
     click.echo(f"  jamcli: new contact {pair} forms at δ_form = {d_form:.15e} σ; first contact "
                f"breaks at δ_break = {d_break:.15e} σ (ratio {d_break / d_form:.4g})")

@@ -270,3 +270,153 @@ def critical_amplitudes(pos, L, diam, vectors, omega=None, rattler=None, max_rea
     return dict(delta_break=d_b, delta_form=d_f, delta_c=delta_c, event=event, pair=pair,
                 sign=sign, energy_c=energy, break_pair=bpair, form_pair=fpair, reach=reach,
                 n_contacts=int(use_c.sum()))
+
+
+# --------------------------------------------------------------------------------------------
+# Second order: the path leaves the straight line R⁰ + δ ê_k cos ω_k t
+# --------------------------------------------------------------------------------------------
+#
+# With u = R − R⁰ and unit masses, ü = −H u + ½ D²F[u, u] + O(u³), where D²F[e, e] =
+# d²F(R⁰ + h e)/dh² at h = 0 (the force's curvature along e; it comes from the rotation of the
+# contact normals, and for springs from nothing else). Starting at rest from u(0) = δ ê_k:
+#
+#   u(t) = δ ê_k cos ω t + δ² w(t) + O(δ³),   ẅ + H w = g (1 + cos 2ωt),  g = ¼ D²F[ê_k, ê_k],
+#   w(t) = Σ_j ê_j (ê_j · g) [ (1 − cos ω_j t)/ω_j² + (cos 2ωt − cos ω_j t)/(ω_j² − 4ω²) ],
+#
+# w(0) = ẇ(0) = 0. A pair's squared separation along this path is, to second order in δ,
+#   |R_ij(t)|² − σ² = c + 2δ b cos ωt + δ² (a cos² ωt + 2 R⁰_ij · w_ij(t)),
+# so δ_c^(2) = min over pairs and t ∈ [0, n_b T_k] of the smallest positive root of that
+# quadratic in δ (at t = 0 it is exactly the straight-line δ_c of Eq. 3). The first-order
+# miss of δ_c^a/δ_c − 1 is O(δ_c ‖g‖/ω²); what is left after this correction is O(δ_c²).
+
+
+def force_curvature(pos, L, diam, e, pairs):
+    """D²F[e, e] = d²F(R⁰ + h e)/dh² at h = 0, (N, 2) [ε/σ], for one-sided springs.
+
+    pos (N, 2) [σ]; e (N, 2) a displacement direction (zero on rattlers); pairs (P, 4) contact
+    entries (i, j, sx, sy) as from ``neighbors.build_pairs`` (only overlapping pairs of moving
+    disks contribute: pass the backbone contacts). For a pair with r = R_j − R_i, s = |r|,
+    w = e_j − e_i, p = r̂·w and ψ(s) = V′(s)/s: the force on j is −ψ r, and
+      d²(ψ r)/dh² = (ψ″ p² + ψ′ (|w|² − p²)/s) r + 2 ψ′ p w,
+    with V′ = −(1 − s/σ)/σ, V″ = 1/σ², V‴ = 0 (spring), ψ′ = V″/s − V′/s²,
+    ψ″ = −2V″/s² + 2V′/s³.
+    """
+    i, j = pairs[:, 0], pairs[:, 1]
+    r = pos[j] - pos[i] + pairs[:, 2:4] * L
+    sig = 0.5 * (diam[i] + diam[j])
+    s = np.hypot(r[:, 0], r[:, 1])
+    w = e[j] - e[i]
+    p = (r * w).sum(1) / s
+    v1 = -(1.0 - s / sig) / sig
+    v2 = 1.0 / sig**2
+    d1 = v2 / s - v1 / s**2
+    d2 = -2.0 * v2 / s**2 + 2.0 * v1 / s**3
+    D2 = (d2 * p**2 + d1 * ((w * w).sum(1) - p**2) / s)[:, None] * r + (2.0 * d1 * p)[:, None] * w
+    q = np.zeros_like(pos)
+    np.add.at(q, j, -D2)
+    np.add.at(q, i, D2)
+    return q
+
+
+def second_order_weights(omega_j, omega_k, t):
+    """(J, T) time factors of w(t): (1 − cos ω_j t)/ω_j² + (cos 2ω_k t − cos ω_j t)/(ω_j² − 4ω_k²),
+    written without cancellation (exact limit at ω_j = 2ω_k). omega_j (J,), t (T,)."""
+    wj = np.asarray(omega_j, float)[:, None]
+    t = np.asarray(t, float)[None, :]
+    first = 2.0 * np.sin(0.5 * wj * t) ** 2 / wj**2
+    S, D = wj + 2.0 * omega_k, wj - 2.0 * omega_k
+    second = (t / S) * np.sin(0.5 * S * t) * np.sinc(D * t / (2.0 * np.pi))
+    return first + second
+
+
+def second_order_projection(pos, L, diam, vectors, k, pairs):
+    """(P, J) coefficients C and the forcing g (N, 2) [1/(σ τ²), τ = σ√(m/ε)] of mode index
+    k (0-based into ``vectors``), such that R⁰_ij · w_ij(t) = C @ ``second_order_weights``(ω,
+    ω_k, t) on each pair entry of ``pairs`` (P, 4): C_pj = (R⁰_p · ê_j^p)(ê_j · g).
+
+    vectors (J, N, 2) all unit eigenvectors of the packing (rattlers zero). The forcing
+    g = ¼ D²F[ê_k, ê_k] uses the backbone contacts of R⁰ (one-sided springs); R⁰ must be
+    force-balanced.
+    """
+    active = np.any(vectors != 0.0, axis=(0, 2))
+    cp = build_pairs(pos, diam, L, 1e-9)
+    _, _, cc = pair_geometry(pos, L, diam, cp)
+    cp = cp[(cc < 0.0) & active[cp[:, 0]] & active[cp[:, 1]] & (cp[:, 0] != cp[:, 1])]
+    g = 0.25 * force_curvature(pos, L, diam, vectors[k], cp)
+    gj = np.einsum("jnd,nd->j", vectors, g)                       # (J,)
+    r0 = pos[pairs[:, 1]] - pos[pairs[:, 0]] + pairs[:, 2:4] * L  # (P, 2)
+    ej = vectors[:, pairs[:, 1]] - vectors[:, pairs[:, 0]]        # (J, P, 2)
+    return np.einsum("jpd,pd->pj", ej, r0) * gj[None, :], g
+
+
+def second_order_path(pos, L, diam, vectors, omega, k, pairs, t):
+    """R⁰_ij · w_ij(t) (P, T), dimensionless (w in 1/σ; δ² R⁰·w in σ²), on the pair entries
+    ``pairs`` at times t (T,) [σ√(m/ε)], and g (N, 2); see ``second_order_projection``."""
+    C, g = second_order_projection(pos, L, diam, vectors, k, pairs)
+    return C @ second_order_weights(omega, omega[k], t), g
+
+
+def _positive_root(A, B, c):
+    """Smallest positive root of A δ² + 2B δ + c = 0, elementwise (inf if none):
+    |c|/q with q = B + √D for c < 0 (contact), q = √D − B for c ≥ 0 (gap), D = B² − A c."""
+    D = B * B - A * c
+    sq = np.sqrt(np.maximum(D, 0.0))
+    q = np.where(c < 0.0, B + sq, sq - B)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where((D >= 0.0) & (q > 0.0), np.abs(c) / q, np.inf)
+
+
+def second_order_delta_c(pos, L, diam, vectors, omega, k, n_b=2.0, window=1.25,
+                         samples_per_period=32):
+    """δ_c^(2)(k) [σ]: the smallest δ at which some pair touches or opens within n_b periods on
+    the second-order path (see the block comment above), against the straight-line δ_c.
+
+    pos, L, diam: an MS spring packing; vectors (J, N, 2), omega (J,): all its modes; k the
+    0-based mode index. Candidate pairs: contacts and gaps whose straight-line event lies
+    within ``window`` × δ_c (the correction is a few percent at most). Time grid: ≥
+    ``samples_per_period`` samples per period of the fastest mode, the minimum over t refined
+    by golden-section search around the best sample. Returns dict(delta_c2, delta_c1, pair
+    (i, j), t_event [periods], candidates, at_window (True if the winner's straight-line
+    event sits beyond window/1.1 of δ_c: widen ``window``)).
+    """
+    pos = np.ascontiguousarray(pos, float)
+    e = vectors[k]
+    active = np.any(vectors != 0.0, axis=(0, 2))
+    res = critical_amplitudes(pos, L, diam, e[None], rattler=~active)
+    d1 = float(res["delta_c"][0])
+    reach = _SQRT2 * window * d1 * (1.0 + 1e-9) + 1e-12
+    pairs = build_pairs(pos, diam, L, reach)
+    pairs = pairs[active[pairs[:, 0]] & active[pairs[:, 1]] & (pairs[:, 0] != pairs[:, 1])]
+    _, _, c = pair_geometry(pos, L, diam, pairs)
+    r0 = pos[pairs[:, 1]] - pos[pairs[:, 0]] + pairs[:, 2:4] * L
+    ew = e[pairs[:, 1]] - e[pairs[:, 0]]
+    a = (ew * ew).sum(1)
+    b = (ew * r0).sum(1)
+    lin = np.minimum(_positive_root(a, b, c), _positive_root(a, -b, c))
+    cand = lin <= window * d1
+    pairs, c, a, b, lin = pairs[cand], c[cand], a[cand], b[cand], lin[cand]
+    wk = float(omega[k])
+    T = 2.0 * np.pi / wk
+    nt = int(np.ceil(n_b * samples_per_period * max(1.0, float(np.max(omega)) / wk))) + 1
+    t = np.linspace(0.0, n_b * T, nt)
+
+    C, _ = second_order_projection(pos, L, diam, vectors, k, pairs)
+
+    def roots(tt):
+        rw = C @ second_order_weights(omega, wk, tt)
+        cs = np.cos(wk * tt)[None, :]
+        return _positive_root(a[:, None] * cs**2 + 2.0 * rw, b[:, None] * cs, c[:, None])
+
+    R = roots(t)
+    p, it = np.unravel_index(np.argmin(R), R.shape)
+    lo, hi = t[max(it - 1, 0)], t[min(it + 1, nt - 1)]
+    g = 0.5 * (np.sqrt(5.0) - 1.0)
+    for _ in range(40):  # golden section on the winning pair's root in t
+        x1, x2 = hi - g * (hi - lo), lo + g * (hi - lo)
+        r = roots(np.array([x1, x2]))[p]
+        lo, hi = (lo, x2) if r[0] <= r[1] else (x1, hi)
+    tb = 0.5 * (lo + hi)
+    best = min(float(R[p, it]), float(roots(np.array([tb]))[p, 0]))
+    return dict(delta_c2=best, delta_c1=d1, pair=(int(pairs[p, 0]), int(pairs[p, 1])),
+                t_event=(tb if best < R[p, it] else t[it]) / T, candidates=int(cand.sum()),
+                at_window=bool(lin[p] > window * d1 / 1.1))
