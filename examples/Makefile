@@ -3,8 +3,10 @@
 # Stores are targets: `make -j2` runs independent packings in parallel and a rerun redoes only what changed (a scene file is a prerequisite).
 #
 #   make -C examples            all figures at the small sizes (≈ 1 h on 2 cores)
-#   make -C examples SIZE=paper the paper's sizes (N up to 1920, larger ensembles: days)
+#   make -C examples SIZE=paper the paper's sizes (N up to 1920; ≈ 10 h on 2 quiet cores)
 #   make -C examples fig1b fig1c fig2 fig3
+#   make -C examples SIZE=paper fig3-data convention onset new-contacts smooth
+#                               the tables of docs/reproduction.md (docs/data/*.csv)
 #
 JAMCLI ?= $(abspath ../.venv/bin/jamcli)
 CONFIGS := $(abspath ../configs)
@@ -12,25 +14,38 @@ OUT ?= out
 SIZE ?= small
 
 ifeq ($(SIZE),paper)
+  # Fig. 3a: N = 60, 240, 1920 × Δφ = 1e-2, 1e-4, 1e-7 (≥ 10 packings); the inset all six Δφ.
+  # Packings per N (what docs/reproduction.md ran on the shared 2-core machine: PACKINGS_1920 = 5
+  # at 1e-7, 1e-4, 1e-2 and 4 at the other Δφ; give more where the machine allows).
   NS := 60 120 240 480 960 1920
   DPHIS := 1e-7 1e-6 1e-5 1e-4 1e-3 1e-2
-  PACKINGS := 100
+  PACKINGS := 10
+  PACKINGS_60 := 100
+  PACKINGS_240 := 12
+  PACKINGS_480 := 5
+  PACKINGS_960 := 4
+  PACKINGS_1920 := 5
   NLONG := 10000
+  FIG2C_NS := 1 100 1000 10000
   FIG2C_MODES := all
 else
   NS := 30 60 120 240
   DPHIS := 1e-7 1e-5 1e-3 1e-2
   PACKINGS := 6
   NLONG := 1000
+  FIG2C_NS := 1 100 1000
   FIG2C_MODES := [2,10,20,30,40,50,60,70,80,90,100]
 endif
+PACKINGS_OF = $(or $(PACKINGS_$(1)),$(PACKINGS))
+PY := $(abspath ../.venv/bin/python)
+DOCDATA ?= $(abspath ../docs/data)
 
 # stems are N_DPHI, e.g. 60_1e-5
 N_of = $(word 1,$(subst _, ,$(1)))
 D_of = $(word 2,$(subst _, ,$(1)))
 RUN = $(JAMCLI)
 
-.PHONY: all fig1b fig1c fig2 fig3 clean
+.PHONY: all fig1b fig1c fig2 fig3 fig3-data convention onset new-contacts smooth clean
 .SECONDARY:
 
 all: fig1b fig1c fig2 fig3
@@ -68,17 +83,17 @@ $(OUT)/fig2/c-n%.zarr: $(OUT)/fig2/perturb.zarr
 	  --set perturb.bisect=false --set perturb.oscillations=$* --set "perturb.modes=$(FIG2C_MODES)" \
 	  --set "perturb.delta={offset: [1e-10, 3e-10, 1e-9, 3e-9, 1e-8, 3e-8, 1e-7, 3e-7, 1e-6, 3e-6, 1e-5, 3e-5, 1e-4]}" \
 	  -q -o $@ --force
-FIG2C := $(OUT)/fig2/c-n1.zarr $(OUT)/fig2/c-n100.zarr $(OUT)/fig2/c-n$(NLONG).zarr
+FIG2C := $(foreach n,$(FIG2C_NS),$(OUT)/fig2/c-n$(n).zarr)
 fig2: $(OUT)/fig2/a.zarr $(FIG2C)
 	$(RUN) plot $(OUT)/fig2/a.zarr -o $(OUT)/fig2a.png
 	$(RUN) plot $(OUT)/fig2/perturb.zarr -o $(OUT)/fig2b.png
-	$(abspath ../.venv/bin/python) delta_star.py $(FIG2C) --png $(OUT)/fig2c.png | tee $(OUT)/fig2/delta_star.txt
+	$(PY) delta_star.py $(FIG2C) --png $(OUT)/fig2c.png --csv $(OUT)/fig2/fig2c.csv | tee $(OUT)/fig2/delta_star.txt
 
 # ---- Fig. 3: δ_c statistics over N and Δφ ------------------------------------------------
 $(OUT)/fig3/pack_%.zarr: $(CONFIGS)/fig3.yaml
 	@mkdir -p $(OUT)/fig3
 	$(RUN) pack -c $< --set pack.N=$(call N_of,$*) --set pack.dphi=$(call D_of,$*) \
-	  --set pack.packings=$(PACKINGS) -q -o $@ --force
+	  --set pack.packings=$(call PACKINGS_OF,$(call N_of,$*)) -q -o $@ --force
 $(OUT)/fig3/modes_%.zarr: $(OUT)/fig3/pack_%.zarr
 	$(RUN) modes $< -q -o $@ --force
 $(OUT)/fig3/deltac_%.zarr: $(OUT)/fig3/modes_%.zarr
@@ -89,6 +104,53 @@ $(OUT)/fig3/scaling.zarr: $(DELTAC)
 fig3: $(OUT)/fig3/scaling.zarr
 	$(RUN) plot $(DELTAC) -o $(OUT)/fig3a.png
 	$(RUN) plot $< -o $(OUT)/fig3b.png
+
+# ---- Tables of docs/reproduction.md ------------------------------------------------------
+# One row per (N, Δφ) group; the λ/β convention test; the onset δ_c^a against δ_c and δ_c^(2)
+# (bisection, rtol 1e-6, packing 0, at Δφ = 1e-7 … 1e-2 for N = 60 and every 4th mode at 240);
+# new contacts first; the smooth nonlinearity of each potential below δ_c.
+fig3-data: $(DELTAC)
+	@mkdir -p $(DOCDATA)
+	$(PY) fig3_groups.py $^ --csv $(DOCDATA)/fig3_groups.csv
+convention: $(DELTAC)
+	$(PY) convention.py $^ --nmin 60 --nmax 1920 --json $(OUT)/fig3/convention.json
+new-contacts: $(DELTAC)
+	$(PY) new_contacts.py fractions $^
+	$(PY) new_contacts.py check $(OUT)/fig3/modes_$(lastword $(NS))_1e-2.zarr \
+	  $(OUT)/fig3/deltac_$(lastword $(NS))_1e-2.zarr
+
+ONSET_CELLS := $(foreach D,$(DPHIS),60_$(D)) $(foreach D,1e-7 1e-4 1e-2,240_$(D))
+MODES240 := [$(shell seq -s, 1 4 440)]
+$(OUT)/onset/dca_%.zarr: $(OUT)/fig3/deltac_%.zarr
+	@mkdir -p $(OUT)/onset
+	$(RUN) perturb $(OUT)/fig3/modes_$*.zarr --deltac $< --set perturb.packings=[0] \
+	  --set perturb.modes=$(if $(filter 240_%,$*),$(MODES240),all) --set perturb.bisect=true \
+	  --set perturb.bisect_rtol=1e-6 --set "perturb.delta={ratio: [0.5]}" \
+	  --set perturb.oscillations=1 -q -o $@ --force
+onset: $(foreach c,$(ONSET_CELLS),$(OUT)/onset/dca_$(c).zarr)
+	@mkdir -p $(DOCDATA)
+	$(PY) onset.py $^ --second-order --csv $(DOCDATA)/onset.csv
+
+# Hertz and repulsive LJ beside the spring: ⟨δ_c⟩ against N at Δφ = 1e-2, 1e-5, and A_k^k
+# below δ_c (δ/δ_c = 0.5, 0.1, 0.01; n = 100; N = 60, packing 0, every mode).
+POTS := spring hertz rlj
+POT_NS := 60 240
+$(OUT)/pot/pack_%.zarr: $(CONFIGS)/fig3.yaml
+	@mkdir -p $(OUT)/pot
+	$(RUN) pack -c $< --set pack.potential=$(word 1,$(subst _, ,$*)) \
+	  --set pack.N=$(word 2,$(subst _, ,$*)) --set pack.dphi=$(word 3,$(subst _, ,$*)) \
+	  --set pack.packings=$(if $(filter %_60_%,$*),10,6) -q -o $@ --force
+$(OUT)/pot/modes_%.zarr: $(OUT)/pot/pack_%.zarr
+	$(RUN) modes $< -q -o $@ --force
+$(OUT)/pot/deltac_%.zarr: $(OUT)/pot/modes_%.zarr
+	$(RUN) deltac $< -q -o $@ --force
+$(OUT)/pot/smooth_%.zarr: $(OUT)/pot/deltac_%.zarr
+	$(RUN) perturb $(OUT)/pot/modes_$*.zarr --deltac $< --set perturb.packings=[0] \
+	  --set "perturb.delta={ratio: [0.5, 0.1, 0.01]}" --set perturb.oscillations=100 -q -o $@ --force
+POT_DELTAC := $(foreach P,$(POTS),$(foreach N,$(POT_NS),$(foreach D,1e-2 1e-5,$(OUT)/pot/deltac_$(P)_$(N)_$(D).zarr)))
+smooth: $(POT_DELTAC) $(foreach P,$(POTS),$(foreach D,1e-2 1e-5,$(OUT)/pot/smooth_$(P)_60_$(D).zarr))
+	$(PY) fig3_groups.py $(POT_DELTAC)
+	$(PY) smooth.py $(filter %.zarr,$(filter $(OUT)/pot/smooth_%,$^))
 
 clean:
 	rm -rf $(OUT)

@@ -1,8 +1,11 @@
 """Fig. 2c and its inset: ⟨A_k^k⟩ against δ − δ_c for several run lengths n, and δ* − δ_c
 (where ⟨A_k^k⟩ has decayed to 0.2) against n, with the fitted slope (the paper: −1).
 
-Usage: python delta_star.py C-N1.zarr C-N100.zarr … [--png FIG.png] [--level 0.2]
-Each store is a `perturb` store over the same modes with an offset grid (δ − δ_c [σ]).
+Usage: python delta_star.py C-N1.zarr C-N100.zarr … [--png FIG.png] [--level 0.2] [--csv F.csv]
+Each store is a `perturb` store over the same modes with an offset grid (δ − δ_c [σ]). The
+standard error of δ* − δ_c is a bootstrap over modes (modes resampled with replacement, 400
+times); the slope is fitted in logs weighted by those errors (its error: from those errors,
+not rescaled by the scatter).
 """
 
 import argparse
@@ -25,11 +28,23 @@ def delta_star(offsets, mean_a, level):
     return float(np.exp(x0 + (level - y0) * (x1 - x0) / (y1 - y0)))
 
 
+def bootstrap_se(offsets, A, level, reps=400, seed=0):
+    """Standard error of δ* − δ_c from resampling the modes (rows of A (K, D))."""
+    rng = np.random.default_rng(seed)
+    K = A.shape[0]
+    vals = [delta_star(offsets, np.nanmean(A[rng.integers(0, K, K)], axis=0), level)
+            for _ in range(reps)]
+    vals = np.asarray(vals)
+    vals = vals[np.isfinite(vals)]
+    return float(np.std(vals, ddof=1)) if vals.size > 1 else np.nan
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("stores", nargs="+")
     ap.add_argument("--level", type=float, default=0.2)
     ap.add_argument("--png")
+    ap.add_argument("--csv", help="write n,modes,delta_star_minus_delta_c,se here")
     a = ap.parse_args()
     rows, curves = [], []
     for path in a.stores:
@@ -41,16 +56,28 @@ def main():
         A = g["A"][0]  # (K, D), packing 0
         mean_a = np.nanmean(A, axis=0)
         ds = delta_star(off, mean_a, a.level)
-        rows.append((n, ds))
+        have = np.isfinite(A).all(axis=1)
+        se = bootstrap_se(off, A[have], a.level)
+        rows.append((n, ds, se, int(have.sum())))
         curves.append((n, off, A))
         print(f"n = {n:>6}: ⟨A_k^k⟩ = " + " ".join(f"{v:.3f}" for v in mean_a)
-              + f"   δ* − δ_c = {ds:.3e} σ")
+              + f"   δ* − δ_c = {ds:.3e} ± {se:.1e} σ ({int(have.sum())} modes)")
     n = np.array([r[0] for r in rows], float)
     ds = np.array([r[1] for r in rows])
+    se = np.array([r[2] for r in rows])
     ok = np.isfinite(ds)
     if ok.sum() >= 2:
-        slope, icpt = np.polyfit(np.log(n[ok]), np.log(ds[ok]), 1)
-        print(f"fit δ* − δ_c ∝ n^s: s = {slope:.3f} (paper: −1), from {ok.sum()} run lengths")
+        w = np.where(np.isfinite(se) & (se > 0), ds / np.where(se > 0, se, 1), 1.0)
+        (slope, icpt), cov = np.polyfit(np.log(n[ok]), np.log(ds[ok]), 1, w=w[ok],
+                                        cov="unscaled")
+        print(f"fit δ* − δ_c ∝ n^s: s = {slope:.3f} ± {np.sqrt(cov[0, 0]):.3f} (paper: −1), "
+              f"from {ok.sum()} run lengths")
+    if a.csv:
+        with open(a.csv, "w") as fh:
+            fh.write("n,modes,delta_star_minus_delta_c,se\n")
+            for r in rows:
+                fh.write(f"{r[0]},{r[3]},{r[1]:.6e},{r[2]:.3e}\n")
+        print(f"table → {a.csv}")
     if a.png:
         from jamcli import plots
 

@@ -99,13 +99,15 @@ def main(stores, csv_path, second_order):
             pres = gm["present"][m]
             x = explain(pos, L, diam, gm["vectors"][m][pres], gm["omega"][m][pres],
                         worst["kk"], worst["pair"], worst["delta_ca"], worst["delta_c"], n_b)
-            click.echo(f"  worst mode {worst['mode']} (packing {m}): δ_c = {worst['delta_c']:.5e} σ, "
-                       f"δ_c^a = {worst['delta_ca']:.5e} σ (miss {worst['miss']:+.2e}), δ_c^(2) = "
-                       f"{worst['delta_c2']:.5e} σ (miss {worst['miss2']:+.2e}); pair "
-                       f"{worst['pair']}: overlap {x['overlap']:.4e} σ; at δ_c^a the straight line "
-                       f"closes it by {x['straight_at_dca']:.4e} σ (short by {x['shortfall']:.3e} σ); "
-                       f"the second-order path adds {x['second_order_max']:+.3e} σ at t = "
-                       f"{x['t_peak']:.2f} periods")
+            w_ = worst
+            click.echo(
+                f"  worst mode {w_['mode']} (packing {m}): δ_c = {w_['delta_c']:.5e} σ, "
+                f"δ_c^a = {w_['delta_ca']:.5e} σ (miss {w_['miss']:+.2e}), δ_c^(2) = "
+                f"{w_['delta_c2']:.5e} σ (miss {w_['miss2']:+.2e}); pair {w_['pair']}: "
+                f"overlap {x['overlap']:.4e} σ; at δ_c^a the straight line closes it by "
+                f"{x['straight_at_dca']:.4e} σ (short by {x['shortfall']:.3e} σ); the "
+                f"second-order path adds {x['second_order_max']:+.3e} σ at t = "
+                f"{x['t_peak']:.2f} periods")
     if csv_path and rows:
         cols = [c for c in ("N", "dphi", "packing", "mode", "n_b", "rtol", "delta_c", "delta_ca",
                             "miss", "delta_c2", "miss2", "t_event") if c in rows[0]]
