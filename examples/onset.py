@@ -60,7 +60,8 @@ def explain(pos, L, diam, V, w, k, pair, d_ca, d_c, n_b):
 @click.argument("stores", nargs=-1, required=True, type=click.Path(exists=True))
 @click.option("--csv", "csv_path", type=click.Path(), help="One row per mode here.")
 @click.option("--second-order", is_flag=True, help="Also compare with δ_c^(2) (spring).")
-def main(stores, csv_path, second_order):
+@click.option("--png", type=click.Path(), help="|δ_c^a/δ_c − 1| against δ_c, per (N, Δφ).")
+def main(stores, csv_path, second_order, png):
     rows = []
     for path in stores:
         gp, meta = open_store(path, "perturb")
@@ -108,6 +109,8 @@ def main(stores, csv_path, second_order):
                 f"{x['straight_at_dca']:.4e} σ (short by {x['shortfall']:.3e} σ); the "
                 f"second-order path adds {x['second_order_max']:+.3e} σ at t = "
                 f"{x['t_peak']:.2f} periods")
+    if png and rows:
+        _figure(rows, second_order, png)
     if csv_path and rows:
         cols = [c for c in ("N", "dphi", "packing", "mode", "n_b", "rtol", "delta_c", "delta_ca",
                             "miss", "delta_c2", "miss2", "t_event") if c in rows[0]]
@@ -118,6 +121,31 @@ def main(stores, csv_path, second_order):
                 wr.writerow({c: (f"{r[c]:.6e}" if isinstance(r[c], float) else r[c])
                              for c in cols})
         click.echo(f"{len(rows)} modes → {csv_path}")
+
+
+def _figure(rows, second_order, png):
+    from jamcli import plots
+
+    fig = plots._figure(10.0 if second_order else 5.4, 4.2)
+    axes = np.atleast_1d(fig.subplots(1, 2 if second_order else 1, sharey=True))
+    groups = sorted({(r["N"], r["dphi"]) for r in rows})
+    marks = "os^Dvx+<>"
+    for gi, (N, dp) in enumerate(groups):
+        sel = [r for r in rows if (r["N"], r["dphi"]) == (N, dp)]
+        x = np.array([r["delta_c"] for r in sel])
+        for ax, key in zip(axes, ("miss", "miss2")):
+            y = np.abs([r[key] for r in sel])
+            ax.loglog(x, np.maximum(y, 1e-8), marks[gi % len(marks)], ms=3, mfc="none",
+                      label=f"N = {N}, Δφ = {dp:.0e}")
+    for ax, t in zip(axes, (r"straight line: $|\delta_c^a/\delta_c - 1|$",
+                            r"second order: $|\delta_c^a/\delta_c^{(2)} - 1|$")):
+        ax.axhline(1e-3, color="k", lw=1, ls="--")
+        ax.set_xlabel(r"$\delta_c$ [$\sigma$]")
+        ax.set_title(t, fontsize=9)
+    axes[0].set_ylabel("relative miss (floored at 1e-8)")
+    axes[0].legend(fontsize=6, ncol=2)
+    plots.save(fig, png)
+    click.echo(f"figure → {png}")
 
 
 def _summary(rows, N, dphi, n_b, rtol, second_order):
