@@ -60,7 +60,8 @@ def _state(pos, L, diam, e, active, delta):
 def _first_change(pos, L, diam, e, active, sign, which, hi):
     """Smallest δ > 0 (on side ``sign``) where the contact set changes: ``which`` = 'any'
     (a contact breaks or a new one forms) or 'break' (one of the R⁰ contacts opens).
-    Returns (δ, pair (i, j), gap of that pair at R⁰)."""
+    Returns (δ, pair (i, j), gap of that pair at R⁰); (inf, None, NaN) if nothing changes
+    up to ``hi``."""
     g0, pairs = _state(pos, L, diam, e, active, 0.0)
     c0 = g0 < 0
 
@@ -70,7 +71,9 @@ def _first_change(pos, L, diam, e, active, sign, which, hi):
         return (c != c0) if which == "any" else (c0 & ~c)
 
     grid = np.geomspace(hi * 1e-4, hi, 400)
-    k = next(n for n, d in enumerate(grid) if changed(d).any())
+    k = next((n for n, d in enumerate(grid) if changed(d).any()), None)
+    if k is None:  # nothing changes on this side up to hi
+        return np.inf, None, np.nan
     lo, up = (grid[k - 1] if k else 0.0), grid[k]
     while up - lo > 1e-15 * up:
         mid = 0.5 * (lo + up)
