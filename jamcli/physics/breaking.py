@@ -402,8 +402,11 @@ def second_order_delta_c(pos, L, diam, vectors, omega, k, n_b=2.0, window=1.25,
 
     C, _ = second_order_projection(pos, L, diam, vectors, k, pairs)
 
+    step = max(1, (1 << 22) // max(len(omega), 1))  # time chunks: (J, chunk) ≤ 4M doubles
+
     def roots(tt):
-        rw = C @ second_order_weights(omega, wk, tt)
+        rw = np.concatenate([C @ second_order_weights(omega, wk, tt[i:i + step])
+                             for i in range(0, len(tt), step)], axis=1)
         cs = np.cos(wk * tt)[None, :]
         return _positive_root(a[:, None] * cs**2 + 2.0 * rw, b[:, None] * cs, c[:, None])
 
