@@ -148,13 +148,36 @@ def report(res):
     return "\n".join(lines)
 
 
+def _figures(groups, res, prefix):
+    """Figs. 3a and 3b (inset and E*) with δ′ = δ_c/√N′ and E*/N′ (reading P)."""
+    from jamcli import plots
+
+    dist = [dict(N=k[1], dphi=k[2], delta_c=reading(g, "P")[0]) for k, g in groups.items()
+            if k[1] in (60, 240, 1920) and k[2] in (1e-2, 1e-4, 1e-7)]
+    fig = plots.deltac_distribution_figure(
+        dist, title=r"reading P: $\delta' = \delta_c/\sqrt{N'}$ (per-particle amplitude)")
+    plots.save(fig, f"{prefix}-a.png")
+    means = [dict(N=q["N"], dphi=q["dphi"], delta_c_mean=q["mean"], delta_c_err=q["se"],
+                  E_star=q["E"], E_star_err=q["Ese"]) for q in res["P"]["groups"]]
+    fig = plots.deltac_scaling_figure(
+        means, title=r"reading P: $\delta' = \delta_c/\sqrt{N'}$, $E^*/N'$ per particle")
+    plots.save(fig, f"{prefix}-b.png")
+    click.echo(f"figures → {prefix}-a.png, {prefix}-b.png")
+
+
 @click.command(help=__doc__.split("\n\n")[0])
 @click.argument("stores", nargs=-1, required=True, type=click.Path(exists=True))
 @click.option("--nmin", default=60, show_default=True, help="Smallest N fitted.")
 @click.option("--nmax", default=1920, show_default=True, help="Largest N fitted.")
 @click.option("--json", "json_path", type=click.Path(), help="Also write the numbers as JSON.")
-def main(stores, nmin, nmax, json_path):
-    res = analyse(load_groups(stores), nmin, nmax)
+@click.option("--png-prefix", type=click.Path(),
+              help="Draw Fig. 3a (groups at N = 60, 240, 1920 × Δφ = 1e-2, 1e-4, 1e-7) and "
+                   "3b in reading P: PREFIX-a.png, PREFIX-b.png.")
+def main(stores, nmin, nmax, json_path, png_prefix):
+    groups = load_groups(stores)
+    res = analyse(groups, nmin, nmax)
+    if png_prefix:
+        _figures(groups, res, png_prefix)
     click.echo(report(res))
     if json_path:
         with open(json_path, "w") as fh:
