@@ -8,8 +8,9 @@ Usage:
 their fraction, with a binomial-over-packings standard error (the fraction per packing, its
 spread over packings / √M). `check` takes one such mode (the first in the store, or the one
 given) and redoes it without jamcli's root formula: every pair of backbone disks (minimum
-image, all N′(N′−1)/2 pairs, long double), the contact set scanned along the event's side on a
-geometric grid of δ and the first change bisected to 1e-15; separately the first δ at which
+image, every pair that can change before 2 δ_break, found among all N′(N′−1)/2 pairs; long
+double), the contact set scanned along the event's side on a geometric grid of δ and the first
+change bisected to 1e-15; separately the first δ at which
 one of the original contacts opens (forming ignored). It prints the pair, its gap at R⁰,
 δ_form and δ_break from both, and their relative differences.
 """
@@ -44,30 +45,42 @@ def fractions(stores):
                    f"{int((per > 0).sum()):>11} of {per.size}")
 
 
-def _state(pos, L, diam, e, active, delta):
-    """(gaps (P,), pair index (P, 2)) for all backbone pairs at R⁰ + δ e, minimum image,
-    long double: gap = |R_ij| − σ_ij [σ]."""
+def _pairs_within(pos, L, active, diam, reach):
+    """All backbone pairs (minimum image) whose gap at R⁰ is below ``reach`` [σ], (P, 2): since
+    |e_j − e_i| ≤ √2 for unit ê, no other pair can touch or open before δ = reach/√2."""
     idx = np.flatnonzero(active)
-    p = pos[idx].astype(np.longdouble) + np.longdouble(delta) * e[idx].astype(np.longdouble)
-    i, j = np.triu_indices(idx.size, 1)
-    d = p[j] - p[i]
-    Ll = np.longdouble(L)
-    d -= np.round(d / Ll) * Ll
-    s = (diam[idx][i].astype(np.longdouble) + diam[idx][j].astype(np.longdouble)) / 2
-    return np.sqrt((d * d).sum(axis=1)) - s, np.column_stack([idx[i], idx[j]])
+    out = []
+    for a in range(idx.size - 1):  # row by row: O(N′) memory
+        b = idx[a + 1:]
+        d = pos[b] - pos[idx[a]]
+        d -= np.round(d / L) * L
+        gap = np.hypot(d[:, 0], d[:, 1]) - 0.5 * (diam[idx[a]] + diam[b])
+        out.extend((idx[a], j) for j in b[np.abs(gap) < reach])
+    return np.array(out, dtype=np.int64).reshape(-1, 2)
+
+
+def _state(pos, L, diam, e, pairs, delta):
+    """Gaps |R_ij| − σ_ij [σ] (P,) of ``pairs`` at R⁰ + δ e, minimum image, long double."""
+    i, j = pairs[:, 0], pairs[:, 1]
+    ld = np.longdouble
+    d = (pos[j].astype(ld) - pos[i].astype(ld)) + ld(delta) * (e[j].astype(ld) - e[i].astype(ld))
+    d -= np.round(d / ld(L)) * ld(L)
+    s = (diam[i].astype(ld) + diam[j].astype(ld)) / 2
+    return np.sqrt((d * d).sum(axis=1)) - s
 
 
 def _first_change(pos, L, diam, e, active, sign, which, hi):
     """Smallest δ > 0 (on side ``sign``) where the contact set changes: ``which`` = 'any'
     (a contact breaks or a new one forms) or 'break' (one of the R⁰ contacts opens).
-    Returns (δ, pair (i, j), gap of that pair at R⁰); (inf, None, NaN) if nothing changes
-    up to ``hi``."""
-    g0, pairs = _state(pos, L, diam, e, active, 0.0)
+    Every backbone pair that could change before ``hi`` is scanned (gap < √2 hi at R⁰, found
+    over all N′(N′−1)/2 pairs). Returns (δ, pair (i, j), gap of that pair at R⁰); (inf, None,
+    NaN) if nothing changes up to ``hi``."""
+    pairs = _pairs_within(pos, L, active, diam, np.sqrt(2.0) * hi * (1 + 1e-9) + 1e-12)
+    g0 = _state(pos, L, diam, e, pairs, 0.0)
     c0 = g0 < 0
 
     def changed(d):
-        g, _ = _state(pos, L, diam, sign * e, active, d)
-        c = g < 0
+        c = _state(pos, L, diam, sign * e, pairs, d) < 0
         return (c != c0) if which == "any" else (c0 & ~c)
 
     grid = np.geomspace(hi * 1e-4, hi, 400)
