@@ -18,6 +18,7 @@ import sys
 import click
 import numpy as np
 
+from jamcli.errors import UsageError
 from jamcli.physics.statistics import ensemble_mean, tail_slope
 from jamcli.store import check_disjoint_seeds, open_store, seeds_of
 
@@ -86,7 +87,10 @@ def group_row(key, grp):
 @click.argument("stores", nargs=-1, required=True, type=click.Path(exists=True))
 @click.option("--csv", "csv_path", type=click.Path(), help="Write the table here (else stdout).")
 def main(stores, csv_path):
-    groups = load_groups(stores)
+    try:
+        groups = load_groups(stores)
+    except UsageError as exc:
+        raise click.ClickException(str(exc)) from None
     rows = [group_row(k, g) for k, g in groups.items()]
     for k, g in groups.items():
         bad = int((~g["ok"]).sum())
