@@ -10,7 +10,8 @@ Readings (jamcli's ê_k is a unit vector over all 2N′ coordinates, the paper's
 Held against the paper's printed facts: the inset's guide slopes 1 and 0.5 (0.5 < λ < 1), Fig.
 3b's slope −1.7, the collapse of P(δ_c) in x = δ_c N/Δφ (the median of x independent of N), and
 the cutoff "nearly constant for δ_c/σ < Δφ/N" (the knee of P(x), where x P(x) peaks, at x ≈ 1).
-Fits are weighted least squares in logs with errors scaled by √χ²_red (`jamcli scaling`'s).
+Fits are weighted least squares in logs with errors scaled by √χ²_red (`jamcli scaling`'s),
+over the groups with at least 2 MS packings (--min-packings).
 """
 
 import json
@@ -61,8 +62,12 @@ def slope_over_N(N, y, yerr=None):
     return float(f["params"][1]), float(f["errors"][1])
 
 
-def analyse(groups, nmin, nmax):
-    keys = [k for k in groups if nmin <= k[1] <= nmax]
+def analyse(groups, nmin, nmax, min_packings=2):
+    """Fits per reading over the groups with nmin ≤ N ≤ nmax and ≥ ``min_packings`` MS
+    packings (a one-packing group has no standard error over packings: its error over
+    correlated modes would carry a false weight)."""
+    keys = [k for k in groups if nmin <= k[1] <= nmax
+            and int(np.isfinite(groups[k]["delta_c"]).any(axis=1).sum()) >= min_packings]
     out = {}
     for r in ("T", "P", "TE"):
         rows = []
@@ -169,13 +174,15 @@ def _figures(groups, res, prefix):
 @click.argument("stores", nargs=-1, required=True, type=click.Path(exists=True))
 @click.option("--nmin", default=60, show_default=True, help="Smallest N fitted.")
 @click.option("--nmax", default=1920, show_default=True, help="Largest N fitted.")
+@click.option("--min-packings", default=2, show_default=True,
+              help="Groups with fewer MS packings are left out of the fits.")
 @click.option("--json", "json_path", type=click.Path(), help="Also write the numbers as JSON.")
 @click.option("--png-prefix", type=click.Path(),
               help="Draw Fig. 3a (groups at N = 60, 240, 1920 × Δφ = 1e-2, 1e-4, 1e-7) and "
                    "3b in reading P: PREFIX-a.png, PREFIX-b.png.")
-def main(stores, nmin, nmax, json_path, png_prefix):
+def main(stores, nmin, nmax, min_packings, json_path, png_prefix):
     groups = load_groups(stores)
-    res = analyse(groups, nmin, nmax)
+    res = analyse(groups, nmin, nmax, min_packings)
     if png_prefix:
         _figures(groups, res, png_prefix)
     click.echo(report(res))
