@@ -104,6 +104,9 @@ SCHEMA = {
     "deltac": {
         "form": Key(True, "bool", "also find the first new contact (not only breaking ones)"),
         "bins": Key(24, "int", "log bins of P(δ_c)", lo=4, hi=1000),
+        "second_order": Key(False, "bool", "also δ_c^(2): the onset on the second-order path "
+                            "over 2 periods (springs; needs all modes; ~0.2 s per mode at "
+                            "N = 60)"),
         "workers": Key(0, "int", "worker processes (0: one per core)", lo=0, hi=1024),
     },
     "perturb": {

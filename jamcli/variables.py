@@ -44,6 +44,7 @@ VARIABLES = {
     "delta_break": ("amplitude along +-e_k at which an existing contact first breaks", SIGMA),
     "delta_form": ("amplitude along +-e_k at which a new contact first forms", SIGMA),
     "delta_c": ("critical amplitude delta_c: first change of the contact network", SIGMA),
+    "delta_c2": ("second-order onset delta_c^(2): first change on the curved path", SIGMA),
     "energy_c": ("mode energy E_c = omega_k^2 delta_c^2 / 2 at delta_c", EPS),
     "event": ("first event at delta_c: 0 a contact breaks, 1 one forms, -1 none", ONE),
     "sign": ("side of the first event: +1 along +e_k, -1 along -e_k, 0 none", ONE),

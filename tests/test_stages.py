@@ -248,3 +248,39 @@ def test_runner_skeleton_writes_resumes_and_keys_on_results(tmp_path):
         job.run()
     Cubes(config.load(None, ["pack.N=20", "pack.workers=1"]), tmp_path / "d.zarr").run()
     assert _cube.calls == 6  # another N: the checkpoint was discarded, every task ran again
+
+
+def test_deltac_second_order_only_when_asked(chain, tmp_path):
+    """``deltac.second_order`` stores δ_c^(2) equal to the physics function; without it no
+    array; refused (exit 2, one line) for a mode selection and for a non-spring potential."""
+    from jamcli.physics.breaking import second_order_delta_c
+
+    _, p, m, dc = chain
+    assert "delta_c2" not in open_store(dc, "deltac")[0]
+    r = cli("deltac", m, "--set", "deltac.second_order=true", "-o", tmp_path / "d2.zarr")
+    assert r.exit_code == 0, r.output
+    assert "|δ_c^(2)/δ_c − 1| median" in r.output
+    g, _ = open_store(m)
+    gd, meta = open_store(tmp_path / "d2.zarr", "deltac")
+    np.testing.assert_array_equal(gd["delta_c"][...], open_store(dc)[0]["delta_c"][...])
+    k = int(g["n_modes"][0])
+    vec, om = g["vectors"][0][:k], g["omega"][0][:k]
+    for j in (0, k // 2, k - 1):
+        ref = second_order_delta_c(g["positions"][0], float(g["box"][0]), g["diameters"][0],
+                                   vec, om, j)["delta_c2"]
+        assert gd["delta_c2"][0, j] == ref
+    rel = np.abs(gd["delta_c2"][0, :k] / gd["delta_c"][0, :k] - 1)
+    assert meta["metrics"]["delta_c2_shift_max"] == pytest.approx(rel.max())
+    r = cli("modes", p, "--set", "modes.select=1-3", "-o", tmp_path / "m3.zarr")
+    assert r.exit_code == 0, r.output
+    r = cli("deltac", tmp_path / "m3.zarr", "--set", "deltac.second_order=true",
+            "-o", tmp_path / "x.zarr")
+    assert r.exit_code == 2 and "needs all modes" in r.output
+    assert not (tmp_path / "x.zarr").exists()
+    r = cli("pack", "--set", "pack.N=8", "--set", "pack.potential=hertz", "-o",
+            tmp_path / "h.zarr")
+    assert r.exit_code == 0, r.output
+    assert cli("modes", tmp_path / "h.zarr", "-o", tmp_path / "hm.zarr").exit_code == 0
+    r = cli("deltac", tmp_path / "hm.zarr", "--set", "deltac.second_order=true",
+            "-o", tmp_path / "x.zarr")
+    assert r.exit_code == 2 and "springs only" in r.output

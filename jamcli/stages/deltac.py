@@ -8,13 +8,21 @@ pair's gap at R⁰ ± δ_c ê_k divided by the distance it moved bounds the rela
 Only the present modes of MS packings are computed (``present`` (M, K), carried over from the
 modes store; see ``stages.modes``): elsewhere δ_c and energy_c are NaN, event −1, and they
 enter no statistic. δ_c = inf is a present mode whose contacts never change.
+
+With ``deltac.second_order`` (one-sided springs, all modes stored) also δ_c^(2) (``delta_c2``):
+the smallest δ at which a pair touches or opens within n_b = 2 periods on the path
+R⁰ + δ ê_k cos ω_k t + δ² w(t) that the mode's own force curvature drives
+(``breaking.second_order_delta_c``); δ_c^a of a bisection lies far closer to it than to δ_c
+when δ_c²/Δφ is not small (docs/reproduction.md).
 """
 
 import time
 
 import numpy as np
 
-from ..physics.breaking import critical_amplitudes
+from ..errors import UsageError
+from ..physics.breaking import critical_amplitudes, second_order_delta_c
+from ..physics.potentials import SPRING, potential_id
 from ..physics.statistics import ensemble_summary, log_histogram, tail_slope
 from ..physics.threshold import root_residual
 from .common import worst
@@ -23,12 +31,18 @@ from .runner import Stage, Task
 FIELDS = ("delta_break", "delta_form", "delta_c", "energy_c")
 
 
-def one_packing(pos, L, diam, vectors, omega, rattler, form):
+def one_packing(pos, L, diam, vectors, omega, rattler, form, second_order=False):
+    """δ_c of every given mode of one packing (vectors (K, N, 2), omega (K,)); with
+    ``second_order`` (the K vectors must be all the packing's modes) also δ_c^(2) (K,) [σ]."""
     t0 = time.perf_counter()
     res = critical_amplitudes(pos, L, diam, vectors, omega=omega, rattler=rattler,
                               max_reach=None if form else 0.0)
     out = {k: res[k] for k in FIELDS + ("event", "pair", "sign")}
     out["root_residual"] = root_residual(pos, L, diam, vectors, res)
+    if second_order:
+        out["delta_c2"] = np.array([
+            second_order_delta_c(pos, L, diam, vectors, omega, k)["delta_c2"]
+            if np.isfinite(res["delta_c"][k]) else np.inf for k in range(len(omega))])
     out["wall"] = time.perf_counter() - t0
     return out
 
@@ -49,28 +63,42 @@ class Deltac(Stage):
         self.pk = meta["config"]["pack"]
         self.ok = g["ok"][...]
         self.present = present = g["present"][...] & self.ok[:, None]
+        if self.c.second_order:
+            self._check_second_order(g, modes_path)
         return [Task(f"packing-{m}", (g["positions"][m], float(g["box"][m]), g["diameters"][m],
                                       g["vectors"][m][present[m]], g["omega"][m][present[m]],
-                                      g["rattler"][m], self.c.form), m)
+                                      g["rattler"][m], self.c.form, self.c.second_order), m)
                 for m in np.flatnonzero(self.ok)]
+
+    def _check_second_order(self, g, modes_path):
+        """δ_c^(2) needs one-sided springs and every mode of each packing in the store."""
+        if potential_id(self.pk["potential"]) != SPRING:
+            raise UsageError("deltac.second_order: the second-order onset is derived for "
+                             f"springs only (this packing: {self.pk['potential']})")
+        have = self.present.sum(1)[self.ok]
+        need = g["n_modes"][...][self.ok]
+        if np.any(have != need):
+            raise UsageError(f"deltac.second_order needs all modes of each packing, {modes_path} "
+                             "holds a selection: rerun modes with modes.select: all")
 
     def reduce(self, w, results):
         g, present, ok_in, pk = self.g, self.present, self.ok, self.pk
         M, K = present.shape
-        arr = {k: np.full((M, K), np.nan) for k in FIELDS}
+        fields = FIELDS + (("delta_c2",) if self.c.second_order else ())
+        arr = {k: np.full((M, K), np.nan) for k in fields}
         event = np.full((M, K), -1, np.int8)
         sign = np.zeros((M, K), np.int8)
         pair = np.full((M, K, 2), -1, np.int64)
         resid, walls = [], []
         for t, r in results:
             m, have = t.slot, present[t.slot]
-            for k in FIELDS:
+            for k in fields:
                 arr[k][m, have] = r[k]
             event[m, have], sign[m, have], pair[m, have] = r["event"], r["sign"], r["pair"]
             resid.append(r["root_residual"])
             walls.append(r["wall"])
         w.array("mode", g["mode"][...], ("mode",), chunks=(max(K, 1),))
-        for k in FIELDS:
+        for k in fields:
             w.array(k, arr[k], ("packing", "mode"), chunks=(M, max(K, 1)))
         w.array("event", event, ("packing", "mode"), chunks=(M, max(K, 1)))
         w.array("sign", sign, ("packing", "mode"), chunks=(M, max(K, 1)))
@@ -81,7 +109,13 @@ class Deltac(Stage):
         dc = np.where(np.isfinite(arr["delta_c"]), arr["delta_c"], np.nan)
         self.summ = summ = ensemble_summary(dc, g["omega"][...])
         self.tail = tail = self._histogram(w, dc[np.isfinite(dc) & (dc > 0)])
-        return {
+        shift = {}
+        if self.c.second_order:  # how far the second-order onset moves from δ_c
+            rel = np.abs(arr["delta_c2"] / arr["delta_c"] - 1.0)
+            rel = rel[np.isfinite(rel)]
+            shift = {"delta_c2_shift_median": float(np.median(rel)) if rel.size else np.nan,
+                     "delta_c2_shift_max": worst(rel)}
+        return {**shift,
             "packings": M, "ok": int(ok_in.sum()), "modes": int(K),
             "present": int(present.sum()),
             "N": pk["N"], "dphi": pk["dphi"], "potential": pk["potential"],
@@ -113,7 +147,15 @@ class Deltac(Stage):
         return (f"deltac: {m['ok']}/{m['packings']} packings, {m['modes']} modes, "
                 f"{m['present']} present; ⟨δ_c⟩ = {summ['mean_delta']:.3e} σ, E* = "
                 f"{summ['E_star']:.3e} ε, {n_form} new-contact-first; root residual ≤ "
-                f"{m['root_residual']:.1e}; wall {wall:.2f} s → {self.out}\n{table}")
+                f"{m['root_residual']:.1e}{self._second_order_note(m)}; wall {wall:.2f} s → "
+                f"{self.out}\n{table}")
+
+    @staticmethod
+    def _second_order_note(m):
+        if "delta_c2_shift_max" not in m:
+            return ""
+        return (f"; |δ_c^(2)/δ_c − 1| median {m['delta_c2_shift_median']:.1e}, "
+                f"max {m['delta_c2_shift_max']:.1e}")
 
 
 def run(cfg, modes_path, out, force=False, quiet=False):
