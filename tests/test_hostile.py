@@ -307,7 +307,9 @@ def _wait_for(cond, proc, timeout=120):
         time.sleep(0.05)
 
 
-LONG_PACK = ["pack", "--set", "pack.N=40", "--set", "pack.packings=60", "--set",
+# long enough that it cannot finish between two checkpoints and the signal, even on a loaded
+# machine (60 packings did: FIRE got 3× faster and the run ended before SIGINT arrived)
+LONG_PACK = ["pack", "--set", "pack.N=40", "--set", "pack.packings=2000", "--set",
              "pack.workers=1", "-q", "-o", "p.zarr"]
 
 
