@@ -155,7 +155,7 @@ def report(res):
 
 def _figures(groups, res, prefix):
     """Figs. 3a and 3b (inset and E*) with δ′ = δ_c/√N′ and E*/N′ (reading P)."""
-    from jamcli import plots
+    from jamcli import array_figures as plots
 
     dist = [dict(N=k[1], dphi=k[2], delta_c=reading(g, "P")[0]) for k, g in groups.items()
             if k[1] in (60, 240, 1920) and k[2] in (1e-2, 1e-4, 1e-7)]

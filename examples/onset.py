@@ -124,7 +124,7 @@ def main(stores, csv_path, second_order, png):
 
 
 def _figure(rows, second_order, png):
-    from jamcli import plots
+    from jamcli import array_figures as plots
 
     fig = plots._figure(10.0 if second_order else 5.4, 4.2)
     axes = np.atleast_1d(fig.subplots(1, 2 if second_order else 1, sharey=True))
