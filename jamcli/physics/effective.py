@@ -24,7 +24,7 @@ import numpy as np
 import scipy.linalg as sla
 from scipy.linalg.blas import dsyrk
 
-from .eigen import reflect_update, reflect_vectors, translation_reflectors
+from .eigen import reduce_translations, reflect_vectors
 
 
 def thermal_start(modes, omega, energy, rng):
@@ -94,14 +94,6 @@ def _symmetric(lower):
     return np.tril(lower) + np.tril(lower, -1).T
 
 
-def _reduce(M, wx, wy):
-    """(Q M Q)[2:, 2:] of a dense symmetric M (copy), Q the translation reflections."""
-    M = np.array(M, dtype=float, order="C")
-    reflect_update(M, wx)
-    reflect_update(M, wy)
-    return np.ascontiguousarray(M[2:, 2:])
-
-
 def effective_modes(C, K):
     """Effective frequencies and modes of covariances C [σ²], K [ε/m] (D, D), D = 2N′.
 
@@ -112,8 +104,8 @@ def effective_modes(C, K):
     """
     D = C.shape[0]
     nb = D // 2
-    wx, wy = translation_reflectors(nb)
-    Cr, Kr = _reduce(C, wx, wy), _reduce(K, wx, wy)
+    Cr, wx, wy = reduce_translations(np.array(C, dtype=float), nb)
+    Kr, _, _ = reduce_translations(np.array(K, dtype=float), nb)
     try:
         lam, Y = sla.eigh(Kr, Cr, check_finite=False)
     except np.linalg.LinAlgError as exc:

@@ -77,14 +77,19 @@ def translation_reflectors(nb):
     return wx, wy
 
 
-def reduced_matrix(H, nb):
-    """(D′, w_x, w_y): D′ (2N′ − 2, 2N′ − 2) dense = (Q D Q)[2:, 2:], D = H (2N′, 2N′) sparse,
-    Q = R_x R_y the translation reflections (module docstring); O(N′²)."""
-    D = H.toarray()
+def reduce_translations(D, nb):
+    """(D′, w_x, w_y): D′ = (Q D Q)[2:, 2:] (2N′ − 2, 2N′ − 2) contiguous for a dense symmetric
+    D (2N′, 2N′), which is overwritten; Q = R_x R_y the translation reflections (module
+    docstring); O(N′²)."""
     wx, wy = translation_reflectors(nb)
     reflect_update(D, wx)
     reflect_update(D, wy)
     return np.ascontiguousarray(D[2:, 2:]), wx, wy
+
+
+def reduced_matrix(H, nb):
+    """``reduce_translations`` of the sparse dynamical matrix H (2N′, 2N′)."""
+    return reduce_translations(H.toarray(), nb)
 
 
 def _orthonormality(Y, nb):
