@@ -64,7 +64,7 @@ def throughput(n, lanes, reps=3, target=3e7):
     rng = np.random.default_rng(0)
     modes = rng.normal(size=(lanes, 2 * sysm.n))
     w = np.full(lanes, wmax / 10)
-    spp = steps_per_period(w[:1], wmax, 10)[0]
+    spp = steps_per_period(w[:1], wmax)[0]
     nper = max(1, int(round(target / (sysm.n * lanes * spp))))
     kw = dict(spp=spp, lanes=lanes, system=sysm)
     run_batch(None, None, None, SPRING, "one-sided", modes, w, 1e-10, 1, wmax, **kw)

@@ -7,7 +7,7 @@ serially on one core, spring potential, Δφ = 1e-5, median over repeats after a
     modes    normal_modes(...): all 2N′ − 2 modes (dense symmetric eigensolver)
     deltac   critical_amplitudes(...): δ_c of every mode (Eq. 5, breaking and forming)
     perturb  run_batch over the 32 highest modes at δ = δ_c/2, n = 10 periods, automatic step
-             (verlet, phase_tol 0.05): per run and per lane-particle-step
+             (verlet, matched step): per run and per lane-particle-step
 
 The exponent is a least-squares fit of log t against log N over N ≥ 60. N = 7680 is skipped:
 ``modes`` there is a dense 15000² eigenproblem (1.8 GB, tens of minutes on two cores) and

@@ -150,7 +150,7 @@ def verlet_events(tab, u, v, h, n_steps, events):
 
 
 def events_table(sysm, w, V, dc, k, ratios, n, mults):
-    spp0 = int(steps_per_period(w[k], w[-1], n, "verlet")[0])
+    spp0 = int(steps_per_period(w[k], w[-1], "verlet")[0])
     e = sysm.modes_layout(V[k:k + 1])[0]
     rows = []
     for ratio in ratios:
@@ -184,7 +184,7 @@ def refine_table(sysm, w, V, dc, n, ratios=(0.5, 2.0, 5.0, 20.0), tol=1e-3):
     delta = (dc[:, None] * np.array(ratios)[None, :]).ravel()
     out = []
     for guess in (tol, 1e-2, tol, 1e-2):  # twice each, alternating (shared machine)
-        spp = steps_per_period(om, w[-1], n, "verlet", 0.05, guess)
+        spp = steps_per_period(om, w[-1], "verlet", guess)
         t = time.perf_counter()
         steps = 0
         r = None

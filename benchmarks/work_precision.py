@@ -7,7 +7,7 @@ estimate. Three tables, each also drawn to docs/figures/wp_<table>.png:
            Δφ = 1e-5, for a low (k = 1), a middle (k = K/2) and the highest (k = K) mode, at
            δ = δ_c/2 (smooth: no contact changes) and, for n = 1, δ = 2δ_c (contacts change).
            Steps are given as steps per period spp of the excited mode, as multiples of the
-           tool's automatic choice ``steps_per_period`` (phase_tol 0.05, energy_tol 1e-2).
+           tool's automatic choice ``steps_per_period`` (energy_tol 1e-2, matched step).
            Reference: bm4 at 16× the largest bm4 spp in the table; its own error is bounded by
            comparing with bm4 at half that spp (column "ref±"). Errors: |A − A_ref| (paper
            Eq. 4), trajectory |u(nT) − u_ref(nT)|₂/δ, energy max_t |E − E₀|/E₀. Wall time is one
@@ -116,8 +116,8 @@ def step_table(S, quick=False, periods=(1, 100, 10_000)):
         fb = (1.0, 2.0, 4.0) if n < 10_000 else (1.0, 2.0)              # bm4 spp / auto(bm4)
         for g in groups:
             g = np.array(g)
-            auto_v = int(steps_per_period(om[g], wmax, n, "verlet").max())
-            auto_b = int(steps_per_period(om[g], wmax, n, "bm4").max())
+            auto_v = int(steps_per_period(om[g], wmax, "verlet").max())
+            auto_b = int(steps_per_period(om[g], wmax, "bm4").max())
             smooth = 0.5 * dc[g]
             # for n = 1 a second lane per mode at δ = 2δ_c (contact changes) rides along free
             deltas = np.concatenate([smooth, 2.0 * dc[g]]) if n == 1 else smooth
@@ -318,7 +318,7 @@ def bisect_table(S, quick=False):
                        system=sysm)  # warm-up
     rows = []
     for nb in nbs:
-        spp = steps_per_period(om, wmax, nb)
+        spp = steps_per_period(om, wmax)
         ref = bisect_delta_c(None, None, None, SPRING, V, om, wmax, n_b=nb, rtol=1e-9,
                                  steps_per_period=4 * spp, system=sysm)["delta_ca"]
         for rt in rtols:

@@ -12,31 +12,8 @@ import argparse
 
 import numpy as np
 
+from jamcli.physics.statistics import bootstrap_delta_star_se, delta_star
 from jamcli.store import open_store
-
-
-def delta_star(offsets, mean_a, level):
-    """First offset where ⟨A⟩ falls below ``level`` (log-linear interpolation); NaN if never."""
-    below = np.flatnonzero(mean_a < level)
-    if below.size == 0:
-        return np.nan
-    i = below[0]
-    if i == 0:
-        return offsets[0]
-    x0, x1 = np.log(offsets[i - 1]), np.log(offsets[i])
-    y0, y1 = mean_a[i - 1], mean_a[i]
-    return float(np.exp(x0 + (level - y0) * (x1 - x0) / (y1 - y0)))
-
-
-def bootstrap_se(offsets, A, level, reps=400, seed=0):
-    """Standard error of δ* − δ_c from resampling the modes (rows of A (K, D))."""
-    rng = np.random.default_rng(seed)
-    K = A.shape[0]
-    vals = [delta_star(offsets, np.nanmean(A[rng.integers(0, K, K)], axis=0), level)
-            for _ in range(reps)]
-    vals = np.asarray(vals)
-    vals = vals[np.isfinite(vals)]
-    return float(np.std(vals, ddof=1)) if vals.size > 1 else np.nan
 
 
 def main():
@@ -57,7 +34,7 @@ def main():
         mean_a = np.nanmean(A, axis=0)
         ds = delta_star(off, mean_a, a.level)
         have = np.isfinite(A).all(axis=1)
-        se = bootstrap_se(off, A[have], a.level)
+        se = bootstrap_delta_star_se(off, A[have], a.level)
         rows.append((n, ds, se, int(have.sum())))
         curves.append((n, off, A))
         print(f"n = {n:>6}: ⟨A_k^k⟩ = " + " ".join(f"{v:.3f}" for v in mean_a)

@@ -121,11 +121,10 @@ SCHEMA = {
         "integrator": Key("verlet", "str", "velocity Verlet or a 4th-order symplectic "
                           "composition (bm4 Blanes–Moan, fr4 Forest–Ruth)",
                           choices=tuple(INTEGRATORS)),
-        "dt": Key(0.0, "float", "time step [σ√(m/ε)]; 0 chooses it from phase_tol and "
-                  "energy_tol (refined where a run misses energy_tol)",
+        "dt": Key(0.0, "float", "time step [σ√(m/ε)]; 0 chooses it from energy_tol (refined "
+                  "where a run misses it); every run takes its mode's matched step, whose "
+                  "discrete period is a whole number of steps (no phase error)",
                   lo=0.0, hi=10.0),
-        "phase_tol": Key(0.05, "float", "automatic step: phase error of mode k over the run "
-                         "[rad]", lo=1e-8, hi=1.0),
         "bisect": Key(False, "bool", "measure δ_c^a by bisection (the network changes within "
                       "bisect_oscillations)"),
         "bisect_oscillations": Key(2, "int", "n_b: oscillations a change must occur within",
@@ -212,6 +211,14 @@ class Config:
     def as_dict(self):
         """The scene as written (``raw`` of every section), for ``jamcli config``."""
         return {k: dict(v.raw) for k, v in self._sections.items()}
+
+
+#: keys that existed once, and why they went: the message a scene still naming one gets.
+REMOVED = {
+    "perturb.phase_tol": "perturb.phase_tol is gone: every run now takes its mode's matched "
+                         "step (the excited mode's discrete period is a whole number of steps, "
+                         "so its phase error is zero at any run length); delete the key",
+}
 
 
 def defaults():
@@ -480,7 +487,8 @@ def validate(data, sections=None):
         for k, v in body.items():
             keys = SCHEMA[sec]
             if k not in keys:
-                problems.append(f"unknown key '{sec}.{k}'{_closest(str(k), keys)}")
+                problems.append(REMOVED.get(f"{sec}.{k}")
+                                or f"unknown key '{sec}.{k}'{_closest(str(k), keys)}")
                 continue
             val = _coerce(f"{sec}.{k}", keys[k], v, problems)
             if val is not None:

@@ -189,3 +189,10 @@ def test_range_text_shows_the_allowed_forms():
     assert "'1-10'" in texts["modes.select"] and "{ratio: [...]}" in texts["perturb.delta"]
     assert texts["perturb.packings"].startswith("all, or a list")
     assert texts["pack.dphi"] == "(0, 0.1]" and texts["pack.N"] == "[4, 100000]"
+
+
+def test_removed_key_says_why():
+    """A scene written for an older jamcli that names perturb.phase_tol is told what replaced
+    it (the matched step), not just "unknown key"."""
+    msg = problems({"perturb": {"phase_tol": 0.05}})
+    assert len(msg) == 1 and "perturb.phase_tol is gone" in msg[0] and "matched" in msg[0]

@@ -131,19 +131,51 @@ def test_step_beyond_stability_refused():
     with pytest.raises(ValueError, match="stability limit"):
         run(p, V[:1], w[:1], 1e-9, 1, dt=2.01 / w.max())
     with pytest.raises(ValueError, match="stability limit"):
-        run(p, V[-1:], w[-1:], 1e-9, 1, spp=3)  # ω dt = 2π/3 > 2
+        run(p, V[:1], w[:1], 1e-9, 1, spp=3)  # ω_max dt = 2 sin(π/3) ω_max/ω_1 > 2
     assert abs(nve.stability_limit("verlet") - 2.0) < 1e-3
 
 
 def test_steps_per_period_rule():
-    spp = nve.steps_per_period(np.array([0.1, 1.0]), 1.0, 100, "verlet", phase_tol=0.05)
-    x = 2 * np.pi / spp
+    spp = nve.steps_per_period(np.array([0.1, 1.0]), 1.0, "verlet", energy_tol=1e-2)
     assert np.all(spp % 2 == 0)
-    assert np.all(100 * spp * x**3 / 24 <= 0.05 * 1.01)      # Verlet phase error n spp x³/24
-    # ω_k = ω_max: the phase target binds; ω_k = ω_max/10: ω_max dt ≈ 0.2 (energy) binds
-    assert 100 * (spp[1] - 2) * (2 * np.pi / (spp[1] - 2)) ** 3 / 24 > 0.05 * 0.99
-    assert abs(10 * x[0] - 0.2) < 0.01
-    assert nve.steps_per_period(1.0, 1.0, 100, "bm4")[0] < spp[1]
+    x = 2 * np.sin(np.pi / spp)                              # Verlet's matched ω_k dt
+    x_max = x * np.array([10.0, 1.0])                        # ω_max dt
+    _, en, _ = nve.harmonic_errors(x_max, "verlet")
+    assert np.all(en <= 1e-2)                                # the energy target holds …
+    _, en2, _ = nve.harmonic_errors(2 * np.sin(np.pi / (spp - 2)) * np.array([10.0, 1.0]),
+                                    "verlet")
+    assert np.all(en2 > 1e-2)                                # … and is what binds
+    assert np.all(np.abs(x_max - 0.2) < 0.02)                # (ω_max dt)²/4 ≈ 1e-2
+    assert nve.steps_per_period(1.0, 1.0, "bm4")[0] < spp[1]
+
+
+@pytest.mark.parametrize("integrator", ["verlet", "bm4", "fr4"])
+def test_matched_step_closes_the_orbit(integrator):
+    """θ(matched_x(spp)) = 2π/spp to rounding: the discrete orbit repeats every spp steps."""
+    from jamcli.physics.integrators import harmonic_propagator, matched_x
+
+    for spp in (7, 32, 1000, 10**6):
+        M = harmonic_propagator(float(matched_x(spp, integrator)), integrator)
+        cos_t, sin_t = 0.5 * (M[0, 0] + M[1, 1]), np.sqrt(-M[0, 1] * M[1, 0])
+        theta = np.arctan2(sin_t, cos_t)
+        assert abs(theta * spp / (2 * np.pi) - 1) < 1e-13
+        assert abs(cos_t**2 + sin_t**2 - 1) < 1e-14            # det M = 1
+    with pytest.raises(ValueError, match="3 steps"):
+        matched_x(2, integrator)
+    if integrator == "fr4":  # θ(x) peaks at 0.98 rad < 2π/6
+        with pytest.raises(ValueError, match="too few steps"):
+            matched_x(6, integrator)
+
+
+def test_harmonic_mode_has_A_one_at_coarse_steps():
+    """A two-sided packing at δ ≪ σ is harmonic to O(δ): at 8 steps per period (Verlet phase
+    error 0.11 rad per period, 5.5 rad over 50 periods with dt = T/spp) the matched step
+    keeps A_k^k = 1 and the run ends where it started."""
+    p, w, V, _ = packing(12)
+    k = [len(w) // 2]
+    r = run(p, V[k], w[k], 1e-9, 50, "two-sided", spp=8, energy_every=1)
+    assert abs(r["A"][0] - 1) < 1e-6, r["A"]
+    assert abs(r["dt"][0] - 2 * np.sin(np.pi / 8) / w[k][0]) < 1e-15 / w[k][0]
 
 
 @pytest.mark.slow

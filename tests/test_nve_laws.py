@@ -257,7 +257,7 @@ def test_refinement_meets_energy_tol_from_a_coarse_guess(packings, monkeypatch):
     sysm, w, V, dc, wmax = system(packings, "spring", "one-sided")
     guess = nve.steps_per_period
     monkeypatch.setattr(nve, "steps_per_period",
-                        lambda om, wm, n, integ, ph, tol: guess(om, wm, n, integ, ph, 1e-1))
+                        lambda om, wm, integ, tol: guess(om, wm, integ, 1e-1))
     ratios = np.array([0.5, 2.0, 5.0])
     K = len(w)
     r = run(sysm, np.repeat(V, 3, axis=0), np.repeat(w, 3), (dc[:, None] * ratios).ravel(), 50,
@@ -296,7 +296,7 @@ def test_user_step_near_and_beyond_stability_limit(tmp_path):
     assert np.all(g["flag"][...] == (reason != 0))
     # the fastest mode at ω dt ≈ 1.95 runs (finite A) but its energy error is flagged, unrefined
     assert reason[0, 0, 0] == 1 and np.isfinite(g["A"][0, 0, 0])
-    assert g["dt"][0, 0, 0] * wmax > 1.5  # spp = ceil(T/dt) = 4: ω dt = π/2, as asked
+    assert g["dt"][0, 0, 0] * wmax > 1.7  # spp = 3: matched ω dt = 2 sin(π/3) ≤ 1.95
     assert g["refinements"][...].max() == 0 and "1 fixed step" in r.output
     assert "fixed step" in g["flag_reason"].attrs["legend"]["1"]
     assert meta["metrics"]["flagged"] == int((reason == 1).sum())

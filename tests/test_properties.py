@@ -591,12 +591,13 @@ def test_scene(sc: Scene):
 
 
 def harmonic_A(integrator, spp, n):
-    """A_k^k of an exactly harmonic mode integrated at spp steps per period for n periods:
-    q_m = cos(mθ) with cos θ = tr M/2 of the integrator's one-step map (symmetric splittings
-    keep M₁₁ = M₂₂, so q_m is exact), summed as ``physics.nve`` does (trapezoid, mean removed)."""
-    from jamcli.physics.nve import harmonic_propagator
+    """A_k^k of an exactly harmonic mode integrated at its matched step for spp steps per
+    period, n periods: q_m = cos(mθ) with cos θ = tr M/2 of the integrator's one-step map
+    (symmetric splittings keep M₁₁ = M₂₂, so q_m is exact), summed as ``physics.nve`` does
+    (trapezoid, mean removed), against c_m = cos(2π m/spp)."""
+    from jamcli.physics.integrators import harmonic_propagator, matched_x
 
-    M = harmonic_propagator(2 * np.pi / spp, integrator)
+    M = harmonic_propagator(float(matched_x(spp, integrator)), integrator)
     theta = np.arccos(0.5 * (M[0, 0] + M[1, 1]))
     m = np.arange(n * spp + 1)
     q, c = np.cos(m * theta), np.cos(2 * np.pi * m / spp)
@@ -607,14 +608,18 @@ def harmonic_A(integrator, spp, n):
 
 
 @given(st.sampled_from(INTEGRATORS), st.integers(1, 200), st.floats(1.0, 100.0))
-@example("fr4", 2, 1.17)  # found by test_scene: A − 1 = −1.5e-3 (spp = 14)
+@example("fr4", 2, 1.17)  # found by test_scene: with dt = T/spp, A − 1 = −1.5e-3 (spp = 14)
 def test_automatic_step_keeps_harmonic_A(integrator, n, ratio):
-    """The automatic step (phase_tol 0.05) keeps A_k^k = 1 ± 1e-3 on an exactly harmonic mode,
-    for any run length n and ω_max/ω_k. Besides the −Φ²/6 of the total phase error Φ (what
-    phase_tol bounds), A − 1 has a first-order term ≈ −φ_T/4π in the phase error per period
-    φ_T, independent of n: it dominates short runs."""
+    """At the automatic step the excited harmonic mode's discrete orbit repeats every spp
+    steps (the matched step), so A_k^k = 1 to rounding for any run length n and ω_max/ω_k,
+    and the fastest mode stays within the energy target. (With dt = T/spp instead, A − 1
+    had −Φ²/6 from the total phase error and a first-order −φ_T/4π from the error per
+    period: ~1e-3 at spp = 14 for fr4.)"""
+    from jamcli.physics.integrators import harmonic_errors, matched_x
     from jamcli.physics.nve import steps_per_period
 
-    spp = int(steps_per_period(np.array([1.0]), ratio, n, integrator)[0])
+    spp = int(steps_per_period(np.array([1.0]), ratio, integrator)[0])
     A = harmonic_A(integrator, spp, n)
-    assert abs(A - 1) <= A_TOL, f"{integrator} n={n} ω_max/ω={ratio:.3g}: spp={spp}, A={A:.6f}"
+    assert abs(A - 1) <= 1e-11, f"{integrator} n={n} ω_max/ω={ratio:.3g}: spp={spp}, A={A!r}"
+    _, en, stable = harmonic_errors(np.array([matched_x(spp, integrator) * ratio]), integrator)
+    assert stable[0] and en[0] <= 1e-2

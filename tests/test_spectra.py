@@ -194,8 +194,13 @@ def test_real_two_sided_run_is_one_line(packings):
     r = nve.run_batch(p["positions"], p["diameters"], p["box"], 0, "two-sided", vec[None],
                       [wk], [1e-9], 100, wmax, record=True)
     u, dt = r["samples"][0], float(r["sample_dt"][0])
-    T = (len(u) - 1) * dt
-    assert abs(T - 100 * 2 * np.pi / wk) < 1e-9 * T
+    spp = int(r["steps_per_period"][0])  # 100 discrete periods at the matched step
+    run_T = float(r["steps"][0] * r["dt"][0])
+    assert r["steps"][0] == 100 * spp
+    assert abs(run_T - 100 * spp * 2 * np.sin(np.pi / spp) / wk) < 1e-12 * run_T
+    assert 0 < 1 - run_T / (100 * 2 * np.pi / wk) < 1.01 * (np.pi / spp) ** 2 / 6
+    T = (len(u) - 1) * dt  # the samples' span (the stride need not divide the steps)
+    assert run_T - dt < T <= run_T
     om, info = sp.frequency_grid(m["omega"], T, wmax)
     res = info["resolution"]
     P = sp.power_spectrum(u, dt, om)

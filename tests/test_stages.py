@@ -10,6 +10,8 @@ import time
 import numpy as np
 import pytest
 from click.testing import CliRunner
+from hypothesis import given
+from hypothesis import strategies as st
 
 from jamcli.cli import main
 from jamcli.physics.breaking import critical_amplitudes
@@ -284,3 +286,19 @@ def test_deltac_second_order_only_when_asked(chain, tmp_path):
     r = cli("deltac", tmp_path / "hm.zarr", "--set", "deltac.second_order=true",
             "-o", tmp_path / "x.zarr")
     assert r.exit_code == 2 and "springs only" in r.output
+
+
+@given(st.lists(st.floats(0.0, 1e6), min_size=0, max_size=300), st.integers(1, 20),
+       st.integers(1, 40))
+def test_split_by_cost_covers_in_order_within_caps(costs, min_tasks, most):
+    """perturb's task split: consecutive runs covering every mode once, in order, at most
+    ``most`` modes each, each within the cost cap unless it is one mode alone."""
+    from jamcli.stages.perturb import split_by_cost
+
+    items = np.arange(len(costs))
+    runs = split_by_cost(items, costs, min_tasks, most)
+    assert np.array_equal(np.concatenate(runs) if runs else items, items)
+    cap = sum(costs) / max(min_tasks, -(-len(costs) // most))
+    for r in runs:
+        assert 1 <= len(r) <= most
+        assert len(r) == 1 or sum(costs[i] for i in r) <= cap * (1 + 1e-9) + 1e-9

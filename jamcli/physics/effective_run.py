@@ -18,9 +18,9 @@ one-step map M (z = (ω q, p)), −M₁₀ (ωq)² + M₀₁ p² = const, so the
 ⟨p²⟩/⟨q²⟩ = ω² (−M₁₀/M₀₁), i.e. ω_eff = ``discrete_frequency`` (Verlet: ω √(1 − (ω dt)²/4),
 a relative shift −(ω dt)²/8 exactly as predicted, whatever the run length).
 
-The step is chosen from ω_max alone (every mode is excited): the smallest ``steps_per_period``
-of the fastest mode meeting ``energy_tol`` (Verlet: relative energy fluctuation (ω_max dt)²/4),
-checked by ``check_step``; the energy error reported is max |E − E₀|/E₀ over every sample of
+The step is chosen from ω_max alone (every mode is excited): the smallest even number of steps
+per period of the fastest mode meeting ``energy_tol`` (Verlet: relative energy fluctuation
+(ω_max dt)²/4), checked by ``check_step``; the energy error reported is max |E − E₀|/E₀ over every sample of
 the run, E₀ the simulated energy of the start (≈ the harmonic E at small ε_p).
 
 Memory and time (measured, one core): the sums are 2 × 8 D² bytes (D = 2N′); the peak of a
@@ -38,7 +38,13 @@ import numpy as np
 
 from .backbone import ONE_SIDED, System, lane_energy
 from .effective import Moments, effective_modes, mean_shift, overlaps, thermal_start
-from .integrators import check_step, harmonic_propagator, record_stride, steps_per_period
+from .integrators import (
+    check_step,
+    harmonic_errors,
+    harmonic_propagator,
+    record_stride,
+    smallest_even,
+)
 from .nve import LeftBasin, integrate_batch
 
 #: most samples one segment holds (memory bound of a run besides the (2N′)² moments)
@@ -68,9 +74,10 @@ def min_periods(omega):
 
 
 def thermal_step(omega_max, integrator="verlet", energy_tol=1e-3):
-    """Step dt [time] = T_max / spp, spp the smallest ``steps_per_period`` of the fastest
-    mode (T_max = 2π/ω_max, one period) whose harmonic energy fluctuation is ≤ energy_tol."""
-    spp = int(steps_per_period([omega_max], omega_max, 1, integrator, 0.05, energy_tol)[0])
+    """Step dt [time] = T_max / spp, spp the smallest even number of steps per period of the
+    fastest mode (T_max = 2π/ω_max) whose harmonic energy fluctuation is ≤ energy_tol."""
+    spp = smallest_even(lambda n: bool(
+        harmonic_errors(np.array([2.0 * np.pi / n]), integrator)[1][0] <= energy_tol), 2)
     return 2.0 * np.pi / omega_max / spp
 
 
@@ -79,12 +86,13 @@ def _segment(system, e, state, dt, steps, stride, omega_max, integrator):
 
     Returns (U, V) (S, N′, 2) samples at steps 0, stride, …, steps − stride, the final state,
     and the segment's integrate_batch result. The lane's ω is set so that dt_b = dt·stride/stride
-    is the same in every segment (bit-identical trajectories whatever the segment length).
+    is the same in every segment, and the step is fixed to dt (bit-identical trajectories
+    whatever the segment length).
     """
     r = integrate_batch(system, e, [2.0 * np.pi / (dt * stride)], [1.0], steps // stride,
                         stride, omega_max, integrator, record=True, energy_every=2**62,
                         start=(state[0][None], state[1][None]), record_v=True,
-                        rec_stride=stride)
+                        rec_stride=stride, dt=[dt])
     return r["samples"][0][:-1], r["velocities"][0][:-1], (r["u"][0], r["v"][0]), r
 
 

@@ -7,10 +7,12 @@ Integrators are symmetric kick-drift-kick splittings (coefficients ``INTEGRATORS
 Appl. Math. 142, 313, Table 3 SRKN₆ᵇ: order 4, 6 forces/step, error constant ~1e-3 of
 Yoshida's), ``fr4`` (Forest–Ruth / Yoshida triple jump, order 4, 3 forces/step, for comparison).
 On a normal mode of the linearised dynamics each is a 2×2 linear map of z = (ω q, p), exact in
-x = ω dt (``harmonic_propagator``): its phase and energy errors (``harmonic_errors``), its
-stability limit and the A_k^k a perfectly harmonic mode would show (``harmonic_A``) follow in
-closed form, and ``steps_per_period`` picks the step from them. ``record_stride`` and
-``energy_stride`` choose the sampling of a run.
+x = ω dt (``harmonic_propagator``): its phase and energy errors (``harmonic_errors``) and its
+stability limit follow in closed form. Runs along a mode take the *matched* step
+(``matched_step``) at which the excited mode's discrete orbit has a period of exactly spp steps,
+so its phase error is zero at any run length and A_k^k of a harmonic mode is 1 to rounding;
+``steps_per_period`` then picks spp from the energy error of the fastest mode alone.
+``record_stride`` and ``energy_stride`` choose the sampling of a run.
 """
 
 import math
@@ -114,77 +116,124 @@ def check_step(dt, omega_max, integrator="verlet"):
             f"step")
 
 
-def _trapezoid_cos(alpha, M):
-    """Σ_{m=0}^{M} w_m cos(α m), trapezoid weights (½ at both ends), in closed form."""
-    a = math.remainder(alpha, 2.0 * math.pi)
-    h = math.sin(0.5 * a)
-    if abs(h) < 1e-9:  # α ≡ 0 (mod 2π): every term is 1
-        return float(M)
-    full = math.sin(0.5 * (M + 1) * a) * math.cos(0.5 * M * a) / h
-    return full - 0.5 * (1.0 + math.cos(M * a))
+def rotation_angle(M):
+    """(…) θ [rad] that a stable symmetric one-step map M (…, 2, 2) turns z by per step:
+    cos θ = tr M/2, sin θ = √(−M₀₁ M₁₀) (det M = 1, M₀₀ = M₁₁), as atan2 so that θ keeps full
+    relative precision at small x (arccos of tr M/2 ≈ 1 − θ²/2 would lose it)."""
+    return np.arctan2(np.sqrt(np.maximum(-M[..., 0, 1] * M[..., 1, 0], 0.0)),
+                      0.5 * (M[..., 0, 0] + M[..., 1, 1]))
 
 
-def harmonic_A(spp, n_periods, integrator="verlet"):
-    """A_k^k (paper Eq. 4, as the kernel sums it) of an exactly harmonic mode integrated at
-    ``spp`` steps per period for ``n_periods`` periods, from the integrator's one-step map.
+_RISING = {}
 
-    A symmetric splitting keeps M₁₁ = M₂₂, so from rest at δ the orbit is q_m = δ cos(θ m)
-    exactly, cos θ = tr M/2; with c_m = cos(x m), x = 2π/spp, every sum of Eq. 4 is a
-    trapezoid sum of cosines: A = |S(θ − x) + S(θ + x)| / (S(0) + S(2x)) (Σ w c = 0 over
-    whole periods). Holds the run-length-independent first-order term −φ_T/4π of the phase
-    error per period φ_T, which dominates short runs, and the −Φ²/6 of the total Φ.
+
+def _rising(integrator):
+    """Largest x up to which θ(x) increases (fr4's θ peaks at 0.98 rad, x ≈ 1.2, inside its
+    stability limit): the branch a matched step is taken on."""
+    if integrator not in _RISING:
+        xs = np.linspace(1e-3, _stab(integrator), 20001)
+        th = rotation_angle(harmonic_propagator(xs, integrator))
+        down = np.flatnonzero(np.diff(th) <= 0)
+        _RISING[integrator] = float(xs[down[0]]) if down.size else float(xs[-1])
+    return _RISING[integrator]
+
+
+def matched_x(spp, integrator="verlet"):
+    """(…) x = ω dt at which ``integrator`` turns a harmonic mode by exactly 2π/spp per step.
+
+    The one-step map of a symmetric splitting rotates z = (ω q, p) on an invariant ellipse by
+    θ(x), cos θ = tr M/2 (``harmonic_propagator``); with dt = x/ω and θ(x) = 2π/spp the
+    discrete orbit of that mode repeats every spp steps exactly, q_m = q₀ cos(2π m/spp): the
+    integrator's phase error of the excited mode is removed, not bounded (Verlet:
+    x = 2 sin(π/spp), i.e. dt smaller than T/spp by (π/spp)²/6). spp ≥ 3 (spp = 2 needs x at
+    the stability limit). Other integrators: θ(x) = 2π/spp by bisection to rounding
+    (``rotation_angle``).
     """
-    M = harmonic_propagator(2.0 * np.pi / spp, integrator)
-    tr = 0.5 * (M[0, 0] + M[1, 1])
-    if not abs(tr) < 1.0:
-        return math.nan
-    theta, x, m = math.acos(tr), 2.0 * math.pi / spp, int(n_periods * spp)
-    num = _trapezoid_cos(theta - x, m) + _trapezoid_cos(theta + x, m)
-    return abs(num) / (_trapezoid_cos(0.0, m) + _trapezoid_cos(2.0 * x, m))
+    spp = np.asarray(spp, float)
+    if np.any(spp < 3):
+        raise ValueError(f"a matched step needs ≥ 3 steps per period, got {spp.min():g}")
+    target = 2.0 * np.pi / spp
+    if integrator == "verlet":
+        return 2.0 * np.sin(0.5 * target)
+    lo, hi = 0.5 * target, np.minimum(2.0 * target, _rising(integrator))
+    for _ in range(80):  # θ increases with x up to _rising
+        mid = 0.5 * (lo + hi)
+        th = rotation_angle(harmonic_propagator(mid, integrator))
+        lo, hi = np.where(th < target, mid, lo), np.where(th < target, hi, mid)
+    x = 0.5 * (lo + hi)
+    if np.any(np.abs(rotation_angle(harmonic_propagator(x, integrator)) / target - 1) > 1e-12):
+        raise ValueError(f"{integrator} cannot turn a mode by 2π/{spp.min():g} per step within "
+                         "its stability limit: too few steps per period")
+    return x
 
 
-def steps_per_period(omega_k, omega_max, n_periods, integrator="verlet", phase_tol=0.05,
-                     energy_tol=1e-2):
-    """(K,) int: smallest even number of steps per period T_k = 2π/ω_k meeting the targets.
+def matched_step(omega, spp, integrator="verlet"):
+    """(…) dt [time] = ``matched_x``(spp)/ω: the step at which a harmonic mode of frequency ω
+    [1/time] has a discrete period of exactly spp steps (its A_k^k is then 1 to rounding)."""
+    return matched_x(spp, integrator) / np.asarray(omega, float)
 
-    With dt = T_k/spp, exact for harmonic modes (``harmonic_errors``):
-    (1) the excited mode's phase error over the whole run, n·spp·|θ(ω_k dt) − ω_k dt|, is at
-        most ``phase_tol`` rad (A_k^k − 1 ≈ −Φ²/6, so 0.05 rad costs ≲ 4e-4); for Verlet
-        θ − x ≈ x³/24, i.e. Φ ≈ 2π n (ω_k dt)²/24, which grows as n (ω dt)²;
-    (2) the relative energy fluctuation of the fastest mode, ω_max dt, is ≤ ``energy_tol``
-        (Verlet ≈ (ω dt)²/4: 1e-3 ⇒ ω_max dt ≈ 0.063, the default 1e-2 (bisection) ⇒ 0.2);
-        for linear dynamics this bounds the energy error however the energy is spread over
-        the modes, and keeps dt well inside 2/ω_max. ``run_batch`` passes its
-        ``energy_tol`` and checks the measured error (contact changes are not linear).
-    (3) the harmonic A_k^k of the excited mode (``harmonic_A``) is within phase_tol²/6 of 1,
-        the cost (1) promises; on short runs the phase error per period, not the total,
-        sets it.
+
+def fewest_steps(omega, dt, integrator="verlet"):
+    """(…) int64: the fewest steps per period (≥ 3) whose matched step (``matched_step``) is
+    ≤ dt [time] for a mode of frequency ω [1/time] (a user's fixed step: no lane exceeds it)."""
+    om = np.atleast_1d(np.asarray(omega, float))
+
+    def ok(spp, w):
+        try:
+            return bool(matched_x(spp, integrator) / w <= dt)
+        except ValueError:
+            return False
+    out = np.empty(om.shape, np.int64)
+    for i, w in enumerate(om):
+        n = max(3, int(math.ceil(2.0 * np.pi / (w * dt) * (1 - 1e-12))))
+        while n > 3 and ok(n - 1, w):  # x(spp) < 2π/spp (Verlet): a few fewer may do
+            n -= 1
+        while not ok(n, w):
+            n += 1
+        out[i] = n
+    return out
+
+
+def steps_per_period(omega_k, omega_max, integrator="verlet", energy_tol=1e-2):
+    """(K,) int: smallest even number of steps per period of mode k whose matched step
+    (``matched_step``: the excited mode's discrete period is exactly spp steps, so its phase
+    error is zero at any run length) keeps the fastest mode within ``energy_tol``.
+
+    Criterion: the relative energy fluctuation of the fastest mode at x_max = ω_max dt
+    (``harmonic_errors``; Verlet ≈ (ω dt)²/4: 1e-3 ⇒ ω_max dt ≈ 0.063, the default 1e-2
+    (bisection) ⇒ 0.2) is ≤ energy_tol. For linear dynamics this bounds the energy error
+    however the energy is spread over the modes, and keeps dt well inside the stability
+    limit; ``run_batch`` measures the error of the real (contact-changing) run and refines.
     spp is even so that half periods (the −δ turning point) fall on the grid.
     """
     om = np.atleast_1d(np.asarray(omega_k, float))
-    a_tol = phase_tol * phase_tol / 6.0
-    out = np.empty(om.shape, dtype=np.int64)
-    for idx, w in enumerate(om):
-        def ok(spp, w=w):
-            x = 2.0 * np.pi / spp
-            ph, en, st = harmonic_errors(np.array([x, x * omega_max / w]), integrator)
-            return bool(st[1] and n_periods * spp * abs(ph[0]) <= phase_tol
-                        and en[1] <= energy_tol
-                        and abs(harmonic_A(spp, n_periods, integrator) - 1.0) <= a_tol)
-        hi = 2
-        while not ok(hi):
-            hi *= 2
-            if hi > 2**40:
-                raise ValueError("no step meets the error targets")
-        lo = hi // 2
-        while hi - lo > 1:  # ok(lo) false (or lo = 1), ok(hi) true; criteria monotone
-            mid = (lo + hi) // 2
-            if ok(mid):
-                hi = mid
-            else:
-                lo = mid
-        out[idx] = hi + (hi % 2)
-    return out
+
+    def ok(spp, w):
+        try:
+            x_max = float(matched_x(spp, integrator)) * omega_max / w
+        except ValueError:  # too few steps for this integrator to turn by 2π/spp at all
+            return False
+        _, en, st = harmonic_errors(np.array([x_max]), integrator)
+        return bool(st[0] and en[0] <= energy_tol)
+    return np.array([smallest_even(lambda spp: ok(spp, w)) for w in om], dtype=np.int64)
+
+
+def smallest_even(ok, start=4):
+    """Smallest even n ≥ ``start`` with ok(n) true, for a criterion monotone in n (false below
+    some n, true above): doubling, then bisection. ValueError if none up to 2⁴⁰."""
+    hi = start
+    while not ok(hi):
+        hi *= 2
+        if hi > 2**40:
+            raise ValueError("no step meets the error targets")
+    lo = max(hi // 2, start - 1)
+    while hi - lo > 1:  # ok(lo) false (or lo < start), ok(hi) true
+        mid = (lo + hi) // 2
+        if ok(mid):
+            hi = mid
+        else:
+            lo = mid
+    return hi + (hi % 2)
 
 
 def record_stride(omega_max, dt, oversample=2.0):

@@ -6,16 +6,20 @@ energy kernels are ``physics.backbone``; this module integrates lanes of them an
 Batching. ``B`` trajectories of one packing (different modes and/or amplitudes) advance together
 with the batch as the innermost, contiguous axis: arrays are (N′, 2, B), so the pair loop is a
 SIMD loop over trajectories sharing one pair list. All lanes share the number of steps per
-period ``spp``; lane b has its own step dt_b = T_b / spp, T_b = 2π/ω_b, so every lane runs an
-exact whole number of steps per period of its own mode, and cos(ω_b t_m) = cos(2π m/spp) is one
-table for all lanes. Lanes are grouped by ``spp`` (modes of similar ω) by ``run_batch``. The
+period ``spp``; lane b has its own step, the matched step dt_b = ``matched_step``(ω_b, spp)
+(Verlet: 2 sin(π/spp)/ω_b, T_b/spp less (π/spp)²/6), at which the integrator's discrete orbit
+of a harmonic mode b repeats every spp steps exactly: every lane runs a whole number of its own
+mode's periods, and cos(2π m/spp) — the excited mode's discrete motion, with no phase error
+however long the run — is one table for all lanes. Lanes are grouped by ``spp`` (modes of
+similar ω) by ``run_batch``. The
 integrators and the step choice are ``physics.integrators``; δ_c^a by bisection is
 ``physics.threshold``.
 
 Observables per lane, from exact running sums over the M + 1 = n·spp + 1 grid times
 t_m = m dt_b with trapezoid weights w_m (½ at both ends):
 
-* A_k^k (paper Eq. 4): q_m = u_m·ê_b, c_m = cos(2π m/spp),
+* A_k^k (paper Eq. 4, at the excited mode's discrete frequency): q_m = u_m·ê_b,
+  c_m = cos(2π m/spp),
   A = |Σ w q c − (Σ w q)(Σ w c)/Σ w| / (δ Σ w c²), i.e. ΔR = R − ⟨R⟩_t expanded algebraically;
 * ⟨N_c⟩_t (overlapping backbone pairs, r < σ_ij) and the first step at which any contact of R⁰
   broke or any new one formed (``t_change`` in periods T_b; NaN if never);
@@ -25,7 +29,7 @@ t_m = m dt_b with trapezoid weights w_m (½ at both ends):
 * optionally u_m at every ``stride``-th step (samples for the power spectrum).
 
 Step control (``run_batch``): the automatic step is the ``steps_per_period`` harmonic guess
-for ``energy_tol``; a lane whose measured energy error still misses it (contact changes feed
+for ``energy_tol`` (the fastest mode's energy error; the excited mode's phase needs nothing); a lane whose measured energy error still misses it (contact changes feed
 the fast modes and the one-sided force has a kink) is rerun at twice its spp, ≤ ``REFINE``
 times. Measured (``benchmarks/step_refine.py``): splitting steps at contact crossings instead
 changes the error little at N = 58 for up to 3× the force evaluations, so refinement it is.
@@ -49,8 +53,9 @@ from .backbone import (  # noqa: F401  (System, CONTACTS, …: the names callers
 from .integrators import (  # noqa: F401  (check_step, harmonic_*: re-exported for callers)
     INTEGRATORS,
     check_step,
+    fewest_steps,
+    matched_step,
     energy_stride,
-    harmonic_A,
     harmonic_errors,
     harmonic_propagator,
     record_stride,
@@ -231,10 +236,12 @@ Settings = namedtuple("Settings", "n_periods omega_max integrator record stop_ea
                       defaults=(False, None))
 
 
-def _plan(omega, spp, cfg, half_skin2):
-    """``Plan`` of one group of lanes at a common spp (dt_b = T_b/spp) under ``Settings``."""
+def _plan(omega, spp, cfg, half_skin2, dt=None):
+    """``Plan`` of one group of lanes at a common spp under ``Settings``: dt_b the matched step
+    of lane b (``matched_step``), or the given (B,) steps ``dt``."""
     drifts, kicks = (np.asarray(c, float) for c in INTEGRATORS[cfg.integrator])
-    dt = np.ascontiguousarray(2.0 * np.pi / omega / spp)
+    dt = np.ascontiguousarray(matched_step(omega, spp, cfg.integrator) if dt is None else dt,
+                              dtype=float)
     every = cfg.energy_every
     if every is None:
         every = energy_stride(spp, float(np.max(dt)) * cfg.omega_max)
@@ -247,11 +254,12 @@ def _plan(omega, spp, cfg, half_skin2):
 
 def integrate_batch(system, modes, omega, delta, n_periods, spp, omega_max, integrator="verlet",
                     record=False, stop_early=False, energy_every=None, oversample=2.0,
-                    start=None, record_v=False, rec_stride=None):
+                    start=None, record_v=False, rec_stride=None, dt=None):
     """Integrate B trajectories of one ``System`` at a common ``spp`` steps per period.
 
-    Lane b starts at u = δ_b ê_b, v = 0 and takes dt_b = T_b/spp, T_b = 2π/ω_b, for n_periods
-    periods (no step refinement and no skin retry: ``run_batch`` adds those). modes (B, 2N′) or
+    Lane b starts at u = δ_b ê_b, v = 0 and takes the matched step dt_b =
+    ``matched_step``(ω_b, spp) (the harmonic mode b's discrete period is spp steps) for
+    n_periods·spp steps (no step refinement and no skin retry: ``run_batch`` adds those). modes (B, 2N′) or
     (B, N′, 2) backbone vectors, omega (B,) [1/time], delta (B,) [σ]; omega_max [1/time] sets
     the default energy sampling (``energy_stride``) and the recording rate. Returns a dict of
     (B,) arrays ``A`` (paper Eq. 4; NaN after an early stop), ``nc_mean``, ``changed``,
@@ -264,13 +272,15 @@ def integrate_batch(system, modes, omega, delta, n_periods, spp, omega_max, inte
     then still measured against δ_b ê_b, E₀ is the energy of the start). ``record_v`` also
     records v at the recorded steps (``velocities``, like ``samples``; those steps then end
     with their full kick, so v is synchronous with u). ``rec_stride`` fixes the recording
-    stride in steps (default ``record_stride``).
+    stride in steps (default ``record_stride``). ``dt`` (B,) [time] fixes the lanes' steps
+    instead (a start that is not one mode: ω_b and spp then only set the length and the grid).
     """
     omega = np.asarray(omega, float)
     cfg = Settings(n_periods, omega_max, integrator, record, stop_early, energy_every,
                    oversample, record_v, rec_stride)
     return _group(system, system.modes_layout(modes), omega,
-                  np.broadcast_to(np.asarray(delta, float), omega.shape), int(spp), cfg, start)
+                  np.broadcast_to(np.asarray(delta, float), omega.shape), int(spp), cfg, start,
+                  None if dt is None else np.broadcast_to(np.asarray(dt, float), omega.shape))
 
 
 def _lanes(x, idx):
@@ -278,7 +288,7 @@ def _lanes(x, idx):
     return np.ascontiguousarray(np.transpose(np.asarray(x, float)[idx], (1, 2, 0)))
 
 
-def _group(system, modes, omega, delta, spp, cfg, start=None):
+def _group(system, modes, omega, delta, spp, cfg, start=None, dt=None):
     """``integrate_batch`` on unit modes (B, N′, 2) as ``System.modes_layout`` returns them."""
     record = cfg.record
     nb = len(omega)
@@ -286,7 +296,7 @@ def _group(system, modes, omega, delta, spp, cfg, start=None):
     omega, delta = omega[idx], delta[idx]
     B = len(idx)
     half_skin2 = (0.5 * system.skin) ** 2 if system.law == ONE_SIDED else 0.0
-    pl = _plan(omega, spp, cfg, half_skin2)
+    pl = _plan(omega, spp, cfg, half_skin2, None if dt is None else dt[idx])
     e = _lanes(modes, idx)  # (N′, 2, B)
     if start is None:
         u = np.ascontiguousarray(e * delta[None, None, :])
@@ -351,30 +361,32 @@ def _scatter(out, idx, part):
             out[key][idx] = val
 
 
-def _lane_spp(T, n_periods, omega_k, omega_max, integrator, dt, spp, phase_tol, energy_tol):
-    """(B,) int64 steps per period: given, from a step dt, or automatic (``steps_per_period``)."""
+def _lane_spp(omega_k, omega_max, integrator, dt, spp, energy_tol):
+    """(B,) int64 steps per period: given, from a step dt (the fewest whose matched step is
+    ≤ dt), or automatic (``steps_per_period``)."""
     if spp is not None:
-        return np.broadcast_to(np.asarray(spp, np.int64), T.shape).copy()
+        return np.broadcast_to(np.asarray(spp, np.int64), omega_k.shape).copy()
     if dt is not None:
         check_step(dt, omega_max, integrator)
-        return np.ceil(T / dt * (1 - 1e-12)).astype(np.int64)
-    return steps_per_period(omega_k, omega_max, n_periods, integrator, phase_tol,
+        return fewest_steps(omega_k, dt, integrator)
+    return steps_per_period(omega_k, omega_max, integrator,
                             1e-2 if energy_tol is None else energy_tol)
 
 
 def run_batch(R0, diam, L, pot, contact, modes, omega_k, delta, n_periods, omega_max,
               integrator="verlet", dt=None, spp=None, record=False, lanes=32,
               stop_early=False, energy_every=None, skin=None, oversample=2.0,
-              system=None, phase_tol=0.05, energy_tol=None, refine=REFINE):
+              system=None, energy_tol=None, refine=REFINE):
     """Run B perturbation trajectories R(0) = R⁰ + δ_b ê_b, v(0) = 0, for n periods T_b.
 
     R0 (N, 2) [σ], diam (N,) [σ], L [σ], pot id, contact ``"one-sided"``/``"two-sided"`` (or a
     prepared ``system``, then R0, diam, L may be None); modes (B, 2N′) or (B, N′, 2) backbone
     eigenvectors (ordering of ``System``), omega_k (B,) their frequencies, delta (B,)
     amplitudes [σ]; omega_max the largest backbone frequency (sets the step bound and the
-    sampling rate). Step: ``spp`` steps per period (int or (B,)), or ``dt`` (each lane takes
-    spp = ceil(T_b/dt), dt_b = T_b/spp ≤ dt), or by default automatic: first
-    ``steps_per_period(...)`` with ``phase_tol`` and ``energy_tol`` (the harmonic bound), then
+    sampling rate). Step (every lane takes the matched step of its spp, ``matched_step``):
+    ``spp`` steps per period (int or (B,)), or ``dt`` (each lane takes the fewest spp whose
+    matched step is ≤ dt), or by default automatic: first ``steps_per_period(...)`` for
+    ``energy_tol`` (the harmonic bound on the fastest mode), then
     every lane whose measured energy error misses ``energy_tol`` (contact changes are not
     harmonic) is rerun at twice its spp, up to ``refine`` times. Raises ValueError if any
     lane's ω_max dt_b is beyond the integrator's stability limit.
@@ -403,11 +415,9 @@ def run_batch(R0, diam, L, pot, contact, modes, omega_k, delta, n_periods, omega
     modes = sysm.modes_layout(modes)
     if len(modes) != B:
         raise ValueError(f"{len(modes)} modes but {B} frequencies")
-    T = 2.0 * np.pi / omega_k
     auto = spp is None and dt is None
-    spp = _lane_spp(T, n_periods, omega_k, omega_max, integrator, dt, spp, phase_tol,
-                    energy_tol)
-    check_step(T / spp, omega_max, integrator)
+    spp = _lane_spp(omega_k, omega_max, integrator, dt, spp, energy_tol)
+    check_step(matched_step(omega_k, spp, integrator), omega_max, integrator)
     cfg = Settings(n_periods, omega_max, integrator, record, stop_early, energy_every,
                    oversample)
     out = _run_lanes(sysm, modes, omega_k, delta, spp, cfg, lanes)

@@ -194,3 +194,29 @@ def tail_slope(values, bins=40, lower_quantile=0.5, upper_quantile=0.995, min_co
                        1.0 / np.sqrt(h["counts"][m]))
     out.update(alpha=float(f["params"][1]), alpha_err=float(f["errors"][1]))
     return out
+
+
+def delta_star(offsets, mean_a, level):
+    """δ* − δ_c (paper Fig. 2c inset): the first offset (D,) [σ] where the mode average ⟨A⟩
+    (D,) falls below ``level``, interpolated linearly in log offset; NaN if it never does."""
+    below = np.flatnonzero(mean_a < level)
+    if below.size == 0:
+        return np.nan
+    i = below[0]
+    if i == 0:
+        return offsets[0]
+    x0, x1 = np.log(offsets[i - 1]), np.log(offsets[i])
+    y0, y1 = mean_a[i - 1], mean_a[i]
+    return float(np.exp(x0 + (level - y0) * (x1 - x0) / (y1 - y0)))
+
+
+def bootstrap_delta_star_se(offsets, A, level, reps=400, seed=0):
+    """Standard error of ``delta_star`` from resampling the modes (rows of A (K, D)) with
+    replacement ``reps`` times (seeded)."""
+    rng = np.random.default_rng(seed)
+    K = A.shape[0]
+    vals = [delta_star(offsets, np.nanmean(A[rng.integers(0, K, K)], axis=0), level)
+            for _ in range(reps)]
+    vals = np.asarray(vals)
+    vals = vals[np.isfinite(vals)]
+    return float(np.std(vals, ddof=1)) if vals.size > 1 else np.nan

@@ -47,7 +47,7 @@ def bisect_delta_c(R0, diam, L, pot, modes, omega_k, omega_max, n_b=2, rtol=1e-4
     modes = sysm.modes_layout(modes)
     g = linear_delta_c(sysm, modes) if guess is None else np.broadcast_to(guess, (K,))
     if spp is None:
-        spp = steps_per_period(omega_k, omega_max, n_b, integrator)
+        spp = steps_per_period(omega_k, omega_max, integrator)
     spp = np.broadcast_to(np.asarray(spp, np.int64), (K,))
     runs = np.zeros(K, np.int64)
 

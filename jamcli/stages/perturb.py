@@ -27,14 +27,19 @@ from ..physics.nve import (
     check_step,
     flag_reasons,
     run_batch,
+    steps_per_period,
 )
 from ..physics.potentials import potential_id
 from ..physics.threshold import bisect_delta_c
 from .common import pick_packings, worst
 from .runner import Stage, Task
 
-#: modes per task: one task = one checkpoint unit and one SIMD-batched run.
+#: modes per task at most: one task = one checkpoint unit and one SIMD-batched run.
 MODES_PER_TASK = 16
+#: a packing's modes are split into at least this many tasks of about equal cost (so that the
+#: softest modes, whose runs take the most steps, do not sit in one task that all the others
+#: wait for); the split depends on the scene only, never on the worker count.
+MIN_TASKS = 8
 RESULTS = ("A", "nc_mean", "changed", "t_change", "energy_error", "dt", "steps_per_period",
            "refinements")
 
@@ -52,7 +57,7 @@ def _runs(R0, diam, L, pot, c, modes, omega, amp, omega_max):
     def batch(sel):
         return run_batch(R0, diam, L, pot, c.contact, modes[lanes[sel]], omega[lanes[sel]],
                          amp.ravel()[sel], c.oscillations, omega_max,
-                         integrator=c.integrator, dt=c.dt or None, phase_tol=c.phase_tol,
+                         integrator=c.integrator, dt=c.dt or None,
                          energy_tol=c.energy_tol, record=c.record)
 
     escaped = np.zeros(k * D, bool)
@@ -104,6 +109,31 @@ def one_task(R0, diam, L, pot, c, vectors, rattler, omega, amp, omega_max, delta
         out["delta_ca"] = np.sqrt(bis["lo"] * bis["delta_ca"])
     out["wall"] = time.perf_counter() - t0
     return out
+
+
+def _steps_guess(omega, omega_max, c):
+    """(K,) steps per period a mode's runs will take before any refinement (the run's cost per
+    δ is ∝ n·spp): from the user's dt, or the automatic ``steps_per_period``."""
+    if c.dt:
+        return 2.0 * np.pi / omega / c.dt
+    return steps_per_period(omega, omega_max, c.integrator, c.energy_tol).astype(float)
+
+
+def split_by_cost(items, cost, min_tasks=MIN_TASKS, most=MODES_PER_TASK):
+    """Split ``items`` (K,) into consecutive runs of at most ``most`` items whose summed
+    ``cost`` (K,) stays within total/max(min_tasks, ⌈K/most⌉) where it can (an item costlier
+    than that is a run alone). Returns a list of arrays, in order."""
+    cost = np.asarray(cost, float)
+    cap = cost.sum() / max(min_tasks, -(-len(items) // most))
+    runs, start, acc = [], 0, 0.0
+    for i, w in enumerate(cost):
+        if i > start and (acc + w > cap * (1 + 1e-9) or i - start == most):
+            runs.append(items[start:i])
+            start, acc = i, 0.0
+        acc += w
+    if len(items):
+        runs.append(items[start:])
+    return runs
 
 
 def check_reach(vectors, amp, L, packing, modes):
@@ -171,7 +201,8 @@ def _amplitudes(grid, delta_c, packs, want, present):
 
 
 class Perturb(Stage):
-    """Tasks: up to ``MODES_PER_TASK`` modes of one packing, every δ. Error: the energy
+    """Tasks: up to ``MODES_PER_TASK`` modes of one packing (about equal cost), every δ.
+    Error: the energy
     error max|E(t) − E₀|/E₀ (runs above energy_tol flagged) and |δ_c^a/δ_c − 1|."""
 
     name = "perturb"
@@ -218,14 +249,14 @@ class Perturb(Stage):
         return gd["delta_c"][...][:, np.searchsorted(gd["mode"][...], want)]
 
     def _tasks(self, pot):
-        """One task per packing and group of up to MODES_PER_TASK present modes; its slot is
-        (packing row, mode columns)."""
+        """Tasks per packing: runs of consecutive present modes of about equal cost
+        (``split_by_cost``); a task's slot is (packing row, mode columns)."""
         g, c, col, tasks = self.g, self.c, self.col, []
         omega, vec = g["omega"][...], g["vectors"]
         for a, p in enumerate(self.packs):
             have = np.flatnonzero(self.present[a])
-            for k0 in range(0, have.size, MODES_PER_TASK):
-                ks = have[k0:k0 + MODES_PER_TASK]
+            steps = _steps_guess(omega[p, col[have]], float(self.omega_max[a]), c)
+            for ks in split_by_cost(have, steps):
                 dc = self.delta_c[p][ks] if self.delta_c is not None else np.full(ks.size,
                                                                                    np.nan)
                 tasks.append(Task(f"p{p}-k{ks[0]}", (
