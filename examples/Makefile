@@ -78,9 +78,13 @@ $(OUT)/fig2/a.zarr: $(OUT)/fig2/perturb.zarr
 	  --set perturb.modes=[5,40,80,106] --set perturb.bisect=false \
 	  --set "perturb.delta={from: 1.0e-8, to: 1.0e-3, num: 41}" \
 	  --set perturb.oscillations=$(NLONG) -q -o $@ --force
+# Fig. 2c at energy_tol 1e-2 (ω_max dt ≈ 0.2): ⟨A_k^k⟩ and δ* − δ_c agree with energy_tol 1e-4
+# (n = 100) and 1e-3 (n = 1000) far inside their own errors at 3–10× fewer steps
+# (`python -m benchmarks.fig2c`, docs/benchmarks.md §1e).
 $(OUT)/fig2/c-n%.zarr: $(OUT)/fig2/perturb.zarr
 	$(RUN) perturb $(OUT)/fig2/modes.zarr --deltac $(OUT)/fig2/deltac.zarr -c $(CONFIGS)/fig2.yaml \
 	  --set perturb.bisect=false --set perturb.oscillations=$* --set "perturb.modes=$(FIG2C_MODES)" \
+	  --set perturb.energy_tol=1e-2 \
 	  --set "perturb.delta={offset: [1e-10, 3e-10, 1e-9, 3e-9, 1e-8, 3e-8, 1e-7, 3e-7, 1e-6, 3e-6, 1e-5, 3e-5, 1e-4]}" \
 	  -q -o $@ --force
 FIG2C := $(foreach n,$(FIG2C_NS),$(OUT)/fig2/c-n$(n).zarr)
