@@ -20,7 +20,7 @@ from .errors import JamcliError, UsageError
 
 #: Config sections each stage command reads (the others only need to be valid).
 READS = {"pack": ("pack",), "modes": ("modes",), "deltac": ("deltac",),
-         "perturb": ("perturb",), "spectrum": ("spectrum",)}
+         "perturb": ("perturb",), "spectrum": ("spectrum",), "effective": ("effective",)}
 
 
 class _Exit(click.ClickException):
@@ -149,7 +149,7 @@ def main():
     PRL 2011). Units: energy ε, length σ (small diameter), time σ√(m/ε).
 
     Stages hand results to each other as zarr stores:
-    pack → modes → deltac → perturb → spectrum.
+    pack → modes → deltac → perturb → spectrum (mode starts) or effective (thermal starts).
 
     Exit codes: 0 success, 1 a run that failed, 2 a usage mistake (config, paths, stores),
     130 interrupted (finished tasks are kept for a rerun).
@@ -253,7 +253,21 @@ def perturb():
     Config section `perturb`: packings, modes, delta (list [σ] | {from, to, num} |
     {ratio: […]} δ/δ_c | {offset: […]} δ − δ_c [σ]), oscillations n, contact
     (one-sided | two-sided), integrator (verlet | bm4 | fr4), dt [σ√(m/ε)] (0 = automatic),
-    bisect, record. Time in σ√(m/ε).
+    bisect, record. Time in σ√(m/ε). With initial: thermal, every mode at equal energy and
+    random phases instead: energy (ε per backbone particle: list | {from, to, num} |
+    {ratio: […]} E/E*, E* from --deltac), repeats; the store holds the running sums that
+    `jamcli effective` reads.
+    """
+
+
+@stage_command("effective", "perturb_store")
+def effective():
+    """Effective modes K ê = ω² C ê [√(ε/m)/σ] of the thermal runs in PERTURB_STORE.
+
+    Per run: C = ⟨(u − ū)(u − ū)ᵀ⟩ and K = ⟨v vᵀ⟩ on the backbone (translations removed),
+    ω_eff, the best overlap |ê_k · ê_eff|² and participation of each harmonic mode k, and
+    the mean shift max|ū − R⁰| [σ]. Needs a perturb store made with perturb.initial: thermal.
+    Config section `effective`: workers.
     """
 
 
@@ -319,7 +333,7 @@ def plot(stores, out, packing, mode):
 
 #: Stages in pipeline order: (name, upstream stage whose store it reads).
 PIPELINE = (("pack", None), ("modes", "pack"), ("deltac", "modes"), ("perturb", "modes"),
-            ("spectrum", "perturb"))
+            ("spectrum", "perturb"), ("effective", "perturb"))
 
 
 def _check_chain(scene, wanted, cfg):
@@ -332,7 +346,19 @@ def _check_chain(scene, wanted, cfg):
             raise UsageError(f"{scene}: `{name}` needs `{upstream}`, which the scene has no "
                              f"section for; add `{upstream}:` (an empty section takes the "
                              "defaults)")
-    if "perturb" in wanted and "deltac" not in wanted:
+    thermal = cfg.perturb.initial == "thermal"
+    if "effective" in wanted and not thermal:
+        raise UsageError(f"{scene}: `effective` needs thermal runs; set perturb.initial: "
+                         "thermal")
+    if "spectrum" in wanted and thermal:
+        raise UsageError(f"{scene}: `spectrum` needs recorded trajectories, which thermal "
+                         "runs (perturb.initial: thermal) do not keep; drop `spectrum:`")
+    if "perturb" in wanted and "deltac" not in wanted and thermal:
+        if cfg.perturb.energy.kind == "ratio":
+            raise UsageError(f"{scene}: `perturb` with a {{ratio: [...]}} energy grid needs "
+                             "E* from `deltac`, which the scene has no section for; add "
+                             "`deltac:`")
+    elif "perturb" in wanted and "deltac" not in wanted:
         kind = cfg.perturb.delta.kind
         if kind != "absolute" or cfg.perturb.bisect:
             why = "bisect" if cfg.perturb.bisect else f"a {kind} δ grid"
@@ -362,7 +388,7 @@ def run(scene, outdir, sets, force, quiet):
     """Run every stage the SCENE file has a section for, in pipeline order.
 
     The chain is checked before anything runs: each stage needs the one it reads (modes
-    needs pack, deltac and perturb need modes, spectrum needs perturb).
+    needs pack, deltac and perturb need modes, spectrum and effective need perturb).
     """
     from . import config
     from .store import check_output

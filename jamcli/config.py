@@ -34,6 +34,8 @@ FORMS = {
     "packings": "all, or a list of packing indices ≥ 0 like [0, 2]",
     "delta": "a list of amplitudes > 0 [σ], {from, to, num}, {ratio: [...]} (δ/δ_c > 0) or "
              "{offset: [...]} (δ − δ_c [σ])",
+    "energy": "a list of energies per backbone particle > 0 [ε], {from, to, num} (log range) "
+              "or {ratio: [...]} (E/E* > 0, E* of the packing from --deltac)",
 }
 
 #: Largest Δφ: the paper's range ends at 1e-1, and that is as far as the packer reliably goes
@@ -134,8 +136,19 @@ SCHEMA = {
                            hi=0.1),
         "record": Key(False, "bool", "record ΔR(t) samples for a power spectrum (set "
                       "automatically when a scene has a spectrum section)"),
+        "initial": Key("mode", "str", "start of a run: mode (R⁰ + δ ê_k, at rest) or thermal "
+                       "(every mode at equal energy, random phases: for `effective`)",
+                       choices=("mode", "thermal")),
+        "energy": Key([1e-8], "energy", "thermal: energy per backbone particle ε_p [ε]: a "
+                      "list, {from, to, num} (log range) or {ratio: [...]} (E/E*, E* = "
+                      "⟨ω_k² δ_c²⟩ of the packing from --deltac, total: ε_p = ratio E*/N′)"),
+        "repeats": Key(1, "int", "thermal: runs (random phases) per packing and energy",
+                       lo=1, hi=10**4),
         "energy_tol": Key(1e-3, "float", "flag runs whose max|E(t) − E₀|/E₀ exceeds this",
                           lo=1e-14, hi=1.0),
+        "workers": Key(0, "int", "worker processes (0: one per core)", lo=0, hi=1024),
+    },
+    "effective": {
         "workers": Key(0, "int", "worker processes (0: one per core)", lo=0, hi=1024),
     },
     "spectrum": {
@@ -325,33 +338,36 @@ def _positive_floats(seq):
     return vals if vals and all(math.isfinite(v) and v > 0 for v in vals) else None
 
 
-def _check_delta(value):
+def _check_delta(value, what="amplitudes", unit="σ", ratio="δ/δ_c", offset=True):
+    """'' if ``value`` is a grid (list, {from, to, num}, {ratio}, with ``offset`` {offset}) of
+    ``what`` [``unit``], else what is wrong with it."""
     if isinstance(value, int | float | str) and not isinstance(value, bool):
         value = [value]
     if isinstance(value, list):
-        return "" if _positive_floats(value) else "must hold positive amplitudes [σ]"
+        return "" if _positive_floats(value) else f"must hold positive {what} [{unit}]"
     if isinstance(value, dict):
         keys = set(value)
         if keys == {"from", "to", "num"}:
             lo_hi = _positive_floats([value["from"], value["to"]])
             num = value["num"]
             if not lo_hi or not isinstance(num, int) or num < 1:
-                return "needs from > 0, to > 0 [σ] and an integer num >= 1"
+                return f"needs from > 0, to > 0 [{unit}] and an integer num >= 1"
             return ""
         if keys == {"ratio"}:
             return "" if _positive_floats(np.atleast_1d(value["ratio"]).tolist()) else \
-                "ratio must hold positive numbers δ/δ_c"
-        if keys == {"offset"}:
+                f"ratio must hold positive numbers {ratio}"
+        forms = ("from", "to", "num", "ratio") + (("offset",) if offset else ())
+        if keys == {"offset"} and offset:
             try:
                 vals = [float(v) for v in np.atleast_1d(value["offset"])]
             except (TypeError, ValueError):
                 vals = []
             return "" if vals and all(math.isfinite(v) for v in vals) else \
                 "offset must hold numbers δ − δ_c [σ]"
-        return ("has unknown keys: use {from, to, num}, {ratio: [...]} or {offset: [...]}"
-                + _closest(next(iter(keys - {"from", "to", "num", "ratio", "offset"}), ""),
-                           ("from", "to", "num", "ratio", "offset")))
-    return "is not an amplitude list or grid"
+        return ("has unknown keys: use {from, to, num}, {ratio: [...]}"
+                + (" or {offset: [...]}" if offset else "")
+                + _closest(next(iter(keys - set(forms)), ""), forms))
+    return f"is not a list or grid of {what}"
 
 
 def delta_grid(value):
@@ -373,8 +389,18 @@ def delta_grid(value):
     return DeltaGrid(kind, _frozen(np.array(values, float)))
 
 
+def energy_grid(value):
+    """Thermal energy grid → ``DeltaGrid`` of kind 'absolute' (ε_p per backbone particle [ε])
+    or 'ratio' (E/E*); ValueError naming the problem (an offset has no meaning here)."""
+    msg = _check_delta(value, "energies per particle", "ε", "E/E*", offset=False)
+    if msg:
+        raise ValueError(msg)
+    return delta_grid(value)
+
+
 #: Parsers of the keys whose values have a form of their own (ValueError if malformed).
-PARSERS = {"select": parse_select, "packings": parse_packings, "delta": delta_grid}
+PARSERS = {"select": parse_select, "packings": parse_packings, "delta": delta_grid,
+           "energy": energy_grid}
 
 
 def parse_set(item):
@@ -512,7 +538,26 @@ def _check_pack(sec, problems):
                         f"{sec['fire_ftol']:g}")
 
 
-CHECKS = {"pack": _check_pack}
+#: perturb keys that mean something only for one kind of start (``perturb.initial``)
+MODE_ONLY = ("modes", "delta", "bisect", "bisect_oscillations", "bisect_rtol", "record",
+             "phase_tol")
+THERMAL_ONLY = ("energy", "repeats")
+
+
+def _check_perturb(sec, problems):
+    """Refuse a key set away from its default that the chosen ``initial`` does not read."""
+    thermal = sec["initial"] == "thermal"
+    for k in MODE_ONLY if thermal else THERMAL_ONLY:
+        key = SCHEMA["perturb"].get(k)
+        if key is not None and sec[k] != key.default:
+            problems.append(
+                f"perturb.{k}: {sec[k]!r} is not read by a {sec['initial']} start "
+                + ("(thermal runs excite every mode at perturb.energy, sampled at a stride "
+                   "set by ω_max: leave it out)" if thermal else
+                   "(it is for perturb.initial: thermal)"))
+
+
+CHECKS = {"pack": _check_pack, "perturb": _check_perturb}
 
 #: The frozen section classes, one per stage section (``PackSection``, ``ModesSection``, …).
 SECTIONS = {sec: _section_class(sec, keys) for sec, keys in SCHEMA.items()}

@@ -45,7 +45,8 @@ from .variables import AUX_COORDS, attributes, delta_attributes, trajectory_attr
 #: Store layout version of each stage; bump when arrays or their meaning change.
 #: perturb 3 / spectrum 3: trajectories named by packing and mode NUMBER (was: position in
 #: the selection), with their own dimension names; spectrum's frequency axis is ``frequency``.
-SCHEMA = {"pack": 1, "modes": 2, "deltac": 2, "scaling": 1, "perturb": 3, "spectrum": 3}
+SCHEMA = {"pack": 1, "modes": 2, "deltac": 2, "scaling": 1, "perturb": 3, "spectrum": 3,
+          "effective": 1}
 #: What the current schema of a stage changed, for the refusal of an older store.
 SCHEMA_CHANGE = {("perturb", 3): "trajectories are named by packing and mode number",
                  ("spectrum", 3): "the frequency axis is `frequency`, from a perturb "

@@ -82,6 +82,35 @@ VARIABLES = {
     "sample_dt": ("time between recorded trajectory samples", TIME),
     "delta_ca": ("threshold delta_c^a from bisection of constant-energy runs", SIGMA),
     "delta_ca_error": ("relative difference delta_c^a / delta_c - 1", ONE),
+    # perturb, thermal start (perturb.initial: thermal): one run per (packing, energy, repeat)
+    "run": ("run index r = level * repeats + repeat", ONE),
+    "run_level": ("index of the run's energy in the level grid", ONE),
+    "run_repeat": ("repeat of the run (its random phases)", ONE),
+    "perturb.energy": ("energy per backbone particle eps_p of the thermal start (harmonic)",
+                       EPS),
+    "energy_start": ("simulated energy per backbone particle E0/N' at the start", EPS),
+    "steps": ("time steps of the run", ONE),
+    "sample_stride": ("time steps between the samples of the sums", ONE),
+    "samples": ("samples in the sums", ONE),
+    "sum_u": ("sum over samples of u = R - R0 on the backbone (x1, y1, x2, ...; zero-padded "
+              "beyond 2N')", SIGMA),
+    "sum_uu": ("sum over samples of u u^T (lower triangle; upper zero; zero-padded)",
+               "sigma^2"),
+    "sum_vv": ("sum over samples of v v^T (lower triangle; upper zero; zero-padded)",
+               "epsilon/m"),
+    "wall": ("wall time of the task", "s"),
+    "perturb.E_star": ("E* = <omega_k^2 delta_c^2> of the packing (total energy)", EPS),
+    "effective.E_star": ("E* = <omega_k^2 delta_c^2> of the packing (total energy)", EPS),
+    # effective
+    "effective.energy": ("energy per backbone particle eps_p of the thermal start", EPS),
+    "omega_eff": ("effective frequency from K e = omega^2 C e (ascending)", FREQ),
+    "overlap": ("best overlap max_j |e_k . e_eff,j|^2 of harmonic mode k", ONE),
+    "participation": ("participation (sum_j O_kj)^2 / sum_j O_kj^2 of harmonic mode k over "
+                      "the effective modes", ONE),
+    "frequency_error": ("omega_eff / omega_k - 1 (both ascending)", ONE),
+    "mean_shift": ("largest mean displacement max_i |u_i mean| from R0", SIGMA),
+    "eigen_residual": ("max_j |P(K - omega_j^2 C) e_j| / (|K|_F + omega_j^2 |C|_F)", ONE),
+    "energy_ratio": ("total energy over E* of the packing, eps_p N' / E*", ONE),
     # spectrum
     "omega_grid": ("frequency grid omega of the packing's spectra (NaN beyond grid_size)", FREQ),
     "grid_size": ("frequencies in the packing's grid", ONE),
@@ -98,7 +127,7 @@ VARIABLES = {
 
 #: Arrays that are coordinates though not named as their dimension (CF ``coordinates``):
 #: attached to every array whose dimensions include theirs.
-AUX_COORDS = ("seed", "amplitude", "omega_grid", "N", "dphi")
+AUX_COORDS = ("seed", "amplitude", "omega_grid", "N", "dphi", "run_level", "run_repeat")
 
 #: The perturb δ grid (``delta`` (D,)) by the kind of ``perturb.delta``.
 DELTA_GRID = {"absolute": ("amplitude delta (the perturb.delta grid)", SIGMA),

@@ -63,6 +63,17 @@ class Moments:
         self.sum_uu = np.zeros((self.dim, self.dim), order="F")
         self.sum_vv = np.zeros((self.dim, self.dim), order="F")
 
+    @classmethod
+    def from_sums(cls, count, sum_u, sum_uu, sum_vv):
+        """Moments of stored sums: count samples, Σu (D,), Σuuᵀ and Σvvᵀ (D, D) (the lower
+        triangle is read; a full symmetric matrix will do). Σv is not kept (K is ⟨v vᵀ⟩)."""
+        mom = cls.__new__(cls)
+        mom.dim, mom.count = len(sum_u), int(count)
+        mom.sum_u = np.asarray(sum_u, float)
+        mom.sum_v = None
+        mom.sum_uu, mom.sum_vv = np.asarray(sum_uu, float), np.asarray(sum_vv, float)
+        return mom
+
     def add(self, U, V):
         U = np.asarray(U, float)
         V = np.asarray(V, float)
@@ -117,6 +128,22 @@ def effective_modes(C, K):
     reflect_vectors(V, wy)
     V /= np.linalg.norm(V, axis=0)
     return np.sqrt(np.maximum(lam, 0.0)), np.ascontiguousarray(V.T)
+
+
+def generalised_residual(C, K, omega_eff, vectors):
+    """Backward error of K ê = ω² C ê: max_j ‖P(K − ω_j² C) ê_j‖ / (‖K‖_F + ω_j² ‖C‖_F).
+
+    C, K (D, D); omega_eff (K′,), vectors (K′, D) unit rows from ``effective_modes``; P
+    removes the two uniform translations (the problem is solved on their complement). A
+    stable solve gives ~ D × machine epsilon."""
+    V = np.asarray(vectors, float).T
+    R = K @ V - (C @ V) * np.square(omega_eff)
+    for axis in (0, 1):  # P = I − Σ t tᵀ, t the unit translation along x / y
+        t = np.zeros(C.shape[0])
+        t[axis::2] = 1.0 / np.sqrt(C.shape[0] // 2)
+        R -= np.outer(t, t @ R)
+    scale = np.linalg.norm(K) + np.square(omega_eff) * np.linalg.norm(C)
+    return float(np.max(np.linalg.norm(R, axis=0) / scale, initial=0.0))
 
 
 def overlaps(harmonic, effective):

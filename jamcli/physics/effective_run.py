@@ -37,7 +37,14 @@ import time
 import numpy as np
 
 from .backbone import ONE_SIDED, System, lane_energy
-from .effective import Moments, effective_modes, mean_shift, overlaps, thermal_start
+from .effective import (
+    Moments,
+    effective_modes,
+    generalised_residual,
+    mean_shift,
+    overlaps,
+    thermal_start,
+)
 from .integrators import check_step, harmonic_propagator, record_stride, steps_per_period
 from .nve import LeftBasin, integrate_batch
 
@@ -118,25 +125,17 @@ def _integrate_run(system, start, dt, n_steps, stride, omega_max, integrator, se
     return mom, e0, err, changed, False
 
 
-def effective_run(system, modes, omega, energy, n_periods, seed, integrator="verlet", dt=None,
-                  energy_tol=1e-3, oversample=2.0, segment_samples=SEGMENT_SAMPLES):
-    """One thermal run of ``system`` and its effective modes.
+def thermal_moments(system, modes, omega, energy, n_periods, seed, integrator="verlet",
+                    dt=None, energy_tol=1e-3, oversample=2.0, segment_samples=SEGMENT_SAMPLES):
+    """The running sums of one thermal run (``effective_run`` up to, not including, C, K).
 
-    system ``System``; modes (2N′−2, 2N′) or (2N′−2, N′, 2) harmonic backbone modes (ordering
-    of ``System``), omega (2N′−2,) their frequencies [1/time]; energy ε_p > 0 per backbone
-    particle [ε] (total harmonic energy ε_p N′, equal per mode, ``thermal_start``); n_periods
-    the run length in periods of the slowest mode 2π/ω_min; seed of the phases; dt None (the
-    ``thermal_step`` for ``energy_tol``) or a step [time]. A one-sided run whose motion
-    exceeds skin/2 restarts with twice the skin (``LeftBasin`` beyond L/2).
-
-    Returns dict: ``omega_eff`` (2N′−2,) ascending, ``overlap`` and ``participation``
-    (2N′−2,) of each harmonic mode (``effective.overlaps``), ``mean_shift`` [σ],
-    ``energy_error`` max |E − E₀|/E₀ over all samples, ``energy_start`` E₀ [ε],
-    ``energy_harmonic`` ε_p N′ [ε], ``changed`` (a contact of R⁰ broke or formed),
-    ``samples``, ``steps``, ``dt``, ``sample_dt``, ``periods`` (run length / 2π·ω_min),
-    ``skin`` [σ], ``wall`` [s].
+    Arguments as ``effective_run``; ``seed`` anything ``numpy.random.default_rng`` takes (an
+    int, or a sequence of ints such as (packing seed, energy index, repeat)). Returns
+    (``effective.Moments`` (D = 2N′), dict): ``energy_error``, ``energy_start`` E₀ [ε],
+    ``energy_harmonic`` ε_p N′ [ε], ``changed``, ``steps``, ``stride`` (steps between
+    samples), ``dt``, ``sample_dt``, ``periods``, ``skin`` [σ] and ``system`` (the one run,
+    its skin possibly grown). Raises ``LeftBasin`` for a run that melts the packing.
     """
-    t0 = time.perf_counter()
     modes = system.modes_layout(modes)
     omega = np.asarray(omega, float)
     if len(modes) != 2 * system.n - 2 or omega.shape != (len(modes),):
@@ -161,17 +160,60 @@ def effective_run(system, modes, omega, energy, n_periods, seed, integrator="ver
                         2.0 * system.skin)
     else:
         raise LeftBasin(f"displacements outgrew the skin {SKIN_RETRIES} times")
+    return mom, dict(energy_error=err, energy_start=e0, energy_harmonic=energy * system.n,
+                     changed=changed, steps=n_steps, stride=stride, dt=dt,
+                     sample_dt=dt * stride, periods=n_steps * dt * w_min / (2.0 * np.pi),
+                     skin=system.skin, system=system)
+
+
+def moments_modes(mom, harmonic, omega, duration):
+    """Effective modes of a run's ``Moments`` against its harmonic modes.
+
+    harmonic (K, D) unit backbone modes, omega (K,) their frequencies, duration T [time] of
+    the run (to explain a singular C). Returns dict ``omega_eff`` (K,) ascending, ``vectors``
+    (K, D), ``overlap``, ``participation`` (K,) (``effective.overlaps``), ``mean_shift`` [σ],
+    ``residual`` (``effective.generalised_residual``).
+    Raises ValueError if C is singular, naming the time-bandwidth count of the run.
+    """
+    omega = np.asarray(omega, float)
+    w_min, w_max = float(omega.min()), float(omega.max())
     ubar, C, K = mom.covariances()
     try:
         w_eff, vecs = effective_modes(C, K)
     except ValueError as exc:
-        raise ValueError(f"{exc}; a run of T = {n_steps * dt:.4g} spans only about "
-                         f"T Δω/π = {n_steps * dt * (w_max - w_min) / np.pi:.0f} independent "
-                         f"directions of the {2 * system.n - 2} (time-bandwidth count): run "
+        raise ValueError(f"{exc}; a run of T = {duration:.4g} spans only about "
+                         f"T Δω/π = {duration * (w_max - w_min) / np.pi:.0f} independent "
+                         f"directions of the {len(omega)} (time-bandwidth count): run "
                          f"≫ {min_periods(omega):.3g} periods of the slowest mode") from None
-    best, part = overlaps(flat, vecs)
-    return dict(omega_eff=w_eff, overlap=best, participation=part, mean_shift=mean_shift(ubar),
-                energy_error=err, energy_start=e0, energy_harmonic=energy * system.n,
-                changed=changed, samples=mom.count, steps=n_steps, dt=dt,
-                sample_dt=dt * stride, periods=n_steps * dt * w_min / (2.0 * np.pi),
-                skin=system.skin, wall=time.perf_counter() - t0)
+    best, part = overlaps(harmonic, vecs)
+    return dict(omega_eff=w_eff, vectors=vecs, overlap=best, participation=part,
+                mean_shift=mean_shift(ubar), residual=generalised_residual(C, K, w_eff, vecs))
+
+
+def effective_run(system, modes, omega, energy, n_periods, seed, integrator="verlet", dt=None,
+                  energy_tol=1e-3, oversample=2.0, segment_samples=SEGMENT_SAMPLES):
+    """One thermal run of ``system`` and its effective modes.
+
+    system ``System``; modes (2N′−2, 2N′) or (2N′−2, N′, 2) harmonic backbone modes (ordering
+    of ``System``), omega (2N′−2,) their frequencies [1/time]; energy ε_p > 0 per backbone
+    particle [ε] (total harmonic energy ε_p N′, equal per mode, ``thermal_start``); n_periods
+    the run length in periods of the slowest mode 2π/ω_min; seed of the phases; dt None (the
+    ``thermal_step`` for ``energy_tol``) or a step [time]. A one-sided run whose motion
+    exceeds skin/2 restarts with twice the skin (``LeftBasin`` beyond L/2).
+
+    Returns dict: ``omega_eff`` (2N′−2,) ascending, ``overlap`` and ``participation``
+    (2N′−2,) of each harmonic mode (``effective.overlaps``), ``mean_shift`` [σ],
+    ``energy_error`` max |E − E₀|/E₀ over all samples, ``energy_start`` E₀ [ε],
+    ``energy_harmonic`` ε_p N′ [ε], ``changed`` (a contact of R⁰ broke or formed),
+    ``samples``, ``steps``, ``dt``, ``sample_dt``, ``periods`` (run length / 2π·ω_min),
+    ``skin`` [σ], ``wall`` [s].
+    """
+    t0 = time.perf_counter()
+    mom, info = thermal_moments(system, modes, omega, energy, n_periods, seed, integrator, dt,
+                                energy_tol, oversample, segment_samples)
+    system = info.pop("system")
+    info.pop("stride")
+    flat = system.modes_layout(modes).reshape(len(omega), -1)
+    res = moments_modes(mom, flat, omega, info["steps"] * info["dt"])
+    res.pop("vectors")
+    return dict(**res, samples=mom.count, **info, wall=time.perf_counter() - t0)

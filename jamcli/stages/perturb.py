@@ -345,5 +345,9 @@ def _metrics(res, reason, present, c):
 
 
 def run(cfg, modes_path, out, deltac_path=None, force=False, quiet=False):
-    """Run the stage; return the summary text."""
+    """Run the stage (``perturb.initial: thermal``: ``stages.thermal``); the summary text."""
+    if cfg.perturb.initial == "thermal":
+        from .thermal import Thermal
+
+        return Thermal(cfg, out, force, quiet).run(modes_path, deltac_path)
     return Perturb(cfg, out, force, quiet).run(modes_path, deltac_path)
