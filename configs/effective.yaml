@@ -17,6 +17,6 @@ perturb:
   initial: thermal     # every mode at equal energy, random phases
   energy: {ratio: [1.0e-3, 1.0e-2, 1.0e-1, 1.0, 1.0e+1, 1.0e+2, 1.0e+3]}  # total E / E*
   repeats: 3           # random phases per (packing, energy): the error bar
-  oscillations: 100    # run length in periods of the slowest mode
+  oscillations: 50     # run length in periods of the slowest mode (error ∝ 1/n)
   contact: one-sided
 effective: {}

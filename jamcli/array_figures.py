@@ -481,3 +481,62 @@ def deltac_scaling_figure(groups_mean, ref_slopes=(-1.0, -0.5), e_slope=-1.7, ti
     if title:
         fig.suptitle(title)
     return fig
+
+
+# --------------------------------------------------------------------------------------------
+# Past the paper: effective modes of thermal runs (issue 14)
+# --------------------------------------------------------------------------------------------
+def effective_figure(omega, omega_eff, levels, x, overlap_median, overlap_lo, overlap_hi,
+                     xlabel, shown, title=None):
+    """Effective against harmonic modes, in three panels.
+
+    (a) ω_eff against ω_k of one packing at the energies ``shown`` (indices into levels);
+    (b) the median best overlap (over packings, repeats and modes) against x (E/E* or ε_p)
+    with its spread over runs [overlap_lo, overlap_hi]; (c) the density of states of ω_eff
+    at the shown energies beside the harmonic one. omega (K,) [√(ε/m)/σ] harmonic of the
+    packing, omega_eff (L, K) its effective frequencies at each level (one repeat; NaN rows
+    skipped), levels (L,) labels; x, overlap_* (L,); shown: indices into L.
+    """
+    om = _arr("omega", omega, 1)
+    L = np.asarray(levels).size
+    oe = _arr("omega_eff", omega_eff, shape=(L, om.size))
+    xs = _arr("x", x, shape=(L,))
+    med, lo, hi = (_arr(n, v, shape=(L,)) for n, v in (("overlap_median", overlap_median),
+                                                        ("overlap_lo", overlap_lo),
+                                                        ("overlap_hi", overlap_hi)))
+    fig = _figure(13.0, 4.2)
+    ax1, ax2, ax3 = fig.subplots(1, 3)
+    good = np.isfinite(om)
+    top = float(np.nanmax(om)) * 1.05
+    ax1.plot([0, top], [0, top], "k-", lw=0.8, label=r"$\omega_{\rm eff} = \omega_k$")
+    bins = np.linspace(0.0, top, 25)
+    ax3.hist(om[good], bins=bins, density=True, histtype="stepfilled", color="0.8",
+             label="harmonic")
+    for j, i in enumerate(shown):
+        if not np.isfinite(oe[i]).any():
+            continue
+        c = _COLORS[j % len(_COLORS)]
+        lab = f"{np.asarray(levels)[i]:.3g}"
+        ax1.plot(om[good], oe[i][good], "o", ms=3, color=c, label=lab)
+        ax3.hist(oe[i][np.isfinite(oe[i])], bins=bins, density=True, histtype="step",
+                 color=c, lw=1.5, label=lab)
+    ax1.set_xlabel(rf"$\omega_k$ [{U_OMEGA}]")
+    ax1.set_ylabel(rf"$\omega_{{\rm eff}}$ [{U_OMEGA}]")
+    ax1.legend(fontsize=7, title=xlabel, title_fontsize=7)
+    ax1.set_title("(a) effective against harmonic frequencies", fontsize=9)
+    ok = np.isfinite(med) & (xs > 0)
+    ax2.fill_between(xs[ok], lo[ok], hi[ok], color="C0", alpha=0.25, lw=0)
+    ax2.plot(xs[ok], med[ok], "o-", color="C0")
+    ax2.axhline(1.0, color="k", lw=0.6)
+    ax2.set_xscale("log")
+    ax2.set_ylim(0.0, 1.05)
+    ax2.set_xlabel(xlabel)
+    ax2.set_ylabel(r"median best overlap $\max_j |\hat e_k\cdot\hat e_{\rm eff,j}|^2$")
+    ax2.set_title("(b) do the effective modes match the harmonic ones?", fontsize=9)
+    ax3.set_xlabel(rf"$\omega$ [{U_OMEGA}]")
+    ax3.set_ylabel(r"$D(\omega)$")
+    ax3.legend(fontsize=7, title=xlabel, title_fontsize=7)
+    ax3.set_title("(c) density of states", fontsize=9)
+    if title:
+        fig.suptitle(title, fontsize=10)
+    return fig

@@ -4,6 +4,8 @@ save a PNG.
 Stores are read here and only arrays go to ``array_figures``, which knows nothing about zarr.
 """
 
+import warnings
+
 import numpy as np
 
 from .errors import UsageError
@@ -38,6 +40,34 @@ def _check_present(g, a, k, mode):
                          "modes, or the packing failed): choose another --packing or --mode")
 
 
+def _effective_fig(g, meta, a, af):
+    """ω_eff of packing ``a`` (first repeat) at a few energies, the median best overlap
+    against E/E* (ε_p without E*), the density of states of ω_eff beside the harmonic one."""
+    if not 0 <= a < g["packing"].shape[0]:
+        raise UsageError(f"packing {a} out of range (the store holds {g['packing'].shape[0]})")
+    levels, run_level = g["level"][...], g["run_level"][...]
+    have = g["present"][a]
+    ov = np.where(g["present"][...][:, None, :], g["overlap"][...], np.nan)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN rows: flagged runs
+        per_run = np.nanmedian(ov, axis=2)  # (P, R)
+        stats = np.array([[f(per_run[:, run_level == lv]) for f in
+                           (np.nanmedian, np.nanmin, np.nanmax)] for lv in range(levels.size)])
+    ratio = "energy_ratio" in g
+    x_run = g["energy_ratio"][...] if ratio else g["energy"][...]
+    x = np.array([np.median(x_run[:, run_level == lv]) for lv in range(levels.size)])
+    first = [int(np.flatnonzero((run_level == lv) & (g["run_repeat"][...] == 0))[0])
+             for lv in range(levels.size)]
+    oe = g["omega_eff"][a][first][:, have]
+    shown = np.unique(np.linspace(0, levels.size - 1, min(levels.size, 4)).round().astype(int))
+    label = r"$E/E^*$" if ratio else r"$\varepsilon_p$ [$\varepsilon$]"
+    pc = meta["config"]["perturb"]
+    return af.effective_figure(g["omega"][a][have], oe, x, x, stats[:, 0], stats[:, 1],
+                               stats[:, 2], label, shown.tolist(),
+                               title=f"packing {int(g['packing'][a])}, {pc['contact']}, "
+                                     f"n = {pc['oscillations']} periods of ω_min")
+
+
 def draw(stores, out, packing=0, mode=None):
     """Draw the figure for ``stores`` (one store, or several deltac stores) into ``out``."""
     from . import array_figures as af
@@ -48,6 +78,9 @@ def draw(stores, out, packing=0, mode=None):
         raise UsageError("several stores can only be drawn together when all are deltac stores")
     g, meta = opened[0]
     a = packing
+    if stage == "perturb" and meta["config"]["perturb"].get("initial") == "thermal":
+        raise UsageError("a thermal perturb store holds running sums, not a figure: draw "
+                         "the store `jamcli effective` makes from it")
     if stage in ("perturb", "spectrum") and not 0 <= a < g["amplitude"].shape[0]:
         raise UsageError(f"packing {a} out of range (the store holds "
                          f"{g['amplitude'].shape[0]})")
@@ -81,6 +114,8 @@ def draw(stores, out, packing=0, mode=None):
             fig = af.harmonicity_figure(amp[0][order], g["A"][a][have][:, order],
                                            g["delta_nc"][a][have][:, order],
                                            g["mode"][...][have])
+    elif stage == "effective":
+        fig = _effective_fig(g, meta, a, af)
     elif stage == "deltac":
         groups = []
         for gg, mm in opened:
