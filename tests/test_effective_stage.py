@@ -131,7 +131,9 @@ def test_two_sided_effective_modes_are_the_integrators_harmonic_modes(two):
     assert not ge["flag"][...].any() and not gp["flag"][...].any()
     # harmonic dynamics at every energy (two-sided springs: exactly linear forces)
     assert np.isfinite(err[have]).all() and np.isnan(ge["omega_eff"][...][~have]).all()
-    assert np.median(err[have]) < 1e-3 and np.quantile(err[have], 0.9) < 5e-3, (
+    # measured (N = 16, n = 100): median 8.7e-5, 90 % 2.9e-4, max 7.9e-4; the raw
+    # |ω_eff/ω_k − 1| has median 2.1e-4 (the Verlet shift (ω dt)²/8 on top)
+    assert np.median(err[have]) < 3e-4 and np.quantile(err[have], 0.9) < 1e-3, (
         np.median(err[have]), np.quantile(err[have], [0.9, 1.0]))
     ov = ge["overlap"][...][have]
     assert np.median(ov) > 0.999 and np.quantile(ov, 0.1) > 0.98, np.quantile(ov, [0, 0.1])

@@ -23,7 +23,8 @@ from jamcli.storecheck import check_store, describe
 N = 12
 MODES = (2, 5)
 RATIO = (0.5, 2.0)
-STAGES = ("pack", "modes", "deltac", "perturb", "spectrum", "scaling", "merged")
+STAGES = ("pack", "modes", "deltac", "perturb", "spectrum", "scaling", "merged", "thermal",
+          "effective")
 #: what units the physics gives some arrays (reduced units σ, ε, m)
 UNITS = {("modes", "omega"): "sqrt(epsilon/m)/sigma", ("modes", "positions"): "sigma",
          ("modes", "eigenvalue"): "epsilon/(m*sigma^2)", ("pack", "max_force"): "epsilon/sigma",
@@ -32,12 +33,18 @@ UNITS = {("modes", "omega"): "sqrt(epsilon/m)/sigma", ("modes", "positions"): "s
          ("scaling", "mean_delta_c"): "sigma", ("perturb", "A"): "1",
          ("perturb", "amplitude"): "sigma", ("perturb", "delta"): "1",  # a δ/δ_c grid
          ("perturb", "dt"): "sigma*sqrt(m/epsilon)", ("spectrum", "onset"): "sigma",
-         ("spectrum", "omega_grid"): "sqrt(epsilon/m)/sigma", ("spectrum", "delta"): "1"}
+         ("spectrum", "omega_grid"): "sqrt(epsilon/m)/sigma", ("spectrum", "delta"): "1",
+         ("thermal", "sum_uu"): "sigma^2", ("thermal", "sum_vv"): "epsilon/m",
+         ("thermal", "energy"): "epsilon", ("thermal", "level"): "1",  # an E/E* grid
+         ("effective", "omega_eff"): "sqrt(epsilon/m)/sigma", ("effective", "energy"): "epsilon",
+         ("effective", "mean_shift"): "sigma", ("effective", "overlap"): "1"}
 #: coordinates each store must have (besides those named as their dimension)
 COORDS = {"pack": {"seed"}, "merged": {"seed"}, "modes": {"mode", "seed"},
           "deltac": {"mode", "seed"}, "scaling": {"N", "dphi"},
           "perturb": {"packing", "seed", "mode", "delta", "amplitude"},
-          "spectrum": {"packing", "seed", "mode", "delta", "amplitude", "omega_grid"}}
+          "spectrum": {"packing", "seed", "mode", "delta", "amplitude", "omega_grid"},
+          "thermal": {"packing", "seed", "mode", "run", "run_level", "run_repeat", "level"},
+          "effective": {"packing", "seed", "mode", "run", "run_level", "run_repeat", "level"}}
 
 
 def cli(*args):
@@ -49,7 +56,8 @@ def cli(*args):
 @pytest.fixture(scope="module")
 def stores(tmp_path_factory):
     """Every stage's store on a tiny ensemble: two pack shards merged, modes, deltac,
-    perturb (δ/δ_c grid, recorded), spectrum, and scaling over two Δφ."""
+    perturb (δ/δ_c grid, recorded), spectrum, scaling over two Δφ, a thermal perturb
+    (E/E* grid) and its effective store."""
     d = tmp_path_factory.mktemp("xr")
     s = {k: d / f"{k}.zarr" for k in STAGES + ("shard", "deltac2")}
     pack = ("pack", "--set", f"pack.N={N}", "--set", "pack.workers=1", "-q")
@@ -63,6 +71,10 @@ def stores(tmp_path_factory):
         "--set", "perturb.oscillations=10", "--set", "perturb.record=true", "-q",
         "-o", s["perturb"])
     cli("spectrum", s["perturb"], "-o", s["spectrum"])
+    cli("perturb", s["modes"], "--deltac", s["deltac"], "--set", "perturb.initial=thermal",
+        "--set", "perturb.energy={ratio: [0.01, 1.0]}", "--set", "perturb.oscillations=20",
+        "-q", "-o", s["thermal"])
+    cli("effective", s["thermal"], "-q", "-o", s["effective"])
     p2, m2 = d / "pack2.zarr", d / "modes2.zarr"
     cli(*pack, "--set", "pack.dphi=1e-4", "--set", "pack.packings=1", "-o", p2)
     cli("modes", p2, "-q", "-o", m2)
@@ -92,7 +104,7 @@ def test_store_opens_with_xarray_and_explains_itself(stores, stage):
         assert v.dtype == want.dtype, name
         np.testing.assert_array_equal(v.values, want, err_msg=name)
     assert COORDS[stage] <= set(ds.coords), set(ds.coords)
-    kind = "merged" if stage == "merged" else meta["stage"]
+    kind = stage if stage in ("merged", "thermal") else meta["stage"]
     for (st, name), units in UNITS.items():
         if st == kind:
             assert ds[name].attrs["units"] == units, (name, ds[name].attrs)
