@@ -45,7 +45,7 @@ N_of = $(word 1,$(subst _, ,$(1)))
 D_of = $(word 2,$(subst _, ,$(1)))
 RUN = $(JAMCLI)
 
-.PHONY: all fig1b fig1c fig2 fig3 fig3-data convention onset new-contacts smooth clean
+.PHONY: all fig1b fig1c fig2 fig3 fig3-data convention onset new-contacts smooth effective clean
 .SECONDARY:
 
 all: fig1b fig1c fig2 fig3
@@ -151,6 +151,16 @@ POT_DELTAC := $(foreach P,$(POTS),$(foreach N,$(POT_NS),$(foreach D,1e-2 1e-5,$(
 smooth: $(POT_DELTAC) $(foreach P,$(POTS),$(foreach D,1e-2 1e-5,$(OUT)/pot/smooth_$(P)_60_$(D).zarr))
 	$(PY) fig3_groups.py $(POT_DELTAC)
 	$(PY) smooth.py $(filter %.zarr,$(filter $(OUT)/pot/smooth_%,$^))
+
+# Past the paper (issue 14): effective modes K ê = ω² C ê of thermal runs against the harmonic
+# ones, E/E* = 1e-3 … 1e3 (N = 32, Δφ = 1e-3, one- and two-sided springs; < 1 min each).
+$(OUT)/effective/effective.zarr: $(CONFIGS)/effective.yaml | $(OUT)
+	$(RUN) run $< -d $(OUT)/effective -q --force
+$(OUT)/effective-two/effective.zarr: $(CONFIGS)/effective.yaml | $(OUT)
+	$(RUN) run $< -d $(OUT)/effective-two -q --force --set perturb.contact=two-sided
+effective: $(OUT)/effective/effective.zarr $(OUT)/effective-two/effective.zarr
+	$(RUN) info $(OUT)/effective/effective.zarr | grep -E "median_(overlap|frequency)"
+	$(RUN) info $(OUT)/effective-two/effective.zarr | grep -E "median_(overlap|frequency)"
 
 clean:
 	rm -rf $(OUT)
