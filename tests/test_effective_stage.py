@@ -10,12 +10,11 @@ made alone with seed + j; the store holds the sums and nothing else (no trajecto
 
 import numpy as np
 import pytest
-from click.testing import CliRunner
+from test_ensembles import cli, ok, refused
 
 import jamcli.stages.pack as pack_stage
 import jamcli.stages.thermal as thermal
 from jamcli import config
-from jamcli.cli import main
 from jamcli.errors import ConfigError
 from jamcli.physics.effective import Moments, effective_modes
 from jamcli.physics.effective_run import discrete_frequency
@@ -28,25 +27,6 @@ RATIO = (1e-4, 1e2)
 THERMAL = ("--set", "perturb.initial=thermal", "--set",
            f"perturb.energy={{ratio: {list(RATIO)}}}", "--set", "perturb.repeats=2",
            "--set", "perturb.oscillations=100", "--set", "perturb.workers=1")
-
-
-def cli(*args):
-    return CliRunner().invoke(main, list(map(str, args)))
-
-
-def ok(r):
-    assert r.exit_code == 0, r.output
-    return r.output
-
-
-def refused(r, *words):
-    """Exit 2 with one line naming ``words``, no traceback."""
-    assert r.exit_code == 2, r.output
-    lines = r.output.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("Error:"), r.output
-    for w in words:
-        assert w in lines[0], (w, lines[0])
-    return lines[0]
 
 
 def chain(d, seed, packings, contact, fail=None):
@@ -321,3 +301,42 @@ def test_effective_scene_runs_end_to_end(tmp_path):
     assert m["level"][0] == 1e-3 and m["level"][-1] == 1e3
     assert m["median_overlap"][0] > 0.999 and m["median_frequency_error"][0] < 2e-3
     assert m["median_overlap"][-2] < 0.6
+
+
+def _same(a, b, names):
+    ga, gb = G(a), G(b)
+    for n in names:
+        x, y = ga[n][...], gb[n][...]
+        assert x.dtype == y.dtype and x.tobytes() == y.tobytes(), n
+
+
+EFFECTIVE = ("omega_eff", "overlap", "participation", "frequency_error", "mean_shift",
+             "eigen_residual", "flag_reason")
+
+
+def test_effective_on_worker_processes_is_identical(two, tmp_path):
+    """Two local workers: each task's sums are read on the driver when it is pickled
+    (``RunSums.__reduce__``); the store equals the one-process run bit for bit."""
+    out = tmp_path / "e.zarr"
+    ok(cli("effective", two["perturb"], "--set", "effective.workers=2", "-q", "-o", out))
+    _same(two["effective"], out, EFFECTIVE)
+    assert open_store(out)[1]["runtime"]["workers"] == 2
+
+
+@pytest.mark.slow
+def test_thermal_chain_on_a_dask_cluster_is_identical(two, tmp_path, monkeypatch):
+    distributed = pytest.importorskip("distributed")
+    from jamcli import cluster as executor
+
+    monkeypatch.setattr(executor, "SCATTER_BYTES", 1000)  # the eigenvectors go by scatter
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  host="127.0.0.1", dashboard_address="127.0.0.1:0") as c:
+        addr = c.scheduler_address
+        p, e = tmp_path / "p.zarr", tmp_path / "e.zarr"
+        ok(cli("perturb", two["modes"], "--deltac", two["deltac"], *THERMAL, "--set",
+               "perturb.contact=two-sided", "--scheduler", addr, "-q", "-o", p))
+        ok(cli("effective", p, "--scheduler", addr, "-q", "-o", e))
+    _same(two["perturb"], p, ("sum_u", "sum_uu", "sum_vv", "samples", "energy_error", "dt"))
+    _same(two["effective"], e, EFFECTIVE)
+    for s in (p, e):
+        assert open_store(s)[1]["runtime"]["executor"] == "dask"
