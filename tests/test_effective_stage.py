@@ -146,6 +146,10 @@ def test_stage_equals_the_physics_of_its_stored_sums(two):
                                np.sqrt((ubar.reshape(-1, 2) ** 2).sum(1)).max(), rtol=1e-12)
     mom = Moments.from_sums(n, su, suu, svv)
     np.testing.assert_allclose(mom.covariances()[1], C, rtol=0, atol=1e-30)
+    # harmonic motion about R⁰: the average packing does not move (ū → 0 like 1/n), far
+    # below the rms displacement of a disk
+    rms = np.sqrt(np.trace(C) / (d // 2))
+    assert ge["mean_shift"][a, r] < 0.05 * rms, (ge["mean_shift"][a, r], rms)
 
 
 def test_energies_from_e_star_and_seeds_per_run(two):
@@ -249,6 +253,19 @@ def test_thermal_perturb_interrupted_and_resumed_is_identical(two, tmp_path, mon
 
 
 # ------------------------------------------------------------------------------- refusals
+
+def test_a_store_whose_every_run_escaped_is_flagged_not_a_crash(two, tmp_path):
+    """ε_p = 10 ε per particle melts the one-sided packing: every run escapes; perturb and
+    effective finish, flag every run (reason 3) and report n/a, never a NaN error."""
+    p, e = tmp_path / "p.zarr", tmp_path / "e.zarr"
+    line = ok(cli("perturb", two["modes"], "--set", "perturb.initial=thermal", "--set",
+                  "perturb.energy=[10.0]", "--set", "perturb.packings=[0]", "--set",
+                  "perturb.oscillations=5", "--set", "perturb.workers=1", "-q", "-o", p))
+    assert "1 FLAGGED: 1 escaped" in line and "nan" not in line
+    line = ok(cli("effective", p, "-q", "-o", e))
+    assert "1 escaped" in line and "n/a" in line and "nan" not in line
+    assert G(e)["flag_reason"][...].tolist() == [[3]] and np.isnan(G(e)["omega_eff"][...]).all()
+
 
 def test_bad_inputs_are_refused_in_one_line(two, tmp_path):
     mode_store = tmp_path / "mode.zarr"

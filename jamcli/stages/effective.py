@@ -183,10 +183,13 @@ class Effective(Stage):
                          f"{m['median_overlap'][i]:.3f}" for i in dict.fromkeys(ends))
         why = ", ".join(f"{n} {k}" for k, n in m["flag_reasons"].items())
         flagged = f" ({m['flagged']} FLAGGED: {why})" if m["flagged"] else ""
+        def most(x, unit=""):
+            return f"≤ {x:.1e}{unit}" if np.isfinite(x) else "n/a (no run solved)"
+
         return (f"effective: {m['runs']} runs ({m['packings']} packings × {m['levels']} "
                 f"energies × {m['repeats']} repeats){flagged}; {span or 'no run solved'}; "
-                f"energy error ≤ {m['energy_error']:.1e}, eigen-residual ≤ "
-                f"{m['eigen_residual']:.1e}; mean shift ≤ {m['mean_shift_max']:.1e} σ; "
+                f"energy error {most(m['energy_error'])}, eigen-residual "
+                f"{most(m['eigen_residual'])}; mean shift {most(m['mean_shift_max'], ' σ')}; "
                 f"wall {wall:.2f} s → {self.out}")
 
 
