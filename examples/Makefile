@@ -45,7 +45,8 @@ N_of = $(word 1,$(subst _, ,$(1)))
 D_of = $(word 2,$(subst _, ,$(1)))
 RUN = $(JAMCLI)
 
-.PHONY: all fig1b fig1c fig2 fig3 fig3-data convention onset new-contacts smooth effective clean
+.PHONY: all fig1b fig1c fig2 fig3 fig3-data convention onset new-contacts smooth effective \
+	effective-scan clean
 .SECONDARY:
 
 all: fig1b fig1c fig2 fig3
@@ -161,6 +162,11 @@ $(OUT)/effective-two/effective.zarr: $(CONFIGS)/effective.yaml | $(OUT)
 effective: $(OUT)/effective/effective.zarr $(OUT)/effective-two/effective.zarr
 	$(RUN) info $(OUT)/effective/effective.zarr | grep -E "median_(overlap|frequency)"
 	$(RUN) info $(OUT)/effective-two/effective.zarr | grep -E "median_(overlap|frequency)"
+# E_match (median best overlap through 0.99) against N = 16, 32, 64 and Δφ = 1e-4 … 1e-2
+# (2 packings, 2 repeats, n = 50, E/E* = 1e-2 … 1e2 in half decades; ≈ 11 min on 2 cores)
+effective-scan:
+	@mkdir -p $(DOCDATA)
+	$(PY) effective_scan.py $(OUT)/effective-scan --csv $(DOCDATA)/effective_scan.csv
 
 clean:
 	rm -rf $(OUT)
