@@ -46,9 +46,10 @@ RUN_COLUMNS = ("N", "dphi", "seed", "nprime", "E_star_pp", "law", "ratio", "eps"
                "overlap_median", "overlap_q10", "werr_median", "participation_median",
                "changed", "melted", "energy_error", "mean_shift", "min_periods", "periods", "steps",
                "samples", "cpu", "wall")
-GROUP_COLUMNS = ("N", "dphi", "packings", "repeats", "seed", "nprime_mean", "eps_match",
-                 "se_eps_match", "E_star_per_particle", "se_E_star_per_particle", "ratio",
-                 "se_ratio", "ratio_80", "ratio_95", "eps_freq", "se_eps_freq",
+GROUP_COLUMNS = ("N", "dphi", "packings", "repeats", "seed", "eps_match", "se_eps_match",
+                 "E_star_per_particle", "se_E_star_per_particle", "ratio", "se_ratio",
+                 "nprime_mean", "eps_match_80", "se_eps_match_80", "ratio_80", "eps_match_95",
+                 "se_eps_match_95", "ratio_95", "ratio_freq", "se_ratio_freq",
                  "control_overlap_min", "control_werr_max", "one_sided_floor", "factor",
                  "periods", "energies", "cpu_s")
 #: levels the threshold is also read at, to show it does not hinge on 0.9
@@ -252,7 +253,11 @@ def read_runs(paths):
     rows = []
     for p in paths:
         with open(p, newline="") as fh:
-            for r in csv.DictReader(fh):
+            reader = csv.DictReader(fh)
+            lack = [c for c in RUN_COLUMNS if c not in (reader.fieldnames or ())]
+            if lack:
+                raise click.UsageError(f"{p} is not a run file of `run` (no column {lack[0]})")
+            for r in reader:
                 rows.append({k: (v if k == "law" else int(v) if k in _INT else float(v))
                              for k, v in r.items()})
     return rows
@@ -271,18 +276,19 @@ def group_row(runs, level, werr_level):
         e_pp.append(one[s][0]["E_star_pp"])
         npr.append(one[s][0]["nprime"])
         em.append(crossing(eps, y, level))
-        ef.append(rising(eps, werr, werr_level))
+        ef.append(rising(eps, werr, werr_level) / e_pp[-1])
         for a in ALT_LEVELS:
-            alt[a].append(crossing(eps, y, a) / e_pp[-1])
+            alt[a].append(crossing(eps, y, a))
     eps_m, se_m = log_mean(em)
-    eps_f, se_f = log_mean(ef)
-    # E*_p of the group: mean over every mode of every packing of ω²δ_c²/N′ with the standard
-    # error over packings, as docs/reproduction.md (reading P); per-packing means suffice here
-    # since every packing has its full mode set
-    E, seE = float(np.mean(e_pp)), (float(np.std(e_pp, ddof=1) / np.sqrt(len(e_pp)))
-                                    if len(e_pp) > 1 else math.nan)
-    ratio = eps_m / E
-    se_ratio = ratio * math.hypot(se_m / eps_m, seE / E)
+    freq, se_freq = log_mean(ef)
+    # E*_p of the group as docs/reproduction.md (reading P, ``ensemble_mean``): the mean of
+    # ω²δ_c²/N′ over every mode of every packing (packing p has 2N′_p − 2 modes, all with a
+    # finite δ_c for springs), its standard error over the per-packing means
+    E = float(np.average(e_pp, weights=2 * np.array(npr) - 2))
+    seE = float(np.std(e_pp, ddof=1) / np.sqrt(len(e_pp))) if len(e_pp) > 1 else math.nan
+    # E*_p scatters by up to 100× between packings at small N, so the ratio is taken packing
+    # by packing (each packing's grid is in units of its own E*_p), then averaged in logs
+    ratio, se_ratio = log_mean(np.array(em) / np.array(e_pp))
     r0 = one[seeds[0]][0]
     lowest = [r for r in runs if r["law"] == "one-sided" and r["ratio"] == min(curves[seeds[0]][0])]
     return dict(
@@ -290,8 +296,11 @@ def group_row(runs, level, werr_level):
         repeats=max(r["repeat"] for r in one[seeds[0]]) + 1, seed=seeds[0],
         nprime_mean=float(np.mean(npr)), eps_match=eps_m, se_eps_match=se_m,
         E_star_per_particle=E, se_E_star_per_particle=seE, ratio=ratio, se_ratio=se_ratio,
-        ratio_80=log_mean(alt[0.8])[0], ratio_95=log_mean(alt[0.95])[0],
-        eps_freq=eps_f, se_eps_freq=se_f,
+        **{f"eps_match_{round(100 * a)}": log_mean(alt[a])[0] for a in ALT_LEVELS},
+        **{f"se_eps_match_{round(100 * a)}": log_mean(alt[a])[1] for a in ALT_LEVELS},
+        **{f"ratio_{round(100 * a)}": log_mean(np.array(alt[a]) / np.array(e_pp))[0]
+           for a in ALT_LEVELS},
+        ratio_freq=freq, se_ratio_freq=se_freq,
         control_overlap_min=float(min(r["overlap_median"] for r in two)) if two else math.nan,
         control_werr_max=float(max(r["werr_median"] for r in two)) if two else math.nan,
         one_sided_floor=float(np.median([r["overlap_median"] for r in lowest])),
@@ -328,19 +337,22 @@ def analyse_cmd(run_files, level, werr_level, csv_path, png):
         click.echo(f"{r['N']:>4} {r['dphi']:>6} {r['packings']:>2} {r['eps_match']:>10.3e} "
                    f"{r['se_eps_match']:>9.2e} {r['E_star_per_particle']:>10.3e} "
                    f"{r['ratio']:>9.3f} {r['se_ratio']:>6.3f} {r['ratio_80']:>6.3f} "
-                   f"{r['ratio_95']:>6.3f} {r['eps_freq'] / r['E_star_per_particle']:>8.3f} "
+                   f"{r['ratio_95']:>6.3f} {r['ratio_freq']:>8.3f} "
                    f"{r['control_overlap_min']:>11.4f} {r['cpu_s']:>6.0f}")
     col = {c: np.array([r[c] for r in rows], float) for c in
            ("N", "eps_match", "se_eps_match", "E_star_per_particle", "se_E_star_per_particle",
-            "ratio", "se_ratio")}
+            "ratio", "se_ratio", "eps_match_80", "se_eps_match_80", "eps_match_95",
+            "se_eps_match_95")}
     col["dphi"] = np.array([float(r["dphi"]) for r in rows])
     fits = {}
     if len(rows) >= 4:
         for name, y, se in (("eps_m", "eps_match", "se_eps_match"),
+                            ("eps_m@0.8", "eps_match_80", "se_eps_match_80"),
+                            ("eps_m@0.95", "eps_match_95", "se_eps_match_95"),
                             ("E*_p", "E_star_per_particle", "se_E_star_per_particle"),
                             ("ratio", "ratio", "se_ratio")):
             f = fits[name] = power_fit(col["N"], col["dphi"], col[y], col[se])
-            click.echo(f"fit {name:>6} ∝ Δφ^a N^-b: a = {f['a']:.3f} ± {f['a_err']:.3f}, "
+            click.echo(f"fit {name:>10} ∝ Δφ^a N^-b: a = {f['a']:.3f} ± {f['a_err']:.3f}, "
                        f"b = {f['b']:.3f} ± {f['b_err']:.3f} (χ²_red {f['chi2_red']:.2f}, "
                        f"{f['points']} groups)")
     click.echo(f"total cpu {sum(r['cpu'] for r in runs):.0f} s over {len(runs)} runs")
