@@ -13,7 +13,8 @@ reading P of docs/reproduction.md, the paper's Fig. 3b convention). It then runs
 energies per particle ε_p = ratio × E*_p of the packing, ratio on a log grid, one-sided springs
 with R repeats (phase seeds 0 … R−1) and a two-sided control (seed 0) at the same energies. Run
 length: ``--factor`` × ``min_periods`` (the time-bandwidth floor below which C is singular).
-One CSV row per run (per-run medians over the 2N′ − 2 modes) goes to RUNS_DIR/runs_N{N}_dphi{Δφ}.csv.
+One CSV row per run (per-run medians over the 2N′ − 2 modes) goes to
+RUNS_DIR/runs_N{N}_dphi{Δφ}.csv.
 
 `analyse` pools run files and writes one row per (N, Δφ) group. The match energy ε_m of a
 packing is where its median best overlap (median over modes, then over repeats) first falls
@@ -40,7 +41,7 @@ from jamcli.physics.eigen import normal_modes
 from jamcli.physics.nve import LeftBasin
 from jamcli.physics.potentials import SPRING
 from jamcli.physics.protocol import PackingFailed
-from jamcli.physics.statistics import ensemble_mean, weighted_lstsq
+from jamcli.physics.statistics import weighted_lstsq
 
 RUN_COLUMNS = ("N", "dphi", "seed", "nprime", "E_star_pp", "law", "ratio", "eps", "repeat",
                "overlap_median", "overlap_q10", "werr_median", "participation_median",
@@ -49,7 +50,7 @@ RUN_COLUMNS = ("N", "dphi", "seed", "nprime", "E_star_pp", "law", "ratio", "eps"
 GROUP_COLUMNS = ("N", "dphi", "packings", "repeats", "seed", "eps_match", "se_eps_match",
                  "E_star_per_particle", "se_E_star_per_particle", "ratio", "se_ratio",
                  "nprime_mean", "eps_match_80", "se_eps_match_80", "ratio_80", "eps_match_95",
-                 "se_eps_match_95", "ratio_95", "ratio_freq", "se_ratio_freq",
+                 "se_eps_match_95", "ratio_95", "ratio_freq", "se_ratio_freq", "ratio_first_change",
                  "control_overlap_min", "control_werr_max", "one_sided_floor", "factor",
                  "periods", "energies", "cpu_s")
 #: levels the threshold is also read at, to show it does not hinge on 0.9
@@ -268,7 +269,7 @@ def group_row(runs, level, werr_level):
     seeds = sorted({r["seed"] for r in runs})
     one = {s: [r for r in runs if r["seed"] == s and r["law"] == "one-sided"] for s in seeds}
     two = [r for r in runs if r["law"] == "two-sided"]
-    curves, em, ef, alt, e_pp, npr = {}, [], [], {a: [] for a in ALT_LEVELS}, [], []
+    curves, em, ef, alt, e_pp, npr, first = {}, [], [], {a: [] for a in ALT_LEVELS}, [], [], []
     for s in seeds:
         q, eps, y = packing_curve(one[s])
         _, _, werr = packing_curve(one[s], "werr_median")
@@ -279,6 +280,7 @@ def group_row(runs, level, werr_level):
         ef.append(rising(eps, werr, werr_level) / e_pp[-1])
         for a in ALT_LEVELS:
             alt[a].append(crossing(eps, y, a))
+        first.append(min((r["ratio"] for r in one[s] if r["changed"]), default=math.nan))
     eps_m, se_m = log_mean(em)
     freq, se_freq = log_mean(ef)
     # E*_p of the group as docs/reproduction.md (reading P, ``ensemble_mean``): the mean of
@@ -291,6 +293,8 @@ def group_row(runs, level, werr_level):
     ratio, se_ratio = log_mean(np.array(em) / np.array(e_pp))
     r0 = one[seeds[0]][0]
     lowest = [r for r in runs if r["law"] == "one-sided" and r["ratio"] == min(curves[seeds[0]][0])]
+    scatter = (np.log(np.array(em)) - np.log(eps_m), np.log(np.array(em) / np.array(e_pp))
+               - np.log(ratio))
     return dict(
         N=r0["N"], dphi=f"{r0['dphi']:g}", packings=len(seeds),
         repeats=max(r["repeat"] for r in one[seeds[0]]) + 1, seed=seeds[0],
@@ -300,13 +304,14 @@ def group_row(runs, level, werr_level):
         **{f"se_eps_match_{round(100 * a)}": log_mean(alt[a])[1] for a in ALT_LEVELS},
         **{f"ratio_{round(100 * a)}": log_mean(np.array(alt[a]) / np.array(e_pp))[0]
            for a in ALT_LEVELS},
-        ratio_freq=freq, se_ratio_freq=se_freq,
+        ratio_freq=freq, se_ratio_freq=se_freq, ratio_first_change=log_mean(first)[0],
         control_overlap_min=float(min(r["overlap_median"] for r in two)) if two else math.nan,
         control_werr_max=float(max(r["werr_median"] for r in two)) if two else math.nan,
         one_sided_floor=float(np.median([r["overlap_median"] for r in lowest])),
         factor=float(np.median([r["periods"] / r["min_periods"] for r in runs if r["steps"]])),
         periods=float(np.median([r["periods"] for r in runs if r["steps"]])),
-        energies=len(curves[seeds[0]][0]), cpu_s=float(sum(r["cpu"] for r in runs))), curves
+        energies=len(curves[seeds[0]][0]), cpu_s=float(sum(r["cpu"] for r in runs)),
+        scatter=scatter), curves
 
 
 @main.command("analyse")
@@ -332,13 +337,19 @@ def analyse_cmd(run_files, level, werr_level, csv_path, png):
         curves[key] = cur
     click.echo(f"{'N':>4} {'Δφ':>6} {'M':>2} {'ε_m [ε]':>10} {'± se':>9} {'E*_p [ε]':>10} "
                f"{'ε_m/E*_p':>9} {'± se':>6} {'@0.8':>6} {'@0.95':>6} {'ε_ω/E*_p':>8} "
-               f"{'2-sided min':>11} {'cpu s':>6}")
+               f"{'2-sided min':>11} {'1st chg':>7} {'cpu s':>6}")
     for r in rows:
         click.echo(f"{r['N']:>4} {r['dphi']:>6} {r['packings']:>2} {r['eps_match']:>10.3e} "
                    f"{r['se_eps_match']:>9.2e} {r['E_star_per_particle']:>10.3e} "
                    f"{r['ratio']:>9.3f} {r['se_ratio']:>6.3f} {r['ratio_80']:>6.3f} "
                    f"{r['ratio_95']:>6.3f} {r['ratio_freq']:>8.3f} "
-                   f"{r['control_overlap_min']:>11.4f} {r['cpu_s']:>6.0f}")
+                   f"{r['control_overlap_min']:>11.4f} {r['ratio_first_change']:>7.3f} "
+                   f"{r['cpu_s']:>6.0f}")
+    sc = [np.concatenate([r["scatter"][i] for r in rows]) for i in (0, 1)]
+    dof = sum(r["packings"] - 1 for r in rows)
+    click.echo("packing-to-packing scatter (rms of log about the group mean, pooled): "
+               f"log ε_m {np.sqrt(np.sum(sc[0] ** 2) / dof):.2f}, "
+               f"log ε_m/E*_p {np.sqrt(np.sum(sc[1] ** 2) / dof):.2f} ({dof} dof)")
     col = {c: np.array([r[c] for r in rows], float) for c in
            ("N", "eps_match", "se_eps_match", "E_star_per_particle", "se_E_star_per_particle",
             "ratio", "se_ratio", "eps_match_80", "se_eps_match_80", "eps_match_95",
@@ -367,13 +378,20 @@ def analyse_cmd(run_files, level, werr_level, csv_path, png):
         _figure(rows, curves, level, png)
 
 
+def _log_bars(m, se):
+    """(2, n) asymmetric error bars m(1 − e^−s), m(e^s − 1), s = se/m the error of log m."""
+    m, s = np.asarray(m, float), np.nan_to_num(np.asarray(se, float) / np.asarray(m, float))
+    return np.array([m * (1.0 - np.exp(-s)), m * (np.exp(s) - 1.0)])
+
+
 def _figure(rows, curves, level, png):
-    """Left: median best overlap against ε_p/E*_p per (N, Δφ) (median over packings of the
-    per-packing curves). Right: ε_m and E*_p against N per Δφ."""
+    """(a) median best overlap against ε_p/E*_p per (N, Δφ) (median over packings of the
+    per-packing curves; melted runs as 0); (b) ε_m and E*_p against N per Δφ; (c) the
+    per-packing ratio ε_m/E*_p against N."""
     from jamcli import array_figures as plots
 
-    fig = plots._figure(10.5, 4.2)
-    ax, bx = fig.subplots(1, 2)
+    fig = plots._figure(13.5, 4.2)
+    ax, bx, cx = fig.subplots(1, 3)
     dphis = sorted({float(r["dphi"]) for r in rows})
     ns = sorted({r["N"] for r in rows})
     colors = {d: f"C{i}" for i, d in enumerate(dphis)}
@@ -385,23 +403,37 @@ def _figure(rows, curves, level, png):
                     label=f"N={n}, Δφ={d:.0e}")
     ax.axhline(level, color="k", lw=0.8, ls=":")
     ax.axvline(1.0, color="0.6", lw=0.8)
-    ax.set_xlabel(r"$\varepsilon_p / E^*_p$")
+    ax.set_xlabel(r"$\varepsilon_p / E^*_p$ (each packing's own $E^*_p$)")
     ax.set_ylabel("median best overlap (one-sided)")
+    ax.set_title("(a)", fontsize=9, loc="left")
     ax.legend(fontsize=5.5, ncol=2)
     marks = "os^Dv"
     for i, d in enumerate(dphis):
         sel = sorted((r for r in rows if float(r["dphi"]) == d), key=lambda r: r["N"])
-        N = np.array([r["N"] for r in sel])
-        bx.errorbar(N, [r["eps_match"] for r in sel], yerr=[r["se_eps_match"] for r in sel],
+        N = np.array([r["N"] for r in sel], float)
+        m = np.array([r["eps_match"] for r in sel])
+        bx.errorbar(N, m, yerr=_log_bars(m, [r["se_eps_match"] for r in sel]),
                     fmt=marks[i % 5], color=colors[d], ms=4, capsize=2,
                     label=rf"$\varepsilon_m$, Δφ={d:.0e}")
-        bx.plot(N, [r["E_star_per_particle"] for r in sel], marks[i % 5], color=colors[d],
-                mfc="none", ms=6, ls="--", lw=0.8, label=rf"$E^*_p$, Δφ={d:.0e}")
-    bx.set_xscale("log")
-    bx.set_yscale("log")
-    bx.set_xlabel("N")
+        e = np.array([r["E_star_per_particle"] for r in sel])
+        bx.errorbar(N * 1.06, e, yerr=_log_bars(e, [r["se_E_star_per_particle"] for r in sel]),
+                    fmt=marks[i % 5], color=colors[d], mfc="none", ms=6, ls="--", lw=0.8,
+                    capsize=2, label=rf"$E^*_p$, Δφ={d:.0e}")
+        q = np.array([r["ratio"] for r in sel])
+        cx.errorbar(N * (1 + 0.04 * i), q, yerr=_log_bars(q, [r["se_ratio"] for r in sel]),
+                    fmt=marks[i % 5] + "-", color=colors[d], ms=4, capsize=2, lw=0.8,
+                    label=f"Δφ={d:.0e}")
+    for x in (bx, cx):
+        x.set_xscale("log")
+        x.set_yscale("log")
+        x.set_xlabel("N")
     bx.set_ylabel(r"energy per particle [$\varepsilon$]")
+    bx.set_title(rf"(b) $\varepsilon_m$ (overlap {level}) and $E^*_p$", fontsize=9, loc="left")
     bx.legend(fontsize=5.5, ncol=2)
+    cx.axhline(1.0, color="0.6", lw=0.8)
+    cx.set_ylabel(r"$\varepsilon_m / E^*_p$ (geometric mean over packings)")
+    cx.set_title("(c)", fontsize=9, loc="left")
+    cx.legend(fontsize=6)
     plots.save(fig, png)
     click.echo(f"figure → {png}")
 
