@@ -52,7 +52,7 @@ GROUP_COLUMNS = ("N", "dphi", "packings", "repeats", "seed", "eps_match", "se_ep
                  "nprime_mean", "eps_match_80", "se_eps_match_80", "ratio_80", "eps_match_95",
                  "se_eps_match_95", "ratio_95", "ratio_freq", "se_ratio_freq", "ratio_first_change",
                  "control_overlap_min", "control_werr_max", "one_sided_floor", "factor",
-                 "periods", "energies", "cpu_s")
+                 "periods", "energies", "cpu_s", "wall_s")
 #: levels the threshold is also read at, to show it does not hinge on 0.9
 ALT_LEVELS = (0.8, 0.95)
 
@@ -311,6 +311,7 @@ def group_row(runs, level, werr_level):
         factor=float(np.median([r["periods"] / r["min_periods"] for r in runs if r["steps"]])),
         periods=float(np.median([r["periods"] for r in runs if r["steps"]])),
         energies=len(curves[seeds[0]][0]), cpu_s=float(sum(r["cpu"] for r in runs)),
+        wall_s=float(sum(r["wall"] for r in runs)),
         scatter=scatter), curves
 
 
@@ -350,6 +351,9 @@ def analyse_cmd(run_files, level, werr_level, csv_path, png):
     click.echo("packing-to-packing scatter (rms of log about the group mean, pooled): "
                f"log ε_m {np.sqrt(np.sum(sc[0] ** 2) / dof):.2f}, "
                f"log ε_m/E*_p {np.sqrt(np.sum(sc[1] ** 2) / dof):.2f} ({dof} dof)")
+    pooled = np.concatenate([r["scatter"][1] + np.log(r["ratio"]) for r in rows])
+    m, se = log_mean(np.exp(pooled))
+    click.echo(f"ε_m/E*_p over all {pooled.size} packings: {m:.3f} ± {se:.3f} (geometric mean)")
     col = {c: np.array([r[c] for r in rows], float) for c in
            ("N", "eps_match", "se_eps_match", "E_star_per_particle", "se_E_star_per_particle",
             "ratio", "se_ratio", "eps_match_80", "se_eps_match_80", "eps_match_95",
