@@ -51,8 +51,11 @@ GROUP_COLUMNS = ("N", "dphi", "packings", "repeats", "seed", "eps_match", "se_ep
                  "E_star_per_particle", "se_E_star_per_particle", "ratio", "se_ratio",
                  "nprime_mean", "eps_match_80", "se_eps_match_80", "ratio_80", "eps_match_95",
                  "se_eps_match_95", "ratio_95", "ratio_freq", "se_ratio_freq", "ratio_first_change",
+                 "energy_error_max", "energy_error_over", "melted",
                  "control_overlap_min", "control_werr_max", "one_sided_floor", "factor",
                  "periods", "energies", "cpu_s", "wall_s")
+#: energy error max |E − E₀|/E₀ promised (``effective_run``'s default step choice)
+ENERGY_TOL = 1e-3
 #: levels the threshold is also read at, to show it does not hinge on 0.9
 ALT_LEVELS = (0.8, 0.95)
 
@@ -100,17 +103,25 @@ def log_mean(values):
     return m, (m * v.std(ddof=1) / math.sqrt(v.size) if v.size > 1 else math.nan)
 
 
-def packing_curve(runs, key="overlap_median"):
+def packing_curve(runs, key="overlap_median", melted=0.0):
     """(ratios (E,), eps (E,), y (E,)) of one packing's one-sided runs: per energy the median
-    over repeats of ``key`` (NaN if every repeat melted)."""
+    over repeats of ``key``, a melted repeat (NaN) taken as ``melted`` (0 for an overlap: it
+    matches nothing; inf for a frequency error)."""
     ratios = sorted({r["ratio"] for r in runs})
     eps, y = [], []
     for q in ratios:
         sel = [r for r in runs if r["ratio"] == q]
         eps.append(sel[0]["eps"])
         v = np.array([r[key] for r in sel], float)
-        y.append(float(np.nanmedian(v)) if np.isfinite(v).any() else math.nan)
+        y.append(float(np.median(np.where(np.isfinite(v), v, melted))))
     return np.array(ratios), np.array(eps), np.array(y)
+
+
+def tolerance_below(runs, eps_top, tol):
+    """(max energy error, runs above ``tol``) over the runs at ε_p ≤ eps_top [ε] that did not
+    melt: whether the runs that decide a crossing kept the energy to ``tol``."""
+    e = [r["energy_error"] for r in runs if r["eps"] <= eps_top and not r["melted"]]
+    return max(e, default=math.nan), sum(x > tol for x in e)
 
 
 def power_fit(N, dphi, y, se):
@@ -154,7 +165,7 @@ def one_run(system, V, om, eps, periods, seed):
     (LeftBasin) gives NaN overlaps and melted = 1."""
     t0, c0 = time.perf_counter(), time.process_time()
     try:
-        r = effective_run(system, V, om, eps, periods, seed)
+        r = effective_run(system, V, om, eps, periods, seed, energy_tol=ENERGY_TOL)
     except LeftBasin:
         return dict(overlap_median=math.nan, overlap_q10=math.nan, werr_median=math.nan,
                     participation_median=math.nan, changed=1, melted=1,
@@ -270,9 +281,10 @@ def group_row(runs, level, werr_level):
     one = {s: [r for r in runs if r["seed"] == s and r["law"] == "one-sided"] for s in seeds}
     two = [r for r in runs if r["law"] == "two-sided"]
     curves, em, ef, alt, e_pp, npr, first = {}, [], [], {a: [] for a in ALT_LEVELS}, [], [], []
+    tol_max, tol_bad = 0.0, 0
     for s in seeds:
         q, eps, y = packing_curve(one[s])
-        _, _, werr = packing_curve(one[s], "werr_median")
+        _, _, werr = packing_curve(one[s], "werr_median", math.inf)
         curves[s] = (q, y)
         e_pp.append(one[s][0]["E_star_pp"])
         npr.append(one[s][0]["nprime"])
@@ -281,6 +293,10 @@ def group_row(runs, level, werr_level):
         for a in ALT_LEVELS:
             alt[a].append(crossing(eps, y, a))
         first.append(min((r["ratio"] for r in one[s] if r["changed"]), default=math.nan))
+        # the runs that decide ε_m: every energy up to the grid point above the crossing
+        top = eps[eps >= em[-1]][0] if np.isfinite(em[-1]) else eps[-1]
+        e_max, n_bad = tolerance_below(one[s], top, ENERGY_TOL)
+        tol_max, tol_bad = max(tol_max, e_max), tol_bad + n_bad
     eps_m, se_m = log_mean(em)
     freq, se_freq = log_mean(ef)
     # E*_p of the group as docs/reproduction.md (reading P, ``ensemble_mean``): the mean of
@@ -305,6 +321,8 @@ def group_row(runs, level, werr_level):
         **{f"ratio_{round(100 * a)}": log_mean(np.array(alt[a]) / np.array(e_pp))[0]
            for a in ALT_LEVELS},
         ratio_freq=freq, se_ratio_freq=se_freq, ratio_first_change=log_mean(first)[0],
+        energy_error_max=tol_max, energy_error_over=tol_bad,
+        melted=sum(r["melted"] for r in runs),
         control_overlap_min=float(min(r["overlap_median"] for r in two)) if two else math.nan,
         control_werr_max=float(max(r["werr_median"] for r in two)) if two else math.nan,
         one_sided_floor=float(np.median([r["overlap_median"] for r in lowest])),
@@ -351,6 +369,10 @@ def analyse_cmd(run_files, level, werr_level, csv_path, png):
     click.echo("packing-to-packing scatter (rms of log about the group mean, pooled): "
                f"log ε_m {np.sqrt(np.sum(sc[0] ** 2) / dof):.2f}, "
                f"log ε_m/E*_p {np.sqrt(np.sum(sc[1] ** 2) / dof):.2f} ({dof} dof)")
+    click.echo(f"runs deciding ε_m (up to the grid point above it): max energy error "
+               f"{max(r['energy_error_max'] for r in rows):.1e}, "
+               f"{sum(r['energy_error_over'] for r in rows)} above {ENERGY_TOL:g}; melted runs "
+               f"(any energy) {sum(r['melted'] for r in rows)} of {len(runs)}")
     pooled = np.concatenate([r["scatter"][1] + np.log(r["ratio"]) for r in rows])
     m, se = log_mean(np.exp(pooled))
     click.echo(f"ε_m/E*_p over all {pooled.size} packings: {m:.3f} ± {se:.3f} (geometric mean)")

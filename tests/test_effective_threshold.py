@@ -58,14 +58,17 @@ def test_log_mean_and_its_error():
     assert math.isnan(et.log_mean([3.0])[1]) and math.isnan(et.log_mean([np.nan])[0])
 
 
-def test_packing_curve_is_the_median_over_repeats():
-    runs = [dict(ratio=q, eps=2.0 * q, overlap_median=v)
-            for q, v in ((1.0, 0.99), (1.0, 0.97), (1.0, 0.98), (10.0, np.nan),
-                         (10.0, 0.5), (100.0, np.nan))]
+def test_packing_curve_is_the_median_over_repeats_melted_matching_nothing():
+    runs = [dict(ratio=q, eps=2.0 * q, overlap_median=v, energy_error=e, melted=int(v != v))
+            for q, v, e in ((1.0, 0.99, 1e-5), (1.0, 0.97, 1e-5), (1.0, 0.98, 1e-5),
+                            (10.0, np.nan, np.nan), (10.0, 0.5, 2e-3), (100.0, np.nan, np.nan))]
     q, eps, y = et.packing_curve(runs)
     np.testing.assert_array_equal(q, [1.0, 10.0, 100.0])
     np.testing.assert_array_equal(eps, [2.0, 20.0, 200.0])
-    assert y[0] == 0.98 and y[1] == 0.5 and math.isnan(y[2])
+    np.testing.assert_array_equal(y, [0.98, 0.25, 0.0])  # melted = overlap 0
+    assert et.packing_curve(runs, melted=np.inf)[2][2] == np.inf
+    assert et.tolerance_below(runs, 2.0, 1e-3) == (1e-5, 0)
+    assert et.tolerance_below(runs, 20.0, 1e-3) == (2e-3, 1)  # melted runs left out
 
 
 def test_power_fit_recovers_exponents_of_a_noise_free_law():
