@@ -348,6 +348,9 @@ def analyse_cmd(run_files, level, werr_level, csv_path, png):
     if missing:
         raise click.UsageError(f"no such run file: {missing[0]}")
     runs = read_runs(paths)
+    ids = [(r["N"], r["dphi"], r["seed"], r["law"], r["ratio"], r["repeat"]) for r in runs]
+    if len(set(ids)) != len(ids):
+        raise click.UsageError("the run files hold the same run twice (shards with one seed?)")
     keys = sorted({(r["N"], r["dphi"]) for r in runs})
     rows, curves = [], {}
     for key in keys:

@@ -102,3 +102,10 @@ def test_tiny_study_two_sided_control_keeps_modes_one_sided_loses_them(tmp_path)
     assert all(v < 0.9 for v in top if math.isfinite(v))
     bad = runner.invoke(et.main, ["analyse", str(table)])
     assert bad.exit_code == 2 and "not a run file" in bad.output
+    f = str(out / "runs_N12_dphi0.001.csv")
+    bad = runner.invoke(et.main, ["analyse", f, f])  # the same shard twice (deduplicated)
+    assert bad.exit_code == 0
+    twin = tmp_path / "twin.csv"
+    twin.write_bytes(Path(f).read_bytes())
+    bad = runner.invoke(et.main, ["analyse", f, str(twin)])
+    assert bad.exit_code == 2 and "same run twice" in bad.output
