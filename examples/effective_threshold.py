@@ -125,12 +125,13 @@ def tolerance_below(runs, eps_top, tol):
 
 
 def power_fit(N, dphi, y, se):
-    """log y = c + a log Δφ − b log N; dict(a, a_err, b, b_err, chi2_red, points)."""
+    """log y = c + a log Δφ − b log N over the points with a finite positive y and error se
+    (a one-packing group has none: it is left out); weights 1/σ_log², σ_log = se/y.
+    dict(a, a_err, b, b_err, chi2_red, points)."""
     N, dphi, y, se = (np.asarray(x, float) for x in (N, dphi, y, se))
-    ok = np.isfinite(y) & (y > 0)
+    ok = np.isfinite(y) & (y > 0) & np.isfinite(se) & (se > 0)
     X = np.column_stack([np.ones(ok.sum()), np.log(dphi[ok]), -np.log(N[ok])])
-    sig = se[ok] / y[ok]
-    f = weighted_lstsq(X, np.log(y[ok]), sig if np.all(np.isfinite(sig) & (sig > 0)) else None)
+    f = weighted_lstsq(X, np.log(y[ok]), se[ok] / y[ok])
     return dict(a=f["params"][1], a_err=f["errors"][1], b=f["params"][2], b_err=f["errors"][2],
                 chi2_red=f["chi2_red"], points=int(ok.sum()))
 

@@ -78,6 +78,11 @@ def test_power_fit_recovers_exponents_of_a_noise_free_law():
     f = et.power_fit(N, dphi, y, 0.1 * y)
     assert math.isclose(f["a"], 2.1, rel_tol=1e-9) and math.isclose(f["b"], 1.4, rel_tol=1e-9)
     assert f["points"] == 12 and f["a_err"] < 1e-6
+    # a group without an error (one packing) is left out, not allowed to unweight the rest
+    y2, se2 = y.copy(), 0.1 * y
+    y2[0], se2[0] = 5.0 * y[0], np.nan
+    g = et.power_fit(N, dphi, y2, se2)
+    assert g["points"] == 11 and math.isclose(g["b"], 1.4, rel_tol=1e-9)
 
 
 @pytest.mark.slow
