@@ -425,7 +425,7 @@ def _figure(rows, curves, level, png):
     dphis = sorted({float(r["dphi"]) for r in rows})
     ns = sorted({r["N"] for r in rows})
     colors = {d: f"C{i}" for i, d in enumerate(dphis)}
-    styles = dict(zip(ns, ("-", "--", "-.", ":", (0, (5, 1)))))
+    styles = dict(zip(ns, ("-", "--", "-.", ":", (0, (8, 2, 1, 2, 1, 2)))))
     for (n, d), cur in curves.items():
         q = next(iter(cur.values()))[0]
         y = np.nanmedian(np.array([np.nan_to_num(c[1], nan=0.0) for c in cur.values()]), 0)
@@ -456,6 +456,8 @@ def _figure(rows, curves, level, png):
     for x in (bx, cx):
         x.set_xscale("log")
         x.set_yscale("log")
+        x.set_xticks(ns, [str(n) for n in ns])
+        x.set_xticks([], minor=True)
         x.set_xlabel("N")
     bx.set_ylabel(r"energy per particle [$\varepsilon$]")
     bx.set_title(rf"(b) $\varepsilon_m$ (overlap {level}) and $E^*_p$", fontsize=9, loc="left")
