@@ -46,7 +46,7 @@ D_of = $(word 2,$(subst _, ,$(1)))
 RUN = $(JAMCLI)
 
 .PHONY: all fig1b fig1c fig2 fig3 fig3-data convention onset new-contacts smooth effective \
-	effective-scan clean
+	effective-threshold clean
 .SECONDARY:
 
 all: fig1b fig1c fig2 fig3
@@ -166,11 +166,15 @@ $(OUT)/effective-two/effective.zarr: $(CONFIGS)/effective.yaml | $(OUT)
 effective: $(OUT)/effective/effective.zarr $(OUT)/effective-two/effective.zarr
 	$(RUN) info $(OUT)/effective/effective.zarr | grep -E "median_(overlap|frequency)"
 	$(RUN) info $(OUT)/effective-two/effective.zarr | grep -E "median_(overlap|frequency)"
-# E_match (median best overlap through 0.99) against N = 16, 32, 64 and Δφ = 1e-4 … 1e-2
-# (2 packings, 2 repeats, n = 50, E/E* = 1e-2 … 1e2 in half decades; ≈ 11 min on 2 cores)
-effective-scan:
-	@mkdir -p $(DOCDATA)
-	$(PY) effective_scan.py $(OUT)/effective-scan --csv $(DOCDATA)/effective_scan.csv
+# ε_m (median best overlap through 0.9) against N = 16 … 256 and Δφ = 1e-5 … 1e-2 against E*
+# per particle (docs/reproduction.md's last section; ≈ 2 h of CPU, one core).
+effective-threshold:
+	@mkdir -p $(DOCDATA) $(OUT)/eff
+	for d in 1e-5 1e-4 1e-3 1e-2; do \
+	  $(PY) effective_threshold.py run --N 16 --N 32 --N 64 --N 128 --dphi $$d -o $(OUT)/eff; done
+	$(PY) effective_threshold.py run --N 256 --dphi 1e-3 --dphi 1e-2 -o $(OUT)/eff
+	$(PY) effective_threshold.py analyse $(OUT)/eff/*.csv --csv $(DOCDATA)/effective_threshold.csv \
+	  --png $(abspath ../docs/figures)/effective_threshold.png
 
 clean:
 	rm -rf $(OUT)
