@@ -28,6 +28,14 @@ ifeq ($(SIZE),paper)
   NLONG := 10000
   FIG2C_NS := 1 100 1000 10000
   FIG2C_MODES := all
+  # onset at N = 1920 (packing 0 of the Fig. 3a groups): every 20th mode, 1 … 3661
+  ONSET_1920 := 1920_1e-7 1920_1e-4 1920_1e-2
+  MODES1920 := [$(shell seq -s, 1 20 3676)]
+  # Hertz and rLJ: ⟨δ_c⟩ against N, packings per N
+  POT_NS := 60 240 960 1920
+  POT_PACKINGS_240 := 10
+  POT_PACKINGS_960 := 4
+  POT_PACKINGS_1920 := 4
 else
   NS := 30 60 120 240
   DPHIS := 1e-7 1e-5 1e-3 1e-2
@@ -35,6 +43,7 @@ else
   NLONG := 1000
   FIG2C_NS := 1 100 1000
   FIG2C_MODES := [2,10,20,30,40,50,60,70,80,90,100]
+  POT_NS := 60 240
 endif
 PACKINGS_OF = $(or $(PACKINGS_$(1)),$(PACKINGS))
 PY := $(abspath ../.venv/bin/python)
@@ -107,7 +116,8 @@ fig3: $(OUT)/fig3/scaling.zarr
 
 # ---- Tables of docs/reproduction.md ------------------------------------------------------
 # One row per (N, Δφ) group; the λ/β convention test; the onset δ_c^a against δ_c and δ_c^(2)
-# (bisection, rtol 1e-6, packing 0, at Δφ = 1e-7 … 1e-2 for N = 60 and every 4th mode at 240);
+# (bisection, rtol 1e-6, packing 0, at Δφ = 1e-7 … 1e-2 for N = 60, every 4th mode at 240 and,
+# SIZE=paper, every 20th at 1920);
 # new contacts first; the smooth nonlinearity of each potential below δ_c.
 fig3-data: $(DELTAC)
 	@mkdir -p $(DOCDATA)
@@ -119,27 +129,29 @@ new-contacts: $(DELTAC)
 	$(PY) new_contacts.py check $(OUT)/fig3/modes_$(lastword $(NS))_1e-2.zarr \
 	  $(OUT)/fig3/deltac_$(lastword $(NS))_1e-2.zarr
 
-ONSET_CELLS := $(foreach D,$(DPHIS),60_$(D)) $(foreach D,1e-7 1e-4 1e-2,240_$(D))
+ONSET_CELLS := $(foreach D,$(DPHIS),60_$(D)) $(foreach D,1e-7 1e-4 1e-2,240_$(D)) $(ONSET_1920)
 MODES240 := [$(shell seq -s, 1 4 440)]
 $(OUT)/onset/dca_%.zarr: $(OUT)/fig3/deltac_%.zarr
 	@mkdir -p $(OUT)/onset
 	$(RUN) perturb $(OUT)/fig3/modes_$*.zarr --deltac $< --set perturb.packings=[0] \
-	  --set perturb.modes=$(if $(filter 240_%,$*),$(MODES240),all) --set perturb.bisect=true \
+	  --set perturb.modes=$(or $(MODES$(call N_of,$*)),all) --set perturb.bisect=true \
 	  --set perturb.bisect_rtol=1e-6 --set "perturb.delta={ratio: [0.5]}" \
 	  --set perturb.oscillations=1 -q -o $@ --force
 onset: $(foreach c,$(ONSET_CELLS),$(OUT)/onset/dca_$(c).zarr)
 	@mkdir -p $(DOCDATA)
 	$(PY) onset.py $^ --second-order --csv $(DOCDATA)/onset.csv
 
-# Hertz and repulsive LJ beside the spring: ⟨δ_c⟩ against N at Δφ = 1e-2, 1e-5, and A_k^k
+# Hertz and repulsive LJ beside the spring: ⟨δ_c⟩ against N (POT_NS; SIZE=paper up to 1920) at
+# Δφ = 1e-2, 1e-5, and A_k^k
 # below δ_c (δ/δ_c = 0.5, 0.1, 0.01; n = 100; N = 60, packing 0, every mode).
 POTS := spring hertz rlj
-POT_NS := 60 240
+POT_PACKINGS_60 := 10
+POT_PACKINGS_OF = $(or $(POT_PACKINGS_$(1)),6)
 $(OUT)/pot/pack_%.zarr: $(CONFIGS)/fig3.yaml
 	@mkdir -p $(OUT)/pot
 	$(RUN) pack -c $< --set pack.potential=$(word 1,$(subst _, ,$*)) \
 	  --set pack.N=$(word 2,$(subst _, ,$*)) --set pack.dphi=$(word 3,$(subst _, ,$*)) \
-	  --set pack.packings=$(if $(filter %_60_%,$*),10,6) -q -o $@ --force
+	  --set pack.packings=$(call POT_PACKINGS_OF,$(word 2,$(subst _, ,$*))) -q -o $@ --force
 $(OUT)/pot/modes_%.zarr: $(OUT)/pot/pack_%.zarr
 	$(RUN) modes $< -q -o $@ --force
 $(OUT)/pot/deltac_%.zarr: $(OUT)/pot/modes_%.zarr

@@ -33,11 +33,12 @@ def _modes_of(gp, meta):
 
 
 def explain(pos, L, diam, V, w, k, pair, d_ca, d_c, n_b):
-    """Numbers for one mode: the breaking pair's overlap h⁰, the straight-line approach at
-    δ_c^a (max over t of the pair's distance change, which equals the overlap only at δ_c),
-    and the second-order opening δ² n̂·w_ij at the time it peaks."""
+    """Numbers for one mode: the event pair's overlap h⁰ (breaking; a gap −h⁰ if the pair forms
+    a new contact), the straight-line approach at δ_c^a (max over t of the pair's distance
+    change, which equals |h⁰| only at δ_c), and the second-order move δ² n̂·w_ij towards the
+    event (opening a breaking pair, closing a forming one) at the time it peaks."""
     i, j = pair
-    cand = build_pairs(pos, diam, L, 1e-9)
+    cand = build_pairs(pos, diam, L, 0.5)   # a forming pair is within ~δ of contact
     cand = cand[((cand[:, 0] == i) & (cand[:, 1] == j)) | ((cand[:, 0] == j) & (cand[:, 1] == i))]
     p = cand[:1]
     r0 = pos[p[0, 1]] - pos[p[0, 0]] + p[0, 2:4] * L
@@ -50,10 +51,10 @@ def explain(pos, L, diam, V, w, k, pair, d_ca, d_c, n_b):
     C, _ = second_order_projection(pos, L, diam, V, k, p)
     rw = (C @ second_order_weights(w, w[k], t))[0] / np.hypot(*r0)   # n̂ · w_ij(t) [1/σ]
     lin = d_ca * abs(n @ e)
-    open2 = d_ca**2 * rw
-    it = int(np.argmax(lin * np.abs(np.cos(w[k] * t)) + open2))
-    return dict(overlap=h0, straight_at_dca=lin, second_order_max=float(open2[it]),
-                t_peak=float(t[it] / T), shortfall=h0 - lin)
+    towards = d_ca**2 * rw * (1.0 if h0 > 0 else -1.0)
+    it = int(np.argmax(lin * np.abs(np.cos(w[k] * t)) + towards))
+    return dict(overlap=h0, straight_at_dca=lin, second_order_max=float(towards[it]),
+                t_peak=float(t[it] / T), shortfall=abs(h0) - lin)
 
 
 @click.command(help=__doc__.split("\n\n")[0])
@@ -105,7 +106,9 @@ def main(stores, csv_path, second_order, png):
                 f"  worst mode {w_['mode']} (packing {m}): δ_c = {w_['delta_c']:.5e} σ, "
                 f"δ_c^a = {w_['delta_ca']:.5e} σ (miss {w_['miss']:+.2e}), δ_c^(2) = "
                 f"{w_['delta_c2']:.5e} σ (miss {w_['miss2']:+.2e}); pair {w_['pair']}: "
-                f"overlap {x['overlap']:.4e} σ; at δ_c^a the straight line closes it by "
+                + (f"overlap {x['overlap']:.4e} σ" if x["overlap"] > 0 else
+                   f"gap {-x['overlap']:.4e} σ (a new contact)")
+                + f"; at δ_c^a the straight line closes it by "
                 f"{x['straight_at_dca']:.4e} σ (short by {x['shortfall']:.3e} σ); the "
                 f"second-order path adds {x['second_order_max']:+.3e} σ at t = "
                 f"{x['t_peak']:.2f} periods")
