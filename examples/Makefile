@@ -28,9 +28,12 @@ ifeq ($(SIZE),paper)
   NLONG := 10000
   FIG2C_NS := 1 100 1000 10000
   FIG2C_MODES := all
-  # onset at N = 1920 (packing 0 of the Fig. 3a groups): every 20th mode, 1 … 3661
+  # onset at N = 1920 (packing 0 of the Fig. 3a groups): every 20th mode, 1 … 3661; at
+  # Δφ = 1e-7 from mode 21 (ω_max/ω_1 = 5069 there: the 16-lane batch that holds mode 1 would
+  # take ~25× the rest of the cell)
   ONSET_1920 := 1920_1e-7 1920_1e-4 1920_1e-2
   MODES1920 := [$(shell seq -s, 1 20 3676)]
+  MODES1920_1e-7 := [$(shell seq -s, 21 20 3676)]
   # Hertz and rLJ: ⟨δ_c⟩ against N, packings per N
   POT_NS := 60 240 960 1920
   POT_PACKINGS_240 := 10
@@ -134,7 +137,7 @@ MODES240 := [$(shell seq -s, 1 4 440)]
 $(OUT)/onset/dca_%.zarr: $(OUT)/fig3/deltac_%.zarr
 	@mkdir -p $(OUT)/onset
 	$(RUN) perturb $(OUT)/fig3/modes_$*.zarr --deltac $< --set perturb.packings=[0] \
-	  --set perturb.modes=$(or $(MODES$(call N_of,$*)),all) --set perturb.bisect=true \
+	  --set perturb.modes=$(or $(MODES$*),$(MODES$(call N_of,$*)),all) --set perturb.bisect=true \
 	  --set perturb.bisect_rtol=1e-6 --set "perturb.delta={ratio: [0.5]}" \
 	  --set perturb.oscillations=1 -q -o $@ --force
 onset: $(foreach c,$(ONSET_CELLS),$(OUT)/onset/dca_$(c).zarr)
