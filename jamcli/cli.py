@@ -10,7 +10,9 @@ Ctrl-C (SIGINT) exits 130 and keeps the finished tasks in ``OUT.partial/`` for a
 import errno
 import functools
 import json
+import signal
 import sys
+import threading
 from pathlib import Path
 
 import click
@@ -41,18 +43,31 @@ def _os_error(exc):
     return None
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM (``kill``, a batch system's time limit) as an interrupt, so that every cleanup
+    a Ctrl-C gets — the worker pool stopped, no half-written store — runs for it too."""
+
+
+def _terminate(signum, frame):
+    raise Terminated()
+
+
 class JamcliGroup(click.Group):
-    """The command group; maps jamcli's exceptions, environment errors and SIGINT to exits."""
+    """The command group; maps jamcli's exceptions, environment errors, SIGINT and SIGTERM to
+    exits (130 and 143, finished tasks kept for a resume)."""
 
     def invoke(self, ctx):
+        if threading.current_thread() is threading.main_thread():
+            signal.signal(signal.SIGTERM, _terminate)
         try:
             return super().invoke(ctx)
         except JamcliError as exc:
             raise _Exit(exc.message, exc.exit_code) from None
-        except KeyboardInterrupt:
-            click.echo("interrupted: finished tasks stay in OUT.partial/; rerun the same "
+        except KeyboardInterrupt as exc:
+            what = "terminated" if isinstance(exc, Terminated) else "interrupted"
+            click.echo(f"{what}: finished tasks stay in OUT.partial/; rerun the same "
                        "command to resume", err=True)
-            ctx.exit(130)
+            ctx.exit(143 if isinstance(exc, Terminated) else 130)
         except OSError as exc:
             mapped = _os_error(exc)
             if mapped is None:

@@ -333,6 +333,54 @@ def test_sigint_exits_130_and_keeps_the_checkpoint(tmp_path, workers, to):
     assert not list(tmp_path.glob(".p.zarr.tmp-*")) and not (tmp_path / "p.zarr").exists()
 
 
+def _descendants(pid):
+    """PIDs of every live descendant of ``pid`` (from /proc)."""
+    kids = {}
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                kids.setdefault(int((d / "stat").read_text().rsplit(")", 1)[1].split()[1]),
+                                []).append(int(d.name))
+            except (OSError, IndexError, ValueError):
+                pass
+    out, todo = [], [pid]
+    while todo:
+        for c in kids.get(todo.pop(), []):
+            out.append(c)
+            todo.append(c)
+    return out
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs /proc")
+def test_sigterm_exits_143_and_stops_the_workers(tmp_path):
+    """SIGTERM (kill, a batch system's time limit) to jamcli alone: exit 143, one line, the
+    finished tasks kept, no half-built store, and no worker left running (they used to go on
+    computing, orphaned, after the driver died)."""
+    p = _start([a.replace("workers=1", "workers=2") for a in LONG_PACK], tmp_path)
+    part = tmp_path / "p.zarr.partial"
+    _wait_for(lambda: len(list(part.glob("*.npz"))) >= 2, p)
+    workers = _descendants(p.pid)
+    assert workers, "no worker processes"
+    p.send_signal(signal.SIGTERM)
+    out, err = p.communicate(timeout=60)
+    assert p.returncode == 143, err
+    assert "terminated" in err and "Traceback" not in err and err.count("\n") == 1
+    assert len(list(part.glob("*.npz"))) >= 2
+    assert not list(tmp_path.glob(".p.zarr.tmp-*")) and not (tmp_path / "p.zarr").exists()
+    t0 = time.monotonic()
+    while any(map(_running, workers)):
+        assert time.monotonic() - t0 < 20, "workers still running after SIGTERM"
+        time.sleep(0.1)
+
+
+def _running(pid):
+    """Whether ``pid`` is a live process (not gone, not a zombie)."""
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except (OSError, IndexError):
+        return False
+
+
 def test_sigkill_leftovers_are_cleaned_by_the_next_run(tmp_path):
     """SIGKILL leaves ``.OUT.tmp-PID``; the next run removes it (its PID is dead) and resumes
     from the checkpoint; a live PID's directory and other names are never touched."""
