@@ -95,7 +95,8 @@ class Jamcli:
         delta = np.sqrt((modes**2).sum(1))
         omega = np.full(lanes, 2 * np.pi / (steps * DT))
         t = time.perf_counter()
-        r = integrate_batch(self.sysm, modes, omega, delta, 1, steps, 2.5)
+        r = integrate_batch(self.sysm, modes, omega, delta, 1, steps, 2.5,
+                            dt=np.full(lanes, DT))  # exactly DT, as the peers take
         wall = time.perf_counter() - t
         assert not r["skin_bad"].any()
         return wall, r
