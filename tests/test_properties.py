@@ -575,7 +575,8 @@ def check_scene(sc):
 @example(scene(N=4, dphi=1e-3, packings=2, p_modes=("pick", (0.0, 0.5)),
                delta=("ratio", (0.5, 2.0)), oscillations=5, record=True))  # spectrum warning
 # found by the long profile: the automatic step of fr4 misses A_k^k = 1 ± 1e-3 on short runs
-# (A − 1 has a term −(phase error per period)/4π that the phase_tol criterion does not bound)
+# (A − 1 has a term −(phase error per period)/4π that the old phase_tol rule did not bound;
+# the matched step removes both: A = 1 to rounding)
 @example(scene(N=11, dphi=1.16e-8, seed=423, integrator="fr4", oscillations=2))
 # found by the long profile: an escaped run (record=true) crashes `spectrum` (1-sample
 # placeholder trajectory); and when every run of a task escapes, `perturb` crashes
