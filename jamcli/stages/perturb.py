@@ -202,8 +202,8 @@ def _amplitudes(grid, delta_c, packs, want, present):
 
 class Perturb(Stage):
     """Tasks: up to ``MODES_PER_TASK`` modes of one packing (about equal cost), every δ.
-    Error: the energy
-    error max|E(t) − E₀|/E₀ (runs above energy_tol flagged) and |δ_c^a/δ_c − 1|."""
+    Error: the energy error max|E(t) − E₀|/E₀ (runs above energy_tol flagged) and
+    |δ_c^a/δ_c − 1|."""
 
     name = "perturb"
 
