@@ -109,7 +109,12 @@ def test_chain_on_cluster_equals_local(local_chain, cluster, tmp_path, monkeypat
         assert rt["written_by_workers"] == rt["tasks"]
         _, lmeta = open_store(local_chain / f"{stage}.zarr", stage)
         assert lmeta["runtime"]["executor"] == "local"
-    assert meta["runtime"]["tasks"] == 6  # perturb: 3 packings × 2 groups of modes
+    # perturb: each packing's modes split by cost into ≥ min(MIN_TASKS, K) tasks
+    g, _ = open_store(d / "perturb.zarr", "perturb")
+    from jamcli.stages.perturb import MIN_TASKS
+
+    held = g["present"][...].sum(axis=1)
+    assert meta["runtime"]["tasks"] >= int(np.minimum(MIN_TASKS, held).sum())
     r = cli("info", d / "modes.zarr")
     assert f"ran on Dask scheduler {cluster.scheduler_address}, 2 workers" in r.output
 
