@@ -15,6 +15,7 @@ so its phase error is zero at any run length and A_k^k of a harmonic mode is 1 t
 ``record_stride`` and ``energy_stride`` choose the sampling of a run.
 """
 
+import functools
 import math
 
 import numpy as np
@@ -207,15 +208,26 @@ def steps_per_period(omega_k, omega_max, integrator="verlet", energy_tol=1e-2):
     spp is even so that half periods (the −δ turning point) fall on the grid.
     """
     om = np.atleast_1d(np.asarray(omega_k, float))
+    uniq, inv = np.unique(om, return_inverse=True)  # lanes of one mode share ω
 
     def ok(spp, w):
-        try:
-            x_max = float(matched_x(spp, integrator)) * omega_max / w
-        except ValueError:  # too few steps for this integrator to turn by 2π/spp at all
+        x = _matched_x_int(int(spp), integrator)
+        if x is None:  # too few steps for this integrator to turn by 2π/spp at all
             return False
-        _, en, st = harmonic_errors(np.array([x_max]), integrator)
+        _, en, st = harmonic_errors(np.array([x * omega_max / w]), integrator)
         return bool(st[0] and en[0] <= energy_tol)
-    return np.array([smallest_even(lambda spp: ok(spp, w)) for w in om], dtype=np.int64)
+    out = np.array([smallest_even(lambda spp: ok(spp, w)) for w in uniq], dtype=np.int64)
+    return out[inv.reshape(om.shape)]
+
+
+@functools.lru_cache(maxsize=4096)
+def _matched_x_int(spp, integrator):
+    """``matched_x`` of one integer spp, cached (the step search asks for the same ones over
+    and over; fr4/bm4 bisect each), None where the integrator cannot turn by 2π/spp."""
+    try:
+        return float(matched_x(spp, integrator))
+    except ValueError:
+        return None
 
 
 def smallest_even(ok, start=4):
