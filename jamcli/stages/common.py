@@ -39,3 +39,26 @@ def worst(values, default=float("nan")):
     v = np.asarray([x for x in values if x is not None], dtype=float)
     v = v[np.isfinite(v)]
     return float(v.max()) if v.size else default
+
+
+def write_flags(w, reason, dims, chunks, legend):
+    """Write ``flag`` (reason ≠ 0) and ``flag_reason`` (int codes, their ``legend`` {code: text}
+    as an attribute) of a stage's runs into StoreWriter ``w``."""
+    w.array("flag", reason != 0, dims, chunks=chunks)
+    w.array("flag_reason", reason, dims, chunks=chunks).attrs["legend"] = {
+        str(k): v for k, v in legend.items()}
+
+
+def flag_counts(reason, legend):
+    """{short reason: count} of the flagged runs (codes ≠ 0 that occur), the short reason
+    being the legend text before its colon."""
+    return {legend[k].split(":")[0]: int((reason == k).sum())
+            for k in legend if k and (reason == k).any()}
+
+
+def flagged_text(m, what="FLAGGED"):
+    """' (n FLAGGED: reason count, …)' of a stage's metrics ``m``, '' when nothing is."""
+    if not m["flagged"]:
+        return ""
+    why = ", ".join(f"{n} {k}" for k, n in m["flag_reasons"].items())
+    return f" ({m['flagged']} {what}: {why})"

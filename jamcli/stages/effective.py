@@ -25,7 +25,7 @@ from ..physics.effective import Moments
 from ..physics.effective_run import moments_modes
 from ..physics.nve import FLAG_REASONS
 from ..store import open_store
-from .common import worst
+from .common import flag_counts, flagged_text, worst, write_flags
 from .runner import Stage, Task
 
 #: flag reasons: the perturb store's (1–4) and the effective stage's own
@@ -90,6 +90,7 @@ class Effective(Stage):
                              "mode); effective needs thermal runs: rerun perturb with --set "
                              "perturb.initial=thermal")
         self.g, self.pc = g, meta["config"]["perturb"]
+        self.energy_kind = meta["metrics"]["energy_kind"]  # 'ratio' (E/E*) or 'absolute' (ε_p)
         self.flag0 = g["flag_reason"][...]
         self.present = g["present"][...]
         count, steps, dt = g["samples"][...], g["steps"][...], g["dt"][...]
@@ -126,9 +127,7 @@ class Effective(Stage):
             w.array(k, res[k], dims, chunks=(1, R, K))
         w.array("mean_shift", shift, ("packing", "run"), chunks=(P, R))
         w.array("eigen_residual", resid, ("packing", "run"), chunks=(P, R))
-        w.array("flag", reason != 0, ("packing", "run"), chunks=(P, R))
-        w.array("flag_reason", reason, ("packing", "run"), chunks=(P, R)).attrs["legend"] = {
-            str(k): v for k, v in REASONS.items()}
+        write_flags(w, reason, ("packing", "run"), (P, R), REASONS)
         for k in ("energy", "energy_error", "dt"):
             w.array(k, g[k][...], ("packing", "run"), chunks=(P, R))
         for k in ("packing", "seed", "n_backbone"):
@@ -160,20 +159,15 @@ class Effective(Stage):
             med_ov.append(float(np.nanmedian(o)) if np.isfinite(o).any() else np.nan)
         P, R = reason.shape
         return {"runs": P * R, "packings": P, "levels": int(levels.size),
-                "repeats": int(self.pc["repeats"]), "energy_kind": self.pc_kind(),
+                "repeats": int(self.pc["repeats"]),
+                "energy_kind": self.energy_kind,
                 "level": levels.tolist(), "flagged": int((reason != 0).sum()),
-                "flag_reasons": {REASONS[k].split(":")[0]: int((reason == k).sum())
-                                 for k in REASONS if k and (reason == k).any()},
+                "flag_reasons": flag_counts(reason, REASONS),
                 "energy_error": worst(g["energy_error"][...].ravel()),
                 "eigen_residual": worst(resid.ravel()),
                 "median_frequency_error": med_err, "median_overlap": med_ov,
                 "mean_shift_max": worst(shift[good].ravel()),
                 "wall_per_task_median": float(np.median(walls)) if walls else np.nan}
-
-    def pc_kind(self):
-        """'ratio' (levels are E/E*) or 'absolute' (ε_p [ε])."""
-        e = self.pc["energy"]
-        return "ratio" if isinstance(e, dict) and "ratio" in e else "absolute"
 
     def summary(self, m, wall):
         lv = "E/E*" if m["energy_kind"] == "ratio" else "ε_p"
@@ -181,8 +175,7 @@ class Effective(Stage):
         span = "; ".join(f"{lv} = {m['level'][i]:.3g}: median |ω_eff/ω_k − 1| "
                          f"{m['median_frequency_error'][i]:.1e}, median best overlap "
                          f"{m['median_overlap'][i]:.3f}" for i in dict.fromkeys(ends))
-        why = ", ".join(f"{n} {k}" for k, n in m["flag_reasons"].items())
-        flagged = f" ({m['flagged']} FLAGGED: {why})" if m["flagged"] else ""
+        flagged = flagged_text(m)
         def most(x, unit=""):
             return f"≤ {x:.1e}{unit}" if np.isfinite(x) else "n/a (no run solved)"
 

@@ -31,7 +31,7 @@ from ..physics.nve import (
 )
 from ..physics.potentials import potential_id
 from ..physics.threshold import bisect_delta_c
-from .common import pick_packings, worst
+from .common import flag_counts, flagged_text, pick_packings, worst, write_flags
 from .runner import Stage, Task
 
 #: modes per task at most: one task = one checkpoint unit and one SIMD-batched run.
@@ -306,9 +306,7 @@ class Perturb(Stage):
         reason = flag_reasons(res["energy_error"], c.energy_tol, bool(c.dt), res["escaped"])
         reason = np.where(present[:, :, None], reason, 0).astype(reason.dtype)  # absent: no run
         w.array("escaped", res["escaped"], dims, chunks=(1, K, D))
-        w.array("flag", reason != 0, dims, chunks=(1, K, D))
-        w.array("flag_reason", reason, dims, chunks=(1, K, D)).attrs["legend"] = {
-            str(k): v for k, v in FLAG_REASONS.items()}
+        write_flags(w, reason, dims, (1, K, D), FLAG_REASONS)
         w.array("omega_max", self.omega_max, ("packing",), chunks=(P,))
         if c.record:  # what a spectrum needs: sampling steps and every harmonic line
             w.array("sample_dt", res["sample_dt"], dims, chunks=(1, K, D))
@@ -335,9 +333,7 @@ class Perturb(Stage):
 
     def summary(self, m, wall):
         c = self.c
-        why = ", ".join(f"{n} {k}" for k, n in m["flag_reasons"].items())
-        flagged = (f" ({m['flagged']} FLAGGED above {c.energy_tol:g}: {why})"
-                   if m["flagged"] else "")
+        flagged = flagged_text(m, f"FLAGGED above {c.energy_tol:g}")
         refined = f", step refined in {m['refined']}" if m["refined"] else ""
         skipped = f", {m['absent']} absent (packing, mode) pairs skipped" if m["absent"] else ""
         line = (f"perturb: {m['runs']} runs ({m['packings']} packings × {m['modes']} modes × "
@@ -367,8 +363,7 @@ def _metrics(res, reason, present, c):
             "absent": int((~present).sum()),
             "delta_kind": c.delta.kind, "energy_error": worst(res["energy_error"].ravel()),
             "flagged": int((reason != 0).sum()), "changed": int(res["changed"].sum()),
-            "flag_reasons": {FLAG_REASONS[k].split(":")[0]: int((reason == k).sum())
-                             for k in FLAG_REASONS if k and (reason == k).any()},
+            "flag_reasons": flag_counts(reason, FLAG_REASONS),
             "refined": int((res["refinements"] > 0).sum()),
             "escaped": int(res["escaped"].sum()),
             "dt_min": -worst(-res["dt"].ravel()),

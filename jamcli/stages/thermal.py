@@ -33,7 +33,7 @@ from ..physics.effective_run import thermal_moments
 from ..physics.integrators import check_step
 from ..physics.nve import FLAG_REASONS, REFINE, LeftBasin, flag_reasons
 from ..physics.potentials import potential_id
-from .common import worst
+from .common import flag_counts, flagged_text, worst, write_flags
 from .perturb import _chosen_packings
 from .runner import Stage, Task
 
@@ -183,9 +183,7 @@ class Thermal(Stage):
             w.array(k, v, dims, chunks=(P, R))
         w.array("energy", self.energy, dims, chunks=(P, R))
         reason = flag_reasons(res["energy_error"], c.energy_tol, bool(c.dt), res["escaped"])
-        w.array("flag", reason != 0, dims, chunks=(P, R))
-        w.array("flag_reason", reason, dims, chunks=(P, R)).attrs["legend"] = {
-            str(k): v for k, v in FLAG_REASONS.items()}
+        write_flags(w, reason, dims, (P, R), FLAG_REASONS)
         self._coordinates(w)
         return self._metrics(res, reason)
 
@@ -225,8 +223,7 @@ class Thermal(Stage):
                 "energy_kind": c.energy.kind, "energy_error": worst(res["energy_error"].ravel()),
                 "flagged": int((reason != 0).sum()), "escaped": int(res["escaped"].sum()),
                 "changed": int(res["changed"].sum()),
-                "flag_reasons": {FLAG_REASONS[k].split(":")[0]: int((reason == k).sum())
-                                 for k in FLAG_REASONS if k and (reason == k).any()},
+                "flag_reasons": flag_counts(reason, FLAG_REASONS),
                 "refined": int((res["refinements"] > 0).sum()),
                 "dt_min": -worst(-res["dt"].ravel()),
                 "samples_min": int(res["samples"][~res["escaped"]].min(initial=0)),
@@ -234,8 +231,7 @@ class Thermal(Stage):
 
     def summary(self, m, wall):
         c = self.c
-        why = ", ".join(f"{n} {k}" for k, n in m["flag_reasons"].items())
-        flagged = f" ({m['flagged']} FLAGGED: {why})" if m["flagged"] else ""
+        flagged = flagged_text(m)
         refined = f", step refined in {m['refined']}" if m["refined"] else ""
         err = (f"≤ {m['energy_error']:.1e}" if np.isfinite(m["energy_error"])
                else "n/a (every run escaped)")
