@@ -20,8 +20,8 @@ a relative shift −(ω dt)²/8 exactly as predicted, whatever the run length).
 
 The step is chosen from ω_max alone (every mode is excited): the smallest even number of steps
 per period of the fastest mode meeting ``energy_tol`` (Verlet: relative energy fluctuation
-(ω_max dt)²/4), checked by ``check_step``; the energy error reported is max |E − E₀|/E₀ over every sample of
-the run, E₀ the simulated energy of the start (≈ the harmonic E at small ε_p).
+(ω_max dt)²/4), checked by ``check_step``; the energy error reported is max |E − E₀|/E₀ over
+every sample of the run, E₀ the simulated energy of the start (≈ the harmonic E at small ε_p).
 
 Memory and time (measured, one core): the sums are 2 × 8 D² bytes (D = 2N′); the peak of a
 run, in the covariances and the eigen solve, is ≈ 12 × 8 D² bytes (21 MB at N′ = 237),

@@ -180,10 +180,8 @@ def fewest_steps(omega, dt, integrator="verlet"):
     om = np.atleast_1d(np.asarray(omega, float))
 
     def ok(spp, w):
-        try:
-            return bool(matched_x(spp, integrator) / w <= dt)
-        except ValueError:
-            return False
+        x = _matched_x_int(spp, integrator)
+        return x is not None and x / w <= dt
     out = np.empty(om.shape, np.int64)
     for i, w in enumerate(om):
         n = max(3, int(math.ceil(2.0 * np.pi / (w * dt) * (1 - 1e-12))))
@@ -216,7 +214,7 @@ def steps_per_period(omega_k, omega_max, integrator="verlet", energy_tol=1e-2):
             return False
         _, en, st = harmonic_errors(np.array([x * omega_max / w]), integrator)
         return bool(st[0] and en[0] <= energy_tol)
-    out = np.array([smallest_even(lambda spp: ok(spp, w)) for w in uniq], dtype=np.int64)
+    out = np.array([smallest_even(functools.partial(ok, w=w)) for w in uniq], np.int64)
     return out[inv.reshape(om.shape)]
 
 

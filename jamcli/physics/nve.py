@@ -11,9 +11,8 @@ period ``spp``; lane b has its own step, the matched step dt_b = ``matched_step`
 of a harmonic mode b repeats every spp steps exactly: every lane runs a whole number of its own
 mode's periods, and cos(2π m/spp) — the excited mode's discrete motion, with no phase error
 however long the run — is one table for all lanes. Lanes are grouped by ``spp`` (modes of
-similar ω) by ``run_batch``. The
-integrators and the step choice are ``physics.integrators``; δ_c^a by bisection is
-``physics.threshold``.
+similar ω) by ``run_batch``. The integrators and the step choice are ``physics.integrators``;
+δ_c^a by bisection is ``physics.threshold``.
 
 Observables per lane, from exact running sums over the M + 1 = n·spp + 1 grid times
 t_m = m dt_b with trapezoid weights w_m (½ at both ends):
@@ -28,12 +27,13 @@ t_m = m dt_b with trapezoid weights w_m (½ at both ends):
   fastest), E₀ = V_sim(δ ê) > 0 the energy the perturbation put in (inf if E₀ ≤ 0);
 * optionally u_m at every ``stride``-th step (samples for the power spectrum).
 
-Step control (``run_batch``): the automatic step is the ``steps_per_period`` harmonic guess
-for ``energy_tol`` (the fastest mode's energy error; the excited mode's phase needs nothing); a lane whose measured energy error still misses it (contact changes feed
-the fast modes and the one-sided force has a kink) is rerun at twice its spp, ≤ ``REFINE``
-times. Measured (``benchmarks/step_refine.py``): splitting steps at contact crossings instead
-changes the error little at N = 58 for up to 3× the force evaluations, so refinement it is.
-Runs that still miss, or whose step the user fixed, carry a ``flag_reason``.
+Step control (``run_batch``): the automatic step is the ``steps_per_period`` harmonic guess for
+``energy_tol`` (the fastest mode's energy error; the excited mode's phase needs nothing); a lane
+whose measured energy error still misses it (contact changes feed the fast modes and the one-sided
+force has a kink) is rerun at twice its spp, ≤ ``REFINE`` times. Measured
+(``benchmarks/step_refine.py``): splitting steps at contact crossings instead changes the error
+little at N = 58 for up to 3× the force evaluations, so refinement it is. Runs that still miss, or
+whose step the user fixed, carry a ``flag_reason``.
 """
 
 from collections import namedtuple
@@ -53,11 +53,11 @@ from .backbone import (  # noqa: F401  (System, CONTACTS, …: the names callers
 from .integrators import (  # noqa: F401  (check_step, harmonic_*: re-exported for callers)
     INTEGRATORS,
     check_step,
-    fewest_steps,
-    matched_step,
     energy_stride,
+    fewest_steps,
     harmonic_errors,
     harmonic_propagator,
+    matched_step,
     record_stride,
     stability_limit,
     steps_per_period,
@@ -257,16 +257,16 @@ def integrate_batch(system, modes, omega, delta, n_periods, spp, omega_max, inte
                     start=None, record_v=False, rec_stride=None, dt=None):
     """Integrate B trajectories of one ``System`` at a common ``spp`` steps per period.
 
-    Lane b starts at u = δ_b ê_b, v = 0 and takes the matched step dt_b =
-    ``matched_step``(ω_b, spp) (the harmonic mode b's discrete period is spp steps) for
-    n_periods·spp steps (no step refinement and no skin retry: ``run_batch`` adds those). modes (B, 2N′) or
-    (B, N′, 2) backbone vectors, omega (B,) [1/time], delta (B,) [σ]; omega_max [1/time] sets
-    the default energy sampling (``energy_stride``) and the recording rate. Returns a dict of
-    (B,) arrays ``A`` (paper Eq. 4; NaN after an early stop), ``nc_mean``, ``changed``,
-    ``t_change`` [periods], ``energy_error``, ``energy_start`` [ε], ``skin_bad`` (the motion
-    exceeded skin/2: the result is void), ``dt``, ``steps_per_period``, ``steps``; the final
-    state ``u``, ``v`` (B, N′, 2) [σ], [σ/time]; with ``record`` also ``samples``
-    (B, n_s, N′, 2) and ``sample_dt`` (B,).
+    Lane b starts at u = δ_b ê_b, v = 0 and takes the matched step dt_b = ``matched_step``(ω_b,
+    spp) (the harmonic mode b's discrete period is spp steps) for n_periods·spp steps (no step
+    refinement and no skin retry: ``run_batch`` adds those). modes (B, 2N′) or (B, N′, 2)
+    backbone vectors, omega (B,) [1/time], delta (B,) [σ]; omega_max [1/time] sets the default
+    energy sampling (``energy_stride``) and the recording rate. Returns a dict of (B,) arrays
+    ``A`` (paper Eq. 4; NaN after an early stop), ``nc_mean``, ``changed``, ``t_change``
+    [periods], ``energy_error``, ``energy_start`` [ε], ``skin_bad`` (the motion exceeded skin/2:
+    the result is void), ``dt``, ``steps_per_period``, ``steps``; the final state ``u``, ``v``
+    (B, N′, 2) [σ], [σ/time]; with ``record`` also ``samples`` (B, n_s, N′, 2) and ``sample_dt``
+    (B,).
 
     ``start`` = (u0, v0), each (B, N′, 2) [σ], [σ/time], starts lane b there instead (A is
     then still measured against δ_b ê_b, E₀ is the energy of the start). ``record_v`` also
