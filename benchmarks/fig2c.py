@@ -62,9 +62,7 @@ def run_row(d, n, tol, workers, modes_path, deltac_path):
     wall = time.perf_counter() - t0
     g, meta = open_store(out, "perturb")
     A = g["A"][0]
-    spp, ref = g["steps_per_period"][0], g["refinements"][0]
-    # a run refined r times ran at spp/2^r, spp/2^(r−1), …, spp: Σ = spp (2 − 2^−r)
-    lane_steps = float((n * spp * (2.0 - 0.5 ** ref)).sum())
+    lane_steps = float(meta["metrics"]["lane_steps"])  # every attempt's steps, every run
     task_s = float(sum(v[1] for v in meta["runtime"]["task_log"].values()))
     gm, _ = open_store(modes_path, "modes")
     n_back = int((~gm["rattler"][0]).sum())

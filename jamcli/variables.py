@@ -73,7 +73,7 @@ VARIABLES = {
     "energy_error": ("energy error max_t |E(t) - E0| / E0", ONE),
     "dt": ("time step", TIME),
     "steps_per_period": ("time steps per period T_k", ONE),
-    "refinements": ("halvings of the automatic time step", ONE),
+    "refinements": ("reruns at a finer automatic time step", ONE),
     "escaped": ("the run left its basin (displacements beyond half the box)", ONE),
     "flag": ("the run is flagged (reason in flag_reason)", ONE),
     "flag_reason": ("why the run is flagged (legend attribute; 0 ok)", ONE),

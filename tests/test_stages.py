@@ -109,6 +109,9 @@ def test_perturb_tiny_delta_is_harmonic(chain):
     assert not g["changed"][:].any() and np.all(g["delta_nc"][:] == 0)
     assert "trajectories" not in list(g.group_keys())  # nothing recorded unless asked
     assert meta["metrics"]["energy_error"] < 1e-3
+    # the cost: every run ran n periods at its group's spp (none refined here)
+    assert not g["refinements"][:].any()
+    assert meta["metrics"]["lane_steps"] == 20 * int(g["steps_per_period"][:].sum())
 
 
 def test_perturb_too_large_step_refused(chain):

@@ -218,6 +218,32 @@ def steps_per_period(omega_k, omega_max, integrator="verlet", energy_tol=1e-2):
     return out[inv.reshape(om.shape)]
 
 
+#: refinement of a run that missed energy_tol: its step shrinks by
+#: clip(REFINE_MARGIN √(err/tol), REFINE_MIN, REFINE_MAX) (``refine_factor``)
+REFINE_MARGIN, REFINE_MIN, REFINE_MAX = 1.2, 1.25, 4.0
+
+
+def refine_factor(err, tol):
+    """(…) factor ≥ REFINE_MIN by which the step of a run whose measured relative energy error
+    ``err`` missed ``tol`` is divided (spp multiplied) for its rerun: the energy error of a
+    symplectic splitting scales as dt² or faster (Verlet dt², and the one-sided kinks
+    measured at N = 58 median dt^2.0, docs/benchmarks.md §1e), so (err/tol)^½ with a 20 %
+    margin, clipped to [REFINE_MIN, REFINE_MAX]; REFINE_MAX where err is NaN or inf. Jumping
+    straight there instead of halving the step saved ≈ 1/3 of the rerun cost of Fig. 2c."""
+    err = np.asarray(err, float)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        f = REFINE_MARGIN * np.sqrt(err / tol)
+    return np.where(np.isfinite(f), np.clip(f, REFINE_MIN, REFINE_MAX), REFINE_MAX)
+
+
+def refined_steps(spp, err, tol):
+    """(…) int64: the even spp of the rerun of runs at ``spp`` that missed ``tol`` with error
+    ``err`` (``refine_factor``; even like ``steps_per_period``, and always more steps)."""
+    spp = np.asarray(spp, np.int64)
+    new = 2 * np.ceil(0.5 * spp * refine_factor(err, tol)).astype(np.int64)
+    return np.maximum(new, spp + 2)
+
+
 @functools.lru_cache(maxsize=4096)
 def _matched_x_int(spp, integrator):
     """``matched_x`` of one integer spp, cached (the step search asks for the same ones over

@@ -30,7 +30,8 @@ t_m = m dt_b with trapezoid weights w_m (½ at both ends):
 Step control (``run_batch``): the automatic step is the ``steps_per_period`` harmonic guess for
 ``energy_tol`` (the fastest mode's energy error; the excited mode's phase needs nothing); a lane
 whose measured energy error still misses it (contact changes feed the fast modes and the one-sided
-force has a kink) is rerun at twice its spp, ≤ ``REFINE`` times. Measured
+force has a kink) is rerun at the spp its measured error asks for (``refined_steps``: ×
+(err/tol)^½ with a margin, at least ×1.25), ≤ ``REFINE`` times. Measured
 (``benchmarks/step_refine.py``): splitting steps at contact crossings instead changes the error
 little at N = 58 for up to 3× the force evaluations, so refinement it is. Runs that still miss, or
 whose step the user fixed, carry a ``flag_reason``.
@@ -59,6 +60,7 @@ from .integrators import (  # noqa: F401  (check_step, harmonic_*: re-exported f
     harmonic_propagator,
     matched_step,
     record_stride,
+    refined_steps,
     stability_limit,
     steps_per_period,
 )
@@ -327,13 +329,13 @@ def _group(system, modes, omega, delta, spp, cfg, start=None, dt=None):
     return out
 
 
-#: times the automatic step of a run missing energy_tol is halved (spp doubled) and rerun.
+#: times a run missing energy_tol is rerun at a finer automatic step (``refined_steps``).
 REFINE = 3
 #: ``flag_reason`` codes of a run (``flag_reasons``); 0 = not flagged.
 FLAG_REASONS = {
     0: "ok",
     1: "fixed step: energy error above energy_tol at the user's perturb.dt",
-    2: "unresolved: energy error still above energy_tol after the automatic step was halved "
+    2: "unresolved: energy error still above energy_tol after the automatic step was refined "
        f"{REFINE} times",
     3: "escaped: the displacements left the box's half (the perturbation melted the packing)",
     4: "no energy scale: E₀ ≤ 0 (the start is not above R⁰ in energy)",
@@ -388,7 +390,8 @@ def run_batch(R0, diam, L, pot, contact, modes, omega_k, delta, n_periods, omega
     matched step is ≤ dt), or by default automatic: first ``steps_per_period(...)`` for
     ``energy_tol`` (the harmonic bound on the fastest mode), then
     every lane whose measured energy error misses ``energy_tol`` (contact changes are not
-    harmonic) is rerun at twice its spp, up to ``refine`` times. Raises ValueError if any
+    harmonic) is rerun at the finer spp its error asks for (``refined_steps``), up to
+    ``refine`` times. Raises ValueError if any
     lane's ω_max dt_b is beyond the integrator's stability limit.
 
     Lanes are grouped ``lanes`` at a time by descending spp (each group takes the largest spp of
@@ -400,10 +403,10 @@ def run_batch(R0, diam, L, pot, contact, modes, omega_k, delta, n_periods, omega
     bool, ``t_change`` [periods] (NaN if unchanged), ``energy_error`` max_t|E − E₀|/E₀ with
     E₀ > 0 the energy put in (relative to R⁰; inf if E₀ ≤ 0), sampled every ``energy_every``
     steps (default ``energy_stride``), ``energy_start`` E₀ [ε], ``dt``, ``steps_per_period``,
-    ``steps``, ``refinements`` (halvings of the step), ``flag_reason`` int8 (``FLAG_REASONS``;
-    all 0 when ``energy_tol`` is None); plus ``nc0``, ``n_backbone``; with ``record`` also
-    ``samples`` list of (n_s, N′, 2) displacement samples u(t) = R − R⁰ (subtract the time
-    mean for ΔR) and ``sample_dt`` (B,).
+    ``steps``, ``steps_total`` (steps over every attempt), ``refinements`` (reruns),
+    ``flag_reason`` int8 (``FLAG_REASONS``; all 0 when ``energy_tol`` is None); plus ``nc0``,
+    ``n_backbone``; with ``record`` also ``samples`` list of (n_s, N′, 2) displacement samples u(t)
+    = R − R⁰ (subtract the time mean for ΔR) and ``sample_dt`` (B,).
     """
     delta = np.atleast_1d(np.asarray(delta, float))
     omega_k = np.atleast_1d(np.asarray(omega_k, float))
@@ -422,6 +425,7 @@ def run_batch(R0, diam, L, pot, contact, modes, omega_k, delta, n_periods, omega
                    oversample)
     out = _run_lanes(sysm, modes, omega_k, delta, spp, cfg, lanes)
     out["refinements"] = np.zeros(B, np.int64)
+    out["steps_total"] = out["steps"].astype(np.int64)
     if energy_tol is None:
         out["flag_reason"] = np.zeros(B, np.int8)
         return out
@@ -430,9 +434,10 @@ def run_batch(R0, diam, L, pot, contact, modes, omega_k, delta, n_periods, omega
                              & ~np.isposinf(out["energy_error"]))
         if bad.size == 0:
             break
-        spp[bad] *= 2
+        spp[bad] = refined_steps(spp[bad], out["energy_error"][bad], energy_tol)
         _scatter(out, bad, _run_lanes(sysm, modes[bad], omega_k[bad], delta[bad], spp[bad],
                                       cfg, lanes))
+        out["steps_total"][bad] += out["steps"][bad]
         out["refinements"][bad] += 1
     out["flag_reason"] = flag_reasons(out["energy_error"], energy_tol, not auto)
     return out

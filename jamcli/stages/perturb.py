@@ -75,7 +75,7 @@ def _runs(R0, diam, L, pot, c, modes, omega, amp, omega_max):
     ref = next((r for r in parts if r is not None), None)
     nc0 = ref["nc0"] if ref is not None else System(R0, diam, L, pot, c.contact).nc0
     res = {"nc0": nc0}
-    for name in RESULTS:
+    for name in RESULTS + ("steps_total",):
         res[name] = np.array([np.nan if r is None else r[name][0] for r in parts])
     res["changed"] = np.array([True if r is None else r["changed"][0] for r in parts])
     if c.record:
@@ -95,6 +95,7 @@ def one_task(R0, diam, L, pot, c, vectors, rattler, omega, amp, omega_max, delta
     out = {name: np.asarray(res[name]).reshape(k, D) for name in RESULTS}
     out["escaped"] = escaped.reshape(k, D)
     out["nc0"] = res["nc0"]
+    out["lane_steps"] = int(np.nansum(res["steps_total"]))
     if c.record:
         for b, s in enumerate(res["samples"]):
             out[f"samples_{b // D}_{b % D}"] = s
@@ -275,13 +276,14 @@ class Perturb(Stage):
         res["sample_dt"] = np.full((P, K, D), np.nan)
         res["nc0"] = np.full(P, -1, np.int64)  # −1: none of the chosen modes is in the packing
         res["delta_ca"] = np.full((P, K), np.nan)
-        res["walls"] = []
+        res["walls"], res["lane_steps"] = [], 0
         for t, r in results:
             a, kk = t.slot
             for n in RESULTS + ("escaped",) + (("delta_ca",) if self.c.bisect else ()):
                 res[n][a, kk] = r[n]
             res["nc0"][a] = r["nc0"]
             res["walls"].append(r["wall"])
+            res["lane_steps"] += r["lane_steps"]
             if self.c.record:
                 res["sample_dt"][a, kk] = r["sample_dt"]
                 _write_trajectories(w, r, self.packs[a], self.want[kk], D)
@@ -345,7 +347,7 @@ class Perturb(Stage):
         if c.bisect:
             line += (f"; |δ_c^a/δ_c − 1| median {m['delta_ca_error_median']:.1e}, "
                      f"max {m['delta_ca_error_max']:.1e}")
-        return line + f"; wall {wall:.2f} s → {self.out}"
+        return line + f"; {m['lane_steps']:.2e} lane-steps, wall {wall:.2f} s → {self.out}"
 
 
 def _write_trajectories(w, r, packing, modes, D):
@@ -367,6 +369,7 @@ def _metrics(res, reason, present, c):
             "refined": int((res["refinements"] > 0).sum()),
             "escaped": int(res["escaped"].sum()),
             "dt_min": -worst(-res["dt"].ravel()),
+            "lane_steps": int(res["lane_steps"]),
             "wall_per_task_median": float(np.median(res["walls"]))}
 
 

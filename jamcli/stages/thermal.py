@@ -14,13 +14,13 @@ A run lasts ``perturb.oscillations`` periods 2π/ω_min of the slowest mode; (u,
 every ``sample_stride`` steps (2× Nyquist of ω_max, as ``record`` is) into the sums Σu, Σuuᵀ,
 Σvvᵀ (``effective.Moments``, accumulated in place: 2 × 8 (2N′)² bytes per run). The automatic
 step meets ``energy_tol`` for the fastest mode; a run whose measured energy error misses it is
-rerun at half the step, up to ``nve.REFINE`` times (then flagged, reason 2); a user step is
-never refined (reason 1). A run that melts the packing (displacements beyond half the box) is
-kept with ``escaped`` (reason 3) and empty sums. Stored per run (leading axes packing P, run
-R = levels × repeats): the sums (zero-padded to 2 max N′; lower triangles), samples, energy
-ε_p, the simulated start energy per particle, energy_error, dt, steps, sample_stride,
-refinements, wall; per packing the harmonic ω, unit eigenvectors and rattlers, and E* when a
-deltac store was given.
+rerun at a step ``integrators.refine_factor`` finer, up to ``nve.REFINE`` times (then
+flagged, reason 2); a user step is never refined (reason 1). A run that melts the packing
+(displacements beyond half the box) is kept with ``escaped`` (reason 3) and empty sums.
+Stored per run (leading axes packing P, run R = levels × repeats): the sums (zero-padded to 2 max
+N′; lower triangles), samples, energy ε_p, the simulated start energy per particle, energy_error,
+dt, steps, sample_stride, refinements, wall; per packing the harmonic ω, unit eigenvectors and
+rattlers, and E* when a deltac store was given.
 """
 
 import time
@@ -30,7 +30,7 @@ import numpy as np
 from ..errors import UsageError
 from ..physics.backbone import System
 from ..physics.effective_run import thermal_moments
-from ..physics.integrators import check_step
+from ..physics.integrators import check_step, refine_factor
 from ..physics.nve import FLAG_REASONS, REFINE, LeftBasin, flag_reasons
 from ..physics.potentials import potential_id
 from .common import flag_counts, flagged_text, worst, write_flags
@@ -73,7 +73,7 @@ def thermal_task(R0, diam, L, pot, c, vectors, rattler, omega, energy, seed):
                "refinements": attempt}
         if c.dt or info["energy_error"] <= c.energy_tol:
             break
-        dt = 0.5 * info["dt"]
+        dt = info["dt"] / float(refine_factor(info["energy_error"], c.energy_tol))
     out["wall"] = time.perf_counter() - t0
     return out
 
