@@ -87,3 +87,73 @@ def contact_mask(pos, L, diam, pairs):
 def pressure(w, L):
     """Pressure p = W / (2 L²) [ε/σ²] of a 2D box of side L [σ] from the virial W [ε]."""
     return w / (2.0 * L * L)
+
+
+@njit(cache=True)
+def near_buffers(cap):
+    """Preallocated near list (``near_filter``) of at most ``cap`` entries: (ii, jj) int64,
+    (shx, shy, s, s2) float64."""
+    return (np.empty(cap, np.int64), np.empty(cap, np.int64), np.empty(cap), np.empty(cap),
+            np.empty(cap), np.empty(cap))
+
+
+@njit(cache=True)
+def near_filter(pos, L, diam, pairs, reach, ii, jj, shx, shy, s, s2):
+    """Copy the entries of ``pairs`` (P, 4) with r < σ_ij + ``reach`` [σ] into the
+    structure-of-arrays near list, in list order (so that sums over it run in the same
+    order): particles ii, jj, image shift (shx, shy) = (sx, sy)·L [σ], s = σ_ij, s2 = σ_ij².
+    Returns the count m. The list holds every contact while each particle has moved less
+    than reach/2 since the filter."""
+    m = 0
+    for p in range(pairs.shape[0]):
+        i, j, dx, dy, sp, r2 = pair_geometry(pos, L, diam, pairs, p)
+        if r2 < (sp + reach) ** 2:
+            ii[m] = i
+            jj[m] = j
+            shx[m] = pairs[p, 2] * L
+            shy[m] = pairs[p, 3] * L
+            s[m] = sp
+            s2[m] = sp * sp
+            m += 1
+    return m
+
+
+@njit(cache=True)
+def near_energy_forces(pos, m, ii, jj, shx, shy, s, s2, pot, forces):
+    """``energy_forces`` over the first m entries of a near list (``near_filter``): the same
+    (V, W, contacts) and forces bit for bit (the same expressions in the same order; the
+    entries left out only ever added exact zeros), without re-deriving σ_ij and the image
+    shift of every entry at every call."""
+    if pot == SPRING:
+        return _near_energy_forces(pos, m, ii, jj, shx, shy, s, s2, SPRING, forces)
+    if pot == HERTZ:
+        return _near_energy_forces(pos, m, ii, jj, shx, shy, s, s2, HERTZ, forces)
+    return _near_energy_forces(pos, m, ii, jj, shx, shy, s, s2, pot, forces)
+
+
+@njit(cache=True, inline="always")
+def _near_energy_forces(pos, m, ii, jj, shx, shy, s, s2, pot, forces):
+    forces[:] = 0.0
+    e = 0.0
+    w = 0.0
+    nc = 0
+    for p in range(m):
+        i = ii[p]
+        j = jj[p]
+        dx = pos[j, 0] - pos[i, 0] + shx[p]
+        dy = pos[j, 1] - pos[i, 1] + shy[p]
+        r2 = dx * dx + dy * dy
+        if r2 >= s2[p]:
+            continue
+        r = np.sqrt(r2)
+        v, dv, _ = pair_terms(pot, r, s[p])
+        e += v
+        w -= dv * r
+        nc += 1
+        fx = dv * dx / r
+        fy = dv * dy / r
+        forces[i, 0] += fx
+        forces[i, 1] += fy
+        forces[j, 0] -= fx
+        forces[j, 1] -= fy
+    return e, w, nc

@@ -15,7 +15,14 @@ import numpy as np
 import scipy.sparse.linalg as spla
 from numba import njit
 
-from .forces import contact_mask, energy_forces, max_force
+from .forces import (
+    contact_mask,
+    energy_forces,
+    max_force,
+    near_buffers,
+    near_energy_forces,
+    near_filter,
+)
 from .hessian import hessian_csr
 from .neighbors import build_pairs, pair_vector
 from .potentials import pair_terms
@@ -33,6 +40,8 @@ CONVERGED, ZERO_ENERGY, MAX_STEPS = 0, 1, 2
 #: FIRE budget and neighbour skin [σ] of the rattler relaxation inside ``newton_polish``
 RATTLER_STEPS = 100_000
 RATTLER_SKIN = 0.3
+#: FIRE's near list: the entries of its neighbour list within this gap [σ] of contact
+NEAR_REACH = 0.05
 #: backtracking halvings of a Newton step before it counts as failed
 NEWTON_HALVINGS = 6
 
@@ -53,21 +62,32 @@ def fire(pos, L, diam, pot, mobile, ftol, etol, max_steps, dt_max, skin, frel=0.
     and the mobile particles' loops are visited (relaxing 88 rattlers of N = 1920 costs 1/20
     of a full step); V and W then count those pairs only. The trajectory is the same, bit for
     bit, as with every pair and particle visited: the others only ever add exact zeros.
+
+    Per step: forces over the near list (``forces.near_filter``: the entries of the ``skin``
+    list within NEAR_REACH of contact, refiltered when a particle has moved NEAR_REACH/2),
+    one pass for max |F|, the power F·v, ΣF² and — assuming F·v > 0, the common case — the
+    new velocities and Σv² (``_scan``), one for mixing and drift (``_drift``). The same
+    arithmetic in the same order as the textbook loop (v += dt F, Σv², ΣF², mix, drift, F).
     """
     n = pos.shape[0]
     idx = np.nonzero(mobile)[0]
     partial = idx.shape[0] < n
     pairs = _fire_pairs(pos, diam, L, skin, mobile, partial)
+    near = near_buffers(pairs.shape[0])
+    m = near_filter(pos, L, diam, pairs, NEAR_REACH, *near)
     ref = pos.copy()
+    ref_near = pos.copy()
     f = np.empty((n, 2))
     v = np.zeros((n, 2))
-    e, w, _ = energy_forces(pos, L, diam, pairs, pot, f)
-    fm, pw = _fm_power(f, v, idx)
+    vn = np.zeros((n, 2))  # the velocities of the next step if F·v > 0
+    e, w, _ = near_energy_forces(pos, m, *near, pot, f)
     dt = 0.1 * dt_max
     dt_min = 0.02 * dt_max
     alpha = _ALPHA0
     npos = 0
+    fm, pw, ff, vv = _scan(f, v, vn, idx, _grown(dt, dt_max, npos))
     half_skin2 = 0.25 * skin * skin
+    near2 = (0.4995 * NEAR_REACH) ** 2  # margin: an entry left out is ≥ 1e-3 NEAR_REACH apart
     coarse = frel > 0.0  # the relative test cannot pass otherwise (fm² ≥ 0)
     frel2 = frel * frel * fcoef
     npow = n**fpow
@@ -81,41 +101,95 @@ def fire(pos, L, diam, pot, mobile, ftol, etol, max_steps, dt_max, skin, frel=0.
             if npos > _N_DELAY:
                 dt = min(dt * _F_INC, dt_max)
                 alpha *= _F_ALPHA
+            v, vn = vn, v  # _scan's velocities, made with this dt
         else:
             npos = 0
             if dt * _F_DEC >= dt_min:
                 dt *= _F_DEC
             alpha = _ALPHA0
+            vv = 0.0
             for i in idx:
                 pos[i, 0] -= 0.5 * dt * v[i, 0]
                 pos[i, 1] -= 0.5 * dt * v[i, 1]
                 v[i, 0] = 0.0
                 v[i, 1] = 0.0
-        vv = 0.0
-        ff = 0.0
-        for i in idx:
-            v[i, 0] += dt * f[i, 0]
-            v[i, 1] += dt * f[i, 1]
-            vv += v[i, 0] ** 2 + v[i, 1] ** 2
-            ff += f[i, 0] ** 2 + f[i, 1] ** 2
+                v[i, 0] += dt * f[i, 0]
+                v[i, 1] += dt * f[i, 1]
+                vv += v[i, 0] ** 2 + v[i, 1] ** 2
         mix = pw > 0.0 and ff > 0.0
         c = alpha * np.sqrt(vv / ff) if mix else 0.0
-        disp2 = 0.0
-        for i in idx:  # FIRE mixing, drift and the largest displacement in one pass
-            if mix:
-                v[i, 0] = (1.0 - alpha) * v[i, 0] + c * f[i, 0]
-                v[i, 1] = (1.0 - alpha) * v[i, 1] + c * f[i, 1]
-            pos[i, 0] += dt * v[i, 0]
-            pos[i, 1] += dt * v[i, 1]
-            dx = pos[i, 0] - ref[i, 0]
-            dy = pos[i, 1] - ref[i, 1]
-            disp2 = max(disp2, dx * dx + dy * dy)
-        if disp2 > half_skin2:
+        d2, e2 = _drift(pos, v, f, ref, ref_near, idx, partial, mix, alpha, c, dt)
+        far = d2 > half_skin2
+        if far:
             pairs = _fire_pairs(pos, diam, L, skin, mobile, partial)
             ref[:] = pos
-        e, w, _ = energy_forces(pos, L, diam, pairs, pot, f)
-        fm, pw = _fm_power(f, v, idx)
+            if pairs.shape[0] > near[0].shape[0]:
+                near = near_buffers(2 * pairs.shape[0])
+        if far or e2 > near2:
+            m = near_filter(pos, L, diam, pairs, NEAR_REACH, *near)
+            ref_near[:] = pos
+        e, w, _ = near_energy_forces(pos, m, *near, pot, f)
+        fm, pw, ff, vv = _scan(f, v, vn, idx, _grown(dt, dt_max, npos))
     return MAX_STEPS, max_steps, e, w, fm
+
+
+@njit(cache=True, inline="always")
+def _grown(dt, dt_max, npos):
+    """FIRE's time step after one more step with F·v > 0."""
+    return min(dt * _F_INC, dt_max) if npos + 1 > _N_DELAY else dt
+
+
+@njit(cache=True)
+def _scan(f, v, vn, idx, dt):
+    """Over the mobile particles ``idx``, in order: max |F_i|, the power Σ F·v, ΣF², and
+    vn = v + dt F with Σ vn² (FIRE's next velocities if the power is positive): four
+    independent chains in one pass."""
+    fm = 0.0
+    pw = 0.0
+    ff = 0.0
+    vv = 0.0
+    for i in idx:
+        f0 = f[i, 0]
+        f1 = f[i, 1]
+        fm = max(fm, f0**2 + f1**2)
+        pw += f0 * v[i, 0] + f1 * v[i, 1]
+        ff += f0**2 + f1**2
+        a = v[i, 0] + dt * f0
+        b = v[i, 1] + dt * f1
+        vn[i, 0] = a
+        vn[i, 1] = b
+        vv += a**2 + b**2
+    return np.sqrt(fm), pw, ff, vv
+
+
+@njit(cache=True)
+def _drift(pos, v, f, ref, ref_near, idx, partial, mix, alpha, c, dt):
+    """FIRE mixing v ← (1 − α) v + c F (if ``mix``) and drift x += dt v of the mobile
+    particles ``idx``; returns the largest squared displacements since ``ref`` and since
+    ``ref_near``. The loop over all particles (not ``partial``) is a plain range: 2× faster
+    than through ``idx``."""
+    d2 = 0.0
+    e2 = 0.0
+    a = 1.0 - alpha
+    if partial:
+        for i in idx:
+            if mix:
+                v[i, 0] = a * v[i, 0] + c * f[i, 0]
+                v[i, 1] = a * v[i, 1] + c * f[i, 1]
+            pos[i, 0] += dt * v[i, 0]
+            pos[i, 1] += dt * v[i, 1]
+            d2 = max(d2, (pos[i, 0] - ref[i, 0]) ** 2 + (pos[i, 1] - ref[i, 1]) ** 2)
+            e2 = max(e2, (pos[i, 0] - ref_near[i, 0]) ** 2 + (pos[i, 1] - ref_near[i, 1]) ** 2)
+    else:
+        for i in range(pos.shape[0]):
+            if mix:
+                v[i, 0] = a * v[i, 0] + c * f[i, 0]
+                v[i, 1] = a * v[i, 1] + c * f[i, 1]
+            pos[i, 0] += dt * v[i, 0]
+            pos[i, 1] += dt * v[i, 1]
+            d2 = max(d2, (pos[i, 0] - ref[i, 0]) ** 2 + (pos[i, 1] - ref[i, 1]) ** 2)
+            e2 = max(e2, (pos[i, 0] - ref_near[i, 0]) ** 2 + (pos[i, 1] - ref_near[i, 1]) ** 2)
+    return d2, e2
 
 
 @njit(cache=True)
@@ -129,17 +203,6 @@ def _fire_pairs(pos, diam, L, skin, mobile, partial):
     for p in range(pairs.shape[0]):
         keep[p] = mobile[pairs[p, 0]] or mobile[pairs[p, 1]]
     return pairs[keep]
-
-
-@njit(cache=True)
-def _fm_power(f, v, idx):
-    """Largest |F_i| and the power Σ F·v over the mobile particles ``idx``."""
-    m = 0.0
-    pw = 0.0
-    for i in idx:
-        m = max(m, f[i, 0] ** 2 + f[i, 1] ** 2)
-        pw += f[i, 0] * v[i, 0] + f[i, 1] * v[i, 1]
-    return np.sqrt(m), pw
 
 
 @njit(cache=True)
