@@ -91,9 +91,9 @@ def pressure(w, L):
 
 @njit(cache=True)
 def near_buffers(cap):
-    """Preallocated near list (``near_filter``) of at most ``cap`` entries: (ii, jj) int64,
-    (shx, shy, s, s2) float64."""
-    return (np.empty(cap, np.int64), np.empty(cap, np.int64), np.empty(cap), np.empty(cap),
+    """Preallocated near list (``near_filter``) of at most ``cap`` entries: (ii, jj) uint32
+    (unsigned: no negative-index wraparound in the loop), (shx, shy, s, s2) float64."""
+    return (np.empty(cap, np.uint32), np.empty(cap, np.uint32), np.empty(cap), np.empty(cap),
             np.empty(cap), np.empty(cap))
 
 

@@ -139,7 +139,7 @@ def _grown(dt, dt_max, npos):
     return min(dt * _F_INC, dt_max) if npos + 1 > _N_DELAY else dt
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _scan(f, v, vn, idx, dt):
     """Over the mobile particles ``idx``, in order: max |F_i|, the power Σ F·v, ΣF², and
     vn = v + dt F with Σ vn² (FIRE's next velocities if the power is positive): four
@@ -162,7 +162,7 @@ def _scan(f, v, vn, idx, dt):
     return np.sqrt(fm), pw, ff, vv
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _drift(pos, v, f, ref, ref_near, idx, partial, mix, alpha, c, dt):
     """FIRE mixing v ← (1 − α) v + c F (if ``mix``) and drift x += dt v of the mobile
     particles ``idx``; returns the largest squared displacements since ``ref`` and since
