@@ -1,0 +1,257 @@
+"""FIRE's force kernel and loop (issue 11) against independent truth.
+
+* ``near_energy_forces`` over the near list equals ``energy_forces`` over the full neighbour
+  list bit for bit (same V, W, contact count, forces), for every potential, with a pair exactly
+  at contact (ov = 0), a box small enough for a disk to meet two images of one neighbour, and
+  an empty list; its forces are −∇V by central differences of its own energy.
+* ``fire`` follows the textbook FIRE 2.0 loop (``textbook_fire`` below: v += dt F, Σv², ΣF²,
+  mixing, drift, forces over the full list, one pass each) bit for bit: same positions, step
+  count, V, W and max |F|, for every potential, all or only some particles mobile, with
+  neighbour-list rebuilds and near-list refilters on the way.
+"""
+
+import numpy as np
+import pytest
+from numba import njit
+
+from jamcli.physics.forces import energy_forces, near_buffers, near_energy_forces, near_filter
+from jamcli.physics.minimize import NEAR_REACH, fire
+from jamcli.physics.neighbors import build_pairs
+from jamcli.physics.potentials import HERTZ, RLJ, SPRING
+
+POTS = [pytest.param(SPRING, id="spring"), pytest.param(HERTZ, id="hertz"),
+        pytest.param(RLJ, id="rlj")]
+
+
+def random_disks(n, phi, seed):
+    """(pos, diam, L): N bidisperse disks (1 and 1.4σ) uniform in a box at packing fraction
+    φ; overlaps of all sizes."""
+    rng = np.random.default_rng(seed)
+    diam = np.where(np.arange(n) < n // 2, 1.0, 1.4)
+    L = np.sqrt(np.pi * np.sum(diam**2) / 4 / phi)
+    return rng.uniform(0, L, (n, 2)), diam, L
+
+
+def relaxed(pos, diam, L, ftol):
+    """Spring FIRE down to max |F| < ftol: overlaps of order ftol, none near r = 0 (where rlj
+    diverges), as in ``pack``'s soft start."""
+    pos = pos.copy()
+    fire(pos, L, diam, SPRING, np.ones(len(pos), np.bool_), ftol, 0.0, 100_000, 0.5, 0.3)
+    return pos
+
+
+def near_state(pos, diam, L, pot, skin=0.3, reach=NEAR_REACH):
+    """(V, W, contacts, forces) from ``near_energy_forces`` on a fresh near list."""
+    pairs = build_pairs(pos, diam, L, skin)
+    near = near_buffers(max(1, pairs.shape[0]))
+    m = near_filter(pos, L, diam, pairs, reach, *near)
+    f = np.full_like(pos, np.nan)
+    e, w, nc = near_energy_forces(pos, m, *near, pot, f)
+    return e, w, nc, f
+
+
+def full_state(pos, diam, L, pot, skin=0.3):
+    pairs = build_pairs(pos, diam, L, skin)
+    f = np.full_like(pos, np.nan)
+    e, w, nc = energy_forces(pos, L, diam, pairs, pot, f)
+    return e, w, nc, f
+
+
+def with_touching_pair(pos, diam, L):
+    """Put disks 0 and 1 (σ = 1) at exactly r = σ_01 = 1 (ov = 0: not a contact)."""
+    pos = pos.copy()
+    pos[0] = (0.5 * L, 0.5 * L)
+    pos[1] = (0.5 * L + 1.0, 0.5 * L)
+    assert diam[0] == diam[1] == 1.0 and pos[1, 0] - pos[0, 0] == 1.0
+    return pos
+
+
+@pytest.mark.parametrize("pot", POTS)
+@pytest.mark.parametrize("n, phi", [(40, 0.9), (6, 0.8), (40, 0.5)])
+def test_near_kernel_equals_full_kernel_bitwise(pot, n, phi):
+    """Same V, W, contact count and forces, bit for bit, as the full-list kernel."""
+    for seed in range(3):
+        pos, diam, L = random_disks(n, phi, seed)
+        if n > 6:
+            pos = with_touching_pair(pos, diam, L)
+        a = full_state(pos, diam, L, pot)
+        b = near_state(pos, diam, L, pot)
+        assert a[:3] == b[:3]
+        assert np.array_equal(a[3], b[3])
+        assert a[2] > 0  # the configuration has contacts
+
+
+def test_touching_pair_adds_nothing():
+    """A pair at exactly r = σ_ij is out of contact: no force, no energy."""
+    diam = np.array([1.0, 1.0])
+    pos = np.array([[1.0, 1.0], [2.0, 1.0]])
+    for pot in (SPRING, HERTZ, RLJ):
+        e, w, nc, f = near_state(pos, diam, 10.0, pot)
+        assert (e, w, nc) == (0.0, 0.0, 0) and not f.any()
+
+
+def test_empty_near_list():
+    """No entry: zero forces (the buffer is overwritten), V = W = 0."""
+    pos = np.array([[1.0, 1.0], [5.0, 5.0]])
+    diam = np.ones(2)
+    pairs = build_pairs(pos, diam, 10.0, 0.3)
+    assert pairs.shape[0] == 0
+    near = near_buffers(1)
+    assert near_filter(pos, 10.0, diam, pairs, NEAR_REACH, *near) == 0
+    f = np.full_like(pos, np.nan)
+    assert near_energy_forces(pos, 0, *near, SPRING, f) == (0.0, 0.0, 0)
+    assert not f.any()
+
+
+def test_near_filter_is_ordered_subset_with_every_contact():
+    """The near list is the subsequence of the pair list within reach, in list order."""
+    pos, diam, L = random_disks(60, 0.85, 7)
+    pairs = build_pairs(pos, diam, L, 0.3)
+    near = near_buffers(pairs.shape[0])
+    m = near_filter(pos, L, diam, pairs, 0.05, *near)
+    d = pos[pairs[:, 1]] - pos[pairs[:, 0]] + pairs[:, 2:] * L
+    r = np.hypot(d[:, 0], d[:, 1])
+    s = 0.5 * (diam[pairs[:, 0]] + diam[pairs[:, 1]])
+    keep = np.flatnonzero(r < s + 0.05)
+    assert 0 < m == keep.size < pairs.shape[0]
+    assert np.array_equal(near[0][:m], pairs[keep, 0])
+    assert np.array_equal(near[1][:m], pairs[keep, 1])
+    assert np.array_equal(near[2][:m], pairs[keep, 2] * L)
+    assert np.array_equal(near[4][:m], s[keep])
+    assert np.all(r[np.setdiff1d(np.arange(len(r)), keep)] >= s[np.setdiff1d(np.arange(len(r)),
+                                                                               keep)])
+
+
+@pytest.mark.parametrize("pot", POTS)
+def test_near_forces_are_minus_energy_gradient(pot):
+    """F = −∂V/∂x by central differences of the kernel's own V (step 1e-6σ, list fixed)."""
+    pos, diam, L = random_disks(30, 0.88, 3)
+    pos = with_touching_pair(relaxed(pos, diam, L, 1e-2), diam, L)
+    pairs = build_pairs(pos, diam, L, 0.3)
+    near = near_buffers(pairs.shape[0])
+    m = near_filter(pos, L, diam, pairs, NEAR_REACH, *near)
+    f = np.empty_like(pos)
+    near_energy_forces(pos, m, *near, pot, f)
+    h = 1e-6
+    g = np.empty_like(pos)
+    scratch = np.empty_like(pos)
+    for i in range(len(pos)):
+        for a in range(2):
+            q = pos.copy()
+            q[i, a] += h
+            ep = near_energy_forces(q, m, *near, pot, scratch)[0]
+            q[i, a] -= 2 * h
+            em = near_energy_forces(q, m, *near, pot, scratch)[0]
+            g[i, a] = -(ep - em) / (2 * h)
+    scale = np.abs(f).max()
+    assert scale > 0
+    np.testing.assert_allclose(f, g, rtol=0, atol=1e-6 * scale)
+
+
+@njit
+def textbook_fire(pos, L, diam, pot, mobile, ftol, etol, max_steps, dt_max, skin, frel, fcoef,
+                  fpow):
+    """FIRE 2.0 as written before issue 11: one pass per operation, forces over the whole
+    neighbour list (pairs with a mobile particle), v += dt F then Σv² and ΣF²."""
+    n = pos.shape[0]
+    idx = np.nonzero(mobile)[0]
+
+    def neighbours():
+        pairs = build_pairs(pos, diam, L, skin)
+        keep = np.zeros(pairs.shape[0], dtype=np.bool_)
+        for p in range(pairs.shape[0]):
+            keep[p] = mobile[pairs[p, 0]] or mobile[pairs[p, 1]]
+        return pairs[keep]
+
+    pairs = neighbours()
+    ref = pos.copy()
+    f = np.empty((n, 2))
+    v = np.zeros((n, 2))
+    e, w, _ = energy_forces(pos, L, diam, pairs, pot, f)
+    dt = 0.1 * dt_max
+    alpha = 0.25
+    npos = 0
+    for step in range(max_steps):
+        fm = 0.0
+        pw = 0.0
+        for i in idx:
+            fm = max(fm, f[i, 0] ** 2 + f[i, 1] ** 2)
+            pw += f[i, 0] * v[i, 0] + f[i, 1] * v[i, 1]
+        fm = np.sqrt(fm)
+        scale = e if fpow == 1.0 else e**fpow
+        if fm < ftol or (frel > 0.0 and fm * fm < frel * frel * fcoef * scale / n**fpow):
+            return 0, step, e, w, fm
+        if e < etol * n:
+            return 1, step, e, w, fm
+        if pw > 0.0:
+            npos += 1
+            if npos > 20:
+                dt = min(dt * 1.1, dt_max)
+                alpha *= 0.99
+        else:
+            npos = 0
+            if dt * 0.5 >= 0.02 * dt_max:
+                dt *= 0.5
+            alpha = 0.25
+            for i in idx:
+                pos[i, 0] -= 0.5 * dt * v[i, 0]
+                pos[i, 1] -= 0.5 * dt * v[i, 1]
+                v[i, 0] = 0.0
+                v[i, 1] = 0.0
+        for i in idx:
+            v[i, 0] += dt * f[i, 0]
+            v[i, 1] += dt * f[i, 1]
+        vv = 0.0
+        ff = 0.0
+        for i in idx:
+            vv += v[i, 0] ** 2 + v[i, 1] ** 2
+            ff += f[i, 0] ** 2 + f[i, 1] ** 2
+        c = alpha * np.sqrt(vv / ff) if pw > 0.0 and ff > 0.0 else 0.0
+        if pw > 0.0 and ff > 0.0:
+            for i in idx:
+                v[i, 0] = (1.0 - alpha) * v[i, 0] + c * f[i, 0]
+                v[i, 1] = (1.0 - alpha) * v[i, 1] + c * f[i, 1]
+        for i in idx:
+            pos[i, 0] += dt * v[i, 0]
+            pos[i, 1] += dt * v[i, 1]
+        disp2 = 0.0
+        for i in idx:
+            disp2 = max(disp2, (pos[i, 0] - ref[i, 0]) ** 2 + (pos[i, 1] - ref[i, 1]) ** 2)
+        if disp2 > 0.25 * skin * skin:
+            pairs = neighbours()
+            ref[:] = pos
+        e, w, _ = energy_forces(pos, L, diam, pairs, pot, f)
+    fm = 0.0
+    for i in idx:
+        fm = max(fm, f[i, 0] ** 2 + f[i, 1] ** 2)
+    return 2, max_steps, e, w, np.sqrt(fm)
+
+
+@pytest.mark.parametrize("pot", POTS)
+@pytest.mark.parametrize("case", ["all", "some", "coarse", "etol", "budget"])
+def test_fire_follows_textbook_loop_bitwise(pot, case):
+    """Same positions, status, steps, V, W, max |F| as the textbook loop, bit for bit."""
+    pos, diam, L = random_disks(48, 0.86, 11)
+    mobile = np.ones(len(pos), np.bool_)
+    if case == "some":
+        mobile[::3] = False
+    ftol, etol, frel, steps = 1e-12, 0.0, 0.0, 200_000
+    if case == "coarse":
+        frel = 1e-3
+    if case == "etol":
+        pos, diam, L = random_disks(48, 0.6, 11)  # unjammed: V → 0
+        etol = 1e-14
+    if case == "budget":
+        steps = 777
+    if pot == RLJ:
+        pos = relaxed(pos, diam, L, 1e-2)
+    dt_max = 0.1 if pot == RLJ else 0.5
+    skin = 0.12  # small: neighbour rebuilds and near refilters happen on the way
+    a, b = pos.copy(), pos.copy()
+    ra = textbook_fire(a, L, diam, pot, mobile, ftol, etol, steps, dt_max, skin, frel, 2.0, 1.0)
+    rb = fire(b, L, diam, pot, mobile, ftol, etol, steps, dt_max, skin, frel, 2.0, 1.0)
+    assert ra == rb
+    assert np.array_equal(a, b)
+    assert rb[1] > 50 and np.any(a != pos)
+    if case == "some":
+        assert np.array_equal(b[~mobile], pos[~mobile])
