@@ -1,21 +1,22 @@
 """FIRE's force kernel and loop (issue 11) against independent truth.
 
-* ``near_energy_forces`` over the near list equals ``energy_forces`` over the full neighbour
-  list bit for bit (same V, W, contact count, forces), for every potential, with a pair exactly
-  at contact (ov = 0), a box small enough for a disk to meet two images of one neighbour, and
-  an empty list; its forces are −∇V by central differences of its own energy.
+* ``table_energy_forces`` over the structure-of-arrays pair table equals ``energy_forces`` over
+  the (P, 4) neighbour list bit for bit (same V, W, contact count, forces), for every
+  potential, with a pair exactly at contact (ov = 0), a box small enough for a disk to meet two
+  images of one neighbour, and an empty list; its forces are −∇V by central differences of its
+  own energy.
 * ``fire`` follows the textbook FIRE 2.0 loop (``textbook_fire`` below: v += dt F, Σv², ΣF²,
   mixing, drift, forces over the full list, one pass each) bit for bit: same positions, step
   count, V, W and max |F|, for every potential, all or only some particles mobile, with
-  neighbour-list rebuilds and near-list refilters on the way.
+  neighbour-list rebuilds on the way.
 """
 
 import numpy as np
 import pytest
 from numba import njit
 
-from jamcli.physics.forces import energy_forces, near_buffers, near_energy_forces, near_filter
-from jamcli.physics.minimize import NEAR_REACH, fire
+from jamcli.physics.forces import energy_forces, pair_table, table_buffers, table_energy_forces
+from jamcli.physics.minimize import fire
 from jamcli.physics.neighbors import build_pairs
 from jamcli.physics.potentials import HERTZ, RLJ, SPRING
 
@@ -40,13 +41,13 @@ def relaxed(pos, diam, L, ftol):
     return pos
 
 
-def near_state(pos, diam, L, pot, skin=0.3, reach=NEAR_REACH):
-    """(V, W, contacts, forces) from ``near_energy_forces`` on a fresh near list."""
+def table_state(pos, diam, L, pot, skin=0.3):
+    """(V, W, contacts, forces) from ``table_energy_forces`` on a fresh pair table."""
     pairs = build_pairs(pos, diam, L, skin)
-    near = near_buffers(max(1, pairs.shape[0]))
-    m = near_filter(pos, L, diam, pairs, reach, *near)
+    table = table_buffers(pairs.shape[0])
+    m = pair_table(L, diam, pairs, *table)
     f = np.full_like(pos, np.nan)
-    e, w, nc = near_energy_forces(pos, m, *near, pot, f)
+    e, w, nc = table_energy_forces(pos, m, *table, pot, f)
     return e, w, nc, f
 
 
@@ -68,14 +69,14 @@ def with_touching_pair(pos, diam, L):
 
 @pytest.mark.parametrize("pot", POTS)
 @pytest.mark.parametrize("n, phi", [(40, 0.9), (6, 0.8), (40, 0.5)])
-def test_near_kernel_equals_full_kernel_bitwise(pot, n, phi):
+def test_table_kernel_equals_list_kernel_bitwise(pot, n, phi):
     """Same V, W, contact count and forces, bit for bit, as the full-list kernel."""
     for seed in range(3):
         pos, diam, L = random_disks(n, phi, seed)
         if n > 6:
             pos = with_touching_pair(pos, diam, L)
         a = full_state(pos, diam, L, pot)
-        b = near_state(pos, diam, L, pot)
+        b = table_state(pos, diam, L, pot)
         assert a[:3] == b[:3]
         assert np.array_equal(a[3], b[3])
         assert a[2] > 0  # the configuration has contacts
@@ -86,52 +87,47 @@ def test_touching_pair_adds_nothing():
     diam = np.array([1.0, 1.0])
     pos = np.array([[1.0, 1.0], [2.0, 1.0]])
     for pot in (SPRING, HERTZ, RLJ):
-        e, w, nc, f = near_state(pos, diam, 10.0, pot)
+        e, w, nc, f = table_state(pos, diam, 10.0, pot)
         assert (e, w, nc) == (0.0, 0.0, 0) and not f.any()
 
 
-def test_empty_near_list():
+def test_empty_pair_table():
     """No entry: zero forces (the buffer is overwritten), V = W = 0."""
     pos = np.array([[1.0, 1.0], [5.0, 5.0]])
     diam = np.ones(2)
     pairs = build_pairs(pos, diam, 10.0, 0.3)
     assert pairs.shape[0] == 0
-    near = near_buffers(1)
-    assert near_filter(pos, 10.0, diam, pairs, NEAR_REACH, *near) == 0
+    table = table_buffers(0)
+    assert pair_table(10.0, diam, pairs, *table) == 0
     f = np.full_like(pos, np.nan)
-    assert near_energy_forces(pos, 0, *near, SPRING, f) == (0.0, 0.0, 0)
+    assert table_energy_forces(pos, 0, *table, SPRING, f) == (0.0, 0.0, 0)
     assert not f.any()
 
 
-def test_near_filter_is_ordered_subset_with_every_contact():
-    """The near list is the subsequence of the pair list within reach, in list order."""
+def test_pair_table_columns():
+    """The table holds each list entry's particles, image shift · L, σ_ij and σ_ij², in list
+    order (entries past m are never read: a larger buffer works the same)."""
     pos, diam, L = random_disks(60, 0.85, 7)
     pairs = build_pairs(pos, diam, L, 0.3)
-    near = near_buffers(pairs.shape[0])
-    m = near_filter(pos, L, diam, pairs, 0.05, *near)
-    d = pos[pairs[:, 1]] - pos[pairs[:, 0]] + pairs[:, 2:] * L
-    r = np.hypot(d[:, 0], d[:, 1])
+    table = table_buffers(pairs.shape[0] + 5)
+    m = pair_table(L, diam, pairs, *table)
     s = 0.5 * (diam[pairs[:, 0]] + diam[pairs[:, 1]])
-    keep = np.flatnonzero(r < s + 0.05)
-    assert 0 < m == keep.size < pairs.shape[0]
-    assert np.array_equal(near[0][:m], pairs[keep, 0])
-    assert np.array_equal(near[1][:m], pairs[keep, 1])
-    assert np.array_equal(near[2][:m], pairs[keep, 2] * L)
-    assert np.array_equal(near[4][:m], s[keep])
-    assert np.all(r[np.setdiff1d(np.arange(len(r)), keep)] >= s[np.setdiff1d(np.arange(len(r)),
-                                                                               keep)])
+    assert m == pairs.shape[0] > 0
+    for col, want in zip(table, (pairs[:, 0], pairs[:, 1], pairs[:, 2] * L, pairs[:, 3] * L, s,
+                                 s * s)):
+        assert np.array_equal(col[:m], want)
 
 
 @pytest.mark.parametrize("pot", POTS)
-def test_near_forces_are_minus_energy_gradient(pot):
+def test_table_forces_are_minus_energy_gradient(pot):
     """F = −∂V/∂x by central differences of the kernel's own V (step 1e-6σ, list fixed)."""
     pos, diam, L = random_disks(30, 0.88, 3)
     pos = with_touching_pair(relaxed(pos, diam, L, 1e-2), diam, L)
     pairs = build_pairs(pos, diam, L, 0.3)
-    near = near_buffers(pairs.shape[0])
-    m = near_filter(pos, L, diam, pairs, NEAR_REACH, *near)
+    table = table_buffers(pairs.shape[0])
+    m = pair_table(L, diam, pairs, *table)
     f = np.empty_like(pos)
-    near_energy_forces(pos, m, *near, pot, f)
+    table_energy_forces(pos, m, *table, pot, f)
     h = 1e-6
     g = np.empty_like(pos)
     scratch = np.empty_like(pos)
@@ -139,9 +135,9 @@ def test_near_forces_are_minus_energy_gradient(pot):
         for a in range(2):
             q = pos.copy()
             q[i, a] += h
-            ep = near_energy_forces(q, m, *near, pot, scratch)[0]
+            ep = table_energy_forces(q, m, *table, pot, scratch)[0]
             q[i, a] -= 2 * h
-            em = near_energy_forces(q, m, *near, pot, scratch)[0]
+            em = table_energy_forces(q, m, *table, pot, scratch)[0]
             g[i, a] = -(ep - em) / (2 * h)
     scale = np.abs(f).max()
     assert scale > 0
@@ -246,7 +242,7 @@ def test_fire_follows_textbook_loop_bitwise(pot, case):
     if pot == RLJ:
         pos = relaxed(pos, diam, L, 1e-2)
     dt_max = 0.1 if pot == RLJ else 0.5
-    skin = 0.12  # small: neighbour rebuilds and near refilters happen on the way
+    skin = 0.12  # small: neighbour rebuilds happen on the way
     a, b = pos.copy(), pos.copy()
     ra = textbook_fire(a, L, diam, pot, mobile, ftol, etol, steps, dt_max, skin, frel, 2.0, 1.0)
     rb = fire(b, L, diam, pot, mobile, ftol, etol, steps, dt_max, skin, frel, 2.0, 1.0)

@@ -90,49 +90,46 @@ def pressure(w, L):
 
 
 @njit(cache=True)
-def near_buffers(cap):
-    """Preallocated near list (``near_filter``) of at most ``cap`` entries: (ii, jj) uint32
-    (unsigned: no negative-index wraparound in the loop), (shx, shy, s, s2) float64."""
+def table_buffers(cap):
+    """Preallocated pair table (``pair_table``) of at most ``cap`` entries: (ii, jj) uint32
+    (unsigned: no negative-index wraparound in the force loop), (shx, shy, s, s2) float64."""
     return (np.empty(cap, np.uint32), np.empty(cap, np.uint32), np.empty(cap), np.empty(cap),
             np.empty(cap), np.empty(cap))
 
 
 @njit(cache=True)
-def near_filter(pos, L, diam, pairs, reach, ii, jj, shx, shy, s, s2):
-    """Copy the entries of ``pairs`` (P, 4) with r < σ_ij + ``reach`` [σ] into the
-    structure-of-arrays near list, in list order (so that sums over it run in the same
-    order): particles ii, jj, image shift (shx, shy) = (sx, sy)·L [σ], s = σ_ij, s2 = σ_ij².
-    Returns the count m. The list holds every contact while each particle has moved less
-    than reach/2 since the filter."""
-    m = 0
+def pair_table(L, diam, pairs, ii, jj, shx, shy, s, s2):
+    """Fill the structure-of-arrays table of ``pairs`` (P, 4) from ``build_pairs``, in list
+    order: particles ii, jj, image shift (shx, shy) = (sx, sy)·L [σ], s = σ_ij, s2 = σ_ij²
+    (the values ``pair_geometry`` derives for every entry at every call). Returns P."""
     for p in range(pairs.shape[0]):
-        i, j, dx, dy, sp, r2 = pair_geometry(pos, L, diam, pairs, p)
-        if r2 < (sp + reach) ** 2:
-            ii[m] = i
-            jj[m] = j
-            shx[m] = pairs[p, 2] * L
-            shy[m] = pairs[p, 3] * L
-            s[m] = sp
-            s2[m] = sp * sp
-            m += 1
-    return m
+        i = pairs[p, 0]
+        j = pairs[p, 1]
+        ii[p] = i
+        jj[p] = j
+        shx[p] = pairs[p, 2] * L
+        shy[p] = pairs[p, 3] * L
+        sp = 0.5 * (diam[i] + diam[j])
+        s[p] = sp
+        s2[p] = sp * sp
+    return pairs.shape[0]
 
 
 @njit(cache=True)
-def near_energy_forces(pos, m, ii, jj, shx, shy, s, s2, pot, forces):
-    """``energy_forces`` over the first m entries of a near list (``near_filter``): the same
-    (V, W, contacts) and forces bit for bit (the same expressions in the same order; the
-    entries left out only ever added exact zeros), without re-deriving σ_ij and the image
-    shift of every entry at every call."""
+def table_energy_forces(pos, m, ii, jj, shx, shy, s, s2, pot, forces):
+    """``energy_forces`` over the first m entries of a pair table (``pair_table``): the same
+    (V, W, contacts) and forces bit for bit — the same expressions summed in the same order —
+    in 5/6 of the time at N = 1920 (σ_ij and the image shift read, not re-derived; unsigned
+    indices)."""
     if pot == SPRING:
-        return _near_energy_forces(pos, m, ii, jj, shx, shy, s, s2, SPRING, forces)
+        return _table_energy_forces(pos, m, ii, jj, shx, shy, s, s2, SPRING, forces)
     if pot == HERTZ:
-        return _near_energy_forces(pos, m, ii, jj, shx, shy, s, s2, HERTZ, forces)
-    return _near_energy_forces(pos, m, ii, jj, shx, shy, s, s2, pot, forces)
+        return _table_energy_forces(pos, m, ii, jj, shx, shy, s, s2, HERTZ, forces)
+    return _table_energy_forces(pos, m, ii, jj, shx, shy, s, s2, pot, forces)
 
 
 @njit(cache=True, inline="always")
-def _near_energy_forces(pos, m, ii, jj, shx, shy, s, s2, pot, forces):
+def _table_energy_forces(pos, m, ii, jj, shx, shy, s, s2, pot, forces):
     forces[:] = 0.0
     e = 0.0
     w = 0.0

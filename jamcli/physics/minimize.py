@@ -19,9 +19,9 @@ from .forces import (
     contact_mask,
     energy_forces,
     max_force,
-    near_buffers,
-    near_energy_forces,
-    near_filter,
+    pair_table,
+    table_buffers,
+    table_energy_forces,
 )
 from .hessian import hessian_csr
 from .neighbors import build_pairs, pair_vector
@@ -40,8 +40,6 @@ CONVERGED, ZERO_ENERGY, MAX_STEPS = 0, 1, 2
 #: FIRE budget and neighbour skin [σ] of the rattler relaxation inside ``newton_polish``
 RATTLER_STEPS = 100_000
 RATTLER_SKIN = 0.3
-#: FIRE's near list: the entries of its neighbour list within this gap [σ] of contact
-NEAR_REACH = 0.05
 #: backtracking halvings of a Newton step before it counts as failed
 NEWTON_HALVINGS = 6
 
@@ -63,31 +61,29 @@ def fire(pos, L, diam, pot, mobile, ftol, etol, max_steps, dt_max, skin, frel=0.
     of a full step); V and W then count those pairs only. The trajectory is the same, bit for
     bit, as with every pair and particle visited: the others only ever add exact zeros.
 
-    Per step: forces over the near list (``forces.near_filter``: the entries of the ``skin``
-    list within NEAR_REACH of contact, refiltered when a particle has moved NEAR_REACH/2),
+    Per step: forces over the neighbour list as a structure of arrays (``forces.pair_table``),
     one pass for max |F|, the power F·v, ΣF² and — assuming F·v > 0, the common case — the
-    new velocities and Σv² (``_scan``), one for mixing and drift (``_drift``). The same
-    arithmetic in the same order as the textbook loop (v += dt F, Σv², ΣF², mix, drift, F).
+    new velocities and Σv² (``_scan``), one for mixing and drift (``_drift``): the same
+    arithmetic in the same order as the textbook loop (v += dt F, Σv², ΣF², mix, drift, F;
+    tests/test_fire_kernel.py), so the same trajectory bit for bit.
     """
     n = pos.shape[0]
     idx = np.nonzero(mobile)[0]
     partial = idx.shape[0] < n
     pairs = _fire_pairs(pos, diam, L, skin, mobile, partial)
-    near = near_buffers(pairs.shape[0])
-    m = near_filter(pos, L, diam, pairs, NEAR_REACH, *near)
+    table = table_buffers(pairs.shape[0])
+    m = pair_table(L, diam, pairs, *table)
     ref = pos.copy()
-    ref_near = pos.copy()
     f = np.empty((n, 2))
     v = np.zeros((n, 2))
     vn = np.zeros((n, 2))  # the velocities of the next step if F·v > 0
-    e, w, _ = near_energy_forces(pos, m, *near, pot, f)
+    e, w, _ = table_energy_forces(pos, m, *table, pot, f)
     dt = 0.1 * dt_max
     dt_min = 0.02 * dt_max
     alpha = _ALPHA0
     npos = 0
     fm, pw, ff, vv = _scan(f, v, vn, idx, _grown(dt, dt_max, npos))
     half_skin2 = 0.25 * skin * skin
-    near2 = (0.4995 * NEAR_REACH) ** 2  # margin: an entry left out is ≥ 1e-3 NEAR_REACH apart
     coarse = frel > 0.0  # the relative test cannot pass otherwise (fm² ≥ 0)
     frel2 = frel * frel * fcoef
     npow = n**fpow
@@ -118,17 +114,13 @@ def fire(pos, L, diam, pot, mobile, ftol, etol, max_steps, dt_max, skin, frel=0.
                 vv += v[i, 0] ** 2 + v[i, 1] ** 2
         mix = pw > 0.0 and ff > 0.0
         c = alpha * np.sqrt(vv / ff) if mix else 0.0
-        d2, e2 = _drift(pos, v, f, ref, ref_near, idx, partial, mix, alpha, c, dt)
-        far = d2 > half_skin2
-        if far:
+        if _drift(pos, v, f, ref, idx, partial, mix, alpha, c, dt) > half_skin2:
             pairs = _fire_pairs(pos, diam, L, skin, mobile, partial)
             ref[:] = pos
-            if pairs.shape[0] > near[0].shape[0]:
-                near = near_buffers(2 * pairs.shape[0])
-        if far or e2 > near2:
-            m = near_filter(pos, L, diam, pairs, NEAR_REACH, *near)
-            ref_near[:] = pos
-        e, w, _ = near_energy_forces(pos, m, *near, pot, f)
+            if pairs.shape[0] > table[0].shape[0]:
+                table = table_buffers(2 * pairs.shape[0])
+            m = pair_table(L, diam, pairs, *table)
+        e, w, _ = table_energy_forces(pos, m, *table, pot, f)
         fm, pw, ff, vv = _scan(f, v, vn, idx, _grown(dt, dt_max, npos))
     return MAX_STEPS, max_steps, e, w, fm
 
@@ -163,13 +155,11 @@ def _scan(f, v, vn, idx, dt):
 
 
 @njit(cache=True, inline="always")
-def _drift(pos, v, f, ref, ref_near, idx, partial, mix, alpha, c, dt):
+def _drift(pos, v, f, ref, idx, partial, mix, alpha, c, dt):
     """FIRE mixing v ← (1 − α) v + c F (if ``mix``) and drift x += dt v of the mobile
-    particles ``idx``; returns the largest squared displacements since ``ref`` and since
-    ``ref_near``. The loop over all particles (not ``partial``) is a plain range: 2× faster
-    than through ``idx``."""
+    particles ``idx``; returns the largest squared displacement since ``ref``. The loop over
+    all particles (not ``partial``) is a plain range: 2× faster than through ``idx``."""
     d2 = 0.0
-    e2 = 0.0
     a = 1.0 - alpha
     if partial:
         for i in idx:
@@ -179,7 +169,6 @@ def _drift(pos, v, f, ref, ref_near, idx, partial, mix, alpha, c, dt):
             pos[i, 0] += dt * v[i, 0]
             pos[i, 1] += dt * v[i, 1]
             d2 = max(d2, (pos[i, 0] - ref[i, 0]) ** 2 + (pos[i, 1] - ref[i, 1]) ** 2)
-            e2 = max(e2, (pos[i, 0] - ref_near[i, 0]) ** 2 + (pos[i, 1] - ref_near[i, 1]) ** 2)
     else:
         for i in range(pos.shape[0]):
             if mix:
@@ -188,8 +177,7 @@ def _drift(pos, v, f, ref, ref_near, idx, partial, mix, alpha, c, dt):
             pos[i, 0] += dt * v[i, 0]
             pos[i, 1] += dt * v[i, 1]
             d2 = max(d2, (pos[i, 0] - ref[i, 0]) ** 2 + (pos[i, 1] - ref[i, 1]) ** 2)
-            e2 = max(e2, (pos[i, 0] - ref_near[i, 0]) ** 2 + (pos[i, 1] - ref_near[i, 1]) ** 2)
-    return d2, e2
+    return d2
 
 
 @njit(cache=True)
