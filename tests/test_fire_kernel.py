@@ -1,10 +1,11 @@
 """FIRE's force kernel and loop (issue 11) against independent truth.
 
-* ``table_energy_forces`` over the structure-of-arrays pair table equals ``energy_forces`` over
-  the (P, 4) neighbour list bit for bit (same V, W, contact count, forces), for every
-  potential, with a pair exactly at contact (ov = 0), a box small enough for a disk to meet two
-  images of one neighbour, and an empty list; its forces are −∇V by central differences of its
-  own energy.
+* ``table_energy_forces`` over the structure-of-arrays pair table equals the pre-issue-11 loop
+  over the (P, 4) neighbour list (``list_energy_forces`` below) bit for bit (same V, W,
+  contact count, forces) and the brute-force extended-precision reference (tests/reference.py)
+  to 1e-12, for every potential, with a pair exactly at contact (ov = 0), a box small enough
+  for a disk to meet two images of one neighbour, and an empty list; its forces are −∇V by
+  central differences of its own energy.
 * ``fire`` follows the textbook FIRE 2.0 loop (``textbook_fire`` below: v += dt F, Σv², ΣF²,
   mixing, drift, forces over the full list, one pass each) bit for bit: same positions, step
   count, V, W and max |F|, for every potential, all or only some particles mobile, with
@@ -13,12 +14,19 @@
 
 import numpy as np
 import pytest
+import reference as ref
 from numba import njit
 
-from jamcli.physics.forces import energy_forces, pair_table, table_buffers, table_energy_forces
+from jamcli.physics.forces import (
+    energy_forces,
+    pair_geometry,
+    pair_table,
+    table_buffers,
+    table_energy_forces,
+)
 from jamcli.physics.minimize import fire
 from jamcli.physics.neighbors import build_pairs
-from jamcli.physics.potentials import HERTZ, RLJ, SPRING
+from jamcli.physics.potentials import HERTZ, RLJ, SPRING, pair_terms
 
 POTS = [pytest.param(SPRING, id="spring"), pytest.param(HERTZ, id="hertz"),
         pytest.param(RLJ, id="rlj")]
@@ -51,10 +59,35 @@ def table_state(pos, diam, L, pot, skin=0.3):
     return e, w, nc, f
 
 
-def full_state(pos, diam, L, pot, skin=0.3):
+@njit
+def list_energy_forces(pos, L, diam, pairs, pot, forces):
+    """The force loop as it was before issue 11: geometry re-derived from the (P, 4) list."""
+    forces[:] = 0.0
+    e = 0.0
+    w = 0.0
+    nc = 0
+    for p in range(pairs.shape[0]):
+        i, j, dx, dy, s, r2 = pair_geometry(pos, L, diam, pairs, p)
+        if r2 >= s * s:
+            continue
+        r = np.sqrt(r2)
+        v, dv, _ = pair_terms(pot, r, s)
+        e += v
+        w -= dv * r
+        nc += 1
+        fx = dv * dx / r
+        fy = dv * dy / r
+        forces[i, 0] += fx
+        forces[i, 1] += fy
+        forces[j, 0] -= fx
+        forces[j, 1] -= fy
+    return e, w, nc
+
+
+def list_state(pos, diam, L, pot, skin=0.3):
     pairs = build_pairs(pos, diam, L, skin)
     f = np.full_like(pos, np.nan)
-    e, w, nc = energy_forces(pos, L, diam, pairs, pot, f)
+    e, w, nc = list_energy_forces(pos, L, diam, pairs, pot, f)
     return e, w, nc, f
 
 
@@ -70,16 +103,28 @@ def with_touching_pair(pos, diam, L):
 @pytest.mark.parametrize("pot", POTS)
 @pytest.mark.parametrize("n, phi", [(40, 0.9), (6, 0.8), (40, 0.5)])
 def test_table_kernel_equals_list_kernel_bitwise(pot, n, phi):
-    """Same V, W, contact count and forces, bit for bit, as the full-list kernel."""
+    """Same V, W, contact count and forces, bit for bit, as the pre-issue-11 loop (and as
+    ``energy_forces``); V, p and F agree with the brute-force reference to 1e-12."""
     for seed in range(3):
         pos, diam, L = random_disks(n, phi, seed)
         if n > 6:
             pos = with_touching_pair(pos, diam, L)
-        a = full_state(pos, diam, L, pot)
+        if pot == RLJ:  # rlj diverges as r → 0: moderate overlaps
+            pos = relaxed(pos, diam, L, 1e-2)
+        a = list_state(pos, diam, L, pot)
         b = table_state(pos, diam, L, pot)
         assert a[:3] == b[:3]
         assert np.array_equal(a[3], b[3])
-        assert a[2] > 0  # the configuration has contacts
+        f = np.empty_like(pos)
+        assert energy_forces(pos, L, diam, build_pairs(pos, diam, L, 0.3), pot, f) == b[:3]
+        assert np.array_equal(f, b[3])
+        assert b[2] > 0  # the configuration has contacts
+        st = ref.evaluate(pos, diam, L, pot)
+        assert b[2] == len(st["contacts"])
+        assert abs(b[0] - st["energy"]) <= 1e-12 * st["energy"]
+        assert abs(b[1] / (2 * L * L) - st["pressure"]) <= 1e-12 * st["pressure"]
+        np.testing.assert_allclose(b[3], st["forces"], rtol=0,
+                                   atol=1e-12 * np.abs(st["forces"]).max())
 
 
 def test_touching_pair_adds_nothing():

@@ -28,38 +28,12 @@ def energy_forces(pos, L, diam, pairs, pot, forces):
     pos (N, 2) float64 [σ], L box side [σ], diam (N,) [σ], pairs (P, 4) int64 from
     ``build_pairs``, pot potential id; ``forces`` (N, 2) float64 is overwritten with
     F_i = −∂V/∂x_i [ε/σ]. Returns (V [ε], W = −Σ r V′(r) [ε], contacts = image pairs with
-    r < σ_ij). The loop is compiled once per potential (a constant ``pot`` folds
-    ``pair_terms``' branches: 25% faster at N = 1920).
+    r < σ_ij). Builds the pair table (``pair_table``) and runs ``table_energy_forces``; a
+    caller that evaluates one list many times (FIRE) keeps the table instead.
     """
-    if pot == SPRING:
-        return _energy_forces(pos, L, diam, pairs, SPRING, forces)
-    if pot == HERTZ:
-        return _energy_forces(pos, L, diam, pairs, HERTZ, forces)
-    return _energy_forces(pos, L, diam, pairs, pot, forces)
-
-
-@njit(cache=True, inline="always")
-def _energy_forces(pos, L, diam, pairs, pot, forces):
-    forces[:] = 0.0
-    e = 0.0
-    w = 0.0
-    nc = 0
-    for p in range(pairs.shape[0]):
-        i, j, dx, dy, s, r2 = pair_geometry(pos, L, diam, pairs, p)
-        if r2 >= s * s:
-            continue
-        r = np.sqrt(r2)
-        v, dv, _ = pair_terms(pot, r, s)
-        e += v
-        w -= dv * r
-        nc += 1
-        fx = dv * dx / r
-        fy = dv * dy / r
-        forces[i, 0] += fx
-        forces[i, 1] += fy
-        forces[j, 0] -= fx
-        forces[j, 1] -= fy
-    return e, w, nc
+    table = table_buffers(pairs.shape[0])
+    m = pair_table(L, diam, pairs, *table)
+    return table_energy_forces(pos, m, *table, pot, forces)
 
 
 @njit(cache=True)
@@ -117,10 +91,12 @@ def pair_table(L, diam, pairs, ii, jj, shx, shy, s, s2):
 
 @njit(cache=True)
 def table_energy_forces(pos, m, ii, jj, shx, shy, s, s2, pot, forces):
-    """``energy_forces`` over the first m entries of a pair table (``pair_table``): the same
-    (V, W, contacts) and forces bit for bit — the same expressions summed in the same order —
-    in 5/6 of the time at N = 1920 (σ_ij and the image shift read, not re-derived; unsigned
-    indices)."""
+    """V [ε], W = −Σ r V′(r) [ε], contacts (image pairs with r < σ_ij) and ``forces`` (N, 2)
+    overwritten with F_i = −∂V/∂x_i [ε/σ], over the first m entries of a pair table
+    (``pair_table``). σ_ij and the image shift are read, not re-derived, and the indices are
+    unsigned (no wraparound): 5/6 of the time of the (P, 4) loop at N = 1920. The loop is
+    compiled once per potential (a constant ``pot`` folds ``pair_terms``' branches: 25%
+    faster at N = 1920)."""
     if pot == SPRING:
         return _table_energy_forces(pos, m, ii, jj, shx, shy, s, s2, SPRING, forces)
     if pot == HERTZ:
