@@ -28,38 +28,12 @@ def energy_forces(pos, L, diam, pairs, pot, forces):
     pos (N, 2) float64 [σ], L box side [σ], diam (N,) [σ], pairs (P, 4) int64 from
     ``build_pairs``, pot potential id; ``forces`` (N, 2) float64 is overwritten with
     F_i = −∂V/∂x_i [ε/σ]. Returns (V [ε], W = −Σ r V′(r) [ε], contacts = image pairs with
-    r < σ_ij). The loop is compiled once per potential (a constant ``pot`` folds
-    ``pair_terms``' branches: 25% faster at N = 1920).
+    r < σ_ij). Builds the pair table (``pair_table``) and runs ``table_energy_forces``; a
+    caller that evaluates one list many times (FIRE) keeps the table instead.
     """
-    if pot == SPRING:
-        return _energy_forces(pos, L, diam, pairs, SPRING, forces)
-    if pot == HERTZ:
-        return _energy_forces(pos, L, diam, pairs, HERTZ, forces)
-    return _energy_forces(pos, L, diam, pairs, pot, forces)
-
-
-@njit(cache=True, inline="always")
-def _energy_forces(pos, L, diam, pairs, pot, forces):
-    forces[:] = 0.0
-    e = 0.0
-    w = 0.0
-    nc = 0
-    for p in range(pairs.shape[0]):
-        i, j, dx, dy, s, r2 = pair_geometry(pos, L, diam, pairs, p)
-        if r2 >= s * s:
-            continue
-        r = np.sqrt(r2)
-        v, dv, _ = pair_terms(pot, r, s)
-        e += v
-        w -= dv * r
-        nc += 1
-        fx = dv * dx / r
-        fy = dv * dy / r
-        forces[i, 0] += fx
-        forces[i, 1] += fy
-        forces[j, 0] -= fx
-        forces[j, 1] -= fy
-    return e, w, nc
+    table = table_buffers(pairs.shape[0])
+    m = pair_table(L, diam, pairs, *table)
+    return table_energy_forces(pos, m, *table, pot, forces)
 
 
 @njit(cache=True)
@@ -87,3 +61,72 @@ def contact_mask(pos, L, diam, pairs):
 def pressure(w, L):
     """Pressure p = W / (2 L²) [ε/σ²] of a 2D box of side L [σ] from the virial W [ε]."""
     return w / (2.0 * L * L)
+
+
+@njit(cache=True)
+def table_buffers(cap):
+    """Preallocated pair table (``pair_table``) of at most ``cap`` entries: (ii, jj) uint32
+    (unsigned: no negative-index wraparound in the force loop), (shx, shy, s, s2) float64."""
+    return (np.empty(cap, np.uint32), np.empty(cap, np.uint32), np.empty(cap), np.empty(cap),
+            np.empty(cap), np.empty(cap))
+
+
+@njit(cache=True)
+def pair_table(L, diam, pairs, ii, jj, shx, shy, s, s2):
+    """Fill the structure-of-arrays table of ``pairs`` (P, 4) from ``build_pairs``, in list
+    order: particles ii, jj, image shift (shx, shy) = (sx, sy)·L [σ], s = σ_ij, s2 = σ_ij²
+    (the values ``pair_geometry`` derives for every entry at every call). Returns P."""
+    for p in range(pairs.shape[0]):
+        i = pairs[p, 0]
+        j = pairs[p, 1]
+        ii[p] = i
+        jj[p] = j
+        shx[p] = pairs[p, 2] * L
+        shy[p] = pairs[p, 3] * L
+        sp = 0.5 * (diam[i] + diam[j])
+        s[p] = sp
+        s2[p] = sp * sp
+    return pairs.shape[0]
+
+
+@njit(cache=True)
+def table_energy_forces(pos, m, ii, jj, shx, shy, s, s2, pot, forces):
+    """V [ε], W = −Σ r V′(r) [ε], contacts (image pairs with r < σ_ij) and ``forces`` (N, 2)
+    overwritten with F_i = −∂V/∂x_i [ε/σ], over the first m entries of a pair table
+    (``pair_table``). σ_ij and the image shift are read, not re-derived, and the indices are
+    unsigned (no wraparound): 5/6 of the time of the (P, 4) loop at N = 1920. The loop is
+    compiled once per potential (a constant ``pot`` folds ``pair_terms``' branches: 25%
+    faster at N = 1920)."""
+    if pot == SPRING:
+        return _table_energy_forces(pos, m, ii, jj, shx, shy, s, s2, SPRING, forces)
+    if pot == HERTZ:
+        return _table_energy_forces(pos, m, ii, jj, shx, shy, s, s2, HERTZ, forces)
+    return _table_energy_forces(pos, m, ii, jj, shx, shy, s, s2, pot, forces)
+
+
+@njit(cache=True, inline="always")
+def _table_energy_forces(pos, m, ii, jj, shx, shy, s, s2, pot, forces):
+    forces[:] = 0.0
+    e = 0.0
+    w = 0.0
+    nc = 0
+    for p in range(m):
+        i = ii[p]
+        j = jj[p]
+        dx = pos[j, 0] - pos[i, 0] + shx[p]
+        dy = pos[j, 1] - pos[i, 1] + shy[p]
+        r2 = dx * dx + dy * dy
+        if r2 >= s2[p]:
+            continue
+        r = np.sqrt(r2)
+        v, dv, _ = pair_terms(pot, r, s[p])
+        e += v
+        w -= dv * r
+        nc += 1
+        fx = dv * dx / r
+        fy = dv * dy / r
+        forces[i, 0] += fx
+        forces[i, 1] += fy
+        forces[j, 0] -= fx
+        forces[j, 1] -= fy
+    return e, w, nc
