@@ -157,63 +157,142 @@ def _add_bond(f, i, j, b, x0, y0, dux, duy, g0, dg):
 
 
 @njit(cache=True, inline="always")
+def _excess(rdu, du2, dr, r0, rr0):
+    """x = r⁰·du/r⁰ − dr [σ] of a contact without cancellation, from r⁰·du, du², dr and
+    rr0 = r + r⁰: x = (r⁰·du dr − r⁰ du²)/(r⁰(r + r⁰))."""
+    return (rdu * dr - r0 * du2) / (r0 * rr0)
+
+
+@njit(cache=True, inline="always")
 def _stretch(u, i, j, b, x0, y0, r0, r02):
     """(dr = r − r⁰ [σ], x = r⁰·du/r⁰ − dr [σ]) of a contact in lane b, both free of
-    cancellation: dr = t/(r + r⁰), x = (r⁰·du dr − r⁰ du²)/(r⁰(r + r⁰)), t = 2r⁰·du + du²."""
+    cancellation: dr = t/(r + r⁰), t = 2r⁰·du + du², x by ``_excess``."""
     _, _, rdu, du2 = _pair_du(u, i, j, b, x0, y0)
     t = 2.0 * rdu + du2
     rr0 = np.sqrt(r02 + t) + r0
     dr = t / rr0
-    return dr, (rdu * dr - r0 * du2) / (r0 * rr0)
+    return dr, _excess(rdu, du2, dr, r0, rr0)
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
-def _contact_forces(tab, u, f, brk):
-    """f += F − F⁰ of the contacts of R⁰ [ε/σ] per lane; brk += contacts broken per lane."""
-    B = u.shape[2]
-    kernel, ci, cj, cg = tab.kernel, tab.ci, tab.cj, tab.cg
+# Pair bodies: one pair in one lane, on scalars (du from ``_pair_du``; the caller adds the
+# force with ``_add_pair``: array arguments of inlined functions with branches cost numba
+# reference counts in the pair loop). ``energy`` is a constant at every call site (True in
+# ``lane_forces_energy``, False in ``lane_forces``): with it, the pair's V_sim term by the
+# formulas of ``lane_energy`` (the same dr, x and remainder), else 0.
+
+@njit(cache=True, inline="always")
+def _spring_body(dux, duy, rdu, du2, x0, y0, r0, r02, ov0, c5, g0, is2, energy):
+    """One-sided spring contact of R⁰ → (fx, fy, broken, V_sim term): in contact
+    (dr = t/(r + r⁰) < ov⁰) g − g⁰ = dr/(s r r⁰) = t c5/((r + r⁰) r); broken g = 0."""
+    t = 2.0 * rdu + du2
+    r = np.sqrt(r02 + t)
+    den = r + r0
+    ov = ov0 * den - t
+    dg = t * c5 / (den * r) if ov > 0.0 else -g0
+    g = g0 + dg
+    e = 0.0
+    if energy:
+        dr = t / den
+        e = spring_remainder(dr, ov0, is2) - g0 * r0 * _excess(rdu, du2, dr, r0, den)
+    return dg * x0 + g * dux, dg * y0 + g * duy, 1.0 if ov <= 0.0 else 0.0, e
+
+
+@njit(cache=True, inline="always")
+def _bond_body(dux, duy, rdu, du2, x0, y0, r0, r02, c5, g0, half_k, energy):
+    """Two-sided bond → (fx, fy, V_sim term): g − g⁰ = (dr/r) c5 for every r; energy
+    ½V″⁰ dr² − g⁰ r⁰ x."""
+    t = 2.0 * rdu + du2
+    r = np.sqrt(r02 + t)
+    den = r + r0
+    dg = t * c5 / (den * r)
+    g = g0 + dg
+    e = 0.0
+    if energy:
+        dr = t / den
+        e = half_k * dr * dr - g0 * r0 * _excess(rdu, du2, dr, r0, den)
+    return dg * x0 + g * dux, dg * y0 + g * duy, e
+
+
+@njit(cache=True, inline="always")
+def _generic_body(pot, hertz, dux, duy, rdu, du2, x0, y0, r0, r02, ov0, g0, s, inv_ov, kh,
+                  energy):
+    """One-sided contact of any potential → (fx, fy, broken, V_sim term): g − g⁰ =
+    (ΔV′ − g⁰ dr)/r, ΔV′ = V′(r) − V′(r⁰) without cancellation (``hertz_dv`` /
+    ``derivative_change``)."""
+    t = 2.0 * rdu + du2
+    r = np.sqrt(r02 + t)
+    dr = t / (r + r0)
+    dv = hertz_dv(dr, inv_ov, kh) if hertz else derivative_change(pot, r0, dr, s, r)
+    dg = (dv - g0 * dr) / r
+    g = g0 + dg
+    e = 0.0
+    if energy:
+        e = taylor_remainder(pot, r0, dr, s) - g0 * r0 * _excess(rdu, du2, dr, r0, r + r0)
+    return dg * x0 + g * dux, dg * y0 + g * duy, 1.0 if dr >= ov0 else 0.0, e
+
+
+@njit(cache=True, inline="always")
+def _near_body(kernel, pot, dux, duy, rdu, du2, x0, y0, r02, is2, s, energy):
+    """A pair apart at R⁰ → (fx, fy, formed, V): its full force V′(r)/r r (0 if r ≥ s)."""
+    r = np.sqrt(r02 + 2.0 * rdu + du2)
+    ov = s - r
+    if kernel == _K_SPRING1:
+        g = -ov * is2 / r if ov > 0.0 else 0.0
+    else:
+        g = pair_terms(pot, r, s)[1] / r
+    e = 0.0
+    if energy and ov > 0.0:
+        e = pair_terms(pot, r, s)[0]
+    return g * (x0 + dux), g * (y0 + duy), 1.0 if ov > 0.0 else 0.0, e
+
+
+@njit(cache=True, inline="always")
+def _contacts(tab, u, f, brk, pe, energy, B):
+    """f += F − F⁰ of the contacts of R⁰ in lanes 0 … B − 1 (and pe += their V_sim if
+    ``energy``); brk += contacts broken."""
+    kernel, pot, ci, cj, cg = tab.kernel, tab.pot, tab.ci, tab.cj, tab.cg
+    hertz = pot == HERTZ
     for p in range(ci.shape[0]):
         i = ci[p]
         j = cj[p]
         x0, y0, r0, r02, ov0, c5, g0, s = _row(cg, p)
         if kernel == _K_SPRING1:
+            is2 = 1.0 / (s * s)
             for b in range(B):
                 dux, duy, rdu, du2 = _pair_du(u, i, j, b, x0, y0)
-                t = 2.0 * rdu + du2
-                r = np.sqrt(r02 + t)
-                den = r + r0
-                # in contact (dr = t/(r + r⁰) < ov⁰): g − g⁰ = dr / (s r r⁰); broken: g = 0
-                ov = ov0 * den - t
-                dg = t * c5 / (den * r) if ov > 0.0 else -g0
-                _add_bond(f, i, j, b, x0, y0, dux, duy, g0, dg)
-                brk[b] += 1.0 if ov <= 0.0 else 0.0
+                fx, fy, nb, e = _spring_body(dux, duy, rdu, du2, x0, y0, r0, r02, ov0, c5, g0,
+                                             is2, energy)
+                _add_pair(f, i, j, b, fx, fy)
+                brk[b] += nb
+                if energy:
+                    pe[b] += e
         elif kernel == _K_TWO:
+            half_k = 0.5 * (c5 + g0)  # ½V″(r⁰)
             for b in range(B):
                 dux, duy, rdu, du2 = _pair_du(u, i, j, b, x0, y0)
-                t = 2.0 * rdu + du2
-                r = np.sqrt(r02 + t)
-                _add_bond(f, i, j, b, x0, y0, dux, duy, g0, t * c5 / ((r + r0) * r))
+                fx, fy, e = _bond_body(dux, duy, rdu, du2, x0, y0, r0, r02, c5, g0, half_k,
+                                       energy)
+                _add_pair(f, i, j, b, fx, fy)
+                if energy:
+                    pe[b] += e
         else:
-            hertz = tab.pot == HERTZ
             inv_ov = 1.0 / ov0
             kh = (ov0 / s) * np.sqrt(ov0 / s) / s
             for b in range(B):
                 dux, duy, rdu, du2 = _pair_du(u, i, j, b, x0, y0)
-                t = 2.0 * rdu + du2
-                r = np.sqrt(r02 + t)
-                dr = t / (r + r0)
-                # g − g⁰ = (ΔV′ − g⁰ dr)/r, ΔV′ = V′(r) − V′(r⁰) without cancellation
-                dv = (hertz_dv(dr, inv_ov, kh) if hertz
-                      else derivative_change(tab.pot, r0, dr, s, r))
-                _add_bond(f, i, j, b, x0, y0, dux, duy, g0, (dv - g0 * dr) / r)
-                brk[b] += 1.0 if dr >= ov0 else 0.0
+                fx, fy, nb, e = _generic_body(pot, hertz, dux, duy, rdu, du2, x0, y0, r0, r02,
+                                              ov0, g0, s, inv_ov, kh, energy)
+                _add_pair(f, i, j, b, fx, fy)
+                brk[b] += nb
+                if energy:
+                    pe[b] += e
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
-def _near_forces(tab, u, f, frm):
-    """f += F of near pairs (apart at R⁰) that overlap in some lane; frm += contacts formed."""
-    B = u.shape[2]
-    ni, nj, ng = tab.ni, tab.nj, tab.ng
+@njit(cache=True, inline="always")
+def _nears(tab, u, f, frm, pe, energy, B):
+    """f += F of near pairs (apart at R⁰) that overlap in some lane 0 … B − 1 (pe += their V
+    if ``energy``); frm += contacts formed. A pair overlapping in no lane costs the gap test."""
+    kernel, pot, ni, nj, ng = tab.kernel, tab.pot, tab.ni, tab.nj, tab.ng
     for p in range(ni.shape[0]):
         i = ni[p]
         j = nj[p]
@@ -226,14 +305,49 @@ def _near_forces(tab, u, f, frm):
             continue
         for b in range(B):
             dux, duy, rdu, du2 = _pair_du(u, i, j, b, x0, y0)
-            r = np.sqrt(r02 + 2.0 * rdu + du2)
-            ov = s - r
-            if tab.kernel == _K_SPRING1:
-                g = -ov * is2 / r if ov > 0.0 else 0.0
-            else:
-                g = pair_terms(tab.pot, r, s)[1] / r
-            _add_pair(f, i, j, b, g * (x0 + dux), g * (y0 + duy))
-            frm[b] += 1.0 if ov > 0.0 else 0.0
+            fx, fy, nf, e = _near_body(kernel, pot, dux, duy, rdu, du2, x0, y0, r02, is2, s,
+                                       energy)
+            _add_pair(f, i, j, b, fx, fy)
+            frm[b] += nf
+            if energy:
+                pe[b] += e
+
+
+# Each pass is its own compiled function (inlined into one, LLVM made the contact loop slower),
+# and each is compiled twice: for one trajectory with the lane count the constant 1 (no lane
+# loop: its setup and alias checks cost more than the pair body; the arithmetic is the same),
+# and for B lanes.
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _contact_forces(tab, u, f, brk):
+    if u.shape[2] == 1:
+        _contacts(tab, u, f, brk, brk, False, 1)
+    else:
+        _contacts(tab, u, f, brk, brk, False, u.shape[2])
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _contact_forces_energy(tab, u, f, brk, pe):
+    if u.shape[2] == 1:
+        _contacts(tab, u, f, brk, pe, True, 1)
+    else:
+        _contacts(tab, u, f, brk, pe, True, u.shape[2])
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _near_forces(tab, u, f, frm):
+    if u.shape[2] == 1:
+        _nears(tab, u, f, frm, frm, False, 1)
+    else:
+        _nears(tab, u, f, frm, frm, False, u.shape[2])
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _near_forces_energy(tab, u, f, frm, pe):
+    if u.shape[2] == 1:
+        _nears(tab, u, f, frm, pe, True, 1)
+    else:
+        _nears(tab, u, f, frm, pe, True, u.shape[2])
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -246,6 +360,30 @@ def lane_forces(tab, u, f, brk, frm):
     f[:] = 0.0
     _contact_forces(tab, u, f, brk)
     _near_forces(tab, u, f, frm)
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def lane_forces_energy(tab, u, f, brk, frm, pe):
+    """``lane_forces`` and, in the same pass over the pairs, pe (B,) = V_sim [ε] of every lane
+    (overwritten; the potential part of ``lane_energy``, term by term its formulas; add the
+    kinetic part with ``add_kinetic`` for the total)."""
+    f[:] = 0.0
+    pe[:] = 0.0
+    _contact_forces_energy(tab, u, f, brk, pe)
+    _near_forces_energy(tab, u, f, frm, pe)
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def add_kinetic(v, out):
+    """out (B,) += K = Σ ½ v² [ε] per lane (unit masses); v (N′, 2, B) [σ/time]."""
+    B = v.shape[2]
+    for i in range(v.shape[0]):
+        for c in range(2):
+            if B == 1:
+                out[0] += 0.5 * v[i, c, 0] * v[i, c, 0]
+            else:
+                for b in range(B):
+                    out[b] += 0.5 * v[i, c, b] * v[i, c, b]
 
 
 @njit(cache=True, nogil=True, error_model="numpy")

@@ -47,8 +47,10 @@ from .backbone import (  # noqa: F401  (System, CONTACTS, …: the names callers
     TWO_SIDED,
     System,
     Tables,
+    add_kinetic,
     lane_energy,
     lane_forces,
+    lane_forces_energy,
 )
 from .integrators import (  # noqa: F401  (check_step, harmonic_*: re-exported for callers)
     INTEGRATORS,
@@ -96,13 +98,25 @@ Observed = namedtuple("Observed", "sums first skin_bad emax e0")
 @njit(cache=True, nogil=True, error_model="numpy")
 def _measure(u, e, q, umax):
     """q (B,) = u·ê per lane, umax (B,) = max_i |u_i|² [σ²]."""
+    B = u.shape[2]
     q[:] = 0.0
     umax[:] = 0.0
+    if B == 1:  # one trajectory: the same sums, without lane loops
+        q0 = 0.0
+        m0 = 0.0
+        for i in range(u.shape[0]):
+            q0 += e[i, 0, 0] * u[i, 0, 0]
+            q0 += e[i, 1, 0] * u[i, 1, 0]
+            d = u[i, 0, 0] * u[i, 0, 0] + u[i, 1, 0] * u[i, 1, 0]
+            m0 = d if d > m0 else m0
+        q[0] = q0
+        umax[0] = m0
+        return
     for i in range(u.shape[0]):
         for k in range(2):
-            for b in range(u.shape[2]):
+            for b in range(B):
                 q[b] += e[i, k, b] * u[i, k, b]
-        for b in range(u.shape[2]):
+        for b in range(B):
             d = u[i, 0, b] * u[i, 0, b] + u[i, 1, b] * u[i, 1, b]
             umax[b] = d if d > umax[b] else umax[b]
 
@@ -129,6 +143,13 @@ def _observe(m, pl, nc0, q, brk, frm, umax, obs):
 @njit(cache=True, nogil=True, error_model="numpy")
 def _kick_drift(v, u, f, hk, hd):
     """v += hk f, then u += hd v, per lane (hk, hd (B,) the kick and drift times)."""
+    if u.shape[2] == 1:  # one trajectory: one flat loop over the 2N′ coordinates
+        vv, uu, ff = v.reshape(-1), u.reshape(-1), f.reshape(-1)
+        a, c = hk[0], hd[0]
+        for x in range(uu.shape[0]):
+            vv[x] += a * ff[x]
+            uu[x] += c * vv[x]
+        return
     for i in range(u.shape[0]):
         for k in range(2):
             vv = v[i, k]
@@ -142,6 +163,12 @@ def _kick_drift(v, u, f, hk, hd):
 @njit(cache=True, nogil=True, error_model="numpy")
 def _kick(v, f, hk):
     """v += hk f per lane."""
+    if v.shape[2] == 1:
+        vv, ff = v.reshape(-1), f.reshape(-1)
+        a = hk[0]
+        for x in range(vv.shape[0]):
+            vv[x] += a * ff[x]
+        return
     for i in range(v.shape[0]):
         for k in range(2):
             vv = v[i, k]
@@ -166,7 +193,8 @@ def _integrate(tab, pl, u, v, e, rec, recv, obs):
     velocity, unit mode vector; rec, recv (n_s, N′, 2, B): u (and, if pl.rec_v, v) at every
     pl.rec_stride-th step if pl.rec_stride > 0. The last kick of a step is deferred into the
     next step's first kick except where v is observed (energy, recorded v) or returned (end,
-    early stop).
+    early stop). At an energy step the step's last force pass also sums V_sim
+    (``lane_forces_energy``); K is added after the closing kick (E₀: ``lane_energy``).
     """
     B = u.shape[2]
     S = pl.drifts.shape[0]
@@ -190,8 +218,8 @@ def _integrate(tab, pl, u, v, e, rec, recv, obs):
     pending = False
     while True:
         _observe(m, pl, tab.nc0, q, brk, frm, umax, obs)
-        if m > 0 and m % pl.energy_every == 0:
-            lane_energy(tab, u, v, en)
+        if m > 0 and m % pl.energy_every == 0:  # en = V_sim of this u (the step's last force)
+            add_kinetic(v, en)
             for b in range(B):
                 d = abs(en[b] - obs.e0[b])
                 obs.emax[b] = d if d > obs.emax[b] else obs.emax[b]
@@ -210,7 +238,10 @@ def _integrate(tab, pl, u, v, e, rec, recv, obs):
             _kick_drift(v, u, f, hk, hd)
             brk[:] = 0.0
             frm[:] = 0.0
-            lane_forces(tab, u, f, brk, frm)
+            if s == S - 1 and (m + 1) % pl.energy_every == 0:
+                lane_forces_energy(tab, u, f, brk, frm, en)
+            else:
+                lane_forces(tab, u, f, brk, frm)
         _measure(u, e, q, umax)
         m += 1
         pending = not (m % pl.energy_every == 0 or m == pl.n_steps or pl.stop_early
