@@ -358,8 +358,12 @@ def lane_forces(tab, u, f, brk, frm):
     += contacts of R⁰ broken / new contacts formed per lane.
     """
     f[:] = 0.0
-    _contact_forces(tab, u, f, brk)
-    _near_forces(tab, u, f, frm)
+    if u.shape[2] == 1:
+        _contacts(tab, u, f, brk, brk, False, 1)
+        _nears(tab, u, f, frm, frm, False, 1)
+    else:
+        _contacts(tab, u, f, brk, brk, False, u.shape[2])
+        _nears(tab, u, f, frm, frm, False, u.shape[2])
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -369,8 +373,12 @@ def lane_forces_energy(tab, u, f, brk, frm, pe):
     kinetic part with ``add_kinetic`` for the total)."""
     f[:] = 0.0
     pe[:] = 0.0
-    _contact_forces_energy(tab, u, f, brk, pe)
-    _near_forces_energy(tab, u, f, frm, pe)
+    if u.shape[2] == 1:
+        _contacts(tab, u, f, brk, pe, True, 1)
+        _nears(tab, u, f, frm, pe, True, 1)
+    else:
+        _contacts(tab, u, f, brk, pe, True, u.shape[2])
+        _nears(tab, u, f, frm, pe, True, u.shape[2])
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
