@@ -177,8 +177,9 @@ def _stretch(u, i, j, b, x0, y0, r0, r02):
 # Pair bodies: one pair in one lane, on scalars (du from ``_pair_du``; the caller adds the
 # force with ``_add_pair``: array arguments of inlined functions with branches cost numba
 # reference counts in the pair loop). ``energy`` is a constant at every call site (True in
-# ``lane_forces_energy``, False in ``lane_forces``): with it, the pair's V_sim term by the
-# formulas of ``lane_energy`` (the same dr, x and remainder), else 0.
+# ``lane_forces_energy``, False in ``lane_forces``): with it, the pair's V_sim term ρ(dr) −
+# g⁰ r⁰ x of ``lane_energy`` with g⁰ r⁰ x = g⁰ (r⁰·du dr − r⁰ du²)/(r + r⁰) and one division
+# 1/(r + r⁰) for dr and x (a few ulp from ``lane_energy``'s terms), else 0.
 
 @njit(cache=True, inline="always")
 def _spring_body(dux, duy, rdu, du2, x0, y0, r0, r02, ov0, c5, g0, is2, energy):
@@ -192,8 +193,9 @@ def _spring_body(dux, duy, rdu, du2, x0, y0, r0, r02, ov0, c5, g0, is2, energy):
     g = g0 + dg
     e = 0.0
     if energy:
-        dr = t / den
-        e = spring_remainder(dr, ov0, is2) - g0 * r0 * _excess(rdu, du2, dr, r0, den)
+        inv = 1.0 / den
+        dr = t * inv
+        e = spring_remainder(dr, ov0, is2) - g0 * (rdu * dr - r0 * du2) * inv
     return dg * x0 + g * dux, dg * y0 + g * duy, 1.0 if ov <= 0.0 else 0.0, e
 
 
@@ -208,8 +210,9 @@ def _bond_body(dux, duy, rdu, du2, x0, y0, r0, r02, c5, g0, half_k, energy):
     g = g0 + dg
     e = 0.0
     if energy:
-        dr = t / den
-        e = half_k * dr * dr - g0 * r0 * _excess(rdu, du2, dr, r0, den)
+        inv = 1.0 / den
+        dr = t * inv
+        e = half_k * dr * dr - g0 * (rdu * dr - r0 * du2) * inv
     return dg * x0 + g * dux, dg * y0 + g * duy, e
 
 
@@ -227,7 +230,7 @@ def _generic_body(pot, hertz, dux, duy, rdu, du2, x0, y0, r0, r02, ov0, g0, s, i
     g = g0 + dg
     e = 0.0
     if energy:
-        e = taylor_remainder(pot, r0, dr, s) - g0 * r0 * _excess(rdu, du2, dr, r0, r + r0)
+        e = taylor_remainder(pot, r0, dr, s) - g0 * (rdu * dr - r0 * du2) / (r + r0)
     return dg * x0 + g * dux, dg * y0 + g * duy, 1.0 if dr >= ov0 else 0.0, e
 
 
