@@ -161,6 +161,30 @@ def _kick_drift(v, u, f, hk, hd):
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
+def _last_drift(v, u, f, hk, hd, e, q, umax):
+    """``_kick_drift`` then ``_measure`` (the last drift of a step); one trajectory in one pass
+    over the disks (the same operations in the same order: bit for bit the two passes)."""
+    if u.shape[2] > 1:
+        _kick_drift(v, u, f, hk, hd)
+        _measure(u, e, q, umax)
+        return
+    a, c = hk[0], hd[0]
+    q0 = 0.0
+    m0 = 0.0
+    for i in range(u.shape[0]):
+        v[i, 0, 0] += a * f[i, 0, 0]
+        u[i, 0, 0] += c * v[i, 0, 0]
+        v[i, 1, 0] += a * f[i, 1, 0]
+        u[i, 1, 0] += c * v[i, 1, 0]
+        q0 += e[i, 0, 0] * u[i, 0, 0]
+        q0 += e[i, 1, 0] * u[i, 1, 0]
+        d = u[i, 0, 0] * u[i, 0, 0] + u[i, 1, 0] * u[i, 1, 0]
+        m0 = d if d > m0 else m0
+    q[0] = q0
+    umax[0] = m0
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
 def _kick(v, f, hk):
     """v += hk f per lane."""
     if v.shape[2] == 1:
@@ -235,14 +259,16 @@ def _integrate(tab, pl, u, v, e, rec, recv, obs):
             for b in range(B):
                 hk[b] = kc * dt[b]
                 hd[b] = drifts[s] * dt[b]
-            _kick_drift(v, u, f, hk, hd)
+            if s == S - 1:
+                _last_drift(v, u, f, hk, hd, e, q, umax)
+            else:
+                _kick_drift(v, u, f, hk, hd)
             brk[:] = 0.0
             frm[:] = 0.0
             if s == S - 1 and (m + 1) % pl.energy_every == 0:
                 lane_forces_energy(tab, u, f, brk, frm, en)
             else:
                 lane_forces(tab, u, f, brk, frm)
-        _measure(u, e, q, umax)
         m += 1
         pending = not (m % pl.energy_every == 0 or m == pl.n_steps or pl.stop_early
                        or (pl.rec_v and m % pl.rec_stride == 0))
