@@ -316,42 +316,9 @@ def _nears(tab, u, f, frm, pe, energy, B):
                 pe[b] += e
 
 
-# Each pass is its own compiled function (inlined into one, LLVM made the contact loop slower),
-# and each is compiled twice: for one trajectory with the lane count the constant 1 (no lane
+# Both passes are compiled twice: for one trajectory with the lane count the constant 1 (no lane
 # loop: its setup and alias checks cost more than the pair body; the arithmetic is the same),
-# and for B lanes.
-
-@njit(cache=True, nogil=True, error_model="numpy")
-def _contact_forces(tab, u, f, brk):
-    if u.shape[2] == 1:
-        _contacts(tab, u, f, brk, brk, False, 1)
-    else:
-        _contacts(tab, u, f, brk, brk, False, u.shape[2])
-
-
-@njit(cache=True, nogil=True, error_model="numpy")
-def _contact_forces_energy(tab, u, f, brk, pe):
-    if u.shape[2] == 1:
-        _contacts(tab, u, f, brk, pe, True, 1)
-    else:
-        _contacts(tab, u, f, brk, pe, True, u.shape[2])
-
-
-@njit(cache=True, nogil=True, error_model="numpy")
-def _near_forces(tab, u, f, frm):
-    if u.shape[2] == 1:
-        _nears(tab, u, f, frm, frm, False, 1)
-    else:
-        _nears(tab, u, f, frm, frm, False, u.shape[2])
-
-
-@njit(cache=True, nogil=True, error_model="numpy")
-def _near_forces_energy(tab, u, f, frm, pe):
-    if u.shape[2] == 1:
-        _nears(tab, u, f, frm, pe, True, 1)
-    else:
-        _nears(tab, u, f, frm, pe, True, u.shape[2])
-
+# and for B lanes. (One shared inlined dispatcher for both measured slower.)
 
 @njit(cache=True, nogil=True, error_model="numpy")
 def lane_forces(tab, u, f, brk, frm):
@@ -372,8 +339,8 @@ def lane_forces(tab, u, f, brk, frm):
 @njit(cache=True, nogil=True, error_model="numpy")
 def lane_forces_energy(tab, u, f, brk, frm, pe):
     """``lane_forces`` and, in the same pass over the pairs, pe (B,) = V_sim [ε] of every lane
-    (overwritten; the potential part of ``lane_energy``, term by term its formulas; add the
-    kinetic part with ``add_kinetic`` for the total)."""
+    (overwritten; the potential part of ``lane_energy``, to a few ulp per pair; add the kinetic
+    part with ``add_kinetic`` for the total)."""
     f[:] = 0.0
     pe[:] = 0.0
     if u.shape[2] == 1:

@@ -101,17 +101,6 @@ def _measure(u, e, q, umax):
     B = u.shape[2]
     q[:] = 0.0
     umax[:] = 0.0
-    if B == 1:  # one trajectory: the same sums, without lane loops
-        q0 = 0.0
-        m0 = 0.0
-        for i in range(u.shape[0]):
-            q0 += e[i, 0, 0] * u[i, 0, 0]
-            q0 += e[i, 1, 0] * u[i, 1, 0]
-            d = u[i, 0, 0] * u[i, 0, 0] + u[i, 1, 0] * u[i, 1, 0]
-            m0 = d if d > m0 else m0
-        q[0] = q0
-        umax[0] = m0
-        return
     for i in range(u.shape[0]):
         for k in range(2):
             for b in range(B):
