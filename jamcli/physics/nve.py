@@ -68,7 +68,9 @@ from .integrators import (  # noqa: F401  (check_step, harmonic_*: re-exported f
 #: the lane loop is SIMD in blocks of PAD (LLVM vectorises it 4 × 4 wide); the r = B mod PAD
 #: lanes left over run scalar, ≈ 3.5× the cost of a vector lane, so a group is padded up to a
 #: multiple of PAD only when r > PAD_ABOVE (measured, N′ = 57 and 1834: unpadded is faster up
-#: to r = 12, by 5× for one trajectory; results are the same bit for bit either way).
+#: to r = 12; results are the same bit for bit either way). Rechecked with the one-trajectory
+#: path (wall of r lanes / wall of 16, N′ = 57 / 1834): r = 1 0.21 / 0.12, 8 1.01 / 0.92,
+#: 12 0.85 / 0.86, 13 1.06 / 1.07, 15 1.41 / 1.35 (r = 10: 1.18 / 1.26, not monotone in r).
 PAD = 16
 PAD_ABOVE = 12
 
