@@ -48,8 +48,10 @@ from .backbone import (  # noqa: F401  (System, CONTACTS, …: the names callers
     TWO_SIDED,
     System,
     Tables,
+    add_kinetic,
     lane_energy,
     lane_forces,
+    lane_forces_energy,
 )
 from .integrators import (  # noqa: F401  (check_step, harmonic_*: re-exported for callers)
     INTEGRATORS,
@@ -68,7 +70,9 @@ from .integrators import (  # noqa: F401  (check_step, harmonic_*: re-exported f
 #: the lane loop is SIMD in blocks of PAD (LLVM vectorises it 4 × 4 wide); the r = B mod PAD
 #: lanes left over run scalar, ≈ 3.5× the cost of a vector lane, so a group is padded up to a
 #: multiple of PAD only when r > PAD_ABOVE (measured, N′ = 57 and 1834: unpadded is faster up
-#: to r = 12, by 5× for one trajectory; results are the same bit for bit either way).
+#: to r = 12; results are the same bit for bit either way). Rechecked with the one-trajectory
+#: path (wall of r lanes / wall of 16, N′ = 57 / 1834): r = 1 0.21 / 0.12, 8 1.01 / 0.92,
+#: 12 0.85 / 0.86, 13 1.06 / 1.07, 15 1.41 / 1.35 (r = 10: 1.18 / 1.26, not monotone in r).
 PAD = 16
 PAD_ABOVE = 12
 
@@ -98,13 +102,14 @@ Observed = namedtuple("Observed", "sums first skin_bad emax e0")
 @njit(cache=True, nogil=True, error_model="numpy")
 def _measure(u, e, q, umax):
     """q (B,) = u·ê per lane, umax (B,) = max_i |u_i|² [σ²]."""
+    B = u.shape[2]
     q[:] = 0.0
     umax[:] = 0.0
     for i in range(u.shape[0]):
         for k in range(2):
-            for b in range(u.shape[2]):
+            for b in range(B):
                 q[b] += e[i, k, b] * u[i, k, b]
-        for b in range(u.shape[2]):
+        for b in range(B):
             d = u[i, 0, b] * u[i, 0, b] + u[i, 1, b] * u[i, 1, b]
             umax[b] = d if d > umax[b] else umax[b]
 
@@ -131,6 +136,13 @@ def _observe(m, pl, nc0, q, brk, frm, umax, obs):
 @njit(cache=True, nogil=True, error_model="numpy")
 def _kick_drift(v, u, f, hk, hd):
     """v += hk f, then u += hd v, per lane (hk, hd (B,) the kick and drift times)."""
+    if u.shape[2] == 1:  # one trajectory: one flat loop over the 2N′ coordinates
+        vv, uu, ff = v.reshape(-1), u.reshape(-1), f.reshape(-1)
+        a, c = hk[0], hd[0]
+        for x in range(uu.shape[0]):
+            vv[x] += a * ff[x]
+            uu[x] += c * vv[x]
+        return
     for i in range(u.shape[0]):
         for k in range(2):
             vv = v[i, k]
@@ -142,8 +154,38 @@ def _kick_drift(v, u, f, hk, hd):
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
+def _last_drift(v, u, f, hk, hd, e, q, umax):
+    """``_kick_drift`` then ``_measure`` (the last drift of a step); one trajectory in one pass
+    over the disks (the same operations in the same order: bit for bit the two passes)."""
+    if u.shape[2] > 1:
+        _kick_drift(v, u, f, hk, hd)
+        _measure(u, e, q, umax)
+        return
+    a, c = hk[0], hd[0]
+    q0 = 0.0
+    m0 = 0.0
+    for i in range(u.shape[0]):
+        v[i, 0, 0] += a * f[i, 0, 0]
+        u[i, 0, 0] += c * v[i, 0, 0]
+        v[i, 1, 0] += a * f[i, 1, 0]
+        u[i, 1, 0] += c * v[i, 1, 0]
+        q0 += e[i, 0, 0] * u[i, 0, 0]
+        q0 += e[i, 1, 0] * u[i, 1, 0]
+        d = u[i, 0, 0] * u[i, 0, 0] + u[i, 1, 0] * u[i, 1, 0]
+        m0 = d if d > m0 else m0
+    q[0] = q0
+    umax[0] = m0
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
 def _kick(v, f, hk):
     """v += hk f per lane."""
+    if v.shape[2] == 1:
+        vv, ff = v.reshape(-1), f.reshape(-1)
+        a = hk[0]
+        for x in range(vv.shape[0]):
+            vv[x] += a * ff[x]
+        return
     for i in range(v.shape[0]):
         for k in range(2):
             vv = v[i, k]
@@ -168,7 +210,8 @@ def _integrate(tab, pl, u, v, e, rec, recv, obs):
     velocity, unit mode vector; rec, recv (n_s, N′, 2, B): u (and, if pl.rec_v, v) at every
     pl.rec_stride-th step if pl.rec_stride > 0. The last kick of a step is deferred into the
     next step's first kick except where v is observed (energy, recorded v) or returned (end,
-    early stop).
+    early stop). At an energy step the step's last force pass also sums V_sim
+    (``lane_forces_energy``); K is added after the closing kick (E₀: ``lane_energy``).
     """
     B = u.shape[2]
     S = pl.drifts.shape[0]
@@ -192,8 +235,8 @@ def _integrate(tab, pl, u, v, e, rec, recv, obs):
     pending = False
     while True:
         _observe(m, pl, tab.nc0, q, brk, frm, umax, obs)
-        if m > 0 and m % pl.energy_every == 0:
-            lane_energy(tab, u, v, en)
+        if m > 0 and m % pl.energy_every == 0:  # en = V_sim of this u (the step's last force)
+            add_kinetic(v, en)
             for b in range(B):
                 d = abs(en[b] - obs.e0[b])
                 obs.emax[b] = d if d > obs.emax[b] else obs.emax[b]
@@ -209,11 +252,16 @@ def _integrate(tab, pl, u, v, e, rec, recv, obs):
             for b in range(B):
                 hk[b] = kc * dt[b]
                 hd[b] = drifts[s] * dt[b]
-            _kick_drift(v, u, f, hk, hd)
+            if s == S - 1:
+                _last_drift(v, u, f, hk, hd, e, q, umax)
+            else:
+                _kick_drift(v, u, f, hk, hd)
             brk[:] = 0.0
             frm[:] = 0.0
-            lane_forces(tab, u, f, brk, frm)
-        _measure(u, e, q, umax)
+            if s == S - 1 and (m + 1) % pl.energy_every == 0:
+                lane_forces_energy(tab, u, f, brk, frm, en)
+            else:
+                lane_forces(tab, u, f, brk, frm)
         m += 1
         pending = not (m % pl.energy_every == 0 or m == pl.n_steps or pl.stop_early
                        or (pl.rec_v and m % pl.rec_stride == 0))
