@@ -61,51 +61,43 @@ def _triad(a, b, c, s, n):
     return a
 
 
-def best(f, rounds):
+def timed(f):
+    t = time.perf_counter()
     f()
-    walls = []
-    for _ in range(rounds):
-        t = time.perf_counter()
-        f()
-        walls.append(time.perf_counter() - t)
-    return min(walls), float(np.median(walls))
+    return time.perf_counter() - t
 
 
-def peak_flops(rounds):
+def _peak_job():
     x = np.ones(64)
-    n = 2_000_000
-    w, _ = best(lambda: _fma_chains(x, n), rounds)
-    return 2 * 64 * n / w
+    n = 1_000_000
+    return (lambda: _fma_chains(x, n)), 2 * 64 * n  # (job, flops)
 
 
-def bandwidth(nbytes, rounds):
+def _triad_job(nbytes):
     m = max(int(nbytes / 24), 1024)
     a, b, c = np.zeros(m), np.ones(m), np.ones(m)
-    n = max(int(4e8 / (24 * m)), 1)
-    w, _ = best(lambda: _triad(a, b, c, 0.5, n), rounds)
-    return 24 * m * n / w
+    n = max(int(2e8 / (24 * m)), 1)
+    return (lambda: _triad(a, b, c, 0.5, n)), 24 * m * n  # (job, bytes)
 
 
-def kernel(n, lanes, steps, rounds):
-    """(ns per particle-lane-step median, best, model flops, bytes per pls, N′, working set)."""
+def _kernel_job(n, lanes, steps):
+    """(job, model dict) of B = ``lanes`` lanes for ``steps`` steps on the peers packing n."""
     S = system(n)
     sysm = System(S["R"], S["d"], S["L"], SPRING, "one-sided", skin=0.1)
     rng = np.random.default_rng(1)
     modes = 1e-6 * rng.normal(size=(lanes, S["n"] * 2))
     delta = np.sqrt((modes ** 2).sum(1))
     omega = np.full(lanes, 2 * np.pi / (steps * DT))
-    run = lambda: integrate_batch(sysm, modes, omega, delta, 1, steps, 2.5,  # noqa: E731
-                                  dt=np.full(lanes, DT))
-    w_best, w_med = best(run, rounds)
     nb = S["n"]
     every = energy_stride(steps, DT * 2.5)
     cpp, npp = sysm.nc0 / nb, len(sysm.ni) / nb
     flops = (cpp * CONTACT_FLOPS + npp * NEAR_FLOPS + PARTICLE_FLOPS
              + cpp * ENERGY_FLOPS / every)
     nbytes = cpp * CONTACT_BYTES + npp * NEAR_BYTES + PARTICLE_BYTES
-    per = 1e9 / (nb * lanes * steps)
-    return dict(n=n, nb=nb, ns=w_med * per, ns_best=w_best * per, flops=flops, bytes=nbytes,
-                cpp=cpp, npp=npp, every=every, ws=4 * nb * 2 * lanes * 8)
+    job = lambda: integrate_batch(sysm, modes, omega, delta, 1, steps, 2.5,  # noqa: E731
+                                  dt=np.full(lanes, DT))
+    return job, dict(n=n, nb=nb, pls=nb * lanes * steps, flops=flops, bytes=nbytes, cpp=cpp,
+                     npp=npp, ws=4 * nb * 2 * lanes * 8)
 
 
 @click.command(help=__doc__.splitlines()[0])
@@ -115,21 +107,32 @@ def kernel(n, lanes, steps, rounds):
 @click.option("--rounds", type=click.IntRange(1), default=7, show_default=True)
 def main(sizes, lanes, rounds):
     print(f"uptime: {os.popen('uptime').read().strip()}")
-    peak = peak_flops(rounds)
-    print(f"peak: 64 mul+add chains {peak / 1e9:.1f} GFLOP/s (best of {rounds})")
-    rows = [kernel(n, lanes, max(100, int(4e6 / 8 / (n * 0.95))), rounds) for n in sizes]
+    peak, flops = _peak_job()
+    kernels = [_kernel_job(n, lanes, max(100, int(4e6 / 8 / (0.95 * n)))) for n in sizes]
+    triads = [_triad_job(m["ws"]) for _, m in kernels]
+    jobs = [peak] + [k for k, _ in kernels] + [t for t, _ in triads]
+    for f in jobs:  # compile and warm up
+        f()
+    # the machine's speed drifts over seconds: every round times the peak loop, each kernel and
+    # each triad back to back, and the fraction of peak is taken per round (median over rounds)
+    w = np.array([[timed(f) for f in jobs] for _ in range(rounds)])
+    K = len(kernels)
+    gpeak = flops / w[:, 0]
+    print(f"peak: 64 mul+add chains {np.median(gpeak) / 1e9:.1f} GFLOP/s median, "
+          f"{gpeak.max() / 1e9:.1f} best, {rounds} interleaved rounds")
     print("\n| N (N′) | B | contacts, near pairs / particle | flops / pls | bytes / pls "
-          "| ns / pls (median, best) | GFLOP/s | of peak | GB/s | working set | triad GB/s "
-          "at that size |")
+          "| ns / pls (median) | GFLOP/s | of peak (median of rounds) | GB/s | working set "
+          "| triad GB/s at that size |")
     print("|---|---|---|---|---|---|---|---|---|---|---|")
-    for r in rows:
-        gf = r["flops"] / r["ns_best"]
-        gb = r["bytes"] / r["ns_best"]
-        bw = bandwidth(r["ws"], rounds)
-        print(f"| {r['n']} ({r['nb']}) | {lanes} | {r['cpp']:.2f}, {r['npp']:.2f} "
-              f"| {r['flops']:.0f} | {r['bytes']:.0f} | {r['ns']:.2f}, {r['ns_best']:.2f} "
-              f"| {gf:.1f} | {100 * gf * 1e9 / peak:.0f} % | {gb:.0f} "
-              f"| {r['ws'] / 1e6:.2f} MB | {bw / 1e9:.0f} |")
+    for a, (_, m) in enumerate(kernels):
+        ns = w[:, 1 + a] / m["pls"] * 1e9
+        gf = m["flops"] / ns
+        frac = np.median(gf * 1e9 / gpeak)
+        bw = triads[a][1] / w[:, 1 + K + a]
+        print(f"| {m['n']} ({m['nb']}) | {lanes} | {m['cpp']:.2f}, {m['npp']:.2f} "
+              f"| {m['flops']:.0f} | {m['bytes']:.0f} | {np.median(ns):.2f} "
+              f"| {np.median(gf):.1f} | {100 * frac:.0f} % | {m['bytes'] / np.median(ns):.0f} "
+              f"| {m['ws'] / 1e6:.2f} MB | {np.median(bw) / 1e9:.0f} |")
     print(f"uptime: {os.popen('uptime').read().strip()}")
 
 

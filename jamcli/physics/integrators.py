@@ -226,10 +226,11 @@ REFINE_MARGIN, REFINE_MIN, REFINE_MAX = 1.2, 1.25, 4.0
 def refine_factor(err, tol):
     """(…) factor ≥ REFINE_MIN by which the step of a run whose measured relative energy error
     ``err`` missed ``tol`` is divided (spp multiplied) for its rerun: the energy error of a
-    symplectic splitting scales as dt² or faster (Verlet dt², and the one-sided kinks
-    measured at N = 58 median dt^2.0, docs/benchmarks.md §1e), so (err/tol)^½ with a 20 %
-    margin, clipped to [REFINE_MIN, REFINE_MAX]; REFINE_MAX where err is NaN or inf. Jumping
-    straight there instead of halving the step saved ≈ 1/3 of the rerun cost of Fig. 2c."""
+    symplectic splitting scales as dt² or faster (Verlet dt²; runs with contact changes over
+    10³ periods at N = 58: median dt^2.0, range 0.8–3.4), so (err/tol)^½ with a 20 % margin,
+    clipped to [REFINE_MIN, REFINE_MAX]; REFINE_MAX where err is NaN or inf. One rerun
+    instead of up to REFINE halvings; on Fig. 2c at n = 10⁴ it integrates 3 % more steps than
+    halving did (the long runs' errors fall faster than dt², docs/benchmarks.md §1e)."""
     err = np.asarray(err, float)
     with np.errstate(invalid="ignore", divide="ignore"):
         f = REFINE_MARGIN * np.sqrt(err / tol)
