@@ -89,3 +89,25 @@ def test_one_trajectory_is_its_lane_of_a_batch(packings, name, law):
             assert np.array_equal(one[key][0], many[key][0], equal_nan=True), (key, delta)
         assert one["changed"][0] == (delta > 1e-6 and law == "one-sided")
         assert 0 < one["energy_error"][0] < 1e-2
+
+
+def test_lane_count_pads_only_where_the_remainder_runs_scalar():
+    # r = B mod 16 left-over lanes: whole fours vectorise, r mod 4 run scalar (nve.PAD)
+    padded = {B for B in range(1, 49) if nve.lane_count(B) != B}
+    assert padded == {B for B in range(1, 49) if B % 16 in (9, 10, 11, 13, 14, 15)}
+    assert all(nve.lane_count(B) % 16 == 0 for B in padded)
+
+
+def test_padding_lanes_do_not_change_results(packings, monkeypatch):
+    """10 and 13 trajectories give the same numbers padded to 16 lanes as unpadded."""
+    sysm, w, modes, _, wmax = system(packings, "spring", "one-sided", n=12, dphi=1e-2)
+    kw = dict(n_periods=3, spp=64, omega_max=wmax, energy_every=3)
+    for nb in (10, 13):
+        assert nve.lane_count(nb) == 16
+        padded = nve.integrate_batch(sysm, modes[-nb:], w[-nb:], 3e-2, **kw)
+        with monkeypatch.context() as m:
+            m.setattr(nve, "lane_count", lambda b: b)
+            bare = nve.integrate_batch(sysm, modes[-nb:], w[-nb:], 3e-2, **kw)
+        for key in ("A", "nc_mean", "t_change", "energy_error", "u", "v"):
+            assert np.array_equal(padded[key], bare[key], equal_nan=True), (nb, key)
+        assert padded["changed"].any()

@@ -67,20 +67,23 @@ from .integrators import (  # noqa: F401  (check_step, harmonic_*: re-exported f
     steps_per_period,
 )
 
-#: the lane loop is SIMD in blocks of PAD (LLVM vectorises it 4 × 4 wide); the r = B mod PAD
-#: lanes left over run scalar, ≈ 3.5× the cost of a vector lane, so a group is padded up to a
-#: multiple of PAD only when r > PAD_ABOVE (measured, N′ = 57 and 1834: unpadded is faster up
-#: to r = 12; results are the same bit for bit either way). Rechecked with the one-trajectory
-#: path (wall of r lanes / wall of 16, N′ = 57 / 1834): r = 1 0.21 / 0.12, 8 1.01 / 0.92,
-#: 12 0.85 / 0.86, 13 1.06 / 1.07, 15 1.41 / 1.35 (r = 10: 1.18 / 1.26, not monotone in r).
+#: the lane loop is SIMD in blocks of PAD (LLVM vectorises it 4 × 4 wide, then 4 wide); of the
+#: r = B mod PAD lanes left over, whole fours run as vectors and the last r mod 4 scalar, at
+#: ≈ 2× a vector lane's cost. Wall of r lanes / wall of 16 (5 interleaved rounds, N′ = 57 /
+#: 227 / 1834, 2026-12-15): r = 1 0.17 / 0.16 / 0.14, 4 0.56 / 0.53 / 0.51, 8 0.95 / 0.95 /
+#: 0.97, 9 1.06 / 1.05 / 1.07, 10 1.17 / 1.17 / 1.21, 11 1.28 / 1.28 / 1.33, 12 0.82 / 0.85 /
+#: 0.87, 13 1.04 / 1.02 / 1.08, 15 1.22 / 1.26 / 1.30. So a group is padded up to a multiple of
+#: PAD exactly when r > PAD_ABOVE and r is not a multiple of 4 (r = 9, 10, 11, 13, 14, 15);
+#: results are the same bit for bit either way (padding lanes repeat lane 0 and are dropped).
 PAD = 16
-PAD_ABOVE = 12
+PAD_ABOVE = 8
 
 
 def lane_count(nb):
     """Lanes the kernel runs for ``nb`` trajectories: nb, or nb rounded up to a multiple of
-    ``PAD`` when nb mod PAD > ``PAD_ABOVE`` (padding lanes repeat lane 0 and are dropped)."""
-    return nb + (-nb) % PAD if nb % PAD > PAD_ABOVE else nb
+    ``PAD`` when r = nb mod PAD > ``PAD_ABOVE`` and r mod 4 ≠ 0 (see ``PAD``)."""
+    r = nb % PAD
+    return nb + PAD - r if r > PAD_ABOVE and r % 4 else nb
 
 
 class LeftBasin(ValueError):
