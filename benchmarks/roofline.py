@@ -18,7 +18,9 @@ The kernel is ``integrate_batch`` (velocity Verlet, one-sided spring, fused ener
 Peak: a numba loop of 64 independent multiply-add chains over a register-resident array (no
 FMA contraction, as the kernels are compiled) gives the FP throughput as numba code reaches
 it; a triad a = b + s c over arrays of the kernel's working-set size gives the bandwidth of
-the cache level that holds it. Best of ``--rounds`` after a warm-up (peaks are best cases).
+the cache level that holds it. After a warm-up, ``--rounds`` interleaved rounds time the peak
+loop, every kernel and every triad back to back (the machine's speed drifts over seconds);
+the fraction of peak is taken per round against that round's peak, medians over rounds.
 
     python -m benchmarks.roofline                   # N = 60, 240, 1920, B = 32
 """

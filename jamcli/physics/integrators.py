@@ -239,10 +239,10 @@ def refine_factor(err, tol):
 
 def refined_steps(spp, err, tol):
     """(…) int64: the even spp of the rerun of runs at ``spp`` that missed ``tol`` with error
-    ``err`` (``refine_factor``; even like ``steps_per_period``, and always more steps)."""
+    ``err`` (``refine_factor``; even like ``steps_per_period``, and more steps: the factor is
+    ≥ REFINE_MIN > 1)."""
     spp = np.asarray(spp, np.int64)
-    new = 2 * np.ceil(0.5 * spp * refine_factor(err, tol)).astype(np.int64)
-    return np.maximum(new, spp + 2)
+    return 2 * np.ceil(0.5 * spp * refine_factor(err, tol)).astype(np.int64)
 
 
 @functools.lru_cache(maxsize=4096)
