@@ -52,6 +52,19 @@ def _terminate(signum, frame):
     raise Terminated()
 
 
+def _interrupt_in(exc):
+    """The KeyboardInterrupt (Ctrl-C, or ``Terminated``) in exc's chain of causes, or None:
+    a signal that lands while numba unpickles a compiled function's constants reaches us
+    wrapped in ``SystemError`` ("returned a result with an exception set")."""
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        if isinstance(exc, KeyboardInterrupt):
+            return exc
+        seen.add(id(exc))
+        exc = exc.__cause__ or exc.__context__
+    return None
+
+
 class JamcliGroup(click.Group):
     """The command group; maps jamcli's exceptions, environment errors, SIGINT and SIGTERM to
     exits (130 and 143, finished tasks kept for a resume)."""
@@ -63,11 +76,14 @@ class JamcliGroup(click.Group):
             return super().invoke(ctx)
         except JamcliError as exc:
             raise _Exit(exc.message, exc.exit_code) from None
-        except KeyboardInterrupt as exc:
-            what = "terminated" if isinstance(exc, Terminated) else "interrupted"
+        except (KeyboardInterrupt, SystemError) as exc:
+            intr = _interrupt_in(exc)
+            if intr is None:
+                raise
+            what = "terminated" if isinstance(intr, Terminated) else "interrupted"
             click.echo(f"{what}: finished tasks stay in OUT.partial/; rerun the same "
                        "command to resume", err=True)
-            ctx.exit(143 if isinstance(exc, Terminated) else 130)
+            ctx.exit(143 if isinstance(intr, Terminated) else 130)
         except OSError as exc:
             mapped = _os_error(exc)
             if mapped is None:

@@ -294,6 +294,38 @@ def test_permission_error_mid_run_is_one_line(tmp_path, monkeypatch):
     assert list(tmp_path.iterdir()) == []
 
 
+@pytest.mark.parametrize("signal_exc, code, word", [(KeyboardInterrupt, 130, "interrupted"),
+                                                     ("Terminated", 143, "terminated")])
+def test_interrupt_wrapped_by_numba_is_an_interrupt(tmp_path, monkeypatch, signal_exc, code,
+                                                    word):
+    """A signal landing while numba unpickles a compiled function's constants surfaces as
+    SystemError chained to the KeyboardInterrupt (seen in CI): still exit 130 / 143, one
+    line; a SystemError without an interrupt behind it is not swallowed."""
+    from jamcli import cli as jcli
+    from jamcli.physics import protocol
+
+    intr = jcli.Terminated if signal_exc == "Terminated" else signal_exc
+
+    def wrapped(*args, **kwargs):
+        try:
+            raise intr()
+        except KeyboardInterrupt as exc:
+            raise SystemError("returned a result with an exception set") from exc
+
+    monkeypatch.setattr(protocol, "newton_polish", wrapped)
+    r = cli("pack", "-q", "-o", tmp_path / "p.zarr")
+    assert r.exit_code == code and word in r.output, r.output
+    assert len(r.output.strip().splitlines()) == 1 and "Traceback" not in r.output
+    assert not (tmp_path / "p.zarr").exists()
+
+    def plain(*args, **kwargs):
+        raise SystemError("not an interrupt")
+
+    monkeypatch.setattr(protocol, "newton_polish", plain)
+    r = cli("pack", "-q", "-o", tmp_path / "q.zarr")
+    assert r.exit_code != 0 and isinstance(r.exception, SystemError)
+
+
 def _start(args, cwd):
     return subprocess.Popen(JAMCLI + list(map(str, args)), cwd=cwd, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, start_new_session=True)
