@@ -66,9 +66,15 @@ def test_fused_energy_matches_lane_energy(packings, name, law):
     for b in (0, B - 1):
         u1, v1 = np.ascontiguousarray(u[:, :, b:b + 1]), np.ascontiguousarray(v[:, :, b:b + 1])
         f1, e1 = np.empty_like(u1), np.zeros(1)
-        lane_forces_energy(sysm.tables, u1, f1, np.zeros(1), np.zeros(1), e1)
+        brk1, frm1 = np.zeros(1), np.zeros(1)
+        lane_forces_energy(sysm.tables, u1, f1, brk1, frm1, e1)
         add_kinetic(v1, e1)
         assert np.array_equal(f1[:, :, 0], f[:, :, b]) and e1[0] == fused[b]
+        assert brk1[0] == brk[b] and frm1[0] == frm[b]
+        # the force-only pass, whose contact loop keeps f_i in registers (``_contacts_one``)
+        f2, brk2, frm2 = np.empty_like(u1), np.zeros(1), np.zeros(1)
+        nve.lane_forces(sysm.tables, u1, f2, brk2, frm2)
+        assert np.array_equal(f2, f1) and brk2[0] == brk[b] and frm2[0] == frm[b]
 
 
 @pytest.mark.parametrize("law,name", [("one-sided", "spring"), ("one-sided", "hertz"),

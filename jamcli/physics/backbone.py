@@ -255,6 +255,9 @@ def _contacts(tab, u, f, brk, pe, energy, B):
     ``energy``); brk += contacts broken."""
     kernel, pot, ci, cj, cg = tab.kernel, tab.pot, tab.ci, tab.cj, tab.cg
     hertz = pot == HERTZ
+    if B == 1:
+        _contacts_one(tab, u, f, brk, pe, energy)
+        return
     for p in range(ci.shape[0]):
         i = ci[p]
         j = cj[p]
@@ -289,6 +292,57 @@ def _contacts(tab, u, f, brk, pe, energy, B):
                 brk[b] += nb
                 if energy:
                     pe[b] += e
+
+
+@njit(cache=True, inline="always")
+def _contacts_one(tab, u, f, brk, pe, energy):
+    """``_contacts`` of one trajectory (lane 0), with u_i and f_i of the pair's first disk held
+    in registers while consecutive contacts share it (f_j ≠ f_i: no self pairs); f_i gets the
+    same additions in the same order as through memory, so f is the same bit for bit."""
+    kernel, pot, ci, cj, cg = tab.kernel, tab.pot, tab.ci, tab.cj, tab.cg
+    hertz = pot == HERTZ
+    cur = -1
+    uix = uiy = fix = fiy = 0.0
+    nbs = brk[0]
+    es = pe[0]
+    for p in range(ci.shape[0]):
+        i = ci[p]
+        j = cj[p]
+        if i != cur:
+            if cur >= 0:
+                f[cur, 0, 0] = fix
+                f[cur, 1, 0] = fiy
+            cur = i
+            uix, uiy, fix, fiy = u[i, 0, 0], u[i, 1, 0], f[i, 0, 0], f[i, 1, 0]
+        x0, y0, r0, r02, ov0, c5, g0, s = _row(cg, p)
+        dux = u[j, 0, 0] - uix
+        duy = u[j, 1, 0] - uiy
+        rdu = x0 * dux + y0 * duy
+        du2 = dux * dux + duy * duy
+        if kernel == _K_SPRING1:
+            fx, fy, nb, e = _spring_body(dux, duy, rdu, du2, x0, y0, r0, r02, ov0, c5, g0,
+                                         1.0 / (s * s), energy)
+        elif kernel == _K_TWO:
+            fx, fy, e = _bond_body(dux, duy, rdu, du2, x0, y0, r0, r02, c5, g0,
+                                   0.5 * (c5 + g0), energy)
+            nb = 0.0
+        else:
+            fx, fy, nb, e = _generic_body(pot, hertz, dux, duy, rdu, du2, x0, y0, r0, r02, ov0,
+                                          g0, s, 1.0 / ov0, (ov0 / s) * np.sqrt(ov0 / s) / s,
+                                          energy)
+        fix += fx
+        fiy += fy
+        f[j, 0, 0] -= fx
+        f[j, 1, 0] -= fy
+        nbs += nb
+        if energy:
+            es += e
+    if cur >= 0:
+        f[cur, 0, 0] = fix
+        f[cur, 1, 0] = fiy
+    brk[0] = nbs
+    if energy:
+        pe[0] = es
 
 
 @njit(cache=True, inline="always")
