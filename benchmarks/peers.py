@@ -28,7 +28,11 @@ recomputed by jamcli.
 
 Timing: every measurement (jamcli MD × 1, jamcli MD × 32, each peer's MD, each code's FIRE) is
 run once untimed (compile, allocation, caches), then ``--rounds`` times in interleaved rounds
-A B C A B C …, so that load changes on a shared machine hit every code alike. Printed: the
+A B C C B A A B C …, so that load changes on a shared machine hit every code alike; the MD
+jobs and the FIRE jobs are interleaved among themselves, the order reversed every other round,
+so that every job follows each other one alike (a millisecond FIRE run right after a long
+vector MD run was measured 10 % slower than after a FIRE run: 3.7 against 3.4 ms at N = 60,
+whichever code ran the MD — the core's clock recovering from the vector code). Printed: the
 median and the spread (min–max over rounds, as a fraction of the median) of each, and the
 ratios of medians in the issue-11 table. A peer that cannot be imported or run is skipped with
 the reason printed.
@@ -300,7 +304,8 @@ def agreeing(codes, S, n):
 
 def interleaved(jobs, rounds):
     """jobs {key: f() → (wall, extra)}: one untimed call each, then ``rounds`` rounds calling
-    every job once in turn. Returns {key: (walls (rounds,), extra of the last call)}."""
+    every job once in turn, the order reversed every other round. Returns {key: (walls
+    (rounds,), extra of the last call)}."""
     out = {}
     for key, f in list(jobs.items()):
         try:
@@ -309,9 +314,10 @@ def interleaved(jobs, rounds):
             print(f"SKIP {key}: {type(exc).__name__}: {exc}")
             del jobs[key]
     walls = {k: [] for k in jobs}
-    for _ in range(rounds):
-        for key, f in jobs.items():
-            w, extra = f()
+    order = list(jobs)
+    for r in range(rounds):
+        for key in (order if r % 2 == 0 else order[::-1]):
+            w, extra = jobs[key]()
             walls[key].append(w)
             out[key] = extra
     return {k: (np.asarray(walls[k]), out[k]) for k in jobs}
@@ -340,9 +346,9 @@ def measure(n, classes, rounds):
             jobs[("MD", c.name, lanes)] = (lambda c=c, st=st, lanes=lanes:
                                            (c.md(st, lanes), None))
             work[("MD", c.name, lanes)] = S["n"] * st * lanes
-    for c in codes:
-        jobs[("FIRE", c.name, 1)] = lambda c=c: (lambda r: (r[0], r[1:]))(c.fire())
-    res = interleaved(jobs, rounds)
+    fire_jobs = {("FIRE", c.name, 1): (lambda c=c: (lambda r: (r[0], r[1:]))(c.fire()))
+                 for c in codes}
+    res = {**interleaved(jobs, rounds), **interleaved(fire_jobs, rounds)}
     for key, (w, extra) in res.items():
         what = (f"{work[key] / np.median(w):.3g} particle-steps/s" if key[0] == "MD" else
                 f"{extra[0]} steps, max|F| {maxforce(S, extra[1]):.1e}")

@@ -1,11 +1,12 @@
 """FIRE's force kernel and loop (issue 11) against independent truth.
 
 * ``table_energy_forces`` over the structure-of-arrays pair table equals the pre-issue-11 loop
-  over the (P, 4) neighbour list (``list_energy_forces`` below) bit for bit (same V, W,
-  contact count, forces) and the brute-force extended-precision reference (tests/reference.py)
-  to 1e-12, for every potential, with a pair exactly at contact (ov = 0), a box small enough
-  for a disk to meet two images of one neighbour, and an empty list; its forces are −∇V by
-  central differences of its own energy.
+  over the (P, 4) neighbour list (``list_energy_forces`` below) to a few ulp (same contact
+  count; it divides once per contact, ``force_terms``, where that loop divided four times) and
+  the brute-force extended-precision reference (tests/reference.py) to 1e-12, for every
+  potential, with a pair exactly at contact (ov = 0), a box small enough for a disk to meet
+  two images of one neighbour, and an empty list; its forces are −∇V by central differences
+  of its own energy; ``force_terms`` is ``pair_terms`` to a few ulp.
 * ``fire`` follows the textbook FIRE 2.0 loop (``textbook_fire`` below: v += dt F, Σv², ΣF²,
   mixing, drift, forces over the full list, one pass each) bit for bit: same positions, step
   count, V, W and max |F|, for every potential, all or only some particles mobile, with
@@ -26,7 +27,7 @@ from jamcli.physics.forces import (
 )
 from jamcli.physics.minimize import fire
 from jamcli.physics.neighbors import build_pairs
-from jamcli.physics.potentials import HERTZ, RLJ, SPRING, pair_terms
+from jamcli.physics.potentials import HERTZ, RLJ, SPRING, force_terms, pair_terms
 
 POTS = [pytest.param(SPRING, id="spring"), pytest.param(HERTZ, id="hertz"),
         pytest.param(RLJ, id="rlj")]
@@ -102,9 +103,10 @@ def with_touching_pair(pos, diam, L):
 
 @pytest.mark.parametrize("pot", POTS)
 @pytest.mark.parametrize("n, phi", [(40, 0.9), (6, 0.8), (40, 0.5)])
-def test_table_kernel_equals_list_kernel_bitwise(pot, n, phi):
-    """Same V, W, contact count and forces, bit for bit, as the pre-issue-11 loop (and as
-    ``energy_forces``); V, p and F agree with the brute-force reference to 1e-12."""
+def test_table_kernel_agrees_with_list_kernel(pot, n, phi):
+    """The same contacts as the pre-issue-11 loop, V, W and forces to a few ulp (one division
+    per contact instead of four: ``force_terms``), and bit for bit ``energy_forces``; V, p
+    and F agree with the brute-force reference to 1e-12."""
     for seed in range(3):
         pos, diam, L = random_disks(n, phi, seed)
         if n > 6:
@@ -113,8 +115,9 @@ def test_table_kernel_equals_list_kernel_bitwise(pot, n, phi):
             pos = relaxed(pos, diam, L, 1e-2)
         a = list_state(pos, diam, L, pot)
         b = table_state(pos, diam, L, pot)
-        assert a[:3] == b[:3]
-        assert np.array_equal(a[3], b[3])
+        assert a[2] == b[2]
+        assert abs(a[0] - b[0]) <= 1e-15 * a[0] and abs(a[1] - b[1]) <= 1e-15 * a[1]
+        np.testing.assert_allclose(b[3], a[3], rtol=0, atol=2e-15 * np.abs(a[3]).max())
         f = np.empty_like(pos)
         assert energy_forces(pos, L, diam, build_pairs(pos, diam, L, 0.3), pot, f) == b[:3]
         assert np.array_equal(f, b[3])
@@ -125,6 +128,26 @@ def test_table_kernel_equals_list_kernel_bitwise(pot, n, phi):
         assert abs(b[1] / (2 * L * L) - st["pressure"]) <= 1e-12 * st["pressure"]
         np.testing.assert_allclose(b[3], st["forces"], rtol=0,
                                    atol=1e-12 * np.abs(st["forces"]).max())
+
+
+@pytest.mark.parametrize("pot", POTS)
+def test_force_terms_are_pair_terms_to_a_few_ulp(pot):
+    """(V, V′/r) of ``force_terms`` (1/σ given, one division) against ``pair_terms`` over
+    overlaps from 1e-12 to 0.5 of σ_ij for both disk sizes, both exactly 0 at and past
+    contact."""
+    for s in (1.0, 1.2, 1.4):
+        for u in np.concatenate([np.geomspace(1e-12, 0.5, 400), [0.0, -1e-9, -0.3]]):
+            r = s * (1.0 - u)
+            v, dv, _ = pair_terms(pot, r, s)
+            fv, g = force_terms(pot, r, s, 1.0 / s)
+            if u <= 0.0:
+                assert fv == g == v == dv == 0.0
+                continue
+            # ≤ 1 ulp more in u = (s − r)/s, times the condition number of V and V′ in u
+            # (≈ 2 for spring and Hertz, 2 + 12u/(1 − u) for rlj)
+            tol = 1e-15 * (1.0 + (12.0 * u / (1.0 - u) if pot == RLJ else 0.0))
+            assert abs(fv - v) <= tol * v, (s, u)
+            assert abs(g - dv / r) <= tol * abs(dv / r), (s, u)
 
 
 def test_touching_pair_adds_nothing():
@@ -150,8 +173,8 @@ def test_empty_pair_table():
 
 
 def test_pair_table_columns():
-    """The table holds each list entry's particles, image shift · L, σ_ij and σ_ij², in list
-    order (entries past m are never read: a larger buffer works the same)."""
+    """The table holds each list entry's particles, image shift · L, σ_ij, σ_ij² and 1/σ_ij, in
+    list order (entries past m are never read: a larger buffer works the same)."""
     pos, diam, L = random_disks(60, 0.85, 7)
     pairs = build_pairs(pos, diam, L, 0.3)
     table = table_buffers(pairs.shape[0] + 5)
@@ -159,7 +182,7 @@ def test_pair_table_columns():
     s = 0.5 * (diam[pairs[:, 0]] + diam[pairs[:, 1]])
     assert m == pairs.shape[0] > 0
     for col, want in zip(table, (pairs[:, 0], pairs[:, 1], pairs[:, 2] * L, pairs[:, 3] * L, s,
-                                 s * s)):
+                                 s * s, 1.0 / s), strict=True):
         assert np.array_equal(col[:m], want)
 
 

@@ -8,7 +8,7 @@ import numpy as np
 from numba import njit
 
 from .neighbors import pair_vector
-from .potentials import HERTZ, SPRING, pair_terms
+from .potentials import HERTZ, SPRING, force_terms
 
 
 @njit(cache=True, inline="always")
@@ -66,16 +66,18 @@ def pressure(w, L):
 @njit(cache=True)
 def table_buffers(cap):
     """Preallocated pair table (``pair_table``) of at most ``cap`` entries: (ii, jj) uint32
-    (unsigned: no negative-index wraparound in the force loop), (shx, shy, s, s2) float64."""
+    (unsigned: no negative-index wraparound in the force loop), (shx, shy, s, s2, inv_s)
+    float64."""
     return (np.empty(cap, np.uint32), np.empty(cap, np.uint32), np.empty(cap), np.empty(cap),
-            np.empty(cap), np.empty(cap))
+            np.empty(cap), np.empty(cap), np.empty(cap))
 
 
 @njit(cache=True)
-def pair_table(L, diam, pairs, ii, jj, shx, shy, s, s2):
+def pair_table(L, diam, pairs, ii, jj, shx, shy, s, s2, inv_s):
     """Fill the structure-of-arrays table of ``pairs`` (P, 4) from ``build_pairs``, in list
-    order: particles ii, jj, image shift (shx, shy) = (sx, sy)·L [σ], s = σ_ij, s2 = σ_ij²
-    (the values ``pair_geometry`` derives for every entry at every call). Returns P."""
+    order: particles ii, jj, image shift (shx, shy) = (sx, sy)·L [σ], s = σ_ij, s2 = σ_ij²,
+    inv_s = 1/σ_ij (the values ``pair_geometry`` derives for every entry at every call).
+    Returns P."""
     for p in range(pairs.shape[0]):
         i = pairs[p, 0]
         j = pairs[p, 1]
@@ -86,26 +88,27 @@ def pair_table(L, diam, pairs, ii, jj, shx, shy, s, s2):
         sp = 0.5 * (diam[i] + diam[j])
         s[p] = sp
         s2[p] = sp * sp
+        inv_s[p] = 1.0 / sp
     return pairs.shape[0]
 
 
 @njit(cache=True)
-def table_energy_forces(pos, m, ii, jj, shx, shy, s, s2, pot, forces):
-    """V [ε], W = −Σ r V′(r) [ε], contacts (image pairs with r < σ_ij) and ``forces`` (N, 2)
-    overwritten with F_i = −∂V/∂x_i [ε/σ], over the first m entries of a pair table
-    (``pair_table``). σ_ij and the image shift are read, not re-derived, and the indices are
-    unsigned (no wraparound): 5/6 of the time of the (P, 4) loop at N = 1920. The loop is
-    compiled once per potential (a constant ``pot`` folds ``pair_terms``' branches: 25%
-    faster at N = 1920)."""
+def table_energy_forces(pos, m, ii, jj, shx, shy, s, s2, inv_s, pot, forces):
+    """V [ε], W = −Σ r V′(r) = −Σ g r² [ε], contacts (image pairs with r < σ_ij) and
+    ``forces`` (N, 2) overwritten with F_i = −∂V/∂x_i [ε/σ], over the first m entries of a pair
+    table (``pair_table``). σ_ij, 1/σ_ij and the image shift are read, not re-derived, the
+    indices are unsigned (no wraparound), and a contact costs one √ and one division
+    (``potentials.force_terms``). The loop is compiled once per potential (a constant ``pot``
+    folds the branches: 25% faster at N = 1920)."""
     if pot == SPRING:
-        return _table_energy_forces(pos, m, ii, jj, shx, shy, s, s2, SPRING, forces)
+        return _table_energy_forces(pos, m, ii, jj, shx, shy, s, s2, inv_s, SPRING, forces)
     if pot == HERTZ:
-        return _table_energy_forces(pos, m, ii, jj, shx, shy, s, s2, HERTZ, forces)
-    return _table_energy_forces(pos, m, ii, jj, shx, shy, s, s2, pot, forces)
+        return _table_energy_forces(pos, m, ii, jj, shx, shy, s, s2, inv_s, HERTZ, forces)
+    return _table_energy_forces(pos, m, ii, jj, shx, shy, s, s2, inv_s, pot, forces)
 
 
 @njit(cache=True, inline="always")
-def _table_energy_forces(pos, m, ii, jj, shx, shy, s, s2, pot, forces):
+def _table_energy_forces(pos, m, ii, jj, shx, shy, s, s2, inv_s, pot, forces):
     forces[:] = 0.0
     e = 0.0
     w = 0.0
@@ -118,13 +121,12 @@ def _table_energy_forces(pos, m, ii, jj, shx, shy, s, s2, pot, forces):
         r2 = dx * dx + dy * dy
         if r2 >= s2[p]:
             continue
-        r = np.sqrt(r2)
-        v, dv, _ = pair_terms(pot, r, s[p])
+        v, g = force_terms(pot, np.sqrt(r2), s[p], inv_s[p])
         e += v
-        w -= dv * r
+        w -= g * r2
         nc += 1
-        fx = dv * dx / r
-        fy = dv * dy / r
+        fx = g * dx
+        fy = g * dy
         forces[i, 0] += fx
         forces[i, 1] += fy
         forces[j, 0] -= fx

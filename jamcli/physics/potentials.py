@@ -58,6 +58,26 @@ def pair_terms(pot, r, s):
 
 
 @njit(cache=True, inline="always")
+def force_terms(pot, r, s, inv_s):
+    """(V [ε], g = V′(r)/r [ε/σ²]) of ``pot`` at distance r, contact distance s, for the force
+    g·r_ij on a pair: ``pair_terms`` with 1/s given (inv_s, stored per pair) and one division,
+    by r, so the minimiser's force loop pays one division and one √ per contact instead of
+    four divisions (the rounding differs from ``pair_terms``' by a few ulp; rlj divides once
+    for 1/r). Zero for r ≥ s."""
+    u = (s - r) * inv_s
+    if u <= 0.0:
+        return 0.0, 0.0
+    if pot == SPRING:
+        return 0.5 * u * u, -u * inv_s / r
+    elif pot == HERTZ:
+        su = np.sqrt(u)
+        return 0.4 * u * u * su, -u * su * inv_s / r
+    ir = 1.0 / r
+    q = np.expm1(-6.0 * np.log1p(-u))
+    return q * q, -12.0 * (1.0 + q) * q * ir * ir
+
+
+@njit(cache=True, inline="always")
 def spring_remainder(dr, ov, is2):
     """Spring ``taylor_remainder`` from per-contact ov = s − r⁰ and is2 = 1/s²: ½ dr² is2 in
     contact, −V⁰ − V′⁰ dr = ov is2 (dr − ov/2) broken (a select: the lane loop has no branch)."""
