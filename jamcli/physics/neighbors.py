@@ -17,16 +17,11 @@ from numba import njit
 
 
 @njit(cache=True)
-def _push(buf, n, i, j, sx, sy):
-    if n == buf.shape[0]:
-        new = np.empty((2 * buf.shape[0], 4), dtype=np.int64)
-        new[:n] = buf[:n]
-        buf = new
-    buf[n, 0] = i
-    buf[n, 1] = j
-    buf[n, 2] = sx
-    buf[n, 3] = sy
-    return buf
+def _grown(buf):
+    """``buf`` (P, 4) copied into one of twice the rows (the pair buffer is full)."""
+    new = np.empty((2 * buf.shape[0], 4), dtype=np.int64)
+    new[:buf.shape[0]] = buf
+    return new
 
 
 @njit(cache=True)
@@ -81,9 +76,12 @@ def build_pairs(pos, diam, L, skin):
                             dy += sy * L
                             c = 0.5 * (diam[i] + diam[j]) + skin
                             if dx * dx + dy * dy < c * c:
-                                buf = _push(buf, cnt, i, j,
-                                            np.int64(sx) - img[j, 0] + img[i, 0],
-                                            np.int64(sy) - img[j, 1] + img[i, 1])
+                                if cnt == buf.shape[0]:  # rare: the array is rebound only
+                                    buf = _grown(buf)    # here (an update per entry costs 5×)
+                                buf[cnt, 0] = i
+                                buf[cnt, 1] = j
+                                buf[cnt, 2] = np.int64(sx) - img[j, 0] + img[i, 0]
+                                buf[cnt, 3] = np.int64(sy) - img[j, 1] + img[i, 1]
                                 cnt += 1
                             j = nxt[j]
                         i = nxt[i]
@@ -103,7 +101,12 @@ def build_pairs(pos, diam, L, skin):
                         dx = pos[j, 0] - pos[i, 0] + sx * L
                         dy = pos[j, 1] - pos[i, 1] + sy * L
                         if dx * dx + dy * dy < c * c:
-                            buf = _push(buf, cnt, i, j, sx, sy)
+                            if cnt == buf.shape[0]:
+                                buf = _grown(buf)
+                            buf[cnt, 0] = i
+                            buf[cnt, 1] = j
+                            buf[cnt, 2] = sx
+                            buf[cnt, 3] = sy
                             cnt += 1
     return buf[:cnt].copy()
 
