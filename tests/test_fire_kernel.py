@@ -25,7 +25,7 @@ from jamcli.physics.forces import (
     table_buffers,
     table_energy_forces,
 )
-from jamcli.physics.minimize import fire
+from jamcli.physics.minimize import _ALPHA_FLUSH, _decayed, fire
 from jamcli.physics.neighbors import build_pairs
 from jamcli.physics.potentials import HERTZ, RLJ, SPRING, force_terms, pair_terms
 
@@ -319,3 +319,20 @@ def test_fire_follows_textbook_loop_bitwise(pot, case):
     assert rb[1] > 50 and np.any(a != pos)
     if case == "some":
         assert np.array_equal(b[~mobile], pos[~mobile])
+
+
+def test_mixing_weight_is_never_subnormal():
+    """α = 0.25·0.99ⁿ over a long run of positive power goes to exactly 0 without passing
+    through the subnormal range (where every mixing product costs a microcode assist: a
+    1.1-million-step pack FIRE ran 4× slower per step); while α is normal it decays as before,
+    and the term it stops adding, α|v|F̂, is ≥ 1e184 below |v|."""
+    alpha, seen = 0.25, []
+    for _ in range(100_000):
+        seen.append(alpha)
+        alpha = _decayed(alpha)
+    seen = np.array(seen)
+    assert seen[-1] == 0.0
+    assert np.all((seen == 0.0) | (seen >= np.finfo(float).tiny))
+    normal = seen[seen > _ALPHA_FLUSH]
+    np.testing.assert_array_equal(normal[1:], normal[:-1] * 0.99)
+    assert 0.0 < normal[-1] * 0.99 <= _ALPHA_FLUSH <= 1e-184

@@ -34,6 +34,11 @@ _F_INC = 1.1
 _F_DEC = 0.5
 _ALPHA0 = 0.25
 _F_ALPHA = 0.99
+#: α below this is 0: after ~46 000 steps of positive power α = 0.25·0.99ⁿ nears the subnormal
+#: range, where the mixing products α|v|F̂ cost a microcode assist each (a 1.1-million-step
+#: FIRE run of pack, N = 1920, took 134 µs per step instead of 34); the term is then ≥ 10¹⁸⁴
+#: times below the velocities it is added to, so the trajectory is the same
+_ALPHA_FLUSH = 1e-200
 
 CONVERGED, ZERO_ENERGY, MAX_STEPS = 0, 1, 2
 
@@ -96,7 +101,7 @@ def fire(pos, L, diam, pot, mobile, ftol, etol, max_steps, dt_max, skin, frel=0.
             npos += 1
             if npos > _N_DELAY:
                 dt = min(dt * _F_INC, dt_max)
-                alpha *= _F_ALPHA
+                alpha = _decayed(alpha)
             v, vn = vn, v  # _scan's velocities, made with this dt
         else:
             npos = 0
@@ -123,6 +128,13 @@ def fire(pos, L, diam, pot, mobile, ftol, etol, max_steps, dt_max, skin, frel=0.
         e, w, _ = table_energy_forces(pos, m, *table, pot, f)
         fm, pw, ff, vv = _scan(f, v, vn, idx, _grown(dt, dt_max, npos))
     return MAX_STEPS, max_steps, e, w, fm
+
+
+@njit(cache=True, inline="always")
+def _decayed(alpha):
+    """FIRE's mixing weight after one more step of positive power: α·f_α, or exactly 0 once
+    α ≤ ``_ALPHA_FLUSH`` (never subnormal)."""
+    return alpha * _F_ALPHA if alpha > _ALPHA_FLUSH else 0.0
 
 
 @njit(cache=True, inline="always")
