@@ -253,11 +253,11 @@ def _near_body(kernel, pot, dux, duy, rdu, du2, x0, y0, r02, is2, s, energy):
 def _contacts(tab, u, f, brk, pe, energy, B):
     """f += F − F⁰ of the contacts of R⁰ in lanes 0 … B − 1 (and pe += their V_sim if
     ``energy``); brk += contacts broken."""
-    kernel, pot, ci, cj, cg = tab.kernel, tab.pot, tab.ci, tab.cj, tab.cg
-    hertz = pot == HERTZ
     if B == 1:
         _contacts_one(tab, u, f, brk, pe, energy)
         return
+    kernel, pot, ci, cj, cg = tab.kernel, tab.pot, tab.ci, tab.cj, tab.cg
+    hertz = pot == HERTZ
     for p in range(ci.shape[0]):
         i = ci[p]
         j = cj[p]

@@ -24,6 +24,17 @@ def _grown(buf):
     return new
 
 
+@njit(cache=True, inline="always")
+def _put(buf, n, i, j, sx, sy):
+    """Row n of the pair buffer = (i, j, sx, sy). It returns nothing: the caller rebinds the
+    buffer only when it grows (``_grown``), since handing the array back on every entry made
+    numba count references per pair, 3/4 of a build."""
+    buf[n, 0] = i
+    buf[n, 1] = j
+    buf[n, 2] = sx
+    buf[n, 3] = sy
+
+
 @njit(cache=True)
 def build_pairs(pos, diam, L, skin):
     """(P, 4) int64 array of (i, j, sx, sy) for all image pairs with |r_ij| < σ_ij + skin.
@@ -76,12 +87,10 @@ def build_pairs(pos, diam, L, skin):
                             dy += sy * L
                             c = 0.5 * (diam[i] + diam[j]) + skin
                             if dx * dx + dy * dy < c * c:
-                                if cnt == buf.shape[0]:  # rare: the array is rebound only
-                                    buf = _grown(buf)    # here (an update per entry costs 5×)
-                                buf[cnt, 0] = i
-                                buf[cnt, 1] = j
-                                buf[cnt, 2] = np.int64(sx) - img[j, 0] + img[i, 0]
-                                buf[cnt, 3] = np.int64(sy) - img[j, 1] + img[i, 1]
+                                if cnt == buf.shape[0]:
+                                    buf = _grown(buf)
+                                _put(buf, cnt, i, j, np.int64(sx) - img[j, 0] + img[i, 0],
+                                     np.int64(sy) - img[j, 1] + img[i, 1])
                                 cnt += 1
                             j = nxt[j]
                         i = nxt[i]
@@ -103,10 +112,7 @@ def build_pairs(pos, diam, L, skin):
                         if dx * dx + dy * dy < c * c:
                             if cnt == buf.shape[0]:
                                 buf = _grown(buf)
-                            buf[cnt, 0] = i
-                            buf[cnt, 1] = j
-                            buf[cnt, 2] = sx
-                            buf[cnt, 3] = sy
+                            _put(buf, cnt, i, j, sx, sy)
                             cnt += 1
     return buf[:cnt].copy()
 
