@@ -2,15 +2,16 @@
 
 Read: every frame (or a chosen one) — ``configuration.box`` [Lx, Ly, Lz, xy, xz, yz] (HOOMD's
 box is periodic and centred on 0, so the origin is (−Lx/2, −Ly/2)), ``particles.position``,
-``particles.diameter`` (or per-type diameters given by the caller when the file has none),
+``particles.diameter`` (absent chunks take the schema's defaults: position 0, diameter 1;
+per-type diameters given by the caller replace them),
 ``particles.typeid``, and per-particle vectors logged as ``log/particles/NAME`` (N, 2 or 3).
 HOOMD stores positions and diameters as float32; files jamcli writes also carry float64
 copies (``log/jamcli/position``, ``log/jamcli/diameter``, ``log/jamcli/box``), used when they
 agree with the float32 data, so a jamcli round trip is exact. Lengths are HOOMD's (unitless).
 
 Refused (one line each): a file gsd cannot open (not GSD, truncated, damaged), a tilted box,
-z that differ (3D data) or a 3D box holding them, a side ≤ 0, NaN/inf, a particle count the
-file is too small to hold, no diameters, two particles at one position.
+z that differ (3D data), a side ≤ 0, NaN/inf, a particle count the file is too small to
+hold, a type without a given diameter, two particles at one position.
 """
 
 import os
@@ -41,7 +42,7 @@ def _gsd(path):
     return gsd.hoomd
 
 
-def _frame(path, f, i, has_d, type_diameters):
+def _frame(path, f, i, type_diameters):
     where = f"frame {i}"
     b = np.asarray(f.configuration.box, dtype=np.float64)
     if b[3:].any():
@@ -57,7 +58,7 @@ def _frame(path, f, i, has_d, type_diameters):
     if names and all(t.lstrip("-").isdigit() for t in names) and types.size and \
             types.max() < len(names):  # jamcli writes type ids as the names
         types = np.array([int(t) for t in names], dtype=np.int64)[types]
-    d = np.asarray(f.particles.diameter, dtype=np.float64) if has_d else None
+    d = np.asarray(f.particles.diameter, dtype=np.float64)  # the schema's default: 1
     log = f.log or {}
     vectors = {k.split("/", 1)[1]: vector2(path, k, v, n) for k, v in log.items()
                if k.startswith("particles/") and np.ndim(v) == 2}
@@ -67,11 +68,11 @@ def _frame(path, f, i, has_d, type_diameters):
     if all(e is not None for e in ex):
         ex = [np.asarray(e, dtype=np.float64) for e in ex]
         if ex[0].shape == (n, 2) and ex[1].shape == (n,) and ex[2].shape == (4,) and \
-                np.allclose(_hoomd_xy(ex[0], ex[2][2:], ex[2][:2]), x, rtol=0,
-                            atol=1e-5 * max(b[:2])) and \
-                np.allclose(ex[1], d if d is not None else ex[1], rtol=1e-6):
+                np.allclose(ex[2][:2], b[:2], rtol=1e-6, atol=0) and \
+                _near(_hoomd_xy(ex[0], ex[2][:2]), x, ex[2][:2]) and \
+                np.allclose(ex[1], d, rtol=1e-6, atol=0):
             x, d, box, origin = ex[0], ex[1], tuple(ex[2][:2]), tuple(ex[2][2:])
-    if d is None:
+    if type_diameters:
         d = diameters_of_types(path, types, type_diameters)
     fr = Frame(np.ascontiguousarray(x), d, tuple(map(float, box)),
                tuple(map(float, origin)), vectors, types, int(f.configuration.step))
@@ -79,9 +80,19 @@ def _frame(path, f, i, has_d, type_diameters):
     return fr
 
 
-def _hoomd_xy(x, origin, box):
-    """Positions in HOOMD's box [−L/2, L/2) centred on 0."""
-    return wrapped(x, origin, box) - np.asarray(box, dtype=np.float64) / 2
+def _hoomd_xy(x, box):
+    """Positions wrapped into HOOMD's box [−L/2, L/2) centred on 0 (the same points, up to
+    periodic images)."""
+    half = np.asarray(box, dtype=np.float64) / 2
+    return wrapped(x, -half, box) - half
+
+
+def _near(a, b, box):
+    """Whether positions ``a`` and ``b`` agree to float32 precision, up to periodic images."""
+    L = np.asarray(box, dtype=np.float64)
+    d = a - b
+    d -= L * np.round(d / L)
+    return bool((np.abs(d) <= 1e-6 * (L + np.abs(a))).all())
 
 
 def read(path, frame=None, type_diameters=None):
@@ -99,10 +110,7 @@ def read(path, frame=None, type_diameters=None):
                 n = int(traj.file.read_chunk(i, "particles/N")[0]) if traj.file.chunk_exists(
                     i, "particles/N") else int(traj.file.read_chunk(0, "particles/N")[0])
                 check_count(path, n, size, 12, "particles")
-                if not any(traj.file.chunk_exists(j, "particles/position") for j in (i, 0)):
-                    fail(path, f"has no particles/position in frame {i}")
-                has_d = any(traj.file.chunk_exists(j, "particles/diameter") for j in (i, 0))
-                frames.append(_frame(path, traj[i], i, has_d, type_diameters))
+                frames.append(_frame(path, traj[i], i, type_diameters))
     except (OSError, RuntimeError, ValueError, KeyError) as exc:
         if type(exc).__name__ == "UsageError":
             raise
@@ -127,7 +135,7 @@ def write(path, rec):
             f.particles.N = fr.n
             f.particles.types = [str(t) for t in range(lo, int(types.max()) + 1)]
             f.particles.typeid = (types - lo).astype(np.uint32)
-            x32 = _hoomd_xy(fr.positions, fr.origin, fr.box).astype(np.float32)
+            x32 = _hoomd_xy(fr.positions, fr.box).astype(np.float32)
             half = np.array([Lx, Ly], dtype=np.float32) / 2
             x32 = np.where(x32 >= half, x32 - 2 * half, x32)  # rounding up onto +L/2
             f.particles.position = np.column_stack([x32, np.zeros(fr.n, np.float32)])

@@ -71,7 +71,8 @@ def read(path, atom_style=None, type_diameters=None):
     text, digest = read_text(path)
     lines = text.splitlines()
     head, tilt, i = _header(path, lines)
-    for k, what in (("atoms", "an 'N atoms' line"), ("x", "'xlo xhi'"), ("y", "'ylo yhi'")):
+    for k, what in (("atoms", "'N atoms' line"), ("x", "'xlo xhi' line"),
+                    ("y", "'ylo yhi' line")):
         if k not in head:
             fail(path, f"has no {what} in its header", "is it a LAMMPS data file?")
     if tilt is not None and any(tilt):
