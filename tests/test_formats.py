@@ -493,3 +493,19 @@ def test_write_refusals(tmp_path):
     with pytest.raises(UsageError, match="one packing"):
         F.write(tmp_path / "r.data", Packings([a, b]))
     assert not (tmp_path / "r.npz").exists() and not (tmp_path / "r.data").exists()
+
+
+def test_example_files_hold_one_packing():
+    ex = Path(__file__).parent.parent / "examples" / "packings"
+    ref = F.read(DATA / "lammps_sphere.data").frames[0]
+    names = sorted(p.name for p in ex.glob("bidisperse16.*"))
+    assert [Path(n).suffix for n in names] == [".csv", ".data", ".dump", ".gsd", ".npz", ".xyz"]
+    for n in names:
+        rec = F.read(ex / n, **({"box": ref.box} if n.endswith(".csv") else {}))
+        fr = rec.frames[0]
+        assert len(rec.frames) == 1 and fr.n == 16, n
+        assert same(fr.positions, ref.positions) and same(fr.diameters, ref.diameters), n
+        assert same(fr.box, ref.box) and np.array_equal(fr.types, ref.types), n
+        if not n.endswith(".data"):
+            v = fr.vectors["mode_1"]
+            assert abs(np.linalg.norm(v) - 1) < 1e-12, n
