@@ -488,11 +488,11 @@ def test_hostile_file_refused_in_one_line(tmp_path, name):
 def test_write_refusals(tmp_path):
     a = Frame(np.zeros((1, 2)), np.ones(1), (1.0, 1.0))
     b = Frame(np.zeros((2, 2)) + [[0, 0], [0.5, 0]], np.ones(2), (1.0, 1.0))
-    with pytest.raises(UsageError, match="rectangular"):
+    with pytest.raises(UsageError, match=f"^{tmp_path / 'r.npz'}: .*rectangular"):
         F.write(tmp_path / "r.npz", Packings([a, b]))
-    with pytest.raises(UsageError, match="one packing"):
+    with pytest.raises(UsageError, match=f"^{tmp_path / 'r.data'}: .*one packing"):
         F.write(tmp_path / "r.data", Packings([a, b]))
-    assert not (tmp_path / "r.npz").exists() and not (tmp_path / "r.data").exists()
+    assert not list(tmp_path.iterdir())  # nothing written, no temporary left
 
 
 def test_example_files_hold_one_packing():

@@ -7,8 +7,10 @@ writes one. The format is named or taken from the file name's extension (:data:`
 docstring says what it reads, in which units, and what it refuses.
 """
 
+import os
 from pathlib import Path
 
+from ..errors import UsageError
 from . import extxyz, gsd, lammps_data, lammps_dump, table
 from .common import Frame, Packings, ensemble, fail, frames_from_arrays, in_sigma
 
@@ -51,7 +53,18 @@ def read(path, format=None, **options):
 
 
 def write(path, rec, format=None, **options):
-    """Write ``rec`` (a :class:`Packings`) to ``path`` in the format named or implied."""
+    """Write ``rec`` (a :class:`Packings`) to ``path`` in the format named or implied: into a
+    hidden sibling first, renamed onto ``path`` only when complete (a failed write leaves
+    nothing; replacing an existing file is the caller's decision)."""
+    path = Path(path)
+    fmt = format_of(path, format)
     if not rec.frames:
         fail(path, "no packing to write")
-    FORMATS[format_of(path, format)][1](path, rec, **options)
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}{path.suffix}")
+    try:
+        FORMATS[fmt][1](tmp, rec, **options)
+        os.replace(tmp, path)
+    except UsageError as exc:  # name the file the caller asked for
+        raise UsageError(exc.message.replace(str(tmp), str(path))) from None
+    finally:
+        tmp.unlink(missing_ok=True)

@@ -15,7 +15,9 @@ missing or unknown coordinate / diameter columns, rows of the wrong length, dupl
 two atoms at one position, other ITEMs out of place.
 
 Write: ``ITEM: ATOMS id type x y z diameter`` (or ``xs ys zs`` with ``scaled``), vectors as
-``NAME[1] NAME[2] NAME[3]`` (z = 0, so OVITO reads a 3-vector), every float as ``repr``.
+``NAME[1] NAME[2] NAME[3]`` (z = 0), every float as ``repr``. OVITO (3.17) reads those as three
+scalar properties; to draw a mode as arrows map them to one vector property in its column
+mapping, or export extended XYZ or GSD, whose vectors OVITO reads as 3-vectors.
 """
 
 import os

@@ -71,7 +71,7 @@ def read_csv(path, box=None, origin=(0.0, 0.0), frame=None):
     if not lines:
         fail(path, "holds no table", "a header row x,y,diameter and one row per particle")
     rows = list(csv.reader(io.StringIO("\n".join(lines))))
-    head = [h.strip().lower() for h in rows[0]]
+    head = [h.strip().lstrip("\ufeff").lower() for h in rows[0]]
     if len(set(head)) != len(head):
         fail(path, f"has repeated column names in its header {','.join(head)}")
     for c in ("x", "y"):
