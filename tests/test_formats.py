@@ -116,6 +116,28 @@ def test_in_sigma_and_ensemble():
 
 # ----------------------------------------------------------------------- the real gsd library
 
+def test_frames_from_store_arrays_and_unwrapped_dump(tmp_path):
+    rng = np.random.default_rng(6)
+    x, d = rng.random((2, 5, 2)) * 3.0, rng.random((2, 5)) + 1
+    mode = rng.standard_normal((2, 5, 2))
+    for box in (np.array([3.0, 3.0]), np.array([[3.0, 2.0], [3.0, 2.5]])):
+        frames = F.frames_from_arrays(x, d, box, vectors={"mode_1": mode}, types=np.ones(5, int))
+        F.write(tmp_path / "s.gsd", Packings(frames))
+        back = F.read(tmp_path / "s.gsd")
+        for m, fr in enumerate(back.frames):
+            assert same(fr.positions, x[m]) and same(fr.diameters, d[m])
+            assert same(fr.box, box[m] if box.ndim == 2 else [box[m]] * 2)
+            assert same(fr.vectors["mode_1"], mode[m])
+    # unwrapped coordinates (xu yu) are read as written; in_sigma wraps them into the box
+    (tmp_path / "u.dump").write_text(
+        "ITEM: TIMESTEP\n5\nITEM: NUMBER OF ATOMS\n2\nITEM: BOX BOUNDS pp pp pp\n"
+        "0 2\n0 4\n-0.5 0.5\nITEM: ATOMS id xu yu radius\n2 -1.5 9.0 0.5\n1 0.25 0.5 0.7\n")
+    rec = F.read(tmp_path / "u.dump")
+    assert same(rec.frames[0].positions, [[0.25, 0.5], [-1.5, 9.0]]) and rec.frames[0].step == 5
+    s = in_sigma(rec).frames[0]
+    assert same(s.positions, [[0.25, 0.5], [0.5, 1.0]]) and same(s.diameters, [1.4, 1.0])
+
+
 def test_gsd_written_by_gsd_reads_back(tmp_path):
     import gsd.hoomd
 
@@ -353,6 +375,16 @@ def _gsd(path, box=(4.0, 4.0, 0, 0, 0, 0), pos=None, dims=2, diameter=True):
         t.append(f)
 
 
+def _huge_gsd(path):
+    import gsd.hoomd
+
+    f = gsd.hoomd.Frame()  # 10⁹ particles, no position chunk (the default would be 12 GB)
+    f.configuration.box = [4.0, 4.0, 0, 0, 0, 0]
+    f.particles.N = 10**9
+    with gsd.hoomd.open(path, "w") as t:
+        t.append(f)
+
+
 def _truncated_gsd(path):
     _gsd(path)
     data = Path(path).read_bytes()
@@ -427,6 +459,7 @@ HOSTILE = {
     "gsd type without diameter": ("f.gsd", lambda p: _gsd(p, diameter=False),
                                   {"type_diameters": {1: 1.0}}, "type(s) 0"),
     "gsd truncated": ("f.gsd", _truncated_gsd, {}, "cannot be read as GSD"),
+    "gsd huge count": ("f.gsd", _huge_gsd, {}, "declares 1000000000 particles"),
     "gsd not gsd": ("f.gsd", "just text\n", {}, "cannot be read as GSD"),
     "xyz open y": ("f.xyz", sub(XYZ, 'pbc="T T F"', 'pbc="T F F"'), {}, "open boundaries"),
     "xyz tilted": ("f.xyz", sub(XYZ, "4 0 0 0 4 0", "4 0 0 1 4 0"), {}, "tilted"),
