@@ -157,7 +157,9 @@ def test_gsd_written_by_gsd_reads_back(tmp_path):
             pos[:, :2] = (rng.random((12, 2)) - 0.5) * [6.0, 4.0]
             f.particles.position = pos
             f.particles.diameter = np.where(np.arange(12) % 2, 1.4, 1.0).astype(np.float32)
-            f.log = {"particles/mode": rng.standard_normal((12, 3)) * [1, 1, 0]}
+            f.log = {"particles/mode": rng.standard_normal((12, 3)) * [1, 1, 0],
+                     "particles/torque": np.ones((12, 3)),  # along z in 2D: left out
+                     "particles/virial": np.ones((12, 6))}
             t.append(f)
             want.append(f)
     rec = F.read(p)
@@ -169,6 +171,7 @@ def test_gsd_written_by_gsd_reads_back(tmp_path):
         assert fr.step == f.configuration.step
         assert np.array_equal(fr.types, [0, 1] * 6)
         assert same(fr.vectors["mode"], f.log["particles/mode"][:, :2])
+        assert list(fr.vectors) == ["mode"]
     assert same(F.read(p, frame=-1).frames[0].positions, rec.frames[1].positions)
 
 

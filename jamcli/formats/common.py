@@ -238,12 +238,13 @@ def fmt(v):
     return repr(float(v))
 
 
-def vector2(path, name, v, n):
-    """A per-particle vector (N, 2) from (N, 2) or (N, 3) with zero z (else refused)."""
-    v = np.asarray(v, dtype=np.float64)
-    if v.ndim != 2 or v.shape[0] != n or v.shape[1] not in (2, 3):
-        fail(path, f"vector {name!r} has shape {v.shape}, not ({n}, 2) or ({n}, 3)")
+def vector2(v, n):
+    """A per-particle vector (N, 2) from an (N, 2) array or an (N, 3) one with zero z; None for
+    anything else (a tensor, a torque along z: kept out of the frame, not refused)."""
+    v = np.asarray(v)
+    if v.dtype.kind not in "iuf" or v.ndim != 2 or v.shape[0] != n or v.shape[1] not in (2, 3):
+        return None
+    v = v.astype(np.float64)
     if v.shape[1] == 3 and (v[:, 2] != 0).any():
-        fail(path, f"vector {name!r} has nonzero z components (3D data)",
-             "jamcli takes 2D packings only")
+        return None
     return np.ascontiguousarray(v[:, :2])

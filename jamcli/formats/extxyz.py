@@ -5,8 +5,9 @@ is the box (a along x, b along y; c along z is the slab, its length ignored), ``
 true in x and y (default true, as in ASE), ``Origin="x0 y0 z0"`` (OVITO's key) the box corner,
 ``Properties=name:type:ncols:…`` names the columns (default ``species:S:1:pos:R:3``): ``pos``
 (2 or 3 columns), the diameter from ``diameter`` or ``radius`` (× 2), types from ``type_id``
-(or ``type``), and every other real column of 2 or 3 components as a per-particle vector
-(e.g. a mode, drawn as arrows by OVITO's vector display). Lengths are in the file's units.
+(or ``type``), and every other real column of 2 components, or 3 with zero z, as a
+per-particle vector (e.g. a mode, drawn as arrows by OVITO's vector display). Lengths are in
+the file's units.
 
 Refused (one line each): no Lattice, a tilted lattice, a non-periodic x or y, z that differ
 (3D data), a side ≤ 0, NaN/inf, a count the file cannot hold, a truncated frame, a row of the
@@ -128,8 +129,9 @@ def _frame(path, n, comment, rows, k):
     tcol = "type_id" if "type_id" in cols else ("type" if "type" in cols and
                                                   cols["type"][0] == "I" else None)
     types = real(tcol)[:, 0].astype(np.int64) if tcol else None
-    vectors = {name: vector2(path, name, real(name), n) for name, (t, s) in cols.items()
+    vectors = {name: vector2(real(name), n) for name, (t, s) in cols.items()
                if t == "R" and name != "pos" and s.stop - s.start in (2, 3)}
+    vectors = {k: v for k, v in vectors.items() if v is not None}
     fr = Frame(np.ascontiguousarray(pos[:, :2]), np.ascontiguousarray(d), box, origin,
                vectors, types)
     check_frame(path, fr, f"frame {k}")

@@ -4,7 +4,8 @@ Read: every frame (or a chosen one) — ``configuration.box`` [Lx, Ly, Lz, xy, x
 box is periodic and centred on 0, so the origin is (−Lx/2, −Ly/2)), ``particles.position``,
 ``particles.diameter`` (absent chunks take the schema's defaults: position 0, diameter 1;
 per-type diameters given by the caller replace them),
-``particles.typeid``, and per-particle vectors logged as ``log/particles/NAME`` (N, 2 or 3).
+``particles.typeid``, and per-particle vectors logged as ``log/particles/NAME`` (N, 2 or 3
+with zero z; other logged arrays are left out).
 HOOMD stores positions and diameters as float32; files jamcli writes also carry float64
 copies (``log/jamcli/position``, ``log/jamcli/diameter``, ``log/jamcli/box``), used when they
 agree with the float32 data, so a jamcli round trip is exact. Lengths are HOOMD's (unitless).
@@ -60,8 +61,9 @@ def _frame(path, f, i, type_diameters):
         types = np.array([int(t) for t in names], dtype=np.int64)[types]
     d = np.asarray(f.particles.diameter, dtype=np.float64)  # the schema's default: 1
     log = f.log or {}
-    vectors = {k.split("/", 1)[1]: vector2(path, k, v, n) for k, v in log.items()
-               if k.startswith("particles/") and np.ndim(v) == 2}
+    vectors = {k.split("/", 1)[1]: vector2(v, n) for k, v in log.items()
+               if k.startswith("particles/")}
+    vectors = {k: v for k, v in vectors.items() if v is not None}
     origin, box = (-b[0] / 2, -b[1] / 2), (b[0], b[1])
     x = pos[:, :2]
     ex = [log.get(f"jamcli/{k}") for k in ("position", "diameter", "box")]
@@ -104,16 +106,14 @@ def read(path, frame=None, type_diameters=None):
             m = len(traj)
             if m == 0:
                 fail(path, "holds no frames")
-            idx = range(m) if frame is None else [range(m)[pick(path, list(range(m)), frame)[0]]]
             frames = []
-            for i in idx:
-                n = int(traj.file.read_chunk(i, "particles/N")[0]) if traj.file.chunk_exists(
-                    i, "particles/N") else int(traj.file.read_chunk(0, "particles/N")[0])
+            for i in pick(path, list(range(m)), frame):
+                # N before the frame: a missing position chunk would be allocated as N zeros
+                has = traj.file.chunk_exists(i, "particles/N")
+                n = int(traj.file.read_chunk(i if has else 0, "particles/N")[0])
                 check_count(path, n, size, 12, "particles")
                 frames.append(_frame(path, traj[i], i, type_diameters))
     except (OSError, RuntimeError, ValueError, KeyError) as exc:
-        if type(exc).__name__ == "UsageError":
-            raise
         fail(path, f"cannot be read as GSD ({' '.join(str(exc).split())[:120]})",
              "the file is damaged, truncated or not a GSD file")
     return Packings(frames, str(path), sha256_of(path), "gsd")

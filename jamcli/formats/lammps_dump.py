@@ -6,8 +6,9 @@ coordinates ``x y`` (wrapped), ``xu yu`` (unwrapped), ``xs ys`` or ``xsu ysu`` (
 x = xlo + xs·Lx, which may differ from the exact value by an ulp), optional ``z``; the diameter
 from ``diameter`` or ``radius`` (× 2), else per type (``type`` column, diameters given by the
 caller); vectors from ``NAME[1] NAME[2]`` column pairs (also ``vx vy`` → ``v``, ``fx fy`` →
-``f``). Image flags (``ix iy iz``) are read past: the positions are the ones in the file.
-Atoms are ordered by ``id`` when it is there. Lengths are in the file's units.
+``f``; one with a nonzero ``NAME[3]`` is left out). Image flags (``ix iy iz``) are read
+past: the positions are the ones in the file. Atoms are ordered by ``id`` when it is there.
+Lengths are in the file's units.
 
 Refused (one line each): open or shrink-wrapped boundaries in x or y, a tilted box, z that
 differ (3D data), a side ≤ 0, NaN/inf, a count the file cannot hold, a truncated snapshot,
@@ -158,12 +159,8 @@ def _frame(path, step, bounds, cols, a, type_diameters):
         if k.endswith("[1]") and k[:-3] + "[2]" in c:
             vectors[k[:-3]] = (k, k[:-3] + "[2]", k[:-3] + "[3]")
     vectors.update({name: cs for name, cs in _NAMED.items() if cs[0] in c and cs[1] in c})
-    vec = {}
-    for name, (a1, a2, a3) in vectors.items():
-        if a3 in c and (c[a3] != 0).any():
-            fail(path, f"vector {name!r} has nonzero z components ({at}) (3D data)",
-                 "jamcli takes 2D packings only")
-        vec[name] = np.column_stack([c[a1], c[a2]])
+    vec = {name: np.column_stack([c[a1], c[a2]]) for name, (a1, a2, a3) in vectors.items()
+           if a3 not in c or not c[a3].any()}
     fr = Frame(np.column_stack([x, y]), np.ascontiguousarray(d), L, (xlo, ylo), vec, types,
                step)
     check_frame(path, fr, at)
