@@ -500,6 +500,8 @@ HOSTILE = {
                 {}, "infinite"),
     "unknown extension": ("f.pdb", "x", {}, "names no format"),
     "missing file": ("nothere.xyz", None, {}, "does not exist"),
+    "option the format lacks": ("f.xyz", XYZ, {"type_diameters": {1: 1.0}},
+                                "takes no type_diameters option"),
     "ragged ensemble": ("f.xyz", XYZ + XYZ.replace("3\n", "2\n", 1).rsplit("X", 1)[0], {},
                         "same N"),
 }

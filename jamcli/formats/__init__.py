@@ -7,6 +7,7 @@ writes one. The format is named or taken from the file name's extension (:data:`
 docstring says what it reads, in which units, and what it refuses.
 """
 
+import inspect
 import os
 from pathlib import Path
 
@@ -45,11 +46,22 @@ def format_of(path, format=None):
     return EXTENSIONS[ext]
 
 
+def _call(fn, path, fmt, args, options):
+    """``fn(*args, **options)``, refusing options the format does not take (one line)."""
+    takes = list(inspect.signature(fn).parameters)[len(args):]
+    extra = sorted(k for k in options if k not in takes)
+    if extra:
+        fail(path, f"the {fmt} format takes no {', '.join(extra)} option",
+             f"its options: {', '.join(takes) or 'none'}")
+    return fn(*args, **options)
+
+
 def read(path, format=None, **options):
     """The packings of the file at ``path`` (options: see each format's ``read``)."""
+    fmt = format_of(path, format)
     if not Path(path).is_file():
         fail(path, "does not exist or is not a file")
-    return FORMATS[format_of(path, format)][0](path, **options)
+    return _call(FORMATS[fmt][0], path, fmt, (path,), options)
 
 
 def write(path, rec, format=None, **options):
@@ -62,7 +74,7 @@ def write(path, rec, format=None, **options):
         fail(path, "no packing to write")
     tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}{path.suffix}")
     try:
-        FORMATS[fmt][1](tmp, rec, **options)
+        _call(FORMATS[fmt][1], path, fmt, (tmp, rec), options)
         os.replace(tmp, path)
     except UsageError as exc:  # name the file the caller asked for
         raise UsageError(exc.message.replace(str(tmp), str(path))) from None
