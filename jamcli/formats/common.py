@@ -117,7 +117,7 @@ def floats(path, rows, what):
                 np.array(r, dtype=np.float64)
             except ValueError:
                 fail(path, f"{what} row {i + 1} is not numbers: {' '.join(map(str, r))[:80]!r}")
-        raise
+        fail(path, f"{what} rows are not a table of numbers (rows of different lengths)")
 
 
 def check_frame(path, fr, where=""):
