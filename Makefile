@@ -31,3 +31,23 @@ lint: $(STAMP)
 
 clean:
 	rm -rf $(OUTDIR) .pytest_cache
+
+# The docs site (mkdocs.yml): the docs extra in the same .venv; the build executes the tutorials
+DOCS_STAMP := $(VENV)/.docs-installed
+.PHONY: docs docs-serve docs-test
+
+$(DOCS_STAMP): pyproject.toml $(STAMP)
+	@echo "installing the docs extra into $(VENV) (log: $(VENV)/install.log)"
+	@$(BIN)/python -m pip install -q -e ".[docs]" >>$(VENV)/install.log 2>&1 \
+	  || { tail -n 30 $(VENV)/install.log; echo "install failed: see $(VENV)/install.log"; exit 1; }
+	@touch $(DOCS_STAMP)
+
+docs: $(DOCS_STAMP)
+	$(BIN)/mkdocs build --strict
+
+docs-serve: $(DOCS_STAMP)
+	$(BIN)/mkdocs serve
+
+# the generated reference's coverage and a strict build (which runs every tutorial)
+docs-test: $(DOCS_STAMP)
+	$(BIN)/python -m pytest -q tests/test_docs.py
