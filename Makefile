@@ -35,6 +35,8 @@ clean:
 # The docs site (mkdocs.yml): the docs extra in the same .venv; the build executes the tutorials
 DOCS_STAMP := $(VENV)/.docs-installed
 .PHONY: docs docs-serve docs-test
+# (MkDocs' own banner about its 2.0 says nothing about this site)
+docs docs-serve docs-test: export NO_MKDOCS_2_WARNING = 1
 
 $(DOCS_STAMP): pyproject.toml $(STAMP)
 	@echo "installing the docs extra into $(VENV) (log: $(VENV)/install.log)"

@@ -35,18 +35,20 @@ import sys
 import tempfile
 from pathlib import Path
 
-JAMCLI = Path(sys.executable).with_name("jamcli")  # the jamcli installed beside this Python
+# the jamcli installed beside this Python
+JAMCLI = Path(sys.executable).with_name("jamcli")
 
 
 def jamcli(*args):
-    """Run `jamcli ARGS…`, print what it prints (progress bars off), stop if it fails."""
+    """Run `jamcli ARGS…`, print its output, stop if it fails."""
     print("$ jamcli", " ".join(args))
     r = subprocess.run([str(JAMCLI), *args], capture_output=True, text=True)
     print(r.stdout + r.stderr, end="")
     r.check_returncode()
 
 
-os.chdir(tempfile.mkdtemp(prefix="jamcli-tutorial-"))  # the stores go to a scratch directory
+# the stores go to a scratch directory
+os.chdir(tempfile.mkdtemp(prefix="jamcli-tutorial-"))
 
 # %% [markdown]
 # ## The scene
@@ -54,17 +56,18 @@ os.chdir(tempfile.mkdtemp(prefix="jamcli-tutorial-"))  # the stores go to a scra
 # A *scene* is a YAML file with one section per stage; every key not given takes its default
 # (all of them: [Configuration keys](../../reference/config/)). Here: 4 packings of N = 16
 # one-sided harmonic springs at Δφ = 10⁻³ above jamming; runs along modes 2 and 10 at eight
-# amplitudes from δ_c/10 to 10 δ_c, each 100 periods long, recorded for the spectrum.
+# amplitudes from δ_c/10 to 10 δ_c, each 130 periods long, recorded for the spectrum.
 
 # %%
-Path("scene.yaml").write_text("""\
+with open("scene.yaml", "w") as f:
+    f.write("""\
 pack:
   N: 16
   dphi: 1.0e-3
   potential: spring
   packings: 4
   seed: 0
-  workers: 1       # small tasks: one process is faster than a pool
+  workers: 1       # small tasks: one process beats a pool
 modes:
   workers: 1
 deltac:
@@ -72,7 +75,7 @@ deltac:
 perturb:
   modes: [2, 10]
   delta: {ratio: [0.1, 0.3, 0.6, 0.9, 1.2, 2, 5, 10]}
-  oscillations: 100
+  oscillations: 130
   record: true     # keep the trajectories, for the spectrum
   workers: 1
 """)
@@ -118,8 +121,8 @@ jamcli("deltac", "modes.zarr", "-q", "-o", "deltac.zarr")
 # on the mode, smaller once the energy leaks into other modes — and whether contacts changed.
 
 # %%
-jamcli("perturb", "modes.zarr", "--deltac", "deltac.zarr", "-c", "scene.yaml", "-q",
-       "-o", "perturb.zarr")
+jamcli("perturb", "modes.zarr", "--deltac", "deltac.zarr",
+       "-c", "scene.yaml", "-q", "-o", "perturb.zarr")
 
 # %% [markdown]
 # ## 5. Spectra
@@ -141,7 +144,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import xarray as xr  # noqa: E402
 
-deltac = xr.open_zarr("deltac.zarr").load()  # small stores: read them into memory
+# small stores: read them into memory
+deltac = xr.open_zarr("deltac.zarr").load()
 perturb = xr.open_zarr("perturb.zarr").load()
 print(deltac.delta_c.attrs)
 print(deltac)
@@ -152,8 +156,8 @@ print(deltac)
 
 # %%
 dc = deltac.delta_c.where(deltac.present & np.isfinite(deltac.delta_c))
-print(f"<δ_c> = {float(dc.mean()):.3g} σ over {int(dc.count())} (packing, mode) pairs; "
-      f"median {float(dc.median()):.3g} σ")
+print(f"<δ_c> = {float(dc.mean()):.3g} σ, median {float(dc.median()):.3g} σ,")
+print(f"over {int(dc.count())} (packing, mode) pairs")
 print(perturb.A.mean("packing").to_pandas().round(4))
 
 # %% [markdown]
@@ -166,16 +170,20 @@ print(perturb.A.mean("packing").to_pandas().round(4))
 # Δφ → 0.
 
 # %%
-fig, (left, right) = plt.subplots(1, 2, figsize=(10, 4), layout="constrained")
+fig, (left, right) = plt.subplots(1, 2, figsize=(10, 4),
+                                 layout="constrained")
 edges = deltac.hist_edges.values
 density = deltac.hist_density.where(deltac.hist_density > 0)
 left.loglog(np.sqrt(edges[1:] * edges[:-1]), density, "o-")
+M = deltac.sizes["packing"]
 left.set(xlabel=f"δ_c [{deltac.hist_edges.units}]", ylabel="P(δ_c)",
-         title=f"{int(dc.count())} modes of {perturb.sizes['packing']} packings")
+         title=f"{int(dc.count())} modes of {M} packings")
 for k in perturb.mode.values:
-    right.semilogx(perturb.delta, perturb.A.sel(mode=k).mean("packing"), "o-", label=f"k = {k}")
+    mean_a = perturb.A.sel(mode=k).mean("packing")
+    right.semilogx(perturb.delta, mean_a, "o-", label=f"k = {k}")
 right.axvline(1, color="grey", lw=0.8, ls="--")
-right.set(xlabel="δ / δ_c", ylabel="⟨A_k^k⟩ over packings", title="harmonicity")
+right.set(xlabel="δ / δ_c", ylabel="⟨A_k^k⟩ over packings",
+          title="harmonicity")
 right.legend()
 plt.show()
 
