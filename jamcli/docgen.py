@@ -80,14 +80,16 @@ def config_reference():
     out = ["# Configuration keys", "",
            "_Generated from `jamcli.config.SCHEMA`, the one place defaults and ranges live._",
            "", "A scene is a YAML file with one section per stage; precedence: these "
-           "defaults < the scene file < `--set section.key=value`. "
+           "defaults < the scene file < `--set section.key=value`. A key is linked as "
+           "`reference/config.md#section.key`. "
            "`jamcli config [-c SCENE] [--set …]` prints the resolved scene with the same "
            "meanings.", ""]
     for sec, keys in SCHEMA.items():
         out += [f"## `{sec}`", "", "| key | default | type | allowed | meaning |",
                 "|---|---|---|---|---|"]
         for name, key in keys.items():
-            out.append(f"| `{sec}.{name}` | `{_cell(_yaml(key.default))}` | {key.kind} | "
+            out.append(f"| <span id=\"{sec}.{name}\"></span>`{name}` | "
+                       f"`{_cell(_yaml(key.default))}` | {key.kind} | "
                        f"{_cell(key.range_text())} | {_cell(key.doc)} |")
         out.append("")
     return "\n".join(out)

@@ -22,10 +22,10 @@ ROOT = Path(__file__).resolve().parent.parent
 def test_config_reference_lists_every_key_with_default_and_range():
     page = docgen.config_reference()
     for sec, keys in SCHEMA.items():
-        assert f"## `{sec}`" in page
+        table = page.split(f"## `{sec}`\n", 1)[1].split("\n## ", 1)[0].splitlines()
         for name, key in keys.items():
-            row = next((r for r in page.splitlines() if r.startswith(f"| `{sec}.{name}` |")),
-                       None)
+            row = next((r for r in table if r.startswith(f'| <span id="{sec}.{name}"></span>'
+                                                         f"`{name}` |")), None)
             assert row is not None, f"{sec}.{name} missing from the key reference"
             assert docgen._cell(key.doc) in row and docgen._cell(key.range_text()) in row
             assert f"`{docgen._cell(docgen._yaml(key.default))}`" in row

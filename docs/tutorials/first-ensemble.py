@@ -136,6 +136,13 @@ jamcli("spectrum", "perturb.zarr", "-q", "-o", "spectrum.zarr")
 # %% [markdown]
 # ## Reading the stores
 #
+# `jamcli info` describes a store: the config it was made with, where its inputs came from,
+# its metrics, and every array with its dimensions, units and meaning.
+
+# %%
+jamcli("info", "perturb.zarr")
+
+# %% [markdown]
 # Every store opens as an xarray Dataset; each array carries its meaning and units
 # (all of them: [Store arrays](../../reference/stores/)).
 
@@ -193,4 +200,4 @@ plt.show()
 # - Every command and option: [Command line](../../reference/cli/).
 # - `jamcli run scene.yaml -d out/` runs all the stages a scene has a section for in one go
 #   (what `make demo` does).
-# - `jamcli info perturb.zarr` describes a store: its config, provenance, metrics and arrays.
+# - Every key of a scene: [Configuration keys](../../reference/config/).
