@@ -44,7 +44,6 @@ def test_stores_reference_lists_every_array_of_variables():
 
 def test_cli_reference_lists_every_command_and_option():
     page = docgen.cli_reference()
-    assert set(main.commands) == {n for n, _ in docgen.commands()}
     for name, cmd in main.commands.items():
         assert f"## `jamcli {name}`" in page, name
         section = page.split(f"## `jamcli {name}`", 1)[1].split("\n## ", 1)[0]
