@@ -3,11 +3,13 @@
 
 Every function takes numpy arrays (never stores), checks their shapes (ValueError naming the
 argument), and returns a ``matplotlib.figure.Figure`` drawn on the Agg canvas (no pyplot, no
-display needed); ``save`` writes it as PNG. Units: lengths σ (small diameter), energies ε,
-frequencies √(ε/m)/σ, time σ√(m/ε).
+display needed); ``save`` writes it in the format its file suffix names (PNG, PDF, SVG, …).
+Units: lengths σ (small diameter), energies ε, frequencies √(ε/m)/σ, time σ√(m/ε).
 
 matplotlib comes from the ``plot`` extra: ``pip install 'jamcli[plot]'``.
 """
+
+from pathlib import Path
 
 import numpy as np
 
@@ -49,9 +51,22 @@ def _arr(name, x, ndim=None, shape=None, finite=False):
     return a
 
 
+def file_format(path):
+    """The savefig format the suffix of ``path`` names (``pdf`` for ``fig.pdf``); ValueError
+    listing the supported suffixes for any other (``pgf`` is left out: it needs LaTeX)."""
+    _, Canvas = _mpl()
+    known = sorted(set(Canvas.get_supported_filetypes()) - {"pgf"})
+    suffix = Path(path).suffix.lower().lstrip(".")
+    if suffix not in known:
+        what = f"suffix .{suffix} names no figure format" if suffix else "no suffix"
+        raise ValueError(f"{path}: {what}; use one of {', '.join('.' + k for k in known)}")
+    return suffix
+
+
 def save(fig, path, dpi=120):
-    """Write ``fig`` as a PNG at ``dpi`` to ``path``; returns the path."""
-    fig.savefig(path, dpi=dpi, format="png", bbox_inches="tight", pad_inches=0.05)
+    """Write ``fig`` to ``path`` in the format its suffix names (``file_format``), bitmaps at
+    ``dpi``; returns the path."""
+    fig.savefig(path, dpi=dpi, format=file_format(path), bbox_inches="tight", pad_inches=0.05)
     return path
 
 
@@ -251,13 +266,29 @@ def harmonicity_figure(delta, A, dNc, modes, delta_ca=None, title=None):
     return fig
 
 
-def deltac_comparison_figure(delta_c, delta_ca, title=None):
+def _whole_decades(ax, lo, hi, axis="x"):
+    """Log ``axis`` of ``ax`` from the decade at or below ``lo`` to the one at or above ``hi``:
+    at least two labelled decades, and no labels on the minor ticks (whose labels, e.g.
+    2×10⁻³ 3×10⁻³ 4×10⁻³ on an axis shorter than a decade, overlap)."""
+    from matplotlib.ticker import NullFormatter
+
+    lo, hi = 10.0 ** np.floor(np.log10(lo)), 10.0 ** np.ceil(np.log10(hi))
+    if hi <= lo:
+        hi = 10 * lo
+    getattr(ax, f"set_{axis}scale")("log")
+    getattr(ax, f"set_{axis}lim")(lo, hi)
+    getattr(ax, f"{axis}axis").set_minor_formatter(NullFormatter())
+
+
+def deltac_comparison_figure(delta_c, delta_ca, note=None, title=None):
     """Measured δ_c^a against predicted δ_c (log-log, identity line) and |δ_c^a/δ_c − 1| (Fig. 2b).
 
-    delta_c (K,), delta_ca (K,) [σ]; pairs with a non-finite or non-positive value are skipped.
+    delta_c, delta_ca [σ] of the same shape (flattened: one point per mode); pairs with a
+    non-finite or non-positive value are skipped. ``note`` titles the right panel (the
+    caller's statistics of the error: this function computes none).
     """
-    dc = _arr("delta_c", delta_c, 1)
-    da = _arr("delta_ca", delta_ca, shape=dc.shape)
+    dc = _arr("delta_c", delta_c).ravel()
+    da = _arr("delta_ca", delta_ca, shape=np.shape(delta_c)).ravel()
     ok = np.isfinite(dc) & np.isfinite(da) & (dc > 0) & (da > 0)
     if not ok.any():
         raise ValueError("no pair (delta_c, delta_ca) with both finite and positive")
@@ -265,26 +296,26 @@ def deltac_comparison_figure(delta_c, delta_ca, title=None):
     fig = _figure(9.0, 4.0)
     a1, a2 = fig.subplots(1, 2)
     lo, hi = min(dc.min(), da.min()) / 2, max(dc.max(), da.max()) * 2
-    a1.plot([lo, hi], [lo, hi], "k-", lw=1, label=r"$\delta_c^a = \delta_c$")
+    a1.plot([lo / 10, hi * 10], [lo / 10, hi * 10], "k-", lw=1, label=r"$\delta_c^a = \delta_c$")
     a1.plot(dc, da, "o", mfc="none", mec="#1f77b4", ms=6, label=f"modes ({dc.size})")
-    a1.set_xscale("log")
-    a1.set_yscale("log")
-    a1.set_xlim(lo, hi)
-    a1.set_ylim(lo, hi)
+    _whole_decades(a1, lo, hi, "x")
+    _whole_decades(a1, lo, hi, "y")
     a1.set_aspect("equal")
     a1.set_xlabel(rf"predicted $\delta_c$ [{U_LEN}]")
     a1.set_ylabel(rf"measured $\delta_c^a$ [{U_LEN}]")
     a1.legend(fontsize=8, loc="upper left")
     rel = np.abs(da / dc - 1.0)
     floor = 1e-16
-    a2.plot(dc, np.maximum(rel, floor), "s", mfc="none", mec="#d62728", ms=5)
+    shown = np.maximum(rel, floor)
+    a2.plot(dc, shown, "s", mfc="none", mec="#d62728", ms=5)
     a2.axhline(1e-3, color="k", ls="--", lw=1, label="paper bound $10^{-3}$")
-    a2.set_xscale("log")
-    a2.set_yscale("log")
+    _whole_decades(a2, lo, hi, "x")
+    _whole_decades(a2, min(shown.min(), 1e-3) / 2, max(shown.max(), 1e-3) * 2, "y")
     a2.set_xlabel(rf"predicted $\delta_c$ [{U_LEN}]")
     a2.set_ylabel(r"$|\delta_c^a/\delta_c - 1|$")
     a2.legend(fontsize=8)
-    a2.set_title(f"max {rel.max():.2g}, median {np.median(rel):.2g}", fontsize=9)
+    if note:
+        a2.set_title(note, fontsize=9)
     fig.suptitle(title or "onset of nonharmonicity = first broken contact")
     return fig
 

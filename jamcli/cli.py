@@ -322,7 +322,8 @@ def _draw_spectrum(p):
                  help="Another spectrum store of the same modes (e.g. two-sided contacts): "
                       "stores the ratio of its onset amplitude to this one's."),
     click.option("--png", type=click.Path(),
-                 help="Also draw log10|R(ω)|² over (log10 δ, ω) (needs the `plot` extra).")))
+                 help="Also draw log10|R(ω)|² over (log10 δ, ω) into this file, its format "
+                      "named by its suffix (.png, .pdf, …; needs the `plot` extra).")))
 def spectrum():
     """Power spectra |R(ω)|² [σ⁴m/ε] of the runs recorded in PERTURB_STORE, ω in √(ε/m)/σ.
 
@@ -333,28 +334,48 @@ def spectrum():
 
 
 def _check_png(png, stores):
-    """Refuse a figure path that is a directory or one of the stores."""
+    """Refuse a figure path before anything is computed: a directory, one of the stores or a
+    path inside a zarr store, a missing directory, a suffix that names no figure format."""
+    from . import array_figures
+
     p = Path(png)
     if p.is_dir():
         raise UsageError(f"{png} is a directory; give the figure a file name (e.g. fig.png)")
     if any(p.resolve() == Path(s).resolve() for s in stores):
         raise UsageError(f"{png} is one of the stores of this command; give the figure its "
                          "own file name")
+    for anc in p.resolve().parents:
+        if (anc / "zarr.json").is_file():
+            raise UsageError(f"{png} is inside the zarr store {anc}; write the figure outside "
+                             "it")
+    if not p.parent.is_dir():
+        raise UsageError(f"the directory of {png} does not exist" if not p.parent.exists()
+                         else f"{p.parent} is not a directory, so {png} cannot be written")
+    try:
+        array_figures.file_format(p)
+    except (ImportError, ValueError) as exc:  # no matplotlib; a suffix naming no format
+        raise UsageError(str(exc)) from None
 
 
 @main.command()
 @click.argument("stores", nargs=-1, required=True, type=click.Path())
 @click.option("-o", "--out", required=True, type=click.Path(),
-              help="Output PNG file (replaced if it exists).")
-@click.option("--packing", default=0, show_default=True, help="Packing index to draw.")
+              help="Output figure file, its format named by its suffix: .png, .pdf, .svg, … "
+                   "(replaced if it exists).")
+@click.option("--packing", default=None, type=int,
+              help="Index (0-based) of the packing to draw in the store.  [default: 0; a "
+                   "bisect perturb store: every packing]")
 @click.option("--mode", "mode", default=None, type=int,
               help="Mode k (1-based) to draw: arrows on a packing, the map of a spectrum.")
 def plot(stores, out, packing, mode):
-    """Draw the natural figure of a store as a PNG (several deltac stores: Fig. 3).
+    """Draw the natural figure of a store as a PNG, PDF, SVG, … (several deltac stores:
+    Fig. 3).
 
     pack/modes: the packing (rattlers marked, a mode's displacement field); perturb: A_k^k and
-    ΔN_c against δ, δ_c^a against δ_c; spectrum: log10|R(ω)|² over (log10 δ, ω); deltac:
-    P(δ_c) scaled by Δφ/N; scaling: ⟨δ_c⟩ and E* against N. Needs the `plot` extra.
+    ΔN_c against δ, δ_c^a against δ_c (bisect: every packing's modes, with the ensemble's
+    error as the perturb summary gives it); spectrum: log10|R(ω)|² over (log10 δ, ω); deltac:
+    P(δ_c) scaled by Δφ/N; scaling: ⟨δ_c⟩ and E* against N. A failed packing (ok = false) is
+    refused. Needs the `plot` extra.
     """
     from .store_figures import draw
 

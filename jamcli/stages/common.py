@@ -41,6 +41,18 @@ def worst(values, default=float("nan")):
     return float(v.max()) if v.size else default
 
 
+def bisection_metrics(err):
+    """The bisection's error |δ_c^a/δ_c − 1| over the finite entries of ``err`` (δ_c^a/δ_c − 1,
+    any shape): max, median and 0.5/0.9/0.99 quantiles, as the perturb summary and its
+    figure (``jamcli plot``) report them."""
+    ae = np.abs(np.asarray(err, float))
+    ae = ae[np.isfinite(ae)]
+    return dict(delta_ca_error_max=worst(ae),
+                delta_ca_error_median=float(np.median(ae)) if ae.size else np.nan,
+                delta_ca_error_quantiles=np.quantile(ae, [0.5, 0.9, 0.99]).tolist()
+                if ae.size else [])
+
+
 def write_flags(w, reason, dims, chunks, legend):
     """Write ``flag`` (reason ≠ 0) and ``flag_reason`` (int codes, their ``legend`` {code: text}
     as an attribute) of a stage's runs into StoreWriter ``w``."""

@@ -31,7 +31,7 @@ from ..physics.nve import (
 )
 from ..physics.potentials import potential_id
 from ..physics.threshold import bisect_delta_c
-from .common import flag_counts, flagged_text, pick_packings, worst, write_flags
+from .common import bisection_metrics, flag_counts, flagged_text, pick_packings, worst, write_flags
 from .runner import Stage, Task
 
 #: modes per task at most: one task = one checkpoint unit and one SIMD-batched run.
@@ -327,11 +327,7 @@ class Perturb(Stage):
         P, K = err.shape
         w.array("delta_ca", delta_ca, ("packing", "mode"), chunks=(P, K))
         w.array("delta_ca_error", err, ("packing", "mode"), chunks=(P, K))
-        ae = np.abs(err[np.isfinite(err)])
-        return dict(delta_ca_error_max=worst(ae),
-                    delta_ca_error_median=float(np.median(ae)) if ae.size else np.nan,
-                    delta_ca_error_quantiles=np.quantile(ae, [0.5, 0.9, 0.99]).tolist()
-                    if ae.size else [])
+        return bisection_metrics(err)
 
     def summary(self, m, wall):
         c = self.c
