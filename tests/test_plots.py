@@ -133,3 +133,45 @@ def test_missing_matplotlib_message(monkeypatch):
     monkeypatch.setattr(builtins, "__import__", fake)
     with pytest.raises(ImportError, match=r"pip install 'jamcli\[plot\]'"):
         af.deltac_comparison_figure(np.ones(3), np.ones(3))
+
+
+def _overlaps(fig):
+    """Pairs of visible, non-empty tick labels of one axis less than 6 px apart on the canvas
+    (touching labels read as one: "3×10⁻³4×10⁻³")."""
+    fig.canvas.draw()
+    r = fig.canvas.get_renderer()
+    bad = []
+    for ax in fig.axes:
+        for axis in (ax.xaxis, ax.yaxis):
+            labels = [t for t in axis.get_majorticklabels() + axis.get_minorticklabels()
+                      if t.get_visible() and t.get_text()
+                      and axis.get_view_interval().min() <= t.get_position()[axis is ax.yaxis]
+                      <= axis.get_view_interval().max()]
+            boxes = [(t.get_text(), t.get_window_extent(r)) for t in labels]
+            bad += [(a, b) for i, (a, ba) in enumerate(boxes) for b, bb in boxes[i + 1:]
+                    if ba.padded(3).overlaps(bb.padded(3))]
+    return bad
+
+
+def test_deltac_comparison_labels_do_not_overlap():
+    """δ_c within one decade (issue 21: 2×10⁻³ 3×10⁻³ 4×10⁻³ … overlapped on the x axis);
+    the right panel's title is the caller's note, and nothing else computes a statistic."""
+    dc = np.array([1.3e-3, 1.5e-3, 7.1e-3])
+    fig = af.deltac_comparison_figure(dc, dc * (1 + np.array([3e-4, 6e-4, 4e-2])),
+                                      note="ensemble: median 6.0e-06")
+    assert _overlaps(fig) == []
+    assert fig.axes[1].get_title() == "ensemble: median 6.0e-06"
+    for ax in fig.axes:  # at least two labelled decades on each axis
+        for axis in (ax.xaxis, ax.yaxis):
+            lo, hi = sorted(axis.get_view_interval())
+            assert np.log10(hi / lo) >= 1 - 1e-12
+
+
+def test_save_writes_the_format_of_the_suffix(tmp_path):
+    fig = af.deltac_comparison_figure(np.ones(3), np.ones(3))
+    for suffix, magic in ((".pdf", b"%PDF"), (".png", b"\x89PNG"), (".PDF", b"%PDF")):
+        af.save(fig, tmp_path / f"f{suffix}")
+        assert (tmp_path / f"f{suffix}").read_bytes()[:4] == magic
+    with pytest.raises(ValueError, match=r"suffix \.foo names no figure format; use one of"):
+        af.save(fig, tmp_path / "f.foo")
+    assert not (tmp_path / "f.foo").exists()
