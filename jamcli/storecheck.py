@@ -48,14 +48,16 @@ def _damage(nodes, unreadable, meta):
     and subgroup arrays the layout promised that are not there."""
     out = [f"`{name}`: its zarr.json is unreadable ({why})" for name, why in unreadable]
     lay = meta.get("layout") or {}
-    have = {n for n, _ in nodes} | {n for n, _ in unreadable}
+    bad = {n for n, _ in unreadable}
+    have = {n for n, _ in nodes} | bad
     out += [f"array `{n}` is missing" for n in lay.get("arrays", []) if n not in have]
     for name, n in lay.get("groups", {}).items():
+        if name in bad:  # its own metadata does not read: already named
+            continue
         if name not in have:
             out.append(f"group `{name}` ({n} arrays) is missing")
             continue
-        got = _count_arrays(nodes, name) + sum(1 for u, _ in unreadable
-                                                if u.startswith(name + "/"))
+        got = _count_arrays(nodes, name) + sum(1 for u in bad if u.startswith(name + "/"))
         if got < n:
             out.append(f"group `{name}` holds {got} of its {n} arrays")
     return out
