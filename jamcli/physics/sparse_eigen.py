@@ -21,6 +21,8 @@ pivots (checked: ``perm_r == perm_c``), so U = D Lᵀ and PᵀAP = L D Lᵀ. One
   η = ‖A z − b‖/(‖A‖‖z‖ + ‖b‖) on random b exceeds ``BACKWARD_TOL``, or when an eigenvalue of H
   lies within ``SAFETY``·max(η, ε)·‖A‖ of σ (found by a short Lanczos on F(σ)⁻¹): the count is then
   exact for a matrix within rounding of H − σI but may differ from H − σI's by the modes at σ.
+  On element growth ``checked_factor`` retries another ordering, then a nearby σ′ with no
+  eigenvalue between σ and σ′ (so the count is the same), before giving up.
 * **Solve.** Lanczos (ARPACK ``eigsh``, ``tol`` 0) on OP = P F(σ)⁻¹ P, P = I − t_x t_xᵀ − t_y t_yᵀ.
   As H P = P H, OP has eigenvalues 1/(λ_k − σ) on the modes and 0 on the translations, which are
   never among the largest |1/(λ − σ)|: the translations are deflated exactly whatever σ (even for
@@ -72,11 +74,18 @@ DEGEN_TOL = 1e-8
 BACKWARD_TOL = 1e-8
 #: an eigenvalue within SAFETY · max(η, ε) · ‖A‖ of σ makes the count ambiguous
 SAFETY = 1e3
+#: SuperLU column orderings tried in turn for a stable LDLᵀ (a structured matrix, e.g. a
+#: lattice's, can meet a tiny pivot under one ordering and not under another)
+ORDERINGS = ("MMD_AT_PLUS_A", "COLAMD")
 _EPS = np.finfo(float).eps
 
 
 class InertiaError(RuntimeError):
     """The LDLᵀ of H − σI cannot be trusted for an exact count (see the module docstring)."""
+
+
+class AmbiguousCount(InertiaError):
+    """An eigenvalue of H lies within the factorisation's error of σ."""
 
 
 def backbone_hessian(pos, L, diam, pot, pairs=None):
@@ -114,11 +123,11 @@ def _project(Y, nb):
 class Factor:
     """F(σ): the symmetric-mode LDLᵀ of H − σI (module docstring); ``solve``, ``count``."""
 
-    def __init__(self, H, sigma, lam_max):
+    def __init__(self, H, sigma, lam_max, permc_spec=ORDERINGS[0]):
         n = H.shape[0]
         self.H, self.sigma, self.nb = H, float(sigma), n // 2
         self.A = (H - self.sigma * sp.identity(n, format="csr")).tocsc()
-        self.lu = spla.splu(self.A, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+        self.lu = spla.splu(self.A, permc_spec=permc_spec, diag_pivot_thresh=0.0,
                             options=dict(SymmetricMode=True))
         self.norm = max(abs(lam_max - self.sigma), abs(self.sigma))
         self._count = None
@@ -159,9 +168,10 @@ class Factor:
         nu = spla.eigsh(spla.LinearOperator(self.A.shape, matvec=self.lu.solve, dtype=float),
                         k=1, which="LM", tol=1e-3, v0=np.random.default_rng(2).standard_normal(
                             self.A.shape[0]), return_eigenvectors=False)[0]
-        dist, bound = 1.0 / abs(nu), SAFETY * max(eta, _EPS) * self.norm
+        self.dist = dist = 1.0 / abs(nu)
+        self.bound = bound = SAFETY * max(eta, _EPS) * self.norm
         if dist <= bound:
-            raise InertiaError(f"sigma = {s:.6e}: an eigenvalue within {dist:.1e} of sigma "
+            raise AmbiguousCount(f"sigma = {s:.6e}: an eigenvalue within {dist:.1e} of sigma "
                                f"(<= {bound:.1e}): the count is ambiguous there")
         return int((d < 0.0).sum())
 
@@ -173,11 +183,36 @@ class Factor:
         return self._count
 
 
+def checked_factor(H, sigma, lam_max):
+    """A ``Factor`` whose count is that at σ: F(σ) with the orderings of ``ORDERINGS`` in turn;
+    if each shows element growth, F(σ′) at σ′ = σ ± 1e-9·4^j λ_max, accepted only when no
+    eigenvalue lies between σ and σ′ (its distance to the nearest eigenvalue exceeds |σ′ − σ|
+    plus its error bound). An eigenvalue at σ itself raises ``AmbiguousCount``."""
+    err = None
+    for j in range(12):
+        s = sigma if j == 0 else sigma + (-1) ** j * 1e-9 * 4.0 ** ((j - 1) // 2) * lam_max
+        for spec in ORDERINGS:
+            F = Factor(H, s, lam_max, spec)
+            try:
+                F.count()
+            except AmbiguousCount:
+                if j == 0:
+                    raise
+                break
+            except InertiaError as exc:
+                err = exc
+                continue
+            if j == 0 or F.dist > abs(s - sigma) + F.bound:
+                return F
+            break
+    raise err
+
+
 def count_below(H, sigma, lam_max=None):
     """Exact number of modes of the backbone matrix H with λ < σ (Sylvester's law of inertia on
     the LDLᵀ of H − σI; module docstring for what it relies on and ``InertiaError``)."""
     lam_max = lambda_max_estimate(H) if lam_max is None else lam_max
-    return Factor(H, sigma, lam_max).count()
+    return checked_factor(H, sigma, lam_max).count()
 
 
 def modes_below(pos, L, diam, pot, omega, pairs=None):
@@ -227,7 +262,7 @@ class _Solver:
 
     def factor(self, sigma):
         if sigma not in self._f:
-            self._f[sigma] = Factor(self.H, sigma, self.lam_max)
+            self._f[sigma] = checked_factor(self.H, sigma, self.lam_max)
         return self._f[sigma]
 
     def count(self, sigma):
@@ -246,6 +281,16 @@ class _Solver:
     def nearest(self, sigma, k):
         """Lanczos for the k modes nearest σ, k capped at the mode count."""
         return _lanczos(self.factor(sigma), min(k, self.nmodes), self.nb)
+
+    def edge_count(self, sigma, outward):
+        """(σ′, count at σ′): σ moved ``outward`` (−1 down, +1 up) in steps of 1e-12 λ_max while
+        an eigenvalue sits at it (a window edge on a mode: the mode is taken in)."""
+        for _ in range(10):
+            try:
+                return sigma, self.count(sigma)
+            except AmbiguousCount:
+                sigma += outward * ZERO_TOL * abs(self.lam_max)
+        return sigma, self.count(sigma)
 
     def gap_count(self, lo, hi):
         """Exact count at the midpoint of two consecutive computed eigenvalues."""
@@ -267,8 +312,10 @@ def _lowest(S, K):
 
 
 def _window(S, lo, hi):
-    """Modes with λ in [lo, hi] and the edge clusters; (mode numbers, λ, Y)."""
-    n_lo, n_hi = S.count(lo), S.count(hi)
+    """Modes with λ in [lo, hi] and the edge clusters; (mode numbers, λ, Y). An edge on a mode
+    (within the count's resolution) moves outward past it."""
+    lo, n_lo = S.edge_count(lo, -1)
+    hi, n_hi = S.edge_count(hi, +1)
     n_in = n_hi - n_lo
     if n_in == 0:
         raise ValueError(f"the window lambda in [{lo:.6e}, {hi:.6e}] holds no modes ({n_lo} "
