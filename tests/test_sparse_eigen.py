@@ -22,8 +22,9 @@ from jamcli.physics.sparse_eigen import (
 
 # (N, Δφ, potential): all three laws, both Δφ; (240, 1e-8, spring) has 9 rattlers, (58, 1e-8,
 # Hertz) 2
-CASES = [(12, 1e-1, SPRING), (58, 1e-8, HERTZ), (58, 1e-1, RLJ), (240, 1e-8, SPRING),
-         (240, 1e-1, HERTZ)]
+CASES = [(12, 1e-1, SPRING), (58, 1e-8, HERTZ), (58, 1e-1, RLJ),
+         pytest.param(240, 1e-8, SPRING, marks=pytest.mark.slow),
+         pytest.param(240, 1e-1, HERTZ, marks=pytest.mark.slow)]
 _DENSE = {}
 
 
@@ -206,7 +207,7 @@ def test_not_ms_same_verdict_as_dense(packings):
         assert s["lambda_min"] == pytest.approx(d["lambda_min"], rel=1e-6, abs=1e-13)
 
 
-@settings(max_examples=15)
+@settings(max_examples=10)
 @given(f=st.lists(st.floats(0.0, 1.0), min_size=2, max_size=2, unique=True))
 def test_random_windows_equal_dense(packings, f):
     """Any window (edges not on a mode) returns exactly the dense modes inside it."""

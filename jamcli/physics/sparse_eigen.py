@@ -331,10 +331,12 @@ def _window(S, lo, hi):
             i1 = int(np.flatnonzero(cl == cl[inside[-1]])[-1]) + 1
             m0 = n_lo - (inside[0] - i0)  # modes below the returned set
             m1 = n_hi + (i1 - 1 - inside[-1])
-            ok_lo = i0 == inside[0] or m0 == 0 or (i0 > 0 and S.gap_count(lam[i0 - 1], lam[i0])
-                                                  == m0)
-            ok_hi = i1 - 1 == inside[-1] or m1 == S.nmodes or (
-                i1 < lam.size and S.gap_count(lam[i1 - 1], lam[i1]) == m1)
+            # a computed neighbour beyond each edge cluster (else its extent is unknown), and
+            # the count at the gap when the cluster reaches past the window edge
+            ok_lo = m0 == 0 or (i0 > 0 and (i0 == inside[0] or S.gap_count(lam[i0 - 1],
+                                                                             lam[i0]) == m0))
+            ok_hi = m1 == S.nmodes or (i1 < lam.size and (
+                i1 - 1 == inside[-1] or S.gap_count(lam[i1 - 1], lam[i1]) == m1))
             if ok_lo and ok_hi:
                 return np.arange(m0 + 1, m1 + 1, dtype=np.int64), lam[i0:i1], Y[:, i0:i1]
         if k >= S.nmodes:
