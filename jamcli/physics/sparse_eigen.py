@@ -44,10 +44,11 @@ MS check. As the dense path (``eigen.ms_check``): λ_1 > ZERO_TOL·λ_max, λ_ma
 (the same call as ``normal_modes``). λ_1 is computed with shift σ = −τλ_max below it; the counts of
 negative (λ < −τλ_max) and zero (|λ| < τλ_max) modes are exact (inertia) where needed.
 
-Solver choice. SuperLU is what scipy ships; CHOLMOD (scikit-sparse) and PRIMME were not measured
-(not installed; ``benchmarks/sparse_modes.py`` shows SuperLU's factorisation is not the dominant
-cost up to the sizes measured, see docs/benchmarks.md). CHOLMOD's LDLᵀ of an indefinite matrix
-has the same no-pivoting caveat.
+Solver choice. scipy's own SuperLU and ARPACK, nothing new to install. CHOLMOD (scikit-sparse)
+and PRIMME were not measured: neither is installed, and CHOLMOD's LDLᵀ of an indefinite matrix
+(a window inside the spectrum) has the same no-pivoting caveat as SuperLU's symmetric mode, so it
+would change the constant, not the method. ``benchmarks/sparse_modes.py`` measures this path
+against the dense one (docs/benchmarks.md).
 """
 
 import numpy as np
