@@ -44,6 +44,11 @@ FORMS = {
 #: of three rlj packings at N = 58). φ = φ_J + Δφ ≈ 0.93–0.94 there (φ_J ≈ 0.83–0.84), past
 #: hexagonal close packing 0.9069: soft disks overlap by ~5 % of σ, far from the jamming point.
 DPHI_MAX = 0.1
+#: Smallest Δφ: the low end of the range the README promises, the smallest the packer is tested at
+#: (tests/test_pack_physics.py, test_pack_potentials.py: Δφ within 5 % of the target at 1e-8
+#: for every potential). Below it nothing is tested, and far below it the packer's energy
+#: and force scales (∝ Δφ², Δφ) underflow: Δφ = 1e-300 ended in a traceback.
+DPHI_MIN = 1e-8
 
 
 @dataclass(frozen=True)
@@ -73,9 +78,9 @@ class Key:
 SCHEMA = {
     "pack": {
         "N": Key(12, "int", "number of disks (N/3 of diameter 1.4σ, the rest σ)", lo=4, hi=100000),
-        "dphi": Key(1e-5, "float", "compression above jamming Δφ = φ − φ_J (at most 0.1: "
-                    "the paper's range, as far as packings come out MS; φ ≈ φ_J + Δφ ≈ 0.94 "
-                    "there)", lo=0, hi=DPHI_MAX, lo_open=True),
+        "dphi": Key(1e-5, "float", "compression above jamming Δφ = φ − φ_J (1e-8 to 0.1: "
+                    "the range where packings are tested to come out MS; φ ≈ φ_J + Δφ ≈ 0.94 "
+                    "at 0.1)", lo=DPHI_MIN, hi=DPHI_MAX),
         "potential": Key("spring", "str", "pair potential", choices=tuple(POTENTIALS)),
         "packings": Key(1, "int", "ensemble size M (seeds seed … seed+M−1)", lo=1, hi=1_000_000),
         "seed": Key(0, "int", "seed of the first packing", lo=0, hi=2**63 - 1),
@@ -300,6 +305,15 @@ def _scalar(path, key, value, problems):
     return value
 
 
+def _no_repeats(values, what):
+    """The sorted int64 array of ``values``; ValueError naming a value given twice."""
+    a, counts = np.unique(np.asarray(values, np.int64), return_counts=True)
+    if np.any(counts > 1):
+        twice = ", ".join(map(str, a[counts > 1]))
+        raise ValueError(f"names {what} {twice} more than once; give each {what} once")
+    return a
+
+
 def parse_select(value):
     """Mode selection → None (all modes) or a sorted array of 1-based mode numbers.
 
@@ -320,7 +334,7 @@ def parse_select(value):
         value = [value]
     if (isinstance(value, list) and value
             and all(isinstance(v, int) and not isinstance(v, bool) and v >= 1 for v in value)):
-        return _frozen(np.unique(np.asarray(value, np.int64)))
+        return _frozen(_no_repeats(value, "mode"))
     raise ValueError("is not a mode selection: use all, a list of mode numbers >= 1 "
                      "(e.g. [1, 6, 40]) or a range like '1-10'")
 
@@ -333,7 +347,7 @@ def parse_packings(value):
         value = [value]
     if (isinstance(value, list) and value
             and all(isinstance(v, int) and not isinstance(v, bool) and v >= 0 for v in value)):
-        return _frozen(np.unique(np.asarray(value, np.int64)))
+        return _frozen(_no_repeats(value, "packing"))
     raise ValueError("is not a packing selection: use all or a list of indices >= 0")
 
 
@@ -541,6 +555,10 @@ def load(path=None, sets=(), sections=None):
 
 
 def _check_pack(sec, problems):
+    last = sec["seed"] + sec["packings"] - 1
+    if last > SCHEMA["pack"]["seed"].hi:
+        problems.append(f"pack.seed: {sec['seed']} + pack.packings {sec['packings']} − 1 = "
+                        f"{last} exceeds the largest seed 2^63 − 1; lower pack.seed")
     if sec["ftol"] > sec["fire_ftol"]:
         problems.append(f"pack.ftol: {sec['ftol']:g} must not exceed pack.fire_ftol "
                         f"{sec['fire_ftol']:g}")

@@ -158,7 +158,7 @@ def test_config_lists_forms_not_infinite_ranges():
     assert r.exit_code == 0 and "inf" not in r.output
     line = next(ln for ln in r.output.splitlines() if ln.strip().startswith("select:"))
     assert "'1-10'" in line
-    assert "(0, 0.1]" in next(ln for ln in r.output.splitlines() if "dphi:" in ln)
+    assert "[1e-08, 0.1]" in next(ln for ln in r.output.splitlines() if "dphi:" in ln)
 
 
 def test_help_texts():

@@ -50,7 +50,7 @@ def test_config_is_frozen():
 def test_sections_are_parsed_once():
     """Stages get parsed values: a selection is an index array, the δ grid a DeltaGrid."""
     cfg = config.validate({"modes": {"select": "2-4"}, "perturb": {
-        "packings": [2, 0, 2], "delta": {"from": 1e-9, "to": 1e-7, "num": 3}}})
+        "packings": [2, 0], "delta": {"from": 1e-9, "to": 1e-7, "num": 3}}})
     assert cfg.modes.select.tolist() == [2, 3, 4] and cfg.modes.raw["select"] == "2-4"
     assert cfg.perturb.packings.tolist() == [0, 2] and cfg.perturb.modes is None
     assert cfg.perturb.delta.kind == "absolute"
@@ -79,7 +79,7 @@ def test_n_below_four(value):
 def test_dphi_out_of_range(value):
     """Δφ is bounded by what a packing can reach: φ_J + Δφ ≲ 1 (config.DPHI_MAX)."""
     (msg,) = problems({"pack": {"dphi": value}})
-    assert "pack.dphi" in msg and "(0, 0.1]" in msg
+    assert "pack.dphi" in msg and "[1e-08, 0.1]" in msg
 
 
 def test_dphi_bound_itself_is_allowed():
@@ -188,7 +188,7 @@ def test_range_text_shows_the_allowed_forms():
     assert texts["deltac.form"] == "true or false"
     assert "'1-10'" in texts["modes.select"] and "{ratio: [...]}" in texts["perturb.delta"]
     assert texts["perturb.packings"].startswith("all, or a list")
-    assert texts["pack.dphi"] == "(0, 0.1]" and texts["pack.N"] == "[4, 100000]"
+    assert texts["pack.dphi"] == "[1e-08, 0.1]" and texts["pack.N"] == "[4, 100000]"
 
 
 def test_removed_key_says_why():
@@ -196,3 +196,29 @@ def test_removed_key_says_why():
     it (the matched step), not just "unknown key"."""
     msg = problems({"perturb": {"phase_tol": 0.05}})
     assert len(msg) == 1 and "perturb.phase_tol is gone" in msg[0] and "matched" in msg[0]
+
+
+@pytest.mark.parametrize("value", [1e-300, 5e-324, 9.99e-9])
+def test_dphi_below_the_tested_range_is_refused(value):
+    """Δφ below 1e-8 (the README's range, the packer's tested end) is one config line naming
+    the range, not a traceback from the packer (issue 21: 1e-300 left a `.partial`)."""
+    (msg,) = problems({"pack": {"dphi": value}})
+    assert "pack.dphi" in msg and "[1e-08, 0.1]" in msg
+    assert config.validate({"pack": {"dphi": config.DPHI_MIN}}).pack.dphi == 1e-8
+
+
+def test_last_seed_must_fit_int64():
+    """seed + packings − 1 beyond 2^63 − 1 is refused at config time (it crashed mid-run)."""
+    (msg,) = problems(sets=["pack.seed=9223372036854775807", "pack.packings=2"])
+    assert "pack.seed" in msg and "2^63" in msg
+    assert config.load(None, ["pack.seed=9223372036854775806", "pack.packings=2"]).pack.seed \
+        == 2**63 - 2
+
+
+@pytest.mark.parametrize("key, value, what", [
+    ("perturb.packings", "[0, 0]", "packing 0"), ("perturb.modes", "[1, 1]", "mode 1"),
+    ("modes.select", "[3, 2, 3]", "mode 3")])
+def test_repeated_selection_is_refused(key, value, what):
+    """A packing or mode named twice is refused with one line (it was silently dropped)."""
+    (msg,) = problems(sets=[f"{key}={value}"])
+    assert key in msg and f"{what} more than once" in msg
