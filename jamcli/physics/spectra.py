@@ -9,8 +9,9 @@ Definition (paper, Results): for the recorded backbone displacements u(t) = R(t)
 summed over all 2N′ coordinates c; units σ² (σ√(m/ε))² = σ⁴ m/ε. From S samples u_m = u(m Δt),
 T = (S − 1) Δt, the integral is the trapezoid rule R_c(ω) = Δt Σ_m w_m ΔR_{c,m} e^{iω m Δt}
 (w = ½ at both ends, 1 inside) and ⟨u⟩_t the trapezoid mean — the same quadrature as A_k^k in
-``nve``. It is evaluated *exactly* on the grid (no FFT interpolation): a chirp-z transform for a
-uniform grid, a direct sum otherwise. For a real signal |R(−ω)| = |R(ω)|, so grids are ω ≥ 0.
+``nve`` (with a taper, w includes it and ⟨u⟩_t is the taper-weighted mean). It is evaluated
+*exactly* on the grid (no FFT interpolation): a chirp-z transform for a uniform grid, a direct
+sum otherwise. For a real signal |R(−ω)| = |R(ω)|, so grids are ω ≥ 0.
 
 A window of length T resolves two lines only if they are ≳ 2π/T apart (Rayleigh: the first zero
 of the window's sinc). ``frequency_grid`` says whether the run resolves neighbouring harmonic
@@ -135,7 +136,8 @@ def _chirp_z(xw, theta0, dtheta, F):
 
 
 def _weighted_signal(samples, sample_dt, window=None):
-    """(S, C) Δt w_m ΔR_{c,m}: trapezoid weights (× the taper), mean subtracted."""
+    """(S, C) Δt w_m ΔR_{c,m}: trapezoid weights (× the taper), the mean under those same
+    weights subtracted, so that R(ω = 0) = Σ_m Δt w_m ΔR_m vanishes (to rounding)."""
     x = _as_signal(samples)
     dt = float(sample_dt)
     if not (np.isfinite(dt) and dt > 0):
@@ -143,11 +145,11 @@ def _weighted_signal(samples, sample_dt, window=None):
     S = x.shape[0]
     w = np.ones(S)
     w[0] = w[-1] = 0.5
-    x = x - (w @ x) / w.sum()
     if window == "hann":
         w = w * 2.0 * np.sin(np.pi * np.arange(S) / (S - 1)) ** 2
     elif window is not None:
         raise ValueError(f"window must be None or 'hann', got {window!r}")
+    x = x - (w @ x) / w.sum()
     return x * (w * dt)[:, None]
 
 
@@ -165,14 +167,16 @@ def fourier_transform(samples, sample_dt, omega_grid, method="auto", window=None
     """(F, C) complex R_c(ω_f) = Δt Σ_m w_m ΔR_{c,m} e^{iω_f t_m} [σ²√(m/ε)], trapezoid rule.
 
     samples (S,), (S, 2N′) or (S, N′, 2) displacements u [σ] at t_m = m Δt (``sample_dt`` Δt);
-    the trapezoid time mean is subtracted. ``method``: ``"czt"`` (uniform grid only, Bluestein
+    the time mean is subtracted (below). ``method``: ``"czt"`` (uniform grid only, Bluestein
     chirp-z transform, O((S + F) log(S + F)) per coordinate), ``"direct"`` (blocked matrix
     product, any grid, O(S F C)), or ``"auto"`` (czt when the grid is uniform).
 
     ``window``: None (the paper's plain integral over [0, T]) or ``"hann"``: ΔR(t) times
     2 sin²(πt/T), a mean-one taper (a line's peak height is unchanged) that trades a 2× wider
     line (main lobe ±4π/T) for leakage falling as (ω − ω_k)⁻⁶ instead of ⁻²: it makes the
-    quantifiers sharp. The subtracted mean is the plain trapezoid mean either way.
+    quantifiers sharp. The subtracted mean is the mean under the weights of the transform
+    (the trapezoid mean, or with the taper its taper-weighted mean), so |R(0)|² = 0: a mean
+    removed under other weights leaves a constant row at ω = 0 (with hann, ~1e-6 of the peak).
     """
     xw = _weighted_signal(samples, sample_dt, window)
     dt = float(sample_dt)
