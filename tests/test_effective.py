@@ -144,3 +144,24 @@ def test_overlaps_of_rotated_modes():
     best, part = overlaps(e, r)
     np.testing.assert_allclose(best, [0.5, 0.5, 1, 1])
     np.testing.assert_allclose(part, [2, 2, 1, 1])
+
+
+def test_generalised_residual_survives_tiny_energies():
+    """At ε_p = 1e-300 the Frobenius norms of C and K underflowed to 0 and the residual was
+    0/0 = NaN with a RuntimeWarning (issue 21): the power-of-two rescaling is exact, so the
+    residual is the same bits at any scale where nothing underflows, and finite below."""
+    import warnings
+
+    from jamcli.physics.effective import generalised_residual
+
+    rng = np.random.default_rng(3)
+    A, B = rng.normal(size=(2, 12, 12))
+    C, K = A @ A.T + 12 * np.eye(12), B @ B.T + 12 * np.eye(12)
+    w, V = effective_modes(C, K)
+    ref = generalised_residual(C, K, w, V)
+    assert 0 < ref < 1e-13
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert generalised_residual(np.ldexp(C, 40), np.ldexp(K, 40), w, V) == ref
+        tiny = generalised_residual(C * 1e-300, K * 1e-300, w, V)
+    assert np.isfinite(tiny) and tiny < 1e-13

@@ -357,3 +357,21 @@ def test_thermal_chain_on_a_dask_cluster_is_identical(two, tmp_path, monkeypatch
     _same(two["effective"], e, EFFECTIVE)
     for s in (p, e):
         assert open_store(s)[1]["runtime"]["executor"] == "dask"
+
+
+def test_tiny_energy_runs_report_their_residual(two, tmp_path):
+    """ε_p = 1e-300: effective leaked a RuntimeWarning (0/0 in the residual) and printed the
+    medians beside "eigen-residual n/a (no run solved)" (issue 21): the runs did solve, and
+    the line now says so with a finite residual and no warning."""
+    import warnings
+
+    p, e = tmp_path / "p.zarr", tmp_path / "e.zarr"
+    ok(cli("perturb", two["modes"], "--set", "perturb.initial=thermal", "--set",
+           "perturb.energy=[1e-300]", "--set", "perturb.packings=[0]", "--set",
+           "perturb.oscillations=5", "--set", "perturb.workers=1", "-q", "-o", p))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        line = ok(cli("effective", p, "--set", "effective.workers=1", "-q", "-o", e))
+    assert "n/a" not in line and "no run solved" not in line and "nan" not in line
+    assert "median best overlap" in line
+    assert np.isfinite(G(e)["eigen_residual"][...]).all()

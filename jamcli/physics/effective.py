@@ -135,7 +135,11 @@ def generalised_residual(C, K, omega_eff, vectors):
 
     C, K (D, D); omega_eff (K′,), vectors (K′, D) unit rows from ``effective_modes``; P
     removes the two uniform translations (the problem is solved on their complement). A
-    stable solve gives ~ D × machine epsilon."""
+    stable solve gives ~ D × machine epsilon. C and K are first scaled by one power of two
+    that brings max|K| near 1: exact, so the ratio is unchanged, but the norms of a run at
+    tiny energy (K ~ 1e-300 ε/m: squares underflow to 0, 0/0) stay finite."""
+    e = -np.frexp(np.max(np.abs(K), initial=0.0))[1]
+    C, K = np.ldexp(C, e), np.ldexp(K, e)
     V = np.asarray(vectors, float).T
     R = K @ V - (C @ V) * np.square(omega_eff)
     for axis in (0, 1):  # P = I − Σ t tᵀ, t the unit translation along x / y

@@ -177,7 +177,7 @@ class Effective(Stage):
                          f"{m['median_overlap'][i]:.3f}" for i in dict.fromkeys(ends))
         flagged = flagged_text(m)
         def most(x, unit=""):
-            return f"≤ {x:.1e}{unit}" if np.isfinite(x) else "n/a (no run solved)"
+            return f"≤ {x:.1e}{unit}" if np.isfinite(x) else "n/a"
 
         return (f"effective: {m['runs']} runs ({m['packings']} packings × {m['levels']} "
                 f"energies × {m['repeats']} repeats){flagged}; {span or 'no run solved'}; "
