@@ -119,6 +119,11 @@ def _say(summary):
     click.echo(summary)
 
 
+def _store_path(ctx, param, value):
+    """An output store path as given, less trailing slashes (``out.zarr/`` is ``out.zarr``)."""
+    return value.rstrip("/") or value
+
+
 def _stage_options(out=True, force=True, quiet=True, config=True):
     """The options every stage command shares: -c/--config, --set, -o/--out, --force, -q."""
     opts = []
@@ -132,6 +137,7 @@ def _stage_options(out=True, force=True, quiet=True, config=True):
                  "Repeatable; wins over the file."))
     if out:
         opts.append(click.option("-o", "--out", required=True, type=click.Path(),
+                                 callback=_store_path,
                                  help="Output zarr store (created atomically)."))
     if force:
         opts.append(click.option("--force", is_flag=True,
@@ -233,7 +239,7 @@ def stage_command(name, *stores, options=(), passes=(), cluster=True, check=None
 def pack():
     """Make MS bidisperse disk packings at φ = φ_J + Δφ.
 
-    Config section `pack`: N (disks), dphi (Δφ, dimensionless, 0 < Δφ ≤ 0.1), potential
+    Config section `pack`: N (disks), dphi (Δφ, dimensionless, 1e-8 ≤ Δφ ≤ 0.1), potential
     (spring | hertz | rlj), packings (ensemble size M), seed (first seed), tolerances
     ftol / fire_ftol (largest force, ε/σ). See `jamcli config --help`.
     """
@@ -425,10 +431,10 @@ def run(scene, outdir, sets, force, quiet):
     from .store import check_output
 
     wanted = set(config.read_yaml(scene)) | {config.parse_set(s)[0][0] for s in sets}
-    if "spectrum" in wanted:  # a spectrum needs trajectories: only then are they recorded
-        sets = (*sets, "perturb.record=true")
     cfg = config.load(scene, sets)
     _check_chain(scene, wanted, cfg)
+    if "spectrum" in wanted:  # a spectrum needs trajectories: only then are they recorded
+        cfg = config.load(scene, (*sets, "perturb.record=true"))
     d = Path(outdir)
     chain = [(n, up, d / f"{n}.zarr") for n, up in PIPELINE if n in wanted]
     if d.exists() and not d.is_dir():

@@ -19,8 +19,10 @@ from .errors import UsageError
 from .store import StoreWriter, check_disjoint_seeds, input_ref, open_store, seeds_of
 
 SHARD_KEYS = {"seed", "packings", "workers"}
-#: Stages whose stores are one row per packing (and nothing else along other axes).
-MERGEABLE = ("pack", "modes", "deltac")
+#: Stages whose stores are one row per packing (and nothing else along other axes). A
+#: `deltac` store also holds P(δ_c), a statistic of its whole ensemble: merge the `modes`
+#: shards and run `deltac` on the merged store.
+MERGEABLE = ("pack", "modes")
 
 
 #: Value of an absent mode (a packing with fewer modes than the ensemble's most) in a `modes`
@@ -47,6 +49,14 @@ def _strip(cfg):
     return {s: {k: v for k, v in body.items() if k not in SHARD_KEYS} for s, body in cfg.items()}
 
 
+def _differences(a, b):
+    """'section.key a vs b' for every key whose value differs between configs ``a``, ``b``."""
+    keys = sorted({(s, k) for c in (a, b) for s, body in c.items() for k in body})
+    missing = "(absent)"
+    return [f"{s}.{k} {a.get(s, {}).get(k, missing)!r} vs {b.get(s, {}).get(k, missing)!r}"
+            for s, k in keys if a.get(s, {}).get(k, missing) != b.get(s, {}).get(k, missing)]
+
+
 def merge_stores(paths, out, force=False):
     """Merge the shard stores at ``paths`` into ``out``; return the summary line."""
     t0 = time.perf_counter()
@@ -55,15 +65,17 @@ def merge_stores(paths, out, force=False):
     for p, g, m in opened[1:]:
         if m["stage"] != m0["stage"]:
             raise UsageError(f"{p} is a `{m['stage']}` store, {paths[0]} is `{m0['stage']}`")
-        if _strip(m["config"]) != _strip(m0["config"]):
-            raise UsageError(f"{p} was made with a different config than {paths[0]}; only "
-                             f"{', '.join(sorted(SHARD_KEYS))} may differ between shards")
+        diff = _differences(_strip(m0["config"]), _strip(m["config"]))
+        if diff:
+            raise UsageError(f"{p} was made with a different config than {paths[0]}: "
+                             f"{'; '.join(diff)}; only {', '.join(sorted(SHARD_KEYS))} may "
+                             "differ between shards")
         if set(g.array_keys()) != set(g0.array_keys()):
             raise UsageError(f"{p} holds different arrays than {paths[0]}")
     if m0["stage"] not in MERGEABLE:
         raise UsageError(f"{paths[0]} is a `{m0['stage']}` store; merge joins "
-                         f"{', '.join(MERGEABLE)} shards (run later stages on the merged "
-                         "store)")
+                         f"{' and '.join(MERGEABLE)} shards (merge the `modes` shards and run "
+                         "later stages on the merged store)")
     seeds = [seeds_of(g, m) for _, g, m in opened]
     check_disjoint_seeds(paths, seeds)
     order = sorted(range(len(opened)), key=lambda i: (int(seeds[i][0]) if seeds[i].size

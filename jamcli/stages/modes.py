@@ -127,8 +127,10 @@ class Modes(Stage):
         M, ok, absent, counts = m["packings"], m["ok"], m["absent"], self.counts
         gaps = (f" ({absent} absent: the packings have {counts.min()} to {counts.max()} "
                 "modes)" if absent else "")
+        skipped, not_ms = M - len(self.todo), len(self.todo) - ok
         return (f"modes: {ok}/{M} packings MS, {m['modes']} modes{gaps}"
-                f"{f', {M - ok} FLAGGED (see jamcli info)' if M - ok else ''}; "
+                f"{f', {skipped} packing(s) that failed in `pack` skipped' if skipped else ''}"
+                f"{f', {not_ms} not MS (see jamcli info)' if not_ms else ''}; "
                 f"eigen-residual ≤ {m['eigen_residual']:.1e}, orthonormality ≤ "
                 f"{m['orthonormality']:.1e}; wall {wall:.2f} s → {self.out}")
 

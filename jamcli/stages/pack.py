@@ -110,7 +110,8 @@ class Pack(Stage):
                 f"Δφ={c.dphi:g}){f', {M - ok} FAILED (see jamcli info)' if M - ok else ''}"
                 f"{f', {again} restarted' if again else ''}; "
                 f"max|F|={m['max_force']:.1e} ε/σ, |Δφ/target−1|≤{m['dphi_rel_error']:.1e}; "
-                f"wall {wall:.2f} s ({m['wall_per_packing_median']:.2f} s/packing) → {self.out}")
+                f"wall {wall:.2f} s (task median {m['wall_per_packing_median']:.2f} s per "
+                f"packing) → {self.out}")
 
 
 def run(cfg, out, force=False, quiet=False):

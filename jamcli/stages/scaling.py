@@ -3,7 +3,8 @@
 Stores are grouped by (N, Δφ, potential) from their provenance (shards of one ensemble pool
 together; a packing, identified by its seed, given twice in a group is refused: it would be
 counted twice); per group ⟨δ_c⟩ and E* = ⟨ω_k² δ_c²⟩ with standard errors over packings, the
-tail slope α of P(δ_c); then the fits ⟨δ_c⟩ ∝ Δφ^a N^(−λ) and E* ∝ Δφ² N^(−β) (and Δφ^γ
+tail slope α of P(δ_c) (the deltac stage's estimate on its ``deltac.bins``: one store gives the
+α of its own summary); then the fits ⟨δ_c⟩ ∝ Δφ^a N^(−λ) and E* ∝ Δφ² N^(−β) (and Δφ^γ
 free). An exponent whose variable takes one value over the groups is not fitted and says so
 (stored as null with the reason); one group alone fits nothing and is refused (exit 2).
 """
@@ -39,14 +40,20 @@ def _read_groups(stage, paths):
         g, meta = stage.open(p, "deltac")
         pk = meta["config"]["pack"]
         key = (pk["N"], pk["dphi"], pk["potential"])
-        grp = groups.setdefault(key, {"delta_c": [], "omega2d2": [], "seeds": [], "paths": []})
+        grp = groups.setdefault(key, {"delta_c": [], "omega2d2": [], "seeds": [], "paths": [],
+                                      "bins": set()})
+        grp["bins"].add(meta["config"]["deltac"]["bins"])
         grp["delta_c"].append(g["delta_c"][...])
         grp["omega2d2"].append(2.0 * g["energy_c"][...])  # ω_k² δ_c² = 2 energy_c
         grp["seeds"].append(seeds_of(g, meta))
         grp["paths"].append(p)
     for (n, dphi, pot), grp in groups.items():
-        check_disjoint_seeds(grp["paths"], grp["seeds"],
-                             f"stores of group N = {n}, Δφ = {dphi:g} ({pot})")
+        what = f"stores of group N = {n}, Δφ = {dphi:g} ({pot})"
+        check_disjoint_seeds(grp["paths"], grp["seeds"], what)
+        if len(grp["bins"]) > 1:
+            raise UsageError(f"{what} were made with different deltac.bins ("
+                             f"{', '.join(map(str, sorted(grp['bins'])))}): their pooled tail "
+                             "slope α needs one binning; rerun deltac with one value")
     return groups
 
 
@@ -94,7 +101,8 @@ def _group_row(grp, key):
     finite = np.isfinite(d)  # a mode whose contacts never change has δ_c = inf
     md = ensemble_mean(np.where(finite, d, np.nan))
     me = ensemble_mean(np.where(finite, e, np.nan))
-    t = tail_slope(d[finite])
+    (bins,) = grp["bins"]
+    t = tail_slope(d[finite], bins=bins)  # deltac's own estimate, on deltac's bins
     return (key[0], key[1], md["mean"], md["se"], me["mean"], me["se"], t["alpha"],
             md["n_packings"])
 
