@@ -477,7 +477,8 @@ def deltac_scaling_figure(groups_mean, ref_slopes=(-1.0, -0.5), e_slope=-1.7, ti
                       f"slope {e_slope:g}")
         axes[1].set_ylabel(rf"$E^*/\Delta\phi^2$ [{U_E}]")
         axes[1].legend(fontsize=7, ncol=2)
-        axes[1].set_title("energy to break the first contact")
+        axes[1].set_title(r"deformation energy $E^* = \langle\omega_k^2\delta_c^2\rangle$"
+                          r" $= 2\langle E_c\rangle$")
     if title:
         fig.suptitle(title)
     return fig
