@@ -261,7 +261,7 @@ def test_scaling_fits_what_the_groups_determine(deltac_groups, tmp_path):
 def test_scaling_refuses_a_packing_given_twice(deltac_groups, tmp_path):
     d, s = deltac_groups
     r = cli("merge", s["a"], s["b"], "-o", tmp_path / "x.zarr")
-    assert r.exit_code == 2 and "statistic of the whole ensemble" in r.output
+    assert r.exit_code == 2 and "merge joins pack and modes" in r.output
     assert cli("merge", d / "ma.zarr", d / "mb.zarr", "-o", tmp_path / "m.zarr").exit_code == 0
     merged = tmp_path / "ab.zarr"
     assert cli("deltac", tmp_path / "m.zarr", "-q", "-o", merged).exit_code == 0

@@ -13,6 +13,7 @@ import math
 
 import numpy as np
 
+from ..config import SCHEMA
 from ..errors import UsageError
 from ..physics.statistics import (
     ensemble_mean,
@@ -23,6 +24,8 @@ from ..physics.statistics import (
 from ..store import check_disjoint_seeds, check_output, seeds_of
 from .runner import Stage
 
+#: deltac.bins of a store whose provenance lacks it (the default)
+BINS = SCHEMA["deltac"]["bins"].default
 #: exponent → (fit: "d" ⟨δ_c⟩ or "e" E*, value key, error key, what the groups must vary in)
 EXPONENTS = (("a", "d", "a", "a_err", "dphi"), ("lambda", "d", "lam", "lam_err", "N"),
              ("beta", "e", "beta", "beta_err", "N"), ("gamma", "e", "gamma", "gamma_err", "both"))
@@ -42,7 +45,7 @@ def _read_groups(stage, paths):
         key = (pk["N"], pk["dphi"], pk["potential"])
         grp = groups.setdefault(key, {"delta_c": [], "omega2d2": [], "seeds": [], "paths": [],
                                       "bins": set()})
-        grp["bins"].add(meta["config"]["deltac"]["bins"])
+        grp["bins"].add(meta["config"].get("deltac", {}).get("bins", BINS))
         grp["delta_c"].append(g["delta_c"][...])
         grp["omega2d2"].append(2.0 * g["energy_c"][...])  # ω_k² δ_c² = 2 energy_c
         grp["seeds"].append(seeds_of(g, meta))
