@@ -158,7 +158,7 @@ def test_config_lists_forms_not_infinite_ranges():
     assert r.exit_code == 0 and "inf" not in r.output
     line = next(ln for ln in r.output.splitlines() if ln.strip().startswith("select:"))
     assert "'1-10'" in line
-    assert "(0, 0.1]" in next(ln for ln in r.output.splitlines() if "dphi:" in ln)
+    assert "[1e-08, 0.1]" in next(ln for ln in r.output.splitlines() if "dphi:" in ln)
 
 
 def test_help_texts():
@@ -261,7 +261,7 @@ def test_scaling_fits_what_the_groups_determine(deltac_groups, tmp_path):
 def test_scaling_refuses_a_packing_given_twice(deltac_groups, tmp_path):
     d, s = deltac_groups
     r = cli("merge", s["a"], s["b"], "-o", tmp_path / "x.zarr")
-    assert r.exit_code == 2 and "statistic of the whole ensemble" in r.output
+    assert r.exit_code == 2 and "merge joins pack and modes" in r.output
     assert cli("merge", d / "ma.zarr", d / "mb.zarr", "-o", tmp_path / "m.zarr").exit_code == 0
     merged = tmp_path / "ab.zarr"
     assert cli("deltac", tmp_path / "m.zarr", "-q", "-o", merged).exit_code == 0
