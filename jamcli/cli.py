@@ -4,7 +4,8 @@ that ``jamcli --help`` never compiles numba kernels.
 Errors: jamcli's own exceptions (``errors.py``, free of Click) are mapped here to one
 ``Error: …`` line on stderr and their exit code (2 a user mistake, 1 a failed run); a
 permission or read-only-filesystem error names the path and exits 2, a full disk exits 1;
-Ctrl-C (SIGINT) exits 130 and keeps the finished tasks in ``OUT.partial/`` for a rerun.
+Ctrl-C (SIGINT) exits 130, SIGTERM 143; both stop the running tasks at once and keep the
+finished ones in ``OUT.partial/`` for a rerun; the message names that directory.
 """
 
 import errno
@@ -33,13 +34,25 @@ class _Exit(click.ClickException):
         self.exit_code = code
 
 
+def _kept(exc):
+    """What the stage that ``exc`` left has kept (``store.kept``; ``runner.Stage.run`` tags
+    the exception with its ``checkpoint`` and ``out``), or None."""
+    from .store import kept
+
+    ckpt = getattr(exc, "checkpoint", None)
+    return kept(ckpt.dir) if ckpt is not None else None
+
+
 def _os_error(exc):
     """An OSError caused by the user's environment as (message, exit code), or None."""
-    where = exc.filename or "a file"
+    where = exc.filename or getattr(exc, "out", None) or "a file"
     if isinstance(exc, PermissionError) or exc.errno == errno.EROFS:
         return f"cannot write or read {where}: {exc.strerror}", 2
     if exc.errno in (errno.ENOSPC, errno.EDQUOT):
-        return f"no space left writing {where}: {exc.strerror}", 1
+        note = _kept(exc)
+        return f"no space left writing {where}: {exc.strerror}" + (
+            f"; {note}: free space and rerun the same command to resume, or remove it"
+            if note else ""), 1
     return None
 
 
@@ -81,8 +94,10 @@ class JamcliGroup(click.Group):
             if intr is None:
                 raise
             what = "terminated" if isinstance(intr, Terminated) else "interrupted"
-            click.echo(f"{what}: finished tasks stay in OUT.partial/; rerun the same "
-                       "command to resume", err=True)
+            note, out = _kept(exc), getattr(exc, "out", None)
+            click.echo(what + (f": {note}; rerun the same command to resume" if note else
+                               f": {out} was not written" if out is not None else ""),
+                       err=True)
             ctx.exit(143 if isinstance(intr, Terminated) else 130)
         except OSError as exc:
             mapped = _os_error(exc)

@@ -256,9 +256,9 @@ class StoreWriter:
         if os.path.lexists(self.out):
             what = _not_a_store(self.out)
             if what or not self.force:  # appeared while this stage ran
-                raise RunError(f"{self.out} appeared while the stage ran ({what or 'a store'}); "
-                               f"nothing written — finished tasks are kept in {self.partial}, "
-                               "rerun to resume")
+                left = kept(self.partial) or "no finished task is kept"
+                raise RunError(f"{self.out} appeared while the stage ran ({what or 'a store'}: "
+                               f"another run?); nothing written — {left}")
             trash = self.out.parent / f".{self.out.name}.old-{os.getpid()}"
             os.replace(self.out, trash)
             try:
@@ -552,6 +552,21 @@ def check_disjoint_seeds(paths, seeds, what="shards"):
             + "; give each packing once")
 
 
+def kept(partial):
+    """What the checkpoint directory ``partial`` holds, for a message ("3 finished tasks are
+    kept in …/p.zarr.partial (1.4 MB)"), or None if it holds no finished task (or is gone)."""
+    try:
+        files = [f for f in Path(partial).glob("*.npz") if not f.name.startswith(".")]
+        size = sum(f.stat().st_size for f in files)
+    except OSError:
+        return None
+    if not files:
+        return None
+    n = len(files)
+    return (f"{n} finished task{'s are' if n > 1 else ' is'} kept in {Path(partial).resolve()} "
+            f"({size / 1e6:.2g} MB)")
+
+
 class Checkpoint:
     """Finished tasks of a run, kept in ``OUT.partial/`` until the store is complete.
 
@@ -574,22 +589,32 @@ class Checkpoint:
                 old = None
             if old != key:
                 shutil.rmtree(self.dir)
+        self._stamp()
+
+    def _stamp(self):
         self.dir.mkdir(exist_ok=True)
-        stamp.write_text(json.dumps(key))
+        (self.dir / "key.json").write_text(json.dumps(self.key))
 
     def _path(self, name):
         return self.dir / f"{name}.npz"
 
     def done(self):
         """Names of the tasks already finished."""
-        return {p.stem for p in self.dir.glob("*.npz")}
+        return {p.stem for p in self.dir.glob("*.npz") if not p.name.startswith(".")}
 
     def has(self, name):
         return self._path(name).exists()
 
     def save(self, name, result):
+        if not self.dir.is_dir():  # a concurrent run of the same command finished and removed it
+            self._stamp()
         tmp = self.dir / f".{name}.{uuid.uuid4().hex[:12]}.tmp.npz"  # writers never collide
-        np.savez(tmp, **{k: np.asarray(v) for k, v in result.items()})
+        try:
+            np.savez(tmp, **{k: np.asarray(v) for k, v in result.items()})
+        except OSError as exc:  # a full disk: name the file (numpy's error does not)
+            tmp.unlink(missing_ok=True)
+            exc.filename = exc.filename or str(tmp)
+            raise
         os.replace(tmp, self._path(name))
 
     def load(self, name):

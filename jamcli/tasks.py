@@ -34,18 +34,61 @@ def n_workers(requested, n_tasks):
     return max(1, min(requested or cores or 1, n_tasks))
 
 
-def _ignore_sigint():
-    """Worker initializer: Ctrl-C (SIGINT to the whole process group) is the driver's to
-    handle; it stops the workers itself (``_stop``), so no worker prints a traceback and no
-    dead worker can be mistaken for a crash."""
+def die_with_parent():
+    """Linux: have the kernel SIGKILL this process when its parent ends (prctl
+    PR_SET_PDEATHSIG), so that no worker outlives a driver killed by SIGKILL or the OOM
+    killer; elsewhere nothing. Called by the fork server (``jamcli._forkserver``) and by
+    every worker it forks (``_worker_init``)."""
+    if not sys.platform.startswith("linux"):
+        return
+    import ctypes
+
+    parent = os.getppid()
+    ctypes.CDLL(None).prctl(1, signal.SIGKILL)  # 1: PR_SET_PDEATHSIG
+    if os.getppid() != parent:  # it ended before the call
+        os._exit(1)
+
+
+def _worker_init():
+    """Worker initializer: die with the fork server (which dies with the driver); ignore
+    Ctrl-C (SIGINT to the whole process group), which is the driver's to handle: it stops
+    the workers itself (``_stop``), so no worker prints a traceback. A worker starts no
+    process; its start method "spawn" makes numba guard the start of its thread pool with
+    a plain lock, not a named semaphore that a killed worker would leak (the resource
+    tracker would warn of it when the driver exits)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    die_with_parent()
+    mp.set_start_method("spawn", force=True)
+
+
+#: The local pool, kept for the next stage of this process (its workers keep the kernels
+#: numba loaded): (worker count, ProcessPoolExecutor), or None.
+_POOL = None
+
+
+def _pool(nw, fn):
+    """A pool of ``nw`` worker processes forked from a fork server, which preloads the module
+    of ``fn`` (so a worker starts without importing numpy, numba and the stage)."""
+    global _POOL
+    if _POOL is not None and _POOL[0] == nw:
+        return _POOL[1]
+    if _POOL is not None:
+        _POOL[1].shutdown()
+    ctx = mp.get_context("forkserver")
+    ctx.set_forkserver_preload(["jamcli._forkserver", fn.__module__])
+    _POOL = nw, ProcessPoolExecutor(nw, mp_context=ctx, initializer=_worker_init)
+    return _POOL[1]
 
 
 def _stop(pool):
-    """Cancel the queued tasks of ``pool`` and end its worker processes now."""
-    pool.shutdown(wait=False, cancel_futures=True)
-    for proc in list((getattr(pool, "_processes", None) or {}).values()):
-        proc.terminate()
+    """Cancel the queued tasks of ``pool`` and kill its worker processes now (their running
+    tasks are lost anyway); the next stage starts a new pool."""
+    global _POOL
+    for proc in list((pool._processes or {}).values()):
+        proc.kill()
+    pool.shutdown(wait=True, cancel_futures=True)  # quick: its workers are gone
+    if _POOL is not None and _POOL[1] is pool:
+        _POOL = None
 
 
 @contextlib.contextmanager
@@ -96,33 +139,31 @@ def call(fn, args, threads):
 
 
 def _local(fn, todo, checkpoint, workers, bar, log):
-    """Run ``todo`` on this machine; fill ``log`` (name → [where, wall]); runtime dict."""
+    """Run ``todo`` in worker processes of this machine (also a single task: the driver
+    stays free to stop it at once on Ctrl-C or SIGTERM); fill ``log`` (name → [where,
+    wall]); runtime dict."""
+    if not todo:
+        return {"executor": "local", "workers": 0}
     nw = n_workers(workers, len(todo))
-    if nw == 1 or not todo:
-        for name, args in todo:
-            res, wall = call(fn, args, None)
-            checkpoint.save(name, res)
-            log[name] = ["local", round(wall, 6)]
-            bar.update()
-        return {"executor": "local", "workers": 1 if todo else 0}
-    share = max(1, n_workers(0, 1 << 30) // nw)  # each worker's share of the cores
-    with ProcessPoolExecutor(nw, mp_context=mp.get_context("forkserver"),
-                             initializer=_ignore_sigint) as pool:
+    share = None if nw == 1 else max(1, n_workers(0, 1 << 30) // nw)  # a worker's cores
+    pool = _pool(nw, fn)
+    try:
         futs = {pool.submit(call, fn, args, share): name for name, args in todo}
-        try:
-            for fut in as_completed(futs):
-                res, wall = fut.result()
-                checkpoint.save(futs[fut], res)
-                log[futs[fut]] = ["local", round(wall, 6)]
-                bar.update()
-        except BrokenProcessPool:  # killed from outside (OOM killer, kill -9)
-            _stop(pool)
-            raise RunError("a worker process died (killed, or out of memory); the finished "
-                           "tasks are kept: rerun the same command to resume") from None
-        except BaseException:  # Ctrl-C or a failed task: queued tasks are not run
-            _stop(pool)
-            raise
-    return {"executor": "local", "workers": nw, "threads_per_worker": share}
+        for fut in as_completed(futs):
+            res, wall = fut.result()
+            checkpoint.save(futs[fut], res)
+            log[futs[fut]] = ["local", round(wall, 6)]
+            bar.update()
+    except BrokenProcessPool:  # killed from outside (OOM killer, kill -9)
+        _stop(pool)
+        raise RunError("a worker process died (killed, or out of memory); the finished "
+                       f"tasks are kept in {checkpoint.dir}: rerun the same command to "
+                       "resume") from None
+    except BaseException:  # Ctrl-C, SIGTERM or a failed task: queued tasks are not run
+        _stop(pool)
+        raise
+    info = {"executor": "local", "workers": nw}
+    return info if share is None else {**info, "threads_per_worker": share}
 
 
 def run_tasks(fn, tasks, checkpoint, workers=0, quiet=False, desc="tasks"):

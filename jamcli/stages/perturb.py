@@ -15,6 +15,7 @@ and it enters no count, error or flag. Amplitudes are checked before any task st
 be positive and finite, and (one-sided) move no disk by L/4 or more (``check_reach``).
 """
 
+import sys
 import time
 
 import numpy as np
@@ -40,6 +41,11 @@ MODES_PER_TASK = 16
 #: softest modes, whose runs take the most steps, do not sit in one task that all the others
 #: wait for); the split depends on the scene only, never on the worker count.
 MIN_TASKS = 8
+#: a rough cost of one backbone particle-lane-step [s] on one core (docs/benchmarks.md: ≈ 12
+#: ns quiet, 50–130 ns loaded, at N ≤ 240), for the estimate printed before a long run.
+SECONDS_PER_PLS = 2e-8
+#: print the planned cost of a scene whose estimated time exceeds this [s].
+LONG_RUN = 600.0
 RESULTS = ("A", "nc_mean", "changed", "t_change", "energy_error", "dt", "steps_per_period",
            "refinements")
 
@@ -230,6 +236,7 @@ class Perturb(Stage):
         self.packs, self.want, self.col, self.present = packs, want, col, present
         self.delta_c, self.amp, self.omega_max = delta_c, amp, omega_max
         tasks = self._tasks(potential_id(meta["config"]["pack"]["potential"]))
+        self._announce(len(tasks))
         if c.contact == "one-sided":
             for t in tasks:
                 check_reach(t.args[5], t.args[8], t.args[2], packs[t.slot[0]],
@@ -249,14 +256,32 @@ class Perturb(Stage):
                              f"(id {md['inputs'][0]['id']}, not {meta['id']})")
         return gd["delta_c"][...][:, np.searchsorted(gd["mode"][...], want)]
 
+    def _announce(self, n_tasks):
+        """One line on stderr before a run estimated to take more than ``LONG_RUN``: its
+        planned lane-steps and a rough time (``SECONDS_PER_PLS``)."""
+        from ..tasks import n_workers
+
+        lane_steps, work = self.plan
+        nw = n_workers(self.c.workers, n_tasks)
+        secs = work * SECONDS_PER_PLS / nw
+        if secs > LONG_RUN:
+            print(f"perturb: planned {lane_steps:.2g} lane-steps (before any step refinement); "
+                  f"estimated ≈ {secs / 3600:.2g} h on {nw} worker{'s' if nw > 1 else ''} "
+                  f"(at ≈ {SECONDS_PER_PLS * 1e9:g} ns per particle-lane-step; Ctrl-C stops "
+                  "it and keeps the finished tasks)", file=sys.stderr)
+
     def _tasks(self, pot):
         """Tasks per packing: runs of consecutive present modes of about equal cost
-        (``split_by_cost``); a task's slot is (packing row, mode columns)."""
+        (``split_by_cost``); a task's slot is (packing row, mode columns). Sets ``plan``:
+        (planned lane-steps, particle-lane-steps) before any refinement."""
         g, c, col, tasks = self.g, self.c, self.col, []
         omega, vec = g["omega"][...], g["vectors"]
+        D, plan = self.amp.shape[2], np.zeros(2)
         for a, p in enumerate(self.packs):
             have = np.flatnonzero(self.present[a])
             steps = _steps_guess(omega[p, col[have]], float(self.omega_max[a]), c)
+            lanes = c.oscillations * D * steps.sum()
+            plan += lanes, lanes * (~g["rattler"][p]).sum()
             for ks in split_by_cost(have, steps):
                 dc = self.delta_c[p][ks] if self.delta_c is not None else np.full(ks.size,
                                                                                    np.nan)
@@ -265,6 +290,7 @@ class Perturb(Stage):
                     np.stack([vec[p, col[k]] for k in ks]), g["rattler"][p],
                     omega[p, col[ks]], self.amp[a, ks], float(self.omega_max[a]), dc),
                     (a, ks)))
+        self.plan = plan
         return tasks
 
     def _gather(self, w, results):

@@ -103,18 +103,24 @@ class Stage:
         raise NotImplementedError
 
     def run(self, *paths):
-        """Run the stage on its input ``paths``; return the summary line."""
-        tasks = self.prepare(*paths)
-        with StoreWriter(self.out, self.name, self.config(), self.inputs,
-                         force=self.force) as w:
-            ckpt = None
-            if tasks is not None:
-                ckpt = Checkpoint(self.out, fingerprint(self.key()))
-                run_tasks(self.task, [(t.name, t.args) for t in tasks], ckpt, self.c.workers,
-                          self.quiet, desc=self.name)
-            metrics = self.reduce(w, Results(ckpt, tasks))
-            wall = time.perf_counter() - self.t0
-            w.finish(metrics, wall, runtime=ckpt.runtime if ckpt is not None else None)
-            if ckpt is not None:
-                ckpt.clear()
+        """Run the stage on its input ``paths``; return the summary line. An exception leaving
+        it carries ``checkpoint`` (the Checkpoint or None) and ``out``, for the CLI's message
+        of where the finished tasks are kept."""
+        ckpt = None
+        try:
+            tasks = self.prepare(*paths)
+            with StoreWriter(self.out, self.name, self.config(), self.inputs,
+                             force=self.force) as w:
+                if tasks is not None:
+                    ckpt = Checkpoint(self.out, fingerprint(self.key()))
+                    run_tasks(self.task, [(t.name, t.args) for t in tasks], ckpt,
+                              self.c.workers, self.quiet, desc=self.name)
+                metrics = self.reduce(w, Results(ckpt, tasks))
+                wall = time.perf_counter() - self.t0
+                w.finish(metrics, wall, runtime=ckpt.runtime if ckpt is not None else None)
+                if ckpt is not None:
+                    ckpt.clear()
+        except BaseException as exc:
+            exc.checkpoint, exc.out = ckpt, self.out
+            raise
         return self.summary(metrics, wall)
