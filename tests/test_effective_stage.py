@@ -13,7 +13,6 @@ import pytest
 from test_ensembles import cli, ok, refused
 
 import jamcli.stages.pack as pack_stage
-import jamcli.stages.thermal as thermal
 from jamcli import config
 from jamcli.errors import ConfigError
 from jamcli.physics.effective import Moments, effective_modes
@@ -225,28 +224,26 @@ def test_store_holds_the_sums_and_nothing_else(two):
 # ------------------------------------------------------------------------------- resume
 
 def test_thermal_perturb_interrupted_and_resumed_is_identical(two, tmp_path, monkeypatch):
+    from jamcli import store
+
     args = ("perturb", two["modes"], "--deltac", two["deltac"], *THERMAL, "--set",
             "perturb.contact=two-sided", "-q", "-o")
     out = tmp_path / "p.zarr"
-    real, calls = thermal.thermal_task, []
+    save, calls = store.Checkpoint.save, []
 
-    def dies(*a):
+    def dies(self, name, res):  # the driver saves the tasks its workers finished
         if len(calls) == 4:
             raise KeyboardInterrupt
         calls.append(1)
-        return real(*a)
+        save(self, name, res)
 
-    monkeypatch.setattr(thermal, "thermal_task", dies)
+    monkeypatch.setattr(store.Checkpoint, "save", dies)
     assert cli(*args, out).exit_code == 130 and not out.exists()
     assert len(list((tmp_path / "p.zarr.partial").glob("*.npz"))) == 4
-
-    def counts(*a):
-        calls.append(2)
-        return real(*a)
-
-    monkeypatch.setattr(thermal, "thermal_task", counts)
+    monkeypatch.setattr(store.Checkpoint, "save", save)
     ok(cli(*args, out))
-    assert calls.count(2) == 12 - 4
+    rt = open_store(out)[1]["runtime"]
+    assert rt["resumed"] == 4 and rt["tasks"] == 12
     ga, gb = G(two["perturb"]), G(out)
     for n in ("sum_u", "sum_uu", "sum_vv", "samples", "energy_error", "dt"):
         assert ga[n][...].tobytes() == gb[n][...].tobytes(), n

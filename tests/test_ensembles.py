@@ -370,20 +370,20 @@ def test_plots_of_an_ensemble(ens, tmp_path):
 def test_interrupted_ensemble_perturb_resumes_identically(ens, tmp_path):
     """A run stopped after two tasks resumes with only the missing ones (task names follow the
     present modes of each packing) and gives the uninterrupted store bit for bit."""
-    import jamcli.stages.perturb as perturb_stage
+    from jamcli import store
 
-    real, calls = perturb_stage.one_task, []
+    save, calls = store.Checkpoint.save, []
 
-    def stop_after_two(*args):
+    def stop_after_two(self, name, res):  # the driver saves the tasks its workers finished
         if len(calls) == 2:
             raise RuntimeError("interrupted (test)")
         calls.append(1)
-        return real(*args)
+        save(self, name, res)
 
     out = tmp_path / "p.zarr"
     args = ("perturb", ens["modes"], "--deltac", ens["deltac"], *PERTURB, "-q", "-o", out)
     with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(perturb_stage, "one_task", stop_after_two)
+        mp.setattr(store.Checkpoint, "save", stop_after_two)
         assert cli(*args).exit_code != 0
     partial = tmp_path / "p.zarr.partial"
     assert not out.exists() and len(list(partial.glob("*.npz"))) == 2

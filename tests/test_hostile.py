@@ -300,9 +300,10 @@ def test_interrupt_wrapped_by_numba_is_an_interrupt(tmp_path, monkeypatch, signa
                                                     word):
     """A signal landing while numba unpickles a compiled function's constants surfaces as
     SystemError chained to the KeyboardInterrupt (seen in CI): still exit 130 / 143, one
-    line; a SystemError without an interrupt behind it is not swallowed."""
+    line; a SystemError without an interrupt behind it is not swallowed. (Raised where the
+    driver runs: saving a finished task; the tasks themselves run in worker processes.)"""
     from jamcli import cli as jcli
-    from jamcli.physics import protocol
+    from jamcli import store
 
     intr = jcli.Terminated if signal_exc == "Terminated" else signal_exc
 
@@ -312,7 +313,7 @@ def test_interrupt_wrapped_by_numba_is_an_interrupt(tmp_path, monkeypatch, signa
         except KeyboardInterrupt as exc:
             raise SystemError("returned a result with an exception set") from exc
 
-    monkeypatch.setattr(protocol, "newton_polish", wrapped)
+    monkeypatch.setattr(store.Checkpoint, "save", wrapped)
     r = cli("pack", "-q", "-o", tmp_path / "p.zarr")
     assert r.exit_code == code and word in r.output, r.output
     assert len(r.output.strip().splitlines()) == 1 and "Traceback" not in r.output
@@ -321,7 +322,7 @@ def test_interrupt_wrapped_by_numba_is_an_interrupt(tmp_path, monkeypatch, signa
     def plain(*args, **kwargs):
         raise SystemError("not an interrupt")
 
-    monkeypatch.setattr(protocol, "newton_polish", plain)
+    monkeypatch.setattr(store.Checkpoint, "save", plain)
     r = cli("pack", "-q", "-o", tmp_path / "q.zarr")
     assert r.exit_code != 0 and isinstance(r.exception, SystemError)
 
@@ -329,6 +330,32 @@ def test_interrupt_wrapped_by_numba_is_an_interrupt(tmp_path, monkeypatch, signa
 def _start(args, cwd):
     return subprocess.Popen(JAMCLI + list(map(str, args)), cwd=cwd, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, start_new_session=True)
+
+
+@pytest.fixture
+def start(tmp_path):
+    """start(args): ``_start`` in tmp_path; at the end a process still running is ended
+    (terminate, a bounded wait, kill), never failing the test for a slow exit."""
+    procs = []
+
+    def go(args):
+        procs.append(_start(args, tmp_path))
+        return procs[-1]
+
+    yield go
+    for p in procs:
+        if p.poll() is None:
+            p.terminate()
+            try:
+                p.communicate(timeout=30)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.communicate()
+
+
+def _done(part):
+    """The finished tasks in the checkpoint ``part`` (not a half-written ``.*.tmp.npz``)."""
+    return {f.name for f in part.glob("*.npz") if not f.name.startswith(".")}
 
 
 def _wait_for(cond, proc, timeout=120):
@@ -346,22 +373,23 @@ LONG_PACK = ["pack", "--set", "pack.N=40", "--set", "pack.packings=2000", "--set
 
 
 @pytest.mark.parametrize("workers, to", [(1, "process"), (2, "group")])
-def test_sigint_exits_130_and_keeps_the_checkpoint(tmp_path, workers, to):
+def test_sigint_exits_130_and_keeps_the_checkpoint(tmp_path, start, workers, to):
     """Ctrl-C (SIGINT to the process group, workers included) or SIGINT to jamcli alone:
     exit 130, one line, no worker tracebacks, finished tasks kept, no half-built store."""
     args = [a.replace("workers=1", f"workers={workers}") for a in LONG_PACK]
-    p = _start(args, tmp_path)
+    p = start(args)
     part = tmp_path / "p.zarr.partial"
-    _wait_for(lambda: len(list(part.glob("*.npz"))) >= 2, p)
+    _wait_for(lambda: len(_done(part)) >= 2, p)
     if to == "group":
         os.killpg(p.pid, signal.SIGINT)
     else:
         p.send_signal(signal.SIGINT)
-    out, err = p.communicate(timeout=60)
+    out, err = p.communicate(timeout=120)
     assert p.returncode == 130, err
     assert "interrupted" in err and "Traceback" not in err and err.count("\n") == 1
-    kept = {f.name for f in part.glob("*.npz")}
+    kept = _done(part)
     assert len(kept) >= 2
+    assert f"{len(kept)} finished tasks are kept in {part.resolve()} (" in err  # not OUT.partial/
     assert not list(tmp_path.glob(".p.zarr.tmp-*")) and not (tmp_path / "p.zarr").exists()
 
 
@@ -384,24 +412,24 @@ def _descendants(pid):
 
 
 @pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs /proc")
-def test_sigterm_exits_143_and_stops_the_workers(tmp_path):
+def test_sigterm_exits_143_and_stops_the_workers(tmp_path, start):
     """SIGTERM (kill, a batch system's time limit) to jamcli alone: exit 143, one line, the
     finished tasks kept, no half-built store, and no worker left running (they used to go on
     computing, orphaned, after the driver died)."""
-    p = _start([a.replace("workers=1", "workers=2") for a in LONG_PACK], tmp_path)
+    p = start([a.replace("workers=1", "workers=2") for a in LONG_PACK])
     part = tmp_path / "p.zarr.partial"
-    _wait_for(lambda: len(list(part.glob("*.npz"))) >= 2, p)
+    _wait_for(lambda: len(_done(part)) >= 2, p)
     workers = _descendants(p.pid)
     assert workers, "no worker processes"
     p.send_signal(signal.SIGTERM)
-    out, err = p.communicate(timeout=60)
+    out, err = p.communicate(timeout=120)
     assert p.returncode == 143, err
     assert "terminated" in err and "Traceback" not in err and err.count("\n") == 1
-    assert len(list(part.glob("*.npz"))) >= 2
+    assert len(_done(part)) >= 2
     assert not list(tmp_path.glob(".p.zarr.tmp-*")) and not (tmp_path / "p.zarr").exists()
-    t0 = time.monotonic()
+    t_end = time.monotonic() + 120  # a bound for a loaded machine: they are killed at once
     while any(map(_running, workers)):
-        assert time.monotonic() - t0 < 20, "workers still running after SIGTERM"
+        assert time.monotonic() < t_end, "workers still running 120 s after SIGTERM"
         time.sleep(0.1)
 
 
@@ -413,12 +441,12 @@ def _running(pid):
         return False
 
 
-def test_sigkill_leftovers_are_cleaned_by_the_next_run(tmp_path):
+def test_sigkill_leftovers_are_cleaned_by_the_next_run(tmp_path, start):
     """SIGKILL leaves ``.OUT.tmp-PID``; the next run removes it (its PID is dead) and resumes
     from the checkpoint; a live PID's directory and other names are never touched."""
-    p = _start(LONG_PACK, tmp_path)
+    p = start(LONG_PACK)
     part = tmp_path / "p.zarr.partial"
-    _wait_for(lambda: len(list(part.glob("*.npz"))) >= 2, p)
+    _wait_for(lambda: len(_done(part)) >= 2, p)
     p.kill()
     p.communicate()
     stale = tmp_path / f".p.zarr.tmp-{p.pid}"
@@ -429,7 +457,7 @@ def test_sigkill_leftovers_are_cleaned_by_the_next_run(tmp_path):
     alive.mkdir()
     other = tmp_path / ".q.zarr.tmp-1"  # another output's
     other.mkdir()
-    done = {f.name for f in part.glob("*.npz")}
+    done = _done(part)
     r = cli("pack", "--set", "pack.N=40", "--set", "pack.packings=3", "-q",
             "-o", tmp_path / "p.zarr")
     assert r.exit_code == 0, r.output
