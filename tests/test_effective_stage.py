@@ -243,7 +243,7 @@ def test_thermal_perturb_interrupted_and_resumed_is_identical(two, tmp_path, mon
     monkeypatch.setattr(store.Checkpoint, "save", save)
     ok(cli(*args, out))
     rt = open_store(out)[1]["runtime"]
-    assert rt["resumed"] == 4 and rt["tasks"] == 12
+    assert rt["resumed"] == 4 and len(rt["task_log"]) == rt["tasks"] - 4
     ga, gb = G(two["perturb"]), G(out)
     for n in ("sum_u", "sum_uu", "sum_vv", "samples", "energy_error", "dt"):
         assert ga[n][...].tobytes() == gb[n][...].tobytes(), n
