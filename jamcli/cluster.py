@@ -82,6 +82,33 @@ def _remote(fn, name, args, checkpoint, probe):
     return res, wall, where
 
 
+def _address(scheduler, scheduler_file):
+    """The scheduler's address: ``scheduler``, or the ``address`` of ``scheduler_file`` (the
+    JSON that `dask scheduler --scheduler-file` writes); UsageError for a file that is none
+    and for a protocol Dask does not speak (before a Client exists: a failed one hangs on
+    closing)."""
+    import json
+
+    from distributed.comm import parse_address
+    from distributed.comm.registry import backends
+
+    if scheduler_file:
+        try:
+            scheduler = json.loads(Path(scheduler_file).read_text())["address"]
+        except FileNotFoundError:
+            raise UsageError(f"scheduler file {scheduler_file} does not exist") from None
+        except (OSError, ValueError, TypeError, KeyError) as exc:
+            raise UsageError(f"scheduler file {scheduler_file} is not one that `dask "
+                             f"scheduler --scheduler-file` writes (JSON with an address): "
+                             f"{type(exc).__name__}") from None
+    scheme = parse_address(str(scheduler))[0]
+    if scheme not in backends:
+        raise UsageError(f"the Dask scheduler address {scheduler} has protocol {scheme}://, "
+                         "which Dask does not speak (use tcp:// or tls://; an http:// "
+                         "address is a dashboard's)")
+    return scheduler
+
+
 class DaskCluster:
     """A client connection to a running Dask scheduler (use ``DaskCluster.connect``)."""
 
@@ -98,13 +125,11 @@ class DaskCluster:
             raise UsageError("no scheduler given")
         sec = read_security(security) if security else None
         where = scheduler or f"the scheduler file {scheduler_file}"
-        if scheduler_file and not Path(scheduler_file).is_file():
-            raise UsageError(f"scheduler file {scheduler_file} does not exist")
+        address = _address(scheduler, scheduler_file)
         kw = {"security": sec} if sec is not None else {}
         try:
             with _quiet_logs():
-                client = Client(scheduler, scheduler_file=scheduler_file,
-                                timeout=CONNECT_TIMEOUT, set_as_default=False, **kw)
+                client = Client(address, timeout=CONNECT_TIMEOUT, set_as_default=False, **kw)
         except (OSError, TimeoutError, ValueError, TypeError) as exc:
             reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
             raise UsageError(f"cannot reach the Dask scheduler at {where} within "

@@ -298,3 +298,30 @@ def test_tls_scheduler_with_security_file(tmp_path):
         assert open_store(tmp_path / "p.zarr")[1]["runtime"]["scheduler"] == addr
         r = cli("pack", "--set", "pack.N=12", "--scheduler", addr, "-o", tmp_path / "q.zarr")
         assert r.exit_code == 2 and addr in r.output
+
+
+@pytest.mark.parametrize("content, why", [("garbage{", "JSONDecodeError"),
+                                          ('{"x": 1}', "KeyError"), ("[1]", "TypeError")])
+def test_scheduler_file_that_is_not_one_exit_2(tmp_path, content, why):
+    """A --scheduler-file that is not the JSON `dask scheduler` writes: one line, exit 2
+    (an AssertionError traceback from distributed before)."""
+    f = tmp_path / "sched.json"
+    f.write_text(content)
+    p = subprocess.run([BIN / "jamcli", "pack", "--scheduler-file", f, "-o", tmp_path / "p.zarr"],
+                       capture_output=True, text=True, timeout=120)
+    assert p.returncode == 2, p.stderr
+    assert p.stderr.splitlines() == [f"Error: scheduler file {f} is not one that `dask "
+                                     "scheduler --scheduler-file` writes (JSON with an "
+                                     f"address): {why}"]
+
+
+def test_scheduler_with_a_protocol_dask_does_not_speak_exit_2(tmp_path):
+    """`--scheduler http://…` (a dashboard's address): the protocol is named as the problem
+    (not "cannot reach"), one line, and no `Client.__del__` traceback after it."""
+    addr = "http://127.0.0.1:8786"
+    p = subprocess.run([BIN / "jamcli", "pack", "--scheduler", addr, "-o", tmp_path / "p.zarr"],
+                       capture_output=True, text=True, timeout=120)
+    assert p.returncode == 2, p.stderr
+    assert p.stderr.splitlines() == [f"Error: the Dask scheduler address {addr} has protocol "
+                                     "http://, which Dask does not speak (use tcp:// or "
+                                     "tls://; an http:// address is a dashboard's)"]
