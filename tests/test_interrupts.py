@@ -252,3 +252,30 @@ def test_sigkill_of_the_driver_leaves_no_process(modes, tmp_path, started):
         time.sleep(0.1)
     rest = {q: Path(f"/proc/{q}/cmdline").read_bytes()[:120] for q in left()}
     assert not rest, f"still running after the driver was killed: {rest}"
+
+
+def test_a_concurrent_identical_run_that_won_is_reported_truly(modes, tmp_path, monkeypatch):
+    """Two identical runs at once: the first to finish writes OUT and removes the shared
+    checkpoint; the other says so in one line (a FileNotFoundError traceback before) and
+    claims no checkpoint that is gone."""
+    import shutil
+
+    from jamcli import store
+
+    out, save = tmp_path / "p.zarr", store.Checkpoint.save
+    first = tmp_path / "first.zarr"
+    r = cli("pack", "--set", "pack.packings=2", "-q", "-o", first)
+    assert r.exit_code == 0, r.output
+
+    def the_other_run_wins(self, name, res):
+        save(self, name, res)
+        if not out.exists():  # the other run finishes now: its store, its checkpoint gone
+            shutil.copytree(first, out)
+            self.clear()
+
+    monkeypatch.setattr(store.Checkpoint, "save", the_other_run_wins)
+    r = cli("pack", "--set", "pack.packings=2", "--set", "pack.workers=1", "-q", "-o", out)
+    assert r.exit_code == 1 and isinstance(r.exception, SystemExit), repr(r.exception)
+    lines = r.output.splitlines()
+    assert lines == [f"Error: the result of task seed-0 vanished from {out}.partial (another "
+                     "run of the same command finished and removed it?); nothing written"]

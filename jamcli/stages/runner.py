@@ -21,6 +21,7 @@ key, so a rerun with another worker count resumes). Wall time runs from the stag
 import time
 from dataclasses import dataclass
 
+from ..errors import RunError
 from ..store import Checkpoint, StoreWriter, fingerprint, input_ref, open_store
 from ..tasks import run_tasks
 
@@ -45,7 +46,13 @@ class Results:
     def __iter__(self):
         """(task, result dict) in task order."""
         for t in self.tasks:
-            yield t, self.checkpoint.load(t.name)
+            try:
+                res = self.checkpoint.load(t.name)
+            except FileNotFoundError:
+                raise RunError(f"the result of task {t.name} vanished from "
+                               f"{self.checkpoint.dir} (another run of the same command "
+                               "finished and removed it?); nothing written") from None
+            yield t, res
 
     def __len__(self):
         return len(self.tasks)
