@@ -21,6 +21,7 @@ key, so a rerun with another worker count resumes). Wall time runs from the stag
 import time
 from dataclasses import dataclass
 
+from ..errors import RunError
 from ..store import Checkpoint, StoreWriter, fingerprint, input_ref, open_store
 from ..tasks import run_tasks
 
@@ -45,7 +46,13 @@ class Results:
     def __iter__(self):
         """(task, result dict) in task order."""
         for t in self.tasks:
-            yield t, self.checkpoint.load(t.name)
+            try:
+                res = self.checkpoint.load(t.name)
+            except FileNotFoundError:
+                raise RunError(f"the result of task {t.name} vanished from "
+                               f"{self.checkpoint.dir} (another run of the same command "
+                               "finished and removed it?); nothing written") from None
+            yield t, res
 
     def __len__(self):
         return len(self.tasks)
@@ -103,18 +110,24 @@ class Stage:
         raise NotImplementedError
 
     def run(self, *paths):
-        """Run the stage on its input ``paths``; return the summary line."""
-        tasks = self.prepare(*paths)
-        with StoreWriter(self.out, self.name, self.config(), self.inputs,
-                         force=self.force) as w:
-            ckpt = None
-            if tasks is not None:
-                ckpt = Checkpoint(self.out, fingerprint(self.key()))
-                run_tasks(self.task, [(t.name, t.args) for t in tasks], ckpt, self.c.workers,
-                          self.quiet, desc=self.name)
-            metrics = self.reduce(w, Results(ckpt, tasks))
-            wall = time.perf_counter() - self.t0
-            w.finish(metrics, wall, runtime=ckpt.runtime if ckpt is not None else None)
-            if ckpt is not None:
-                ckpt.clear()
+        """Run the stage on its input ``paths``; return the summary line. An exception leaving
+        it carries ``checkpoint`` (the Checkpoint or None) and ``out``, for the CLI's message
+        of where the finished tasks are kept."""
+        ckpt = None
+        try:
+            tasks = self.prepare(*paths)
+            with StoreWriter(self.out, self.name, self.config(), self.inputs,
+                             force=self.force) as w:
+                if tasks is not None:
+                    ckpt = Checkpoint(self.out, fingerprint(self.key()))
+                    run_tasks(self.task, [(t.name, t.args) for t in tasks], ckpt,
+                              self.c.workers, self.quiet, desc=self.name)
+                metrics = self.reduce(w, Results(ckpt, tasks))
+                wall = time.perf_counter() - self.t0
+                w.finish(metrics, wall, runtime=ckpt.runtime if ckpt is not None else None)
+                if ckpt is not None:
+                    ckpt.clear()
+        except BaseException as exc:
+            exc.checkpoint, exc.out = ckpt, self.out
+            raise
         return self.summary(metrics, wall)
