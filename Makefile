@@ -21,7 +21,7 @@ demo: $(STAMP)
 	$(BIN)/jamcli run configs/quickstart.yaml -d $(OUTDIR) --force
 
 test: $(STAMP)
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q --durations=20
 
 test-fast: $(STAMP)
 	$(BIN)/python -m pytest -q -m "not slow"

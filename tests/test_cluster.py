@@ -7,13 +7,13 @@ import os
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
 import pytest
 import zarr
 from click.testing import CliRunner
+from processes import running, stop, wait_for
 
 from jamcli.cli import main
 from jamcli.store import Checkpoint, open_store
@@ -159,25 +159,39 @@ def test_resume_on_cluster(local_chain, cluster, tmp_path, monkeypatch):
         assert np.array_equal(ckpt.load(name)["positions"], g["positions"][m])
 
 
-def test_unreachable_scheduler_exit_2(tmp_path):
+def test_unreachable_scheduler_exit_2(tmp_path, monkeypatch):
+    """Nobody listens at the address: exit 2, one line naming it, no store; the connection
+    is tried for CONNECT_TIMEOUT s (a few), not for Dask's default 30 s."""
     import socket
+
+    from jamcli import cluster
 
     with socket.socket() as s:  # a free loopback port nobody listens on
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
     addr = f"tcp://127.0.0.1:{port}"
-    t0 = time.monotonic()
     p = subprocess.run([BIN / "jamcli", "pack", "--scheduler", addr, "-o", tmp_path / "p.zarr"],
-                       capture_output=True, text=True, timeout=60)
-    took = time.monotonic() - t0
-    assert p.returncode == 2 and took < 10, (p.returncode, took)
+                       capture_output=True, text=True)
+    assert p.returncode == 2, p.stderr
     lines = p.stderr.strip().splitlines()
     assert len(lines) == 1 and addr in lines[0] and "Traceback" not in p.stderr
+    assert f"within {cluster.CONNECT_TIMEOUT} s" in lines[0]
     assert not (tmp_path / "p.zarr").exists()
     env = {**os.environ, "JAMCLI_SCHEDULER": addr}  # the environment variable names it too
     p = subprocess.run([BIN / "jamcli", "pack", "-o", tmp_path / "p.zarr"], env=env,
-                       capture_output=True, text=True, timeout=60)
+                       capture_output=True, text=True)
     assert p.returncode == 2 and addr in p.stderr
+    timeouts = []  # in-process: the one connection attempt is bounded by CONNECT_TIMEOUT
+
+    def client(*args, **kw):
+        timeouts.append(kw.get("timeout"))
+        return real(*args, **kw)
+
+    real = cluster.Client
+    monkeypatch.setattr(cluster, "Client", client)
+    r = cli("pack", "--scheduler", addr, "-o", tmp_path / "p.zarr")
+    assert r.exit_code == 2 and addr in r.output
+    assert timeouts == [cluster.CONNECT_TIMEOUT] and 0 < cluster.CONNECT_TIMEOUT <= 10
 
 
 def test_scheduler_usage_errors(tmp_path):
@@ -201,36 +215,32 @@ def test_local_run_never_imports_distributed(tmp_path):
     subprocess.run([sys.executable, "-c", code], check=True, capture_output=True)
 
 
-def _start(*args, **kw):
+def _start(*args):
     return subprocess.Popen([str(BIN / "dask"), *map(str, args)], stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL, **kw)
+                            stderr=subprocess.DEVNULL)
 
 
 @pytest.fixture
 def dask_processes(tmp_path):
-    """`dask scheduler` on loopback with a scheduler file, two `dask worker --no-nanny`."""
+    """`dask scheduler` on loopback with a scheduler file, two `dask worker --no-nanny`;
+    stopped (workers first) by ``processes.stop`` whatever the test did."""
     sf = tmp_path / "scheduler.json"
     # --no-dashboard alone still serves HTTP on 0.0.0.0:8787: bind that to loopback too
     procs = [_start("scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
                     "--dashboard-address", "127.0.0.1:0", "--scheduler-file", sf)]
     try:
-        t_end = time.monotonic() + 60
-        while not sf.exists():
-            assert time.monotonic() < t_end, "dask scheduler did not start"
-            time.sleep(0.2)
+        wait_for(sf.exists, procs[0])
         procs += [_start("worker", "--scheduler-file", sf, "--nthreads", "1", "--no-nanny",
                          "--host", "127.0.0.1", "--dashboard-address", "127.0.0.1:0",
                          "--name", f"w{i}")
                   for i in range(2)]
         with distributed.Client(scheduler_file=str(sf), timeout=30) as c:
-            c.wait_for_workers(2, timeout=60)
+            wait_for(lambda: len(c.scheduler_info(n_workers=-1)["workers"]) == 2, *procs)
         assert_loopback_only([p.pid for p in procs])
         yield sf, procs
     finally:
-        for p in reversed(procs):
-            p.terminate()
-        for p in procs:
-            p.wait(timeout=30)
+        stop(*procs[1:])  # the workers, then the scheduler they would try to reach
+        stop(procs[0])
 
 
 @pytest.mark.slow
@@ -244,7 +254,7 @@ def test_cli_scheduler_file_worker_killed(dask_processes, local_chain, tmp_path)
     sets = [x for x in CHAIN if x != "--set"]
     p = subprocess.run([BIN / "jamcli", "run", scene, "-d", tmp_path / "run", "-q",
                         "--scheduler-file", sf, *[f"--set={x}" for x in sets]],
-                       capture_output=True, text=True, timeout=600)
+                       capture_output=True, text=True)
     assert p.returncode == 0, p.stderr
     for stage in ("pack", "modes", "deltac", "perturb"):
         assert_same_arrays(local_chain / f"{stage}.zarr", tmp_path / "run" / f"{stage}.zarr")
@@ -252,15 +262,13 @@ def test_cli_scheduler_file_worker_killed(dask_processes, local_chain, tmp_path)
 
     sets = ["--set", "pack.N=240", "--set", "pack.dphi=0.01", "--set", "pack.packings=4"]
     local, remote = tmp_path / "local.zarr", tmp_path / "dask.zarr"
-    job = subprocess.Popen([BIN / "jamcli", "pack", *sets, "--scheduler-file", sf, "-q",
-                            "-o", remote], stderr=subprocess.PIPE, text=True)
     partial = Path(f"{remote}.partial")
-    t_end = time.monotonic() + 300
-    while not (partial.exists() and list(partial.glob("seed-*.npz"))):
-        assert job.poll() is None and time.monotonic() < t_end, job.stderr.read()
-        time.sleep(0.05)
-    procs[1].send_signal(signal.SIGKILL)  # it holds a task: one is running on each worker
-    assert job.wait(timeout=600) == 0, job.stderr.read()
+    with running([BIN / "jamcli", "pack", *sets, "--scheduler-file", sf, "-q", "-o", remote],
+                 stderr=subprocess.PIPE, text=True) as job:
+        wait_for(lambda: partial.exists() and list(partial.glob("seed-*.npz")), job)
+        procs[1].send_signal(signal.SIGKILL)  # it holds a task: one is running on each worker
+        _, err = job.communicate()
+        assert job.returncode == 0, err
     r = cli("pack", *sets, "--set", "pack.workers=2", "-q", "-o", local)
     assert r.exit_code == 0
     assert_same_arrays(local, remote)

@@ -1,11 +1,9 @@
 """modes → deltac → perturb through the CLI: stores, cross-checks against the physics modules,
 errors for wrong inputs, interruption and resume."""
 
-import os
 import signal
 import subprocess
 import sys
-import time
 
 import numpy as np
 import pytest
@@ -140,35 +138,46 @@ def test_perturb_ratio_grid_and_bisection(chain):
     assert meta["metrics"]["delta_ca_error_max"] < 1e-3
 
 
+#: ``python -c`` running the CLI (argv) that SIGKILLs itself right after its second task is
+#: checkpointed: a kill mid-run at a known point, whatever the machine's speed
+KILLED_AFTER_TWO = """
+import os, signal, sys
+from jamcli.store import Checkpoint
+save, saved = Checkpoint.save, []
+def save_then_die(self, name, result):
+    save(self, name, result)
+    saved.append(name)
+    if len(saved) == 2:
+        os.kill(os.getpid(), signal.SIGKILL)
+Checkpoint.save = save_then_die
+from jamcli.cli import main
+main(sys.argv[1:])
+"""
+
+
 @pytest.mark.slow
 def test_perturb_killed_and_resumed_is_identical(tmp_path):
     """SIGKILL mid-run, rerun the same command: only missing tasks run, result identical."""
     p, m = tmp_path / "p.zarr", tmp_path / "m.zarr"
     assert cli("pack", "--set", "pack.N=58", "-q", "-o", p).exit_code == 0
     assert cli("modes", p, "-q", "-o", m).exit_code == 0
-    args = [sys.executable, "-m", "jamcli.cli", "perturb", str(m), "-q",
-            "--set", "perturb.delta=[1e-9, 1e-7]", "--set", "perturb.oscillations=200",
-            "--set", "perturb.workers=1"]
+    args = ["perturb", str(m), "-q", "--set", "perturb.delta=[1e-9, 1e-7]",
+            "--set", "perturb.oscillations=200", "--set", "perturb.workers=1"]
+    jamcli = [sys.executable, "-m", "jamcli.cli", *args, "-o"]
     ref = tmp_path / "ref.zarr"
-    subprocess.run(args + ["-o", str(ref)], check=True, capture_output=True)
+    subprocess.run([*jamcli, str(ref)], check=True, capture_output=True)
     out = tmp_path / "out.zarr"
-    proc = subprocess.Popen(args + ["-o", str(out)], stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL)
-    partial = tmp_path / "out.zarr.partial"
-    t0 = time.time()
-    while time.time() - t0 < 120:
-        if partial.exists() and len(list(partial.glob("*.npz"))) >= 2:
-            break
-        time.sleep(0.05)
-    os.kill(proc.pid, signal.SIGKILL)
-    proc.wait()
+    killed = subprocess.run([sys.executable, "-c", KILLED_AFTER_TWO, *args, "-o", str(out)],
+                            capture_output=True, text=True)
+    assert killed.returncode == -signal.SIGKILL, killed.stderr
     assert not out.exists()  # no half-written store
-    done_before = len(list(partial.glob("*.npz")))
-    assert 2 <= done_before < 7
-    subprocess.run(args + ["-o", str(out)], check=True, capture_output=True)
+    partial = tmp_path / "out.zarr.partial"
+    assert len(list(partial.glob("[!.]*.npz"))) == 2
+    subprocess.run([*jamcli, str(out)], check=True, capture_output=True)
     assert not partial.exists()
-    ga, _ = open_store(ref)
-    gb, _ = open_store(out)
+    ga, ma = open_store(ref)
+    gb, mb = open_store(out)
+    assert ma["runtime"]["tasks"] > 2 and mb["runtime"]["resumed"] == 2  # only the rest ran
     for name in ("A", "nc_mean", "changed", "t_change", "energy_error", "dt"):
         np.testing.assert_array_equal(ga[name][:], gb[name][:], err_msg=name)
 
