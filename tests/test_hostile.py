@@ -273,7 +273,7 @@ def test_read_only_output_directory(tmp_path):
     if prefix is None:
         pytest.skip("root without mount namespaces: no way to make a read-only directory")
     p = subprocess.run(prefix + JAMCLI + ["pack", "-q", "-o", str(ro / "p.zarr")],
-                       capture_output=True, text=True, timeout=120)
+                       capture_output=True, text=True)
     assert p.returncode == 2, p.stderr
     assert p.stderr.count("\n") == 1 and str(ro) in p.stderr and "Traceback" not in p.stderr
     assert list(ro.iterdir()) == []

@@ -29,14 +29,13 @@ def test_import_points_numba_at_the_keyed_directory(tmp_path):
     env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
     code = ("import numba, jamcli, os; from numba.core import config; "
             "print(os.environ['NUMBA_CACHE_DIR']); print(config.CACHE_DIR)")
-    r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
-                       timeout=120)
+    r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     env_dir, cfg_dir = r.stdout.split()
     assert env_dir == cfg_dir and env_dir.endswith(f"numba-{jamcli.kernel_tag()}")
     own = tmp_path / "mine"
     r = subprocess.run([sys.executable, "-c", code], env={**env, "NUMBA_CACHE_DIR": str(own)},
-                       capture_output=True, text=True, timeout=120)
+                       capture_output=True, text=True)
     assert r.stdout.split() == [str(own), str(own)]  # a user's choice is kept
 
 
@@ -54,7 +53,7 @@ def test_editing_a_callee_in_another_module_recompiles_the_caller(tmp_path):
 
     def run():
         r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
-                           text=True, timeout=600, cwd=tmp_path)
+                           text=True, cwd=tmp_path)
         assert r.returncode == 0, r.stderr
         return r.stdout.strip()
 

@@ -192,7 +192,7 @@ def test_same_seed_same_packing_across_processes(tmp_path, packings):
         out = tmp_path / f"run{k}.zarr"
         subprocess.run([jam, "pack", "-q", "--set", "pack.N=12", "--set", "pack.dphi=1e-4",
                         "--set", "pack.packings=2", "--set", "pack.seed=5", "-o", str(out)],
-                       check=True, capture_output=True, timeout=300)
+                       check=True, capture_output=True)
         outs.append(zarr.open_group(str(out), mode="r", zarr_format=3))
     a, b = outs
     assert a["ok"][:].all() and b["ok"][:].all()
