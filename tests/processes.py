@@ -9,6 +9,7 @@ import os
 import signal
 import subprocess
 import time
+from pathlib import Path
 
 #: seconds a process may take to exit after SIGTERM before it is SIGKILLed (a test's teardown)
 GRACE = 30
@@ -70,3 +71,34 @@ def running(args, **kw):
         yield p
     finally:
         stop(p)
+
+
+def proc_stat(pid):
+    """(parent pid, state, utime + stime in clock ticks) of ``pid`` from /proc, or None if it
+    is gone."""
+    try:
+        f = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except (OSError, IndexError):
+        return None
+    return int(f[1]), f[0], int(f[11]) + int(f[12])
+
+
+def alive(pid):
+    """Whether ``pid`` is a live process (not gone, not a zombie)."""
+    st = proc_stat(pid)
+    return st is not None and st[1] != "Z"
+
+
+def tree(pid):
+    """``pid`` and every live descendant of it (from /proc)."""
+    kids = {}
+    for d in Path("/proc").iterdir():
+        st = proc_stat(d.name) if d.name.isdigit() else None
+        if st is not None:
+            kids.setdefault(st[0], []).append(int(d.name))
+    out, todo = [pid], [pid]
+    while todo:
+        for c in kids.get(todo.pop(), []):
+            out.append(c)
+            todo.append(c)
+    return out

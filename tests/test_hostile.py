@@ -12,11 +12,11 @@ import shutil
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
 from click.testing import CliRunner
+from processes import alive, stop, tree, wait_for
 
 from jamcli.cli import main
 
@@ -334,8 +334,8 @@ def _start(args, cwd):
 
 @pytest.fixture
 def start(tmp_path):
-    """start(args): ``_start`` in tmp_path; at the end a process still running is ended
-    (terminate, a bounded wait, kill), never failing the test for a slow exit."""
+    """start(args): ``_start`` in tmp_path; at the end a process still running is stopped
+    (``processes.stop``: terminate, a bounded wait, kill), never failing the test."""
     procs = []
 
     def go(args):
@@ -343,27 +343,12 @@ def start(tmp_path):
         return procs[-1]
 
     yield go
-    for p in procs:
-        if p.poll() is None:
-            p.terminate()
-            try:
-                p.communicate(timeout=30)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.communicate()
+    stop(*procs)
 
 
 def _done(part):
     """The finished tasks in the checkpoint ``part`` (not a half-written ``.*.tmp.npz``)."""
     return {f.name for f in part.glob("*.npz") if not f.name.startswith(".")}
-
-
-def _wait_for(cond, proc, timeout=120):
-    t0 = time.monotonic()
-    while not cond():
-        assert proc.poll() is None, proc.communicate()
-        assert time.monotonic() - t0 < timeout, "timed out"
-        time.sleep(0.05)
 
 
 # long enough that it cannot finish between two checkpoints and the signal, even on a loaded
@@ -379,36 +364,18 @@ def test_sigint_exits_130_and_keeps_the_checkpoint(tmp_path, start, workers, to)
     args = [a.replace("workers=1", f"workers={workers}") for a in LONG_PACK]
     p = start(args)
     part = tmp_path / "p.zarr.partial"
-    _wait_for(lambda: len(_done(part)) >= 2, p)
+    wait_for(lambda: len(_done(part)) >= 2, p)
     if to == "group":
         os.killpg(p.pid, signal.SIGINT)
     else:
         p.send_signal(signal.SIGINT)
-    out, err = p.communicate(timeout=120)
+    out, err = p.communicate()
     assert p.returncode == 130, err
     assert "interrupted" in err and "Traceback" not in err and err.count("\n") == 1
     kept = _done(part)
     assert len(kept) >= 2
     assert f"{len(kept)} finished tasks are kept in {part.resolve()} (" in err  # not OUT.partial/
     assert not list(tmp_path.glob(".p.zarr.tmp-*")) and not (tmp_path / "p.zarr").exists()
-
-
-def _descendants(pid):
-    """PIDs of every live descendant of ``pid`` (from /proc)."""
-    kids = {}
-    for d in Path("/proc").iterdir():
-        if d.name.isdigit():
-            try:
-                kids.setdefault(int((d / "stat").read_text().rsplit(")", 1)[1].split()[1]),
-                                []).append(int(d.name))
-            except (OSError, IndexError, ValueError):
-                pass
-    out, todo = [], [pid]
-    while todo:
-        for c in kids.get(todo.pop(), []):
-            out.append(c)
-            todo.append(c)
-    return out
 
 
 @pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs /proc")
@@ -418,27 +385,16 @@ def test_sigterm_exits_143_and_stops_the_workers(tmp_path, start):
     computing, orphaned, after the driver died)."""
     p = start([a.replace("workers=1", "workers=2") for a in LONG_PACK])
     part = tmp_path / "p.zarr.partial"
-    _wait_for(lambda: len(_done(part)) >= 2, p)
-    workers = _descendants(p.pid)
+    wait_for(lambda: len(_done(part)) >= 2, p)
+    workers = tree(p.pid)[1:]
     assert workers, "no worker processes"
     p.send_signal(signal.SIGTERM)
-    out, err = p.communicate(timeout=120)
+    out, err = p.communicate()
     assert p.returncode == 143, err
     assert "terminated" in err and "Traceback" not in err and err.count("\n") == 1
     assert len(_done(part)) >= 2
     assert not list(tmp_path.glob(".p.zarr.tmp-*")) and not (tmp_path / "p.zarr").exists()
-    t_end = time.monotonic() + 120  # a bound for a loaded machine: they are killed at once
-    while any(map(_running, workers)):
-        assert time.monotonic() < t_end, "workers still running 120 s after SIGTERM"
-        time.sleep(0.1)
-
-
-def _running(pid):
-    """Whether ``pid`` is a live process (not gone, not a zombie)."""
-    try:
-        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
-    except (OSError, IndexError):
-        return False
+    wait_for(lambda: not any(map(alive, workers)))  # a hang is pytest-timeout's to name
 
 
 def test_sigkill_leftovers_are_cleaned_by_the_next_run(tmp_path, start):
@@ -446,7 +402,7 @@ def test_sigkill_leftovers_are_cleaned_by_the_next_run(tmp_path, start):
     from the checkpoint; a live PID's directory and other names are never touched."""
     p = start(LONG_PACK)
     part = tmp_path / "p.zarr.partial"
-    _wait_for(lambda: len(_done(part)) >= 2, p)
+    wait_for(lambda: len(_done(part)) >= 2, p)
     p.kill()
     p.communicate()
     stale = tmp_path / f".p.zarr.tmp-{p.pid}"

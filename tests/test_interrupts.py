@@ -3,28 +3,28 @@ driver kills, also when it is the only task), the message names the kept checkpo
 process outlives a driver killed by SIGKILL; a full disk names the path and what is kept.
 
 Real processes; every wait is for an event (a file, CPU time spent in the kernel, a process
-gone) with a generous bound, and every process is stopped at the end (terminate, bounded wait,
-kill) without failing the test for a slow exit.
+gone) with no clock of its own (a hang is pytest-timeout's to name), and every process is
+stopped at the end (``processes.stop``: terminate, bounded wait, kill) without failing the
+test for a slow exit.
 """
 
+import contextlib
 import errno
 import os
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
 from click.testing import CliRunner
+from processes import alive, proc_stat, stop, tree, wait_for
 
 from jamcli.cli import main
 
 pytestmark = pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs /proc")
 
 JAMCLI = [str(Path(sys.executable).parent / "jamcli")]
-#: how long a stopped run may take to exit before the test escalates and fails [s]
-BOUND = 120
 
 
 def cli(*args):
@@ -42,67 +42,16 @@ def modes(tmp_path_factory):
     return d / "m.zarr"
 
 
-def _proc_stat(pid):
-    """(parent pid, state, utime + stime in ticks) of ``pid``, or None if it is gone."""
-    try:
-        f = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    except (OSError, IndexError):
-        return None
-    return int(f[1]), f[0], int(f[11]) + int(f[12])
-
-
-def _tree(pid):
-    """``pid`` and every live descendant of it (from /proc)."""
-    kids = {}
-    for d in Path("/proc").iterdir():
-        st = _proc_stat(d.name) if d.name.isdigit() else None
-        if st is not None:
-            kids.setdefault(st[0], []).append(int(d.name))
-    out, todo = [pid], [pid]
-    while todo:
-        for c in kids.get(todo.pop(), []):
-            out.append(c)
-            todo.append(c)
-    return out
-
-
-def _alive(pid):
-    st = _proc_stat(pid)
-    return st is not None and st[1] != "Z"
-
-
 def _cpu(pids):
-    return sum((_proc_stat(p) or (0, "", 0))[2] for p in pids)
+    return sum((proc_stat(p) or (0, "", 0))[2] for p in pids)
 
 
-def _wait(cond, what, proc=None, bound=BOUND):
-    """Poll ``cond`` until true; fail naming ``what`` after ``bound`` s (or if ``proc``
-    ends first)."""
-    t_end = time.monotonic() + bound
-    while not cond():
-        if proc is not None and proc.poll() is not None:
-            pytest.fail(f"{what}: the run ended first (exit {proc.returncode}): "
-                        f"{proc.errfile.read_text()[-2000:]}")
-        if time.monotonic() > t_end:
-            pytest.fail(f"{what}: still waiting after {bound} s")
-        time.sleep(0.05)
-
-
-def _stop(proc, pids=()):
-    """End ``proc`` (terminate, a bounded wait, kill) and any of ``pids`` still alive."""
-    if proc.poll() is None:
-        proc.terminate()
-        try:
-            proc.wait(30)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait(30)
-    for p in pids:
-        if _alive(p):
-            try:
-                os.kill(p, signal.SIGKILL)
-            except OSError:
-                pass
+def _kill_left(pids):
+    """SIGKILL whichever of ``pids`` is still alive (a test's teardown)."""
+    for q in pids:
+        if alive(q):
+            with contextlib.suppress(OSError):
+                os.kill(q, signal.SIGKILL)
 
 
 @pytest.fixture
@@ -122,7 +71,8 @@ def started(tmp_path):
 
     yield start
     for p, pids in runs:
-        _stop(p, pids)
+        stop(p)
+        _kill_left(pids)
 
 
 def long_perturb(modes, workers, *extra):
@@ -136,22 +86,15 @@ def _computing(p, pids, part):
     """Wait until the run's checkpoint exists and jamcli and its workers (not its helpers:
     the fork server, the resource tracker) have spent 1 s of CPU since: a task is inside its
     kernel. ``pids`` gets every process of the run."""
-    _wait(lambda: (part / "key.json").exists(), "checkpoint created", p)
+    wait_for(lambda: (part / "key.json").exists(), p)
 
     def cpu():
-        helpers = {q for q in _tree(p.pid) if (_proc_stat(q) or (0,))[0] == p.pid}
-        return _cpu(set(_tree(p.pid)) - helpers)
+        helpers = {q for q in tree(p.pid) if (proc_stat(q) or (0,))[0] == p.pid}
+        return _cpu(set(tree(p.pid)) - helpers)
 
     cpu0 = cpu()
-    _wait(lambda: cpu() - cpu0 >= 100, "a task computing", p)
-    pids[:] = _tree(p.pid)
-
-
-def _exit_code(p, what):
-    try:
-        return p.wait(BOUND)
-    except subprocess.TimeoutExpired:
-        pytest.fail(f"{what}: jamcli still running {BOUND} s after the signal")
+    wait_for(lambda: cpu() - cpu0 >= 100, p)
+    pids[:] = tree(p.pid)
 
 
 @pytest.mark.slow
@@ -167,13 +110,15 @@ def test_a_long_task_stops_on_signal(modes, tmp_path, started, sig, to, workers,
     part = tmp_path / "osc.zarr.partial"
     _computing(p, pids, part)
     os.killpg(p.pid, sig) if to == "group" else p.send_signal(sig)
-    assert _exit_code(p, sig.name) == code
+    # the task takes hours: an exit at all means it did not wait for it (a hang is
+    # pytest-timeout's to name)
+    assert p.wait() == code
     err = (tmp_path / "osc.zarr.err").read_text().splitlines()
     assert err[0].startswith("perturb: planned ") and " h on " in err[0], err
     word = "interrupted" if sig == signal.SIGINT else "terminated"
     assert err[1:] == [f"{word}: {tmp_path / 'osc.zarr'} was not written"], err
     assert part.is_dir() and not (tmp_path / "osc.zarr").exists()
-    _wait(lambda: not any(map(_alive, pids[1:])), "every worker process gone")
+    wait_for(lambda: not any(map(alive, pids[1:])))  # every worker process gone
 
 
 def test_interrupt_names_the_kept_checkpoint(modes, tmp_path, monkeypatch):
@@ -242,16 +187,10 @@ def test_sigkill_of_the_driver_leaves_no_process(modes, tmp_path, started):
     _computing(p, pids, tmp_path / "osc.zarr.partial")
     assert len(pids) >= 4, pids  # jamcli, resource tracker, fork server, workers
     p.kill()
-    p.wait(BOUND)
-
-    def left():
-        return [p for p in pids[1:] if _alive(p)]
-
-    t_end = time.monotonic() + BOUND
-    while left() and time.monotonic() < t_end:
-        time.sleep(0.1)
-    rest = {q: Path(f"/proc/{q}/cmdline").read_bytes()[:120] for q in left()}
-    assert not rest, f"still running after the driver was killed: {rest}"
+    p.wait()
+    # every helper and worker ends with the driver (if one never did, pytest-timeout names
+    # this test; they used to run for as long as their tasks took)
+    wait_for(lambda: not any(map(alive, pids[1:])))
 
 
 def test_a_concurrent_identical_run_that_won_is_reported_truly(modes, tmp_path, monkeypatch):
