@@ -61,14 +61,19 @@ def read_security(path):
 
 @contextmanager
 def _quiet_logs():
-    """Silence distributed's connection-retry log lines (our error says it in one line)."""
-    log = logging.getLogger("distributed")
-    level = log.level
-    log.setLevel(logging.CRITICAL)
+    """Silence distributed's log lines in this process (connection retries, the traceback of
+    a failed reconnect to a lost scheduler): jamcli's error says what happened in one line."""
+    names = [n for n in logging.Logger.manager.loggerDict
+             if n == "distributed" or n.startswith("distributed.")]
+    logs = [logging.getLogger(n) for n in ["distributed", *names]]  # dask sets child levels
+    levels = [log.level for log in logs]
+    for log in logs:
+        log.setLevel(logging.CRITICAL)
     try:
         yield
     finally:
-        log.setLevel(level)
+        for log, level in zip(logs, levels):
+            log.setLevel(level)
 
 
 def _remote(fn, name, args, checkpoint, probe):
@@ -127,17 +132,16 @@ class DaskCluster:
         where = scheduler or f"the scheduler file {scheduler_file}"
         address = _address(scheduler, scheduler_file)
         kw = {"security": sec} if sec is not None else {}
-        try:
-            with _quiet_logs():
+        with _quiet_logs():  # for the whole connection: a lost scheduler is our one line
+            try:
                 client = Client(address, timeout=CONNECT_TIMEOUT, set_as_default=False, **kw)
-        except (OSError, TimeoutError, ValueError, TypeError) as exc:
-            reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-            raise UsageError(f"cannot reach the Dask scheduler at {where} within "
-                             f"{CONNECT_TIMEOUT} s: {reason}") from None
-        try:
-            yield cls(client, client.scheduler.address)
-        finally:
-            with _quiet_logs():
+            except (OSError, TimeoutError, ValueError, TypeError) as exc:
+                reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+                raise UsageError(f"cannot reach the Dask scheduler at {where} within "
+                                 f"{CONNECT_TIMEOUT} s: {reason}") from None
+            try:
+                yield cls(client, client.scheduler.address)
+            finally:
                 client.close()
 
     def n_workers(self):

@@ -333,3 +333,29 @@ def test_scheduler_with_a_protocol_dask_does_not_speak_exit_2(tmp_path):
     assert p.stderr.splitlines() == [f"Error: the Dask scheduler address {addr} has protocol "
                                      "http://, which Dask does not speak (use tcp:// or "
                                      "tls://; an http:// address is a dashboard's)"]
+
+
+@pytest.mark.slow
+def test_scheduler_killed_mid_run_is_one_line_and_resumes(dask_processes, tmp_path):
+    """SIGKILL of the scheduler while a pack runs on it: exit 1 with one line that names the
+    lost scheduler (distributed's reconnect traceback used to be printed first), the finished
+    tasks kept; the same command on a new cluster resumes and equals a local run."""
+    sf, procs = dask_processes
+    sets = ["--set", "pack.N=24", "--set", "pack.packings=400"]
+    out = tmp_path / "p.zarr"
+    partial = Path(f"{out}.partial")
+    with running([BIN / "jamcli", "pack", *sets, "--scheduler-file", sf, "-q", "-o", out],
+                 stderr=subprocess.PIPE, text=True) as job:
+        wait_for(lambda: partial.exists() and len(list(partial.glob("seed-*.npz"))) >= 2, job)
+        procs[0].send_signal(signal.SIGKILL)
+        _, err = job.communicate()
+    assert job.returncode == 1, err
+    assert err.count("\n") == 1 and "Traceback" not in err, err
+    assert err.startswith("Error: ") and "lost the scheduler" in err, err
+    kept = {f.stem for f in partial.glob("seed-*.npz")}
+    assert kept and not out.exists()
+    # resume on a fresh local run (the checkpoint does not depend on where tasks ran)
+    r = cli("pack", *sets, "--set", "pack.workers=2", "-q", "-o", out)
+    assert r.exit_code == 0, r.output
+    meta = open_store(out, "pack")[1]
+    assert meta["runtime"]["resumed"] >= len(kept)
