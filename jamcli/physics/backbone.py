@@ -36,7 +36,9 @@ g − g⁰ = (dr/r)(V″⁰ − g⁰) = (dr/r) c5, c5 stored per contact. N_c is
 from collections import namedtuple
 
 import numpy as np
-from numba import njit
+from numba import njit, types
+from numba.core.errors import TypingError
+from numba.extending import overload
 
 from .forces import contact_mask
 from .neighbors import build_pairs
@@ -217,15 +219,14 @@ def _bond_body(dux, duy, rdu, du2, x0, y0, r0, r02, c5, g0, half_k, energy):
 
 
 @njit(cache=True, inline="always")
-def _generic_body(pot, hertz, dux, duy, rdu, du2, x0, y0, r0, r02, ov0, g0, s, inv_ov, kh,
-                  energy):
+def _generic_body(pot, dux, duy, rdu, du2, x0, y0, r0, r02, ov0, g0, s, inv_ov, kh, energy):
     """One-sided contact of any potential → (fx, fy, broken, V_sim term): g − g⁰ =
     (ΔV′ − g⁰ dr)/r, ΔV′ = V′(r) − V′(r⁰) without cancellation (``hertz_dv`` /
     ``derivative_change``)."""
     t = 2.0 * rdu + du2
     r = np.sqrt(r02 + t)
     dr = t / (r + r0)
-    dv = hertz_dv(dr, inv_ov, kh) if hertz else derivative_change(pot, r0, dr, s, r)
+    dv = hertz_dv(dr, inv_ov, kh) if pot == HERTZ else derivative_change(pot, r0, dr, s, r)
     dg = (dv - g0 * dr) / r
     g = g0 + dg
     e = 0.0
@@ -250,14 +251,14 @@ def _near_body(kernel, pot, dux, duy, rdu, du2, x0, y0, r02, is2, s, energy):
 
 
 @njit(cache=True, inline="always")
-def _contacts(tab, u, f, brk, pe, energy, B):
-    """f += F − F⁰ of the contacts of R⁰ in lanes 0 … B − 1 (and pe += their V_sim if
-    ``energy``); brk += contacts broken."""
-    if B == 1:
-        _contacts_one(tab, u, f, brk, pe, energy)
+def _contacts(tab, u, f, brk, pe, energy, kernel, pot, one):
+    """f += F − F⁰ of the contacts of R⁰ in every lane (and pe += their V_sim if ``energy``);
+    brk += contacts broken. ``kernel``, ``pot``: ids; ``one``: u has one lane."""
+    if one:
+        _contacts_one(tab, u, f, brk, pe, energy, kernel, pot)
         return
-    kernel, pot, ci, cj, cg = tab.kernel, tab.pot, tab.ci, tab.cj, tab.cg
-    hertz = pot == HERTZ
+    B = u.shape[2]
+    ci, cj, cg = tab.ci, tab.cj, tab.cg
     for p in range(ci.shape[0]):
         i = ci[p]
         j = cj[p]
@@ -286,8 +287,8 @@ def _contacts(tab, u, f, brk, pe, energy, B):
             kh = (ov0 / s) * np.sqrt(ov0 / s) / s
             for b in range(B):
                 dux, duy, rdu, du2 = _pair_du(u, i, j, b, x0, y0)
-                fx, fy, nb, e = _generic_body(pot, hertz, dux, duy, rdu, du2, x0, y0, r0, r02,
-                                              ov0, g0, s, inv_ov, kh, energy)
+                fx, fy, nb, e = _generic_body(pot, dux, duy, rdu, du2, x0, y0, r0, r02, ov0,
+                                              g0, s, inv_ov, kh, energy)
                 _add_pair(f, i, j, b, fx, fy)
                 brk[b] += nb
                 if energy:
@@ -295,12 +296,11 @@ def _contacts(tab, u, f, brk, pe, energy, B):
 
 
 @njit(cache=True, inline="always")
-def _contacts_one(tab, u, f, brk, pe, energy):
+def _contacts_one(tab, u, f, brk, pe, energy, kernel, pot):
     """``_contacts`` of one trajectory (lane 0), with u_i and f_i of the pair's first disk held
     in registers while consecutive contacts share it (f_j ≠ f_i: no self pairs); f_i gets the
     same additions in the same order as through memory, so f is the same bit for bit."""
-    kernel, pot, ci, cj, cg = tab.kernel, tab.pot, tab.ci, tab.cj, tab.cg
-    hertz = pot == HERTZ
+    ci, cj, cg = tab.ci, tab.cj, tab.cg
     cur = -1
     uix = uiy = fix = fiy = 0.0
     nbs = brk[0]
@@ -327,9 +327,8 @@ def _contacts_one(tab, u, f, brk, pe, energy):
                                    0.5 * (c5 + g0), energy)
             nb = 0.0
         else:
-            fx, fy, nb, e = _generic_body(pot, hertz, dux, duy, rdu, du2, x0, y0, r0, r02, ov0,
-                                          g0, s, 1.0 / ov0, (ov0 / s) * np.sqrt(ov0 / s) / s,
-                                          energy)
+            fx, fy, nb, e = _generic_body(pot, dux, duy, rdu, du2, x0, y0, r0, r02, ov0, g0,
+                                          s, 1.0 / ov0, (ov0 / s) * np.sqrt(ov0 / s) / s, energy)
         fix += fx
         fiy += fy
         f[j, 0, 0] -= fx
@@ -346,10 +345,11 @@ def _contacts_one(tab, u, f, brk, pe, energy):
 
 
 @njit(cache=True, inline="always")
-def _nears(tab, u, f, frm, pe, energy, B):
-    """f += F of near pairs (apart at R⁰) that overlap in some lane 0 … B − 1 (pe += their V
-    if ``energy``); frm += contacts formed. A pair overlapping in no lane costs the gap test."""
-    kernel, pot, ni, nj, ng = tab.kernel, tab.pot, tab.ni, tab.nj, tab.ng
+def _nears(tab, u, f, frm, pe, energy, kernel, pot, one):
+    """f += F of near pairs (apart at R⁰) that overlap in some lane (pe += their V if
+    ``energy``); frm += contacts formed. A pair overlapping in no lane costs the gap test."""
+    B = 1 if one else u.shape[2]
+    ni, nj, ng = tab.ni, tab.nj, tab.ng
     for p in range(ni.shape[0]):
         i = ni[p]
         j = nj[p]
@@ -370,9 +370,24 @@ def _nears(tab, u, f, frm, pe, energy, B):
                 pe[b] += e
 
 
-# Both passes are compiled twice: for one trajectory with the lane count the constant 1 (no lane
-# loop: its setup and alias checks cost more than the pair body; the arithmetic is the same),
-# and for B lanes. (One shared inlined dispatcher for both measured slower.)
+# The passes take the kernel id, the potential id and whether u has one lane (``one``) as
+# arguments. ``lane_forces``, ``lane_forces_energy`` and ``lane_energy`` read them at run time,
+# so they compile every kernel; ``kernel_forces`` / ``kernel_energy`` take them as constants
+# (``nve``'s integrator, compiled per scene) and compile that kernel only: numba prunes the
+# other branches before it types them. One trajectory runs with the lane count the constant 1
+# (no lane loop: its setup and alias checks cost more than the pair body; the arithmetic is the
+# same). (One shared inlined dispatcher for both widths measured slower.)
+
+@njit(cache=True, inline="always")
+def forces_pass(tab, u, f, brk, frm, pe, energy, kernel, pot, one):
+    """``lane_forces`` (``energy`` False; pe unused) or ``lane_forces_energy`` (True) for the
+    kernel ``kernel``, potential ``pot`` and lane width ``one`` (u has one lane)."""
+    f[:] = 0.0
+    if energy:
+        pe[:] = 0.0
+    _contacts(tab, u, f, brk, pe, energy, kernel, pot, one)
+    _nears(tab, u, f, frm, pe, energy, kernel, pot, one)
+
 
 @njit(cache=True, nogil=True, error_model="numpy")
 def lane_forces(tab, u, f, brk, frm):
@@ -381,13 +396,10 @@ def lane_forces(tab, u, f, brk, frm):
     tab ``Tables``; u, f (N′, 2, B) float64 [σ], [ε/σ] (f overwritten); brk, frm (B,) float64:
     += contacts of R⁰ broken / new contacts formed per lane.
     """
-    f[:] = 0.0
     if u.shape[2] == 1:
-        _contacts(tab, u, f, brk, brk, False, 1)
-        _nears(tab, u, f, frm, frm, False, 1)
+        forces_pass(tab, u, f, brk, frm, brk, False, tab.kernel, tab.pot, True)
     else:
-        _contacts(tab, u, f, brk, brk, False, u.shape[2])
-        _nears(tab, u, f, frm, frm, False, u.shape[2])
+        forces_pass(tab, u, f, brk, frm, brk, False, tab.kernel, tab.pot, False)
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -395,14 +407,10 @@ def lane_forces_energy(tab, u, f, brk, frm, pe):
     """``lane_forces`` and, in the same pass over the pairs, pe (B,) = V_sim [ε] of every lane
     (overwritten; the potential part of ``lane_energy``, to a few ulp per pair; add the kinetic
     part with ``add_kinetic`` for the total)."""
-    f[:] = 0.0
-    pe[:] = 0.0
     if u.shape[2] == 1:
-        _contacts(tab, u, f, brk, pe, True, 1)
-        _nears(tab, u, f, frm, pe, True, 1)
+        forces_pass(tab, u, f, brk, frm, pe, True, tab.kernel, tab.pot, True)
     else:
-        _contacts(tab, u, f, brk, pe, True, u.shape[2])
-        _nears(tab, u, f, frm, pe, True, u.shape[2])
+        forces_pass(tab, u, f, brk, frm, pe, True, tab.kernel, tab.pot, False)
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -428,8 +436,16 @@ def lane_energy(tab, u, v, out):
     two-sided bond) and x = (r⁰·du dr − r⁰ du²)/(r⁰(r + r⁰)) = (r⁰·du)/r⁰ − dr, of second
     order in du. Near pairs that overlap add V(r) (zero at R⁰).
     """
-    B = u.shape[2]
-    kernel, pot = tab.kernel, tab.pot
+    if u.shape[2] == 1:
+        energy_pass(tab, u, v, out, tab.kernel, tab.pot, True)
+    else:
+        energy_pass(tab, u, v, out, tab.kernel, tab.pot, False)
+
+
+@njit(cache=True, inline="always")
+def energy_pass(tab, u, v, out, kernel, pot, one):
+    """``lane_energy`` for the kernel ``kernel``, potential ``pot`` and lane width ``one``."""
+    B = 1 if one else u.shape[2]
     out[:] = 0.0
     for i in range(u.shape[0]):
         for c in range(2):
@@ -463,3 +479,46 @@ def lane_energy(tab, u, v, out):
             r2 = r02 + 2.0 * rdu + du2
             if r2 < s * s:
                 out[b] += pair_terms(pot, np.sqrt(r2), s)[0]
+
+
+# --------------------------------------------------------------------------------------------
+# the passes of one kernel, compiled on their own (called from jitted code with constant ids)
+# --------------------------------------------------------------------------------------------
+
+def kernel_forces(tab, u, f, brk, frm, pe, energy, kernel, pot, one):
+    """``forces_pass`` compiled as a function of its own for the constants ``energy``,
+    ``kernel``, ``pot`` and ``one`` only (callable from jitted code only)."""
+    raise NotImplementedError("kernel_forces is called from jitted code only")
+
+
+def kernel_energy(tab, u, v, out, kernel, pot, one):
+    """``energy_pass`` compiled on its own for the constants ``kernel``, ``pot``, ``one``."""
+    raise NotImplementedError("kernel_energy is called from jitted code only")
+
+
+def _constants(name, *args):
+    """The values of numba literal types ``args`` (the caller passed constants)."""
+    if not all(isinstance(a, types.Literal) for a in args):
+        raise TypingError(f"{name} needs constant kernel, potential and lane ids")
+    return tuple(a.literal_value for a in args)
+
+
+_PASS_OPTIONS = dict(nogil=True, error_model="numpy")
+
+
+@overload(kernel_forces, prefer_literal=True, jit_options=_PASS_OPTIONS)
+def _kernel_forces(tab, u, f, brk, frm, pe, energy, kernel, pot, one):
+    en, k, p, o = _constants("kernel_forces", energy, kernel, pot, one)
+
+    def impl(tab, u, f, brk, frm, pe, energy, kernel, pot, one):
+        forces_pass(tab, u, f, brk, frm, pe, en, k, p, o)
+    return impl
+
+
+@overload(kernel_energy, prefer_literal=True, jit_options=_PASS_OPTIONS)
+def _kernel_energy(tab, u, v, out, kernel, pot, one):
+    k, p, o = _constants("kernel_energy", kernel, pot, one)
+
+    def impl(tab, u, v, out, kernel, pot, one):
+        energy_pass(tab, u, v, out, k, p, o)
+    return impl

@@ -49,7 +49,6 @@ RATTLER_SKIN = 0.3
 NEWTON_HALVINGS = 6
 
 
-@njit(cache=True)
 def fire(pos, L, diam, pot, mobile, ftol, etol, max_steps, dt_max, skin, frel=0.0,
          fcoef=2.0, fpow=1.0):
     """Relax ``pos`` (N, 2, modified in place) by FIRE 2.0.
@@ -71,7 +70,18 @@ def fire(pos, L, diam, pot, mobile, ftol, etol, max_steps, dt_max, skin, frel=0.
     new velocities and Σv² (``_scan``), one for mixing and drift (``_drift``): the same
     arithmetic in the same order as the textbook loop (v += dt F, Σv², ΣF², mix, drift, F;
     tests/test_fire_kernel.py), so the same trajectory bit for bit.
+
+    The scalars are passed on as float64 / int64 whatever their Python type, so the kernel
+    (``_fire``) is compiled once, not once per combination of types and omitted defaults.
     """
+    return _fire(pos, float(L), diam, int(pot), mobile, float(ftol), float(etol),
+                 int(max_steps), float(dt_max), float(skin), float(frel), float(fcoef),
+                 float(fpow))
+
+
+@njit(cache=True)
+def _fire(pos, L, diam, pot, mobile, ftol, etol, max_steps, dt_max, skin, frel, fcoef, fpow):
+    """``fire``'s kernel (all arguments given)."""
     n = pos.shape[0]
     idx = np.nonzero(mobile)[0]
     partial = idx.shape[0] < n
@@ -121,7 +131,9 @@ def fire(pos, L, diam, pot, mobile, ftol, etol, max_steps, dt_max, skin, frel=0.
         c = alpha * np.sqrt(vv / ff) if mix else 0.0
         if _drift(pos, v, f, ref, idx, partial, mix, alpha, c, dt) > half_skin2:
             pairs = _fire_pairs(pos, diam, L, skin, mobile, partial)
-            ref[:] = pos
+            for i in range(n):  # ref[:] = pos (see ``neighbors._grown``)
+                ref[i, 0] = pos[i, 0]
+                ref[i, 1] = pos[i, 1]
             if pairs.shape[0] > table[0].shape[0]:
                 table = table_buffers(2 * pairs.shape[0])
             m = pair_table(L, diam, pairs, *table)

@@ -18,9 +18,13 @@ from numba import njit
 
 @njit(cache=True)
 def _grown(buf):
-    """``buf`` (P, 4) copied into one of twice the rows (the pair buffer is full)."""
+    """``buf`` (P, 4) copied into one of twice the rows (the pair buffer is full), element by
+    element: numba's array-to-array assignment would compile its shape-mismatch message, seconds
+    of string formatting code on a cold cache."""
     new = np.empty((2 * buf.shape[0], 4), dtype=np.int64)
-    new[:buf.shape[0]] = buf
+    for p in range(buf.shape[0]):
+        for c in range(4):
+            new[p, c] = buf[p, c]
     return new
 
 

@@ -37,6 +37,7 @@ little at N = 58 for up to 3× the force evaluations, so refinement it is. Runs 
 whose step the user fixed, carry a ``flag_reason``.
 """
 
+import functools
 from collections import namedtuple
 
 import numpy as np
@@ -49,6 +50,8 @@ from .backbone import (  # noqa: F401  (System, CONTACTS, …: the names callers
     System,
     Tables,
     add_kinetic,
+    kernel_energy,
+    kernel_forces,
     lane_energy,
     lane_forces,
     lane_forces_energy,
@@ -205,11 +208,26 @@ def _all_changed(first):
     return True
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
-def _integrate(tab, pl, u, v, e, rec, recv, obs):
+@functools.cache
+def _integrator(kernel, pot, one):
+    """``_integrate`` compiled for one kernel id, potential id and lane width (``one``: a single
+    lane) only: they are constants of this closure, so numba prunes the other branches of the
+    force and energy passes before it types them (a spring scene compiles no Hertz and no
+    two-sided code), and its cache keys the closure by them."""
+    kernel, pot, one = int(kernel), int(pot), bool(one)
+
+    @njit(cache=True, nogil=True, error_model="numpy")
+    def integrate(tab, pl, u, v, e, rec, recv, obs):
+        return _integrate(tab, pl, u, v, e, rec, recv, obs, kernel, pot, one)
+    return integrate
+
+
+@njit(cache=True, inline="always")
+def _integrate(tab, pl, u, v, e, rec, recv, obs, kernel, pot, one):
     """Advance all lanes pl.n_steps from (u, v) (in place); fill ``obs``; return steps done.
 
-    tab ``Tables``, pl ``Plan``, obs ``Observed``; u, v, e (N′, 2, B) displacement [σ],
+    tab ``Tables`` of kernel ``kernel``, potential ``pot`` (ids; ``one``: one lane), pl
+    ``Plan``, obs ``Observed``; u, v, e (N′, 2, B) displacement [σ],
     velocity, unit mode vector; rec, recv (n_s, N′, 2, B): u (and, if pl.rec_v, v) at every
     pl.rec_stride-th step if pl.rec_stride > 0. The last kick of a step is deferred into the
     next step's first kick except where v is observed (energy, recorded v) or returned (end,
@@ -228,8 +246,8 @@ def _integrate(tab, pl, u, v, e, rec, recv, obs):
     q = np.zeros(B)
     umax = np.zeros(B)
     _measure(u, e, q, umax)
-    lane_forces(tab, u, f, brk, frm)
-    lane_energy(tab, u, v, obs.e0)
+    kernel_forces(tab, u, f, brk, frm, brk, False, kernel, pot, one)
+    kernel_energy(tab, u, v, obs.e0, kernel, pot, one)
     obs.first[:] = -1
     obs.skin_bad[:] = -1
     obs.emax[:] = 0.0
@@ -262,9 +280,9 @@ def _integrate(tab, pl, u, v, e, rec, recv, obs):
             brk[:] = 0.0
             frm[:] = 0.0
             if s == S - 1 and (m + 1) % pl.energy_every == 0:
-                lane_forces_energy(tab, u, f, brk, frm, en)
+                kernel_forces(tab, u, f, brk, frm, en, True, kernel, pot, one)
             else:
-                lane_forces(tab, u, f, brk, frm)
+                kernel_forces(tab, u, f, brk, frm, brk, False, kernel, pot, one)
         m += 1
         pending = not (m % pl.energy_every == 0 or m == pl.n_steps or pl.stop_early
                        or (pl.rec_v and m % pl.rec_stride == 0))
@@ -361,7 +379,8 @@ def _group(system, modes, omega, delta, spp, cfg, start=None, dt=None):
     recv = np.zeros((n_rec, system.n, 2, B)) if pl.rec_v else np.zeros((1, 1, 1, 1))
     obs = Observed(np.zeros((B, 6)), np.empty(B, np.int64), np.empty(B, np.int64),
                    np.empty(B), np.empty(B))
-    done = _integrate(system.tables, pl, u, v, e, rec, recv, obs)
+    tab = system.tables
+    done = _integrator(tab.kernel, tab.pot, B == 1)(tab, pl, u, v, e, rec, recv, obs)
     s, first = obs.sums[:nb], obs.first[:nb]
     full = done == pl.n_steps
     out = dict(
