@@ -3,20 +3,29 @@ PY      ?= python3
 VENV    := .venv
 BIN     := $(VENV)/bin
 STAMP   := $(VENV)/.installed
+DEMO_STAMP := $(VENV)/.installed-demo
 OUTDIR  ?= demo-out
 
 .PHONY: demo test test-fast lint clean
 
-# pip's own chatter (index warnings, build-backend notices) goes to a log; a failure prints it
-$(STAMP): pyproject.toml
+# pip's own chatter (index warnings, build-backend notices) goes to a log; a failure prints it.
+# The demo installs what it runs (jamcli and matplotlib); the test and lint targets add the dev
+# tools on top ($(STAMP)).
+$(DEMO_STAMP): pyproject.toml
 	@test -x $(BIN)/python || $(PY) -m venv $(VENV)
 	@echo "installing jamcli and its dependencies into $(VENV) (log: $(VENV)/install.log)"
 	@( $(BIN)/python -m pip install -q --upgrade pip && \
-	   $(BIN)/python -m pip install -q -e ".[dev,plot]" ) >$(VENV)/install.log 2>&1 \
+	   $(BIN)/python -m pip install -q -e ".[plot]" ) >$(VENV)/install.log 2>&1 \
+	  || { tail -n 30 $(VENV)/install.log; echo "install failed: see $(VENV)/install.log"; exit 1; }
+	@touch $(DEMO_STAMP)
+
+$(STAMP): $(DEMO_STAMP)
+	@echo "installing the dev tools into $(VENV) (log: $(VENV)/install.log)"
+	@$(BIN)/python -m pip install -q -e ".[dev,plot]" >>$(VENV)/install.log 2>&1 \
 	  || { tail -n 30 $(VENV)/install.log; echo "install failed: see $(VENV)/install.log"; exit 1; }
 	@touch $(STAMP)
 
-demo: $(STAMP)
+demo: $(DEMO_STAMP)
 	@mkdir -p $(OUTDIR)
 	$(BIN)/jamcli run configs/quickstart.yaml -d $(OUTDIR) --force
 
