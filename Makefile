@@ -36,7 +36,7 @@ test-fast: $(STAMP)
 	$(BIN)/python -m pytest -q -m "not slow"
 
 lint: $(STAMP)
-	$(BIN)/ruff check jamcli tests benchmarks
+	$(BIN)/ruff check jamcli tests benchmarks examples docs
 
 clean:
 	rm -rf $(OUTDIR) .pytest_cache
