@@ -2,7 +2,7 @@
 
 Only imported when a scheduler is named (``--scheduler``, ``--scheduler-file``,
 ``JAMCLI_SCHEDULER``); jamcli never starts a scheduler. Tasks are today's tasks (``fn`` of the
-stage, ``tasks.call`` around it for thread limits and timing). A worker that dies mid-task is
+stage, ``taskcall.call`` around it for thread limits and timing). A worker that dies mid-task is
 handled by Dask itself: the scheduler reruns its tasks elsewhere (up to
 ``distributed.scheduler.allowed-failures`` times); a task that raises is not retried (our
 tasks are deterministic). Results stream into the checkpoint as futures finish. When the
@@ -23,7 +23,7 @@ from pathlib import Path
 from distributed import Client, KilledWorker, as_completed, get_worker
 
 from .errors import RunError, UsageError
-from .tasks import call
+from .taskcall import call
 
 #: Seconds to wait for the scheduler before giving up (exit 2).
 CONNECT_TIMEOUT = 5

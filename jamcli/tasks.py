@@ -12,6 +12,7 @@ limits its BLAS and numba threads per task with threadpoolctl / ``numba.set_num_
 """
 
 import contextlib
+import contextvars
 import multiprocessing as mp
 import os
 import signal
@@ -23,9 +24,11 @@ from concurrent.futures.process import BrokenProcessPool
 from tqdm import tqdm
 
 from .errors import RunError
+from .taskcall import call
 
-#: The cluster executor set by ``executor(...)``; None: local worker processes.
-_CLUSTER = None
+#: The cluster executor of the ``executor(...)`` block around this context; None: local worker
+#: processes.
+_CLUSTER = contextvars.ContextVar("jamcli_cluster", default=None)
 
 
 def n_workers(requested, n_tasks):
@@ -96,7 +99,6 @@ def executor(scheduler=None, scheduler_file=None, security=None):
     """Run the ``run_tasks`` calls inside on the Dask scheduler at ``scheduler`` (address) or
     named by ``scheduler_file``, with TLS settings from the ``security`` YAML file; without
     either, locally (and ``distributed`` is not imported)."""
-    global _CLUSTER
     if not (scheduler or scheduler_file):
         if security:
             from .errors import UsageError
@@ -111,31 +113,12 @@ def executor(scheduler=None, scheduler_file=None, security=None):
 
         raise UsageError(f"a scheduler needs the `dask` extra (pip install 'jamcli[dask]'): "
                          f"{exc}") from None
-    prev = _CLUSTER
     with DaskCluster.connect(scheduler, scheduler_file, security) as cl:
-        _CLUSTER = cl
+        token = _CLUSTER.set(cl)
         try:
             yield cl
         finally:
-            _CLUSTER = prev
-
-
-def call(fn, args, threads):
-    """``fn(*args)`` with at most ``threads`` BLAS/OpenMP and numba threads (None: no limit).
-
-    Returns (result, wall seconds). threadpoolctl acts on the libraries loaded in this process,
-    which unpickling ``fn`` has imported; numba's count is per calling thread, so each thread of
-    a Dask worker gets its own. The limits stay set (restoring them after every task costs a
-    few ms; a worker process runs tasks only), as Dask's nanny does with OMP_NUM_THREADS=1.
-    """
-    if threads is not None:
-        import numba
-        from threadpoolctl import threadpool_limits
-
-        numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
-        threadpool_limits(limits=threads)
-    t0 = time.perf_counter()
-    return fn(*args), time.perf_counter() - t0
+            _CLUSTER.reset(token)
 
 
 def _local(fn, todo, checkpoint, workers, bar, log):
@@ -181,8 +164,9 @@ def run_tasks(fn, tasks, checkpoint, workers=0, quiet=False, desc="tasks"):
     t0 = time.perf_counter()
     log = {}
     try:
-        if _CLUSTER is not None:
-            info = _CLUSTER.run(fn, todo, checkpoint, bar, log, desc)
+        cluster = _CLUSTER.get()
+        if cluster is not None:
+            info = cluster.run(fn, todo, checkpoint, bar, log, desc)
         else:
             info = _local(fn, todo, checkpoint, workers, bar, log)
     finally:

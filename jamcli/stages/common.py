@@ -74,3 +74,37 @@ def flagged_text(m, what="FLAGGED"):
         return ""
     why = ", ".join(f"{n} {k}" for k, n in m["flag_reasons"].items())
     return f" ({m['flagged']} {what}: {why})"
+
+
+def chosen_ms_packings(g, c, path):
+    """The packings of ``c.packings`` (a ``perturb`` section) that are MS in the store group
+    ``g`` at ``path`` (list of store indices); refuses an empty choice."""
+    packs = [p for p in pick_packings(c.packings, g["ok"].shape[0]) if g["ok"][p]]
+    if not packs:
+        raise UsageError(f"{path}: none of the chosen packings is mechanically stable")
+    return packs
+
+
+def check_user_step(c, packs, omega_max):
+    """Refuse a user's step ``c.dt`` beyond the integrator's stability limit for any packing
+    (ω_max (P,) [1/time] of ``packs``): refused, not run. No-op for the automatic step."""
+    from ..physics.integrators import check_step
+
+    if not c.dt:
+        return
+    for p, om in zip(packs, omega_max):
+        try:
+            check_step(c.dt, float(om), c.integrator)
+        except ValueError as exc:
+            raise UsageError(f"perturb.dt: {exc} (packing {p})") from None
+
+
+def open_deltac_of(stage, deltac_path, modes_meta):
+    """The deltac store at ``deltac_path`` opened by ``stage`` (``Stage.open``: recorded as an
+    input), refused unless it was computed from the modes store whose metadata is
+    ``modes_meta``."""
+    gd, md = stage.open(deltac_path, "deltac")
+    if md["inputs"][0]["id"] != modes_meta["id"]:
+        raise UsageError(f"{deltac_path} was computed from another modes store "
+                         f"(id {md['inputs'][0]['id']}, not {modes_meta['id']})")
+    return gd

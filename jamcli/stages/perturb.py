@@ -25,14 +25,22 @@ from ..physics.nve import (
     FLAG_REASONS,
     LeftBasin,
     System,
-    check_step,
     flag_reasons,
     run_batch,
     steps_per_period,
 )
 from ..physics.potentials import potential_id
 from ..physics.threshold import bisect_delta_c
-from .common import bisection_metrics, flag_counts, flagged_text, pick_packings, worst, write_flags
+from .common import (
+    bisection_metrics,
+    check_user_step,
+    chosen_ms_packings,
+    flag_counts,
+    flagged_text,
+    open_deltac_of,
+    worst,
+    write_flags,
+)
 from .runner import Stage, Task
 
 #: modes per task at most: one task = one checkpoint unit and one SIMD-batched run.
@@ -160,14 +168,6 @@ def check_reach(vectors, amp, L, packing, modes):
                          f"follow; use δ < {0.25 * L / reach[k]:.3g} σ for that mode")
 
 
-def _chosen_packings(g, c, path):
-    """The chosen packings that are MS (list of store indices); refuses none."""
-    packs = [p for p in pick_packings(c.packings, g["ok"].shape[0]) if g["ok"][p]]
-    if not packs:
-        raise UsageError(f"{path}: none of the chosen packings is mechanically stable")
-    return packs
-
-
 def _chosen_modes(g, c, packs, path):
     """(mode numbers k (K,), their columns in the store (K,), present (P, K)).
 
@@ -222,17 +222,12 @@ class Perturb(Stage):
         c = self.c
         g, meta = self.open(modes_path, "modes")
         self.g = g
-        packs = _chosen_packings(g, c, modes_path)
+        packs = chosen_ms_packings(g, c, modes_path)
         want, col, present = _chosen_modes(g, c, packs, modes_path)
         delta_c = self._delta_c(deltac_path, meta, want)
         amp = _amplitudes(c.delta, delta_c, packs, want, present)
         omega_max = np.sqrt(g["lambda_max"][...][packs])
-        if c.dt:
-            for p, om in zip(packs, omega_max):  # beyond the stability limit: refused, not run
-                try:
-                    check_step(c.dt, float(om), c.integrator)
-                except ValueError as exc:
-                    raise UsageError(f"perturb.dt: {exc} (packing {p})") from None
+        check_user_step(c, packs, omega_max)
         self.packs, self.want, self.col, self.present = packs, want, col, present
         self.delta_c, self.amp, self.omega_max = delta_c, amp, omega_max
         tasks = self._tasks(potential_id(meta["config"]["pack"]["potential"]))
@@ -250,10 +245,7 @@ class Perturb(Stage):
         if deltac_path is None:
             raise UsageError("this scene needs δ_c (a ratio/offset δ grid or bisect): "
                              "pass --deltac DELTAC.zarr")
-        gd, md = self.open(deltac_path, "deltac")
-        if md["inputs"][0]["id"] != meta["id"]:
-            raise UsageError(f"{deltac_path} was computed from another modes store "
-                             f"(id {md['inputs'][0]['id']}, not {meta['id']})")
+        gd = open_deltac_of(self, deltac_path, meta)
         return gd["delta_c"][...][:, np.searchsorted(gd["mode"][...], want)]
 
     def _announce(self, n_tasks):

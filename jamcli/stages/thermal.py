@@ -30,11 +30,18 @@ import numpy as np
 from ..errors import UsageError
 from ..physics.backbone import System
 from ..physics.effective_run import thermal_moments
-from ..physics.integrators import check_step, refine_factor
+from ..physics.integrators import refine_factor
 from ..physics.nve import FLAG_REASONS, REFINE, LeftBasin, flag_reasons
 from ..physics.potentials import potential_id
-from .common import flag_counts, flagged_text, worst, write_flags
-from .perturb import _chosen_packings
+from .common import (
+    check_user_step,
+    chosen_ms_packings,
+    flag_counts,
+    flagged_text,
+    open_deltac_of,
+    worst,
+    write_flags,
+)
 from .runner import Stage, Task
 
 #: per-run results stored as (P, R) arrays, with their fill for an escaped run
@@ -100,7 +107,7 @@ class Thermal(Stage):
         c = self.c
         g, meta = self.open(modes_path, "modes")
         self.g = g
-        self.packs = packs = _chosen_packings(g, c, modes_path)
+        self.packs = packs = chosen_ms_packings(g, c, modes_path)
         n_modes, present = g["n_modes"][...][packs], g["present"][...][packs]
         if np.any(present.sum(1) != n_modes):
             raise UsageError(f"perturb.initial: thermal excites every mode, but {modes_path} "
@@ -122,22 +129,14 @@ class Thermal(Stage):
             scale = np.ones(len(packs))
         self.energy = np.repeat(scale[:, None] * grid.values[None, :], c.repeats, axis=1)
         self.omega_max = np.sqrt(g["lambda_max"][...][packs])
-        if c.dt:
-            for p, om in zip(packs, self.omega_max):
-                try:
-                    check_step(c.dt, float(om), c.integrator)
-                except ValueError as exc:
-                    raise UsageError(f"perturb.dt: {exc} (packing {p})") from None
+        check_user_step(c, packs, self.omega_max)
         return self._tasks(potential_id(meta["config"]["pack"]["potential"]))
 
     def _e_star(self, deltac_path, meta):
         """E* (P,) [ε] of the chosen packings from the deltac store, or None without one."""
         if deltac_path is None:
             return None
-        gd, md = self.open(deltac_path, "deltac")
-        if md["inputs"][0]["id"] != meta["id"]:
-            raise UsageError(f"{deltac_path} was computed from another modes store "
-                             f"(id {md['inputs'][0]['id']}, not {meta['id']})")
+        gd = open_deltac_of(self, deltac_path, meta)
         return packing_e_star(self.g["omega"][...][self.packs], gd["delta_c"][...][self.packs])
 
     def _tasks(self, pot):
