@@ -121,12 +121,30 @@ def executor(scheduler=None, scheduler_file=None, security=None):
             _CLUSTER.reset(token)
 
 
+#: Environment variable: ``1`` runs local tasks in the calling process, one after another —
+#: for a debugger or profiler inside a task, and for tests that patch a task's code. Ctrl-C
+#: then waits until the running kernel returns to Python.
+IN_PROCESS = "JAMCLI_IN_PROCESS"
+
+
+def _in_process(fn, todo, checkpoint, bar, log):
+    """``todo`` run here, in order (``IN_PROCESS``); runtime dict."""
+    for name, args in todo:
+        res, wall = call(fn, args, None)
+        checkpoint.save(name, res)
+        log[name] = ["local", round(wall, 6)]
+        bar.update()
+    return {"executor": "in-process", "workers": 1}
+
+
 def _local(fn, todo, checkpoint, workers, bar, log):
     """Run ``todo`` in worker processes of this machine (also a single task: the driver
     stays free to stop it at once on Ctrl-C or SIGTERM); fill ``log`` (name → [where,
     wall]); runtime dict."""
     if not todo:
         return {"executor": "local", "workers": 0}
+    if os.environ.get(IN_PROCESS) == "1":
+        return _in_process(fn, todo, checkpoint, bar, log)
     nw = n_workers(workers, len(todo))
     share = None if nw == 1 else max(1, n_workers(0, 1 << 30) // nw)  # a worker's cores
     pool = _pool(nw, fn)

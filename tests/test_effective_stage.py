@@ -39,6 +39,7 @@ def chain(d, seed, packings, contact, fail=None):
 
     s = {k: d / f"{k}.zarr" for k in ("pack", "modes", "deltac", "perturb", "effective")}
     with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("JAMCLI_IN_PROCESS", "1")  # the patch must reach the task
         mp.setattr(pack_stage, "make_packing", make)
         ok(cli("pack", "--set", f"pack.N={N}", "--set", f"pack.seed={seed}", "--set",
                f"pack.packings={packings}", "--set", "pack.workers=1", "-q", "-o", s["pack"]))

@@ -56,6 +56,7 @@ def chain(d, seed, packings, fail=None):
 
     p, m, dc, pt, sp = (d / f"{s}.zarr" for s in ("pack", "modes", "deltac", "perturb", "spec"))
     with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("JAMCLI_IN_PROCESS", "1")  # the patch must reach the task
         mp.setattr(pack_stage, "make_packing", make)
         ok(cli("pack", "--set", f"pack.N={N}", "--set", f"pack.seed={seed}", "--set",
                f"pack.packings={packings}", "--set", "pack.workers=1", "-q", "-o", p))

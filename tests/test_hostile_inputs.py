@@ -68,6 +68,7 @@ def test_modes_says_failed_packings_were_skipped(tmp_path):
 
     p, m = tmp_path / "p.zarr", tmp_path / "m.zarr"
     with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("JAMCLI_IN_PROCESS", "1")  # the patch must reach the task
         mp.setattr(pack_stage, "make_packing", make)
         r = cli("pack", "--set", "pack.packings=2", "--set", "pack.workers=1", "-q", "-o", p)
     assert r.exit_code == 0, r.output

@@ -58,6 +58,7 @@ def stores(tmp_path_factory):
         return real(n, dphi, pot, seed, proto)
 
     with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("JAMCLI_IN_PROCESS", "1")  # the patch must reach the task
         mp.setattr(pack_stage, "make_packing", make)
         ok(cli("pack", "--set", "pack.packings=3", "--set", "pack.workers=1", "-q", "-o",
                s["pack"]))
