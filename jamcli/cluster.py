@@ -21,6 +21,7 @@ from contextlib import contextmanager
 from pathlib import Path
 
 from distributed import Client, KilledWorker, as_completed, get_worker
+from distributed.comm.core import CommClosedError
 
 from .errors import RunError, UsageError
 from .taskcall import call
@@ -32,6 +33,9 @@ SCATTER_BYTES = 1 << 20
 #: Let workers that see the checkpoint directory save their results there (False: every
 #: result travels back to the client, which saves it; benchmarks/cluster.py compares both).
 WORKERS_WRITE = True
+#: What a client call raises when the scheduler is gone (killed, its machine lost): a lost
+#: connection, or a reconnect that timed out.
+_LOST = (CommClosedError, OSError, TimeoutError)
 #: Keys a ``--security`` file may set (``distributed.Security`` keyword arguments).
 SECURITY_KEYS = ("tls_ca_file", "tls_client_cert", "tls_client_key", "require_encryption",
                  "tls_min_version")
@@ -177,18 +181,26 @@ class DaskCluster:
         names = {}
         shared = 0
 
-        def submit_more():
-            nthreads = sum(client.nthreads().values()) if queue else 0
-            while queue and pending.count() < 2 * max(nthreads, 1):
-                name, args = queue.pop()
-                fut = client.submit(_remote, fn, name, self._scatter(args), checkpoint,
-                                    str(probe), key=f"jamcli-{desc}-{name}-{run_id}",
-                                    pure=False, retries=0)
-                names[fut.key] = name
-                pending.add(fut)
+        def lost(name):
+            return RunError(f"{desc} task {name} was cancelled: lost the scheduler at "
+                            f"{self.address}? Rerun the command to resume from the "
+                            "checkpoint")
+
+        def submit_more(last):
+            try:
+                nthreads = sum(client.nthreads().values()) if queue else 0
+                while queue and pending.count() < 2 * max(nthreads, 1):
+                    name, args = queue.pop()
+                    fut = client.submit(_remote, fn, name, self._scatter(args), checkpoint,
+                                        str(probe), key=f"jamcli-{desc}-{name}-{run_id}",
+                                        pure=False, retries=0)
+                    names[fut.key] = name
+                    pending.add(fut)
+            except _LOST as exc:
+                raise lost(last) from exc
 
         try:
-            submit_more()
+            submit_more(todo[0][0] if todo else None)
             for fut in pending:  # as futures finish
                 name = names.pop(fut.key)
                 try:
@@ -196,10 +208,8 @@ class DaskCluster:
                 except KilledWorker as exc:
                     raise RunError(f"{desc} task {name}: {exc}; the workers keep dying "
                                    "(memory? see the worker logs)") from None
-                except CancelledError:
-                    raise RunError(f"{desc} task {name} was cancelled: lost the scheduler at "
-                                   f"{self.address}? Rerun the command to resume from the "
-                                   "checkpoint") from None
+                except (CancelledError, *_LOST):
+                    raise lost(name) from None
                 if res is None:
                     shared += 1
                     _wait_visible(checkpoint, name)
@@ -208,7 +218,7 @@ class DaskCluster:
                 log[name] = [where, round(wall, 6)]
                 fut.release()
                 bar.update()
-                submit_more()
+                submit_more(name)
         finally:
             probe.unlink(missing_ok=True)
             for fut in list(pending.futures):
