@@ -212,13 +212,15 @@ def _cube(x):
     return {"y": float(x) ** 3}
 
 
-def test_runner_skeleton_writes_resumes_and_keys_on_results(tmp_path):
+def test_runner_skeleton_writes_resumes_and_keys_on_results(tmp_path, monkeypatch):
     """The stage runner: a stage gives tasks, a task function, a reduction and a summary; the
     runner writes the store (config as given, metrics), resumes an interrupted reduction
     from the checkpoint without rerunning a task, and keys the checkpoint on the config
     minus ``fixed`` (another worker count resumes, another N does not)."""
     from jamcli import config
     from jamcli.stages.runner import Stage, Task
+
+    monkeypatch.setenv("JAMCLI_IN_PROCESS", "1")  # _cube.calls counts calls in this process
 
     class Cubes(Stage):
         name = "pack"
