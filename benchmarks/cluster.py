@@ -22,11 +22,12 @@ from pathlib import Path
 
 import click
 import numpy as np
+from jamcli.store.io.io import Checkpoint
 
-from jamcli import config, tasks
-from jamcli.physics.potentials import potential_id
+from jamcli import config
+from jamcli.execution import tasks
+from jamcli.physics.interactions.potentials import potential_id
 from jamcli.stages import pack
-from jamcli.store import Checkpoint
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -98,8 +99,9 @@ def fig3_ensemble(outdir, N, dphi, M, scheduler):
     walls) [s]}
     (the task phase is ``run_tasks`` from the store's runtime provenance; the rest of a stage,
     reading inputs and writing the store, runs on the client)."""
+    from jamcli.store.io.io import open_store
+
     from jamcli.stages import deltac, modes
-    from jamcli.store import open_store
 
     cfg = config.load(None, [f"pack.N={N}", f"pack.dphi={dphi}", f"pack.packings={M}"])
     out = {s: str(Path(outdir) / f"{s}.zarr") for s in ("pack", "modes", "deltac")}
@@ -202,7 +204,7 @@ def large(mb, M):
     written by the worker into the shared checkpoint; plus the stage's zarr write of one."""
     from distributed import Client
 
-    from jamcli import cluster
+    from jamcli.execution import dask as cluster
 
     job = [(f"packing-{m}", (mb * 10**6, m)) for m in range(M)]
     click.echo(f"{M} results of {mb} MB, 1 worker; {load()}")
@@ -313,8 +315,9 @@ def modes_once(which, d):
     and the median task wall [s]."""
     import importlib.util
 
+    from jamcli.store.io.io import open_store
+
     from jamcli.stages import modes, runner
-    from jamcli.store import open_store
 
     if which == "old":
         src = subprocess.run(["git", "-C", str(ROOT), "show", "b082b51:jamcli/tasks.py"],

@@ -12,7 +12,8 @@ prints per (N, Δφ): ⟨δ_c⟩ ± se [σ], E* = ⟨ω_k² δ_c²⟩ ± se [ε]
 of P(δ_c) (the sign is that of the fitted slope: the tail decays, so α < 0; the paper quotes its
 magnitude, 2 or 1.5), and how many modes had a new contact form before an existing one broke. Then
 the fitted exponents ⟨δ_c⟩ ∝ Δφ^a N^−λ, E* ∝ Δφ² N^−β and E* ∝ Δφ^γ N^−β′ with errors beside the
-paper's values, per-Δφ λ and β, and the collapse figures (Fig. 3a, 3b) via ``jamcli.array_figures``.
+paper's values, per-Δφ λ and β, and the collapse figures (Fig. 3a, 3b) via
+``jamcli.figures.arrays``.
 
 Caching: a store is reused when it exists, was written for the same N, Δφ, packings, seed and (for
 modes and deltac) from the current upstream store; otherwise it is rebuilt with ``--force``. A rerun
@@ -36,7 +37,7 @@ import click
 import numpy as np
 import zarr
 
-from jamcli.physics.statistics import fit_delta_scaling, fit_energy_scaling, tail_slope
+from jamcli.physics.analysis.statistics import fit_delta_scaling, fit_energy_scaling, tail_slope
 
 PAPER = {
     "a": "≈ 1 (⟨δ_c⟩ ∼ Δφ/N^λ)",
@@ -280,7 +281,7 @@ def main(**kw):
         if s.sum() >= 3:
             fd = fit_delta_scaling(R["mean"][s], R["se"][s], R["N"][s], R["dphi"][s])
             # γ from a plain fit of log E* on log Δφ at fixed N
-            from jamcli.physics.statistics import weighted_lstsq
+            from jamcli.physics.analysis.statistics import weighted_lstsq
             ld = np.log(R["dphi"][s])
             f = weighted_lstsq(np.column_stack([np.ones_like(ld), ld]), np.log(R["E"][s]),
                                R["seE"][s] / R["E"][s])
@@ -312,7 +313,7 @@ def main(**kw):
     print("\n`jamcli scaling` printed:\n" + sc_out)
 
     if not a.no_figures:
-        from jamcli.array_figures import deltac_distribution_figure, deltac_scaling_figure, save
+        from jamcli.figures.arrays import deltac_distribution_figure, deltac_scaling_figure, save
 
         a.figures.mkdir(parents=True, exist_ok=True)
         sel = [r for r in rows if r["N"] in a.fig_N] or rows

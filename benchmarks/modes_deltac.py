@@ -50,18 +50,18 @@ import click
 import numpy as np
 import scipy.linalg as sla
 import zarr
+from jamcli.store.io.io import COMPRESSOR
 from threadpoolctl import threadpool_info, threadpool_limits
 
-from jamcli.physics.breaking import critical_amplitudes
-from jamcli.physics.eigen import normal_modes, reduced_matrix
-from jamcli.physics.forces import contact_mask
-from jamcli.physics.hessian import hessian_csr
-from jamcli.physics.neighbors import build_pairs
-from jamcli.physics.potentials import POTENTIALS
-from jamcli.physics.protocol import PackingFailed, make_packing
-from jamcli.physics.rattlers import find_rattlers
-from jamcli.physics.threshold import root_residual
-from jamcli.store import COMPRESSOR
+from jamcli.physics.dynamics.onset import root_residual
+from jamcli.physics.harmonic.delta_c import critical_amplitudes
+from jamcli.physics.harmonic.eigen import normal_modes, reduced_matrix
+from jamcli.physics.interactions.forces import contact_mask
+from jamcli.physics.interactions.hessian import hessian_csr
+from jamcli.physics.interactions.neighbors import build_pairs
+from jamcli.physics.interactions.potentials import POTENTIALS
+from jamcli.physics.interactions.rattlers import find_rattlers
+from jamcli.physics.packing.protocol import PackingFailed, make_packing
 
 TARGETS = {"modes": 30.0, "deltac": 1.0}  # seconds at N = 1920
 

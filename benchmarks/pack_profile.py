@@ -19,8 +19,9 @@ from contextlib import contextmanager
 
 import click
 
-from jamcli.physics import minimize, protocol
-from jamcli.physics.potentials import POTENTIALS
+from jamcli.physics.interactions.potentials import POTENTIALS
+from jamcli.physics.packing import fire as minimize
+from jamcli.physics.packing import protocol
 
 WRAPPED = ("fire", "newton_polish", "lowest_mode", "build_pairs", "max_stiffness", "state",
            "ulp_polish")

@@ -54,8 +54,8 @@ import click
 import numpy as np
 
 from jamcli.physics.api import System, integrate_batch, minimise_packing
-from jamcli.physics.minimize import state
-from jamcli.physics.potentials import SPRING
+from jamcli.physics.interactions.potentials import SPRING
+from jamcli.physics.packing.fire import state
 
 from .perturb import cached_packing
 

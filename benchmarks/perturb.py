@@ -16,10 +16,10 @@ import numpy as np
 import scipy.sparse.linalg as sla
 
 from jamcli.physics.api import System, bisect_delta_c, run_batch, steps_per_period
-from jamcli.physics.hessian import hessian_csr
-from jamcli.physics.neighbors import build_pairs
-from jamcli.physics.potentials import SPRING
-from jamcli.physics.protocol import make_packing
+from jamcli.physics.interactions.hessian import hessian_csr
+from jamcli.physics.interactions.neighbors import build_pairs
+from jamcli.physics.interactions.potentials import SPRING
+from jamcli.physics.packing.protocol import make_packing
 
 CACHE = os.path.join(os.path.dirname(os.path.abspath(__file__)), ".cache")
 

@@ -33,8 +33,8 @@ import numpy as np
 from numba import njit
 
 from jamcli.physics.api import System, integrate_batch
-from jamcli.physics.integrators import energy_stride
-from jamcli.physics.potentials import SPRING
+from jamcli.physics.dynamics.integrators import energy_stride
+from jamcli.physics.interactions.potentials import SPRING
 
 from .peers import DT, system
 

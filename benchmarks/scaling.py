@@ -27,10 +27,10 @@ import click  # noqa: E402
 import numpy as np  # noqa: E402
 
 from jamcli.physics.api import System, run_batch  # noqa: E402
-from jamcli.physics.breaking import critical_amplitudes  # noqa: E402
-from jamcli.physics.eigen import normal_modes  # noqa: E402
-from jamcli.physics.potentials import SPRING  # noqa: E402
-from jamcli.physics.protocol import make_packing  # noqa: E402
+from jamcli.physics.harmonic.delta_c import critical_amplitudes  # noqa: E402
+from jamcli.physics.harmonic.eigen import normal_modes  # noqa: E402
+from jamcli.physics.interactions.potentials import SPRING  # noqa: E402
+from jamcli.physics.packing.protocol import make_packing  # noqa: E402
 
 STAGES = ("pack", "modes", "deltac", "perturb")
 

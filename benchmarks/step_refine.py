@@ -34,10 +34,10 @@ from jamcli.physics.api import (
     run_batch,
     steps_per_period,
 )
-from jamcli.physics.hessian import hessian_csr
-from jamcli.physics.neighbors import build_pairs
-from jamcli.physics.nve import REFINE
-from jamcli.physics.potentials import SPRING
+from jamcli.physics.dynamics.nve import REFINE
+from jamcli.physics.interactions.hessian import hessian_csr
+from jamcli.physics.interactions.neighbors import build_pairs
+from jamcli.physics.interactions.potentials import SPRING
 
 from .perturb import brute_delta_c, cached_packing
 

@@ -48,11 +48,11 @@ from jamcli.physics.api import (
     make_packing,
     steps_per_period,
 )
-from jamcli.physics.breaking import critical_amplitudes
-from jamcli.physics.eigen import normal_modes
-from jamcli.physics.minimize import newton_polish, state
-from jamcli.physics.potentials import SPRING
-from jamcli.physics.settings import Protocol
+from jamcli.physics.harmonic.delta_c import critical_amplitudes
+from jamcli.physics.harmonic.eigen import normal_modes
+from jamcli.physics.interactions.potentials import SPRING
+from jamcli.physics.packing.fire import newton_polish, state
+from jamcli.physics.packing.settings import Protocol
 
 from .perturb import CACHE, cached_packing
 

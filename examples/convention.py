@@ -21,7 +21,7 @@ import click
 import numpy as np
 from fig3_groups import load_groups
 
-from jamcli.physics.statistics import (
+from jamcli.physics.analysis.statistics import (
     ensemble_mean,
     fit_delta_scaling,
     fit_energy_scaling,
@@ -155,7 +155,7 @@ def report(res):
 
 def _figures(groups, res, prefix):
     """Figs. 3a and 3b (inset and E*) with δ′ = δ_c/√N′ and E*/N′ (reading P)."""
-    from jamcli import array_figures as plots
+    from jamcli.figures import arrays as plots
 
     dist = [dict(N=k[1], dphi=k[2], delta_c=reading(g, "P")[0]) for k, g in groups.items()
             if k[1] in (60, 240, 1920) and k[2] in (1e-2, 1e-4, 1e-7)]

@@ -11,9 +11,9 @@ not rescaled by the scatter).
 import argparse
 
 import numpy as np
+from jamcli.store.io.io import open_store
 
-from jamcli.physics.statistics import bootstrap_delta_star_se, delta_star
-from jamcli.store import open_store
+from jamcli.physics.analysis.statistics import bootstrap_delta_star_se, delta_star
 
 
 def main():
@@ -56,7 +56,7 @@ def main():
                 fh.write(f"{r[0]},{r[3]},{r[1]:.6e},{r[2]:.3e}\n")
         print(f"table → {a.csv}")
     if a.png:
-        from jamcli import array_figures
+        from jamcli.figures import arrays as array_figures
 
         off = curves[0][1]
         A = np.stack([c[2] for c in curves])

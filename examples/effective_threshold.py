@@ -35,13 +35,13 @@ import click
 import numpy as np
 
 from jamcli.physics import api
-from jamcli.physics.breaking import critical_amplitudes
-from jamcli.physics.effective_run import discrete_frequency, effective_run, min_periods
-from jamcli.physics.eigen import normal_modes
-from jamcli.physics.nve import LeftBasin
-from jamcli.physics.potentials import SPRING
-from jamcli.physics.protocol import PackingFailed
-from jamcli.physics.statistics import weighted_lstsq
+from jamcli.physics.analysis.statistics import weighted_lstsq
+from jamcli.physics.dynamics.nve import LeftBasin
+from jamcli.physics.dynamics.thermal import discrete_frequency, effective_run, min_periods
+from jamcli.physics.harmonic.delta_c import critical_amplitudes
+from jamcli.physics.harmonic.eigen import normal_modes
+from jamcli.physics.interactions.potentials import SPRING
+from jamcli.physics.packing.protocol import PackingFailed
 
 RUN_COLUMNS = ("N", "dphi", "seed", "nprime", "E_star_pp", "law", "ratio", "eps", "repeat",
                "overlap_median", "overlap_q10", "werr_median", "participation_median",
@@ -418,7 +418,7 @@ def _figure(rows, curves, level, png):
     """(a) median best overlap against ε_p/E*_p per (N, Δφ) (median over packings of the
     per-packing curves; melted runs as 0); (b) ε_m and E*_p against N per Δφ; (c) the
     per-packing ratio ε_m/E*_p against N."""
-    from jamcli import array_figures as plots
+    from jamcli.figures import arrays as plots
 
     fig = plots._figure(13.5, 4.2)
     ax, bx, cx = fig.subplots(1, 3)

@@ -17,10 +17,10 @@ import sys
 
 import click
 import numpy as np
+from jamcli.store.io.io import check_disjoint_seeds, open_store, seeds_of
 
 from jamcli.errors import UsageError
-from jamcli.physics.statistics import ensemble_mean, tail_slope
-from jamcli.store import check_disjoint_seeds, open_store, seeds_of
+from jamcli.physics.analysis.statistics import ensemble_mean, tail_slope
 
 COLUMNS = ("potential", "N", "dphi", "packings", "seed", "modes", "mean_delta_c", "se_delta_c",
            "E_star", "se_E_star", "tail_slope", "form_first")

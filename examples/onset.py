@@ -16,14 +16,14 @@ import csv
 
 import click
 import numpy as np
+from jamcli.store.io.io import open_store
 
-from jamcli.physics.breaking import (
+from jamcli.physics.harmonic.delta_c import (
     second_order_delta_c,
     second_order_projection,
     second_order_weights,
 )
-from jamcli.physics.neighbors import build_pairs
-from jamcli.store import open_store
+from jamcli.physics.interactions.neighbors import build_pairs
 
 
 def _modes_of(gp, meta):
@@ -127,7 +127,7 @@ def main(stores, csv_path, second_order, png):
 
 
 def _figure(rows, second_order, png):
-    from jamcli import array_figures as plots
+    from jamcli.figures import arrays as plots
 
     fig = plots._figure(10.0 if second_order else 5.4, 4.2)
     axes = np.atleast_1d(fig.subplots(1, 2 if second_order else 1, sharey=True))

@@ -9,12 +9,12 @@ __version__ = "0.3.0"
 
 
 def kernel_tag(root=None):
-    """12 hex digits hashing every physics source file (names and bytes) under ``root``
-    (default: this package's ``physics``): the key of the numba cache directory."""
+    """12 hex digits hashing every physics source file (relative paths and bytes, the whole
+    tree under ``root``, default this package's ``physics``): the key of the numba cache."""
     root = Path(root) if root is not None else Path(__file__).parent / "physics"
     h = hashlib.sha256(__version__.encode())
-    for f in sorted(root.glob("*.py")):
-        h.update(f.name.encode() + b"\0" + f.read_bytes() + b"\0")
+    for f in sorted(root.rglob("*.py")):
+        h.update(f.relative_to(root).as_posix().encode() + b"\0" + f.read_bytes() + b"\0")
     return h.hexdigest()[:12]
 
 

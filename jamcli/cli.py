@@ -37,7 +37,7 @@ class _Exit(click.ClickException):
 def _kept(exc):
     """What the stage that ``exc`` left has kept (``store.kept``; ``runner.Stage.run`` tags
     the exception with its ``checkpoint`` and ``out``), or None."""
-    from .store import kept
+    from .store.io import kept
 
     ckpt = getattr(exc, "checkpoint", None)
     return kept(ckpt.dir) if ckpt is not None else None
@@ -111,7 +111,7 @@ def CLUSTER(command):
     cluster (``tasks.executor`` around the command body); without them, locally."""
     @functools.wraps(command)
     def body(*args, scheduler=None, scheduler_file=None, security=None, **kwargs):
-        from .tasks import executor
+        from .execution.tasks import executor
 
         with executor(scheduler, scheduler_file, security):
             return command(*args, **kwargs)
@@ -173,7 +173,7 @@ def _stage_options(out=True, force=True, quiet=True, config=True):
 def _check_out(out, force, *inputs):
     """Refuse an output that would lose data before any work (``store.check_output``; the
     store writer checks again when it starts)."""
-    from .store import check_output
+    from .store.io import check_output
 
     check_output(out, [p for p in inputs if p], force)
 
@@ -332,7 +332,7 @@ def _spectrum_png(p):
 
 def _draw_spectrum(p):
     if p["png"]:
-        from .store_figures import draw
+        from .figures.stores import draw
 
         _say(draw([p["out"]], p["png"]))
 
@@ -357,7 +357,7 @@ def spectrum():
 def _check_png(png, stores):
     """Refuse a figure path before anything is computed: a directory, one of the stores or a
     path inside a zarr store, a missing directory, a suffix that names no figure format."""
-    from . import array_figures
+    from .figures import arrays as array_figures
 
     p = Path(png)
     if p.is_dir():
@@ -398,7 +398,7 @@ def plot(stores, out, packing, mode):
     P(δ_c) scaled by Δφ/N; scaling: ⟨δ_c⟩ and E* against N. A failed packing (ok = false) is
     refused. Needs the `plot` extra.
     """
-    from .store_figures import draw
+    from .figures.stores import draw
 
     _check_png(out, stores)
     _say(draw(stores, out, packing=packing, mode=mode))
@@ -464,7 +464,7 @@ def run(scene, outdir, sets, force, quiet):
     needs pack, deltac and perturb need modes, spectrum and effective need perturb).
     """
     from . import config
-    from .store import check_output
+    from .store.io import check_output
 
     wanted = set(config.read_yaml(scene)) | {config.parse_set(s)[0][0] for s in sets}
     cfg = config.load(scene, sets)
@@ -496,7 +496,7 @@ def _run_chain(cfg, chain, force, quiet):
     outputs = list(done.values())
     last = chain[-1][0]
     try:
-        from .store_figures import draw
+        from .figures.stores import draw
 
         png = str(Path(done[last]).with_suffix(".png"))
         _say(draw([done[last]], png))
@@ -513,7 +513,7 @@ def _run_chain(cfg, chain, force, quiet):
               help="Read every chunk of every array and report damage (exit 2 if any).")
 def info(store, as_json, check):
     """Describe a store: stage, config, provenance, metrics and array shapes."""
-    from .storecheck import check_store, describe
+    from .store.check import check_store, describe
 
     if check:
         meta, problems = check_store(store)
@@ -562,7 +562,7 @@ def merge(stores, out, force):
     Shards are ordered by their first seed, so seeds contiguous across shards give the store
     a single run over all of them would make.
     """
-    from .merge import merge_stores
+    from .store.merge import merge_stores
 
     _check_out(out, force, *stores)
     _say(merge_stores(stores, out, force=force))

@@ -19,9 +19,9 @@ import numpy as np
 import yaml
 
 from .errors import ConfigError
-from .physics.nve import CONTACTS, INTEGRATORS
-from .physics.potentials import POTENTIALS
-from .physics.settings import Protocol
+from .physics.dynamics.nve import CONTACTS, INTEGRATORS
+from .physics.interactions.potentials import POTENTIALS
+from .physics.packing.settings import Protocol
 
 _P = Protocol()
 

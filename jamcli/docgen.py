@@ -11,9 +11,10 @@ loads it by path, hence the absolute imports.
 import click
 import yaml
 
-from jamcli import variables
 from jamcli.cli import main
 from jamcli.config import SCHEMA
+
+from .store import variables
 
 #: Generated page (path under docs/) → the function that writes it.
 PAGES = {}
@@ -103,9 +104,9 @@ def array_names():
 
 @_page("reference/stores.md")
 def stores_reference():
-    """Markdown: every stored array's meaning and units (``variables.py``)."""
+    """Markdown: every stored array's meaning and units (``store/variables.py``)."""
     doc = variables.__doc__.split("\n\n")
-    out = ["# Store arrays", "", "_Generated from `jamcli/variables.py`, which also writes "
+    out = ["# Store arrays", "", "_Generated from `jamcli/store/variables.py`, which also writes "
            "these `long_name` and `units` attributes into every store._", "",
            " ".join(doc[1].split()), "",
            "Open a store with `xarray.open_zarr(PATH)`; `jamcli info PATH` lists its arrays "

@@ -31,7 +31,7 @@ class PackingFactory:
     """
 
     def get(self, n, dphi, pot=0, seed=0):
-        from jamcli.physics.protocol import make_packing
+        from jamcli.physics.packing.protocol import make_packing
 
         key = (int(n), float(dphi), int(pot), int(seed))
         if key not in _PACKINGS:
@@ -47,7 +47,7 @@ class PackingFactory:
     def ms(self, n, dphi, pot=0, seeds=(0, 1, 2, 3)):
         """The first seed's packing that ``pack`` made successfully (its failures are the
         business of the pack tests; the others need *an* MS packing at each N, Δφ, potential)."""
-        from jamcli.physics.protocol import PackingFailed
+        from jamcli.physics.packing.protocol import PackingFailed
 
         errors = []
         for seed in seeds:

@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 import reference
 
-from jamcli.physics.breaking import BREAK, FORM, critical_amplitudes, event_root
-from jamcli.physics.eigen import normal_modes
-from jamcli.physics.potentials import SPRING
+from jamcli.physics.harmonic.delta_c import BREAK, FORM, critical_amplitudes, event_root
+from jamcli.physics.harmonic.eigen import normal_modes
+from jamcli.physics.interactions.potentials import SPRING
 
 LD = np.longdouble
 
@@ -264,7 +264,7 @@ def test_forming_comes_first():
 def test_statistics_recover_synthetic_exponents():
     """The deltac statistics on synthetic ensembles with known exponents (a = 1, λ = 0.7,
     β = 1.7, Pareto tail −2.5)."""
-    from jamcli.physics import statistics as st
+    from jamcli.physics.analysis import statistics as st
 
     rng = np.random.default_rng(0)
     rows = []
@@ -295,7 +295,7 @@ def test_log_histogram_of_values_equal_to_rounding(values):
     """Values one ulp apart (identical packings) still give finite bins that hold them all."""
     import warnings
 
-    from jamcli.physics import statistics as st
+    from jamcli.physics.analysis import statistics as st
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         h = st.log_histogram(np.array(values), bins=24)

@@ -13,10 +13,10 @@ import numpy as np
 import pytest
 import zarr
 from click.testing import CliRunner
+from jamcli.store.io.io import Checkpoint, open_store
 from processes import running, stop, wait_for
 
 from jamcli.cli import main
-from jamcli.store import Checkpoint, open_store
 
 distributed = pytest.importorskip("distributed")
 
@@ -92,7 +92,7 @@ def assert_loopback_only(pids):
 
 
 def test_chain_on_cluster_equals_local(local_chain, cluster, tmp_path, monkeypatch):
-    from jamcli import cluster as executor
+    from jamcli.execution import dask as executor
 
     monkeypatch.setattr(executor, "SCATTER_BYTES", 1000)  # eigenvectors go by scatter too
     d = chain(tmp_path / "dask", "--scheduler", cluster.scheduler_address)
@@ -122,8 +122,9 @@ def test_chain_on_cluster_equals_local(local_chain, cluster, tmp_path, monkeypat
 def test_resume_on_cluster(local_chain, cluster, tmp_path, monkeypatch):
     """A task in the checkpoint from a local run: the cluster computes only the rest, into the
     same checkpoint, equal to the local store; the bar starts at 1/3 and counts futures."""
-    from jamcli import config, tasks
-    from jamcli.physics.potentials import potential_id
+    from jamcli import config
+    from jamcli.execution import tasks
+    from jamcli.physics.interactions.potentials import potential_id
     from jamcli.stages import pack
 
     out = tmp_path / "pack.zarr"
@@ -147,7 +148,7 @@ def test_resume_on_cluster(local_chain, cluster, tmp_path, monkeypatch):
             bars[-1].append(self.n)
 
     monkeypatch.setattr(tasks, "tqdm", Bar)
-    from jamcli import cluster as executor
+    from jamcli.execution import dask as executor
 
     monkeypatch.setattr(executor, "WORKERS_WRITE", False)  # as without a shared filesystem
     with tasks.executor(scheduler=cluster.scheduler_address):
@@ -164,7 +165,7 @@ def test_unreachable_scheduler_exit_2(tmp_path, monkeypatch):
     is tried for CONNECT_TIMEOUT s (a few), not for Dask's default 30 s."""
     import socket
 
-    from jamcli import cluster
+    from jamcli.execution import dask as cluster
 
     with socket.socket() as s:  # a free loopback port nobody listens on
         s.bind(("127.0.0.1", 0))

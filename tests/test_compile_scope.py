@@ -14,8 +14,8 @@ CODE = """
 import hashlib, json, sys
 import numpy as np
 from jamcli.physics import backbone, nve, potentials
-from jamcli.physics.hessian import hessian_csr
-from jamcli.physics.neighbors import build_pairs
+from jamcli.physics.interactions.hessian import hessian_csr
+from jamcli.physics.interactions.neighbors import build_pairs
 d = np.load(sys.argv[1])
 R0, diam, L = d["positions"], d["diameters"], float(d["box"])
 sysm = nve.System(R0, diam, L, potentials.SPRING, "one-sided")

@@ -60,8 +60,8 @@ def test_sections_are_parsed_once():
 
 
 def test_choices_come_from_the_physics_registries():
-    from jamcli.physics.nve import CONTACTS, INTEGRATORS
-    from jamcli.physics.potentials import POTENTIALS
+    from jamcli.physics.dynamics.nve import CONTACTS, INTEGRATORS
+    from jamcli.physics.interactions.potentials import POTENTIALS
 
     pk, pt = config.SCHEMA["pack"], config.SCHEMA["perturb"]
     assert pk["potential"].choices == tuple(POTENTIALS)

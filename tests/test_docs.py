@@ -12,9 +12,10 @@ from pathlib import Path
 
 import pytest
 
-from jamcli import docgen, variables
+from jamcli import docgen
 from jamcli.cli import main
 from jamcli.config import SCHEMA
+from jamcli.store.io import variables
 
 ROOT = Path(__file__).resolve().parent.parent
 

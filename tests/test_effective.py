@@ -8,7 +8,13 @@ effective modes from the harmonic ones is the finite-run averaging error whose l
 import numpy as np
 import pytest
 
-from jamcli.physics.effective import Moments, effective_modes, mean_shift, overlaps, thermal_start
+from jamcli.physics.analysis.effective_modes import (
+    Moments,
+    effective_modes,
+    mean_shift,
+    overlaps,
+    thermal_start,
+)
 
 
 def _harmonic_system(nb, rng, omega_range=(0.5, 3.0)):
@@ -152,7 +158,7 @@ def test_generalised_residual_survives_tiny_energies():
     residual is the same bits at any scale where nothing underflows, and finite below."""
     import warnings
 
-    from jamcli.physics.effective import generalised_residual
+    from jamcli.physics.analysis.effective_modes import generalised_residual
 
     rng = np.random.default_rng(3)
     A, B = rng.normal(size=(2, 12, 12))

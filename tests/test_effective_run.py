@@ -1,4 +1,4 @@
-"""Thermal runs on the backbone → effective modes (jamcli.physics.effective_run) against truth.
+"""Thermal runs on the backbone → effective modes (jamcli.physics.dynamics.thermal) against truth.
 
 Truth: the harmonic modes of ``normal_modes``; for exactly harmonic dynamics (two-sided springs
 at small energy) the integrator's own invariant ellipse (``discrete_frequency``), and the 1/n law
@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 
 from jamcli.physics import api
-from jamcli.physics.breaking import critical_amplitudes
-from jamcli.physics.effective_run import discrete_frequency, effective_run, min_periods
-from jamcli.physics.eigen import normal_modes
-from jamcli.physics.potentials import SPRING
+from jamcli.physics.dynamics.thermal import discrete_frequency, effective_run, min_periods
+from jamcli.physics.harmonic.delta_c import critical_amplitudes
+from jamcli.physics.harmonic.eigen import normal_modes
+from jamcli.physics.interactions.potentials import SPRING
 
 _CACHE = {}
 
@@ -125,7 +125,7 @@ def test_group_from_a_given_state_with_synchronous_velocities(packings):
     stride = spp // 32
     r = api.integrate_batch(*args, record=True, record_v=True, rec_stride=stride)
     assert np.array_equal(r["velocities"][:, -1], r["v"])  # the end is a recorded step
-    from jamcli.physics.integrators import harmonic_propagator
+    from jamcli.physics.dynamics.integrators import harmonic_propagator
     for b in range(len(ks)):
         M = harmonic_propagator(om[ks[b]] * r["dt"][b])
         m = stride * np.arange(r["samples"].shape[1])

@@ -10,15 +10,15 @@ made alone with seed + j; the store holds the sums and nothing else (no trajecto
 
 import numpy as np
 import pytest
+from jamcli.store.io.io import open_store
 from test_ensembles import cli, ok, refused
 
 import jamcli.stages.pack as pack_stage
 from jamcli import config
 from jamcli.errors import ConfigError
-from jamcli.physics.effective import Moments, effective_modes
-from jamcli.physics.effective_run import discrete_frequency
-from jamcli.physics.protocol import PackingFailed
-from jamcli.store import open_store
+from jamcli.physics.analysis.effective_modes import Moments, effective_modes
+from jamcli.physics.dynamics.thermal import discrete_frequency
+from jamcli.physics.packing.protocol import PackingFailed
 
 N, SEED, M, FAILED = 16, 6, 4, 7  # as tests/test_ensembles.py: seeds 6, 8, 9 have 1, 2, 0
 RATTLERS = {6: 1, 8: 2, 9: 0}     # rattlers; seed 7 fails
@@ -225,7 +225,7 @@ def test_store_holds_the_sums_and_nothing_else(two):
 # ------------------------------------------------------------------------------- resume
 
 def test_thermal_perturb_interrupted_and_resumed_is_identical(two, tmp_path, monkeypatch):
-    from jamcli import store
+    from jamcli.store.io import io as store
 
     args = ("perturb", two["modes"], "--deltac", two["deltac"], *THERMAL, "--set",
             "perturb.contact=two-sided", "-q", "-o")
@@ -341,7 +341,7 @@ def test_effective_on_worker_processes_is_identical(two, tmp_path):
 @pytest.mark.slow
 def test_thermal_chain_on_a_dask_cluster_is_identical(two, tmp_path, monkeypatch):
     distributed = pytest.importorskip("distributed")
-    from jamcli import cluster as executor
+    from jamcli.execution import dask as executor
 
     monkeypatch.setattr(executor, "SCATTER_BYTES", 1000)  # the eigenvectors go by scatter
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,

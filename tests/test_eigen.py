@@ -3,11 +3,17 @@
 import numpy as np
 import pytest
 
-from jamcli.physics.eigen import ZERO_TOL, _orthonormality, ms_check, normal_modes, reduced_matrix
-from jamcli.physics.forces import contact_mask
-from jamcli.physics.neighbors import build_pairs
-from jamcli.physics.potentials import SPRING
-from jamcli.physics.protocol import bidisperse_diameters, box_side
+from jamcli.physics.harmonic.eigen import (
+    ZERO_TOL,
+    _orthonormality,
+    ms_check,
+    normal_modes,
+    reduced_matrix,
+)
+from jamcli.physics.interactions.forces import contact_mask
+from jamcli.physics.interactions.neighbors import build_pairs
+from jamcli.physics.interactions.potentials import SPRING
+from jamcli.physics.packing.protocol import bidisperse_diameters, box_side
 
 DPHIS = [1e-8, 1e-4, 1e-1]
 
@@ -165,8 +171,8 @@ def test_orthonormality_equals_brute_force_gram_of_w():
 
 def test_reduced_matrix_is_explicit_reflection_product(packings):
     """D′ = (Q D Q)[2:, 2:] with Q = R_x R_y formed as dense matrices; Q e_0 = t_x, Q e_1 = t_y."""
-    from jamcli.physics.hessian import hessian_csr
-    from jamcli.physics.rattlers import find_rattlers
+    from jamcli.physics.interactions.hessian import hessian_csr
+    from jamcli.physics.interactions.rattlers import find_rattlers
     p = packings.ms(58, 1e-4)
     pos, L, d = p["positions"], p["box"], p["diameters"]
     pairs = build_pairs(pos, d, L, 0.0)

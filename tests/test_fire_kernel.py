@@ -18,16 +18,16 @@ import pytest
 import reference as ref
 from numba import njit
 
-from jamcli.physics.forces import (
+from jamcli.physics.interactions.forces import (
     energy_forces,
     pair_geometry,
     pair_table,
     table_buffers,
     table_energy_forces,
 )
-from jamcli.physics.minimize import _ALPHA_FLUSH, _decayed, fire
-from jamcli.physics.neighbors import build_pairs
-from jamcli.physics.potentials import HERTZ, RLJ, SPRING, force_terms, pair_terms
+from jamcli.physics.interactions.neighbors import build_pairs
+from jamcli.physics.interactions.potentials import HERTZ, RLJ, SPRING, force_terms, pair_terms
+from jamcli.physics.packing.fire import _ALPHA_FLUSH, _decayed, fire
 
 POTS = [pytest.param(SPRING, id="spring"), pytest.param(HERTZ, id="hertz"),
         pytest.param(RLJ, id="rlj")]

@@ -15,10 +15,10 @@ step h below ~1e-10 σ by a near-zero overlap (seen at Δφ = 1e-8: overlaps of 
 import numpy as np
 import pytest
 
-from jamcli.physics.forces import energy_forces
-from jamcli.physics.hessian import hessian_csr
-from jamcli.physics.neighbors import build_pairs
-from jamcli.physics.potentials import HERTZ, RLJ, SPRING
+from jamcli.physics.interactions.forces import energy_forces
+from jamcli.physics.interactions.hessian import hessian_csr
+from jamcli.physics.interactions.neighbors import build_pairs
+from jamcli.physics.interactions.potentials import HERTZ, RLJ, SPRING
 
 SKIN = 0.3
 

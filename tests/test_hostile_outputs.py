@@ -14,7 +14,7 @@ import pytest
 from click.testing import CliRunner
 
 from jamcli.cli import main
-from jamcli.physics.protocol import PackingFailed
+from jamcli.physics.packing.protocol import PackingFailed
 from jamcli.stages import pack as pack_stage
 
 pytest.importorskip("matplotlib")
@@ -182,7 +182,7 @@ def test_figure_format_is_the_one_the_suffix_names(stores, tmp_path):
 
 @pytest.mark.slow
 def test_bisect_figure_states_its_packings_and_the_summary_median(stores, tmp_path):
-    from jamcli.store_figures import figure
+    from jamcli.figures.stores import figure
 
     out = tmp_path / "b.zarr"
     line = ok(cli("perturb", stores["modes"], "--deltac", stores["deltac"], "--set",

@@ -1,4 +1,5 @@
-"""The MD kernels of ``physics.backbone`` / ``physics.nve`` against each other and exact sums:
+"""The MD kernels of ``physics.dynamics.system`` / ``physics.dynamics.nve`` against each other
+and exact sums:
 the energy fused into the force pass (``lane_forces_energy`` + ``add_kinetic``) against the
 separate pass ``lane_energy`` and a 60-digit reference, and the one-trajectory path (lane count
 1) against the same trajectory as one lane of a batch, bit for bit."""
@@ -9,8 +10,8 @@ import numpy as np
 import pytest
 from test_nve_laws import POTS, energy_ref, system
 
-from jamcli.physics import nve
-from jamcli.physics.backbone import add_kinetic, lane_forces_energy
+from jamcli.physics.dynamics import nve
+from jamcli.physics.dynamics.system import add_kinetic, lane_forces_energy
 
 DELTAS = (1e-12, 1e-9, 1e-6, 1e-3, 3e-2, 1e-1, 0.3)
 

@@ -5,7 +5,7 @@ import itertools
 import numpy as np
 import pytest
 
-from jamcli.physics.neighbors import build_pairs
+from jamcli.physics.interactions.neighbors import build_pairs
 
 
 def brute_pairs(pos, diam, L, skin):

@@ -20,8 +20,13 @@ def test_kernel_tag_follows_every_physics_byte(tmp_path):
     shutil.copytree(PKG / "physics", root, ignore=shutil.ignore_patterns("__pycache__"))
     tag = jamcli.kernel_tag(root)
     assert tag == jamcli.kernel_tag(PKG / "physics")
-    f = root / "neighbors.py"
-    f.write_bytes(f.read_bytes() + b"\n")
+    for rel in ("interactions/neighbors.py", "dynamics/nve.py", "api.py"):  # any depth
+        f = root / rel
+        f.write_bytes(f.read_bytes() + b"\n")
+        assert jamcli.kernel_tag(root) != tag
+        tag = jamcli.kernel_tag(root)
+    f = root / "dynamics" / "nve.py"  # a moved file changes the tag even with the same bytes
+    f.rename(root / "harmonic" / "nve.py")
     assert jamcli.kernel_tag(root) != tag
 
 
@@ -47,7 +52,7 @@ def test_editing_a_callee_in_another_module_recompiles_the_caller(tmp_path):
     env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
     env["PYTHONPATH"] = str(tmp_path)
     code = (f"import numpy as np, jamcli; assert jamcli.__file__.startswith({str(tmp_path)!r}); "
-            "from jamcli.physics.forces import contact_mask; "
+            "from jamcli.physics.interactions.forces import contact_mask; "
             "pos = np.array([[0.5, 0.5], [1.3, 0.5]]); pairs = np.array([[0, 1, 0, 0]]); "
             "print(int(contact_mask(pos, 10.0, np.ones(2), pairs)[0]))")
 
@@ -58,7 +63,7 @@ def test_editing_a_callee_in_another_module_recompiles_the_caller(tmp_path):
         return r.stdout.strip()
 
     assert run() == "1" and run() == "1"  # compiled, then from the cache
-    nb = tmp_path / "jamcli" / "physics" / "neighbors.py"
+    nb = tmp_path / "jamcli" / "physics" / "interactions" / "neighbors.py"
     src = nb.read_text()
     assert "pos[j, 0] - pos[i, 0] + pairs[p, 2] * L" in src
     nb.write_text(src.replace("pos[j, 0] - pos[i, 0] + pairs[p, 2] * L",

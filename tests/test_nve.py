@@ -1,4 +1,4 @@
-"""Constant-energy perturbation runs (jamcli.physics.nve) against independent ground truth.
+"""Constant-energy perturbation runs (jamcli.physics.dynamics.nve) against independent ground truth.
 
 Modes come from numpy.linalg.eigh of the dense backbone Hessian (translations projected out);
 δ_c(k) from brute-force roots of |r⁰_ij + δ e_ij|² = σ_ij² over every neighbour-list pair.
@@ -7,12 +7,12 @@ Modes come from numpy.linalg.eigh of the dense backbone Hessian (translations pr
 import numpy as np
 import pytest
 
-from jamcli.physics import nve
-from jamcli.physics.hessian import hessian_csr
-from jamcli.physics.neighbors import build_pairs
-from jamcli.physics.potentials import RLJ, SPRING
-from jamcli.physics.protocol import make_packing
-from jamcli.physics.threshold import bisect_delta_c
+from jamcli.physics.dynamics import nve
+from jamcli.physics.dynamics.onset import bisect_delta_c
+from jamcli.physics.interactions.hessian import hessian_csr
+from jamcli.physics.interactions.neighbors import build_pairs
+from jamcli.physics.interactions.potentials import RLJ, SPRING
+from jamcli.physics.packing.protocol import make_packing
 
 _CACHE = {}
 
@@ -152,7 +152,7 @@ def test_steps_per_period_rule():
 @pytest.mark.parametrize("integrator", ["verlet", "bm4", "fr4"])
 def test_matched_step_closes_the_orbit(integrator):
     """θ(matched_x(spp)) = 2π/spp to rounding: the discrete orbit repeats every spp steps."""
-    from jamcli.physics.integrators import harmonic_propagator, matched_x
+    from jamcli.physics.dynamics.integrators import harmonic_propagator, matched_x
 
     for spp in (7, 32, 1000, 10**6):
         M = harmonic_propagator(float(matched_x(spp, integrator)), integrator)

@@ -1,4 +1,4 @@
-"""Contact laws, energy conditioning and the automatic step of ``physics.nve`` for every
+"""Contact laws, energy conditioning and the automatic step of ``physics.dynamics.nve`` for every
 potential, against independent truth: 60-digit ``decimal`` arithmetic of the pair energies,
 central finite differences of the energy, the dense-Hessian modes (A_k^k = 1 in the harmonic
 limit) and brute-force δ_c (tests/test_nve.py)."""
@@ -8,13 +8,14 @@ from decimal import Decimal, localcontext
 import numpy as np
 import pytest
 from click.testing import CliRunner
+from jamcli.store.io.io import open_store
 from test_nve import brute_delta_c
 
 from jamcli.cli import main
-from jamcli.physics import nve
-from jamcli.physics.hessian import hessian_csr
-from jamcli.physics.neighbors import build_pairs
-from jamcli.physics.potentials import (
+from jamcli.physics.dynamics import nve
+from jamcli.physics.interactions.hessian import hessian_csr
+from jamcli.physics.interactions.neighbors import build_pairs
+from jamcli.physics.interactions.potentials import (
     HERTZ,
     RLJ,
     SPRING,
@@ -22,7 +23,6 @@ from jamcli.physics.potentials import (
     pair_terms,
     taylor_remainder,
 )
-from jamcli.store import open_store
 
 POTS = {"spring": SPRING, "hertz": HERTZ, "rlj": RLJ}
 _CACHE = {}

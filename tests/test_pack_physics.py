@@ -171,7 +171,7 @@ def test_other_potentials_force_balance(packings, pot, n, dphi):
 
 
 def test_same_seed_same_packing_in_process():
-    from jamcli.physics.protocol import make_packing
+    from jamcli.physics.packing.protocol import make_packing
 
     a = make_packing(58, 1e-4, SPRING, 3)
     b = make_packing(58, 1e-4, SPRING, 3)

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import reference as ref
 
-from jamcli.physics.protocol import (
+from jamcli.physics.packing.protocol import (
     PackingFailed,
     Protocol,
     _Jammer,
@@ -140,7 +140,7 @@ def test_energy_pressure_scaling_and_phi_J(packings, name):
 
 def test_force_scale_law_matches_potential():
     """FIRE's coarse stop f_V² = fcoef (V/N)^fpow is the force of one contact of energy V."""
-    from jamcli.physics.potentials import pair_terms
+    from jamcli.physics.interactions.potentials import pair_terms
 
     assert force_scale_law(ref.SPRING) == (2.0, 1.0)  # the spring's stop is the old sqrt(2V/N)
     for pot in POTS.values():

@@ -1,4 +1,4 @@
-"""Figures from arrays (jamcli.array_figures): each draws a non-blank PNG from synthetic
+"""Figures from arrays (jamcli.figures.arrays): each draws a non-blank PNG from synthetic
 data; bad input raises."""
 
 import numpy as np
@@ -6,7 +6,7 @@ import pytest
 
 pytest.importorskip("matplotlib")
 
-from jamcli import array_figures as af  # noqa: E402
+from jamcli.figures import arrays as af  # noqa: E402
 
 RNG = np.random.default_rng(0)
 

@@ -50,11 +50,11 @@ from hypothesis import event as _event
 from hypothesis import example, given, note
 from hypothesis import strategies as st
 from hypothesis.control import currently_in_test_context
+from jamcli.store.io.io import open_store
 from strategies import INTEGRATORS, Scene, scene, scenes
 
 from jamcli.cli import main
 from jamcli.config import delta_grid, parse_select
-from jamcli.store import open_store
 
 #: A_k^k = 1 ± A_TOL in the harmonic limit, checked at δ = A_SMALL δ_c. Below δ_c the smooth
 #: nonlinearity of the potential (and the geometry) alone makes A_k^k − 1 grow linearly with δ,
@@ -594,9 +594,9 @@ def test_scene(sc: Scene):
 def harmonic_A(integrator, spp, n):
     """A_k^k of an exactly harmonic mode integrated at its matched step for spp steps per
     period, n periods: q_m = cos(mθ) with cos θ = tr M/2 of the integrator's one-step map
-    (symmetric splittings keep M₁₁ = M₂₂, so q_m is exact), summed as ``physics.nve`` does
+    (symmetric splittings keep M₁₁ = M₂₂, so q_m is exact), summed as ``physics.dynamics.nve`` does
     (trapezoid, mean removed), against c_m = cos(2π m/spp)."""
-    from jamcli.physics.integrators import harmonic_propagator, matched_x
+    from jamcli.physics.dynamics.integrators import harmonic_propagator, matched_x
 
     M = harmonic_propagator(float(matched_x(spp, integrator)), integrator)
     theta = np.arccos(0.5 * (M[0, 0] + M[1, 1]))
@@ -616,8 +616,8 @@ def test_automatic_step_keeps_harmonic_A(integrator, n, ratio):
     and the fastest mode stays within the energy target. (With dt = T/spp instead, A − 1
     had −Φ²/6 from the total phase error and a first-order −φ_T/4π from the error per
     period: ~1e-3 at spp = 14 for fr4.)"""
-    from jamcli.physics.integrators import harmonic_errors, matched_x
-    from jamcli.physics.nve import steps_per_period
+    from jamcli.physics.dynamics.integrators import harmonic_errors, matched_x
+    from jamcli.physics.dynamics.nve import steps_per_period
 
     spp = int(steps_per_period(np.array([1.0]), ratio, integrator)[0])
     A = harmonic_A(integrator, spp, n)

@@ -5,16 +5,16 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from jamcli.physics import nve
-from jamcli.physics.hessian import hessian_csr
-from jamcli.physics.integrators import (
+from jamcli.physics.dynamics import nve
+from jamcli.physics.dynamics.integrators import (
     REFINE_MAX,
     REFINE_MIN,
     refine_factor,
     refined_steps,
 )
-from jamcli.physics.neighbors import build_pairs
-from jamcli.physics.potentials import SPRING
+from jamcli.physics.interactions.hessian import hessian_csr
+from jamcli.physics.interactions.neighbors import build_pairs
+from jamcli.physics.interactions.potentials import SPRING
 
 
 @given(st.floats(1e-6, 1e6), st.floats(1e-6, 1e-1), st.integers(4, 10**6))

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import reference
 
-from jamcli.physics.breaking import (
+from jamcli.physics.harmonic.delta_c import (
     critical_amplitudes,
     force_curvature,
     pair_geometry,
@@ -14,9 +14,9 @@ from jamcli.physics.breaking import (
     second_order_path,
     second_order_weights,
 )
-from jamcli.physics.eigen import normal_modes
-from jamcli.physics.neighbors import build_pairs
-from jamcli.physics.potentials import SPRING
+from jamcli.physics.harmonic.eigen import normal_modes
+from jamcli.physics.interactions.neighbors import build_pairs
+from jamcli.physics.interactions.potentials import SPRING
 
 
 def _setup(packings, n=58, dphi=1e-2):

@@ -1,16 +1,13 @@
-"""Sparse path (``physics.sparse_eigen``) against the dense ``normal_modes``: ω, vectors and
-degenerate subspaces, window selections, the exact count by inertia, errors, the MS verdict."""
+"""Sparse path (``physics.harmonic.sparse_eigen``) against the dense ``normal_modes``: ω, vectors
+and degenerate subspaces, window selections, the exact count by inertia, errors, the MS verdict."""
 
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from jamcli.physics.eigen import normal_modes
-from jamcli.physics.forces import contact_mask
-from jamcli.physics.neighbors import build_pairs
-from jamcli.physics.potentials import HERTZ, RLJ, SPRING
-from jamcli.physics.sparse_eigen import (
+from jamcli.physics.harmonic.eigen import normal_modes
+from jamcli.physics.harmonic.sparse_eigen import (
     DEGEN_TOL,
     AmbiguousCount,
     _clusters,
@@ -19,6 +16,9 @@ from jamcli.physics.sparse_eigen import (
     modes_below,
     sparse_modes,
 )
+from jamcli.physics.interactions.forces import contact_mask
+from jamcli.physics.interactions.neighbors import build_pairs
+from jamcli.physics.interactions.potentials import HERTZ, RLJ, SPRING
 
 # (N, Δφ, potential): all three laws, both Δφ; (240, 1e-8, spring) has 9 rattlers, (58, 1e-8,
 # Hertz) 2

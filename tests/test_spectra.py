@@ -1,9 +1,10 @@
-"""Power spectra (jamcli.physics.spectra) against closed forms, direct sums and a real run."""
+"""Power spectra (``jamcli.physics.analysis.spectra``) against closed forms, direct sums and a
+real run."""
 
 import numpy as np
 import pytest
 
-from jamcli.physics import spectra as sp
+from jamcli.physics.analysis import spectra as sp
 
 
 def cos_transform(wk, T, w):
@@ -181,8 +182,8 @@ def test_bad_input_raises(bad):
 
 
 def test_real_two_sided_run_is_one_line(packings):
-    from jamcli.physics import nve
-    from jamcli.physics.eigen import normal_modes
+    from jamcli.physics.dynamics import nve
+    from jamcli.physics.harmonic.eigen import normal_modes
 
     p = packings.get(12, 1e-5, 0, 1)
     if p.get("reason"):

@@ -10,11 +10,11 @@ import pytest
 from click.testing import CliRunner
 from hypothesis import given
 from hypothesis import strategies as st
+from jamcli.store.io.io import open_store
 
 from jamcli.cli import main
-from jamcli.physics.breaking import critical_amplitudes
-from jamcli.physics.eigen import normal_modes
-from jamcli.store import open_store
+from jamcli.physics.harmonic.delta_c import critical_amplitudes
+from jamcli.physics.harmonic.eigen import normal_modes
 
 
 def cli(*args):
@@ -142,7 +142,7 @@ def test_perturb_ratio_grid_and_bisection(chain):
 #: checkpointed: a kill mid-run at a known point, whatever the machine's speed
 KILLED_AFTER_TWO = """
 import os, signal, sys
-from jamcli.store import Checkpoint
+from jamcli.store.io import Checkpoint
 save, saved = Checkpoint.save, []
 def save_then_die(self, name, result):
     save(self, name, result)
@@ -186,9 +186,9 @@ def test_a_task_whose_every_run_leaves_the_basin_is_flagged_not_a_crash(tmp_path
     """δ = 0.9σ along mode 1 of an N = 12 packing (below the L/4 refusal, far above any
     basin): the one run escapes; the stage finishes with it NaN, escaped and flagged."""
     from click.testing import CliRunner
+    from jamcli.store.io.io import open_store
 
     from jamcli.cli import main
-    from jamcli.store import open_store
 
     def cli(*args):
         r = CliRunner().invoke(main, [str(a) for a in args])
@@ -269,7 +269,7 @@ def test_runner_skeleton_writes_resumes_and_keys_on_results(tmp_path, monkeypatc
 def test_deltac_second_order_only_when_asked(chain, tmp_path):
     """``deltac.second_order`` stores δ_c^(2) equal to the physics function; without it no
     array; refused (exit 2, one line) for a mode selection and for a non-spring potential."""
-    from jamcli.physics.breaking import second_order_delta_c
+    from jamcli.physics.harmonic.delta_c import second_order_delta_c
 
     _, p, m, dc = chain
     assert "delta_c2" not in open_store(dc, "deltac")[0]

@@ -9,10 +9,8 @@ import subprocess
 import numpy as np
 import pytest
 import zarr
-
-from jamcli import __version__
-from jamcli.errors import StoreError, UsageError
-from jamcli.store import (
+from jamcli.store.io.check import check_store, describe
+from jamcli.store.io.io import (
     SCHEMA,
     Checkpoint,
     StoreWriter,
@@ -23,7 +21,9 @@ from jamcli.store import (
     open_store,
     seeds_of,
 )
-from jamcli.storecheck import check_store, describe
+
+from jamcli import __version__
+from jamcli.errors import StoreError, UsageError
 
 
 def make(path, stage="pack", **kw):

@@ -141,9 +141,11 @@ def rewrite_file(path, root, mapping, new_mod, new_is_pkg, in_pkg):
     # dotted strings and attribute paths naming moved modules (longest first)
     short = {o.removeprefix("jamcli."): n.removeprefix("jamcli.") for o, n in mapping.items()
              if o.count(".") >= 2}
+    # one pass per table, so a rewritten name is never rewritten again (jamcli.storecheck →
+    # jamcli.store.check must not then match jamcli.store)
     for table in (mapping, short):
-        for old in sorted(table, key=len, reverse=True):
-            src = re.sub(rf"(?<![\w.]){re.escape(old)}(?![\w])", table[old], src)
+        alts = "|".join(re.escape(o) for o in sorted(table, key=len, reverse=True))
+        src = re.sub(rf"(?<![\w.])(?:{alts})(?![\w])", lambda m: table[m.group(0)], src)
     return src
 
 

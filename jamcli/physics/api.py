@@ -18,13 +18,13 @@ benchmark measures the code the pipeline runs. Names:
 
 import numpy as np
 
-from .backbone import System
-from .effective_run import effective_run
-from .integrators import INTEGRATORS, check_step, steps_per_period
-from .minimize import fire
-from .nve import PAD, integrate_batch, lane_count, lane_energy, lane_forces, run_batch
-from .protocol import make_packing
-from .threshold import bisect_delta_c, linear_delta_c, root_residual
+from .dynamics.integrators import INTEGRATORS, check_step, steps_per_period
+from .dynamics.nve import PAD, integrate_batch, lane_count, lane_energy, lane_forces, run_batch
+from .dynamics.onset import bisect_delta_c, linear_delta_c, root_residual
+from .dynamics.system import System
+from .dynamics.thermal import effective_run
+from .packing.fire import fire
+from .packing.protocol import make_packing
 
 __all__ = ["INTEGRATORS", "PAD", "System", "bisect_delta_c", "check_step", "effective_run",
            "integrate_batch", "lane_count", "lane_energy", "lane_forces", "linear_delta_c",

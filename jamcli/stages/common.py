@@ -88,7 +88,7 @@ def chosen_ms_packings(g, c, path):
 def check_user_step(c, packs, omega_max):
     """Refuse a user's step ``c.dt`` beyond the integrator's stability limit for any packing
     (ω_max (P,) [1/time] of ``packs``): refused, not run. No-op for the automatic step."""
-    from ..physics.integrators import check_step
+    from ..physics.dynamics.integrators import check_step
 
     if not c.dt:
         return

@@ -21,10 +21,10 @@ import time
 import numpy as np
 
 from ..errors import UsageError
-from ..physics.breaking import critical_amplitudes, second_order_delta_c
-from ..physics.potentials import SPRING, potential_id
-from ..physics.statistics import ensemble_summary, log_histogram, tail_slope
-from ..physics.threshold import root_residual
+from ..physics.analysis.statistics import ensemble_summary, log_histogram, tail_slope
+from ..physics.dynamics.onset import root_residual
+from ..physics.harmonic.delta_c import critical_amplitudes, second_order_delta_c
+from ..physics.interactions.potentials import SPRING, potential_id
 from .common import worst
 from .runner import Stage, Task
 

@@ -3,7 +3,7 @@
 Reads a perturb store made with ``perturb.initial: thermal`` (``stages.thermal``: per run the
 sums Σu, Σuuᵀ, Σvvᵀ over its samples). For each run, on the packing's backbone:
 C = ⟨(u − ū)(u − ū)ᵀ⟩, K = ⟨v vᵀ⟩, the effective modes K ê = ω² C ê on the complement of the
-two translations (``physics.effective``), for each harmonic mode k its best overlap
+two translations (``physics.analysis.effective_modes``), for each harmonic mode k its best overlap
 max_j |ê_k · ê_eff,j|² and the participation of that overlap row, ω_eff/ω_k − 1 (both
 ascending), and the mean shift max_i |ū_i| of the average packing from R⁰. Errors: the
 runs' energy error (from the perturb store) and the backward error of the generalised eigen
@@ -21,10 +21,10 @@ import time
 import numpy as np
 
 from ..errors import UsageError
-from ..physics.effective import Moments
-from ..physics.effective_run import moments_modes
-from ..physics.nve import FLAG_REASONS
-from ..store import open_store
+from ..physics.analysis.effective_modes import Moments
+from ..physics.dynamics.nve import FLAG_REASONS
+from ..physics.dynamics.thermal import moments_modes
+from ..store.io import open_store
 from .common import flag_counts, flagged_text, worst, write_flags
 from .runner import Stage, Task
 

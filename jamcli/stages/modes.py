@@ -20,11 +20,11 @@ import time
 import numpy as np
 
 from ..errors import UsageError
-from ..physics.eigen import normal_modes
-from ..physics.forces import contact_mask
-from ..physics.neighbors import build_pairs
-from ..physics.potentials import potential_id
-from ..physics.rattlers import find_rattlers
+from ..physics.harmonic.eigen import normal_modes
+from ..physics.interactions.forces import contact_mask
+from ..physics.interactions.neighbors import build_pairs
+from ..physics.interactions.potentials import potential_id
+from ..physics.interactions.rattlers import find_rattlers
 from .common import copy_packings, read_packings, worst
 from .runner import Stage, Task
 
@@ -36,7 +36,7 @@ VECTOR_CHUNK = 16
 
 
 def one_packing(pos, L, diam, pot, select, zero_tol):
-    """Normal modes of one packing as a dict of arrays (see ``physics.eigen.normal_modes``)."""
+    """Normal modes of one packing as a dict of arrays (``physics.harmonic.eigen.normal_modes``)."""
     t0 = time.perf_counter()
     res = normal_modes(pos, L, diam, pot, select=select, zero_tol=zero_tol)
     res["wall"] = time.perf_counter() - t0

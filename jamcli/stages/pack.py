@@ -16,8 +16,8 @@ from dataclasses import fields
 import numpy as np
 
 from ..errors import RunError
-from ..physics.potentials import potential_id
-from ..physics.protocol import PackingFailed, Protocol, bidisperse_diameters, make_packing
+from ..physics.interactions.potentials import potential_id
+from ..physics.packing.protocol import PackingFailed, Protocol, bidisperse_diameters, make_packing
 from .runner import Stage, Task
 
 SCALARS = ("box", "phi", "phi_J", "energy", "pressure", "max_force")

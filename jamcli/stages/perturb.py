@@ -2,7 +2,8 @@
 
 R(0) = R⁰ + δ ê_k (rattlers removed), zero velocities, then Newton's equations at constant
 energy for n periods T_k = 2π/ω_k (an exact whole number of steps per period). Measured on the
-fly (``physics.nve``): the harmonicity A_k^k (paper Eq. 4), ⟨N_c⟩_t and ΔN_c = N_c⁰ − ⟨N_c⟩_t,
+fly (``physics.dynamics.nve``): the harmonicity A_k^k (paper Eq. 4), ⟨N_c⟩_t and
+ΔN_c = N_c⁰ − ⟨N_c⟩_t,
 whether and when (in periods) the contact network first changed, and the energy error
 max|E(t) − E₀|/E₀, which is the stage's error measure: runs above ``energy_tol`` are flagged.
 Optionally δ_c^a(k) by bisection, compared with the analytic δ_c(k) of a deltac store.
@@ -21,7 +22,7 @@ import time
 import numpy as np
 
 from ..errors import UsageError
-from ..physics.nve import (
+from ..physics.dynamics.nve import (
     FLAG_REASONS,
     LeftBasin,
     System,
@@ -29,8 +30,8 @@ from ..physics.nve import (
     run_batch,
     steps_per_period,
 )
-from ..physics.potentials import potential_id
-from ..physics.threshold import bisect_delta_c
+from ..physics.dynamics.onset import bisect_delta_c
+from ..physics.interactions.potentials import potential_id
 from .common import (
     bisection_metrics,
     check_user_step,
@@ -156,7 +157,8 @@ def check_reach(vectors, amp, L, packing, modes):
 
     A one-sided run follows the contacts on a neighbour list built at R⁰ with a skin; it is
     valid while every disk stays within skin/2 of R⁰, and the skin is at most about half the
-    box (``physics.nve``), so such a start cannot be run. vectors (k, N, 2), amp (k, D) [σ].
+    box (``physics.dynamics.nve``), so such a start cannot be run. vectors (k, N, 2),
+    amp (k, D) [σ].
     """
     reach = np.sqrt((vectors * vectors).sum(axis=2)).max(axis=1)  # max_i |ê_k,i|
     move = amp * reach[:, None]
@@ -251,7 +253,7 @@ class Perturb(Stage):
     def _announce(self, n_tasks):
         """One line on stderr before a run estimated to take more than ``LONG_RUN``: its
         planned lane-steps and a rough time (``SECONDS_PER_PLS``)."""
-        from ..tasks import n_workers
+        from ..execution.tasks import n_workers
 
         lane_steps, work = self.plan
         nw = n_workers(self.c.workers, n_tasks)

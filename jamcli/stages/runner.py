@@ -22,8 +22,8 @@ import time
 from dataclasses import dataclass
 
 from ..errors import RunError
-from ..store import Checkpoint, StoreWriter, fingerprint, input_ref, open_store
-from ..tasks import run_tasks
+from ..execution.tasks import run_tasks
+from ..store.io import Checkpoint, StoreWriter, fingerprint, input_ref, open_store
 
 
 @dataclass(frozen=True)

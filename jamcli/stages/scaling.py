@@ -15,13 +15,13 @@ import numpy as np
 
 from ..config import SCHEMA
 from ..errors import UsageError
-from ..physics.statistics import (
+from ..physics.analysis.statistics import (
     ensemble_mean,
     fit_delta_scaling,
     fit_energy_scaling,
     tail_slope,
 )
-from ..store import check_disjoint_seeds, check_output, seeds_of
+from ..store.io import check_disjoint_seeds, check_output, seeds_of
 from .runner import Stage
 
 #: deltac.bins of a store whose provenance lacks it (the default)

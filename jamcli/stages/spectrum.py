@@ -20,8 +20,8 @@ spectrum does not depend on the ensemble it is in. Absent modes (``present`` fal
 import numpy as np
 
 from ..errors import UsageError
-from ..physics import spectra as sp
-from ..store import trajectory_name
+from ..physics.analysis import spectra as sp
+from ..store.io import trajectory_name
 from .common import worst
 from .runner import Stage
 

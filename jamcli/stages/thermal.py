@@ -28,11 +28,11 @@ import time
 import numpy as np
 
 from ..errors import UsageError
-from ..physics.backbone import System
-from ..physics.effective_run import thermal_moments
-from ..physics.integrators import refine_factor
-from ..physics.nve import FLAG_REASONS, REFINE, LeftBasin, flag_reasons
-from ..physics.potentials import potential_id
+from ..physics.dynamics.integrators import refine_factor
+from ..physics.dynamics.nve import FLAG_REASONS, REFINE, LeftBasin, flag_reasons
+from ..physics.dynamics.system import System
+from ..physics.dynamics.thermal import thermal_moments
+from ..physics.interactions.potentials import potential_id
 from .common import (
     check_user_step,
     chosen_ms_packings,

@@ -6,7 +6,7 @@ resumes with only the missing tasks. Where they run is chosen by the context ``e
 that the command line sets around a stage (``--scheduler``): without one, worker processes of
 this machine come from a fork server (a clean process started for the purpose: forking the
 caller itself would break once numba's thread pool is running there); with one, the tasks go
-to a Dask cluster (``jamcli.cluster``; ``distributed`` is imported only then). Every worker
+to a Dask cluster (``jamcli.execution.dask``; ``distributed`` is imported only then). Every worker
 limits its BLAS and numba threads per task with threadpoolctl / ``numba.set_num_threads``
 (``call``); compiled kernels load from numba's cache.
 """
@@ -23,7 +23,7 @@ from concurrent.futures.process import BrokenProcessPool
 
 from tqdm import tqdm
 
-from .errors import RunError
+from ..errors import RunError
 from .taskcall import call
 
 #: The cluster executor of the ``executor(...)`` block around this context; None: local worker
@@ -40,7 +40,7 @@ def n_workers(requested, n_tasks):
 def die_with_parent():
     """Linux: have the kernel SIGKILL this process when its parent ends (prctl
     PR_SET_PDEATHSIG), so that no worker outlives a driver killed by SIGKILL or the OOM
-    killer; elsewhere nothing. Called by the fork server (``jamcli._forkserver``) and by
+    killer; elsewhere nothing. Called by the fork server (``jamcli.execution._forkserver``) and by
     every worker it forks (``_worker_init``)."""
     if not sys.platform.startswith("linux"):
         return
@@ -78,7 +78,7 @@ def _pool(nw, fn):
     if _POOL is not None:
         _POOL[1].shutdown()
     ctx = mp.get_context("forkserver")
-    ctx.set_forkserver_preload(["jamcli._forkserver", fn.__module__])
+    ctx.set_forkserver_preload(["jamcli.execution._forkserver", fn.__module__])
     _POOL = nw, ProcessPoolExecutor(nw, mp_context=ctx, initializer=_worker_init)
     return _POOL[1]
 
@@ -101,15 +101,15 @@ def executor(scheduler=None, scheduler_file=None, security=None):
     either, locally (and ``distributed`` is not imported)."""
     if not (scheduler or scheduler_file):
         if security:
-            from .errors import UsageError
+            from ..errors import UsageError
 
             raise UsageError("--security needs --scheduler or --scheduler-file")
         yield None
         return
     try:
-        from .cluster import DaskCluster
+        from .dask import DaskCluster
     except ImportError as exc:
-        from .errors import UsageError
+        from ..errors import UsageError
 
         raise UsageError(f"a scheduler needs the `dask` extra (pip install 'jamcli[dask]'): "
                          f"{exc}") from None

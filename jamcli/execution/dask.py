@@ -23,7 +23,7 @@ from pathlib import Path
 from distributed import Client, KilledWorker, as_completed, get_worker
 from distributed.comm.core import CommClosedError
 
-from .errors import RunError, UsageError
+from ..errors import RunError, UsageError
 from .taskcall import call
 
 #: Seconds to wait for the scheduler before giving up (exit 2).

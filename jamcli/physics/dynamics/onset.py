@@ -10,9 +10,9 @@ root.
 
 import numpy as np
 
-from .backbone import ONE_SIDED, System
 from .integrators import steps_per_period
 from .nve import run_batch
+from .system import ONE_SIDED, System
 
 
 def linear_delta_c(system, modes):

@@ -1,5 +1,5 @@
 """Figures of the paper (Schreck, Bertrand, O'Hern & Shattuck, PRL 2011) from plain arrays
-(``store_figures`` reads a store and calls these).
+(``figures.stores`` reads a store and calls these).
 
 Every function takes numpy arrays (never stores), checks their shapes (ValueError naming the
 argument), and returns a ``matplotlib.figure.Figure`` drawn on the Agg canvas (no pyplot, no

@@ -36,8 +36,7 @@ import time
 
 import numpy as np
 
-from .backbone import ONE_SIDED, System, lane_energy
-from .effective import (
+from ..analysis.effective_modes import (
     Moments,
     effective_modes,
     generalised_residual,
@@ -53,6 +52,7 @@ from .integrators import (
     smallest_even,
 )
 from .nve import LeftBasin, integrate_batch
+from .system import ONE_SIDED, System, lane_energy
 
 #: most samples one segment holds (memory bound of a run besides the (2N′)² moments)
 SEGMENT_SAMPLES = 1024

@@ -56,6 +56,10 @@ import scipy.linalg as sla
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+from ..interactions.forces import contact_mask
+from ..interactions.hessian import hessian_csr
+from ..interactions.neighbors import build_pairs
+from ..interactions.rattlers import find_rattlers
 from .eigen import (
     ZERO_TOL,
     _orthonormality,
@@ -64,10 +68,6 @@ from .eigen import (
     reflect_vectors,
     translation_reflectors,
 )
-from .forces import contact_mask
-from .hessian import hessian_csr
-from .neighbors import build_pairs
-from .rattlers import find_rattlers
 
 #: modes k, k+1 belong to one cluster when λ_{k+1} − λ_k ≤ DEGEN_TOL · λ_max
 DEGEN_TOL = 1e-8

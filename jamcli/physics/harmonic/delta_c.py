@@ -35,7 +35,7 @@ import numba
 import numpy as np
 from numba import njit, prange
 
-from .neighbors import build_pairs
+from ..interactions.neighbors import build_pairs
 
 BREAK, FORM = 0, 1
 _SQRT2 = math.sqrt(2.0)

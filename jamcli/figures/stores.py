@@ -1,7 +1,7 @@
-"""Each store's natural figure (``jamcli plot``): read the store, call ``array_figures``,
+"""Each store's natural figure (``jamcli plot``): read the store, call ``figures.arrays``,
 save it in the format the file's suffix names.
 
-Stores are read here and only arrays go to ``array_figures``, which knows nothing about zarr.
+Stores are read here and only arrays go to ``figures.arrays``, which knows nothing about zarr.
 ``--packing`` is an index along the store's packing axis (0-based); a title names the packing
 by its index in the modes store (the ``packing`` coordinate) where that differs.
 """
@@ -10,9 +10,9 @@ import warnings
 
 import numpy as np
 
-from .errors import UsageError
-from .stages.common import bisection_metrics, pick_packings
-from .store import open_store
+from ..errors import UsageError
+from ..stages.common import bisection_metrics, pick_packings
+from ..store.io import open_store
 
 
 def _has(g, name):
@@ -126,7 +126,7 @@ def _onset_fig(g, meta, packing, af):
 def figure(stores, packing=None, mode=None):
     """(Figure, stage) for ``stores`` (one store, or several deltac stores). ``packing``: an
     index into the store's packings (None: the first; a bisect perturb store: all)."""
-    from . import array_figures as af
+    from . import arrays as af
 
     opened = [open_store(s) for s in stores]
     stage = opened[0][1]["stage"]
@@ -191,7 +191,7 @@ def figure(stores, packing=None, mode=None):
 
 def draw(stores, out, packing=None, mode=None):
     """Draw the figure for ``stores`` into ``out``, in the format its suffix names."""
-    from . import array_figures as af
+    from . import arrays as af
 
     fig, stage = figure(stores, packing, mode)
     af.save(fig, out)

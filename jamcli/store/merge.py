@@ -15,8 +15,8 @@ import time
 
 import numpy as np
 
-from .errors import UsageError
-from .store import StoreWriter, check_disjoint_seeds, input_ref, open_store, seeds_of
+from ..errors import UsageError
+from .io import StoreWriter, check_disjoint_seeds, input_ref, open_store, seeds_of
 
 SHARD_KEYS = {"seed", "packings", "workers"}
 #: Stages whose stores are one row per packing (and nothing else along other axes). A

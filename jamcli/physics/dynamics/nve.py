@@ -1,7 +1,8 @@
 """Constant-energy dynamics of perturbations along normal modes, with on-the-fly observables.
 
 Units: ε, σ, unit masses m; time √(m/ε)σ. The backbone, its pair tables and the force and
-energy kernels are ``physics.backbone``; this module integrates lanes of them and drives runs.
+energy kernels are ``physics.dynamics.system``; this module integrates lanes of them and drives
+runs.
 
 Batching. ``B`` trajectories of one packing (different modes and/or amplitudes) advance together
 with the batch as the innermost, contiguous axis: arrays are (N′, 2, B), so the pair loop is a
@@ -11,8 +12,9 @@ period ``spp``; lane b has its own step, the matched step dt_b = ``matched_step`
 of a harmonic mode b repeats every spp steps exactly: every lane runs a whole number of its own
 mode's periods, and cos(2π m/spp) — the excited mode's discrete motion, with no phase error
 however long the run — is one table for all lanes. Lanes are grouped by ``spp`` (modes of
-similar ω) by ``run_batch``. The integrators and the step choice are ``physics.integrators``;
-δ_c^a by bisection is ``physics.threshold``.
+similar ω) by ``run_batch``. The integrators and the step choice are
+``physics.dynamics.integrators``;
+δ_c^a by bisection is ``physics.dynamics.onset``.
 
 Observables per lane, from exact running sums over the M + 1 = n·spp + 1 grid times
 t_m = m dt_b with trapezoid weights w_m (½ at both ends):
@@ -43,19 +45,6 @@ from collections import namedtuple
 import numpy as np
 from numba import njit
 
-from .backbone import (  # noqa: F401  (System, CONTACTS, …: the names callers use)
-    CONTACTS,
-    ONE_SIDED,
-    TWO_SIDED,
-    System,
-    Tables,
-    add_kinetic,
-    kernel_energy,
-    kernel_forces,
-    lane_energy,
-    lane_forces,
-    lane_forces_energy,
-)
 from .integrators import (  # noqa: F401  (check_step, harmonic_*: re-exported for callers)
     INTEGRATORS,
     check_step,
@@ -68,6 +57,19 @@ from .integrators import (  # noqa: F401  (check_step, harmonic_*: re-exported f
     refined_steps,
     stability_limit,
     steps_per_period,
+)
+from .system import (  # noqa: F401  (System, CONTACTS, …: the names callers use)
+    CONTACTS,
+    ONE_SIDED,
+    TWO_SIDED,
+    System,
+    Tables,
+    add_kinetic,
+    kernel_energy,
+    kernel_forces,
+    lane_energy,
+    lane_forces,
+    lane_forces_energy,
 )
 
 #: the lane loop is SIMD in blocks of PAD (LLVM vectorises it 4 × 4 wide, then 4 wide); of the

@@ -12,7 +12,7 @@ the same command (a usage error discovered mid-run removes them: a rerun would f
 Every chunk is written (also one equal to the fill value) with a checksummed zstd codec, so a
 missing chunk file or a corrupted one is damage, never silently read as the fill value:
 reading through ``open_store`` raises a ``StoreError`` naming the array and what to do, and
-``storecheck.check_store`` (``jamcli info --check``) reads every chunk.
+``store.check.check_store`` (``jamcli info --check``) reads every chunk.
 
 Stores explain themselves: every array has CF ``long_name``/``units`` (``variables``) and
 ``dimension_names``; coordinates (mode numbers, δ values, seeds) are named as their dimension
@@ -38,8 +38,8 @@ import numpy as np
 import zarr
 from zarr.codecs import ZstdCodec
 
-from . import __version__
-from .errors import RunError, StoreError, UsageError
+from .. import __version__
+from ..errors import RunError, StoreError, UsageError
 from .variables import AUX_COORDS, attributes, delta_attributes, trajectory_attributes
 
 #: Store layout version of each stage; bump when arrays or their meaning change.

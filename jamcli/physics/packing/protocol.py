@@ -27,8 +27,11 @@ import math
 
 import numpy as np
 
-from .forces import max_force, pressure
-from .minimize import (
+from ..interactions.forces import max_force, pressure
+from ..interactions.neighbors import build_pairs
+from ..interactions.potentials import EXPONENT, HERTZ, RLJ, SPRING, STIFFNESS, pair_terms
+from ..interactions.rattlers import find_rattlers
+from .fire import (
     MAX_STEPS,
     ZERO_ENERGY,
     fire,
@@ -38,9 +41,6 @@ from .minimize import (
     state,
     ulp_polish,
 )
-from .neighbors import build_pairs
-from .potentials import EXPONENT, HERTZ, RLJ, SPRING, STIFFNESS, pair_terms
-from .rattlers import find_rattlers
 from .settings import Protocol
 
 LARGE_DIAMETER = 1.4

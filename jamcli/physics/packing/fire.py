@@ -15,7 +15,7 @@ import numpy as np
 import scipy.sparse.linalg as spla
 from numba import njit
 
-from .forces import (
+from ..interactions.forces import (
     contact_mask,
     energy_forces,
     max_force,
@@ -23,10 +23,10 @@ from .forces import (
     table_buffers,
     table_energy_forces,
 )
-from .hessian import hessian_csr
-from .neighbors import build_pairs, pair_vector
-from .potentials import pair_terms
-from .rattlers import find_rattlers
+from ..interactions.hessian import hessian_csr
+from ..interactions.neighbors import build_pairs, pair_vector
+from ..interactions.potentials import pair_terms
+from ..interactions.rattlers import find_rattlers
 
 # FIRE 2.0 parameters (Guénolé et al. 2020, Table 1)
 _N_DELAY = 20

@@ -6,8 +6,8 @@ from pathlib import Path
 import numpy as np
 import zarr
 
-from .errors import UsageError
-from .store import (
+from ..errors import UsageError
+from .io import (
     StoreArray,
     StoreGroup,
     _chunk_grid,

@@ -24,7 +24,7 @@ import numpy as np
 import scipy.linalg as sla
 from scipy.linalg.blas import dsyrk
 
-from .eigen import reduce_translations, reflect_vectors
+from ..harmonic.eigen import reduce_translations, reflect_vectors
 
 
 def thermal_start(modes, omega, energy, rng):

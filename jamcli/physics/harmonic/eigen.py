@@ -40,10 +40,10 @@ import numpy as np
 import scipy.linalg as sla
 import scipy.sparse.linalg as spla
 
-from .forces import contact_mask
-from .hessian import hessian_csr
-from .neighbors import build_pairs
-from .rattlers import find_rattlers
+from ..interactions.forces import contact_mask
+from ..interactions.hessian import hessian_csr
+from ..interactions.neighbors import build_pairs
+from ..interactions.rattlers import find_rattlers
 
 #: |λ| ≤ ZERO_TOL · λ_max counts as a zero mode (see module docstring).
 ZERO_TOL = 1e-12

@@ -40,9 +40,9 @@ from numba import njit, types
 from numba.core.errors import TypingError
 from numba.extending import overload
 
-from .forces import contact_mask
-from .neighbors import build_pairs
-from .potentials import (
+from ..interactions.forces import contact_mask
+from ..interactions.neighbors import build_pairs
+from ..interactions.potentials import (
     HERTZ,
     SPRING,
     derivative_change,
@@ -51,7 +51,7 @@ from .potentials import (
     spring_remainder,
     taylor_remainder,
 )
-from .rattlers import find_rattlers
+from ..interactions.rattlers import find_rattlers
 
 ONE_SIDED, TWO_SIDED = 0, 1
 CONTACTS = {"one-sided": ONE_SIDED, "two-sided": TWO_SIDED}
