@@ -6,22 +6,22 @@ STAMP   := $(VENV)/.installed
 DEMO_STAMP := $(VENV)/.installed-demo
 OUTDIR  ?= demo-out
 
-.PHONY: demo test test-fast lint clean
+.PHONY: demo test test-fast lint constraints clean
 
 # pip's own chatter (index warnings, build-backend notices) goes to a log; a failure prints it.
 # The demo installs what it runs (jamcli and matplotlib); the test and lint targets add the dev
 # tools on top ($(STAMP)).
-$(DEMO_STAMP): pyproject.toml
+$(DEMO_STAMP): pyproject.toml constraints.txt
 	@test -x $(BIN)/python || $(PY) -m venv $(VENV)
 	@echo "installing jamcli and its dependencies into $(VENV) (log: $(VENV)/install.log)"
 	@( $(BIN)/python -m pip install -q --upgrade pip && \
-	   $(BIN)/python -m pip install -q -e ".[plot]" ) >$(VENV)/install.log 2>&1 \
+	   $(BIN)/python -m pip install -q -c constraints.txt -e ".[plot]" ) >$(VENV)/install.log 2>&1 \
 	  || { tail -n 30 $(VENV)/install.log; echo "install failed: see $(VENV)/install.log"; exit 1; }
 	@touch $(DEMO_STAMP)
 
 $(STAMP): $(DEMO_STAMP)
 	@echo "installing the dev tools into $(VENV) (log: $(VENV)/install.log)"
-	@$(BIN)/python -m pip install -q -e ".[dev,plot]" >>$(VENV)/install.log 2>&1 \
+	@$(BIN)/python -m pip install -q -c constraints.txt -e ".[dev,plot]" >>$(VENV)/install.log 2>&1 \
 	  || { tail -n 30 $(VENV)/install.log; echo "install failed: see $(VENV)/install.log"; exit 1; }
 	@touch $(STAMP)
 
@@ -35,8 +35,15 @@ test: $(STAMP)
 test-fast: $(STAMP)
 	$(BIN)/python -m pytest -q -m "not slow"
 
+# ruff's lint rules and its formatter, then mypy on the annotated public API and stage runner
 lint: $(STAMP)
-	$(BIN)/ruff check jamcli tests benchmarks examples docs
+	$(BIN)/ruff check jamcli tests benchmarks examples docs tools
+	$(BIN)/ruff format --check jamcli tests benchmarks examples docs tools
+	$(BIN)/mypy
+
+# pin what is installed now (after a deliberate upgrade; say so in CHANGELOG.md)
+constraints: $(STAMP)
+	@{ sed -n 1,2p constraints.txt; $(BIN)/python -m pip freeze --exclude-editable | grep -v '^jamcli'; } > constraints.new && mv constraints.new constraints.txt
 
 clean:
 	rm -rf $(OUTDIR) .pytest_cache
@@ -49,7 +56,7 @@ docs docs-serve docs-test: export NO_MKDOCS_2_WARNING = 1
 
 $(DOCS_STAMP): pyproject.toml $(STAMP)
 	@echo "installing the docs extra into $(VENV) (log: $(VENV)/install.log)"
-	@$(BIN)/python -m pip install -q -e ".[docs]" >>$(VENV)/install.log 2>&1 \
+	@$(BIN)/python -m pip install -q -c constraints.txt -e ".[docs]" >>$(VENV)/install.log 2>&1 \
 	  || { tail -n 30 $(VENV)/install.log; echo "install failed: see $(VENV)/install.log"; exit 1; }
 	@touch $(DOCS_STAMP)
 

@@ -39,16 +39,22 @@ def load():
 def local_cluster(n):
     from distributed import LocalCluster
 
-    return LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
-                        dashboard_address="127.0.0.1:0")
+    return LocalCluster(
+        n_workers=n,
+        threads_per_worker=1,
+        processes=True,
+        host="127.0.0.1",
+        dashboard_address="127.0.0.1:0",
+    )
 
 
 def pack_job(N, dphi, M, seed=0):
     """``run_tasks`` tasks of the pack stage: M packings of N disks at Δφ."""
     c = config.load(None, [f"pack.N={N}", f"pack.dphi={dphi}"]).pack
     proto = pack.protocol_from(c)
-    return [(f"seed-{s}", (N, dphi, potential_id(c.potential), s, proto))
-            for s in range(seed, seed + M)]
+    return [
+        (f"seed-{s}", (N, dphi, potential_id(c.potential), s, proto)) for s in range(seed, seed + M)
+    ]
 
 
 def timed(fn, job, scheduler=None, workers=0, tmp=None):
@@ -107,16 +113,22 @@ def fig3_ensemble(outdir, N, dphi, M, scheduler):
     out = {s: str(Path(outdir) / f"{s}.zarr") for s in ("pack", "modes", "deltac")}
     walls = {}
     with tasks.executor(scheduler=scheduler):
-        for s, call in (("pack", lambda: pack.run(cfg, out["pack"], force=True, quiet=True)),
-                        ("modes", lambda: modes.run(cfg, out["pack"], out["modes"], force=True,
-                                                    quiet=True)),
-                        ("deltac", lambda: deltac.run(cfg, out["modes"], out["deltac"],
-                                                      force=True, quiet=True))):
+        for s, call in (
+            ("pack", lambda: pack.run(cfg, out["pack"], force=True, quiet=True)),
+            ("modes", lambda: modes.run(cfg, out["pack"], out["modes"], force=True, quiet=True)),
+            (
+                "deltac",
+                lambda: deltac.run(cfg, out["modes"], out["deltac"], force=True, quiet=True),
+            ),
+        ):
             t0 = time.perf_counter()
             call()
             rt = open_store(out[s])[1]["runtime"]
-            walls[s] = (time.perf_counter() - t0, rt["wall_seconds"],
-                        sum(w for _, w in rt["task_log"].values()))
+            walls[s] = (
+                time.perf_counter() - t0,
+                rt["wall_seconds"],
+                sum(w for _, w in rt["task_log"].values()),
+            )
     return walls
 
 
@@ -134,16 +146,23 @@ def scaling(M, N, dphi):
                 fig3_ensemble(d, 12, dphi, 2, cl.scheduler_address)  # warm the workers
                 res[nw] = fig3_ensemble(d, N, dphi, M, cl.scheduler_address)
             click.echo(f"  {nw} worker(s) done; {load()}")
-    click.echo("| stage | 1 worker [s] | 2 workers [s] | speed-up | task phase 1 → 2 [s] | "
-               "speed-up | busy 1, 2 workers |")
+    click.echo(
+        "| stage | 1 worker [s] | 2 workers [s] | speed-up | task phase 1 → 2 [s] | "
+        "speed-up | busy 1, 2 workers |"
+    )
     click.echo("|---|---|---|---|---|---|---|")
     for s in (*res[1], "total"):
-        (a, ta, sa), (b, tb, sb) = ((tuple(map(sum, zip(*r.values()))) if s == "total"
-                                     else r[s]) for r in (res[1], res[2]))
-        click.echo(f"| {s} | {a:.2f} | {b:.2f} | {a / b:.2f}× | {ta:.2f} → {tb:.2f} | "
-                   f"{ta / tb:.2f}× | {sa / ta:.0%}, {sb / (2 * tb):.0%} |")
-    click.echo("busy: Σ task wall / (workers × task phase), the share of worker time in tasks; "
-               "on a loaded machine the speed-up is bounded by the CPU share the workers get")
+        (a, ta, sa), (b, tb, sb) = (
+            (tuple(map(sum, zip(*r.values()))) if s == "total" else r[s]) for r in (res[1], res[2])
+        )
+        click.echo(
+            f"| {s} | {a:.2f} | {b:.2f} | {a / b:.2f}× | {ta:.2f} → {tb:.2f} | "
+            f"{ta / tb:.2f}× | {sa / ta:.0%}, {sb / (2 * tb):.0%} |"
+        )
+    click.echo(
+        "busy: Σ task wall / (workers × task phase), the share of worker time in tasks; "
+        "on a loaded machine the speed-up is bounded by the CPU share the workers get"
+    )
     click.echo(f"after: {load()}")
 
 
@@ -176,24 +195,41 @@ def scale16(nw, M):
         saved = ckpt.done() & names
         rng = np.random.default_rng(0)
         check = rng.choice(M, size=min(50, M), replace=False)
-        same = sum(np.array_equal(ckpt.load(job[i][0])["positions"],
-                                  pack.one_packing(*job[i][1][2:])["positions"], equal_nan=True)
-                   for i in check)
-    click.echo("| tasks | executions | distinct executed | results saved | logged | workers "
-               "used | checked equal to local |")
+        same = sum(
+            np.array_equal(
+                ckpt.load(job[i][0])["positions"],
+                pack.one_packing(*job[i][1][2:])["positions"],
+                equal_nan=True,
+            )
+            for i in check
+        )
+    click.echo(
+        "| tasks | executions | distinct executed | results saved | logged | workers "
+        "used | checked equal to local |"
+    )
     click.echo("|---|---|---|---|---|---|---|")
-    click.echo(f"| {M} | {len(runs)} | {len(set(runs))} | {len(saved)} | {len(rt['task_log'])} "
-               f"| {rt['workers_used']} | {same}/{check.size} |")
-    ok = len(runs) == len(set(runs)) == len(saved) == len(rt["task_log"]) == M == same + M - \
-        check.size
+    click.echo(
+        f"| {M} | {len(runs)} | {len(set(runs))} | {len(saved)} | {len(rt['task_log'])} "
+        f"| {rt['workers_used']} | {same}/{check.size} |"
+    )
+    ok = (
+        len(runs)
+        == len(set(runs))
+        == len(saved)
+        == len(rt["task_log"])
+        == M
+        == same + M - check.size
+    )
     click.echo(("OK: none lost, none repeated" if ok else "MISMATCH") + f"; {load()}")
 
 
 def big_result(nbytes, seed):
     """A stand-in for one N = 1920 ``modes`` result: float64 vectors of ``nbytes``."""
     K = nbytes // (1920 * 2 * 8)
-    return {"vectors": np.random.default_rng(seed).standard_normal((K, 1920, 2)),
-            "omega": np.arange(K, dtype=float)}
+    return {
+        "vectors": np.random.default_rng(seed).standard_normal((K, 1920, 2)),
+        "omega": np.arange(K, dtype=float),
+    }
 
 
 @main.command()
@@ -217,16 +253,22 @@ def large(mb, M):
         for shared in (False, True):
             cluster.WORKERS_WRITE = shared
             el, rt, ckpt = timed(big_result, job, scheduler=cl.scheduler_address, tmp=d)
-            rows.append(("worker writes the checkpoint" if shared else "through the client",
-                         el, rt["written_by_workers"]))
+            rows.append(
+                (
+                    "worker writes the checkpoint" if shared else "through the client",
+                    el,
+                    rt["written_by_workers"],
+                )
+            )
         cluster.WORKERS_WRITE = True
         import zarr
 
         r = ckpt.load("packing-0")
         K = r["vectors"].shape[0]
         g = zarr.open_group(str(Path(d) / "z.zarr"), mode="w", zarr_format=3)
-        a = g.create_array("vectors", shape=(1, K, 1920, 2), dtype="f8",
-                           chunks=(1, 1, 1920, 2), fill_value=0.0)
+        a = g.create_array(
+            "vectors", shape=(1, K, 1920, 2), dtype="f8", chunks=(1, 1, 1920, 2), fill_value=0.0
+        )
         t0 = time.perf_counter()
         a[0] = r["vectors"]
         zw = time.perf_counter() - t0
@@ -237,8 +279,10 @@ def large(mb, M):
     click.echo("|---|---|---|---|")
     for name, el, n in rows:
         click.echo(f"| {name} | {el:.2f} | {el / M:.2f} | {n} |")
-    click.echo(f"generating one result on the worker: {gen:.2f} s; the stage's assembly on the "
-               f"client: checkpoint load {ld:.2f} s + zarr write (chunks of one mode) {zw:.2f} s")
+    click.echo(
+        f"generating one result on the worker: {gen:.2f} s; the stage's assembly on the "
+        f"client: checkpoint load {ld:.2f} s + zarr write (chunks of one mode) {zw:.2f} s"
+    )
     click.echo(load())
 
 
@@ -257,19 +301,45 @@ def compile_cost():
     worker pays once per process when it does not share the package's filesystem)."""
     click.echo(load())
     with tempfile.TemporaryDirectory() as d:
-        cmds = {"pack": ["pack", "--set", "pack.N=12"],
-                "modes": ["modes", f"{d}/pack.zarr"], "deltac": ["deltac", f"{d}/modes.zarr"],
-                "perturb": ["perturb", f"{d}/modes.zarr", "--set", "perturb.modes=[3]",
-                            "--set", "perturb.delta=[1e-6]", "--set", "perturb.oscillations=2"]}
+        cmds = {
+            "pack": ["pack", "--set", "pack.N=12"],
+            "modes": ["modes", f"{d}/pack.zarr"],
+            "deltac": ["deltac", f"{d}/modes.zarr"],
+            "perturb": [
+                "perturb",
+                f"{d}/modes.zarr",
+                "--set",
+                "perturb.modes=[3]",
+                "--set",
+                "perturb.delta=[1e-6]",
+                "--set",
+                "perturb.oscillations=2",
+            ],
+        }
         res = {}
         for cache in ("warm", "empty"):
             env = {**os.environ}
             if cache == "empty":
                 env["NUMBA_CACHE_DIR"] = tempfile.mkdtemp(dir=d)
             for s, args in cmds.items():
-                p = subprocess.run([sys.executable, "-c", COMPILE, *args, "-q", "--force",
-                                    "--set", f"{s}.workers=1", "-o", f"{d}/{s}.zarr"],
-                                   env=env, capture_output=True, text=True, check=True)
+                p = subprocess.run(
+                    [
+                        sys.executable,
+                        "-c",
+                        COMPILE,
+                        *args,
+                        "-q",
+                        "--force",
+                        "--set",
+                        f"{s}.workers=1",
+                        "-o",
+                        f"{d}/{s}.zarr",
+                    ],
+                    env=env,
+                    capture_output=True,
+                    text=True,
+                    check=True,
+                )
                 res[s, cache] = float(p.stdout.split("WALL")[1])
     click.echo("| stage | first task, cache warm [s] | cache empty [s] | compile cost [s] |")
     click.echo("|---|---|---|---|")
@@ -289,21 +359,28 @@ def threads(N, M, repeats):
     server (jamcli before, commit b082b51) against threadpoolctl per task (now). Each run is a
     fresh process, so each starts its own fork server."""
     with tempfile.TemporaryDirectory() as d:
-        cfg = config.load(None, [f"pack.N={N}", "pack.dphi=1e-2", f"pack.packings={M}",
-                                 "pack.workers=2"])
+        cfg = config.load(
+            None, [f"pack.N={N}", "pack.dphi=1e-2", f"pack.packings={M}", "pack.workers=2"]
+        )
         pack.run(cfg, f"{d}/pack.zarr", quiet=True)
         click.echo(f"N = {N}, {M} packings, modes.workers = 2; {load()}")
         res = {"environment (before)": [], "threadpoolctl (now)": []}
         for _ in range(repeats):
             for name, which in zip(res, ("old", "new")):
-                p = subprocess.run([sys.executable, __file__, "modes-once", which, d],
-                                   capture_output=True, text=True, check=True)
+                p = subprocess.run(
+                    [sys.executable, __file__, "modes-once", which, d],
+                    capture_output=True,
+                    text=True,
+                    check=True,
+                )
                 res[name].append(tuple(map(float, p.stdout.split()[-2:])))
     click.echo("| thread limits | modes wall [s] (each run) | task median [s] (each run) |")
     click.echo("|---|---|---|")
     for name, r in res.items():
-        click.echo(f"| {name} | {', '.join(f'{w:.2f}' for w, _ in r)} | "
-                   f"{', '.join(f'{t:.3f}' for _, t in r)} |")
+        click.echo(
+            f"| {name} | {', '.join(f'{w:.2f}' for w, _ in r)} | "
+            f"{', '.join(f'{t:.3f}' for _, t in r)} |"
+        )
     click.echo(load())
 
 
@@ -320,8 +397,12 @@ def modes_once(which, d):
     from jamcli.stages import modes, runner
 
     if which == "old":
-        src = subprocess.run(["git", "-C", str(ROOT), "show", "b082b51:jamcli/tasks.py"],
-                             capture_output=True, text=True, check=True).stdout
+        src = subprocess.run(
+            ["git", "-C", str(ROOT), "show", "b082b51:jamcli/tasks.py"],
+            capture_output=True,
+            text=True,
+            check=True,
+        ).stdout
         f = Path(d) / "old_tasks.py"
         f.write_text(src)
         spec = importlib.util.spec_from_file_location("old_tasks", f)
@@ -337,22 +418,37 @@ def modes_once(which, d):
 
 #: One-core seconds per packing, README "Scaling" table (Δφ = 1e-5, medians): N → stage → s.
 #: N = 120 and 480 from the fitted powers (pack ∝ N^1.8, modes ∝ N^2.3, deltac ∝ N^2.0).
-PER_TASK = {60: (0.092, 0.010, 0.001), 120: (0.42, 0.024, 0.004), 240: (1.48, 0.117, 0.017),
-            480: (5.2, 0.80, 0.054), 960: (11.6, 3.91, 0.216), 1920: (58.8, 29.4, 0.889)}
+PER_TASK = {
+    60: (0.092, 0.010, 0.001),
+    120: (0.42, 0.024, 0.004),
+    240: (1.48, 0.117, 0.017),
+    480: (5.2, 0.80, 0.054),
+    960: (11.6, 3.91, 0.216),
+    1920: (58.8, 29.4, 0.889),
+}
 
 
 @main.command()
 @click.option("--cores", default=100, show_default=True)
-@click.option("--overhead-ms", default=10.0, show_default=True,
-              help="per-task overhead measured by `overhead` (Dask, warm)")
-@click.option("--client-s-per-gb", default=34.0, show_default=True,
-              help="client-side s per GB of modes vectors: checkpoint load + zarr write (`large`)")
+@click.option(
+    "--overhead-ms",
+    default=10.0,
+    show_default=True,
+    help="per-task overhead measured by `overhead` (Dask, warm)",
+)
+@click.option(
+    "--client-s-per-gb",
+    default=34.0,
+    show_default=True,
+    help="client-side s per GB of modes vectors: checkpoint load + zarr write (`large`)",
+)
 def paper(cores, overhead_ms, client_s_per_gb):
     """`make -C examples SIZE=paper` on CORES Dask worker cores, from per-task costs: Fig. 3
     (6 N × 6 Δφ × 100 packings, pack → modes → deltac) dominates; Fig. 1/2 are N ≤ 58."""
     packings = 100 * 6
-    click.echo("| N | pack [s] | modes [s] | deltac [s] | core-hours (600 packings) | "
-               "modes vectors [GB] |")
+    click.echo(
+        "| N | pack [s] | modes [s] | deltac [s] | core-hours (600 packings) | modes vectors [GB] |"
+    )
     click.echo("|---|---|---|---|---|---|")
     total = gb_total = 0.0
     for N, (p, m, dc) in PER_TASK.items():
@@ -367,15 +463,19 @@ def paper(cores, overhead_ms, client_s_per_gb):
     over = n_tasks * overhead_ms / 1e3 / cores
     cell_gb = 100 * (2 * 1920) * 1920 * 2 * 8 / 1e9  # one N = 1920 modes store
     client = 2 * cell_gb * client_s_per_gb  # modes assembles it, deltac reads it back
-    click.echo(f"Fig. 3: {total:.1f} core-hours over {n_tasks} tasks, {gb_total:.0f} GB of "
-               f"modes vectors; Fig. 2c (N = 58, all 110 modes × 13 δ, n = 1, 100, 1e4): "
-               f"{fig2c:.2f} core-hours")
-    click.echo(f"on {cores} cores, `make -j` running the 36 cells against one scheduler: "
-               f"compute {compute / 60:.1f} min + the last N = 1920 chain {tail:.0f} s + task "
-               f"overhead {over:.1f} s + client-side store I/O of one N = 1920 cell "
-               f"({cell_gb:.1f} GB written by modes, read by deltac, {client_s_per_gb:g} s/GB): "
-               f"{client / 60:.1f} min ⇒ ≈ {(compute + tail + over + client) / 60:.0f} min "
-               f"(on 2 cores: ≈ {(total + fig2c) / 2:.0f} h of compute)")
+    click.echo(
+        f"Fig. 3: {total:.1f} core-hours over {n_tasks} tasks, {gb_total:.0f} GB of "
+        f"modes vectors; Fig. 2c (N = 58, all 110 modes × 13 δ, n = 1, 100, 1e4): "
+        f"{fig2c:.2f} core-hours"
+    )
+    click.echo(
+        f"on {cores} cores, `make -j` running the 36 cells against one scheduler: "
+        f"compute {compute / 60:.1f} min + the last N = 1920 chain {tail:.0f} s + task "
+        f"overhead {over:.1f} s + client-side store I/O of one N = 1920 cell "
+        f"({cell_gb:.1f} GB written by modes, read by deltac, {client_s_per_gb:g} s/GB): "
+        f"{client / 60:.1f} min ⇒ ≈ {(compute + tail + over + client) / 60:.0f} min "
+        f"(on 2 cores: ≈ {(total + fig2c) / 2:.0f} h of compute)"
+    )
 
 
 if __name__ == "__main__":

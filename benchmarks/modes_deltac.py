@@ -85,15 +85,21 @@ def load_or_make(n, dphi, pot, seed, cache_dir, tries=5):
         if pk is None:
             np.savez(f, reason=reason)
         else:
-            np.savez(f, positions=pk["positions"], diameters=pk["diameters"], box=pk["box"],
-                     reason=reason)
+            np.savez(
+                f,
+                positions=pk["positions"],
+                diameters=pk["diameters"],
+                box=pk["box"],
+                reason=reason,
+            )
         if reason:
             print(f"  N={n} seed {s}: not usable ({reason}); trying the next seed", flush=True)
             continue
         print(f"  N={n} seed {s}: packing made in {wall:.1f} s (cached as {f})", flush=True)
         return pk["positions"], pk["diameters"], float(pk["box"]), s, wall
-    raise RuntimeError(f"no usable packing for N={n}, Δφ={dphi:g} "
-                       f"in seeds {seed}…{seed + tries - 1}")
+    raise RuntimeError(
+        f"no usable packing for N={n}, Δφ={dphi:g} in seeds {seed}…{seed + tries - 1}"
+    )
 
 
 def timed(repeats, fn, *args, **kw):
@@ -117,8 +123,15 @@ def lapacke_syevd(A, jobz, two_stage=False):
     Raises RuntimeError with LAPACK's info (the two-stage driver refuses b'V': info = −2)."""
     f = getattr(_openblas64(), f"scipy_LAPACKE_dsyevd{'_2stage' if two_stage else ''}64_")
     f.restype = ctypes.c_int64
-    f.argtypes = [ctypes.c_int, ctypes.c_char, ctypes.c_char, ctypes.c_int64, ctypes.c_void_p,
-                  ctypes.c_int64, ctypes.c_void_p]
+    f.argtypes = [
+        ctypes.c_int,
+        ctypes.c_char,
+        ctypes.c_char,
+        ctypes.c_int64,
+        ctypes.c_void_p,
+        ctypes.c_int64,
+        ctypes.c_void_p,
+    ]
     A = np.asfortranarray(A)
     w = np.empty(A.shape[0])
     info = f(102, jobz, b"L", A.shape[0], A.ctypes.data, A.shape[0], w.ctypes.data)
@@ -128,15 +141,20 @@ def lapacke_syevd(A, jobz, two_stage=False):
 
 
 def _eigh(driver, vals_only=False):
-    return lambda A: sla.eigh(A, driver=driver, overwrite_a=True, check_finite=False,
-                              eigvals_only=vals_only)
+    return lambda A: sla.eigh(
+        A, driver=driver, overwrite_a=True, check_finite=False, eigvals_only=vals_only
+    )
 
 
 #: candidate → A ↦ (λ, U) (U None: eigenvalues only); every call may overwrite A.
 SOLVERS = {
-    "evd": _eigh("evd"), "evr": _eigh("evr"), "evx": _eigh("evx"), "ev": _eigh("ev"),
-    "evd_lower=False": lambda A: sla.eigh(A, driver="evd", lower=False, overwrite_a=True,
-                                          check_finite=False),
+    "evd": _eigh("evd"),
+    "evr": _eigh("evr"),
+    "evx": _eigh("evx"),
+    "ev": _eigh("ev"),
+    "evd_lower=False": lambda A: sla.eigh(
+        A, driver="evd", lower=False, overwrite_a=True, check_finite=False
+    ),
     "numpy.eigh": np.linalg.eigh,
     "evd_vals": lambda A: (_eigh("evd", True)(A), None),
     "evd_2stage_vals": lambda A: lapacke_syevd(A, b"N", two_stage=True),
@@ -171,9 +189,11 @@ def spread(walls):
 
 def phase_walls(pos, L, diam, pot, chunks, walls):
     """Append to ``walls`` the seconds of each phase of `normal_modes` + the store writing."""
+
     def lap(name, t0):
         walls.setdefault(name, []).append(time.perf_counter() - t0)
         return time.perf_counter()
+
     t = time.perf_counter()
     pairs = build_pairs(pos, diam, float(L), 0.0)
     touching = contact_mask(pos, float(L), diam, pairs)
@@ -189,8 +209,9 @@ def phase_walls(pos, L, diam, pot, chunks, walls):
     n = Dp.shape[0]
     A = Dp.copy()
     t = time.perf_counter()
-    sla.lapack.dsytrd(A, lower=1, overwrite_a=1,
-                      lwork=int(sla.lapack.dsytrd_lwork(n, lower=1)[0]))  # blocked
+    sla.lapack.dsytrd(
+        A, lower=1, overwrite_a=1, lwork=int(sla.lapack.dsytrd_lwork(n, lower=1)[0])
+    )  # blocked
     t = lap("  dsytrd alone (tridiagonalisation, part of evd)", t)
     A = Dp.copy()
     t = time.perf_counter()
@@ -212,8 +233,14 @@ def phase_walls(pos, L, diam, pot, chunks, walls):
         d = Path(tempfile.mkdtemp(prefix="modes_chunks."))
         t = time.perf_counter()
         g = zarr.open_group(str(d), mode="w", zarr_format=3)
-        a = g.create_array("v", shape=(1, n, N, 2), dtype="f8", chunks=(1, ck, N, 2),
-                           fill_value=0.0, compressors=COMPRESSOR)
+        a = g.create_array(
+            "v",
+            shape=(1, n, N, 2),
+            dtype="f8",
+            chunks=(1, ck, N, 2),
+            fill_value=0.0,
+            compressors=COMPRESSOR,
+        )
         a[0, :n] = vec
         t = lap(f"store: write vectors, {ck} mode(s)/chunk", t)
         b = zarr.open_array(str(d / "v"), mode="r")
@@ -230,10 +257,14 @@ def phase_walls(pos, L, diam, pot, chunks, walls):
 
 def solver_table(ns, dphi, seed, rounds, pot, cache_dir, names, chunks):
     """Print the solver comparison and the phase walls (see module docstring); one core."""
-    info = [(i["internal_api"], i["version"], i["architecture"], i["num_threads"])
-            for i in threadpool_info()]
-    print(f"eigensolvers on D′, one core; {rounds} interleaved rounds after a warm-up; "
-          f"BLAS {info}; OPENBLAS_CORETYPE={os.environ.get('OPENBLAS_CORETYPE', 'unset')}")
+    info = [
+        (i["internal_api"], i["version"], i["architecture"], i["num_threads"])
+        for i in threadpool_info()
+    ]
+    print(
+        f"eigensolvers on D′, one core; {rounds} interleaved rounds after a warm-up; "
+        f"BLAS {info}; OPENBLAS_CORETYPE={os.environ.get('OPENBLAS_CORETYPE', 'unset')}"
+    )
     try:
         lapacke_syevd(np.eye(3), b"V", two_stage=True)
         print("dsyevd_2stage JOBZ='V': accepted")
@@ -259,22 +290,30 @@ def solver_table(ns, dphi, seed, rounds, pot, cache_dir, names, chunks):
             phase_walls(pos, L, diam, pot, chunks, phases)
         phases = {k: v[1:] for k, v in phases.items()}
         ref = statistics.median(walls[names[0]])
-        print(f"\nN = {n} (seed {s}, Δφ = {dphi:g}), N′ = {nb}, D′ is {Dp.shape[0]}², "
-              f"load {load0:.2f} → {os.getloadavg()[0]:.2f}")
-        print(f"| solver | wall median (min–max) [s] | / {names[0]} | eigen-residual | "
-              f"orthonormality |\n|---|---|---|---|---|")
+        print(
+            f"\nN = {n} (seed {s}, Δφ = {dphi:g}), N′ = {nb}, D′ is {Dp.shape[0]}², "
+            f"load {load0:.2f} → {os.getloadavg()[0]:.2f}"
+        )
+        print(
+            f"| solver | wall median (min–max) [s] | / {names[0]} | eigen-residual | "
+            f"orthonormality |\n|---|---|---|---|---|"
+        )
         for k in names:
             res, orth = acc.get(k, (float("nan"), float("nan")))
-            print(f"| {k} | {spread(walls[k])} | {statistics.median(walls[k]) / ref:.2f} | "
-                  f"{res:.1e} | {orth:.1e} |")
+            print(
+                f"| {k} | {spread(walls[k])} | {statistics.median(walls[k]) / ref:.2f} | "
+                f"{res:.1e} | {orth:.1e} |"
+            )
         gf = 2 * Dp.shape[0] ** 3 / statistics.median(phases["dgemm n × n"]) / 1e9
         print(f"\n| phase of `modes` (N = {n}) | wall median (min–max) [s] |\n|---|---|")
         for k, v in phases.items():
             print(f"| {k} | {spread(v)} |")
         m = Dp.shape[0]
-        print(f"dgemm: {gf:.1f} GFLOP/s on one core; syevd needs ≈ (4/3 + 2) m³ = "
-              f"{(4 / 3 + 2) * m ** 3 / 1e9:.0f} GFLOP (+ divide and conquer) for m = {m}: "
-              f"≥ {(4 / 3 + 2) * m ** 3 / 1e9 / gf:.2f} s at dgemm speed")
+        print(
+            f"dgemm: {gf:.1f} GFLOP/s on one core; syevd needs ≈ (4/3 + 2) m³ = "
+            f"{(4 / 3 + 2) * m**3 / 1e9:.0f} GFLOP (+ divide and conquer) for m = {m}: "
+            f"≥ {(4 / 3 + 2) * m**3 / 1e9 / gf:.2f} s at dgemm speed"
+        )
     return 0
 
 
@@ -282,78 +321,130 @@ def solver_table(ns, dphi, seed, rounds, pot, cache_dir, names, chunks):
 @click.option("--N", "ns", type=int, multiple=True, default=(240, 960, 1920), show_default=True)
 @click.option("--dphi", type=float, default=1e-4, show_default=True)
 @click.option("--seed", type=int, default=0, show_default=True)
-@click.option("--repeats", type=int, default=3, show_default=True,
-              help="timed calls (rounds with --solvers) per row")
+@click.option(
+    "--repeats",
+    type=int,
+    default=3,
+    show_default=True,
+    help="timed calls (rounds with --solvers) per row",
+)
 @click.option("--potential", default="spring", type=click.Choice(sorted(POTENTIALS)))
-@click.option("--cache-dir", type=click.Path(path_type=Path), default=Path("modes_deltac.cache"),
-              help="where packings are cached as .npz")
-@click.option("--solvers", "solvers", is_flag=True,
-              help="compare the eigensolvers and time the phases of `modes` on one core")
-@click.option("--only", default=",".join(SOLVERS), show_default=True,
-              help="with --solvers: comma-separated candidates")
-@click.option("--chunk", "chunks", type=int, multiple=True, default=(1, 16), show_default=True,
-              help="with --solvers: modes per chunk of the stored vectors")
+@click.option(
+    "--cache-dir",
+    type=click.Path(path_type=Path),
+    default=Path("modes_deltac.cache"),
+    help="where packings are cached as .npz",
+)
+@click.option(
+    "--solvers",
+    "solvers",
+    is_flag=True,
+    help="compare the eigensolvers and time the phases of `modes` on one core",
+)
+@click.option(
+    "--only",
+    default=",".join(SOLVERS),
+    show_default=True,
+    help="with --solvers: comma-separated candidates",
+)
+@click.option(
+    "--chunk",
+    "chunks",
+    type=int,
+    multiple=True,
+    default=(1, 16),
+    show_default=True,
+    help="with --solvers: modes per chunk of the stored vectors",
+)
 def main(ns, dphi, seed, repeats, potential, cache_dir, solvers, only, chunks):
     cache_dir.mkdir(parents=True, exist_ok=True)
     pot = POTENTIALS[potential]
     if solvers:
         with threadpool_limits(1):
-            return solver_table(ns, dphi, seed, repeats, pot, cache_dir, only.split(","),
-                                chunks)
+            return solver_table(ns, dphi, seed, repeats, pot, cache_dir, only.split(","), chunks)
     # warm up numba (compile or load caches) on a small packing
     p, d, L, _, _ = load_or_make(30, 1e-4, pot, 10**6, cache_dir)
     r = normal_modes(p, L, d, pot)
     critical_amplitudes(p, L, d, r["vectors"], omega=r["omega"], rattler=r["rattler"])
-    critical_amplitudes(p, L, d, r["vectors"], omega=r["omega"], rattler=r["rattler"],
-                        max_reach=0.0)
+    critical_amplitudes(
+        p, L, d, r["vectors"], omega=r["omega"], rattler=r["rattler"], max_reach=0.0
+    )
 
-    threads = {k: os.environ.get(k, "unset")
-               for k in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "NUMBA_NUM_THREADS")}
-    print(f"modes/deltac benchmark: {potential}, Δφ = {dphi:g}, median of {repeats}; "
-          f"cores {len(os.sched_getaffinity(0))}, {threads}")
-    print(f"targets at N = 1920: normal_modes ≤ {TARGETS['modes']:g} s, "
-          f"critical_amplitudes ≤ {TARGETS['deltac']:g} s per packing")
+    threads = {
+        k: os.environ.get(k, "unset")
+        for k in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "NUMBA_NUM_THREADS")
+    }
+    print(
+        f"modes/deltac benchmark: {potential}, Δφ = {dphi:g}, median of {repeats}; "
+        f"cores {len(os.sched_getaffinity(0))}, {threads}"
+    )
+    print(
+        f"targets at N = 1920: normal_modes ≤ {TARGETS['modes']:g} s, "
+        f"critical_amplitudes ≤ {TARGETS['deltac']:g} s per packing"
+    )
     rows = []
     for n in ns:
         pos, diam, L, seed, _ = load_or_make(n, dphi, pot, seed, cache_dir)
         load0 = os.getloadavg()[0]
         tm, tm_min, nm = timed(repeats, normal_modes, pos, L, diam, pot)
         V, w, ratt = nm["vectors"], nm["omega"], nm["rattler"]
-        tf, tf_min, cf = timed(repeats, critical_amplitudes, pos, L, diam, V, omega=w,
-                               rattler=ratt)
-        tb, tb_min, _ = timed(repeats, critical_amplitudes, pos, L, diam, V, omega=w,
-                              rattler=ratt, max_reach=0.0)
+        tf, tf_min, cf = timed(repeats, critical_amplitudes, pos, L, diam, V, omega=w, rattler=ratt)
+        tb, tb_min, _ = timed(
+            repeats, critical_amplitudes, pos, L, diam, V, omega=w, rattler=ratt, max_reach=0.0
+        )
         rr = root_residual(pos, L, diam, V, cf)
         load1 = os.getloadavg()[0]
-        rows.append(dict(N=n, seed=seed, nb=int(nm["n_backbone"]), K=int(nm["n_modes"]),
-                         ok=bool(nm["ok"]), reason=str(nm["reason"]), solver=str(nm["solver"]),
-                         tm=tm, tm_min=tm_min, res=float(nm["residual"]),
-                         orth=float(nm["orthonormality"]), tf=tf, tf_min=tf_min, tb=tb,
-                         tb_min=tb_min, rr=rr, n_form=int((cf["event"] == 1).sum()),
-                         load=(load0, load1)))
+        rows.append(
+            dict(
+                N=n,
+                seed=seed,
+                nb=int(nm["n_backbone"]),
+                K=int(nm["n_modes"]),
+                ok=bool(nm["ok"]),
+                reason=str(nm["reason"]),
+                solver=str(nm["solver"]),
+                tm=tm,
+                tm_min=tm_min,
+                res=float(nm["residual"]),
+                orth=float(nm["orthonormality"]),
+                tf=tf,
+                tf_min=tf_min,
+                tb=tb,
+                tb_min=tb_min,
+                rr=rr,
+                n_form=int((cf["event"] == 1).sum()),
+                load=(load0, load1),
+            )
+        )
         print(f"  N={n}: done (load {load0:.2f} → {load1:.2f})", flush=True)
 
-    hdr = (f"{'N':>5} {'seed':>4} {'N′':>5} {'modes':>5} {'MS':>3} {'solver':>6} "
-           f"{'modes [s]':>9} {'min':>7} {'eig res':>8} {'orth':>8} "
-           f"{'δ_c [s]':>8} {'min':>7} {'break-only':>10} {'δ_c rel err':>11} {'form 1st':>8} "
-           f"{'load':>11}")
+    hdr = (
+        f"{'N':>5} {'seed':>4} {'N′':>5} {'modes':>5} {'MS':>3} {'solver':>6} "
+        f"{'modes [s]':>9} {'min':>7} {'eig res':>8} {'orth':>8} "
+        f"{'δ_c [s]':>8} {'min':>7} {'break-only':>10} {'δ_c rel err':>11} {'form 1st':>8} "
+        f"{'load':>11}"
+    )
     print()
     print(hdr)
     print("-" * len(hdr))
     for r in rows:
         ms = "yes" if r["ok"] else "NO"
-        print(f"{r['N']:>5} {r['seed']:>4} {r['nb']:>5} {r['K']:>5} {ms:>3} "
-              f"{r['solver']:>6} {r['tm']:>9.2f} {r['tm_min']:>7.2f} {r['res']:>8.1e} "
-              f"{r['orth']:>8.1e} {r['tf']:>8.3f} {r['tf_min']:>7.3f} {r['tb']:>10.3f} "
-              f"{r['rr']:>11.1e} {r['n_form']:>8d} {r['load'][0]:>5.2f}→{r['load'][1]:<5.2f}")
+        print(
+            f"{r['N']:>5} {r['seed']:>4} {r['nb']:>5} {r['K']:>5} {ms:>3} "
+            f"{r['solver']:>6} {r['tm']:>9.2f} {r['tm_min']:>7.2f} {r['res']:>8.1e} "
+            f"{r['orth']:>8.1e} {r['tf']:>8.3f} {r['tf_min']:>7.3f} {r['tb']:>10.3f} "
+            f"{r['rr']:>11.1e} {r['n_form']:>8d} {r['load'][0]:>5.2f}→{r['load'][1]:<5.2f}"
+        )
         if not r["ok"]:
             print(f"      not MS: {r['reason']}")
     big = [r for r in rows if r["N"] == 1920]
     for r in big:
         vm = "meets" if r["tm"] <= TARGETS["modes"] else "MISSES"
         vd = "meets" if r["tf"] <= TARGETS["deltac"] else "MISSES"
-        print(f"N = 1920: normal_modes {r['tm']:.1f} s ({vm} ≤ {TARGETS['modes']:g} s), "
-              f"critical_amplitudes {r['tf']:.2f} s ({vd} ≤ {TARGETS['deltac']:g} s)")
+        print(
+            f"N = 1920: normal_modes {r['tm']:.1f} s ({vm} ≤ {TARGETS['modes']:g} s), "
+            f"critical_amplitudes {r['tf']:.2f} s ({vd} ≤ {TARGETS['deltac']:g} s)"
+        )
     return 0
 
 

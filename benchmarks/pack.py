@@ -49,18 +49,43 @@ def run_one(n, dphi, pot, seed, check):
 
 
 @click.command(help=__doc__.splitlines()[0])
-@click.option("--N", "N", type=int, multiple=True, default=(12, 58, 240), show_default=True,
-              help="system sizes (repeat the option)")
-@click.option("--dphi", type=float, multiple=True,
-              default=(1e-8, 1e-7, 1e-6, 1e-5, 1e-4, 1e-3, 1e-2, 1e-1), show_default=True,
-              help="targets Δφ = φ − φ_J (repeat the option)")
-@click.option("--repeats", type=click.IntRange(1), default=3, show_default=True,
-              help="packings (seeds) per cell")
+@click.option(
+    "--N",
+    "N",
+    type=int,
+    multiple=True,
+    default=(12, 58, 240),
+    show_default=True,
+    help="system sizes (repeat the option)",
+)
+@click.option(
+    "--dphi",
+    type=float,
+    multiple=True,
+    default=(1e-8, 1e-7, 1e-6, 1e-5, 1e-4, 1e-3, 1e-2, 1e-1),
+    show_default=True,
+    help="targets Δφ = φ − φ_J (repeat the option)",
+)
+@click.option(
+    "--repeats",
+    type=click.IntRange(1),
+    default=3,
+    show_default=True,
+    help="packings (seeds) per cell",
+)
 @click.option("--seed", type=int, default=0, show_default=True, help="first seed")
-@click.option("--potential", type=click.Choice(sorted(POTENTIALS)), multiple=True,
-              default=("spring", "hertz", "rlj"), show_default=True)
-@click.option("--no-check", is_flag=True,
-              help="use the kernel's own max force and contacts (skip the brute-force check)")
+@click.option(
+    "--potential",
+    type=click.Choice(sorted(POTENTIALS)),
+    multiple=True,
+    default=("spring", "hertz", "rlj"),
+    show_default=True,
+)
+@click.option(
+    "--no-check",
+    is_flag=True,
+    help="use the kernel's own max force and contacts (skip the brute-force check)",
+)
 def main(**kw):
     a = SimpleNamespace(**kw)
     print("load average at start: {:.2f} {:.2f} {:.2f}".format(*os.getloadavg()))
@@ -75,31 +100,39 @@ def table(a, name):
     run_one(12, 1e-4, pot, 10**6, check=False)  # compile / load numba caches
     print(f"pack benchmark: {name}, {a.repeats} seed(s) from {a.seed} per cell, serial")
     print(TARGETS)
-    hdr = (f"{'N':>5} {'dphi':>7} {'ok':>5} {'wall med [s]':>12} {'wall max':>9} "
-           f"{'FIRE steps':>10} {'max|F| ref':>10} {'|F|/<f>':>8} {'|dphi/t-1|':>10} "
-           f"{'Nc-(2N-1)':>9} {'attempts':>8}")
+    hdr = (
+        f"{'N':>5} {'dphi':>7} {'ok':>5} {'wall med [s]':>12} {'wall max':>9} "
+        f"{'FIRE steps':>10} {'max|F| ref':>10} {'|F|/<f>':>8} {'|dphi/t-1|':>10} "
+        f"{'Nc-(2N-1)':>9} {'attempts':>8}"
+    )
     print(hdr)
     print("-" * len(hdr))
     failures = []
     for n in a.N:
         for d in a.dphi:
-            rs = [run_one(n, d, pot, s, not a.no_check)
-                  for s in range(a.seed, a.seed + a.repeats)]
+            rs = [run_one(n, d, pot, s, not a.no_check) for s in range(a.seed, a.seed + a.repeats)]
             good = [r for r in rs if "reason" not in r or not r["reason"]]
-            failures += [(n, d, a.seed + k, r["reason"]) for k, r in enumerate(rs)
-                         if r.get("reason")]
+            failures += [
+                (n, d, a.seed + k, r["reason"]) for k, r in enumerate(rs) if r.get("reason")
+            ]
             walls = [r["wall"] for r in rs]
             if good:
-                print(f"{n:>5} {d:>7.0e} {len(good):>2}/{len(rs):<2} {np.median(walls):>12.3f} "
-                      f"{max(walls):>9.3f} {np.median([r['fire_steps'] for r in good]):>10.0f} "
-                      f"{max(r['ref_force'] for r in good):>10.1e} "
-                      f"{max(r['rel_force'] for r in good):>8.0e} "
-                      f"{max(r['dphi_err'] for r in good):>10.1e} "
-                      f"{min(r['excess'] for r in good):>9d} "
-                      f"{max(r['attempts'] for r in good):>8d}", flush=True)
+                print(
+                    f"{n:>5} {d:>7.0e} {len(good):>2}/{len(rs):<2} {np.median(walls):>12.3f} "
+                    f"{max(walls):>9.3f} {np.median([r['fire_steps'] for r in good]):>10.0f} "
+                    f"{max(r['ref_force'] for r in good):>10.1e} "
+                    f"{max(r['rel_force'] for r in good):>8.0e} "
+                    f"{max(r['dphi_err'] for r in good):>10.1e} "
+                    f"{min(r['excess'] for r in good):>9d} "
+                    f"{max(r['attempts'] for r in good):>8d}",
+                    flush=True,
+                )
             else:
-                print(f"{n:>5} {d:>7.0e} {0:>2}/{len(rs):<2} {np.median(walls):>12.3f} "
-                      f"{max(walls):>9.3f} {'all failed':>10}", flush=True)
+                print(
+                    f"{n:>5} {d:>7.0e} {0:>2}/{len(rs):<2} {np.median(walls):>12.3f} "
+                    f"{max(walls):>9.3f} {'all failed':>10}",
+                    flush=True,
+                )
     for n, d, s, why in failures:
         print(f"FAILED {name} N={n} dphi={d:g} seed={s}: {why}")
 

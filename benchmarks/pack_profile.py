@@ -23,8 +23,15 @@ from jamcli.physics.interactions.potentials import POTENTIALS
 from jamcli.physics.packing import fire as minimize
 from jamcli.physics.packing import protocol
 
-WRAPPED = ("fire", "newton_polish", "lowest_mode", "build_pairs", "max_stiffness", "state",
-           "ulp_polish")
+WRAPPED = (
+    "fire",
+    "newton_polish",
+    "lowest_mode",
+    "build_pairs",
+    "max_stiffness",
+    "state",
+    "ulp_polish",
+)
 #: inside ``minimize`` (called by newton_polish): FIRE on the rattlers, Hessian, sparse solve
 INNER = ("fire", "hessian_csr", "spla")
 
@@ -49,6 +56,7 @@ class Profile:
             if name in ("fire", "newton_polish", "rattler fire"):
                 self.steps[key] += int(out[1])
             return out
+
         return timed
 
 
@@ -69,8 +77,11 @@ def profiled():
     """Patch the protocol's helpers with timers; yield the Profile."""
     prof = Profile()
     saved = {n: getattr(protocol, n) for n in WRAPPED}
-    relax0, find0, run0 = protocol._Jammer.relax, protocol._Jammer.find_reference, \
-        protocol._Jammer.run
+    relax0, find0, run0 = (
+        protocol._Jammer.relax,
+        protocol._Jammer.find_reference,
+        protocol._Jammer.run,
+    )
 
     def relax(self, full=True):
         outer = prof.phase
@@ -116,42 +127,54 @@ def profiled():
 
 def print_table(prof, total):
     """Rows by phase and function, sorted by time."""
-    print(f"{'phase':<15} {'function':<14} {'CPU [s]':>9} {'share':>6} {'calls':>7} "
-          f"{'steps':>9}")
+    print(f"{'phase':<15} {'function':<14} {'CPU [s]':>9} {'share':>6} {'calls':>7} {'steps':>9}")
     for key in sorted(prof.t, key=lambda k: -prof.t[k]):
         phase, name = key
         steps = prof.steps[key] if name in ("fire", "newton_polish", "rattler fire") else ""
-        print(f"{phase:<15} {name:<14} {prof.t[key]:9.3f} {prof.t[key] / total:6.1%} "
-              f"{prof.calls[key]:7d} {steps!s:>9}")
-    top = sum(v for (ph, nm), v in prof.t.items() if nm in ("fire", "newton_polish",
-                                                            "lowest_mode", "ulp_polish"))
-    print(f"{'total':<30} {total:9.3f}   (timed leaves {top / total:.1%}; rest is python glue "
-          "and nested calls)")
+        print(
+            f"{phase:<15} {name:<14} {prof.t[key]:9.3f} {prof.t[key] / total:6.1%} "
+            f"{prof.calls[key]:7d} {steps!s:>9}"
+        )
+    top = sum(
+        v
+        for (ph, nm), v in prof.t.items()
+        if nm in ("fire", "newton_polish", "lowest_mode", "ulp_polish")
+    )
+    print(
+        f"{'total':<30} {total:9.3f}   (timed leaves {top / total:.1%}; rest is python glue "
+        "and nested calls)"
+    )
 
 
 @click.command(help=__doc__.splitlines()[0])
 @click.option("--N", "n", type=int, default=1920, show_default=True, help="disks")
 @click.option("--dphi", type=float, default=1e-7, show_default=True, help="Δφ = φ − φ_J")
-@click.option("--seed", type=int, multiple=True, default=(5,), show_default=True,
-              help="seeds (repeatable)")
-@click.option("--potential", type=click.Choice(sorted(POTENTIALS)), default="spring",
-              show_default=True)
+@click.option(
+    "--seed", type=int, multiple=True, default=(5,), show_default=True, help="seeds (repeatable)"
+)
+@click.option(
+    "--potential", type=click.Choice(sorted(POTENTIALS)), default="spring", show_default=True
+)
 def main(n, dphi, seed, potential):
     pot = POTENTIALS[potential]
     protocol.make_packing(12, 1e-4, pot, 10**6)  # compile / load numba caches
-    print("load average: {:.2f} {:.2f} {:.2f}".format(*os.getloadavg()),
-          f"NUMBA_NUM_THREADS={os.environ.get('NUMBA_NUM_THREADS', 'unset')}")
+    print(
+        "load average: {:.2f} {:.2f} {:.2f}".format(*os.getloadavg()),
+        f"NUMBA_NUM_THREADS={os.environ.get('NUMBA_NUM_THREADS', 'unset')}",
+    )
     for s in seed:
         with profiled() as prof:
             t0, c0 = time.perf_counter(), time.process_time()
             pk = protocol.make_packing(n, dphi, pot, s)
             total, cpu = time.perf_counter() - t0, time.process_time() - c0
-        print(f"\nN={n} Δφ={dphi:g} {potential} seed {s}: wall {total:.2f} s (CPU {cpu:.2f} s), "
-              f"FIRE steps {pk['fire_steps']}, Newton steps {pk['newton_steps']}, "
-              f"minimisations {pk['minimisations']}, max|F| {pk['max_force']:.2e}, "
-              f"φ_J {pk['phi_J']:.12f}, Δφ/target−1 "
-              f"{(pk['phi'] - pk['phi_J']) / dphi - 1:+.1e}, attempts {pk['attempts']}"
-              f"{', FAILED: ' + pk['reason'] if pk.get('reason') else ''}")
+        print(
+            f"\nN={n} Δφ={dphi:g} {potential} seed {s}: wall {total:.2f} s (CPU {cpu:.2f} s), "
+            f"FIRE steps {pk['fire_steps']}, Newton steps {pk['newton_steps']}, "
+            f"minimisations {pk['minimisations']}, max|F| {pk['max_force']:.2e}, "
+            f"φ_J {pk['phi_J']:.12f}, Δφ/target−1 "
+            f"{(pk['phi'] - pk['phi_J']) / dphi - 1:+.1e}, attempts {pk['attempts']}"
+            f"{', FAILED: ' + pk['reason'] if pk.get('reason') else ''}"
+        )
         print_table(prof, cpu)
 
 

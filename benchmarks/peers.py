@@ -69,8 +69,14 @@ def system(n):
     s0 = System(p["positions"], p["diameters"], p["box"], SPRING, "one-sided")
     R, d, L = p["positions"][s0.keep].copy(), p["diameters"][s0.keep].copy(), float(p["box"])
     rng = np.random.default_rng(0)
-    return dict(R=R, d=d, L=L, n=len(R), u0=1e-6 * rng.normal(size=R.shape),
-                u1=1e-2 * rng.normal(size=R.shape))
+    return dict(
+        R=R,
+        d=d,
+        L=L,
+        n=len(R),
+        u0=1e-6 * rng.normal(size=R.shape),
+        u1=1e-2 * rng.normal(size=R.shape),
+    )
 
 
 def min_image(a, b, L):
@@ -81,6 +87,7 @@ def min_image(a, b, L):
 # ------------------------------------------------------------------------------------------
 # jamcli
 # ------------------------------------------------------------------------------------------
+
 
 class Jamcli:
     name = "jamcli"
@@ -94,13 +101,13 @@ class Jamcli:
         """``lanes`` trajectories, lane 0 from u₀; one "period" of ``steps`` steps of DT."""
         u0 = self.S["u0"].reshape(1, -1)
         rng = np.random.default_rng(1)
-        modes = np.concatenate([u0] + [1e-6 * rng.normal(size=u0.shape)
-                                       for _ in range(lanes - 1)])
+        modes = np.concatenate([u0] + [1e-6 * rng.normal(size=u0.shape) for _ in range(lanes - 1)])
         delta = np.sqrt((modes**2).sum(1))
         omega = np.full(lanes, 2 * np.pi / (steps * DT))
         t = time.perf_counter()
-        r = integrate_batch(self.sysm, modes, omega, delta, 1, steps, 2.5,
-                            dt=np.full(lanes, DT))  # exactly DT, as the peers take
+        r = integrate_batch(
+            self.sysm, modes, omega, delta, 1, steps, 2.5, dt=np.full(lanes, DT)
+        )  # exactly DT, as the peers take
         wall = time.perf_counter() - t
         assert not r["skin_bad"].any()
         return wall, r
@@ -121,6 +128,7 @@ class Jamcli:
 # LAMMPS
 # ------------------------------------------------------------------------------------------
 
+
 def _preload_mpi():
     """The lammps[mpi] wheel links libmpi.so.12 from <venv>/lib, which is not on the loader's
     path: load it globally first (same effect as LD_LIBRARY_PATH=<venv>/lib)."""
@@ -134,6 +142,7 @@ class Lammps:
     def __init__(self, S):
         _preload_mpi()
         from lammps import lammps
+
         self.S = S
         self.lmp = lammps(cmdargs=["-log", "none", "-screen", "none", "-nocite"])
         self.types = np.where(S["d"] > 1.2, 2, 1)
@@ -141,14 +150,24 @@ class Lammps:
     def _setup(self, pos):
         L, lmp = self.S["L"], self.lmp
         lmp.command("clear")
-        for c in ("units lj", "dimension 2", "atom_style atomic",
-                  "atom_modify map array", "boundary p p p",
-                  f"region box block 0 {L!r} 0 {L!r} -0.5 0.5", "create_box 2 box",
-                  "mass * 1.0", "pair_style harmonic/cut",
-                  f"pair_coeff 1 1 {0.5:.17g} 1.0", f"pair_coeff 2 2 {0.5 / 1.96:.17g} 1.4",
-                  f"pair_coeff 1 2 {0.5 / 1.44:.17g} 1.2",
-                  "neighbor 0.3 bin", "neigh_modify every 1 delay 0 check yes",
-                  f"timestep {DT!r}", "thermo 0"):
+        for c in (
+            "units lj",
+            "dimension 2",
+            "atom_style atomic",
+            "atom_modify map array",
+            "boundary p p p",
+            f"region box block 0 {L!r} 0 {L!r} -0.5 0.5",
+            "create_box 2 box",
+            "mass * 1.0",
+            "pair_style harmonic/cut",
+            f"pair_coeff 1 1 {0.5:.17g} 1.0",
+            f"pair_coeff 2 2 {0.5 / 1.96:.17g} 1.4",
+            f"pair_coeff 1 2 {0.5 / 1.44:.17g} 1.2",
+            "neighbor 0.3 bin",
+            "neigh_modify every 1 delay 0 check yes",
+            f"timestep {DT!r}",
+            "thermo 0",
+        ):
             lmp.command(c)
         pos = pos - L * np.floor(pos / L)
         x = np.zeros((len(pos), 3))
@@ -191,22 +210,33 @@ class Lammps:
 # JAX-MD
 # ------------------------------------------------------------------------------------------
 
+
 class JaxMD:
     name = "JAX-MD"
 
     def __init__(self, S):
         import jax
+
         jax.config.update("jax_enable_x64", True)
         import jax.numpy as jnp
         from jax_md import energy, partition, space
+
         self.jax, self.jnp, self.S = jax, jnp, S
         L = S["L"]
         self.disp, self.shift = space.periodic(L)
         species = jnp.asarray(np.where(S["d"] > 1.2, 1, 0))
         sigma = jnp.array([[1.0, 1.2], [1.2, 1.4]])
         self.neighbor_fn, self.energy_fn = energy.soft_sphere_neighbor_list(
-            self.disp, L, species=species, sigma=sigma, epsilon=1.0, alpha=2.0,
-            dr_threshold=0.3, format=partition.Dense, disable_cell_list=S["n"] < 500)
+            self.disp,
+            L,
+            species=species,
+            sigma=sigma,
+            epsilon=1.0,
+            alpha=2.0,
+            dr_threshold=0.3,
+            format=partition.Dense,
+            disable_cell_list=S["n"] < 500,
+        )
         self._md = {}
 
     def _md_loop(self, steps):
@@ -214,6 +244,7 @@ class JaxMD:
             return self._md[steps]
         jax = self.jax
         from jax_md import simulate
+
         init, apply = simulate.nve(self.energy_fn, self.shift, DT)
 
         def run(st, nb):
@@ -221,7 +252,9 @@ class JaxMD:
                 s, n = c
                 s = apply(s, neighbor=n)
                 return s, n.update(s.position)
+
             return jax.lax.fori_loop(0, steps, body, (st, nb))
+
         self._md[steps] = (init, jax.jit(run))
         return self._md[steps]
 
@@ -250,8 +283,8 @@ class JaxMD:
     def fire(self):
         jax, jnp = self.jax, self.jnp
         from jax_md import minimize
-        init, apply = minimize.fire_descent(self.energy_fn, self.shift, dt_start=0.05,
-                                            dt_max=0.5)
+
+        init, apply = minimize.fire_descent(self.energy_fn, self.shift, dt_start=0.05, dt_max=0.5)
         R = jnp.asarray((self.S["R"] + self.S["u1"]) % self.S["L"])
         nb0 = self.neighbor_fn.allocate(R)
 
@@ -263,7 +296,9 @@ class JaxMD:
                 s, n, k = c
                 s = apply(s, neighbor=n)
                 return s, n.update(s.position), k + 1
+
             return jax.lax.while_loop(cond, body, (st, nb, 0))
+
         run = jax.jit(run)
         st = init(R, neighbor=nb0)
         run(st, nb0)[0].position.block_until_ready()  # compile (and a full warm-up run)
@@ -274,6 +309,7 @@ class JaxMD:
 
 
 # ------------------------------------------------------------------------------------------
+
 
 def maxforce(S, pos):
     _, _, f, _, _ = state(np.ascontiguousarray(pos % S["L"]), S["L"], S["d"], SPRING)
@@ -293,10 +329,12 @@ def agreeing(codes, S, n):
         ref = x if ref is None else ref
         dev = float(np.abs(min_image(x, ref, S["L"])).max())
         moved = float(np.abs(min_image(x, S["R"] + S["u0"], S["L"])).max())
-        print(f"N={n} ({S['n']} backbone disks) {c.name:>7}: max |x − x_jamcli| after "
-              f"{CHECK_STEPS} steps = {dev:.1e} σ (max motion {moved:.1e} σ)"
-              + ("" if dev <= 1e-10 else "  ** DISAGREES: its speed is not compared **"),
-              flush=True)
+        print(
+            f"N={n} ({S['n']} backbone disks) {c.name:>7}: max |x − x_jamcli| after "
+            f"{CHECK_STEPS} steps = {dev:.1e} σ (max motion {moved:.1e} σ)"
+            + ("" if dev <= 1e-10 else "  ** DISAGREES: its speed is not compared **"),
+            flush=True,
+        )
         if dev <= 1e-10:
             ok.append(c)
     return ok
@@ -316,7 +354,7 @@ def interleaved(jobs, rounds):
     walls = {k: [] for k in jobs}
     order = list(jobs)
     for r in range(rounds):
-        for key in (order if r % 2 == 0 else order[::-1]):
+        for key in order if r % 2 == 0 else order[::-1]:
             w, extra = jobs[key]()
             walls[key].append(w)
             out[key] = extra
@@ -341,17 +379,20 @@ def measure(n, classes, rounds):
     steps = max(200, int(4e6 / S["n"]))
     jobs, work = {}, {}
     for c in codes:
-        for lanes in ((1, 32) if c.name == "jamcli" else (1,)):
+        for lanes in (1, 32) if c.name == "jamcli" else (1,):
             st = steps if lanes == 1 else max(100, steps // 8)
-            jobs[("MD", c.name, lanes)] = (lambda c=c, st=st, lanes=lanes:
-                                           (c.md(st, lanes), None))
+            jobs[("MD", c.name, lanes)] = lambda c=c, st=st, lanes=lanes: (c.md(st, lanes), None)
             work[("MD", c.name, lanes)] = S["n"] * st * lanes
-    fire_jobs = {("FIRE", c.name, 1): (lambda c=c: (lambda r: (r[0], r[1:]))(c.fire()))
-                 for c in codes}
+    fire_jobs = {
+        ("FIRE", c.name, 1): (lambda c=c: (lambda r: (r[0], r[1:]))(c.fire())) for c in codes
+    }
     res = {**interleaved(jobs, rounds), **interleaved(fire_jobs, rounds)}
     for key, (w, extra) in res.items():
-        what = (f"{work[key] / np.median(w):.3g} particle-steps/s" if key[0] == "MD" else
-                f"{extra[0]} steps, max|F| {maxforce(S, extra[1]):.1e}")
+        what = (
+            f"{work[key] / np.median(w):.3g} particle-steps/s"
+            if key[0] == "MD"
+            else f"{extra[0]} steps, max|F| {maxforce(S, extra[1]):.1e}"
+        )
         print(f"N={n} {key[0]:>4} {key[1]:>7} ×{key[2]:<2} {spread(w)}  {what}", flush=True)
     tp = {k[1:]: work[k] / float(np.median(w)) for k, (w, _) in res.items() if k[0] == "MD"}
     fire = {k[1]: float(np.median(w)) for k, (w, _) in res.items() if k[0] == "FIRE"}
@@ -361,23 +402,38 @@ def measure(n, classes, rounds):
 def summary(rows, peers):
     for p in peers:
         print(f"\n{p}, {'interleaved rounds, medians; >1: jamcli faster'}")
-        print(f"| N (N′) | MD, 32 trajectories / {p} | MD, 1 trajectory / {p} "
-              f"| FIRE: {p} / jamcli |")
+        print(
+            f"| N (N′) | MD, 32 trajectories / {p} | MD, 1 trajectory / {p} | FIRE: {p} / jamcli |"
+        )
         print("|---|---|---|---|")
         for n, nb, tp, fire in rows:
             peer = tp.get((p, 1), np.nan)
-            print(f"| {n} ({nb}) | {tp.get(('jamcli', 32), np.nan) / peer:.2f} "
-                  f"| {tp.get(('jamcli', 1), np.nan) / peer:.2f} "
-                  f"| {fire.get(p, np.nan) / fire.get('jamcli', np.nan):.2f} |")
+            print(
+                f"| {n} ({nb}) | {tp.get(('jamcli', 32), np.nan) / peer:.2f} "
+                f"| {tp.get(('jamcli', 1), np.nan) / peer:.2f} "
+                f"| {fire.get(p, np.nan) / fire.get('jamcli', np.nan):.2f} |"
+            )
 
 
 @click.command(help=__doc__.splitlines()[0])
-@click.option("--N", "sizes", type=int, multiple=True, default=(60, 240, 1920),
-              show_default=True, help="packing sizes (repeat the option)")
+@click.option(
+    "--N",
+    "sizes",
+    type=int,
+    multiple=True,
+    default=(60, 240, 1920),
+    show_default=True,
+    help="packing sizes (repeat the option)",
+)
 @click.option("--no-lammps", is_flag=True, help="skip LAMMPS")
 @click.option("--no-jax", is_flag=True, help="skip JAX-MD")
-@click.option("--rounds", type=click.IntRange(1), default=5, show_default=True,
-              help="interleaved timed rounds per measurement (after one untimed)")
+@click.option(
+    "--rounds",
+    type=click.IntRange(1),
+    default=5,
+    show_default=True,
+    help="interleaved timed rounds per measurement (after one untimed)",
+)
 def main(sizes, no_lammps, no_jax, rounds):
     print(f"uptime: {os.popen('uptime').read().strip()}")
     classes = [Jamcli] + ([] if no_lammps else [Lammps]) + ([] if no_jax else [JaxMD])

@@ -81,8 +81,10 @@ def brute_delta_c(sysm, modes):
     """Smallest |δ| with |r⁰ + δ e_ij|² = σ² over every listed pair (quadratic roots)."""
     m = sysm.modes_layout(modes)
     best = np.full(len(m), np.inf)
-    for i, j, r0, s in ((sysm.ci, sysm.cj, sysm.cg[:, :2], sysm.cg[:, 7]),
-                        (sysm.ni, sysm.nj, sysm.ng[:, :2], sysm.ng[:, 6])):
+    for i, j, r0, s in (
+        (sysm.ci, sysm.cj, sysm.cg[:, :2], sysm.cg[:, 7]),
+        (sysm.ni, sysm.nj, sysm.ng[:, :2], sysm.ng[:, 6]),
+    ):
         de = m[:, j] - m[:, i]
         a = (de * de).sum(-1)
         b = (de * r0[None]).sum(-1)
@@ -114,18 +116,21 @@ def bisection(n=58, rtol=1e-4):
 @click.command(help=__doc__.splitlines()[0])
 @click.option("--quick", is_flag=True, help="skip N = 1920")
 def main(quick):
-    print("one-sided spring, Δφ = 1e-5, δ = 1e-10, Verlet; particle-steps/s per core "
-          "(median of 3)")
+    print("one-sided spring, Δφ = 1e-5, δ = 1e-10, Verlet; particle-steps/s per core (median of 3)")
     print(f"{'N':>6} {'N′':>6} {'lanes':>6} {'throughput':>12} {'energy err':>11}")
     for n in (12, 58, 240) + (() if quick else (1920,)):
         for lanes in (32, 64):
             nb, tp, ee = throughput(n, lanes)
             print(f"{n:>6} {nb:>6} {lanes:>6} {tp:>12.3g} {ee:>11.2e}", flush=True)
     wall, err, b, dc = bisection()
-    print(f"\nN = 58 bisection over {len(err)} modes (n_b = 2, rtol = 1e-4): {wall:.1f} s, "
-          f"{b['runs'].sum()} runs")
-    print("|δ_c^a/δ_c − 1| quantiles 0/50/90/99/100%: "
-          + " ".join(f"{q:.2e}" for q in np.quantile(err, [0, .5, .9, .99, 1])))
+    print(
+        f"\nN = 58 bisection over {len(err)} modes (n_b = 2, rtol = 1e-4): {wall:.1f} s, "
+        f"{b['runs'].sum()} runs"
+    )
+    print(
+        "|δ_c^a/δ_c − 1| quantiles 0/50/90/99/100%: "
+        + " ".join(f"{q:.2e}" for q in np.quantile(err, [0, 0.5, 0.9, 0.99, 1]))
+    )
     bad = np.flatnonzero(err > 1e-3)
     print(f"modes above 1e-3: {bad.tolist()} (δ_c = {dc[bad].tolist()})")
 

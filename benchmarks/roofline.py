@@ -88,23 +88,40 @@ def _kernel_job(n, lanes, steps):
     sysm = System(S["R"], S["d"], S["L"], SPRING, "one-sided", skin=0.1)
     rng = np.random.default_rng(1)
     modes = 1e-6 * rng.normal(size=(lanes, S["n"] * 2))
-    delta = np.sqrt((modes ** 2).sum(1))
+    delta = np.sqrt((modes**2).sum(1))
     omega = np.full(lanes, 2 * np.pi / (steps * DT))
     nb = S["n"]
     every = energy_stride(steps, DT * 2.5)
     cpp, npp = sysm.nc0 / nb, len(sysm.ni) / nb
-    flops = (cpp * CONTACT_FLOPS + npp * NEAR_FLOPS + PARTICLE_FLOPS
-             + cpp * ENERGY_FLOPS / every)
+    flops = cpp * CONTACT_FLOPS + npp * NEAR_FLOPS + PARTICLE_FLOPS + cpp * ENERGY_FLOPS / every
     nbytes = cpp * CONTACT_BYTES + npp * NEAR_BYTES + PARTICLE_BYTES
-    job = lambda: integrate_batch(sysm, modes, omega, delta, 1, steps, 2.5,  # noqa: E731
-                                  dt=np.full(lanes, DT))
-    return job, dict(n=n, nb=nb, pls=nb * lanes * steps, flops=flops, bytes=nbytes, cpp=cpp,
-                     npp=npp, ws=4 * nb * 2 * lanes * 8)
+
+    def job():
+        return integrate_batch(
+            sysm,
+            modes,
+            omega,
+            delta,
+            1,
+            steps,
+            2.5,
+            dt=np.full(lanes, DT),
+        )
+
+    return job, dict(
+        n=n,
+        nb=nb,
+        pls=nb * lanes * steps,
+        flops=flops,
+        bytes=nbytes,
+        cpp=cpp,
+        npp=npp,
+        ws=4 * nb * 2 * lanes * 8,
+    )
 
 
 @click.command(help=__doc__.splitlines()[0])
-@click.option("--N", "sizes", type=int, multiple=True, default=(60, 240, 1920),
-              show_default=True)
+@click.option("--N", "sizes", type=int, multiple=True, default=(60, 240, 1920), show_default=True)
 @click.option("--lanes", type=int, default=32, show_default=True)
 @click.option("--rounds", type=click.IntRange(1), default=7, show_default=True)
 def main(sizes, lanes, rounds):
@@ -120,21 +137,27 @@ def main(sizes, lanes, rounds):
     w = np.array([[timed(f) for f in jobs] for _ in range(rounds)])
     K = len(kernels)
     gpeak = flops / w[:, 0]
-    print(f"peak: 64 mul+add chains {np.median(gpeak) / 1e9:.1f} GFLOP/s median, "
-          f"{gpeak.max() / 1e9:.1f} best, {rounds} interleaved rounds")
-    print("\n| N (N′) | B | contacts, near pairs / particle | flops / pls | bytes / pls "
-          "| ns / pls (median) | GFLOP/s | of peak (median of rounds) | GB/s | working set "
-          "| triad GB/s at that size |")
+    print(
+        f"peak: 64 mul+add chains {np.median(gpeak) / 1e9:.1f} GFLOP/s median, "
+        f"{gpeak.max() / 1e9:.1f} best, {rounds} interleaved rounds"
+    )
+    print(
+        "\n| N (N′) | B | contacts, near pairs / particle | flops / pls | bytes / pls "
+        "| ns / pls (median) | GFLOP/s | of peak (median of rounds) | GB/s | working set "
+        "| triad GB/s at that size |"
+    )
     print("|---|---|---|---|---|---|---|---|---|---|---|")
     for a, (_, m) in enumerate(kernels):
         ns = w[:, 1 + a] / m["pls"] * 1e9
         gf = m["flops"] / ns
         frac = np.median(gf * 1e9 / gpeak)
         bw = triads[a][1] / w[:, 1 + K + a]
-        print(f"| {m['n']} ({m['nb']}) | {lanes} | {m['cpp']:.2f}, {m['npp']:.2f} "
-              f"| {m['flops']:.0f} | {m['bytes']:.0f} | {np.median(ns):.2f} "
-              f"| {np.median(gf):.1f} | {100 * frac:.0f} % | {m['bytes'] / np.median(ns):.0f} "
-              f"| {m['ws'] / 1e6:.2f} MB | {np.median(bw) / 1e9:.0f} |")
+        print(
+            f"| {m['n']} ({m['nb']}) | {lanes} | {m['cpp']:.2f}, {m['npp']:.2f} "
+            f"| {m['flops']:.0f} | {m['bytes']:.0f} | {np.median(ns):.2f} "
+            f"| {np.median(gf):.1f} | {100 * frac:.0f} % | {m['bytes'] / np.median(ns):.0f} "
+            f"| {m['ws'] / 1e6:.2f} MB | {np.median(bw) / 1e9:.0f} |"
+        )
     print(f"uptime: {os.popen('uptime').read().strip()}")
 
 

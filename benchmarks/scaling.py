@@ -62,8 +62,9 @@ def one_size(n, reps, pack_reps):
     p = packs[0]
     R, L, d = p["positions"], p["box"], p["diameters"]
     t_modes, m = med_time(lambda: normal_modes(R, L, d, SPRING), reps)
-    t_dc, ca = med_time(lambda: critical_amplitudes(R, L, d, m["vectors"], m["omega"],
-                                                    m["rattler"]), reps)
+    t_dc, ca = med_time(
+        lambda: critical_amplitudes(R, L, d, m["vectors"], m["omega"], m["rattler"]), reps
+    )
     K = m["n_modes"]
     sel = np.arange(max(0, K - 32), K)
     sysm = System(R, d, L, SPRING, "one-sided")
@@ -71,13 +72,33 @@ def one_size(n, reps, pack_reps):
     om, wmax = m["omega"][sel], float(m["omega"][-1])
 
     def perturb():
-        return run_batch(None, None, None, SPRING, "one-sided", V, om, 0.5 * ca["delta_c"][sel],
-                             10, wmax, system=sysm)
+        return run_batch(
+            None,
+            None,
+            None,
+            SPRING,
+            "one-sided",
+            V,
+            om,
+            0.5 * ca["delta_c"][sel],
+            10,
+            wmax,
+            system=sysm,
+        )
 
     t_pt, r = med_time(perturb, reps)
     work = sysm.n * float(np.sum(r["steps"]))  # lane-particle-steps of the 32 lanes
-    return dict(n=n, nb=sysm.n, K=K, pack=float(np.median(walls)), pack_n=len(walls),
-                modes=t_modes, deltac=t_dc, perturb=t_pt, per_step=t_pt / work)
+    return dict(
+        n=n,
+        nb=sysm.n,
+        K=K,
+        pack=float(np.median(walls)),
+        pack_n=len(walls),
+        modes=t_modes,
+        deltac=t_dc,
+        perturb=t_pt,
+        per_step=t_pt / work,
+    )
 
 
 def fit(ns, ts):
@@ -89,19 +110,37 @@ def fit(ns, ts):
 
 
 @click.command(help=__doc__.splitlines()[0])
-@click.option("--N", "sizes", type=int, multiple=True,
-              default=(12, 30, 60, 120, 240, 480, 960, 1920), show_default=True,
-              help="packing sizes (repeat the option)")
-@click.option("--repeats", type=click.IntRange(1), default=3, show_default=True,
-              help="repeats of modes/deltac/perturb")
-@click.option("--pack-repeats", type=click.IntRange(1), default=3, show_default=True,
-              help="packings (seeds) per N below 960 (one at N ≥ 960)")
+@click.option(
+    "--N",
+    "sizes",
+    type=int,
+    multiple=True,
+    default=(12, 30, 60, 120, 240, 480, 960, 1920),
+    show_default=True,
+    help="packing sizes (repeat the option)",
+)
+@click.option(
+    "--repeats",
+    type=click.IntRange(1),
+    default=3,
+    show_default=True,
+    help="repeats of modes/deltac/perturb",
+)
+@click.option(
+    "--pack-repeats",
+    type=click.IntRange(1),
+    default=3,
+    show_default=True,
+    help="packings (seeds) per N below 960 (one at N ≥ 960)",
+)
 def main(sizes, repeats, pack_repeats):
     print(f"uptime: {os.popen('uptime').read().strip()}")
     one_size(12, 1, 1)  # warm-up: load numba caches
     rows = []
-    hdr = (f"{'N':>5} {'N′':>5} {'K':>5} {'pack[s]':>9} {'#':>2} {'modes[s]':>9} "
-           f"{'deltac[s]':>9} {'perturb[s]':>10} {'perturb/step[ns]':>16}")
+    hdr = (
+        f"{'N':>5} {'N′':>5} {'K':>5} {'pack[s]':>9} {'#':>2} {'modes[s]':>9} "
+        f"{'deltac[s]':>9} {'perturb[s]':>10} {'perturb/step[ns]':>16}"
+    )
     print("stage wall times (median), spring, Δφ = 1e-5, one core")
     print(hdr)
     print("-" * len(hdr))
@@ -109,13 +148,18 @@ def main(sizes, repeats, pack_repeats):
         big = n >= 960
         r = one_size(n, 1 if big else repeats, 1 if big else pack_repeats)
         rows.append(r)
-        print(f"{r['n']:>5} {r['nb']:>5} {r['K']:>5} {r['pack']:>9.3f} {r['pack_n']:>2} "
-              f"{r['modes']:>9.3f} {r['deltac']:>9.3f} {r['perturb']:>10.3f} "
-              f"{1e9 * r['per_step']:>16.2f}", flush=True)
+        print(
+            f"{r['n']:>5} {r['nb']:>5} {r['K']:>5} {r['pack']:>9.3f} {r['pack_n']:>2} "
+            f"{r['modes']:>9.3f} {r['deltac']:>9.3f} {r['perturb']:>10.3f} "
+            f"{1e9 * r['per_step']:>16.2f}",
+            flush=True,
+        )
     ns = [r["n"] for r in rows]
-    print("\nfitted exponent a in t ∝ N^a (N ≥ 60): "
-          + ", ".join(f"{s} {fit(ns, [r[s] for r in rows]):.2f}" for s in STAGES)
-          + f", perturb per lane-particle-step {fit(ns, [r['per_step'] for r in rows]):.2f}")
+    print(
+        "\nfitted exponent a in t ∝ N^a (N ≥ 60): "
+        + ", ".join(f"{s} {fit(ns, [r[s] for r in rows]):.2f}" for s in STAGES)
+        + f", perturb per lane-particle-step {fit(ns, [r['per_step'] for r in rows]):.2f}"
+    )
     print(f"uptime: {os.popen('uptime').read().strip()}")
 
 

@@ -46,8 +46,10 @@ def _agreement(s, d):
     rel = float(np.max(np.abs(s["omega"] / d["omega"][idx] - 1.0)))
     vs = s["vectors"].reshape(idx.size, -1)
     vd = d["vectors"][idx].reshape(idx.size, -1)
-    cos = [np.linalg.svd(vd[k] @ vs[k].T, compute_uv=False).min()
-           for k in (s["cluster"] == c for c in np.unique(s["cluster"]))]
+    cos = [
+        np.linalg.svd(vd[k] @ vs[k].T, compute_uv=False).min()
+        for k in (s["cluster"] == c for c in np.unique(s["cluster"]))
+    ]
     return rel, float(min(cos)), int(s["degenerate"].sum())
 
 
@@ -102,32 +104,45 @@ def _run(job):
 @click.option("--cache-dir", type=click.Path(path_type=Path), default=Path(".bench-cache"))
 def main(ns, checks, dphi, seed, dense_max, cache_dir):
     cache_dir.mkdir(parents=True, exist_ok=True)
-    print(f"# modes solvers, spring, dphi = {dphi:g}, one BLAS thread, fresh process each; "
-          "wall [s], peak RSS [MB]")
-    print(f"{'N':>6} {'modes':>6} {'base MB':>8} {'dense s':>8} {'dense MB':>9} "
-          f"{'low100 s':>9} {'low MB':>7} {'window s':>9} {'win MB':>7} {'win k':>6}")
+    print(
+        f"# modes solvers, spring, dphi = {dphi:g}, one BLAS thread, fresh process each; "
+        "wall [s], peak RSS [MB]"
+    )
+    print(
+        f"{'N':>6} {'modes':>6} {'base MB':>8} {'dense s':>8} {'dense MB':>9} "
+        f"{'low100 s':>9} {'low MB':>7} {'window s':>9} {'win MB':>7} {'win k':>6}"
+    )
     for n in ns:
         pos, diam, L, s, made = load_or_make(n, dphi, 0, seed, cache_dir)
         r = {k: _run((k, pos, L, diam, 0)) for k in ("base", "lowest", "window")}
         r["dense"] = _run(("dense", pos, L, diam, 0)) if n <= dense_max else None
         d = r["dense"]
         dense = f"{d['wall']:8.2f} {d['rss']:9.0f}" if d else f"{'-':>8} {'-':>9}"
-        print(f"{n:6d} {r['base']['nmodes']:6d} {r['base']['rss']:8.0f} {dense} "
-              f"{r['lowest']['wall']:9.2f} {r['lowest']['rss']:7.0f} "
-              f"{r['window']['wall']:9.2f} {r['window']['rss']:7.0f} {r['window']['k']:6d}",
-              flush=True)
+        print(
+            f"{n:6d} {r['base']['nmodes']:6d} {r['base']['rss']:8.0f} {dense} "
+            f"{r['lowest']['wall']:9.2f} {r['lowest']['rss']:7.0f} "
+            f"{r['window']['wall']:9.2f} {r['window']['rss']:7.0f} {r['window']['k']:6d}",
+            flush=True,
+        )
     if checks:
-        print("\n# sparse vs dense: max |ω_s/ω_d − 1|, min |<v_d, v_s>| (principal-angle cosine "
-              "in degenerate clusters), modes in degenerate clusters, same MS verdict")
-        print(f"{'N':>6} {'sel':>7} {'k':>5} {'max rel ω':>10} {'1 − min ov':>11} {'degen':>6} "
-              f"{'verdict':>8} {'wall s':>7}")
+        print(
+            "\n# sparse vs dense: max |ω_s/ω_d − 1|, min |<v_d, v_s>| (principal-angle cosine "
+            "in degenerate clusters), modes in degenerate clusters, same MS verdict"
+        )
+        print(
+            f"{'N':>6} {'sel':>7} {'k':>5} {'max rel ω':>10} {'1 − min ov':>11} {'degen':>6} "
+            f"{'verdict':>8} {'wall s':>7}"
+        )
     for n in checks:
         pos, diam, L, s, made = load_or_make(n, dphi, 0, seed, cache_dir)
         c = _run(("check", pos, L, diam, 0))
         for name in ("lowest", "window"):
             rel, ov, deg, k, same = c[name]
-            print(f"{n:6d} {name:>7} {k:5d} {rel:10.1e} {1 - ov:11.1e} {deg:6d} "
-                  f"{'same' if same else 'DIFF':>8} {c['wall']:7.1f}", flush=True)
+            print(
+                f"{n:6d} {name:>7} {k:5d} {rel:10.1e} {1 - ov:11.1e} {deg:6d} "
+                f"{'same' if same else 'DIFF':>8} {c['wall']:7.1f}",
+                flush=True,
+            )
 
 
 if __name__ == "__main__":

@@ -151,7 +151,7 @@ def verlet_events(tab, u, v, h, n_steps, events):
 
 def events_table(sysm, w, V, dc, k, ratios, n, mults):
     spp0 = int(steps_per_period(w[k], w[-1], "verlet")[0])
-    e = sysm.modes_layout(V[k:k + 1])[0]
+    e = sysm.modes_layout(V[k : k + 1])[0]
     rows = []
     for ratio in ratios:
         for m in mults:
@@ -160,8 +160,9 @@ def events_table(sysm, w, V, dc, k, ratios, n, mults):
                 u = np.ascontiguousarray((ratio * dc[k] * e)[:, :, None])
                 v = np.zeros_like(u)
                 t = time.perf_counter()
-                err, calls = verlet_events(sysm.tables, u, v, 2 * np.pi / w[k] / spp,
-                                           n * spp, events)
+                err, calls = verlet_events(
+                    sysm.tables, u, v, 2 * np.pi / w[k] / spp, n * spp, events
+                )
                 rows.append((ratio, m, spp, events, calls / n, err, time.perf_counter() - t))
     return spp0, rows
 
@@ -172,7 +173,7 @@ def padded_steps(spp, n, lanes=32):
     s = np.sort(spp)[::-1]
     tot = 0
     for a in range(0, len(s), lanes):
-        g = s[a:a + lanes]
+        g = s[a : a + lanes]
         tot += int(lane_count(len(g)) * g[0] * n)
     return tot
 
@@ -192,8 +193,20 @@ def refine_table(sysm, w, V, dc, n, ratios=(0.5, 2.0, 5.0, 20.0), tol=1e-3):
         refined = np.zeros(len(om), bool)
         err = np.empty(len(om))
         for _ in range(REFINE + 1):
-            rr = run_batch(None, None, None, SPRING, "one-sided", modes[idx], om[idx],
-                           delta[idx], n, w[-1], spp=spp[idx], system=sysm)
+            rr = run_batch(
+                None,
+                None,
+                None,
+                SPRING,
+                "one-sided",
+                modes[idx],
+                om[idx],
+                delta[idx],
+                n,
+                w[-1],
+                spp=spp[idx],
+                system=sysm,
+            )
             steps += padded_steps(spp[idx], n)
             err[idx] = rr["energy_error"]
             r = rr if r is None else r
@@ -203,8 +216,17 @@ def refine_table(sysm, w, V, dc, n, ratios=(0.5, 2.0, 5.0, 20.0), tol=1e-3):
             refined[bad] = True
             spp[bad] *= 2
             idx = bad
-        out.append((guess, time.perf_counter() - t, steps, int(refined.sum()), float(err.max()),
-                    int((err > tol).sum()), K * len(ratios)))
+        out.append(
+            (
+                guess,
+                time.perf_counter() - t,
+                steps,
+                int(refined.sum()),
+                float(err.max()),
+                int((err > tol).sum()),
+                K * len(ratios),
+            )
+        )
     return out
 
 
@@ -216,22 +238,35 @@ def main(quick):
         sysm, w, V, dc = setup(n_part)
         k = k_of(len(w))
         ratios = (2.0, 5.0, 20.0, 100.0) if not quick else (2.0, 20.0)
-        spp0, rows = events_table(sysm, w, V, dc, k, ratios, 20 if quick else n_per,
-                                  (1, 2, 4) if quick else (1, 2, 4, 8))
-        print(f"\nN = {n_part}, mode k = {k + 1} (ω = {w[k]:.3f}, ω_max = {w[-1]:.3f}), "
-              f"δ_c = {dc[k]:.3e}, n = {20 if quick else n_per}, automatic spp {spp0}")
-        print(f"{'δ/δ_c':>6} {'spp/auto':>8} {'spp':>5} {'stepping':>8} {'forces/T':>9} "
-              f"{'energy err':>10} {'wall [s]':>8}")
+        spp0, rows = events_table(
+            sysm, w, V, dc, k, ratios, 20 if quick else n_per, (1, 2, 4) if quick else (1, 2, 4, 8)
+        )
+        print(
+            f"\nN = {n_part}, mode k = {k + 1} (ω = {w[k]:.3f}, ω_max = {w[-1]:.3f}), "
+            f"δ_c = {dc[k]:.3e}, n = {20 if quick else n_per}, automatic spp {spp0}"
+        )
+        print(
+            f"{'δ/δ_c':>6} {'spp/auto':>8} {'spp':>5} {'stepping':>8} {'forces/T':>9} "
+            f"{'energy err':>10} {'wall [s]':>8}"
+        )
         for ratio, m, spp, ev, calls, err, wall in rows:
-            print(f"{ratio:>6g} {m:>8d} {spp:>5d} {'events' if ev else 'plain':>8} "
-                  f"{calls:>9.1f} {err:>10.2e} {wall:>8.3f}")
-        print(f"\nrun_batch, all {len(w)} modes × δ/δ_c ∈ {{0.5, 2, 5, 20}}, n = {n_per}, "
-              "energy_tol 1e-3")
-        print(f"{'first guess':>11} {'wall [s]':>8} {'lane-steps':>11} (padded) {'refined':>8} "
-              f"{'max err':>9} {'missed':>6}")
+            print(
+                f"{ratio:>6g} {m:>8d} {spp:>5d} {'events' if ev else 'plain':>8} "
+                f"{calls:>9.1f} {err:>10.2e} {wall:>8.3f}"
+            )
+        print(
+            f"\nrun_batch, all {len(w)} modes × δ/δ_c ∈ {{0.5, 2, 5, 20}}, n = {n_per}, "
+            "energy_tol 1e-3"
+        )
+        print(
+            f"{'first guess':>11} {'wall [s]':>8} {'lane-steps':>11} (padded) {'refined':>8} "
+            f"{'max err':>9} {'missed':>6}"
+        )
         for guess, wall, steps, nref, emax, miss, tot in refine_table(sysm, w, V, dc, n_per):
-            print(f"{guess:>11g} {wall:>8.2f} {steps:>11d} {nref:>4d}/{tot:<3d} {emax:>9.2e} "
-                  f"{miss:>6d}")
+            print(
+                f"{guess:>11g} {wall:>8.2f} {steps:>11d} {nref:>4d}/{tot:<3d} {emax:>9.2e} "
+                f"{miss:>6d}"
+            )
     print("uptime:", os.popen("uptime").read().strip())
 
 

@@ -66,8 +66,12 @@ def analyse(groups, nmin, nmax, min_packings=2):
     """Fits per reading over the groups with nmin ≤ N ≤ nmax and ≥ ``min_packings`` MS
     packings (a one-packing group has no standard error over packings: its error over
     correlated modes would carry a false weight)."""
-    keys = [k for k in groups if nmin <= k[1] <= nmax
-            and int(np.isfinite(groups[k]["delta_c"]).any(axis=1).sum()) >= min_packings]
+    keys = [
+        k
+        for k in groups
+        if nmin <= k[1] <= nmax
+        and int(np.isfinite(groups[k]["delta_c"]).any(axis=1).sum()) >= min_packings
+    ]
     out = {}
     for r in ("T", "P", "TE"):
         rows = []
@@ -75,9 +79,19 @@ def analyse(groups, nmin, nmax, min_packings=2):
             d, e = reading(groups[k], r)
             md, me = ensemble_mean(d), ensemble_mean(e)
             x = (d * k[1] / k[2])[np.isfinite(d)]
-            rows.append(dict(N=k[1], dphi=k[2], mean=md["mean"], se=md["se"], E=me["mean"],
-                             Ese=me["se"], xmed=float(np.median(x)), knee=float(knee(x)),
-                             xmed_se=float(_median_se(d, k))))
+            rows.append(
+                dict(
+                    N=k[1],
+                    dphi=k[2],
+                    mean=md["mean"],
+                    se=md["se"],
+                    E=me["mean"],
+                    Ese=me["se"],
+                    xmed=float(np.median(x)),
+                    knee=float(knee(x)),
+                    xmed_se=float(_median_se(d, k)),
+                )
+            )
         N = np.array([q["N"] for q in rows], float)
         D = np.array([q["dphi"] for q in rows], float)
         m = np.array([q["mean"] for q in rows])
@@ -96,17 +110,31 @@ def analyse(groups, nmin, nmax, min_packings=2):
             xm = np.array([q["xmed"] for q, t in zip(rows, sel) if t])
             xe = np.array([q["xmed_se"] for q, t in zip(rows, sel) if t])
             kn = np.array([q["knee"] for q, t in zip(rows, sel) if t])
-            per[f"{dp:g}"] = dict(lam=a["lam"], lam_err=a["lam_err"], beta=b["beta"],
-                                  beta_err=b["beta_err"],
-                                  xmed_slope=slope_over_N(N[sel], xm, xe / xm),
-                                  knee_slope=slope_over_N(N[sel], kn),
-                                  knee_geo=float(np.exp(np.mean(np.log(kn)))))
-        out[r] = dict(groups=rows, a=fd["a"], a_err=fd["a_err"], lam=fd["lam"],
-                      lam_err=fd["lam_err"], chi2_delta=fd["chi2_red"], beta=fe["beta"],
-                      beta_err=fe["beta_err"], chi2_E=fe["chi2_red"], gamma=fe["gamma"],
-                      gamma_err=fe["gamma_err"], per_dphi=per,
-                      knee_all=float(np.exp(np.mean(np.log([q["knee"] for q in rows])))),
-                      xmed_all=slope_over_N(N, np.array([q["xmed"] for q in rows])))
+            per[f"{dp:g}"] = dict(
+                lam=a["lam"],
+                lam_err=a["lam_err"],
+                beta=b["beta"],
+                beta_err=b["beta_err"],
+                xmed_slope=slope_over_N(N[sel], xm, xe / xm),
+                knee_slope=slope_over_N(N[sel], kn),
+                knee_geo=float(np.exp(np.mean(np.log(kn)))),
+            )
+        out[r] = dict(
+            groups=rows,
+            a=fd["a"],
+            a_err=fd["a_err"],
+            lam=fd["lam"],
+            lam_err=fd["lam_err"],
+            chi2_delta=fd["chi2_red"],
+            beta=fe["beta"],
+            beta_err=fe["beta_err"],
+            chi2_E=fe["chi2_red"],
+            gamma=fe["gamma"],
+            gamma_err=fe["gamma_err"],
+            per_dphi=per,
+            knee_all=float(np.exp(np.mean(np.log([q["knee"] for q in rows])))),
+            xmed_all=slope_over_N(N, np.array([q["xmed"] for q in rows])),
+        )
     return out
 
 
@@ -128,28 +156,38 @@ def _z(val, err, target):
 
 def report(res):
     lines = []
-    for r, label in (("T", "T  (δ over all 2N′ coordinates, E* total)"),
-                     ("P", "P  (δ′ = δ/√N′ per particle, E*/N′ per particle)"),
-                     ("TE", "TE (δ total, E*/N′ per particle)")):
+    for r, label in (
+        ("T", "T  (δ over all 2N′ coordinates, E* total)"),
+        ("P", "P  (δ′ = δ/√N′ per particle, E*/N′ per particle)"),
+        ("TE", "TE (δ total, E*/N′ per particle)"),
+    ):
         q = res[r]
         lam_in = "inside" if 0.5 <= q["lam"] <= 1.0 else "outside"
         lines.append(f"reading {label}")
-        lines.append(f"  a = {q['a']:.3f} ± {q['a_err']:.3f} (paper 1); λ = {q['lam']:.3f} ± "
-                     f"{q['lam_err']:.3f} ({lam_in} 0.5–1; χ²_red {q['chi2_delta']:.1f}); "
-                     f"β = {q['beta']:.3f} ± {q['beta_err']:.3f} (paper 1.7: z = "
-                     f"{_z(q['beta'], q['beta_err'], 1.7):+.1f}; χ²_red {q['chi2_E']:.1f}); "
-                     f"γ = {q['gamma']:.3f} ± {q['gamma_err']:.3f}")
+        lines.append(
+            f"  a = {q['a']:.3f} ± {q['a_err']:.3f} (paper 1); λ = {q['lam']:.3f} ± "
+            f"{q['lam_err']:.3f} ({lam_in} 0.5–1; χ²_red {q['chi2_delta']:.1f}); "
+            f"β = {q['beta']:.3f} ± {q['beta_err']:.3f} (paper 1.7: z = "
+            f"{_z(q['beta'], q['beta_err'], 1.7):+.1f}; χ²_red {q['chi2_E']:.1f}); "
+            f"γ = {q['gamma']:.3f} ± {q['gamma_err']:.3f}"
+        )
         s, se = q["xmed_all"]
-        lines.append(f"  collapse: median of x = δ N/Δφ ∝ N^{s:+.3f} ± {se:.3f} (all groups; "
-                     f"0 = collapse); knee of P(x) (geometric mean over groups) = "
-                     f"{q['knee_all']:.3g} (paper: ≈ 1)")
-        lines.append(f"  {'Δφ':>6} {'λ':>7} {'±':>6} {'β':>7} {'±':>6} {'x_med ∝ N^':>11} "
-                     f"{'±':>6} {'knee':>7} {'knee ∝ N^':>10} {'±':>6}")
+        lines.append(
+            f"  collapse: median of x = δ N/Δφ ∝ N^{s:+.3f} ± {se:.3f} (all groups; "
+            f"0 = collapse); knee of P(x) (geometric mean over groups) = "
+            f"{q['knee_all']:.3g} (paper: ≈ 1)"
+        )
+        lines.append(
+            f"  {'Δφ':>6} {'λ':>7} {'±':>6} {'β':>7} {'±':>6} {'x_med ∝ N^':>11} "
+            f"{'±':>6} {'knee':>7} {'knee ∝ N^':>10} {'±':>6}"
+        )
         for dp, p in q["per_dphi"].items():
-            lines.append(f"  {dp:>6} {p['lam']:>7.3f} {p['lam_err']:>6.3f} {p['beta']:>7.3f} "
-                         f"{p['beta_err']:>6.3f} {p['xmed_slope'][0]:>11.3f} "
-                         f"{p['xmed_slope'][1]:>6.3f} {p['knee_geo']:>7.3g} "
-                         f"{p['knee_slope'][0]:>10.3f} {p['knee_slope'][1]:>6.3f}")
+            lines.append(
+                f"  {dp:>6} {p['lam']:>7.3f} {p['lam_err']:>6.3f} {p['beta']:>7.3f} "
+                f"{p['beta_err']:>6.3f} {p['xmed_slope'][0]:>11.3f} "
+                f"{p['xmed_slope'][1]:>6.3f} {p['knee_geo']:>7.3g} "
+                f"{p['knee_slope'][0]:>10.3f} {p['knee_slope'][1]:>6.3f}"
+            )
     return "\n".join(lines)
 
 
@@ -157,15 +195,29 @@ def _figures(groups, res, prefix):
     """Figs. 3a and 3b (inset and E*) with δ′ = δ_c/√N′ and E*/N′ (reading P)."""
     from jamcli.figures import arrays as plots
 
-    dist = [dict(N=k[1], dphi=k[2], delta_c=reading(g, "P")[0]) for k, g in groups.items()
-            if k[1] in (60, 240, 1920) and k[2] in (1e-2, 1e-4, 1e-7)]
+    dist = [
+        dict(N=k[1], dphi=k[2], delta_c=reading(g, "P")[0])
+        for k, g in groups.items()
+        if k[1] in (60, 240, 1920) and k[2] in (1e-2, 1e-4, 1e-7)
+    ]
     fig = plots.deltac_distribution_figure(
-        dist, title=r"reading P: $\delta' = \delta_c/\sqrt{N'}$ (per-particle amplitude)")
+        dist, title=r"reading P: $\delta' = \delta_c/\sqrt{N'}$ (per-particle amplitude)"
+    )
     plots.save(fig, f"{prefix}-a.png")
-    means = [dict(N=q["N"], dphi=q["dphi"], delta_c_mean=q["mean"], delta_c_err=q["se"],
-                  E_star=q["E"], E_star_err=q["Ese"]) for q in res["P"]["groups"]]
+    means = [
+        dict(
+            N=q["N"],
+            dphi=q["dphi"],
+            delta_c_mean=q["mean"],
+            delta_c_err=q["se"],
+            E_star=q["E"],
+            E_star_err=q["Ese"],
+        )
+        for q in res["P"]["groups"]
+    ]
     fig = plots.deltac_scaling_figure(
-        means, title=r"reading P: $\delta' = \delta_c/\sqrt{N'}$, $E^*/N'$ per particle")
+        means, title=r"reading P: $\delta' = \delta_c/\sqrt{N'}$, $E^*/N'$ per particle"
+    )
     plots.save(fig, f"{prefix}-b.png")
     click.echo(f"figures → {prefix}-a.png, {prefix}-b.png")
 
@@ -174,12 +226,19 @@ def _figures(groups, res, prefix):
 @click.argument("stores", nargs=-1, required=True, type=click.Path(exists=True))
 @click.option("--nmin", default=60, show_default=True, help="Smallest N fitted.")
 @click.option("--nmax", default=1920, show_default=True, help="Largest N fitted.")
-@click.option("--min-packings", default=2, show_default=True,
-              help="Groups with fewer MS packings are left out of the fits.")
+@click.option(
+    "--min-packings",
+    default=2,
+    show_default=True,
+    help="Groups with fewer MS packings are left out of the fits.",
+)
 @click.option("--json", "json_path", type=click.Path(), help="Also write the numbers as JSON.")
-@click.option("--png-prefix", type=click.Path(),
-              help="Draw Fig. 3a (groups at N = 60, 240, 1920 × Δφ = 1e-2, 1e-4, 1e-7) and "
-                   "3b in reading P: PREFIX-a.png, PREFIX-b.png.")
+@click.option(
+    "--png-prefix",
+    type=click.Path(),
+    help="Draw Fig. 3a (groups at N = 60, 240, 1920 × Δφ = 1e-2, 1e-4, 1e-7) and "
+    "3b in reading P: PREFIX-a.png, PREFIX-b.png.",
+)
 def main(stores, nmin, nmax, min_packings, json_path, png_prefix):
     groups = load_groups(stores)
     res = analyse(groups, nmin, nmax, min_packings)

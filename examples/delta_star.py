@@ -37,18 +37,22 @@ def main():
         se = bootstrap_delta_star_se(off, A[have], a.level)
         rows.append((n, ds, se, int(have.sum())))
         curves.append((n, off, A))
-        print(f"n = {n:>6}: ⟨A_k^k⟩ = " + " ".join(f"{v:.3f}" for v in mean_a)
-              + f"   δ* − δ_c = {ds:.3e} ± {se:.1e} σ ({int(have.sum())} modes)")
+        print(
+            f"n = {n:>6}: ⟨A_k^k⟩ = "
+            + " ".join(f"{v:.3f}" for v in mean_a)
+            + f"   δ* − δ_c = {ds:.3e} ± {se:.1e} σ ({int(have.sum())} modes)"
+        )
     n = np.array([r[0] for r in rows], float)
     ds = np.array([r[1] for r in rows])
     se = np.array([r[2] for r in rows])
     ok = np.isfinite(ds)
     if ok.sum() >= 2:
         w = np.where(np.isfinite(se) & (se > 0), ds / np.where(se > 0, se, 1), 1.0)
-        (slope, icpt), cov = np.polyfit(np.log(n[ok]), np.log(ds[ok]), 1, w=w[ok],
-                                        cov="unscaled")
-        print(f"fit δ* − δ_c ∝ n^s: s = {slope:.3f} ± {np.sqrt(cov[0, 0]):.3f} (paper: −1), "
-              f"from {ok.sum()} run lengths")
+        (slope, icpt), cov = np.polyfit(np.log(n[ok]), np.log(ds[ok]), 1, w=w[ok], cov="unscaled")
+        print(
+            f"fit δ* − δ_c ∝ n^s: s = {slope:.3f} ± {np.sqrt(cov[0, 0]):.3f} (paper: −1), "
+            f"from {ok.sum()} run lengths"
+        )
     if a.csv:
         with open(a.csv, "w") as fh:
             fh.write("n,modes,delta_star_minus_delta_c,se\n")

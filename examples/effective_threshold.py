@@ -43,17 +43,65 @@ from jamcli.physics.harmonic.eigen import normal_modes
 from jamcli.physics.interactions.potentials import SPRING
 from jamcli.physics.packing.protocol import PackingFailed
 
-RUN_COLUMNS = ("N", "dphi", "seed", "nprime", "E_star_pp", "law", "ratio", "eps", "repeat",
-               "overlap_median", "overlap_q10", "werr_median", "participation_median",
-               "changed", "melted", "energy_error", "mean_shift", "min_periods", "periods", "steps",
-               "samples", "cpu", "wall")
-GROUP_COLUMNS = ("N", "dphi", "packings", "repeats", "seed", "eps_match", "se_eps_match",
-                 "E_star_per_particle", "se_E_star_per_particle", "ratio", "se_ratio",
-                 "nprime_mean", "eps_match_80", "se_eps_match_80", "ratio_80", "eps_match_95",
-                 "se_eps_match_95", "ratio_95", "ratio_freq", "se_ratio_freq", "ratio_first_change",
-                 "energy_error_max", "energy_error_over", "melted",
-                 "control_overlap_min", "control_werr_max", "one_sided_floor", "factor",
-                 "periods", "energies", "cpu_s", "wall_s")
+RUN_COLUMNS = (
+    "N",
+    "dphi",
+    "seed",
+    "nprime",
+    "E_star_pp",
+    "law",
+    "ratio",
+    "eps",
+    "repeat",
+    "overlap_median",
+    "overlap_q10",
+    "werr_median",
+    "participation_median",
+    "changed",
+    "melted",
+    "energy_error",
+    "mean_shift",
+    "min_periods",
+    "periods",
+    "steps",
+    "samples",
+    "cpu",
+    "wall",
+)
+GROUP_COLUMNS = (
+    "N",
+    "dphi",
+    "packings",
+    "repeats",
+    "seed",
+    "eps_match",
+    "se_eps_match",
+    "E_star_per_particle",
+    "se_E_star_per_particle",
+    "ratio",
+    "se_ratio",
+    "nprime_mean",
+    "eps_match_80",
+    "se_eps_match_80",
+    "ratio_80",
+    "eps_match_95",
+    "se_eps_match_95",
+    "ratio_95",
+    "ratio_freq",
+    "se_ratio_freq",
+    "ratio_first_change",
+    "energy_error_max",
+    "energy_error_over",
+    "melted",
+    "control_overlap_min",
+    "control_werr_max",
+    "one_sided_floor",
+    "factor",
+    "periods",
+    "energies",
+    "cpu_s",
+    "wall_s",
+)
 #: energy error max |E − E₀|/E₀ promised (``effective_run``'s default step choice)
 ENERGY_TOL = 1e-3
 #: levels the threshold is also read at, to show it does not hinge on 0.9
@@ -63,6 +111,7 @@ ALT_LEVELS = (0.8, 0.95)
 # --------------------------------------------------------------------------------------------
 # the logic (tested in tests/test_effective_threshold.py)
 # --------------------------------------------------------------------------------------------
+
 
 def crossing(eps, y, level):
     """ε where y(ε) first falls below ``level``, linear in log ε between grid points.
@@ -132,13 +181,20 @@ def power_fit(N, dphi, y, se):
     ok = np.isfinite(y) & (y > 0) & np.isfinite(se) & (se > 0)
     X = np.column_stack([np.ones(ok.sum()), np.log(dphi[ok]), -np.log(N[ok])])
     f = weighted_lstsq(X, np.log(y[ok]), se[ok] / y[ok])
-    return dict(a=f["params"][1], a_err=f["errors"][1], b=f["params"][2], b_err=f["errors"][2],
-                chi2_red=f["chi2_red"], points=int(ok.sum()))
+    return dict(
+        a=f["params"][1],
+        a_err=f["errors"][1],
+        b=f["params"][2],
+        b_err=f["errors"][2],
+        chi2_red=f["chi2_red"],
+        points=int(ok.sum()),
+    )
 
 
 # --------------------------------------------------------------------------------------------
 # run: packings, E*, thermal runs
 # --------------------------------------------------------------------------------------------
+
 
 def prepare(n, dphi, seed):
     """A packing's backbone data: dict(R0, d, L, omega (K,), vectors (K, N, 2), nprime,
@@ -157,8 +213,17 @@ def prepare(n, dphi, seed):
     dc = critical_amplitudes(R0, L, d, nm["vectors"], om)["delta_c"]
     w2d2 = np.where(np.isfinite(dc), om**2 * dc**2, np.nan)
     nb = int(nm["n_backbone"])
-    return dict(R0=R0, d=d, L=L, omega=om, vectors=nm["vectors"], rattler=nm["rattler"],
-                nprime=nb, w2d2_pp=w2d2 / nb, E_star_pp=float(np.nanmean(w2d2)) / nb)
+    return dict(
+        R0=R0,
+        d=d,
+        L=L,
+        omega=om,
+        vectors=nm["vectors"],
+        rattler=nm["rattler"],
+        nprime=nb,
+        w2d2_pp=w2d2 / nb,
+        E_star_pp=float(np.nanmean(w2d2)) / nb,
+    )
 
 
 def one_run(system, V, om, eps, periods, seed):
@@ -168,19 +233,37 @@ def one_run(system, V, om, eps, periods, seed):
     try:
         r = effective_run(system, V, om, eps, periods, seed, energy_tol=ENERGY_TOL)
     except LeftBasin:
-        return dict(overlap_median=math.nan, overlap_q10=math.nan, werr_median=math.nan,
-                    participation_median=math.nan, changed=1, melted=1,
-                    energy_error=math.nan, mean_shift=math.nan, periods=periods, steps=0,
-                    samples=0, cpu=time.process_time() - c0, wall=time.perf_counter() - t0)
+        return dict(
+            overlap_median=math.nan,
+            overlap_q10=math.nan,
+            werr_median=math.nan,
+            participation_median=math.nan,
+            changed=1,
+            melted=1,
+            energy_error=math.nan,
+            mean_shift=math.nan,
+            periods=periods,
+            steps=0,
+            samples=0,
+            cpu=time.process_time() - c0,
+            wall=time.perf_counter() - t0,
+        )
     werr = np.abs(r["omega_eff"] / discrete_frequency(om, r["dt"]) - 1.0)
-    return dict(overlap_median=float(np.median(r["overlap"])),
-                overlap_q10=float(np.quantile(r["overlap"], 0.1)),
-                werr_median=float(np.median(werr)),
-                participation_median=float(np.median(r["participation"])),
-                changed=int(r["changed"]), melted=0, energy_error=r["energy_error"],
-                mean_shift=r["mean_shift"], periods=r["periods"], steps=r["steps"],
-                samples=r["samples"], cpu=time.process_time() - c0,
-                wall=time.perf_counter() - t0)
+    return dict(
+        overlap_median=float(np.median(r["overlap"])),
+        overlap_q10=float(np.quantile(r["overlap"], 0.1)),
+        werr_median=float(np.median(werr)),
+        participation_median=float(np.median(r["participation"])),
+        changed=int(r["changed"]),
+        melted=0,
+        energy_error=r["energy_error"],
+        mean_shift=r["mean_shift"],
+        periods=r["periods"],
+        steps=r["steps"],
+        samples=r["samples"],
+        cpu=time.process_time() - c0,
+        wall=time.perf_counter() - t0,
+    )
 
 
 def _fmt(v):
@@ -198,20 +281,40 @@ def main():
 @click.option("--packings", default=3, show_default=True, help="MS packings per (N, Δφ).")
 @click.option("--seed", default=0, show_default=True, help="first packing seed")
 @click.option("--repeats", default=3, show_default=True, help="one-sided phase seeds per energy")
-@click.option("--control-repeats", default=1, show_default=True,
-              help="two-sided phase seeds per energy (0: no control)")
-@click.option("--factor", default=10.0, show_default=True,
-              help="run length in units of min_periods (time-bandwidth floor)")
+@click.option(
+    "--control-repeats",
+    default=1,
+    show_default=True,
+    help="two-sided phase seeds per energy (0: no control)",
+)
+@click.option(
+    "--factor",
+    default=10.0,
+    show_default=True,
+    help="run length in units of min_periods (time-bandwidth floor)",
+)
 @click.option("--ratio-from", default=1e-2, show_default=True, help="lowest ε_p/E*_p")
 @click.option("--ratio-to", default=1e2, show_default=True, help="highest ε_p/E*_p")
 @click.option("--per-decade", default=4, show_default=True, help="grid points per decade")
 @click.option("-o", "--out", "out_dir", required=True, type=click.Path(file_okay=False))
-def run_cmd(ns, dphis, packings, seed, repeats, control_repeats, factor, ratio_from, ratio_to,
-            per_decade, out_dir):
+def run_cmd(
+    ns,
+    dphis,
+    packings,
+    seed,
+    repeats,
+    control_repeats,
+    factor,
+    ratio_from,
+    ratio_to,
+    per_decade,
+    out_dir,
+):
     """Thermal runs over a log grid of ε_p/E*_p; one CSV per (N, Δφ) in OUT_DIR."""
     if not (0 < ratio_from < ratio_to) or per_decade < 1 or factor <= 1 or repeats < 1:
-        raise click.UsageError("need 0 < ratio-from < ratio-to, per-decade ≥ 1, factor > 1, "
-                               "repeats ≥ 1")
+        raise click.UsageError(
+            "need 0 < ratio-from < ratio-to, per-decade ≥ 1, factor > 1, repeats ≥ 1"
+        )
     os.makedirs(out_dir, exist_ok=True)
     k = round(per_decade * math.log10(ratio_to / ratio_from))
     ratios = ratio_from * 10.0 ** (np.arange(k + 1) / per_decade)
@@ -236,14 +339,27 @@ def run_cmd(ns, dphis, packings, seed, repeats, control_repeats, factor, ratio_f
                     for q in ratios:
                         for rep in range(reps):
                             res = one_run(system, V, om, q * pk["E_star_pp"], periods, rep)
-                            rows.append(dict(N=n, dphi=dphi, seed=s - 1, nprime=pk["nprime"],
-                                             E_star_pp=pk["E_star_pp"], law=law,
-                                             ratio=float(q), eps=float(q * pk["E_star_pp"]),
-                                             repeat=rep, min_periods=min_periods(om),
-                                             **res))
-                click.echo(f"N={n} Δφ={dphi:g} seed {s - 1}: N′={pk['nprime']}, "
-                           f"E*_p={pk['E_star_pp']:.3e} ε, {periods:.1f} periods, "
-                           f"cpu so far {time.process_time() - c0:.0f} s", err=True)
+                            rows.append(
+                                dict(
+                                    N=n,
+                                    dphi=dphi,
+                                    seed=s - 1,
+                                    nprime=pk["nprime"],
+                                    E_star_pp=pk["E_star_pp"],
+                                    law=law,
+                                    ratio=float(q),
+                                    eps=float(q * pk["E_star_pp"]),
+                                    repeat=rep,
+                                    min_periods=min_periods(om),
+                                    **res,
+                                )
+                            )
+                click.echo(
+                    f"N={n} Δφ={dphi:g} seed {s - 1}: N′={pk['nprime']}, "
+                    f"E*_p={pk['E_star_pp']:.3e} ε, {periods:.1f} periods, "
+                    f"cpu so far {time.process_time() - c0:.0f} s",
+                    err=True,
+                )
             if not rows:
                 click.echo(f"N={n} Δφ={dphi:g}: no MS packing", err=True)
                 continue
@@ -271,8 +387,12 @@ def read_runs(paths):
             if lack:
                 raise click.UsageError(f"{p} is not a run file of `run` (no column {lack[0]})")
             for r in reader:
-                rows.append({k: (v if k == "law" else int(v) if k in _INT else float(v))
-                             for k, v in r.items()})
+                rows.append(
+                    {
+                        k: (v if k == "law" else int(v) if k in _INT else float(v))
+                        for k, v in r.items()
+                    }
+                )
     return rows
 
 
@@ -310,36 +430,61 @@ def group_row(runs, level, werr_level):
     ratio, se_ratio = log_mean(np.array(em) / np.array(e_pp))
     r0 = one[seeds[0]][0]
     lowest = [r for r in runs if r["law"] == "one-sided" and r["ratio"] == min(curves[seeds[0]][0])]
-    scatter = (np.log(np.array(em)) - np.log(eps_m), np.log(np.array(em) / np.array(e_pp))
-               - np.log(ratio))
+    scatter = (
+        np.log(np.array(em)) - np.log(eps_m),
+        np.log(np.array(em) / np.array(e_pp)) - np.log(ratio),
+    )
     return dict(
-        N=r0["N"], dphi=f"{r0['dphi']:g}", packings=len(seeds),
-        repeats=max(r["repeat"] for r in one[seeds[0]]) + 1, seed=seeds[0],
-        nprime_mean=float(np.mean(npr)), eps_match=eps_m, se_eps_match=se_m,
-        E_star_per_particle=E, se_E_star_per_particle=seE, ratio=ratio, se_ratio=se_ratio,
+        N=r0["N"],
+        dphi=f"{r0['dphi']:g}",
+        packings=len(seeds),
+        repeats=max(r["repeat"] for r in one[seeds[0]]) + 1,
+        seed=seeds[0],
+        nprime_mean=float(np.mean(npr)),
+        eps_match=eps_m,
+        se_eps_match=se_m,
+        E_star_per_particle=E,
+        se_E_star_per_particle=seE,
+        ratio=ratio,
+        se_ratio=se_ratio,
         **{f"eps_match_{round(100 * a)}": log_mean(alt[a])[0] for a in ALT_LEVELS},
         **{f"se_eps_match_{round(100 * a)}": log_mean(alt[a])[1] for a in ALT_LEVELS},
-        **{f"ratio_{round(100 * a)}": log_mean(np.array(alt[a]) / np.array(e_pp))[0]
-           for a in ALT_LEVELS},
-        ratio_freq=freq, se_ratio_freq=se_freq, ratio_first_change=log_mean(first)[0],
-        energy_error_max=tol_max, energy_error_over=tol_bad,
+        **{
+            f"ratio_{round(100 * a)}": log_mean(np.array(alt[a]) / np.array(e_pp))[0]
+            for a in ALT_LEVELS
+        },
+        ratio_freq=freq,
+        se_ratio_freq=se_freq,
+        ratio_first_change=log_mean(first)[0],
+        energy_error_max=tol_max,
+        energy_error_over=tol_bad,
         melted=sum(r["melted"] for r in runs),
         control_overlap_min=float(min(r["overlap_median"] for r in two)) if two else math.nan,
         control_werr_max=float(max(r["werr_median"] for r in two)) if two else math.nan,
         one_sided_floor=float(np.median([r["overlap_median"] for r in lowest])),
         factor=float(np.median([r["periods"] / r["min_periods"] for r in runs if r["steps"]])),
         periods=float(np.median([r["periods"] for r in runs if r["steps"]])),
-        energies=len(curves[seeds[0]][0]), cpu_s=float(sum(r["cpu"] for r in runs)),
+        energies=len(curves[seeds[0]][0]),
+        cpu_s=float(sum(r["cpu"] for r in runs)),
         wall_s=float(sum(r["wall"] for r in runs)),
-        scatter=scatter), curves
+        scatter=scatter,
+    ), curves
 
 
 @main.command("analyse")
 @click.argument("run_files", nargs=-1, required=True)
-@click.option("--level", default=0.9, show_default=True,
-              help="median best overlap below which the modes no longer match")
-@click.option("--werr-level", default=1e-2, show_default=True,
-              help="median |ω_eff/ω_disc − 1| above which the frequencies no longer match")
+@click.option(
+    "--level",
+    default=0.9,
+    show_default=True,
+    help="median best overlap below which the modes no longer match",
+)
+@click.option(
+    "--werr-level",
+    default=1e-2,
+    show_default=True,
+    help="median |ω_eff/ω_disc − 1| above which the frequencies no longer match",
+)
 @click.option("--csv", "csv_path", type=click.Path(dir_okay=False))
 @click.option("--png", type=click.Path(dir_okay=False))
 def analyse_cmd(run_files, level, werr_level, csv_path, png):
@@ -358,51 +503,77 @@ def analyse_cmd(run_files, level, werr_level, csv_path, png):
         row, cur = group_row([r for r in runs if (r["N"], r["dphi"]) == key], level, werr_level)
         rows.append(row)
         curves[key] = cur
-    click.echo(f"{'N':>4} {'Δφ':>6} {'M':>2} {'ε_m [ε]':>10} {'± se':>9} {'E*_p [ε]':>10} "
-               f"{'ε_m/E*_p':>9} {'± se':>6} {'@0.8':>6} {'@0.95':>6} {'ε_ω/E*_p':>8} "
-               f"{'2-sided min':>11} {'1st chg':>7} {'cpu s':>6}")
+    click.echo(
+        f"{'N':>4} {'Δφ':>6} {'M':>2} {'ε_m [ε]':>10} {'± se':>9} {'E*_p [ε]':>10} "
+        f"{'ε_m/E*_p':>9} {'± se':>6} {'@0.8':>6} {'@0.95':>6} {'ε_ω/E*_p':>8} "
+        f"{'2-sided min':>11} {'1st chg':>7} {'cpu s':>6}"
+    )
     for r in rows:
-        click.echo(f"{r['N']:>4} {r['dphi']:>6} {r['packings']:>2} {r['eps_match']:>10.3e} "
-                   f"{r['se_eps_match']:>9.2e} {r['E_star_per_particle']:>10.3e} "
-                   f"{r['ratio']:>9.3f} {r['se_ratio']:>6.3f} {r['ratio_80']:>6.3f} "
-                   f"{r['ratio_95']:>6.3f} {r['ratio_freq']:>8.3f} "
-                   f"{r['control_overlap_min']:>11.4f} {r['ratio_first_change']:>7.3f} "
-                   f"{r['cpu_s']:>6.0f}")
+        click.echo(
+            f"{r['N']:>4} {r['dphi']:>6} {r['packings']:>2} {r['eps_match']:>10.3e} "
+            f"{r['se_eps_match']:>9.2e} {r['E_star_per_particle']:>10.3e} "
+            f"{r['ratio']:>9.3f} {r['se_ratio']:>6.3f} {r['ratio_80']:>6.3f} "
+            f"{r['ratio_95']:>6.3f} {r['ratio_freq']:>8.3f} "
+            f"{r['control_overlap_min']:>11.4f} {r['ratio_first_change']:>7.3f} "
+            f"{r['cpu_s']:>6.0f}"
+        )
     sc = [np.concatenate([r["scatter"][i] for r in rows]) for i in (0, 1)]
     dof = sum(r["packings"] - 1 for r in rows)
-    click.echo("packing-to-packing scatter (rms of log about the group mean, pooled): "
-               f"log ε_m {np.sqrt(np.sum(sc[0] ** 2) / dof):.2f}, "
-               f"log ε_m/E*_p {np.sqrt(np.sum(sc[1] ** 2) / dof):.2f} ({dof} dof)")
-    click.echo(f"runs deciding ε_m (up to the grid point above it): max energy error "
-               f"{max(r['energy_error_max'] for r in rows):.1e}, "
-               f"{sum(r['energy_error_over'] for r in rows)} above {ENERGY_TOL:g}; melted runs "
-               f"(any energy) {sum(r['melted'] for r in rows)} of {len(runs)}")
+    click.echo(
+        "packing-to-packing scatter (rms of log about the group mean, pooled): "
+        f"log ε_m {np.sqrt(np.sum(sc[0] ** 2) / dof):.2f}, "
+        f"log ε_m/E*_p {np.sqrt(np.sum(sc[1] ** 2) / dof):.2f} ({dof} dof)"
+    )
+    click.echo(
+        f"runs deciding ε_m (up to the grid point above it): max energy error "
+        f"{max(r['energy_error_max'] for r in rows):.1e}, "
+        f"{sum(r['energy_error_over'] for r in rows)} above {ENERGY_TOL:g}; melted runs "
+        f"(any energy) {sum(r['melted'] for r in rows)} of {len(runs)}"
+    )
     pooled = np.concatenate([r["scatter"][1] + np.log(r["ratio"]) for r in rows])
     m, se = log_mean(np.exp(pooled))
     click.echo(f"ε_m/E*_p over all {pooled.size} packings: {m:.3f} ± {se:.3f} (geometric mean)")
-    col = {c: np.array([r[c] for r in rows], float) for c in
-           ("N", "eps_match", "se_eps_match", "E_star_per_particle", "se_E_star_per_particle",
-            "ratio", "se_ratio", "eps_match_80", "se_eps_match_80", "eps_match_95",
-            "se_eps_match_95")}
+    col = {
+        c: np.array([r[c] for r in rows], float)
+        for c in (
+            "N",
+            "eps_match",
+            "se_eps_match",
+            "E_star_per_particle",
+            "se_E_star_per_particle",
+            "ratio",
+            "se_ratio",
+            "eps_match_80",
+            "se_eps_match_80",
+            "eps_match_95",
+            "se_eps_match_95",
+        )
+    }
     col["dphi"] = np.array([float(r["dphi"]) for r in rows])
     fits = {}
     if len(rows) >= 4:
-        for name, y, se in (("eps_m", "eps_match", "se_eps_match"),
-                            ("eps_m@0.8", "eps_match_80", "se_eps_match_80"),
-                            ("eps_m@0.95", "eps_match_95", "se_eps_match_95"),
-                            ("E*_p", "E_star_per_particle", "se_E_star_per_particle"),
-                            ("ratio", "ratio", "se_ratio")):
+        for name, y, se in (
+            ("eps_m", "eps_match", "se_eps_match"),
+            ("eps_m@0.8", "eps_match_80", "se_eps_match_80"),
+            ("eps_m@0.95", "eps_match_95", "se_eps_match_95"),
+            ("E*_p", "E_star_per_particle", "se_E_star_per_particle"),
+            ("ratio", "ratio", "se_ratio"),
+        ):
             f = fits[name] = power_fit(col["N"], col["dphi"], col[y], col[se])
-            click.echo(f"fit {name:>10} ∝ Δφ^a N^-b: a = {f['a']:.3f} ± {f['a_err']:.3f}, "
-                       f"b = {f['b']:.3f} ± {f['b_err']:.3f} (χ²_red {f['chi2_red']:.2f}, "
-                       f"{f['points']} groups)")
+            click.echo(
+                f"fit {name:>10} ∝ Δφ^a N^-b: a = {f['a']:.3f} ± {f['a_err']:.3f}, "
+                f"b = {f['b']:.3f} ± {f['b_err']:.3f} (χ²_red {f['chi2_red']:.2f}, "
+                f"{f['points']} groups)"
+            )
     click.echo(f"total cpu {sum(r['cpu'] for r in runs):.0f} s over {len(runs)} runs")
     if csv_path:
         with open(csv_path, "w", newline="") as fh:
             w = csv.DictWriter(fh, fieldnames=GROUP_COLUMNS, lineterminator="\n")
             w.writeheader()
-            w.writerows({c: (f"{r[c]:.4e}" if isinstance(r[c], float) else r[c])
-                         for c in GROUP_COLUMNS} for r in rows)
+            w.writerows(
+                {c: (f"{r[c]:.4e}" if isinstance(r[c], float) else r[c]) for c in GROUP_COLUMNS}
+                for r in rows
+            )
         click.echo(f"{len(rows)} groups → {csv_path}")
     if png:
         _figure(rows, curves, level, png)
@@ -429,8 +600,9 @@ def _figure(rows, curves, level, png):
     for (n, d), cur in curves.items():
         q = next(iter(cur.values()))[0]
         y = np.nanmedian(np.array([np.nan_to_num(c[1], nan=0.0) for c in cur.values()]), 0)
-        ax.semilogx(q, y, ls=styles.get(n, "-"), color=colors[d], lw=1.2,
-                    label=f"N={n}, Δφ={d:.0e}")
+        ax.semilogx(
+            q, y, ls=styles.get(n, "-"), color=colors[d], lw=1.2, label=f"N={n}, Δφ={d:.0e}"
+        )
     ax.axhline(level, color="k", lw=0.8, ls=":")
     ax.axvline(1.0, color="0.6", lw=0.8)
     ax.set_xlabel(r"$\varepsilon_p / E^*_p$ (each packing's own $E^*_p$)")
@@ -442,17 +614,42 @@ def _figure(rows, curves, level, png):
         sel = sorted((r for r in rows if float(r["dphi"]) == d), key=lambda r: r["N"])
         N = np.array([r["N"] for r in sel], float)
         m = np.array([r["eps_match"] for r in sel])
-        bx.errorbar(N, m, yerr=_log_bars(m, [r["se_eps_match"] for r in sel]),
-                    fmt=marks[i % 5], color=colors[d], ms=4, capsize=2,
-                    label=rf"$\varepsilon_m$, Δφ={d:.0e}")
+        bx.errorbar(
+            N,
+            m,
+            yerr=_log_bars(m, [r["se_eps_match"] for r in sel]),
+            fmt=marks[i % 5],
+            color=colors[d],
+            ms=4,
+            capsize=2,
+            label=rf"$\varepsilon_m$, Δφ={d:.0e}",
+        )
         e = np.array([r["E_star_per_particle"] for r in sel])
-        bx.errorbar(N * 1.06, e, yerr=_log_bars(e, [r["se_E_star_per_particle"] for r in sel]),
-                    fmt=marks[i % 5], color=colors[d], mfc="none", ms=6, ls="--", lw=0.8,
-                    capsize=2, label=rf"$E^*_p$, Δφ={d:.0e}")
+        bx.errorbar(
+            N * 1.06,
+            e,
+            yerr=_log_bars(e, [r["se_E_star_per_particle"] for r in sel]),
+            fmt=marks[i % 5],
+            color=colors[d],
+            mfc="none",
+            ms=6,
+            ls="--",
+            lw=0.8,
+            capsize=2,
+            label=rf"$E^*_p$, Δφ={d:.0e}",
+        )
         q = np.array([r["ratio"] for r in sel])
-        cx.errorbar(N * (1 + 0.04 * i), q, yerr=_log_bars(q, [r["se_ratio"] for r in sel]),
-                    fmt=marks[i % 5] + "-", color=colors[d], ms=4, capsize=2, lw=0.8,
-                    label=f"Δφ={d:.0e}")
+        cx.errorbar(
+            N * (1 + 0.04 * i),
+            q,
+            yerr=_log_bars(q, [r["se_ratio"] for r in sel]),
+            fmt=marks[i % 5] + "-",
+            color=colors[d],
+            ms=4,
+            capsize=2,
+            lw=0.8,
+            label=f"Δφ={d:.0e}",
+        )
     for x in (bx, cx):
         x.set_xscale("log")
         x.set_yscale("log")

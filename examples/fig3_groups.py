@@ -22,15 +22,28 @@ from jamcli.store.io.io import check_disjoint_seeds, open_store, seeds_of
 from jamcli.errors import UsageError
 from jamcli.physics.analysis.statistics import ensemble_mean, tail_slope
 
-COLUMNS = ("potential", "N", "dphi", "packings", "seed", "modes", "mean_delta_c", "se_delta_c",
-           "E_star", "se_E_star", "tail_slope", "form_first")
+COLUMNS = (
+    "potential",
+    "N",
+    "dphi",
+    "packings",
+    "seed",
+    "modes",
+    "mean_delta_c",
+    "se_delta_c",
+    "E_star",
+    "se_E_star",
+    "tail_slope",
+    "form_first",
+)
 
 
 def _pad(arrays, fill):
     """Stack (M_i, K_i) arrays along packings, padding the mode axis with ``fill``."""
     K = max(a.shape[1] for a in arrays)
-    return np.concatenate([np.pad(a, ((0, 0), (0, K - a.shape[1])), constant_values=fill)
-                           for a in arrays])
+    return np.concatenate(
+        [np.pad(a, ((0, 0), (0, K - a.shape[1])), constant_values=fill) for a in arrays]
+    )
 
 
 def load_groups(paths):
@@ -42,8 +55,13 @@ def load_groups(paths):
         g, meta = open_store(p, "deltac")
         pk = meta["config"]["pack"]
         key = (pk["potential"], int(pk["N"]), float(pk["dphi"]))
-        r = raw.setdefault(key, {k: [] for k in ("delta_c", "w2d2", "event", "present", "seeds",
-                                                  "ok", "paths", "asked")})
+        r = raw.setdefault(
+            key,
+            {
+                k: []
+                for k in ("delta_c", "w2d2", "event", "present", "seeds", "ok", "paths", "asked")
+            },
+        )
         r["delta_c"].append(np.atleast_2d(g["delta_c"][...]))
         r["w2d2"].append(np.atleast_2d(2.0 * g["energy_c"][...]))
         r["event"].append(np.atleast_2d(g["event"][...]))
@@ -57,11 +75,16 @@ def load_groups(paths):
         check_disjoint_seeds(r["paths"], r["seeds"], f"stores of group {key}")
         present = _pad(r["present"], False)
         groups[key] = {
-            "delta_c": _pad(r["delta_c"], np.nan), "w2d2": _pad(r["w2d2"], np.nan),
-            "event": _pad(r["event"], -1), "present": present,
-            "seeds": np.concatenate(r["seeds"]), "ok": np.concatenate(r["ok"]),
-            "nprime": (present.sum(axis=1) + 2) / 2.0, "asked": sum(r["asked"]),
-            "paths": r["paths"]}
+            "delta_c": _pad(r["delta_c"], np.nan),
+            "w2d2": _pad(r["w2d2"], np.nan),
+            "event": _pad(r["event"], -1),
+            "present": present,
+            "seeds": np.concatenate(r["seeds"]),
+            "ok": np.concatenate(r["ok"]),
+            "nprime": (present.sum(axis=1) + 2) / 2.0,
+            "asked": sum(r["asked"]),
+            "paths": r["paths"],
+        }
     return groups
 
 
@@ -74,13 +97,24 @@ def group_row(key, grp):
     t = tail_slope(d[fin & (d > 0)], bins=24)
     seeds = np.sort(grp["seeds"])
     if seeds.size != grp["asked"] or np.any(np.diff(seeds) != 1):
-        raise click.ClickException(f"group {key}: seeds {seeds.tolist()} are not one "
-                                   "contiguous range, so no single (seed, packings) remakes it")
-    return {"potential": key[0], "N": key[1], "dphi": f"{key[2]:g}", "packings": int(seeds.size),
-            "seed": int(seeds[0]), "modes": int(fin.sum()),
-            "mean_delta_c": f"{md['mean']:.6e}", "se_delta_c": f"{md['se']:.3e}",
-            "E_star": f"{me['mean']:.6e}", "se_E_star": f"{me['se']:.3e}",
-            "tail_slope": f"{t['alpha']:.3f}", "form_first": int((grp["event"] == 1).sum())}
+        raise click.ClickException(
+            f"group {key}: seeds {seeds.tolist()} are not one "
+            "contiguous range, so no single (seed, packings) remakes it"
+        )
+    return {
+        "potential": key[0],
+        "N": key[1],
+        "dphi": f"{key[2]:g}",
+        "packings": int(seeds.size),
+        "seed": int(seeds[0]),
+        "modes": int(fin.sum()),
+        "mean_delta_c": f"{md['mean']:.6e}",
+        "se_delta_c": f"{md['se']:.3e}",
+        "E_star": f"{me['mean']:.6e}",
+        "se_E_star": f"{me['se']:.3e}",
+        "tail_slope": f"{t['alpha']:.3f}",
+        "form_first": int((grp["event"] == 1).sum()),
+    }
 
 
 @click.command(help=__doc__.split("\n\n")[0])
@@ -95,8 +129,11 @@ def main(stores, csv_path):
     for k, g in groups.items():
         bad = int((~g["ok"]).sum())
         if bad:
-            click.echo(f"{k}: {bad} of {g['ok'].size} packings not MS (skipped, still counted "
-                       "in `packings`)", err=True)
+            click.echo(
+                f"{k}: {bad} of {g['ok'].size} packings not MS (skipped, still counted "
+                "in `packings`)",
+                err=True,
+            )
     fh = open(csv_path, "w", newline="") if csv_path else sys.stdout
     try:
         w = csv.DictWriter(fh, fieldnames=COLUMNS, lineterminator="\n")

@@ -30,18 +30,27 @@ def main():
 @click.argument("stores", nargs=-1, required=True, type=click.Path(exists=True))
 def fractions(stores):
     """Fraction of modes whose first event is a new contact, per (N, Δφ)."""
-    click.echo(f"{'potential':>9} {'N':>5} {'Δφ':>7} {'M':>4} {'modes':>7} {'form':>6} "
-               f"{'fraction':>9} {'± se':>7} {'packings with one':>18}")
+    click.echo(
+        f"{'potential':>9} {'N':>5} {'Δφ':>7} {'M':>4} {'modes':>7} {'form':>6} "
+        f"{'fraction':>9} {'± se':>7} {'packings with one':>18}"
+    )
     for (pot, N, dp), g in load_groups(stores).items():
         ev = g["event"]
         have = np.isfinite(g["delta_c"])
-        per = np.array([(ev[m] == 1).sum() / max(have[m].sum(), 1)
-                        for m in range(ev.shape[0]) if have[m].any()])
+        per = np.array(
+            [
+                (ev[m] == 1).sum() / max(have[m].sum(), 1)
+                for m in range(ev.shape[0])
+                if have[m].any()
+            ]
+        )
         n_form = int((ev == 1).sum())
         se = per.std(ddof=1) / np.sqrt(per.size) if per.size > 1 else float("nan")
-        click.echo(f"{pot:>9} {N:>5} {dp:>7.0e} {per.size:>4} {int(have.sum()):>7} "
-                   f"{n_form:>6} {n_form / have.sum():>9.4f} {se:>7.4f} "
-                   f"{int((per > 0).sum()):>11} of {per.size}")
+        click.echo(
+            f"{pot:>9} {N:>5} {dp:>7.0e} {per.size:>4} {int(have.sum()):>7} "
+            f"{n_form:>6} {n_form / have.sum():>9.4f} {se:>7.4f} "
+            f"{int((per > 0).sum()):>11} of {per.size}"
+        )
 
 
 def _pairs_within(pos, L, active, diam, reach):
@@ -50,7 +59,7 @@ def _pairs_within(pos, L, active, diam, reach):
     idx = np.flatnonzero(active)
     out = []
     for a in range(idx.size - 1):  # row by row: O(N′) memory
-        b = idx[a + 1:]
+        b = idx[a + 1 :]
         d = pos[b] - pos[idx[a]]
         d -= np.round(d / L) * L
         gap = np.hypot(d[:, 0], d[:, 1]) - 0.5 * (diam[idx[a]] + diam[b])
@@ -110,8 +119,9 @@ def check(modes_store, deltac_store, packing, mode):
     else:
         m, kk = packing, int(np.searchsorted(ks, mode))
     if ev[m, kk] != 1:
-        raise click.ClickException(f"packing {m}, mode {ks[kk]}: event {ev[m, kk]}, not a new "
-                                   "contact first")
+        raise click.ClickException(
+            f"packing {m}, mode {ks[kk]}: event {ev[m, kk]}, not a new contact first"
+        )
     pos, L, diam = gm["positions"][m], float(gm["box"][m]), gm["diameters"][m]
     e = gm["vectors"][m, kk]
     active = ~gm["rattler"][m]
@@ -122,16 +132,24 @@ def check(modes_store, deltac_store, packing, mode):
     bb_pos = _first_change(pos, L, diam, e, active, 1, "break", 2.0 * d_break)
     bb_neg = _first_change(pos, L, diam, e, active, -1, "break", 2.0 * d_break)
     bb = min(bb_pos, bb_neg, key=lambda t: t[0])
-    click.echo(f"packing {m} (seed {int(seeds_of(gm, mm)[m])}), mode k = {int(ks[kk])}, side "
-               f"{sign:+d}, N = {gm['positions'].shape[1]}, ω_k = {float(gm['omega'][m, kk]):.6g}")
-    click.echo(f"  jamcli: new contact {pair} forms at δ_form = {d_form:.15e} σ; first contact "
-               f"breaks at δ_break = {d_break:.15e} σ (ratio {d_break / d_form:.4g})")
-    click.echo(f"  brute force: first change of the contact set at {bf:.15e} σ, pair {bpair}, "
-               f"gap at R⁰ {gap:.6e} σ ({'new contact' if gap > 0 else 'contact breaking'})")
+    click.echo(
+        f"packing {m} (seed {int(seeds_of(gm, mm)[m])}), mode k = {int(ks[kk])}, side "
+        f"{sign:+d}, N = {gm['positions'].shape[1]}, ω_k = {float(gm['omega'][m, kk]):.6g}"
+    )
+    click.echo(
+        f"  jamcli: new contact {pair} forms at δ_form = {d_form:.15e} σ; first contact "
+        f"breaks at δ_break = {d_break:.15e} σ (ratio {d_break / d_form:.4g})"
+    )
+    click.echo(
+        f"  brute force: first change of the contact set at {bf:.15e} σ, pair {bpair}, "
+        f"gap at R⁰ {gap:.6e} σ ({'new contact' if gap > 0 else 'contact breaking'})"
+    )
     click.echo(f"  brute force: first R⁰ contact to open at {bb[0]:.15e} σ, pair {bb[1]}")
-    click.echo(f"  |δ_form/brute − 1| = {abs(d_form / bf - 1):.2e}, |δ_break/brute − 1| = "
-               f"{abs(d_break / bb[0] - 1):.2e}, same pair: {set(pair) == set(bpair)}; "
-               f"δ_form < δ_break: {d_form < d_break} (brute: {bf < bb[0]})")
+    click.echo(
+        f"  |δ_form/brute − 1| = {abs(d_form / bf - 1):.2e}, |δ_break/brute − 1| = "
+        f"{abs(d_break / bb[0] - 1):.2e}, same pair: {set(pair) == set(bpair)}; "
+        f"δ_form < δ_break: {d_form < d_break} (brute: {bf < bb[0]})"
+    )
 
 
 if __name__ == "__main__":

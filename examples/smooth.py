@@ -32,19 +32,30 @@ def main(stores, csv_path):
             have = pres & np.isfinite(A[..., d])
             keep = have & ~ch[..., d] & ~fl[..., d]
             dev = np.abs(A[..., d][keep] - 1.0)
-            rows.append(dict(potential=cfg["pack"]["potential"], N=cfg["pack"]["N"],
-                             dphi=cfg["pack"]["dphi"], ratio=float(r),
-                             n=cfg["perturb"]["oscillations"], modes=int(have.sum()),
-                             max_dev=float(dev.max()) if dev.size else float("nan"),
-                             median_dev=float(np.median(dev)) if dev.size else float("nan"),
-                             changed=int((have & ch[..., d]).sum()),
-                             flagged=int((have & fl[..., d]).sum())))
-    click.echo(f"{'potential':>9} {'N':>5} {'Δφ':>7} {'δ/δ_c':>6} {'n':>5} {'modes':>6} "
-               f"{'max|A−1|':>9} {'median':>9} {'changed':>8} {'flagged':>8}")
+            rows.append(
+                dict(
+                    potential=cfg["pack"]["potential"],
+                    N=cfg["pack"]["N"],
+                    dphi=cfg["pack"]["dphi"],
+                    ratio=float(r),
+                    n=cfg["perturb"]["oscillations"],
+                    modes=int(have.sum()),
+                    max_dev=float(dev.max()) if dev.size else float("nan"),
+                    median_dev=float(np.median(dev)) if dev.size else float("nan"),
+                    changed=int((have & ch[..., d]).sum()),
+                    flagged=int((have & fl[..., d]).sum()),
+                )
+            )
+    click.echo(
+        f"{'potential':>9} {'N':>5} {'Δφ':>7} {'δ/δ_c':>6} {'n':>5} {'modes':>6} "
+        f"{'max|A−1|':>9} {'median':>9} {'changed':>8} {'flagged':>8}"
+    )
     for r in rows:
-        click.echo(f"{r['potential']:>9} {r['N']:>5} {r['dphi']:>7.0e} {r['ratio']:>6g} "
-                   f"{r['n']:>5} {r['modes']:>6} {r['max_dev']:>9.2e} {r['median_dev']:>9.2e} "
-                   f"{r['changed']:>8} {r['flagged']:>8}")
+        click.echo(
+            f"{r['potential']:>9} {r['N']:>5} {r['dphi']:>7.0e} {r['ratio']:>6g} "
+            f"{r['n']:>5} {r['modes']:>6} {r['max_dev']:>9.2e} {r['median_dev']:>9.2e} "
+            f"{r['changed']:>8} {r['flagged']:>8}"
+        )
     if csv_path:
         with open(csv_path, "w", newline="") as fh:
             w = csv.DictWriter(fh, fieldnames=list(rows[0]), lineterminator="\n")

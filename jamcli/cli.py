@@ -22,8 +22,14 @@ from . import __version__
 from .errors import JamcliError, UsageError
 
 #: Config sections each stage command reads (the others only need to be valid).
-READS = {"pack": ("pack",), "modes": ("modes",), "deltac": ("deltac",),
-         "perturb": ("perturb",), "spectrum": ("spectrum",), "effective": ("effective",)}
+READS = {
+    "pack": ("pack",),
+    "modes": ("modes",),
+    "deltac": ("deltac",),
+    "perturb": ("perturb",),
+    "spectrum": ("spectrum",),
+    "effective": ("effective",),
+}
 
 
 class _Exit(click.ClickException):
@@ -52,7 +58,9 @@ def _os_error(exc):
         note = _kept(exc)
         return f"no space left writing {where}: {exc.strerror}" + (
             f"; {note}: free space and rerun the same command to resume, or remove it"
-            if note else ""), 1
+            if note
+            else ""
+        ), 1
     return None
 
 
@@ -95,9 +103,17 @@ class JamcliGroup(click.Group):
                 raise
             what = "terminated" if isinstance(intr, Terminated) else "interrupted"
             note, out = _kept(exc), getattr(exc, "out", None)
-            click.echo(what + (f": {note}; rerun the same command to resume" if note else
-                               f": {out} was not written" if out is not None else ""),
-                       err=True)
+            click.echo(
+                what
+                + (
+                    f": {note}; rerun the same command to resume"
+                    if note
+                    else f": {out} was not written"
+                    if out is not None
+                    else ""
+                ),
+                err=True,
+            )
             ctx.exit(143 if isinstance(intr, Terminated) else 130)
         except OSError as exc:
             mapped = _os_error(exc)
@@ -109,6 +125,7 @@ class JamcliGroup(click.Group):
 def CLUSTER(command):
     """Options --scheduler / --scheduler-file / --security: run the command's tasks on a Dask
     cluster (``tasks.executor`` around the command body); without them, locally."""
+
     @functools.wraps(command)
     def body(*args, scheduler=None, scheduler_file=None, security=None, **kwargs):
         from .execution.tasks import executor
@@ -116,16 +133,29 @@ def CLUSTER(command):
         with executor(scheduler, scheduler_file, security):
             return command(*args, **kwargs)
 
-    for opt in reversed((
-        click.option("--scheduler", envvar="JAMCLI_SCHEDULER", metavar="ADDRESS",
-                     help="Run the tasks on the Dask scheduler at ADDRESS (tcp://host:port, "
-                          "tls://…); also $JAMCLI_SCHEDULER. Needs the `dask` extra."),
-        click.option("--scheduler-file", type=click.Path(dir_okay=False),
-                     help="Run the tasks on the Dask scheduler described by this file "
-                          "(written by `dask scheduler --scheduler-file`)."),
-        click.option("--security", type=click.Path(dir_okay=False),
-                     help="YAML file of TLS settings for a tls:// scheduler: tls_ca_file, "
-                          "tls_client_cert, tls_client_key (distributed.Security).")),):
+    for opt in reversed(
+        (
+            click.option(
+                "--scheduler",
+                envvar="JAMCLI_SCHEDULER",
+                metavar="ADDRESS",
+                help="Run the tasks on the Dask scheduler at ADDRESS (tcp://host:port, "
+                "tls://…); also $JAMCLI_SCHEDULER. Needs the `dask` extra.",
+            ),
+            click.option(
+                "--scheduler-file",
+                type=click.Path(dir_okay=False),
+                help="Run the tasks on the Dask scheduler described by this file "
+                "(written by `dask scheduler --scheduler-file`).",
+            ),
+            click.option(
+                "--security",
+                type=click.Path(dir_okay=False),
+                help="YAML file of TLS settings for a tls:// scheduler: tls_ca_file, "
+                "tls_client_cert, tls_client_key (distributed.Security).",
+            ),
+        ),
+    ):
         body = opt(body)
     return body
 
@@ -143,24 +173,47 @@ def _stage_options(out=True, force=True, quiet=True, config=True):
     """The options every stage command shares: -c/--config, --set, -o/--out, --force, -q."""
     opts = []
     if config:
-        opts.append(click.option(
-            "-c", "--config", "config_path", type=click.Path(),
-            help="YAML scene file (one section per stage); defaults apply without it."))
-        opts.append(click.option(
-            "--set", "sets", multiple=True, metavar="SECTION.KEY=VALUE",
-            help="Override one config value (parsed as YAML), e.g. --set pack.N=58. "
-                 "Repeatable; wins over the file."))
+        opts.append(
+            click.option(
+                "-c",
+                "--config",
+                "config_path",
+                type=click.Path(),
+                help="YAML scene file (one section per stage); defaults apply without it.",
+            )
+        )
+        opts.append(
+            click.option(
+                "--set",
+                "sets",
+                multiple=True,
+                metavar="SECTION.KEY=VALUE",
+                help="Override one config value (parsed as YAML), e.g. --set pack.N=58. "
+                "Repeatable; wins over the file.",
+            )
+        )
     if out:
-        opts.append(click.option("-o", "--out", required=True, type=click.Path(),
-                                 callback=_store_path,
-                                 help="Output zarr store (created atomically)."))
+        opts.append(
+            click.option(
+                "-o",
+                "--out",
+                required=True,
+                type=click.Path(),
+                callback=_store_path,
+                help="Output zarr store (created atomically).",
+            )
+        )
     if force:
-        opts.append(click.option("--force", is_flag=True,
-                                 help="Replace an existing output, if it is a jamcli store "
-                                      "and not an input of this command."))
+        opts.append(
+            click.option(
+                "--force",
+                is_flag=True,
+                help="Replace an existing output, if it is a jamcli store "
+                "and not an input of this command.",
+            )
+        )
     if quiet:
-        opts.append(click.option("-q", "--quiet", is_flag=True,
-                                 help="No progress bar on stderr."))
+        opts.append(click.option("-q", "--quiet", is_flag=True, help="No progress bar on stderr."))
 
     def deco(f):
         for opt in reversed(opts):
@@ -189,8 +242,11 @@ def _load(command, config_path, sets, upstream=None):
         (sec, key), _ = config.parse_set(item)
         if sec not in reads:
             came = f"; {sec}.* comes from {upstream}" if upstream and sec == "pack" else ""
-            click.echo(f"warning: --set {sec}.{key} is not read by `jamcli {command}` (it "
-                       f"reads {', '.join(s + '.*' for s in reads)}{came}): ignored", err=True)
+            click.echo(
+                f"warning: --set {sec}.{key} is not read by `jamcli {command}` (it "
+                f"reads {', '.join(s + '.*' for s in reads)}{came}): ignored",
+                err=True,
+            )
     return cfg
 
 
@@ -224,6 +280,7 @@ def stage_command(name, *stores, options=(), passes=(), cluster=True, check=None
     not overwrite); then the options every stage shares and, with ``cluster``, --scheduler.
     ``check(params)`` runs after the output check, ``then(params)`` after the stage.
     """
+
     def make(f):
         def command(config_path, sets, out, force, quiet, **params):
             paths = [params[s] for s in stores]
@@ -295,10 +352,19 @@ def scaling(deltac_stores, out, force):
     _say(stage.run(deltac_stores, out, force=force))
 
 
-@stage_command("perturb", "modes_store", passes=("deltac_path",), options=(
-    click.option("--deltac", "deltac_path", type=click.Path(),
-                 help="deltac store of MODES_STORE: needed for δ grids relative to δ_c and "
-                      "bisect."),))
+@stage_command(
+    "perturb",
+    "modes_store",
+    passes=("deltac_path",),
+    options=(
+        click.option(
+            "--deltac",
+            "deltac_path",
+            type=click.Path(),
+            help="deltac store of MODES_STORE: needed for δ grids relative to δ_c and bisect.",
+        ),
+    ),
+)
 def perturb():
     """Constant-energy runs from R⁰ + δ ê_k [σ]: harmonicity A_k^k, contact changes, δ_c^a.
 
@@ -326,8 +392,9 @@ def effective():
 def _spectrum_png(p):
     """``spectrum --png``: refuse a figure path that would clash with the stores."""
     if p["png"]:
-        _check_png(p["png"], [p["perturb_store"], p["out"]]
-                   + ([p["reference"]] if p["reference"] else []))
+        _check_png(
+            p["png"], [p["perturb_store"], p["out"]] + ([p["reference"]] if p["reference"] else [])
+        )
 
 
 def _draw_spectrum(p):
@@ -337,14 +404,29 @@ def _draw_spectrum(p):
         _say(draw([p["out"]], p["png"]))
 
 
-@stage_command("spectrum", "perturb_store", passes=("reference",), cluster=False,
-               check=_spectrum_png, then=_draw_spectrum, options=(
-    click.option("--reference", "reference", type=click.Path(),
-                 help="Another spectrum store of the same modes (e.g. two-sided contacts): "
-                      "stores the ratio of its onset amplitude to this one's."),
-    click.option("--png", type=click.Path(),
-                 help="Also draw log10|R(ω)|² over (log10 δ, ω) into this file, its format "
-                      "named by its suffix (.png, .pdf, …; needs the `plot` extra).")))
+@stage_command(
+    "spectrum",
+    "perturb_store",
+    passes=("reference",),
+    cluster=False,
+    check=_spectrum_png,
+    then=_draw_spectrum,
+    options=(
+        click.option(
+            "--reference",
+            "reference",
+            type=click.Path(),
+            help="Another spectrum store of the same modes (e.g. two-sided contacts): "
+            "stores the ratio of its onset amplitude to this one's.",
+        ),
+        click.option(
+            "--png",
+            type=click.Path(),
+            help="Also draw log10|R(ω)|² over (log10 δ, ω) into this file, its format "
+            "named by its suffix (.png, .pdf, …; needs the `plot` extra).",
+        ),
+    ),
+)
 def spectrum():
     """Power spectra |R(ω)|² [σ⁴m/ε] of the runs recorded in PERTURB_STORE, ω in √(ε/m)/σ.
 
@@ -363,15 +445,18 @@ def _check_png(png, stores):
     if p.is_dir():
         raise UsageError(f"{png} is a directory; give the figure a file name (e.g. fig.png)")
     if any(p.resolve() == Path(s).resolve() for s in stores):
-        raise UsageError(f"{png} is one of the stores of this command; give the figure its "
-                         "own file name")
+        raise UsageError(
+            f"{png} is one of the stores of this command; give the figure its own file name"
+        )
     for anc in p.resolve().parents:
         if (anc / "zarr.json").is_file():
-            raise UsageError(f"{png} is inside the zarr store {anc}; write the figure outside "
-                             "it")
+            raise UsageError(f"{png} is inside the zarr store {anc}; write the figure outside it")
     if not p.parent.is_dir():
-        raise UsageError(f"the directory of {png} does not exist" if not p.parent.exists()
-                         else f"{p.parent} is not a directory, so {png} cannot be written")
+        raise UsageError(
+            f"the directory of {png} does not exist"
+            if not p.parent.exists()
+            else f"{p.parent} is not a directory, so {png} cannot be written"
+        )
     try:
         array_figures.file_format(p)
     except (ImportError, ValueError) as exc:  # no matplotlib; a suffix naming no format
@@ -380,14 +465,28 @@ def _check_png(png, stores):
 
 @main.command()
 @click.argument("stores", nargs=-1, required=True, type=click.Path())
-@click.option("-o", "--out", required=True, type=click.Path(),
-              help="Output figure file, its format named by its suffix: .png, .pdf, .svg, … "
-                   "(replaced if it exists).")
-@click.option("--packing", default=None, type=int,
-              help="Index (0-based) of the packing to draw in the store.  [default: 0; a "
-                   "bisect perturb store: every packing]")
-@click.option("--mode", "mode", default=None, type=int,
-              help="Mode k (1-based) to draw: arrows on a packing, the map of a spectrum.")
+@click.option(
+    "-o",
+    "--out",
+    required=True,
+    type=click.Path(),
+    help="Output figure file, its format named by its suffix: .png, .pdf, .svg, … "
+    "(replaced if it exists).",
+)
+@click.option(
+    "--packing",
+    default=None,
+    type=int,
+    help="Index (0-based) of the packing to draw in the store.  [default: 0; a "
+    "bisect perturb store: every packing]",
+)
+@click.option(
+    "--mode",
+    "mode",
+    default=None,
+    type=int,
+    help="Mode k (1-based) to draw: arrows on a packing, the map of a spectrum.",
+)
 def plot(stores, out, packing, mode):
     """Draw the natural figure of a store as a PNG, PDF, SVG, … (several deltac stores:
     Fig. 3).
@@ -405,8 +504,14 @@ def plot(stores, out, packing, mode):
 
 
 #: Stages in pipeline order: (name, upstream stage whose store it reads).
-PIPELINE = (("pack", None), ("modes", "pack"), ("deltac", "modes"), ("perturb", "modes"),
-            ("spectrum", "perturb"), ("effective", "perturb"))
+PIPELINE = (
+    ("pack", None),
+    ("modes", "pack"),
+    ("deltac", "modes"),
+    ("perturb", "modes"),
+    ("spectrum", "perturb"),
+    ("effective", "perturb"),
+)
 
 
 def _check_chain(scene, wanted, cfg):
@@ -416,27 +521,34 @@ def _check_chain(scene, wanted, cfg):
         raise UsageError(f"{scene} names no stage ({', '.join(names)})")
     for name, upstream in PIPELINE:
         if name in wanted and upstream and upstream not in wanted:
-            raise UsageError(f"{scene}: `{name}` needs `{upstream}`, which the scene has no "
-                             f"section for; add `{upstream}:` (an empty section takes the "
-                             "defaults)")
+            raise UsageError(
+                f"{scene}: `{name}` needs `{upstream}`, which the scene has no "
+                f"section for; add `{upstream}:` (an empty section takes the "
+                "defaults)"
+            )
     thermal = cfg.perturb.initial == "thermal"
     if "effective" in wanted and not thermal:
-        raise UsageError(f"{scene}: `effective` needs thermal runs; set perturb.initial: "
-                         "thermal")
+        raise UsageError(f"{scene}: `effective` needs thermal runs; set perturb.initial: thermal")
     if "spectrum" in wanted and thermal:
-        raise UsageError(f"{scene}: `spectrum` needs recorded trajectories, which thermal "
-                         "runs (perturb.initial: thermal) do not keep; drop `spectrum:`")
+        raise UsageError(
+            f"{scene}: `spectrum` needs recorded trajectories, which thermal "
+            "runs (perturb.initial: thermal) do not keep; drop `spectrum:`"
+        )
     if "perturb" in wanted and "deltac" not in wanted and thermal:
         if cfg.perturb.energy.kind == "ratio":
-            raise UsageError(f"{scene}: `perturb` with a {{ratio: [...]}} energy grid needs "
-                             "E* from `deltac`, which the scene has no section for; add "
-                             "`deltac:`")
+            raise UsageError(
+                f"{scene}: `perturb` with a {{ratio: [...]}} energy grid needs "
+                "E* from `deltac`, which the scene has no section for; add "
+                "`deltac:`"
+            )
     elif "perturb" in wanted and "deltac" not in wanted:
         kind = cfg.perturb.delta.kind
         if kind != "absolute" or cfg.perturb.bisect:
             why = "bisect" if cfg.perturb.bisect else f"a {kind} δ grid"
-            raise UsageError(f"{scene}: `perturb` with {why} needs δ_c from `deltac`, which "
-                             "the scene has no section for; add `deltac:`")
+            raise UsageError(
+                f"{scene}: `perturb` with {why} needs δ_c from `deltac`, which "
+                "the scene has no section for; add `deltac:`"
+            )
 
 
 def _remove_empty(dirs):
@@ -450,12 +562,23 @@ def _remove_empty(dirs):
 
 @main.command()
 @click.argument("scene", type=click.Path())
-@click.option("-d", "--dir", "outdir", required=True, type=click.Path(),
-              help="Directory for the stores (<stage>.zarr each); created if missing.")
+@click.option(
+    "-d",
+    "--dir",
+    "outdir",
+    required=True,
+    type=click.Path(),
+    help="Directory for the stores (<stage>.zarr each); created if missing.",
+)
 @_stage_options(out=False, config=False)
-@click.option("--set", "sets", multiple=True, metavar="SECTION.KEY=VALUE",
-              help="Override one config value (parsed as YAML); naming a section adds its "
-                   "stage. Repeatable; wins over the scene.")
+@click.option(
+    "--set",
+    "sets",
+    multiple=True,
+    metavar="SECTION.KEY=VALUE",
+    help="Override one config value (parsed as YAML); naming a section adds its "
+    "stage. Repeatable; wins over the scene.",
+)
 @CLUSTER
 def run(scene, outdir, sets, force, quiet):
     """Run every stage the SCENE file has a section for, in pipeline order.
@@ -509,8 +632,11 @@ def _run_chain(cfg, chain, force, quiet):
 @main.command()
 @click.argument("store", type=click.Path())
 @click.option("--json", "as_json", is_flag=True, help="Print the full description as JSON.")
-@click.option("--check", is_flag=True,
-              help="Read every chunk of every array and report damage (exit 2 if any).")
+@click.option(
+    "--check",
+    is_flag=True,
+    help="Read every chunk of every array and report damage (exit 2 if any).",
+)
 def info(store, as_json, check):
     """Describe a store: stage, config, provenance, metrics and array shapes."""
     from .store.check import check_store, describe
@@ -520,10 +646,14 @@ def info(store, as_json, check):
         for p in problems:
             click.echo(f"{store}: {p}")
         if problems:
-            raise UsageError(f"{store} is damaged ({len(problems)} problem(s) above); rerun "
-                             f"`jamcli {meta['stage']}` to remake it")
-        click.echo(f"{store}: sound — `{meta['stage']}` store, {meta['chunks_read']} chunks "
-                   "read and decoded")
+            raise UsageError(
+                f"{store} is damaged ({len(problems)} problem(s) above); rerun "
+                f"`jamcli {meta['stage']}` to remake it"
+            )
+        click.echo(
+            f"{store}: sound — `{meta['stage']}` store, {meta['chunks_read']} chunks "
+            "read and decoded"
+        )
         return
     d = describe(store)
     if as_json:
@@ -549,8 +679,9 @@ def info(store, as_json, check):
     for name, n in d["groups"].items():
         click.echo(f"    {name + '/':14s} group of {n} arrays ({d['group_notes'][name]})")
     for p in d["damage"]:
-        click.echo(f"  DAMAGED: {p} (rerun `jamcli {d['stage']}`; `jamcli info --check` "
-                   "reads every chunk)")
+        click.echo(
+            f"  DAMAGED: {p} (rerun `jamcli {d['stage']}`; `jamcli info --check` reads every chunk)"
+        )
 
 
 @main.command()

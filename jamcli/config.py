@@ -33,9 +33,9 @@ FORMS = {
     "select": "all, a list of mode numbers ≥ 1 like [1, 6, 40], or a range like '1-10'",
     "packings": "all, or a list of packing indices ≥ 0 like [0, 2]",
     "delta": "a list of amplitudes > 0 [σ], {from, to, num}, {ratio: [...]} (δ/δ_c > 0) or "
-             "{offset: [...]} (δ − δ_c [σ])",
+    "{offset: [...]} (δ − δ_c [σ])",
     "energy": "a list of energies per backbone particle > 0 [ε], {from, to, num} (log range) "
-              "or {ratio: [...]} (E/E* > 0, E* of the packing from --deltac)",
+    "or {ratio: [...]} (E/E* > 0, E* of the packing from --deltac)",
 }
 
 #: Largest Δφ: the paper's range ends at 1e-1, and that is as far as the packer reliably goes
@@ -78,92 +78,167 @@ class Key:
 SCHEMA = {
     "pack": {
         "N": Key(12, "int", "number of disks (N/3 of diameter 1.4σ, the rest σ)", lo=4, hi=100000),
-        "dphi": Key(1e-5, "float", "compression above jamming Δφ = φ − φ_J (1e-8 to 0.1: "
-                    "the range where packings are tested to come out MS; φ ≈ φ_J + Δφ ≈ 0.94 "
-                    "at 0.1)", lo=DPHI_MIN, hi=DPHI_MAX),
+        "dphi": Key(
+            1e-5,
+            "float",
+            "compression above jamming Δφ = φ − φ_J (1e-8 to 0.1: "
+            "the range where packings are tested to come out MS; φ ≈ φ_J + Δφ ≈ 0.94 "
+            "at 0.1)",
+            lo=DPHI_MIN,
+            hi=DPHI_MAX,
+        ),
         "potential": Key("spring", "str", "pair potential", choices=tuple(POTENTIALS)),
         "packings": Key(1, "int", "ensemble size M (seeds seed … seed+M−1)", lo=1, hi=1_000_000),
         "seed": Key(0, "int", "seed of the first packing", lo=0, hi=2**63 - 1),
-        "phi_init": Key(_P.phi_init, "float", "packing fraction of the random initial state",
-                        lo=0.05, hi=0.83),
+        "phi_init": Key(
+            _P.phi_init, "float", "packing fraction of the random initial state", lo=0.05, hi=0.83
+        ),
         "dphi_step": Key(_P.dphi_step, "float", "initial compression step in φ", lo=1e-6, hi=0.1),
-        "dphi_ref": Key(_P.dphi_ref, "float", "Δφ at which φ_J is measured (then compress to dphi)",
-                        lo=1e-9, hi=1e-3),
-        "dphi_rtol": Key(_P.dphi_rtol, "float", "relative tolerance on the achieved Δφ", lo=1e-8,
-                         hi=1e-2),
-        "fire_ftol": Key(_P.fire_ftol, "float", "FIRE stops at this largest force [ε/σ]", lo=1e-16,
-                         hi=1e-3),
-        "ftol": Key(_P.ftol, "float", "Newton polish target for the largest force [ε/σ]",
-                    lo=1e-17, hi=1e-6),
-        "max_fire_steps": Key(_P.max_fire_steps, "int", "FIRE step limit per minimisation", lo=100,
-                              hi=10**9),
-        "max_attempts": Key(_P.max_attempts, "int", "attempts per packing: a failed one restarts "
-                            "from a new random state derived from (seed, attempt)", lo=1, hi=100),
+        "dphi_ref": Key(
+            _P.dphi_ref,
+            "float",
+            "Δφ at which φ_J is measured (then compress to dphi)",
+            lo=1e-9,
+            hi=1e-3,
+        ),
+        "dphi_rtol": Key(
+            _P.dphi_rtol, "float", "relative tolerance on the achieved Δφ", lo=1e-8, hi=1e-2
+        ),
+        "fire_ftol": Key(
+            _P.fire_ftol, "float", "FIRE stops at this largest force [ε/σ]", lo=1e-16, hi=1e-3
+        ),
+        "ftol": Key(
+            _P.ftol, "float", "Newton polish target for the largest force [ε/σ]", lo=1e-17, hi=1e-6
+        ),
+        "max_fire_steps": Key(
+            _P.max_fire_steps, "int", "FIRE step limit per minimisation", lo=100, hi=10**9
+        ),
+        "max_attempts": Key(
+            _P.max_attempts,
+            "int",
+            "attempts per packing: a failed one restarts "
+            "from a new random state derived from (seed, attempt)",
+            lo=1,
+            hi=100,
+        ),
         "workers": Key(0, "int", "worker processes (0: one per core)", lo=0, hi=1024),
     },
     "modes": {
-        "select": Key("all", "select", "modes k (1-based, ascending ω) to compute and store: "
-                      "all, a list [1, 6, 40] or a range '1-10'"),
-        "zero_tol": Key(1e-12, "float", "|λ| ≤ zero_tol·λ_max counts as a zero mode (not MS)",
-                        lo=1e-16, hi=1e-3),
+        "select": Key(
+            "all",
+            "select",
+            "modes k (1-based, ascending ω) to compute and store: "
+            "all, a list [1, 6, 40] or a range '1-10'",
+        ),
+        "zero_tol": Key(
+            1e-12, "float", "|λ| ≤ zero_tol·λ_max counts as a zero mode (not MS)", lo=1e-16, hi=1e-3
+        ),
         "workers": Key(0, "int", "worker processes (0: one per core)", lo=0, hi=1024),
     },
     "deltac": {
         "form": Key(True, "bool", "also find the first new contact (not only breaking ones)"),
         "bins": Key(24, "int", "log bins of P(δ_c)", lo=4, hi=1000),
-        "second_order": Key(False, "bool", "also δ_c^(2): the onset on the second-order path "
-                            "over 2 periods (springs; needs all modes; ~0.2 s per mode at "
-                            "N = 60)"),
+        "second_order": Key(
+            False,
+            "bool",
+            "also δ_c^(2): the onset on the second-order path "
+            "over 2 periods (springs; needs all modes; ~0.2 s per mode at "
+            "N = 60)",
+        ),
         "workers": Key(0, "int", "worker processes (0: one per core)", lo=0, hi=1024),
     },
     "perturb": {
-        "packings": Key("all", "packings", "packings (0-based indices into the store): all or "
-                        "a list"),
+        "packings": Key(
+            "all", "packings", "packings (0-based indices into the store): all or a list"
+        ),
         "modes": Key("all", "select", "modes k to perturb (1-based): all, a list or 'a-b'"),
-        "delta": Key([1e-9], "delta", "amplitudes δ [σ]: a list, {from, to, num} (log range), "
-                     "{ratio: [...]} (δ/δ_c) or {offset: [...]} (δ − δ_c [σ])"),
-        "oscillations": Key(100, "int", "run length n in periods T_k = 2π/ω_k", lo=1,
-                            hi=10**7),
+        "delta": Key(
+            [1e-9],
+            "delta",
+            "amplitudes δ [σ]: a list, {from, to, num} (log range), "
+            "{ratio: [...]} (δ/δ_c) or {offset: [...]} (δ − δ_c [σ])",
+        ),
+        "oscillations": Key(100, "int", "run length n in periods T_k = 2π/ω_k", lo=1, hi=10**7),
         "contact": Key("one-sided", "str", "contact law", choices=tuple(CONTACTS)),
-        "integrator": Key("verlet", "str", "velocity Verlet or a 4th-order symplectic "
-                          "composition (bm4 Blanes–Moan, fr4 Forest–Ruth)",
-                          choices=tuple(INTEGRATORS)),
-        "dt": Key(0.0, "float", "time step [σ√(m/ε)]; 0 chooses it from energy_tol (refined "
-                  "where a run misses it); every run takes its mode's matched step, whose "
-                  "discrete period is a whole number of steps (no phase error)",
-                  lo=0.0, hi=10.0),
-        "bisect": Key(False, "bool", "measure δ_c^a by bisection (the network changes within "
-                      "bisect_oscillations)"),
-        "bisect_oscillations": Key(2, "int", "n_b: oscillations a change must occur within",
-                                   lo=1, hi=10**6),
-        "bisect_rtol": Key(1e-4, "float", "relative tolerance of the bisection", lo=1e-12,
-                           hi=0.1),
-        "record": Key(False, "bool", "record ΔR(t) samples for a power spectrum (set "
-                      "automatically when a scene has a spectrum section)"),
-        "initial": Key("mode", "str", "start of a run: mode (R⁰ + δ ê_k, at rest) or thermal "
-                       "(every mode at equal energy, random phases: for `effective`)",
-                       choices=("mode", "thermal")),
-        "energy": Key([1e-8], "energy", "thermal: energy per backbone particle ε_p [ε]: a "
-                      "list, {from, to, num} (log range) or {ratio: [...]} (E/E*, E* = "
-                      "⟨ω_k² δ_c²⟩ of the packing from --deltac, total: ε_p = ratio E*/N′)"),
-        "repeats": Key(1, "int", "thermal: runs (random phases) per packing and energy",
-                       lo=1, hi=10**4),
-        "energy_tol": Key(1e-3, "float", "flag runs whose max|E(t) − E₀|/E₀ exceeds this",
-                          lo=1e-14, hi=1.0),
+        "integrator": Key(
+            "verlet",
+            "str",
+            "velocity Verlet or a 4th-order symplectic "
+            "composition (bm4 Blanes–Moan, fr4 Forest–Ruth)",
+            choices=tuple(INTEGRATORS),
+        ),
+        "dt": Key(
+            0.0,
+            "float",
+            "time step [σ√(m/ε)]; 0 chooses it from energy_tol (refined "
+            "where a run misses it); every run takes its mode's matched step, whose "
+            "discrete period is a whole number of steps (no phase error)",
+            lo=0.0,
+            hi=10.0,
+        ),
+        "bisect": Key(
+            False,
+            "bool",
+            "measure δ_c^a by bisection (the network changes within bisect_oscillations)",
+        ),
+        "bisect_oscillations": Key(
+            2, "int", "n_b: oscillations a change must occur within", lo=1, hi=10**6
+        ),
+        "bisect_rtol": Key(1e-4, "float", "relative tolerance of the bisection", lo=1e-12, hi=0.1),
+        "record": Key(
+            False,
+            "bool",
+            "record ΔR(t) samples for a power spectrum (set "
+            "automatically when a scene has a spectrum section)",
+        ),
+        "initial": Key(
+            "mode",
+            "str",
+            "start of a run: mode (R⁰ + δ ê_k, at rest) or thermal "
+            "(every mode at equal energy, random phases: for `effective`)",
+            choices=("mode", "thermal"),
+        ),
+        "energy": Key(
+            [1e-8],
+            "energy",
+            "thermal: energy per backbone particle ε_p [ε]: a "
+            "list, {from, to, num} (log range) or {ratio: [...]} (E/E*, E* = "
+            "⟨ω_k² δ_c²⟩ of the packing from --deltac, total: ε_p = ratio E*/N′)",
+        ),
+        "repeats": Key(
+            1, "int", "thermal: runs (random phases) per packing and energy", lo=1, hi=10**4
+        ),
+        "energy_tol": Key(
+            1e-3, "float", "flag runs whose max|E(t) − E₀|/E₀ exceeds this", lo=1e-14, hi=1.0
+        ),
         "workers": Key(0, "int", "worker processes (0: one per core)", lo=0, hi=1024),
     },
     "effective": {
         "workers": Key(0, "int", "worker processes (0: one per core)", lo=0, hi=1024),
     },
     "spectrum": {
-        "window": Key("hann", "str", "taper of ΔR(t) before the transform: hann (line heights "
-                      "kept, leakage ∝ Δω⁻⁶) or none (the paper's plain integral)",
-                      choices=("hann", "none")),
+        "window": Key(
+            "hann",
+            "str",
+            "taper of ΔR(t) before the transform: hann (line heights "
+            "kept, leakage ∝ Δω⁻⁶) or none (the paper's plain integral)",
+            choices=("hann", "none"),
+        ),
         "oversample": Key(4, "int", "grid points per resolution 2π/(n T_k)", lo=1, hi=64),
-        "drop": Key(0.1, "float", "onset: the power fraction at ω_k falls this far below its "
-                    "small-δ value", lo=1e-4, hi=0.9),
-        "contrast": Key(1.0, "float", "lines count as merged into a band below this "
-                        "peak-to-valley contrast [decades]", lo=0.01, hi=10.0),
+        "drop": Key(
+            0.1,
+            "float",
+            "onset: the power fraction at ω_k falls this far below its small-δ value",
+            lo=1e-4,
+            hi=0.9,
+        ),
+        "contrast": Key(
+            1.0,
+            "float",
+            "lines count as merged into a band below this peak-to-valley contrast [decades]",
+            lo=0.01,
+            hi=10.0,
+        ),
     },
 }
 
@@ -196,8 +271,13 @@ def _section_class(sec, keys):
     fields_ = [(k, object) for k in keys]
     fields_.append(("raw", MappingProxyType, field(repr=False, compare=False)))
     fields_.append(("name", str, field(default=sec, repr=False)))
-    cls = make_dataclass(f"{sec.capitalize()}Section", fields_, frozen=True, eq=False,
-                         namespace={"__reduce__": _reduce_section})
+    cls = make_dataclass(
+        f"{sec.capitalize()}Section",
+        fields_,
+        frozen=True,
+        eq=False,
+        namespace={"__reduce__": _reduce_section},
+    )
     cls.__module__ = __name__  # picklable: a section may go to worker processes
     globals()[cls.__name__] = cls
     return cls
@@ -216,9 +296,9 @@ class Config:
     """A validated, frozen scene: one typed section per stage, ``cfg.pack.N``."""
 
     def __init__(self, raw, parsed):
-        self._sections = MappingProxyType({
-            sec: SECTIONS[sec](**parsed[sec], raw=MappingProxyType(dict(raw[sec])))
-            for sec in raw})
+        self._sections = MappingProxyType(
+            {sec: SECTIONS[sec](**parsed[sec], raw=MappingProxyType(dict(raw[sec]))) for sec in raw}
+        )
 
     def __getattr__(self, name):
         try:
@@ -234,8 +314,8 @@ class Config:
 #: keys that existed once, and why they went: the message a scene still naming one gets.
 REMOVED = {
     "perturb.phase_tol": "perturb.phase_tol is gone: every run now takes its mode's matched "
-                         "step (the excited mode's discrete period is a whole number of steps, "
-                         "so its phase error is zero at any run length); delete the key",
+    "step (the excited mode's discrete period is a whole number of steps, "
+    "so its phase error is zero at any run length); delete the key",
 }
 
 
@@ -273,8 +353,10 @@ def _scalar(path, key, value, problems):
         return None
     if kind == "str":
         if not isinstance(value, str) or (key.choices and value not in key.choices):
-            problems.append(f"{path}: {value!r} is not allowed; must be {key.range_text()}"
-                            + (_closest(value, key.choices) if isinstance(value, str) else ""))
+            problems.append(
+                f"{path}: {value!r} is not allowed; must be {key.range_text()}"
+                + (_closest(value, key.choices) if isinstance(value, str) else "")
+            )
             return None
         return value
     if isinstance(value, bool):
@@ -332,11 +414,16 @@ def parse_select(value):
         return _frozen(np.arange(a, b + 1))
     if isinstance(value, int) and not isinstance(value, bool):
         value = [value]
-    if (isinstance(value, list) and value
-            and all(isinstance(v, int) and not isinstance(v, bool) and v >= 1 for v in value)):
+    if (
+        isinstance(value, list)
+        and value
+        and all(isinstance(v, int) and not isinstance(v, bool) and v >= 1 for v in value)
+    ):
         return _frozen(_no_repeats(value, "mode"))
-    raise ValueError("is not a mode selection: use all, a list of mode numbers >= 1 "
-                     "(e.g. [1, 6, 40]) or a range like '1-10'")
+    raise ValueError(
+        "is not a mode selection: use all, a list of mode numbers >= 1 "
+        "(e.g. [1, 6, 40]) or a range like '1-10'"
+    )
 
 
 def parse_packings(value):
@@ -345,8 +432,11 @@ def parse_packings(value):
         return None
     if isinstance(value, int) and not isinstance(value, bool):
         value = [value]
-    if (isinstance(value, list) and value
-            and all(isinstance(v, int) and not isinstance(v, bool) and v >= 0 for v in value)):
+    if (
+        isinstance(value, list)
+        and value
+        and all(isinstance(v, int) and not isinstance(v, bool) and v >= 0 for v in value)
+    ):
         return _frozen(_no_repeats(value, "packing"))
     raise ValueError("is not a packing selection: use all or a list of indices >= 0")
 
@@ -375,19 +465,27 @@ def _check_delta(value, what="amplitudes", unit="σ", ratio="δ/δ_c", offset=Tr
                 return f"needs from > 0, to > 0 [{unit}] and an integer num >= 1"
             return ""
         if keys == {"ratio"}:
-            return "" if _positive_floats(np.atleast_1d(value["ratio"]).tolist()) else \
-                f"ratio must hold positive numbers {ratio}"
+            return (
+                ""
+                if _positive_floats(np.atleast_1d(value["ratio"]).tolist())
+                else f"ratio must hold positive numbers {ratio}"
+            )
         forms = ("from", "to", "num", "ratio") + (("offset",) if offset else ())
         if keys == {"offset"} and offset:
             try:
                 vals = [float(v) for v in np.atleast_1d(value["offset"])]
             except (TypeError, ValueError):
                 vals = []
-            return "" if vals and all(math.isfinite(v) for v in vals) else \
-                "offset must hold numbers δ − δ_c [σ]"
-        return ("has unknown keys: use {from, to, num}, {ratio: [...]}"
-                + (" or {offset: [...]}" if offset else "")
-                + _closest(next(iter(keys - set(forms)), ""), forms))
+            return (
+                ""
+                if vals and all(math.isfinite(v) for v in vals)
+                else "offset must hold numbers δ − δ_c [σ]"
+            )
+        return (
+            "has unknown keys: use {from, to, num}, {ratio: [...]}"
+            + (" or {offset: [...]}" if offset else "")
+            + _closest(next(iter(keys - set(forms)), ""), forms)
+        )
     return f"is not a list or grid of {what}"
 
 
@@ -403,8 +501,10 @@ def delta_grid(value):
         elif "offset" in value:
             kind, values = "offset", np.atleast_1d(np.asarray(value["offset"], float))
         else:
-            kind, values = "absolute", np.geomspace(float(value["from"]), float(value["to"]),
-                                                    int(value["num"]))
+            kind, values = (
+                "absolute",
+                np.geomspace(float(value["from"]), float(value["to"]), int(value["num"])),
+            )
     else:
         kind, values = "absolute", np.atleast_1d(np.asarray(value, float))
     return DeltaGrid(kind, _frozen(np.array(values, float)))
@@ -420,8 +520,12 @@ def energy_grid(value):
 
 
 #: Parsers of the keys whose values have a form of their own (ValueError if malformed).
-PARSERS = {"select": parse_select, "packings": parse_packings, "delta": delta_grid,
-           "energy": energy_grid}
+PARSERS = {
+    "select": parse_select,
+    "packings": parse_packings,
+    "delta": delta_grid,
+    "energy": energy_grid,
+}
 
 
 def parse_set(item):
@@ -432,8 +536,9 @@ def parse_set(item):
     try:
         value = yaml_value(raw) if raw.strip() else ""
     except yaml.YAMLError as exc:
-        raise ConfigError([f"--set {path}: cannot parse value {raw!r}: "
-                           f"{_yaml_problem(exc)}"]) from None
+        raise ConfigError(
+            [f"--set {path}: cannot parse value {raw!r}: {_yaml_problem(exc)}"]
+        ) from None
     parts = path.strip().split(".")
     if len(parts) != 2 or not all(parts):
         raise ConfigError([f"--set {path!r}: expected section.key (e.g. pack.N)"])
@@ -442,8 +547,10 @@ def parse_set(item):
 
 class _DuplicateKey(yaml.YAMLError):
     def __init__(self, key, line, first):
-        super().__init__(f"duplicate key '{key}' on line {line} (first on line {first}); "
-                         "each key may appear once")
+        super().__init__(
+            f"duplicate key '{key}' on line {line} (first on line {first}); "
+            "each key may appear once"
+        )
 
 
 class _Loader(yaml.SafeLoader):
@@ -490,9 +597,13 @@ def read_yaml(path):
     try:
         text = raw.decode("utf-8")
     except UnicodeDecodeError as exc:
-        line = raw[:exc.start].count(b"\n") + 1
-        raise ConfigError([f"{path} is not UTF-8 text (byte 0x{raw[exc.start]:02x} on line "
-                           f"{line}); save it as UTF-8"]) from None
+        line = raw[: exc.start].count(b"\n") + 1
+        raise ConfigError(
+            [
+                f"{path} is not UTF-8 text (byte 0x{raw[exc.start]:02x} on line "
+                f"{line}); save it as UTF-8"
+            ]
+        ) from None
     try:
         data = yaml_value(text)
     except yaml.YAMLError as exc:
@@ -500,8 +611,9 @@ def read_yaml(path):
     if data is None:
         return {}
     if not isinstance(data, dict):
-        raise ConfigError([f"{path}: top level must be a mapping of sections "
-                           f"({', '.join(SCHEMA)})"])
+        raise ConfigError(
+            [f"{path}: top level must be a mapping of sections ({', '.join(SCHEMA)})"]
+        )
     return data
 
 
@@ -512,12 +624,16 @@ def validate(data, sections=None):
     """
     problems = []
     merged = defaults()
-    parsed = {sec: {k: _coerce(f"{sec}.{k}", key, key.default, [])[1]
-                    for k, key in keys.items()} for sec, keys in SCHEMA.items()}
+    parsed = {
+        sec: {k: _coerce(f"{sec}.{k}", key, key.default, [])[1] for k, key in keys.items()}
+        for sec, keys in SCHEMA.items()
+    }
     for sec, body in data.items():
         if sec not in SCHEMA:
-            problems.append(f"unknown section '{sec}'{_closest(str(sec), SCHEMA)}; "
-                            f"sections are {', '.join(SCHEMA)}")
+            problems.append(
+                f"unknown section '{sec}'{_closest(str(sec), SCHEMA)}; "
+                f"sections are {', '.join(SCHEMA)}"
+            )
             continue
         if body is None:
             continue
@@ -527,8 +643,9 @@ def validate(data, sections=None):
         for k, v in body.items():
             keys = SCHEMA[sec]
             if k not in keys:
-                problems.append(REMOVED.get(f"{sec}.{k}")
-                                or f"unknown key '{sec}.{k}'{_closest(str(k), keys)}")
+                problems.append(
+                    REMOVED.get(f"{sec}.{k}") or f"unknown key '{sec}.{k}'{_closest(str(k), keys)}"
+                )
                 continue
             val = _coerce(f"{sec}.{k}", keys[k], v, problems)
             if val is not None:
@@ -557,11 +674,14 @@ def load(path=None, sets=(), sections=None):
 def _check_pack(sec, problems):
     last = sec["seed"] + sec["packings"] - 1
     if last > SCHEMA["pack"]["seed"].hi:
-        problems.append(f"pack.seed: {sec['seed']} + pack.packings {sec['packings']} − 1 = "
-                        f"{last} exceeds the largest seed 2^63 − 1; lower pack.seed")
+        problems.append(
+            f"pack.seed: {sec['seed']} + pack.packings {sec['packings']} − 1 = "
+            f"{last} exceeds the largest seed 2^63 − 1; lower pack.seed"
+        )
     if sec["ftol"] > sec["fire_ftol"]:
-        problems.append(f"pack.ftol: {sec['ftol']:g} must not exceed pack.fire_ftol "
-                        f"{sec['fire_ftol']:g}")
+        problems.append(
+            f"pack.ftol: {sec['ftol']:g} must not exceed pack.fire_ftol {sec['fire_ftol']:g}"
+        )
 
 
 #: perturb keys that mean something only for one kind of start (``perturb.initial``)
@@ -577,9 +697,13 @@ def _check_perturb(sec, problems):
         if key is not None and sec[k] != key.default:
             problems.append(
                 f"perturb.{k}: {sec[k]!r} is not read by a {sec['initial']} start "
-                + ("(thermal runs excite every mode at perturb.energy, sampled at a stride "
-                   "set by ω_max: leave it out)" if thermal else
-                   "(it is for perturb.initial: thermal)"))
+                + (
+                    "(thermal runs excite every mode at perturb.energy, sampled at a stride "
+                    "set by ω_max: leave it out)"
+                    if thermal
+                    else "(it is for perturb.initial: thermal)"
+                )
+            )
 
 
 CHECKS = {"pack": _check_pack, "perturb": _check_perturb}

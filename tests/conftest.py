@@ -10,14 +10,25 @@ _SLOW_OK = [HealthCheck.too_slow, HealthCheck.data_too_large, HealthCheck.filter
 # ci (default): the same examples on every run, no example database, no deadline (a scene takes
 # ~1 s, more while numba loads its cache) and no shrinking, so a failure is reported at once
 # with the CLI commands of its scene; sized to keep the layer near a minute on 2 shared cores.
-settings.register_profile("ci", max_examples=40, derandomize=True, database=None,
-                          deadline=None, print_blob=True, suppress_health_check=_SLOW_OK,
-                          phases=[Phase.explicit, Phase.generate])
+settings.register_profile(
+    "ci",
+    max_examples=40,
+    derandomize=True,
+    database=None,
+    deadline=None,
+    print_blob=True,
+    suppress_health_check=_SLOW_OK,
+    phases=[Phase.explicit, Phase.generate],
+)
 # long (--hypothesis-profile=long): random, ≥ 2000 examples, shrinking on: it finds more.
 # JAMCLI_LONG_EXAMPLES splits a long run over processes (each with its own --hypothesis-seed).
-settings.register_profile("long", max_examples=int(os.environ.get("JAMCLI_LONG_EXAMPLES", 2000)),
-                          deadline=None, print_blob=True,
-                          suppress_health_check=_SLOW_OK)
+settings.register_profile(
+    "long",
+    max_examples=int(os.environ.get("JAMCLI_LONG_EXAMPLES", 2000)),
+    deadline=None,
+    print_blob=True,
+    suppress_health_check=_SLOW_OK,
+)
 settings.load_profile("ci")
 
 _PACKINGS = {}

@@ -22,8 +22,10 @@ def wait_for(cond, *procs, poll=0.05):
         for p in procs:
             if p.poll() is not None:
                 out, err = p.communicate()
-                raise AssertionError(f"{p.args!r} exited with {p.returncode} before the "
-                                     f"awaited event:\n{out or ''}{err or ''}")
+                raise AssertionError(
+                    f"{p.args!r} exited with {p.returncode} before the "
+                    f"awaited event:\n{out or ''}{err or ''}"
+                )
         time.sleep(poll)
 
 

@@ -77,7 +77,8 @@ def contacts(pos, diam, L, images=None):
             dy = d0[ii, jj, 1] + ny * L
             # generous float64 pre-filter; the exact test is done in extended precision below
             cand = dx * dx + dy * dy < (sig[ii, jj] * (1 + 1e-9)) ** 2
-            out_i.append(ii[cand]); out_j.append(jj[cand])
+            out_i.append(ii[cand])
+            out_j.append(jj[cand])
             out_n.append(np.tile([nx, ny], (int(cand.sum()), 1)))
     i = np.concatenate(out_i)
     j = np.concatenate(out_j)

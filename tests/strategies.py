@@ -58,7 +58,7 @@ def scene(**kw):
 
 def log_uniform(lo, hi):
     """10**u for u uniform in [lo, hi], rounded to 3 significant digits (readable on a CLI)."""
-    return st.floats(lo, hi).map(lambda u: float(f"{10.0 ** u:.3g}"))
+    return st.floats(lo, hi).map(lambda u: float(f"{10.0**u:.3g}"))
 
 
 fractions = st.floats(0.0, 1.0, exclude_max=True).map(lambda f: min(round(f, 3), 0.999))
@@ -108,11 +108,14 @@ def packing_selections(draw):
 delta_grids = st.one_of(
     st.lists(log_uniform(-12, -1), min_size=1, max_size=3).map(lambda v: ("list", tuple(v))),
     st.tuples(st.just("range"), log_uniform(-12, -1), log_uniform(-12, -1), st.integers(1, 3)),
-    st.lists(st.one_of(st.just(0.5), log_uniform(-2, 1)), min_size=1, max_size=3)
-    .map(lambda v: ("ratio", tuple(v))),
-    st.lists(st.tuples(st.sampled_from((-1.0, 1.0)), log_uniform(-12, -2))
-             .map(lambda t: t[0] * t[1]), min_size=1, max_size=3)
-    .map(lambda v: ("offset", tuple(v))),
+    st.lists(st.one_of(st.just(0.5), log_uniform(-2, 1)), min_size=1, max_size=3).map(
+        lambda v: ("ratio", tuple(v))
+    ),
+    st.lists(
+        st.tuples(st.sampled_from((-1.0, 1.0)), log_uniform(-12, -2)).map(lambda t: t[0] * t[1]),
+        min_size=1,
+        max_size=3,
+    ).map(lambda v: ("offset", tuple(v))),
 )
 
 

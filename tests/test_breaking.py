@@ -69,9 +69,13 @@ def brute_delta_c(pos, diam, L, vectors, backbone, margin=0.2):
             d = pos[ju] - pos[iu] + np.array([nx, ny]) * L
             s = 0.5 * (diam[iu] + diam[ju])
             near = np.hypot(d[:, 0], d[:, 1]) < s + margin
-            I.append(iu[near]); J.append(ju[near])
-            D.append(pos[ju[near]].astype(LD) - pos[iu[near]].astype(LD)
-                     + np.array([nx, ny], dtype=LD) * LD(L))
+            I.append(iu[near])
+            J.append(ju[near])
+            D.append(
+                pos[ju[near]].astype(LD)
+                - pos[iu[near]].astype(LD)
+                + np.array([nx, ny], dtype=LD) * LD(L)
+            )
     i, j, d = np.concatenate(I), np.concatenate(J), np.concatenate(D)
     keep = backbone[i] & backbone[j]
     i, j, d = i[keep], j[keep], d[keep]
@@ -141,8 +145,7 @@ def _two_disks(dx, dy, va, vb, L=10.0):
     pos = np.array([[2.0, 2.0], [2.0 + dx, 2.0 + dy]])
     diam = np.ones(2)
     vec = np.array([[va, vb]], dtype=np.float64)
-    return critical_amplitudes(pos, L, diam, vec, omega=np.array([1.0]),
-                               rattler=np.zeros(2, bool))
+    return critical_amplitudes(pos, L, diam, vec, omega=np.array([1.0]), rattler=np.zeros(2, bool))
 
 
 def _exact_root(R, e, sigma=1.0):
@@ -184,8 +187,7 @@ def test_tiny_overlap_oblique_beats_eq3():
         vi = 0.6 * np.array([np.cos(ph), np.sin(ph)])
         vj = -0.3 * vi
         vec = np.array([[vi, vj]])
-        res = critical_amplitudes(np.array([pos0, pj]), 10.0, diam, vec,
-                                  rattler=np.zeros(2, bool))
+        res = critical_amplitudes(np.array([pos0, pj]), 10.0, diam, vec, rattler=np.zeros(2, bool))
         e = vj - vi
         ref = _exact_root(R, e, sigma=1.2)
         ours.append(abs(res["delta_break"][0] / ref - 1.0))
@@ -220,8 +222,10 @@ def test_event_root_cases():
     d, s = event_root(4.0, 0.0, -1e-12)
     assert d == pytest.approx(np.sqrt(1e-12 / 4.0), rel=1e-15) and s == 1
     # gap: forms only when approaching and b² ≥ a c
-    assert event_root(1.0, -1.0, 1e-6) == (pytest.approx(1e-6 / (1 + np.sqrt(1 - 1e-6)),
-                                                         rel=1e-15), 1)
+    assert event_root(1.0, -1.0, 1e-6) == (
+        pytest.approx(1e-6 / (1 + np.sqrt(1 - 1e-6)), rel=1e-15),
+        1,
+    )
     d, s = event_root(1.0, 1.0, 1e-6)  # approaching along −δ
     assert d == pytest.approx(1e-6 / (1 + np.sqrt(1 - 1e-6)), rel=1e-15) and s == -1
     assert event_root(1.0, 0.0, 1e-6)[0] == np.inf  # tangential: distance only grows
@@ -289,13 +293,15 @@ def test_statistics_recover_synthetic_exponents():
     assert one["mean"] == 2.0 and one["se_over"] == "modes"
 
 
-@pytest.mark.parametrize("values", [[0.15633867228235654, 0.15633867228235657], [2.0, 2.0],
-                                    [1e-300, 1e-300]])
+@pytest.mark.parametrize(
+    "values", [[0.15633867228235654, 0.15633867228235657], [2.0, 2.0], [1e-300, 1e-300]]
+)
 def test_log_histogram_of_values_equal_to_rounding(values):
     """Values one ulp apart (identical packings) still give finite bins that hold them all."""
     import warnings
 
     from jamcli.physics.analysis import statistics as st
+
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         h = st.log_histogram(np.array(values), bins=24)

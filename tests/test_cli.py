@@ -28,19 +28,24 @@ def test_version_and_help():
 
 
 def test_help_does_not_compile_numba():
-    code = ("import sys; from jamcli.cli import main\n"
-            "try:\n    main(['--help'])\nexcept SystemExit:\n    pass\n"
-            "assert 'numba' not in sys.modules, 'numba imported by --help'")
+    code = (
+        "import sys; from jamcli.cli import main\n"
+        "try:\n    main(['--help'])\nexcept SystemExit:\n    pass\n"
+        "assert 'numba' not in sys.modules, 'numba imported by --help'"
+    )
     subprocess.run([sys.executable, "-c", code], check=True, capture_output=True)
 
 
-@pytest.mark.parametrize("args, text", [
-    (["--set", "pack.N=3"], "pack.N"),
-    (["--set", "pack.dphi=0"], "pack.dphi"),
-    (["--set", "pack.dphi=1"], "pack.dphi"),
-    (["--set", "pack.potential=morse"], "pack.potential"),
-    (["--set", "pack.Nn=12"], "did you mean 'N'"),
-])
+@pytest.mark.parametrize(
+    "args, text",
+    [
+        (["--set", "pack.N=3"], "pack.N"),
+        (["--set", "pack.dphi=0"], "pack.dphi"),
+        (["--set", "pack.dphi=1"], "pack.dphi"),
+        (["--set", "pack.potential=morse"], "pack.potential"),
+        (["--set", "pack.Nn=12"], "did you mean 'N'"),
+    ],
+)
 def test_pack_bad_config_exit_2(tmp_path, args, text):
     r = cli("pack", *args, "-o", tmp_path / "p.zarr")
     assert r.exit_code == 2 and text in r.output
@@ -56,8 +61,20 @@ def test_pack_bad_yaml_exit_2(tmp_path):
 
 
 def test_subprocess_error_has_no_traceback(tmp_path):
-    p = subprocess.run([sys.executable, "-m", "jamcli.cli", "pack", "--set", "pack.N=2",
-                        "-o", str(tmp_path / "p.zarr")], capture_output=True, text=True)
+    p = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "jamcli.cli",
+            "pack",
+            "--set",
+            "pack.N=2",
+            "-o",
+            str(tmp_path / "p.zarr"),
+        ],
+        capture_output=True,
+        text=True,
+    )
     assert p.returncode == 2 and "pack.N" in p.stderr and "Traceback" not in p.stderr
 
 
@@ -88,14 +105,27 @@ def test_resume_reuses_finished_packings(tmp_path):
     first = {k: g[k][0] for k in ("positions", "diameters")}
     # simulate an interrupted run: seed 0 finished and checkpointed, seed 1 not
     from jamcli import config
+
     section = config.load(None, ["pack.N=12", "pack.packings=2"]).pack.raw
-    key = {"stage": "pack", "config": {k: v for k, v in section.items()
-                                       if k not in ("packings", "seed", "workers")}}
+    key = {
+        "stage": "pack",
+        "config": {k: v for k, v in section.items() if k not in ("packings", "seed", "workers")},
+    }
     ck = Checkpoint(tmp_path / "q.zarr", fingerprint(key))
-    marker = dict(first, box=g["box"][0], phi=g["phi"][0], phi_J=g["phi_J"][0],
-                  energy=g["energy"][0], pressure=g["pressure"][0], max_force=1.25e-16,
-                  n_contacts=g["n_contacts"][0], n_backbone=g["n_backbone"][0],
-                  wall=0.0, seed=0, reason="")
+    marker = dict(
+        first,
+        box=g["box"][0],
+        phi=g["phi"][0],
+        phi_J=g["phi_J"][0],
+        energy=g["energy"][0],
+        pressure=g["pressure"][0],
+        max_force=1.25e-16,
+        n_contacts=g["n_contacts"][0],
+        n_backbone=g["n_backbone"][0],
+        wall=0.0,
+        seed=0,
+        reason="",
+    )
     ck.save("seed-0", marker)
     args[-1] = tmp_path / "q.zarr"
     r = cli(*args)
@@ -138,14 +168,17 @@ def test_run_scene(tmp_path):
 
 
 def test_errors_module_is_free_of_click():
-    code = ("import sys, jamcli.errors, jamcli.store.io, jamcli.config\n"
-            "assert 'click' not in sys.modules, 'click imported'")
+    code = (
+        "import sys, jamcli.errors, jamcli.store.io, jamcli.config\n"
+        "assert 'click' not in sys.modules, 'click imported'"
+    )
     subprocess.run([sys.executable, "-c", code], check=True, capture_output=True)
 
 
 def test_set_of_a_key_the_command_does_not_read_warns(tmp_path):
-    r = cli("pack", "--set", "perturb.modes=[1]", "--set", "pack.N=12", "-q",
-            "-o", tmp_path / "p.zarr")
+    r = cli(
+        "pack", "--set", "perturb.modes=[1]", "--set", "pack.N=12", "-q", "-o", tmp_path / "p.zarr"
+    )
     assert r.exit_code == 0, r.output
     assert "warning: --set perturb.modes is not read by `jamcli pack`" in r.stderr
     assert "pack.N" not in r.stderr
@@ -212,8 +245,10 @@ def test_run_leaves_no_empty_directory_after_a_failure(tmp_path):
 def test_merge_totals_order_and_overlap(tmp_path):
     a, b, m = tmp_path / "a.zarr", tmp_path / "b.zarr", tmp_path / "m.zarr"
     assert cli("pack", "--set", "pack.packings=2", "-q", "-o", a).exit_code == 0
-    assert cli("pack", "--set", "pack.seed=2", "--set", "pack.packings=2", "-q",
-               "-o", b).exit_code == 0
+    assert (
+        cli("pack", "--set", "pack.seed=2", "--set", "pack.packings=2", "-q", "-o", b).exit_code
+        == 0
+    )
     r = cli("merge", b, a, "-o", m)  # given out of order
     assert r.exit_code == 0 and "4 packings" in r.output, r.output
     g, meta = open_store(m, "pack")
@@ -236,8 +271,21 @@ def deltac_groups(tmp_path_factory):
     out = {}
     for name, n, seed, m in (("a", 12, 0, 2), ("b", 12, 2, 1), ("c", 16, 0, 3)):
         p = d / f"p{name}.zarr"
-        assert cli("pack", "--set", f"pack.N={n}", "--set", f"pack.seed={seed}", "--set",
-                   f"pack.packings={m}", "-q", "-o", p).exit_code == 0
+        assert (
+            cli(
+                "pack",
+                "--set",
+                f"pack.N={n}",
+                "--set",
+                f"pack.seed={seed}",
+                "--set",
+                f"pack.packings={m}",
+                "-q",
+                "-o",
+                p,
+            ).exit_code
+            == 0
+        )
         assert cli("modes", p, "-q", "-o", d / f"m{name}.zarr").exit_code == 0
         assert cli("deltac", d / f"m{name}.zarr", "-q", "-o", d / f"d{name}.zarr").exit_code == 0
         out[name] = d / f"d{name}.zarr"
@@ -276,7 +324,7 @@ def fake_deltac(path, n, dphi, seed=0, m=3, k=4):
     from jamcli.store.io.io import StoreWriter
 
     rng = np.random.default_rng(seed)
-    dc = dphi * n ** -0.8 * (1 + 0.1 * rng.standard_normal((m, k)))
+    dc = dphi * n**-0.8 * (1 + 0.1 * rng.standard_normal((m, k)))
     cfg = {"pack": {"N": n, "dphi": dphi, "potential": "spring", "seed": seed, "packings": m}}
     with StoreWriter(path, "deltac", cfg) as w:
         w.array("delta_c", dc, ("packing", "mode"))
@@ -304,12 +352,15 @@ def test_merged_modes_shards_equal_one_run(tmp_path):
     """Shards whose packings have different numbers of modes (rattlers) merge into exactly
     the store `modes` makes over the whole ensemble; deltac shards refuse (a histogram)."""
     for s in range(3):
-        assert cli("pack", "--set", f"pack.seed={s}", "-q", "-o", tmp_path / f"p{s}.zarr"
-                   ).exit_code == 0
-        assert cli("modes", tmp_path / f"p{s}.zarr", "-q", "-o", tmp_path / f"m{s}.zarr"
-                   ).exit_code == 0
-    assert cli("pack", "--set", "pack.packings=3", "-q", "-o", tmp_path / "p.zarr"
-               ).exit_code == 0
+        assert (
+            cli("pack", "--set", f"pack.seed={s}", "-q", "-o", tmp_path / f"p{s}.zarr").exit_code
+            == 0
+        )
+        assert (
+            cli("modes", tmp_path / f"p{s}.zarr", "-q", "-o", tmp_path / f"m{s}.zarr").exit_code
+            == 0
+        )
+    assert cli("pack", "--set", "pack.packings=3", "-q", "-o", tmp_path / "p.zarr").exit_code == 0
     assert cli("modes", tmp_path / "p.zarr", "-q", "-o", tmp_path / "m.zarr").exit_code == 0
     r = cli("merge", *(tmp_path / f"m{s}.zarr" for s in (2, 0, 1)), "-o", tmp_path / "mm.zarr")
     assert r.exit_code == 0, r.output

@@ -22,9 +22,18 @@ distributed = pytest.importorskip("distributed")
 
 BIN = Path(sys.executable).parent
 #: pack → modes → deltac → perturb at N = 12: 3 packings, 2 perturb tasks per packing.
-CHAIN = ("--set", "pack.N=12", "--set", "pack.packings=3",
-         "--set", "perturb.modes=1-18", "--set", "perturb.delta={ratio: [0.5, 2.0]}",
-         "--set", "perturb.oscillations=5")
+CHAIN = (
+    "--set",
+    "pack.N=12",
+    "--set",
+    "pack.packings=3",
+    "--set",
+    "perturb.modes=1-18",
+    "--set",
+    "perturb.delta={ratio: [0.5, 2.0]}",
+    "--set",
+    "perturb.oscillations=5",
+)
 
 
 def cli(*args):
@@ -56,11 +65,18 @@ def assert_same_arrays(a, b):
 def chain(d, *opts, workers=2):
     """Run the four task stages into directory ``d`` with CLI options ``opts``."""
     d.mkdir(exist_ok=True)
-    w = [x for s in ("pack", "modes", "deltac", "perturb")
-         for x in ("--set", f"{s}.workers={workers}")]
+    w = [
+        x
+        for s in ("pack", "modes", "deltac", "perturb")
+        for x in ("--set", f"{s}.workers={workers}")
+    ]
     sets = (*CHAIN, *w)
-    for cmd in (["pack"], ["modes", d / "pack.zarr"], ["deltac", d / "modes.zarr"],
-                ["perturb", d / "modes.zarr", "--deltac", d / "deltac.zarr"]):
+    for cmd in (
+        ["pack"],
+        ["modes", d / "pack.zarr"],
+        ["deltac", d / "modes.zarr"],
+        ["perturb", d / "modes.zarr", "--deltac", d / "deltac.zarr"],
+    ):
         r = cli(*cmd, *sets, *opts, "-q", "-o", d / f"{cmd[0]}.zarr")
         assert r.exit_code == 0, r.output
     return d
@@ -74,8 +90,13 @@ def local_chain(tmp_path_factory):
 @pytest.fixture(scope="module")
 def cluster():
     """LocalCluster on loopback: 2 worker processes of 1 thread, no dashboard."""
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                  host="127.0.0.1", dashboard_address="127.0.0.1:0") as c:
+    with distributed.LocalCluster(
+        n_workers=2,
+        threads_per_worker=1,
+        processes=True,
+        host="127.0.0.1",
+        dashboard_address="127.0.0.1:0",
+    ) as c:
         assert_loopback_only([os.getpid()])
         yield c
 
@@ -86,8 +107,12 @@ def assert_loopback_only(pids):
 
     procs = [psutil.Process(p) for p in pids]
     procs += [c for p in procs for c in p.children(recursive=True)]
-    listening = [c.laddr for p in procs for c in p.net_connections(kind="inet")
-                 if c.status == psutil.CONN_LISTEN]
+    listening = [
+        c.laddr
+        for p in procs
+        for c in p.net_connections(kind="inet")
+        if c.status == psutil.CONN_LISTEN
+    ]
     assert listening and all(a.ip == "127.0.0.1" for a in listening), listening
 
 
@@ -133,8 +158,10 @@ def test_resume_on_cluster(local_chain, cluster, tmp_path, monkeypatch):
     g, _ = open_store(out, "pack")
     c = config.load(None, ["pack.N=12"]).pack
     ckpt = Checkpoint(tmp_path / "x", {"test": "resume"})
-    job = [(f"seed-{s}", (c.N, c.dphi, potential_id(c.potential), s, pack.protocol_from(c)))
-           for s in range(3)]
+    job = [
+        (f"seed-{s}", (c.N, c.dphi, potential_id(c.potential), s, pack.protocol_from(c)))
+        for s in range(3)
+    ]
     assert tasks.run_tasks(pack.one_packing, job[:1], ckpt, 1, quiet=True) == 1
     bars = []
 
@@ -154,8 +181,7 @@ def test_resume_on_cluster(local_chain, cluster, tmp_path, monkeypatch):
     with tasks.executor(scheduler=cluster.scheduler_address):
         assert tasks.run_tasks(pack.one_packing, job, ckpt) == 2
     assert bars == [[1, 2, 3]] and ckpt.runtime["written_by_workers"] == 0
-    assert ckpt.runtime["resumed"] == 1 and sorted(ckpt.runtime["task_log"]) == ["seed-1",
-                                                                                 "seed-2"]
+    assert ckpt.runtime["resumed"] == 1 and sorted(ckpt.runtime["task_log"]) == ["seed-1", "seed-2"]
     for m, (name, _) in enumerate(job):
         assert np.array_equal(ckpt.load(name)["positions"], g["positions"][m])
 
@@ -171,16 +197,20 @@ def test_unreachable_scheduler_exit_2(tmp_path, monkeypatch):
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
     addr = f"tcp://127.0.0.1:{port}"
-    p = subprocess.run([BIN / "jamcli", "pack", "--scheduler", addr, "-o", tmp_path / "p.zarr"],
-                       capture_output=True, text=True)
+    p = subprocess.run(
+        [BIN / "jamcli", "pack", "--scheduler", addr, "-o", tmp_path / "p.zarr"],
+        capture_output=True,
+        text=True,
+    )
     assert p.returncode == 2, p.stderr
     lines = p.stderr.strip().splitlines()
     assert len(lines) == 1 and addr in lines[0] and "Traceback" not in p.stderr
     assert f"within {cluster.CONNECT_TIMEOUT} s" in lines[0]
     assert not (tmp_path / "p.zarr").exists()
     env = {**os.environ, "JAMCLI_SCHEDULER": addr}  # the environment variable names it too
-    p = subprocess.run([BIN / "jamcli", "pack", "-o", tmp_path / "p.zarr"], env=env,
-                       capture_output=True, text=True)
+    p = subprocess.run(
+        [BIN / "jamcli", "pack", "-o", tmp_path / "p.zarr"], env=env, capture_output=True, text=True
+    )
     assert p.returncode == 2 and addr in p.stderr
     timeouts = []  # in-process: the one connection attempt is bounded by CONNECT_TIMEOUT
 
@@ -202,23 +232,27 @@ def test_scheduler_usage_errors(tmp_path):
     assert r.exit_code == 2 and "--security needs --scheduler" in r.output
     bad = tmp_path / "sec.yaml"
     bad.write_text("tls_ca_file: missing.pem\n")
-    r = cli("pack", "--scheduler", "tls://127.0.0.1:1", "--security", bad,
-            "-o", tmp_path / "p.zarr")
+    r = cli(
+        "pack", "--scheduler", "tls://127.0.0.1:1", "--security", bad, "-o", tmp_path / "p.zarr"
+    )
     assert r.exit_code == 2 and "missing.pem" in r.output
 
 
 def test_local_run_never_imports_distributed(tmp_path):
-    code = ("import sys; from jamcli.cli import main\n"
-            f"main(['pack', '--set', 'pack.N=12', '-q', '-o', {str(tmp_path / 'p.zarr')!r}],"
-            " standalone_mode=False)\n"
-            "assert 'distributed' not in sys.modules, 'distributed imported'\n"
-            "assert 'dask' not in sys.modules, 'dask imported'")
+    code = (
+        "import sys; from jamcli.cli import main\n"
+        f"main(['pack', '--set', 'pack.N=12', '-q', '-o', {str(tmp_path / 'p.zarr')!r}],"
+        " standalone_mode=False)\n"
+        "assert 'distributed' not in sys.modules, 'distributed imported'\n"
+        "assert 'dask' not in sys.modules, 'dask imported'"
+    )
     subprocess.run([sys.executable, "-c", code], check=True, capture_output=True)
 
 
 def _start(*args):
-    return subprocess.Popen([str(BIN / "dask"), *map(str, args)], stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL)
+    return subprocess.Popen(
+        [str(BIN / "dask"), *map(str, args)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+    )
 
 
 @pytest.fixture
@@ -227,14 +261,39 @@ def dask_processes(tmp_path):
     stopped (workers first) by ``processes.stop`` whatever the test did."""
     sf = tmp_path / "scheduler.json"
     # --no-dashboard alone still serves HTTP on 0.0.0.0:8787: bind that to loopback too
-    procs = [_start("scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
-                    "--dashboard-address", "127.0.0.1:0", "--scheduler-file", sf)]
+    procs = [
+        _start(
+            "scheduler",
+            "--host",
+            "127.0.0.1",
+            "--port",
+            "0",
+            "--no-dashboard",
+            "--dashboard-address",
+            "127.0.0.1:0",
+            "--scheduler-file",
+            sf,
+        )
+    ]
     try:
         wait_for(sf.exists, procs[0])
-        procs += [_start("worker", "--scheduler-file", sf, "--nthreads", "1", "--no-nanny",
-                         "--host", "127.0.0.1", "--dashboard-address", "127.0.0.1:0",
-                         "--name", f"w{i}")
-                  for i in range(2)]
+        procs += [
+            _start(
+                "worker",
+                "--scheduler-file",
+                sf,
+                "--nthreads",
+                "1",
+                "--no-nanny",
+                "--host",
+                "127.0.0.1",
+                "--dashboard-address",
+                "127.0.0.1:0",
+                "--name",
+                f"w{i}",
+            )
+            for i in range(2)
+        ]
         with distributed.Client(scheduler_file=str(sf), timeout=30) as c:
             wait_for(lambda: len(c.scheduler_info(n_workers=-1)["workers"]) == 2, *procs)
         assert_loopback_only([p.pid for p in procs])
@@ -253,9 +312,21 @@ def test_cli_scheduler_file_worker_killed(dask_processes, local_chain, tmp_path)
     scene = tmp_path / "scene.yaml"
     scene.write_text("pack: {}\nmodes: {}\ndeltac: {}\nperturb: {}\n")
     sets = [x for x in CHAIN if x != "--set"]
-    p = subprocess.run([BIN / "jamcli", "run", scene, "-d", tmp_path / "run", "-q",
-                        "--scheduler-file", sf, *[f"--set={x}" for x in sets]],
-                       capture_output=True, text=True)
+    p = subprocess.run(
+        [
+            BIN / "jamcli",
+            "run",
+            scene,
+            "-d",
+            tmp_path / "run",
+            "-q",
+            "--scheduler-file",
+            sf,
+            *[f"--set={x}" for x in sets],
+        ],
+        capture_output=True,
+        text=True,
+    )
     assert p.returncode == 0, p.stderr
     for stage in ("pack", "modes", "deltac", "perturb"):
         assert_same_arrays(local_chain / f"{stage}.zarr", tmp_path / "run" / f"{stage}.zarr")
@@ -264,8 +335,11 @@ def test_cli_scheduler_file_worker_killed(dask_processes, local_chain, tmp_path)
     sets = ["--set", "pack.N=240", "--set", "pack.dphi=0.01", "--set", "pack.packings=4"]
     local, remote = tmp_path / "local.zarr", tmp_path / "dask.zarr"
     partial = Path(f"{remote}.partial")
-    with running([BIN / "jamcli", "pack", *sets, "--scheduler-file", sf, "-q", "-o", remote],
-                 stderr=subprocess.PIPE, text=True) as job:
+    with running(
+        [BIN / "jamcli", "pack", *sets, "--scheduler-file", sf, "-q", "-o", remote],
+        stderr=subprocess.PIPE,
+        text=True,
+    ) as job:
         wait_for(lambda: partial.exists() and list(partial.glob("seed-*.npz")), job)
         procs[1].send_signal(signal.SIGKILL)  # it holds a task: one is running on each worker
         _, err = job.communicate()
@@ -287,53 +361,105 @@ def test_tls_scheduler_with_security_file(tmp_path):
     if not shutil.which("openssl"):
         pytest.skip("openssl not found")
     cert, key = tmp_path / "cert.pem", tmp_path / "key.pem"
-    subprocess.run(["openssl", "req", "-x509", "-newkey", "rsa:2048", "-nodes", "-days", "1",
-                    "-subj", "/CN=localhost", "-keyout", key, "-out", cert],
-                   check=True, capture_output=True)
-    sec = {f"tls_{who}_{what}": str(f) for who in ("scheduler", "worker", "client")
-           for what, f in (("cert", cert), ("key", key))}
+    subprocess.run(
+        [
+            "openssl",
+            "req",
+            "-x509",
+            "-newkey",
+            "rsa:2048",
+            "-nodes",
+            "-days",
+            "1",
+            "-subj",
+            "/CN=localhost",
+            "-keyout",
+            key,
+            "-out",
+            cert,
+        ],
+        check=True,
+        capture_output=True,
+    )
+    sec = {
+        f"tls_{who}_{what}": str(f)
+        for who in ("scheduler", "worker", "client")
+        for what, f in (("cert", cert), ("key", key))
+    }
     security = distributed.Security(tls_ca_file=str(cert), require_encryption=True, **sec)
     yaml_file = tmp_path / "security.yaml"
-    yaml_file.write_text("tls_ca_file: cert.pem\ntls_client_cert: cert.pem\n"
-                         "tls_client_key: key.pem\nrequire_encryption: true\n")
-    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
-                                  host="127.0.0.1", dashboard_address="127.0.0.1:0",
-                                  protocol="tls://", security=security) as c:
+    yaml_file.write_text(
+        "tls_ca_file: cert.pem\ntls_client_cert: cert.pem\n"
+        "tls_client_key: key.pem\nrequire_encryption: true\n"
+    )
+    with distributed.LocalCluster(
+        n_workers=1,
+        threads_per_worker=1,
+        processes=True,
+        host="127.0.0.1",
+        dashboard_address="127.0.0.1:0",
+        protocol="tls://",
+        security=security,
+    ) as c:
         addr = c.scheduler_address
         assert addr.startswith("tls://127.0.0.1:")
-        r = cli("pack", "--set", "pack.N=12", "--scheduler", addr, "--security", yaml_file,
-                "-q", "-o", tmp_path / "p.zarr")
+        r = cli(
+            "pack",
+            "--set",
+            "pack.N=12",
+            "--scheduler",
+            addr,
+            "--security",
+            yaml_file,
+            "-q",
+            "-o",
+            tmp_path / "p.zarr",
+        )
         assert r.exit_code == 0, r.output
         assert open_store(tmp_path / "p.zarr")[1]["runtime"]["scheduler"] == addr
         r = cli("pack", "--set", "pack.N=12", "--scheduler", addr, "-o", tmp_path / "q.zarr")
         assert r.exit_code == 2 and addr in r.output
 
 
-@pytest.mark.parametrize("content, why", [("garbage{", "JSONDecodeError"),
-                                          ('{"x": 1}', "KeyError"), ("[1]", "TypeError")])
+@pytest.mark.parametrize(
+    "content, why",
+    [("garbage{", "JSONDecodeError"), ('{"x": 1}', "KeyError"), ("[1]", "TypeError")],
+)
 def test_scheduler_file_that_is_not_one_exit_2(tmp_path, content, why):
     """A --scheduler-file that is not the JSON `dask scheduler` writes: one line, exit 2
     (an AssertionError traceback from distributed before)."""
     f = tmp_path / "sched.json"
     f.write_text(content)
-    p = subprocess.run([BIN / "jamcli", "pack", "--scheduler-file", f, "-o", tmp_path / "p.zarr"],
-                       capture_output=True, text=True, timeout=120)
+    p = subprocess.run(
+        [BIN / "jamcli", "pack", "--scheduler-file", f, "-o", tmp_path / "p.zarr"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert p.returncode == 2, p.stderr
-    assert p.stderr.splitlines() == [f"Error: scheduler file {f} is not one that `dask "
-                                     "scheduler --scheduler-file` writes (JSON with an "
-                                     f"address): {why}"]
+    assert p.stderr.splitlines() == [
+        f"Error: scheduler file {f} is not one that `dask "
+        "scheduler --scheduler-file` writes (JSON with an "
+        f"address): {why}"
+    ]
 
 
 def test_scheduler_with_a_protocol_dask_does_not_speak_exit_2(tmp_path):
     """`--scheduler http://…` (a dashboard's address): the protocol is named as the problem
     (not "cannot reach"), one line, and no `Client.__del__` traceback after it."""
     addr = "http://127.0.0.1:8786"
-    p = subprocess.run([BIN / "jamcli", "pack", "--scheduler", addr, "-o", tmp_path / "p.zarr"],
-                       capture_output=True, text=True, timeout=120)
+    p = subprocess.run(
+        [BIN / "jamcli", "pack", "--scheduler", addr, "-o", tmp_path / "p.zarr"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert p.returncode == 2, p.stderr
-    assert p.stderr.splitlines() == [f"Error: the Dask scheduler address {addr} has protocol "
-                                     "http://, which Dask does not speak (use tcp:// or "
-                                     "tls://; an http:// address is a dashboard's)"]
+    assert p.stderr.splitlines() == [
+        f"Error: the Dask scheduler address {addr} has protocol "
+        "http://, which Dask does not speak (use tcp:// or "
+        "tls://; an http:// address is a dashboard's)"
+    ]
 
 
 @pytest.mark.slow
@@ -345,8 +471,11 @@ def test_scheduler_killed_mid_run_is_one_line_and_resumes(dask_processes, tmp_pa
     sets = ["--set", "pack.N=24", "--set", "pack.packings=400"]
     out = tmp_path / "p.zarr"
     partial = Path(f"{out}.partial")
-    with running([BIN / "jamcli", "pack", *sets, "--scheduler-file", sf, "-q", "-o", out],
-                 stderr=subprocess.PIPE, text=True) as job:
+    with running(
+        [BIN / "jamcli", "pack", *sets, "--scheduler-file", sf, "-q", "-o", out],
+        stderr=subprocess.PIPE,
+        text=True,
+    ) as job:
         wait_for(lambda: partial.exists() and len(list(partial.glob("seed-*.npz"))) >= 2, job)
         procs[0].send_signal(signal.SIGKILL)
         _, err = job.communicate()

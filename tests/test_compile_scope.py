@@ -40,13 +40,17 @@ print(json.dumps(dict(
 @pytest.mark.slow
 def test_spring_scene_compiles_no_other_law(packings, tmp_path):
     p = packings.get(24, 1e-3)
-    np.savez(tmp_path / "p.npz", positions=p["positions"], diameters=p["diameters"],
-             box=p["box"])
+    np.savez(tmp_path / "p.npz", positions=p["positions"], diameters=p["diameters"], box=p["box"])
     env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cache")}
 
     def run():
-        r = subprocess.run([sys.executable, "-c", CODE, str(tmp_path / "p.npz")], env=env,
-                           capture_output=True, text=True, timeout=1800)
+        r = subprocess.run(
+            [sys.executable, "-c", CODE, str(tmp_path / "p.npz")],
+            env=env,
+            capture_output=True,
+            text=True,
+            timeout=1800,
+        )
         assert r.returncode == 0, r.stderr
         return json.loads(r.stdout.strip().splitlines()[-1])
 

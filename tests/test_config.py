@@ -49,8 +49,12 @@ def test_config_is_frozen():
 
 def test_sections_are_parsed_once():
     """Stages get parsed values: a selection is an index array, the δ grid a DeltaGrid."""
-    cfg = config.validate({"modes": {"select": "2-4"}, "perturb": {
-        "packings": [2, 0], "delta": {"from": 1e-9, "to": 1e-7, "num": 3}}})
+    cfg = config.validate(
+        {
+            "modes": {"select": "2-4"},
+            "perturb": {"packings": [2, 0], "delta": {"from": 1e-9, "to": 1e-7, "num": 3}},
+        }
+    )
     assert cfg.modes.select.tolist() == [2, 3, 4] and cfg.modes.raw["select"] == "2-4"
     assert cfg.perturb.packings.tolist() == [0, 2] and cfg.perturb.modes is None
     assert cfg.perturb.delta.kind == "absolute"
@@ -137,11 +141,14 @@ def test_cross_key_check():
     assert "pack.ftol" in msg
 
 
-@pytest.mark.parametrize("text, key, line, first", [
-    ("pack:\n  N: 12\n  dphi: 1e-4\n  N: 20\n", "N", 4, 2),
-    ("pack:\n  N: 12\nmodes: {}\npack:\n  N: 20\n", "pack", 4, 1),
-    ("perturb:\n  delta: {ratio: [0.5], ratio: [2]}\n", "ratio", 2, 2),
-])
+@pytest.mark.parametrize(
+    "text, key, line, first",
+    [
+        ("pack:\n  N: 12\n  dphi: 1e-4\n  N: 20\n", "N", 4, 2),
+        ("pack:\n  N: 12\nmodes: {}\npack:\n  N: 20\n", "pack", 4, 1),
+        ("perturb:\n  delta: {ratio: [0.5], ratio: [2]}\n", "ratio", 2, 2),
+    ],
+)
 def test_duplicate_keys_are_refused_with_their_lines(tmp_path, text, key, line, first):
     f = tmp_path / "s.yaml"
     f.write_text(text)
@@ -182,8 +189,9 @@ def test_yaml_errors_are_one_line(tmp_path):
 
 
 def test_range_text_shows_the_allowed_forms():
-    texts = {f"{s}.{k}": key.range_text() for s, keys in config.SCHEMA.items()
-             for k, key in keys.items()}
+    texts = {
+        f"{s}.{k}": key.range_text() for s, keys in config.SCHEMA.items() for k, key in keys.items()
+    }
     assert not [k for k, t in texts.items() if "inf" in t], texts
     assert texts["deltac.form"] == "true or false"
     assert "'1-10'" in texts["modes.select"] and "{ratio: [...]}" in texts["perturb.delta"]
@@ -211,13 +219,20 @@ def test_last_seed_must_fit_int64():
     """seed + packings − 1 beyond 2^63 − 1 is refused at config time (it crashed mid-run)."""
     (msg,) = problems(sets=["pack.seed=9223372036854775807", "pack.packings=2"])
     assert "pack.seed" in msg and "2^63" in msg
-    assert config.load(None, ["pack.seed=9223372036854775806", "pack.packings=2"]).pack.seed \
+    assert (
+        config.load(None, ["pack.seed=9223372036854775806", "pack.packings=2"]).pack.seed
         == 2**63 - 2
+    )
 
 
-@pytest.mark.parametrize("key, value, what", [
-    ("perturb.packings", "[0, 0]", "packing 0"), ("perturb.modes", "[1, 1]", "mode 1"),
-    ("modes.select", "[3, 2, 3]", "mode 3")])
+@pytest.mark.parametrize(
+    "key, value, what",
+    [
+        ("perturb.packings", "[0, 0]", "packing 0"),
+        ("perturb.modes", "[1, 1]", "mode 1"),
+        ("modes.select", "[3, 2, 3]", "mode 3"),
+    ],
+)
 def test_repeated_selection_is_refused(key, value, what):
     """A packing or mode named twice is refused with one line (it was silently dropped)."""
     (msg,) = problems(sets=[f"{key}={value}"])

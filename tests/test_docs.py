@@ -25,8 +25,10 @@ def test_config_reference_lists_every_key_with_default_and_range():
     for sec, keys in SCHEMA.items():
         table = page.split(f"## `{sec}`\n", 1)[1].split("\n## ", 1)[0].splitlines()
         for name, key in keys.items():
-            row = next((r for r in table if r.startswith(f'| <span id="{sec}.{name}"></span>'
-                                                         f"`{name}` |")), None)
+            row = next(
+                (r for r in table if r.startswith(f'| <span id="{sec}.{name}"></span>`{name}` |')),
+                None,
+            )
             assert row is not None, f"{sec}.{name} missing from the key reference"
             assert docgen._cell(key.doc) in row and docgen._cell(key.range_text()) in row
             assert f"`{docgen._cell(docgen._yaml(key.default))}`" in row
@@ -36,8 +38,11 @@ def test_stores_reference_lists_every_array_of_variables():
     rows = [r for r in docgen.stores_reference().splitlines() if r.startswith("| `")]
     for name, (long_name, units) in variables.VARIABLES.items():
         stage, _, array = name.rpartition(".")
-        hits = [r for r in rows if r.startswith(f"| `{array}`")
-                and (not stage or f"(`{stage}` store)" in r)]
+        hits = [
+            r
+            for r in rows
+            if r.startswith(f"| `{array}`") and (not stage or f"(`{stage}` store)" in r)
+        ]
         assert hits, f"array {name} missing from the store reference"
         assert any(docgen._cell(long_name) in r and f"`{units}`" in r for r in hits), name
     assert len(rows) >= len(variables.VARIABLES)
@@ -56,18 +61,43 @@ def test_cli_reference_lists_every_command_and_option():
 
 @pytest.mark.slow
 def test_site_builds_strictly_and_runs_the_tutorials(tmp_path):
-    missing = [m for m in ("mkdocs", "material", "mkdocstrings", "mkdocs_jupyter")
-               if importlib.util.find_spec(m) is None]
+    missing = [
+        m
+        for m in ("mkdocs", "material", "mkdocstrings", "mkdocs_jupyter")
+        if importlib.util.find_spec(m) is None
+    ]
     if missing:
-        pytest.skip(f"the docs extra is not installed ({', '.join(missing)} missing): "
-                    "`make docs-test` installs it")
+        pytest.skip(
+            f"the docs extra is not installed ({', '.join(missing)} missing): "
+            "`make docs-test` installs it"
+        )
     site = tmp_path / "site"
-    r = subprocess.run([sys.executable, "-m", "mkdocs", "build", "--strict", "-q",
-                        "-f", str(ROOT / "mkdocs.yml"), "-d", str(site)],
-                       cwd=ROOT, capture_output=True, text=True)
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "mkdocs",
+            "build",
+            "--strict",
+            "-q",
+            "-f",
+            str(ROOT / "mkdocs.yml"),
+            "-d",
+            str(site),
+        ],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+    )
     assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
-    for page in ("getting-started", "tutorials/first-ensemble", "reference/cli",
-                 "reference/config", "reference/stores", "reference/api"):
+    for page in (
+        "getting-started",
+        "tutorials/first-ensemble",
+        "reference/cli",
+        "reference/config",
+        "reference/stores",
+        "reference/api",
+    ):
         assert (site / page / "index.html").is_file(), page
     tutorial = (site / "tutorials/first-ensemble/index.html").read_text()
     assert "spectrum.zarr" in tutorial and "data:image/png" in tutorial  # executed, with a plot

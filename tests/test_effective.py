@@ -31,14 +31,14 @@ def _harmonic_system(nb, rng, omega_range=(0.5, 3.0)):
 
 def _closed_form_run(modes, omega, u0, v0, n_periods, samples_per_fastest=16, block=512):
     """Moments of the exact harmonic motion from (u0, v0) over n periods of the slowest mode."""
-    a_c = modes @ u0                     # amplitude of cos
-    a_s = (modes @ v0) / omega           # amplitude of sin
+    a_c = modes @ u0  # amplitude of cos
+    a_s = (modes @ v0) / omega  # amplitude of sin
     T = n_periods * 2.0 * np.pi / omega.min()
     dt = 2.0 * np.pi / omega.max() / samples_per_fastest
     t_all = np.arange(0.0, T, dt)
     mom = Moments(modes.shape[1])
     for i in range(0, t_all.size, block):
-        t = t_all[i:i + block, None]
+        t = t_all[i : i + block, None]
         c, s = np.cos(omega * t), np.sin(omega * t)
         mom.add((a_c * c + a_s * s) @ modes, (omega * (a_s * c - a_c * s)) @ modes)
     return mom
@@ -53,7 +53,7 @@ def test_moments_match_brute_force_in_any_blocking():
         mom = Moments(10)
         i = 0
         for c in cuts:
-            mom.add(U[i:i + c], V[i:i + c])
+            mom.add(U[i : i + c], V[i : i + c])
             i += c
         ubar, C, K = mom.covariances()
         assert mom.count == 300
@@ -146,7 +146,8 @@ def test_overlaps_of_rotated_modes():
     np.testing.assert_allclose(best, 1.0)
     np.testing.assert_allclose(part, 1.0)
     r = np.array([[1, 1, 0, 0], [1, -1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]]) / np.array(
-        [[np.sqrt(2)], [np.sqrt(2)], [1], [1]])
+        [[np.sqrt(2)], [np.sqrt(2)], [1], [1]]
+    )
     best, part = overlaps(e, r)
     np.testing.assert_allclose(best, [0.5, 0.5, 1, 1])
     np.testing.assert_allclose(part, [2, 2, 1, 1])

@@ -26,8 +26,9 @@ def _setup(packings, law, n=20, dphi=1e-2):
         nm = normal_modes(R0, L, d, SPRING)
         sysm = api.System(R0, d, L, SPRING, law)
         V = nm["vectors"][:, sysm.keep].reshape(len(nm["omega"]), -1)
-        e_star = float(np.nanmin(critical_amplitudes(R0, L, d, nm["vectors"],
-                                                     nm["omega"])["energy_c"]))
+        e_star = float(
+            np.nanmin(critical_amplitudes(R0, L, d, nm["vectors"], nm["omega"])["energy_c"])
+        )
         _CACHE[key] = (sysm, V, nm["omega"], e_star)
     return _CACHE[key]
 
@@ -73,9 +74,12 @@ def test_one_sided_far_below_e_star_is_two_sided_and_far_above_departs(packings)
     np.testing.assert_allclose(lo[0]["overlap"], lo[1]["overlap"], atol=1e-9)
     dev = {}
     for name, s in (("one", one), ("two", two)):
-        dev[name] = np.array([np.median(_error(effective_run(*s[:3], 1e2 * e_star / nb, 100,
-                                                             seed), s[2]))
-                              for seed in range(3)])
+        dev[name] = np.array(
+            [
+                np.median(_error(effective_run(*s[:3], 1e2 * e_star / nb, 100, seed), s[2]))
+                for seed in range(3)
+            ]
+        )
     # one-sided at 100 E*: contacts break, a departure far beyond the seed-to-seed spread
     assert dev["one"].mean() > 5.0 * dev["one"].std(ddof=1), dev
     assert dev["one"].mean() > 10.0 * dev["two"].mean(), dev
@@ -87,8 +91,15 @@ def test_segments_rounding_only_and_seed_reproducible(packings):
     a = effective_run(*args, 7)
     b = effective_run(*args, 7)
     c = effective_run(*args, 7, segment_samples=37)
-    for key in ("omega_eff", "overlap", "participation", "mean_shift", "energy_error",
-                "samples", "steps"):
+    for key in (
+        "omega_eff",
+        "overlap",
+        "participation",
+        "mean_shift",
+        "energy_error",
+        "samples",
+        "steps",
+    ):
         assert np.array_equal(a[key], b[key]), key
     # same trajectory (segment boundaries on recorded steps), sums added in other blocks
     assert c["samples"] == a["samples"] and c["energy_error"] == a["energy_error"]
@@ -126,6 +137,7 @@ def test_group_from_a_given_state_with_synchronous_velocities(packings):
     r = api.integrate_batch(*args, record=True, record_v=True, rec_stride=stride)
     assert np.array_equal(r["velocities"][:, -1], r["v"])  # the end is a recorded step
     from jamcli.physics.dynamics.integrators import harmonic_propagator
+
     for b in range(len(ks)):
         M = harmonic_propagator(om[ks[b]] * r["dt"][b])
         m = stride * np.arange(r["samples"].shape[1])
@@ -133,5 +145,8 @@ def test_group_from_a_given_state_with_synchronous_velocities(packings):
         q = np.einsum("sij,ij->s", r["samples"][b], e[b])
         p = np.einsum("sij,ij->s", r["velocities"][b], e[b])
         np.testing.assert_allclose(q, delta * np.cos(m * theta), atol=1e-7 * delta)
-        np.testing.assert_allclose(p, -delta * discrete_frequency(om[ks[b]], r["dt"][b])
-                                   * np.sin(m * theta), atol=1e-7 * delta * om[ks[b]])
+        np.testing.assert_allclose(
+            p,
+            -delta * discrete_frequency(om[ks[b]], r["dt"][b]) * np.sin(m * theta),
+            atol=1e-7 * delta * om[ks[b]],
+        )

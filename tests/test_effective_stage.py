@@ -21,11 +21,20 @@ from jamcli.physics.dynamics.thermal import discrete_frequency
 from jamcli.physics.packing.protocol import PackingFailed
 
 N, SEED, M, FAILED = 16, 6, 4, 7  # as tests/test_ensembles.py: seeds 6, 8, 9 have 1, 2, 0
-RATTLERS = {6: 1, 8: 2, 9: 0}     # rattlers; seed 7 fails
+RATTLERS = {6: 1, 8: 2, 9: 0}  # rattlers; seed 7 fails
 RATIO = (1e-4, 1e2)
-THERMAL = ("--set", "perturb.initial=thermal", "--set",
-           f"perturb.energy={{ratio: {list(RATIO)}}}", "--set", "perturb.repeats=2",
-           "--set", "perturb.oscillations=100", "--set", "perturb.workers=1")
+THERMAL = (
+    "--set",
+    "perturb.initial=thermal",
+    "--set",
+    f"perturb.energy={{ratio: {list(RATIO)}}}",
+    "--set",
+    "perturb.repeats=2",
+    "--set",
+    "perturb.oscillations=100",
+    "--set",
+    "perturb.workers=1",
+)
 
 
 def chain(d, seed, packings, contact, fail=None):
@@ -41,15 +50,41 @@ def chain(d, seed, packings, contact, fail=None):
     with pytest.MonkeyPatch.context() as mp:
         mp.setenv("JAMCLI_IN_PROCESS", "1")  # the patch must reach the task
         mp.setattr(pack_stage, "make_packing", make)
-        ok(cli("pack", "--set", f"pack.N={N}", "--set", f"pack.seed={seed}", "--set",
-               f"pack.packings={packings}", "--set", "pack.workers=1", "-q", "-o", s["pack"]))
+        ok(
+            cli(
+                "pack",
+                "--set",
+                f"pack.N={N}",
+                "--set",
+                f"pack.seed={seed}",
+                "--set",
+                f"pack.packings={packings}",
+                "--set",
+                "pack.workers=1",
+                "-q",
+                "-o",
+                s["pack"],
+            )
+        )
     ok(cli("modes", s["pack"], "--set", "modes.workers=1", "-q", "-o", s["modes"]))
     ok(cli("deltac", s["modes"], "--set", "deltac.workers=1", "-q", "-o", s["deltac"]))
-    s["perturb_line"] = ok(cli("perturb", s["modes"], "--deltac", s["deltac"], *THERMAL,
-                               "--set", f"perturb.contact={contact}", "-q", "-o",
-                               s["perturb"]))
-    s["line"] = ok(cli("effective", s["perturb"], "--set", "effective.workers=1", "-q", "-o",
-                       s["effective"]))
+    s["perturb_line"] = ok(
+        cli(
+            "perturb",
+            s["modes"],
+            "--deltac",
+            s["deltac"],
+            *THERMAL,
+            "--set",
+            f"perturb.contact={contact}",
+            "-q",
+            "-o",
+            s["perturb"],
+        )
+    )
+    s["line"] = ok(
+        cli("effective", s["perturb"], "--set", "effective.workers=1", "-q", "-o", s["effective"])
+    )
     return s
 
 
@@ -69,26 +104,33 @@ def G(path):
 
 # ------------------------------------------------------------------------------- config
 
+
 def test_config_thermal_keys_and_refusals():
-    cfg = config.validate({"perturb": {"initial": "thermal", "energy": {"ratio": [0.1, 10]},
-                                       "repeats": 3}})
+    cfg = config.validate(
+        {"perturb": {"initial": "thermal", "energy": {"ratio": [0.1, 10]}, "repeats": 3}}
+    )
     assert cfg.perturb.energy.kind == "ratio" and list(cfg.perturb.energy.values) == [0.1, 10]
-    cfg = config.validate({"perturb": {"initial": "thermal",
-                                       "energy": {"from": 1e-6, "to": 1e-2, "num": 5}}})
+    cfg = config.validate(
+        {"perturb": {"initial": "thermal", "energy": {"from": 1e-6, "to": 1e-2, "num": 5}}}
+    )
     np.testing.assert_allclose(cfg.perturb.energy.values, np.geomspace(1e-6, 1e-2, 5))
     assert config.validate({}).perturb.initial == "mode"
-    bad = [({"initial": "thermal", "delta": [1e-3]}, "perturb.delta: [0.001] is not read by "
-            "a thermal start"),
-           ({"initial": "thermal", "bisect": True}, "perturb.bisect"),
-           ({"initial": "thermal", "record": True}, "perturb.record"),
-           ({"initial": "thermal", "modes": [1, 2]}, "perturb.modes"),
-           ({"energy": [1e-6]}, "perturb.energy: [1e-06] is not read by a mode start"),
-           ({"repeats": 2}, "perturb.repeats"),
-           ({"initial": "thermal", "energy": {"offset": [1.0]}}, "unknown keys"),
-           ({"initial": "thermal", "energy": [-1.0]}, "positive energies per particle [ε]"),
-           ({"initial": "thermal", "energy": {"ratio": [0]}}, "E/E*"),
-           ({"initial": "thermal", "repeats": 0}, "perturb.repeats: 0 is out of range"),
-           ({"initial": "hot"}, "perturb.initial: 'hot' is not allowed")]
+    bad = [
+        (
+            {"initial": "thermal", "delta": [1e-3]},
+            "perturb.delta: [0.001] is not read by a thermal start",
+        ),
+        ({"initial": "thermal", "bisect": True}, "perturb.bisect"),
+        ({"initial": "thermal", "record": True}, "perturb.record"),
+        ({"initial": "thermal", "modes": [1, 2]}, "perturb.modes"),
+        ({"energy": [1e-6]}, "perturb.energy: [1e-06] is not read by a mode start"),
+        ({"repeats": 2}, "perturb.repeats"),
+        ({"initial": "thermal", "energy": {"offset": [1.0]}}, "unknown keys"),
+        ({"initial": "thermal", "energy": [-1.0]}, "positive energies per particle [ε]"),
+        ({"initial": "thermal", "energy": {"ratio": [0]}}, "E/E*"),
+        ({"initial": "thermal", "repeats": 0}, "perturb.repeats: 0 is out of range"),
+        ({"initial": "hot"}, "perturb.initial: 'hot' is not allowed"),
+    ]
     for body, words in bad:
         with pytest.raises(ConfigError) as e:
             config.validate({"perturb": body})
@@ -97,12 +139,14 @@ def test_config_thermal_keys_and_refusals():
 
 # ------------------------------------------------------------------------------- physics
 
+
 def _discrete_error(ge, gp):
     """|ω_eff / discrete_frequency(ω_k, dt) − 1| (P, R, K) and present mask."""
     om, dt = ge["omega"][...], gp["dt"][...]
     pred = discrete_frequency(om[:, None, :], dt[:, :, None])
     return np.abs(ge["omega_eff"][...] / pred - 1.0), np.broadcast_to(
-        ge["present"][...][:, None, :], pred.shape)
+        ge["present"][...][:, None, :], pred.shape
+    )
 
 
 def test_two_sided_effective_modes_are_the_integrators_harmonic_modes(two):
@@ -114,7 +158,9 @@ def test_two_sided_effective_modes_are_the_integrators_harmonic_modes(two):
     # measured (N = 16, n = 100): median 8.7e-5, 90 % 2.9e-4, max 7.9e-4; the raw
     # |ω_eff/ω_k − 1| has median 2.1e-4 (the Verlet shift (ω dt)²/8 on top)
     assert np.median(err[have]) < 3e-4 and np.quantile(err[have], 0.9) < 1e-3, (
-        np.median(err[have]), np.quantile(err[have], [0.9, 1.0]))
+        np.median(err[have]),
+        np.quantile(err[have], [0.9, 1.0]),
+    )
     ov = ge["overlap"][...][have]
     assert np.median(ov) > 0.999 and np.quantile(ov, 0.1) > 0.98, np.quantile(ov, [0, 0.1])
     # the error is the run's averaging error, not the energy: both levels alike
@@ -142,8 +188,9 @@ def test_stage_equals_the_physics_of_its_stored_sums(two):
     w, _ = effective_modes(C, full(svv) / n)
     have = ge["present"][a]
     np.testing.assert_allclose(ge["omega_eff"][a, r][have], w, rtol=1e-12)
-    np.testing.assert_allclose(ge["mean_shift"][a, r],
-                               np.sqrt((ubar.reshape(-1, 2) ** 2).sum(1)).max(), rtol=1e-12)
+    np.testing.assert_allclose(
+        ge["mean_shift"][a, r], np.sqrt((ubar.reshape(-1, 2) ** 2).sum(1)).max(), rtol=1e-12
+    )
     mom = Moments.from_sums(n, su, suu, svv)
     np.testing.assert_allclose(mom.covariances()[1], C, rtol=0, atol=1e-30)
     # harmonic motion about R⁰: the average packing does not move (ū → 0 like 1/n), far
@@ -164,9 +211,11 @@ def test_energies_from_e_star_and_seeds_per_run(two):
     # the simulated start energy is the harmonic one far below E*
     lo = gp["run_level"][...] == 0
     np.testing.assert_allclose(gp["energy_start"][...][:, lo], want[:, lo], rtol=1e-3)
-    np.testing.assert_allclose(G(two["effective"])["energy_ratio"][...],
-                               np.array(RATIO)[gp["run_level"][...]][None, :].repeat(3, 0),
-                               rtol=1e-12)
+    np.testing.assert_allclose(
+        G(two["effective"])["energy_ratio"][...],
+        np.array(RATIO)[gp["run_level"][...]][None, :].repeat(3, 0),
+        rtol=1e-12,
+    )
     # repeats differ (own phases), and every run has its own seed
     assert not np.array_equal(gp["sum_uu"][0, 0], gp["sum_uu"][0, 1])
 
@@ -176,8 +225,9 @@ def test_one_sided_far_below_e_star_is_two_sided_and_far_above_departs(one, two)
     lv = g1["run_level"][...]
     have = g1["present"][...]
     assert not G(one["perturb"])["changed"][...][:, lv == 0].any()
-    np.testing.assert_allclose(g1["omega_eff"][...][:, lv == 0],
-                               g2["omega_eff"][...][:, lv == 0], rtol=1e-9)
+    np.testing.assert_allclose(
+        g1["omega_eff"][...][:, lv == 0], g2["omega_eff"][...][:, lv == 0], rtol=1e-9
+    )
     ov1 = np.where(have[:, None, :], g1["overlap"][...], np.nan)
     assert np.nanmedian(ov1[:, lv == 0]) > 0.999
     # 100 E*: contacts break; the one-sided overlaps drop far beyond the repeats' spread
@@ -212,10 +262,37 @@ def test_store_holds_the_sums_and_nothing_else(two):
     g, meta = open_store(two["perturb"])
     assert list(g.group_keys()) == []  # no trajectories
     assert set(g.array_keys()) == {
-        "sum_u", "sum_uu", "sum_vv", "samples", "energy", "energy_start", "energy_error",
-        "dt", "steps", "sample_stride", "refinements", "changed", "escaped", "wall", "flag",
-        "flag_reason", "packing", "seed", "run", "run_level", "run_repeat", "level", "mode",
-        "present", "omega", "vectors", "rattler", "n_backbone", "omega_max", "E_star"}
+        "sum_u",
+        "sum_uu",
+        "sum_vv",
+        "samples",
+        "energy",
+        "energy_start",
+        "energy_error",
+        "dt",
+        "steps",
+        "sample_stride",
+        "refinements",
+        "changed",
+        "escaped",
+        "wall",
+        "flag",
+        "flag_reason",
+        "packing",
+        "seed",
+        "run",
+        "run_level",
+        "run_repeat",
+        "level",
+        "mode",
+        "present",
+        "omega",
+        "vectors",
+        "rattler",
+        "n_backbone",
+        "omega_max",
+        "E_star",
+    }
     P, R = g["energy"].shape
     D = 2 * int(g["n_backbone"][...].max())
     assert g["sum_uu"].shape == (P, R, D, D) and g["sum_uu"].chunks == (1, 1, D, D)
@@ -224,11 +301,21 @@ def test_store_holds_the_sums_and_nothing_else(two):
 
 # ------------------------------------------------------------------------------- resume
 
+
 def test_thermal_perturb_interrupted_and_resumed_is_identical(two, tmp_path, monkeypatch):
     from jamcli.store.io import io as store
 
-    args = ("perturb", two["modes"], "--deltac", two["deltac"], *THERMAL, "--set",
-            "perturb.contact=two-sided", "-q", "-o")
+    args = (
+        "perturb",
+        two["modes"],
+        "--deltac",
+        two["deltac"],
+        *THERMAL,
+        "--set",
+        "perturb.contact=two-sided",
+        "-q",
+        "-o",
+    )
     out = tmp_path / "p.zarr"
     save, calls = store.Checkpoint.save, []
 
@@ -252,13 +339,30 @@ def test_thermal_perturb_interrupted_and_resumed_is_identical(two, tmp_path, mon
 
 # ------------------------------------------------------------------------------- refusals
 
+
 def test_a_store_whose_every_run_escaped_is_flagged_not_a_crash(two, tmp_path):
     """ε_p = 10 ε per particle melts the one-sided packing: every run escapes; perturb and
     effective finish, flag every run (reason 3) and report n/a, never a NaN error."""
     p, e = tmp_path / "p.zarr", tmp_path / "e.zarr"
-    line = ok(cli("perturb", two["modes"], "--set", "perturb.initial=thermal", "--set",
-                  "perturb.energy=[10.0]", "--set", "perturb.packings=[0]", "--set",
-                  "perturb.oscillations=5", "--set", "perturb.workers=1", "-q", "-o", p))
+    line = ok(
+        cli(
+            "perturb",
+            two["modes"],
+            "--set",
+            "perturb.initial=thermal",
+            "--set",
+            "perturb.energy=[10.0]",
+            "--set",
+            "perturb.packings=[0]",
+            "--set",
+            "perturb.oscillations=5",
+            "--set",
+            "perturb.workers=1",
+            "-q",
+            "-o",
+            p,
+        )
+    )
     assert "1 FLAGGED: 1 escaped" in line and "nan" not in line
     line = ok(cli("effective", p, "-q", "-o", e))
     assert "1 escaped" in line and "n/a" in line and "nan" not in line
@@ -267,21 +371,47 @@ def test_a_store_whose_every_run_escaped_is_flagged_not_a_crash(two, tmp_path):
 
 def test_bad_inputs_are_refused_in_one_line(two, tmp_path):
     mode_store = tmp_path / "mode.zarr"
-    ok(cli("perturb", two["modes"], "--set", "perturb.modes=[1]", "--set",
-           "perturb.oscillations=2", "-q", "-o", mode_store))
-    refused(cli("effective", mode_store, "-o", tmp_path / "e.zarr"), "perturb.initial",
-            "thermal")
-    refused(cli("effective", two["modes"], "-o", tmp_path / "e.zarr"), "`modes` store",
-            "`perturb` needed")
+    ok(
+        cli(
+            "perturb",
+            two["modes"],
+            "--set",
+            "perturb.modes=[1]",
+            "--set",
+            "perturb.oscillations=2",
+            "-q",
+            "-o",
+            mode_store,
+        )
+    )
+    refused(cli("effective", mode_store, "-o", tmp_path / "e.zarr"), "perturb.initial", "thermal")
+    refused(
+        cli("effective", two["modes"], "-o", tmp_path / "e.zarr"),
+        "`modes` store",
+        "`perturb` needed",
+    )
     refused(cli("perturb", two["modes"], *THERMAL, "-o", tmp_path / "t.zarr"), "--deltac")
     sub = tmp_path / "sub.zarr"
     ok(cli("modes", two["pack"], "--set", "modes.select=[1,2,3]", "-q", "-o", sub))
-    refused(cli("perturb", sub, "--set", "perturb.initial=thermal", "-o", tmp_path / "t.zarr"),
-            "modes.select: all")
+    refused(
+        cli("perturb", sub, "--set", "perturb.initial=thermal", "-o", tmp_path / "t.zarr"),
+        "modes.select: all",
+    )
     refused(cli("spectrum", two["perturb"], "-o", tmp_path / "s.zarr"), "no trajectories")
     refused(cli("plot", two["perturb"], "-o", tmp_path / "f.png"), "jamcli effective")
-    refused(cli("perturb", two["modes"], "--set", "perturb.initial=thermal", "--set",
-                "perturb.delta=[1e-3]", "-o", tmp_path / "t.zarr"), "perturb.delta")
+    refused(
+        cli(
+            "perturb",
+            two["modes"],
+            "--set",
+            "perturb.initial=thermal",
+            "--set",
+            "perturb.delta=[1e-3]",
+            "-o",
+            tmp_path / "t.zarr",
+        ),
+        "perturb.delta",
+    )
     assert not any(tmp_path.glob("[est].zarr"))
 
 
@@ -289,8 +419,10 @@ def test_run_chain_refusals(tmp_path):
     scene = tmp_path / "s.yaml"
     scene.write_text("pack: {N: 12}\nmodes: {}\nperturb: {}\neffective: {}\n")
     refused(cli("run", scene, "-d", tmp_path / "o"), "`effective` needs thermal runs")
-    scene.write_text("pack: {N: 12}\nmodes: {}\nperturb: {initial: thermal, energy: "
-                     "{ratio: [1]}}\neffective: {}\n")
+    scene.write_text(
+        "pack: {N: 12}\nmodes: {}\nperturb: {initial: thermal, energy: "
+        "{ratio: [1]}}\neffective: {}\n"
+    )
     refused(cli("run", scene, "-d", tmp_path / "o"), "E* from `deltac`")
     assert not (tmp_path / "o").exists()
 
@@ -325,8 +457,15 @@ def _same(a, b, names):
         assert x.dtype == y.dtype and x.tobytes() == y.tobytes(), n
 
 
-EFFECTIVE = ("omega_eff", "overlap", "participation", "frequency_error", "mean_shift",
-             "eigen_residual", "flag_reason")
+EFFECTIVE = (
+    "omega_eff",
+    "overlap",
+    "participation",
+    "frequency_error",
+    "mean_shift",
+    "eigen_residual",
+    "flag_reason",
+)
 
 
 def test_effective_on_worker_processes_is_identical(two, tmp_path):
@@ -344,12 +483,31 @@ def test_thermal_chain_on_a_dask_cluster_is_identical(two, tmp_path, monkeypatch
     from jamcli.execution import dask as executor
 
     monkeypatch.setattr(executor, "SCATTER_BYTES", 1000)  # the eigenvectors go by scatter
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                  host="127.0.0.1", dashboard_address="127.0.0.1:0") as c:
+    with distributed.LocalCluster(
+        n_workers=2,
+        threads_per_worker=1,
+        processes=True,
+        host="127.0.0.1",
+        dashboard_address="127.0.0.1:0",
+    ) as c:
         addr = c.scheduler_address
         p, e = tmp_path / "p.zarr", tmp_path / "e.zarr"
-        ok(cli("perturb", two["modes"], "--deltac", two["deltac"], *THERMAL, "--set",
-               "perturb.contact=two-sided", "--scheduler", addr, "-q", "-o", p))
+        ok(
+            cli(
+                "perturb",
+                two["modes"],
+                "--deltac",
+                two["deltac"],
+                *THERMAL,
+                "--set",
+                "perturb.contact=two-sided",
+                "--scheduler",
+                addr,
+                "-q",
+                "-o",
+                p,
+            )
+        )
         ok(cli("effective", p, "--scheduler", addr, "-q", "-o", e))
     _same(two["perturb"], p, ("sum_u", "sum_uu", "sum_vv", "samples", "energy_error", "dt"))
     _same(two["effective"], e, EFFECTIVE)
@@ -364,9 +522,25 @@ def test_tiny_energy_runs_report_their_residual(two, tmp_path):
     import warnings
 
     p, e = tmp_path / "p.zarr", tmp_path / "e.zarr"
-    ok(cli("perturb", two["modes"], "--set", "perturb.initial=thermal", "--set",
-           "perturb.energy=[1e-300]", "--set", "perturb.packings=[0]", "--set",
-           "perturb.oscillations=5", "--set", "perturb.workers=1", "-q", "-o", p))
+    ok(
+        cli(
+            "perturb",
+            two["modes"],
+            "--set",
+            "perturb.initial=thermal",
+            "--set",
+            "perturb.energy=[1e-300]",
+            "--set",
+            "perturb.packings=[0]",
+            "--set",
+            "perturb.oscillations=5",
+            "--set",
+            "perturb.workers=1",
+            "-q",
+            "-o",
+            p,
+        )
+    )
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         line = ok(cli("effective", p, "--set", "effective.workers=1", "-q", "-o", e))

@@ -25,8 +25,7 @@ def test_crossing_inverts_a_curve_linear_in_log_energy():
     a, b = -3.0, -0.15  # y = a + b ln ε: 0.9 at ε = exp((0.9 − a)/b)
     y = a + b * np.log(eps)
     for level in (0.8, 0.9, 0.95):
-        assert math.isclose(et.crossing(eps, y, level), math.exp((level - a) / b),
-                            rel_tol=1e-12)
+        assert math.isclose(et.crossing(eps, y, level), math.exp((level - a) / b), rel_tol=1e-12)
 
 
 def test_crossing_takes_the_first_fall_and_says_when_the_grid_misses():
@@ -47,8 +46,11 @@ def test_rising_is_the_crossing_of_a_growing_error():
     err = 1e-4 * eps  # 1e-2 at ε = 100 exactly
     assert math.isclose(et.rising(eps, err, 1e-2), 100.0, rel_tol=1e-9)
     # linear in log ε between 10 (1e-3) and 100 (1e-1): 5e-2 at 10^(1 + 0.49/0.99 · 1)
-    assert math.isclose(et.rising(eps[:4], [1e-4, 1e-3, 1e-1, 1.0], 5e-2),
-                        10.0 ** (1.0 + (5e-2 - 1e-3) / (1e-1 - 1e-3)), rel_tol=1e-12)
+    assert math.isclose(
+        et.rising(eps[:4], [1e-4, 1e-3, 1e-1, 1.0], 5e-2),
+        10.0 ** (1.0 + (5e-2 - 1e-3) / (1e-1 - 1e-3)),
+        rel_tol=1e-12,
+    )
 
 
 def test_log_mean_and_its_error():
@@ -59,9 +61,17 @@ def test_log_mean_and_its_error():
 
 
 def test_packing_curve_is_the_median_over_repeats_melted_matching_nothing():
-    runs = [dict(ratio=q, eps=2.0 * q, overlap_median=v, energy_error=e, melted=int(v != v))
-            for q, v, e in ((1.0, 0.99, 1e-5), (1.0, 0.97, 1e-5), (1.0, 0.98, 1e-5),
-                            (10.0, np.nan, np.nan), (10.0, 0.5, 2e-3), (100.0, np.nan, np.nan))]
+    runs = [
+        dict(ratio=q, eps=2.0 * q, overlap_median=v, energy_error=e, melted=int(v != v))
+        for q, v, e in (
+            (1.0, 0.99, 1e-5),
+            (1.0, 0.97, 1e-5),
+            (1.0, 0.98, 1e-5),
+            (10.0, np.nan, np.nan),
+            (10.0, 0.5, 2e-3),
+            (100.0, np.nan, np.nan),
+        )
+    ]
     q, eps, y = et.packing_curve(runs)
     np.testing.assert_array_equal(q, [1.0, 10.0, 100.0])
     np.testing.assert_array_equal(eps, [2.0, 20.0, 200.0])
@@ -89,12 +99,29 @@ def test_power_fit_recovers_exponents_of_a_noise_free_law():
 def test_tiny_study_two_sided_control_keeps_modes_one_sided_loses_them(tmp_path):
     runner = CliRunner()
     out = tmp_path / "runs"
-    r = runner.invoke(et.main, ["run", "--N", "12", "--dphi", "1e-3", "--packings", "2",
-                                "--repeats", "1", "--per-decade", "1", "-o", str(out)])
+    r = runner.invoke(
+        et.main,
+        [
+            "run",
+            "--N",
+            "12",
+            "--dphi",
+            "1e-3",
+            "--packings",
+            "2",
+            "--repeats",
+            "1",
+            "--per-decade",
+            "1",
+            "-o",
+            str(out),
+        ],
+    )
     assert r.exit_code == 0, r.output
     table = tmp_path / "t.csv"
-    r = runner.invoke(et.main, ["analyse", str(out / "runs_N12_dphi0.001.csv"), "--csv",
-                                str(table)])
+    r = runner.invoke(
+        et.main, ["analyse", str(out / "runs_N12_dphi0.001.csv"), "--csv", str(table)]
+    )
     assert r.exit_code == 0, r.output
     (row,) = list(csv.DictReader(open(table)))
     assert row["packings"] == "2"
@@ -102,8 +129,11 @@ def test_tiny_study_two_sided_control_keeps_modes_one_sided_loses_them(tmp_path)
     assert float(row["one_sided_floor"]) > 0.99  # one-sided at 0.01 E*: harmonic too
     assert 1e-2 < float(row["ratio"]) < 1e2  # the match is lost inside the grid
     runs = list(csv.DictReader(open(out / "runs_N12_dphi0.001.csv")))
-    top = [float(x["overlap_median"]) for x in runs
-           if x["law"] == "one-sided" and float(x["ratio"]) == 100.0]
+    top = [
+        float(x["overlap_median"])
+        for x in runs
+        if x["law"] == "one-sided" and float(x["ratio"]) == 100.0
+    ]
     assert all(v < 0.9 for v in top if math.isfinite(v))
     bad = runner.invoke(et.main, ["analyse", str(table)])
     assert bad.exit_code == 2 and "not a run file" in bad.output

@@ -18,8 +18,6 @@ from jamcli.physics.packing.protocol import bidisperse_diameters, box_side
 DPHIS = [1e-8, 1e-4, 1e-1]
 
 
-
-
 def _modes(p, pot=SPRING, **kw):
     return normal_modes(p["positions"], p["box"], p["diameters"], pot, **kw)
 
@@ -65,13 +63,15 @@ def test_subset_equals_full_solve(packings, dphi):
     np.testing.assert_array_equal(sub["mode"], sel)
     idx = np.asarray(sel) - 1
     lmax = full["lambda_max"]
-    np.testing.assert_allclose(sub["eigenvalues"], full["eigenvalues"][idx], rtol=0,
-                               atol=1e-13 * lmax)
+    np.testing.assert_allclose(
+        sub["eigenvalues"], full["eigenvalues"][idx], rtol=0, atol=1e-13 * lmax
+    )
     assert abs(sub["lambda_max"] - lmax) <= 1e-13 * lmax
     # eigenvectors agree up to rounding / the gap (signs are fixed by convention)
     gap = np.min(np.abs(np.diff(full["eigenvalues"]))) / lmax
-    np.testing.assert_allclose(sub["vectors"], full["vectors"][idx], rtol=0,
-                               atol=max(1e-12, 1e-14 / gap))
+    np.testing.assert_allclose(
+        sub["vectors"], full["vectors"][idx], rtol=0, atol=max(1e-12, 1e-14 / gap)
+    )
     assert sub["ok"] == full["ok"] and sub["residual"] <= 1e-10
     # the top mode alone needs the whole spectrum
     top = _modes(p, select=[full["n_modes"]])
@@ -160,8 +160,8 @@ def test_orthonormality_equals_brute_force_gram_of_w():
     t = _translations(nb)
     q, _ = np.linalg.qr(np.hstack([t, rng.standard_normal((2 * nb, k))]))
     Y = q[:, 2:].copy()
-    Y[:, 5] += 3e-9 * t[:, 0]     # leakage into the x translation
-    Y[:, 7] += 2e-10 * Y[:, 8]    # non-orthogonal pair
+    Y[:, 5] += 3e-9 * t[:, 0]  # leakage into the x translation
+    Y[:, 7] += 2e-10 * Y[:, 8]  # non-orthogonal pair
     W = np.hstack([t, Y])
     G = W.T @ W - np.eye(k + 2)
     brute = np.abs(G).max()
@@ -173,6 +173,7 @@ def test_reduced_matrix_is_explicit_reflection_product(packings):
     """D′ = (Q D Q)[2:, 2:] with Q = R_x R_y formed as dense matrices; Q e_0 = t_x, Q e_1 = t_y."""
     from jamcli.physics.interactions.hessian import hessian_csr
     from jamcli.physics.interactions.rattlers import find_rattlers
+
     p = packings.ms(58, 1e-4)
     pos, L, d = p["positions"], p["box"], p["diameters"]
     pairs = build_pairs(pos, d, L, 0.0)

@@ -21,8 +21,16 @@ FAILED = 7
 OK_SEEDS = (6, 8, 9)
 RATTLERS = {6: 1, 8: 2, 9: 0}
 #: the perturbation scene shared by the ensemble and the single packings (record: a spectrum)
-PERTURB = ("--set", "perturb.delta={ratio: [0.5, 2.0]}", "--set", "perturb.oscillations=10",
-           "--set", "perturb.record=true", "--set", "perturb.workers=1")
+PERTURB = (
+    "--set",
+    "perturb.delta={ratio: [0.5, 2.0]}",
+    "--set",
+    "perturb.oscillations=10",
+    "--set",
+    "perturb.record=true",
+    "--set",
+    "perturb.workers=1",
+)
 
 
 def cli(*args):
@@ -58,8 +66,22 @@ def chain(d, seed, packings, fail=None):
     with pytest.MonkeyPatch.context() as mp:
         mp.setenv("JAMCLI_IN_PROCESS", "1")  # the patch must reach the task
         mp.setattr(pack_stage, "make_packing", make)
-        ok(cli("pack", "--set", f"pack.N={N}", "--set", f"pack.seed={seed}", "--set",
-               f"pack.packings={packings}", "--set", "pack.workers=1", "-q", "-o", p))
+        ok(
+            cli(
+                "pack",
+                "--set",
+                f"pack.N={N}",
+                "--set",
+                f"pack.seed={seed}",
+                "--set",
+                f"pack.packings={packings}",
+                "--set",
+                "pack.workers=1",
+                "-q",
+                "-o",
+                p,
+            )
+        )
     ok(cli("modes", p, "--set", "modes.workers=1", "-q", "-o", m))
     ok(cli("deltac", m, "--set", "deltac.workers=1", "-q", "-o", dc))
     ok(cli("perturb", m, "--deltac", dc, *PERTURB, "-q", "-o", pt))
@@ -135,19 +157,36 @@ def test_deltac_matches_physics_for_every_packing(ens):
     g, d = G(ens["modes"]), G(ens["deltac"])
     for j in np.flatnonzero(g["ok"][:]):
         have = g["present"][j]
-        ref = critical_amplitudes(g["positions"][j], g["box"][j], g["diameters"][j],
-                                  g["vectors"][j][have], omega=g["omega"][j][have],
-                                  rattler=g["rattler"][j])
+        ref = critical_amplitudes(
+            g["positions"][j],
+            g["box"][j],
+            g["diameters"][j],
+            g["vectors"][j][have],
+            omega=g["omega"][j][have],
+            rattler=g["rattler"][j],
+        )
         np.testing.assert_array_equal(d["delta_c"][j][have], ref["delta_c"])
-        np.testing.assert_allclose(d["energy_c"][j][have],
-                                   0.5 * g["omega"][j][have] ** 2 * ref["delta_c"] ** 2)
+        np.testing.assert_allclose(
+            d["energy_c"][j][have], 0.5 * g["omega"][j][have] ** 2 * ref["delta_c"] ** 2
+        )
 
 
 def test_modes_subset_equals_full_ensemble(ens, tmp_path):
     """Ensemble twin of test_modes_subset_equals_full, with a mode (27) that seed 8 lacks."""
     sub = tmp_path / "sub.zarr"
-    out = ok(cli("modes", ens["pack"], "--set", "modes.select=[1,3,27]", "--set",
-                 "modes.workers=1", "-q", "-o", sub))
+    out = ok(
+        cli(
+            "modes",
+            ens["pack"],
+            "--set",
+            "modes.select=[1,3,27]",
+            "--set",
+            "modes.workers=1",
+            "-q",
+            "-o",
+            sub,
+        )
+    )
     assert "1 absent" in out  # mode 27 of seed 8 (26 modes)
     gs, gf = G(sub), G(ens["modes"])
     np.testing.assert_array_equal(gs["present"][:], gf["present"][:][:, [0, 2, 26]])
@@ -158,15 +197,47 @@ def test_modes_subset_equals_full_ensemble(ens, tmp_path):
 # bit identity: packing j of the ensemble is the packing made alone with seed + j
 # --------------------------------------------------------------------------------------------
 
-PACK = ("positions", "diameters", "box", "phi", "phi_J", "energy", "pressure", "max_force",
-        "seed", "ok", "n_contacts", "n_backbone")
+PACK = (
+    "positions",
+    "diameters",
+    "box",
+    "phi",
+    "phi_J",
+    "energy",
+    "pressure",
+    "max_force",
+    "seed",
+    "ok",
+    "n_contacts",
+    "n_backbone",
+)
 MODES = ("omega", "eigenvalue", "vectors", "present")
-MODES_1D = ("rattler", "n_contacts", "n_backbone", "n_modes", "residual", "orthonormality",
-            "lambda_min", "lambda_max", "ok")
-DELTAC = ("delta_break", "delta_form", "delta_c", "energy_c", "event", "sign", "pair",
-          "present")
-PERTURB_KD = ("A", "nc_mean", "changed", "t_change", "energy_error", "dt", "steps_per_period",
-              "delta_nc", "amplitude", "escaped", "flag", "sample_dt")
+MODES_1D = (
+    "rattler",
+    "n_contacts",
+    "n_backbone",
+    "n_modes",
+    "residual",
+    "orthonormality",
+    "lambda_min",
+    "lambda_max",
+    "ok",
+)
+DELTAC = ("delta_break", "delta_form", "delta_c", "energy_c", "event", "sign", "pair", "present")
+PERTURB_KD = (
+    "A",
+    "nc_mean",
+    "changed",
+    "t_change",
+    "energy_error",
+    "dt",
+    "steps_per_period",
+    "delta_nc",
+    "amplitude",
+    "escaped",
+    "flag",
+    "sample_dt",
+)
 SPECTRUM_KD = ("fraction", "line_contrast", "parseval_defect")
 SPECTRUM_K = ("onset", "line_slope", "band_merge", "omega", "delta_c", "onset_over_delta_c")
 
@@ -198,14 +269,21 @@ def test_each_packing_equals_the_one_made_alone(ens, singles):
             for d in range(2):
                 km = int(ge["perturb"]["mode"][k])  # runs are named by packing and mode number
                 assert km == int(gs["perturb"]["mode"][k])
-                assert_bits(te[trajectory_name(j, km, d)][...], ts[trajectory_name(0, km, d)][...],
-                            "samples")
+                assert_bits(
+                    te[trajectory_name(j, km, d)][...],
+                    ts[trajectory_name(0, km, d)][...],
+                    "samples",
+                )
         F = int(gs["spectrum"]["grid_size"][0])
         assert ge["spectrum"]["grid_size"][a] == F
-        assert_bits(ge["spectrum"]["omega_grid"][a, :F], gs["spectrum"]["omega_grid"][0],
-                    "spectrum.omega_grid")
-        assert_bits(ge["spectrum"]["power"][a, :K, :, :F], gs["spectrum"]["power"][0],
-                    "spectrum.power")
+        assert_bits(
+            ge["spectrum"]["omega_grid"][a, :F],
+            gs["spectrum"]["omega_grid"][0],
+            "spectrum.omega_grid",
+        )
+        assert_bits(
+            ge["spectrum"]["power"][a, :K, :, :F], gs["spectrum"]["power"][0], "spectrum.power"
+        )
         for n in SPECTRUM_KD + SPECTRUM_K:
             assert_bits(ge["spectrum"][n][a, :K], gs["spectrum"][n][0], f"spectrum.{n}")
 
@@ -221,8 +299,9 @@ def test_absent_modes_never_run_nor_flagged(ens):
         assert np.isfinite(g[n][:][pres]).all(), n
     for n in ("changed", "escaped", "flag"):
         assert not g[n][:][~pres].any(), n
-    np.testing.assert_allclose(g["amplitude"][:][pres], 0.5 * g["delta_c"][:][pres][:, None]
-                               * [1.0, 4.0])
+    np.testing.assert_allclose(
+        g["amplitude"][:][pres], 0.5 * g["delta_c"][:][pres][:, None] * [1.0, 4.0]
+    )
     assert meta["metrics"]["runs"] == 2 * 84 and meta["metrics"]["absent"] == 6
     assert meta["metrics"]["flagged"] == int(g["flag"][:].sum())
     s, smeta = open_store(ens["spectrum"])
@@ -253,9 +332,23 @@ def test_perturb_tiny_delta_is_harmonic_for_every_packing(ens, tmp_path):
     """Ensemble twin of test_perturb_tiny_delta_is_harmonic: A = 1 for every present mode
     (mode 28 is absent in seed 8)."""
     out = tmp_path / "p.zarr"
-    ok(cli("perturb", ens["modes"], "--set", "perturb.delta=[1e-12, 1e-9]", "--set",
-           "perturb.modes=[1,6,20,28]", "--set", "perturb.oscillations=20", "--set",
-           "perturb.workers=1", "-q", "-o", out))
+    ok(
+        cli(
+            "perturb",
+            ens["modes"],
+            "--set",
+            "perturb.delta=[1e-12, 1e-9]",
+            "--set",
+            "perturb.modes=[1,6,20,28]",
+            "--set",
+            "perturb.oscillations=20",
+            "--set",
+            "perturb.workers=1",
+            "-q",
+            "-o",
+            out,
+        )
+    )
     g, meta = open_store(out)
     pres = g["present"][:]
     assert pres.tolist() == [[True] * 4, [True] * 3 + [False], [True] * 4]
@@ -270,8 +363,20 @@ def test_result_does_not_depend_on_workers(ens, tmp_path):
     ok(cli("modes", ens["pack"], "--set", "modes.workers=2", "-q", "-o", m2))
     for n in MODES + MODES_1D:
         assert_bits(G(m2)[n][...], G(ens["modes"])[n][...], n)
-    ok(cli("perturb", ens["modes"], "--deltac", ens["deltac"], *PERTURB,
-           "--set", "perturb.workers=2", "-q", "-o", p2))
+    ok(
+        cli(
+            "perturb",
+            ens["modes"],
+            "--deltac",
+            ens["deltac"],
+            *PERTURB,
+            "--set",
+            "perturb.workers=2",
+            "-q",
+            "-o",
+            p2,
+        )
+    )
     for n in PERTURB_KD:
         assert_bits(G(p2)[n][...], G(ens["perturb"])[n][...], n)
 
@@ -280,20 +385,41 @@ def test_result_does_not_depend_on_workers(ens, tmp_path):
 # selections and amplitudes that cannot be run: one line, exit 2, nothing left behind
 # --------------------------------------------------------------------------------------------
 
+
 def test_selection_beyond_every_packing_is_refused(ens, singles, tmp_path):
     """Bug 6: `modes.select=1-1000` computed 1000 modes (NaN ω, zero vectors)."""
     out = tmp_path / "x.zarr"
-    refused(cli("modes", singles[9]["pack"], "--set", "modes.select=1-1000", "-o", out),
-            "mode 1000", "has 30 modes", "1-30")
-    refused(cli("modes", ens["pack"], "--set", "modes.select=1-31", "-o", out),
-            "mode 31", "the 3 packings", "26 to 30 modes", "absent")
+    refused(
+        cli("modes", singles[9]["pack"], "--set", "modes.select=1-1000", "-o", out),
+        "mode 1000",
+        "has 30 modes",
+        "1-30",
+    )
+    refused(
+        cli("modes", ens["pack"], "--set", "modes.select=1-31", "-o", out),
+        "mode 31",
+        "the 3 packings",
+        "26 to 30 modes",
+        "absent",
+    )
     assert not out.exists() and not list(tmp_path.iterdir())
 
 
 def test_selection_within_range_for_every_packing(ens, tmp_path):
     out = tmp_path / "m.zarr"
-    line = ok(cli("modes", ens["pack"], "--set", "modes.select=1-26", "--set",
-                  "modes.workers=1", "-q", "-o", out))
+    line = ok(
+        cli(
+            "modes",
+            ens["pack"],
+            "--set",
+            "modes.select=1-26",
+            "--set",
+            "modes.workers=1",
+            "-q",
+            "-o",
+            out,
+        )
+    )
     assert "absent" not in line
     g = G(out)
     assert g["present"][:][[0, 2, 3]].all() and not g["present"][1].any()
@@ -301,45 +427,77 @@ def test_selection_within_range_for_every_packing(ens, tmp_path):
 
 
 def test_perturb_mode_no_chosen_packing_has(ens, tmp_path):
-    refused(cli("perturb", ens["modes"], "--set", "perturb.modes=[27, 28]",
-                "--set", "perturb.packings=[2]", "-o", tmp_path / "x.zarr"),
-            "[27, 28]", "none of the chosen packings", "have 26 modes")
-    refused(cli("perturb", ens["modes"], "--set", "perturb.modes=[99]",
-                "-o", tmp_path / "x.zarr"), "not in")
+    refused(
+        cli(
+            "perturb",
+            ens["modes"],
+            "--set",
+            "perturb.modes=[27, 28]",
+            "--set",
+            "perturb.packings=[2]",
+            "-o",
+            tmp_path / "x.zarr",
+        ),
+        "[27, 28]",
+        "none of the chosen packings",
+        "have 26 modes",
+    )
+    refused(
+        cli("perturb", ens["modes"], "--set", "perturb.modes=[99]", "-o", tmp_path / "x.zarr"),
+        "not in",
+    )
     assert not list(tmp_path.iterdir())
 
 
-@pytest.mark.parametrize("delta, words", [
-    ("[5]", ("δ = 5 σ", "quarter of its box", "use δ <")),
-    ("[2.0, 1e-9]", ("δ = 2 σ", "quarter of its box")),
-    ("{ratio: [1e6]}", ("quarter of its box",)),
-    ("{offset: [-1.0]}", ("not positive", "packing 0, mode 1")),
-])
+@pytest.mark.parametrize(
+    "delta, words",
+    [
+        ("[5]", ("δ = 5 σ", "quarter of its box", "use δ <")),
+        ("[2.0, 1e-9]", ("δ = 2 σ", "quarter of its box")),
+        ("{ratio: [1e6]}", ("quarter of its box",)),
+        ("{offset: [-1.0]}", ("not positive", "packing 0, mode 1")),
+    ],
+)
 def test_amplitudes_that_cannot_run_are_refused_before_any_task(ens, tmp_path, delta, words):
     """Bug 7: `perturb.delta=[5]` ended in a ValueError traceback and left `.partial`."""
     out = tmp_path / "x.zarr"
-    refused(cli("perturb", ens["modes"], "--deltac", ens["deltac"], "--set",
-                f"perturb.delta={delta}", "-o", out), *words)
+    refused(
+        cli(
+            "perturb",
+            ens["modes"],
+            "--deltac",
+            ens["deltac"],
+            "--set",
+            f"perturb.delta={delta}",
+            "-o",
+            out,
+        ),
+        *words,
+    )
     assert not list(tmp_path.iterdir())  # no store, no .partial, no tmp
 
 
 def test_large_step_refused_on_an_ensemble(ens, tmp_path):
-    refused(cli("perturb", ens["modes"], "--set", "perturb.dt=3.0", "-o", tmp_path / "x"),
-            "stability limit")
+    refused(
+        cli("perturb", ens["modes"], "--set", "perturb.dt=3.0", "-o", tmp_path / "x"),
+        "stability limit",
+    )
 
 
 # --------------------------------------------------------------------------------------------
 # downstream readers: scaling and plot
 # --------------------------------------------------------------------------------------------
 
+
 def test_scaling_counts_only_real_modes(ens, tmp_path):
     """The ensemble's group (N = 16) beside a second group (N = 12, same Δφ): its ⟨δ_c⟩
     is the mean over present modes of ok packings only."""
     other = {}
-    for stage, args in (("pack", ("--set", "pack.N=12", "--set",
-                                  "pack.packings=2", "--set", "pack.workers=1")),
-                        ("modes", ("--set", "modes.workers=1")),
-                        ("deltac", ("--set", "deltac.workers=1"))):
+    for stage, args in (
+        ("pack", ("--set", "pack.N=12", "--set", "pack.packings=2", "--set", "pack.workers=1")),
+        ("modes", ("--set", "modes.workers=1")),
+        ("deltac", ("--set", "deltac.workers=1")),
+    ):
         other[stage] = tmp_path / f"{stage}.zarr"
         up = {"modes": other.get("pack"), "deltac": other.get("modes")}.get(stage)
         ok(cli(stage, *([up] if up else []), *args, "-q", "-o", other[stage]))
@@ -357,15 +515,22 @@ def test_scaling_counts_only_real_modes(ens, tmp_path):
 def test_plots_of_an_ensemble(ens, tmp_path):
     pytest.importorskip("matplotlib")
     png = tmp_path / "f.png"
-    for store, extra in (("modes", ("--packing", 3, "--mode", 30)),
-                         ("perturb", ("--packing", 1)), ("deltac", ()),
-                         ("spectrum", ("--packing", 1, "--mode", 26))):
+    for store, extra in (
+        ("modes", ("--packing", 3, "--mode", 30)),
+        ("perturb", ("--packing", 1)),
+        ("deltac", ()),
+        ("spectrum", ("--packing", 1, "--mode", 26)),
+    ):
         ok(cli("plot", ens[store], "-o", png, *extra))
         assert png.read_bytes()[:4] == b"\x89PNG"
-    refused(cli("plot", ens["modes"], "--packing", 2, "--mode", 30, "-o", png),
-            "mode 30 is absent in packing 2")
-    refused(cli("plot", ens["spectrum"], "--packing", 1, "--mode", 27, "-o", png),
-            "mode 27 is absent in packing 1")
+    refused(
+        cli("plot", ens["modes"], "--packing", 2, "--mode", 30, "-o", png),
+        "mode 30 is absent in packing 2",
+    )
+    refused(
+        cli("plot", ens["spectrum"], "--packing", 1, "--mode", 27, "-o", png),
+        "mode 27 is absent in packing 1",
+    )
 
 
 def test_interrupted_ensemble_perturb_resumes_identically(ens, tmp_path):
@@ -398,9 +563,23 @@ def test_bisection_on_an_ensemble(ens, tmp_path):
     """Ensemble twin of test_perturb_ratio_grid_and_bisection: δ_c^a = δ_c for every present
     mode of every packing; absent modes have no δ_c^a."""
     out = tmp_path / "bis.zarr"
-    ok(cli("perturb", ens["modes"], "--deltac", ens["deltac"], "--set",
-           "perturb.delta={ratio: [1.001]}", "--set", "perturb.bisect=true", "--set",
-           "perturb.workers=1", "-q", "-o", out))
+    ok(
+        cli(
+            "perturb",
+            ens["modes"],
+            "--deltac",
+            ens["deltac"],
+            "--set",
+            "perturb.delta={ratio: [1.001]}",
+            "--set",
+            "perturb.bisect=true",
+            "--set",
+            "perturb.workers=1",
+            "-q",
+            "-o",
+            out,
+        )
+    )
     g, meta = open_store(out)
     pres = g["present"][:]
     assert g["changed"][:][pres].all() and np.nanmax(g["t_change"][:]) <= 2
@@ -413,8 +592,22 @@ def test_packing_without_any_chosen_mode(ens, tmp_path):
     """perturb.modes that one chosen packing lacks entirely: that packing has no runs (nc0 −1,
     present false), the other is run, and its spectrum is made."""
     pt, sp = tmp_path / "p.zarr", tmp_path / "s.zarr"
-    ok(cli("perturb", ens["modes"], "--deltac", ens["deltac"], *PERTURB, "--set",
-           "perturb.modes=[27, 28]", "--set", "perturb.packings=[0, 2]", "-q", "-o", pt))
+    ok(
+        cli(
+            "perturb",
+            ens["modes"],
+            "--deltac",
+            ens["deltac"],
+            *PERTURB,
+            "--set",
+            "perturb.modes=[27, 28]",
+            "--set",
+            "perturb.packings=[0, 2]",
+            "-q",
+            "-o",
+            pt,
+        )
+    )
     g, meta = open_store(pt)
     assert g["present"][:].tolist() == [[True, True], [False, False]]
     assert g["nc0"][1] == -1 and g["nc0"][0] > 0 and meta["metrics"]["runs"] == 4
@@ -448,9 +641,25 @@ def test_run_quickstart_scene_as_an_ensemble(tmp_path):
 
     scene = Path(__file__).resolve().parents[1] / "configs" / "quickstart.yaml"
     out = tmp_path / "run"
-    ok(cli("run", scene, "-d", out, "-q", "--set", "pack.packings=3", "--set", "pack.seed=0",
-           "--set", "perturb.modes=[6, 21]", "--set",
-           "perturb.delta={from: 1.0e-8, to: 1.0e-2, num: 7}", "--set", "perturb.oscillations=40"))
+    ok(
+        cli(
+            "run",
+            scene,
+            "-d",
+            out,
+            "-q",
+            "--set",
+            "pack.packings=3",
+            "--set",
+            "pack.seed=0",
+            "--set",
+            "perturb.modes=[6, 21]",
+            "--set",
+            "perturb.delta={from: 1.0e-8, to: 1.0e-2, num: 7}",
+            "--set",
+            "perturb.oscillations=40",
+        )
+    )
     g = G(out / "spectrum.zarr")
     assert g["present"][:].tolist() == [[True, True], [True, False], [True, True]]
     assert np.isfinite(g["fraction"][:][g["present"][:]]).all()

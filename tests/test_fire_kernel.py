@@ -29,8 +29,11 @@ from jamcli.physics.interactions.neighbors import build_pairs
 from jamcli.physics.interactions.potentials import HERTZ, RLJ, SPRING, force_terms, pair_terms
 from jamcli.physics.packing.fire import _ALPHA_FLUSH, _decayed, fire
 
-POTS = [pytest.param(SPRING, id="spring"), pytest.param(HERTZ, id="hertz"),
-        pytest.param(RLJ, id="rlj")]
+POTS = [
+    pytest.param(SPRING, id="spring"),
+    pytest.param(HERTZ, id="hertz"),
+    pytest.param(RLJ, id="rlj"),
+]
 
 
 def random_disks(n, phi, seed):
@@ -126,8 +129,9 @@ def test_table_kernel_agrees_with_list_kernel(pot, n, phi):
         assert b[2] == len(st["contacts"])
         assert abs(b[0] - st["energy"]) <= 1e-12 * st["energy"]
         assert abs(b[1] / (2 * L * L) - st["pressure"]) <= 1e-12 * st["pressure"]
-        np.testing.assert_allclose(b[3], st["forces"], rtol=0,
-                                   atol=1e-12 * np.abs(st["forces"]).max())
+        np.testing.assert_allclose(
+            b[3], st["forces"], rtol=0, atol=1e-12 * np.abs(st["forces"]).max()
+        )
 
 
 @pytest.mark.parametrize("pot", POTS)
@@ -181,8 +185,11 @@ def test_pair_table_columns():
     m = pair_table(L, diam, pairs, *table)
     s = 0.5 * (diam[pairs[:, 0]] + diam[pairs[:, 1]])
     assert m == pairs.shape[0] > 0
-    for col, want in zip(table, (pairs[:, 0], pairs[:, 1], pairs[:, 2] * L, pairs[:, 3] * L, s,
-                                 s * s, 1.0 / s), strict=True):
+    for col, want in zip(
+        table,
+        (pairs[:, 0], pairs[:, 1], pairs[:, 2] * L, pairs[:, 3] * L, s, s * s, 1.0 / s),
+        strict=True,
+    ):
         assert np.array_equal(col[:m], want)
 
 
@@ -213,8 +220,9 @@ def test_table_forces_are_minus_energy_gradient(pot):
 
 
 @njit
-def textbook_fire(pos, L, diam, pot, mobile, ftol, etol, max_steps, dt_max, skin, frel, fcoef,
-                  fpow):
+def textbook_fire(
+    pos, L, diam, pot, mobile, ftol, etol, max_steps, dt_max, skin, frel, fcoef, fpow
+):
     """FIRE 2.0 as written before issue 11: one pass per operation, forces over the whole
     neighbour list (pairs with a mobile particle), v += dt F then Σv² and ΣF²."""
     n = pos.shape[0]

@@ -25,8 +25,14 @@ from jamcli.errors import UsageError
 from jamcli.formats.common import Frame, Packings, ensemble, in_sigma
 
 DATA = Path(__file__).parent / "data"
-EXT = {"lammps-data": ".data", "lammps-dump": ".dump", "gsd": ".gsd", "extxyz": ".xyz",
-       "csv": ".csv", "npz": ".npz"}
+EXT = {
+    "lammps-data": ".data",
+    "lammps-dump": ".dump",
+    "gsd": ".gsd",
+    "extxyz": ".xyz",
+    "csv": ".csv",
+    "npz": ".npz",
+}
 
 
 def same(a, b):
@@ -49,16 +55,34 @@ def records(draw, fmt):
     vec = draw(st.booleans()) and fmt != "lammps-data"
     frames = []
     for _ in range(m):
-        xy = draw(st.lists(st.tuples(st.floats(0.0, 1.0, exclude_max=True),
-                                     st.floats(0.0, 1.0, exclude_max=True)),
-                           min_size=n, max_size=n, unique=True))
+        xy = draw(
+            st.lists(
+                st.tuples(
+                    st.floats(0.0, 1.0, exclude_max=True), st.floats(0.0, 1.0, exclude_max=True)
+                ),
+                min_size=n,
+                max_size=n,
+                unique=True,
+            )
+        )
         x = origin + np.array(xy) * box  # may round up to the far side: fine, it is data
         if len({tuple(r) for r in np.mod(x - origin, box).tolist()}) < n:
             x = origin + np.array(xy)  # (rare) rounding made two coincide: take the unit cell
         d = np.array(draw(st.lists(st.floats(0.05, 5.0), min_size=n, max_size=n)))
         t = np.array(draw(st.lists(st.integers(1, 3), min_size=n, max_size=n)))
-        v = {"mode": np.array(draw(st.lists(st.tuples(st.floats(-1, 1), st.floats(-1, 1)),
-                                            min_size=n, max_size=n)))} if vec else {}
+        v = (
+            {
+                "mode": np.array(
+                    draw(
+                        st.lists(
+                            st.tuples(st.floats(-1, 1), st.floats(-1, 1)), min_size=n, max_size=n
+                        )
+                    )
+                )
+            }
+            if vec
+            else {}
+        )
         frames.append(Frame(x, d, box, origin, v, t))
     return Packings(frames)
 
@@ -85,6 +109,7 @@ def test_round_trip_bit_for_bit(fmt):
             assert np.array_equal(a.types, b.types)
             assert a.vectors.keys() == b.vectors.keys()
             assert all(same(a.vectors[k], b.vectors[k]) for k in a.vectors)
+
     check()
 
 
@@ -98,8 +123,9 @@ def test_scaled_dump_is_exact_to_rounding(tmp_path):
 
 
 def test_in_sigma_and_ensemble():
-    fr = Frame(np.array([[-1.0, 0.5], [0.5, -0.25]]), np.array([2.0, 2.8]), (4.0, 3.0),
-               (-1.0, -1.0))
+    fr = Frame(
+        np.array([[-1.0, 0.5], [0.5, -0.25]]), np.array([2.0, 2.8]), (4.0, 3.0), (-1.0, -1.0)
+    )
     rec = in_sigma(Packings([fr, fr], source="f"))
     assert (rec.scale, rec.unit) == (2.0, "smallest diameter")
     g = rec.frames[0]
@@ -108,13 +134,16 @@ def test_in_sigma_and_ensemble():
     x, d, box = ensemble(rec)
     assert x.shape == (2, 2, 2) and d.shape == (2, 2) and same(box, [[2.0, 1.5]] * 2)
     assert in_sigma(rec, scale=0.5).unit == "given"
-    assert rec.mapping()["length_unit"] == {"sigma_in_file_units": 2.0,
-                                            "chosen_as": "smallest diameter"}
+    assert rec.mapping()["length_unit"] == {
+        "sigma_in_file_units": 2.0,
+        "chosen_as": "smallest diameter",
+    }
     with pytest.raises(UsageError, match="same N"):
         ensemble(Packings([fr, Frame(fr.positions[:1], fr.diameters[:1], fr.box)], source="f"))
 
 
 # ----------------------------------------------------------------------- the real gsd library
+
 
 def test_frames_from_store_arrays_and_unwrapped_dump(tmp_path):
     rng = np.random.default_rng(6)
@@ -131,7 +160,8 @@ def test_frames_from_store_arrays_and_unwrapped_dump(tmp_path):
     # unwrapped coordinates (xu yu) are read as written; in_sigma wraps them into the box
     (tmp_path / "u.dump").write_text(
         "ITEM: TIMESTEP\n5\nITEM: NUMBER OF ATOMS\n2\nITEM: BOX BOUNDS pp pp pp\n"
-        "0 2\n0 4\n-0.5 0.5\nITEM: ATOMS id xu yu radius\n2 -1.5 9.0 0.5\n1 0.25 0.5 0.7\n")
+        "0 2\n0 4\n-0.5 0.5\nITEM: ATOMS id xu yu radius\n2 -1.5 9.0 0.5\n1 0.25 0.5 0.7\n"
+    )
     rec = F.read(tmp_path / "u.dump")
     assert same(rec.frames[0].positions, [[0.25, 0.5], [-1.5, 9.0]]) and rec.frames[0].step == 5
     s = in_sigma(rec).frames[0]
@@ -157,9 +187,11 @@ def test_gsd_written_by_gsd_reads_back(tmp_path):
             pos[:, :2] = (rng.random((12, 2)) - 0.5) * [6.0, 4.0]
             f.particles.position = pos
             f.particles.diameter = np.where(np.arange(12) % 2, 1.4, 1.0).astype(np.float32)
-            f.log = {"particles/mode": rng.standard_normal((12, 3)) * [1, 1, 0],
-                     "particles/torque": np.ones((12, 3)),  # along z in 2D: left out
-                     "particles/virial": np.ones((12, 6))}
+            f.log = {
+                "particles/mode": rng.standard_normal((12, 3)) * [1, 1, 0],
+                "particles/torque": np.ones((12, 3)),  # along z in 2D: left out
+                "particles/virial": np.ones((12, 6)),
+            }
             t.append(f)
             want.append(f)
     rec = F.read(p)
@@ -179,8 +211,13 @@ def test_gsd_we_write_read_by_gsd(tmp_path):
     import gsd.hoomd
 
     rng = np.random.default_rng(3)
-    fr = Frame(rng.random((10, 2)) * [5.0, 3.0], rng.random(10) + 1, (5.0, 3.0),
-               vectors={"mode": rng.standard_normal((10, 2))}, types=np.arange(10) % 2 + 1)
+    fr = Frame(
+        rng.random((10, 2)) * [5.0, 3.0],
+        rng.random(10) + 1,
+        (5.0, 3.0),
+        vectors={"mode": rng.standard_normal((10, 2))},
+        types=np.arange(10) % 2 + 1,
+    )
     F.write(tmp_path / "j.gsd", Packings([fr, fr]))
     with gsd.hoomd.open(tmp_path / "j.gsd", "r") as t:
         assert len(t) == 2
@@ -199,6 +236,7 @@ def test_gsd_we_write_read_by_gsd(tmp_path):
 
 # ---------------------------------------------------------------------------------- ASE
 
+
 def test_extxyz_written_by_ase_reads_back(tmp_path):
     pytest.importorskip("ase")
     import ase
@@ -207,9 +245,12 @@ def test_extxyz_written_by_ase_reads_back(tmp_path):
     rng = np.random.default_rng(4)
     frames = []
     for n in (7, 7):
-        a = ase.Atoms(numbers=np.zeros(n, int), positions=np.column_stack(
-            [rng.random((n, 2)) * [4.0, 5.0], np.zeros(n)]), cell=[4.0, 5.0, 1.0],
-            pbc=[True, True, False])
+        a = ase.Atoms(
+            numbers=np.zeros(n, int),
+            positions=np.column_stack([rng.random((n, 2)) * [4.0, 5.0], np.zeros(n)]),
+            cell=[4.0, 5.0, 1.0],
+            pbc=[True, True, False],
+        )
         a.arrays["radius"] = rng.random(n) + 0.5
         a.arrays["mode"] = np.column_stack([rng.standard_normal((n, 2)), np.zeros(n)])
         frames.append(a)
@@ -229,8 +270,14 @@ def test_extxyz_we_write_read_by_ase(tmp_path):
     import ase.io
 
     rng = np.random.default_rng(5)
-    fr = Frame(rng.random((8, 2)) * [3.0, 4.0], rng.random(8) + 1, (3.0, 4.0), (0.5, -1.0),
-               vectors={"mode": rng.standard_normal((8, 2))}, types=np.arange(8) % 2 + 1)
+    fr = Frame(
+        rng.random((8, 2)) * [3.0, 4.0],
+        rng.random(8) + 1,
+        (3.0, 4.0),
+        (0.5, -1.0),
+        vectors={"mode": rng.standard_normal((8, 2))},
+        types=np.arange(8) % 2 + 1,
+    )
     F.write(tmp_path / "j.xyz", Packings([fr, fr]))
     atoms = ase.io.read(tmp_path / "j.xyz", index=":")
     assert len(atoms) == 2
@@ -244,6 +291,7 @@ def test_extxyz_we_write_read_by_ase(tmp_path):
 
 
 # -------------------------------------------------------------- files the real LAMMPS wrote
+
 
 def lammps_info():
     return json.loads((DATA / "lammps_fixtures.json").read_text())
@@ -296,9 +344,16 @@ def lammps_env():
     """Environment to run the real LAMMPS in a subprocess, or None if it is not installed."""
     venv = Path(sys.executable).parent.parent
     env = dict(os.environ, LD_LIBRARY_PATH=str(venv / "lib"))
-    ok = subprocess.run([sys.executable, "-c", "import lammps; lammps.lammps(cmdargs="
-                         "['-log','none','-screen','none']).close()"], env=env,
-                        capture_output=True, timeout=120)
+    ok = subprocess.run(
+        [
+            sys.executable,
+            "-c",
+            "import lammps; lammps.lammps(cmdargs=['-log','none','-screen','none']).close()",
+        ],
+        env=env,
+        capture_output=True,
+        timeout=120,
+    )
     return env if ok.returncode == 0 else None
 
 
@@ -322,10 +377,10 @@ atom_style sphere
 boundary p p p
 pair_style harmonic/cut''')
     if how == "data":
-        l.command("read_data {tmp_path / 'ours.data'}")
+        l.command("read_data {tmp_path / "ours.data"}")
     else:
-        l.command("read_data {DATA / 'lammps_sphere.data'}")
-        l.command("read_dump {tmp_path / 'ours.dump'} 0 x y box yes replace yes")
+        l.command("read_data {DATA / "lammps_sphere.data"}")
+        l.command("read_dump {tmp_path / "ours.dump"} 0 x y box yes replace yes")
     x = np.array(l.gather_atoms("x", 1, 3)).reshape(-1, 3)
     ids = np.array(l.gather_atoms("id", 0, 1))
     d = 2 * np.array(l.gather_atoms("radius", 1, 1))
@@ -334,8 +389,9 @@ pair_style harmonic/cut''')
     l.close()
 print(json.dumps(out))
 """
-    r = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True,
-                       timeout=300)
+    r = subprocess.run(
+        [sys.executable, "-c", script], env=env, capture_output=True, text=True, timeout=300
+    )
     assert r.returncode == 0, r.stderr[-2000:]
     out = json.loads(r.stdout.strip().splitlines()[-1])
     fr = m.frames[0]
@@ -349,8 +405,10 @@ print(json.dumps(out))
 SPHERE = (DATA / "lammps_sphere.data").read_text()
 DUMP = (DATA / "lammps_min.dump").read_text().split("ITEM: TIMESTEP")[-1]
 DUMP = "ITEM: TIMESTEP" + DUMP
-XYZ = ('3\nLattice="4 0 0 0 4 0 0 0 1" Properties=species:S:1:pos:R:3:radius:R:1 pbc="T T F"\n'
-       "X 0.5 0.5 0 0.5\nX 1.5 1.5 0 0.5\nX 2.5 2.5 0 0.7\n")
+XYZ = (
+    '3\nLattice="4 0 0 0 4 0 0 0 1" Properties=species:S:1:pos:R:3:radius:R:1 pbc="T T F"\n'
+    "X 0.5 0.5 0 0.5\nX 1.5 1.5 0 0.5\nX 2.5 2.5 0 0.7\n"
+)
 CSV = "x,y,diameter\n0.5,0.5,1\n1.5,1.5,1\n2.5,2.5,1.4\n"
 
 
@@ -404,63 +462,132 @@ def _bomb(path):
         z.writestr("positions.npy", b"\0" * (32 << 20))
 
 
-OK_NPZ = {"positions": np.array([[0.5, 0.5], [1.5, 1.5]]), "diameters": np.array([1.0, 1.4]),
-          "box": np.array([4.0, 4.0])}
+OK_NPZ = {
+    "positions": np.array([[0.5, 0.5], [1.5, 1.5]]),
+    "diameters": np.array([1.0, 1.4]),
+    "box": np.array([4.0, 4.0]),
+}
 A1, A2 = atoms_line(0), atoms_line(1)
 HOSTILE = {
     # name: (file name, text or writer(path), read options, words in the message)
     "data 3D": ("f.data", sub(SPHERE, A1, A1.replace(" 0 0 0 0", " 0.3 0 0 0")), {}, "3D data"),
-    "data tilted": ("f.data", sub(SPHERE, "-0.5 0.5 zlo zhi", "-0.5 0.5 zlo zhi\n0.5 0 0 xy xz yz"),
-                    {}, "tilted"),
+    "data tilted": (
+        "f.data",
+        sub(SPHERE, "-0.5 0.5 zlo zhi", "-0.5 0.5 zlo zhi\n0.5 0 0 xy xz yz"),
+        {},
+        "tilted",
+    ),
     "data box 0": ("f.data", sub(SPHERE, "0 4.545844073834128 xlo", "0 0 xlo"), {}, "box"),
-    "data box < 0": ("f.data", sub(SPHERE, "0 4.545844073834128 ylo", "5 4.545844073834128 ylo"),
-                     {}, "box"),
+    "data box < 0": (
+        "f.data",
+        sub(SPHERE, "0 4.545844073834128 ylo", "5 4.545844073834128 ylo"),
+        {},
+        "box",
+    ),
     "data NaN": ("f.data", sub(SPHERE, A1, A1.replace("1.3041454947741415", "nan")), {}, "NaN"),
     "data inf": ("f.data", sub(SPHERE, A1, A1.replace("1.3041454947741415", "inf")), {}, "inf"),
     "data truncated": ("f.data", SPHERE.split(A2)[0], {}, "truncated"),
     "data wrong columns": ("f.data", sub(SPHERE, A1, " ".join(A1.split()[:5])), {}, "columns"),
-    "data not numbers": ("f.data", sub(SPHERE, A1, A1.replace("1.4 1", "big 1")), {},
-                         "not numbers"),
-    "data duplicate": ("f.data", sub(SPHERE, A2, A2.split()[0] + " " + " ".join(A1.split()[1:])),
-                       {}, "same position"),
+    "data not numbers": (
+        "f.data",
+        sub(SPHERE, A1, A1.replace("1.4 1", "big 1")),
+        {},
+        "not numbers",
+    ),
+    "data duplicate": (
+        "f.data",
+        sub(SPHERE, A2, A2.split()[0] + " " + " ".join(A1.split()[1:])),
+        {},
+        "same position",
+    ),
     "data duplicate ids": ("f.data", sub(SPHERE, A2, A1), {}, "duplicate atom ids"),
-    "data huge count": ("f.data", sub(SPHERE, "16 atoms", "1000000000000 atoms"), {},
-                        "declares 1000000000000 atoms"),
-    "data unknown style": ("f.data", sub(SPHERE, "Atoms # sphere", "Atoms # full"), {},
-                           "atom_style 'full'"),
+    "data huge count": (
+        "f.data",
+        sub(SPHERE, "16 atoms", "1000000000000 atoms"),
+        {},
+        "declares 1000000000000 atoms",
+    ),
+    "data unknown style": (
+        "f.data",
+        sub(SPHERE, "Atoms # sphere", "Atoms # full"),
+        {},
+        "atom_style 'full'",
+    ),
     "data no style": ("f.data", sub(SPHERE, "Atoms # sphere", "Atoms"), {}, "atom_style"),
-    "data atomic no diameters": ("f.data", (DATA / "lammps_atomic.data").read_text(), {},
-                                 "no diameters"),
-    "data atomic missing type": ("f.data", (DATA / "lammps_atomic.data").read_text(),
-                                 {"type_diameters": {1: 1.0}}, "type(s) 2"),
+    "data atomic no diameters": (
+        "f.data",
+        (DATA / "lammps_atomic.data").read_text(),
+        {},
+        "no diameters",
+    ),
+    "data atomic missing type": (
+        "f.data",
+        (DATA / "lammps_atomic.data").read_text(),
+        {"type_diameters": {1: 1.0}},
+        "type(s) 2",
+    ),
     "data not a data file": ("f.data", "hello\n\nworld\n", {}, "no 'N atoms' line"),
-    "dump open x": ("f.dump", sub(DUMP, "BOX BOUNDS pp pp pp", "BOX BOUNDS ff pp pp"), {},
-                    "boundaries ff pp pp"),
-    "dump shrink y": ("f.dump", sub(DUMP, "BOX BOUNDS pp pp pp", "BOX BOUNDS pp sm pp"), {},
-                      "periodic in x and y"),
-    "dump tilted": ("f.dump", sub(sub(DUMP, "BOX BOUNDS pp pp pp", "BOX BOUNDS xy xz yz pp pp pp"),
-                                  "4.5458440738341279e+00\n", "4.5458440738341279e+00 0.25\n"),
-                    {}, "tilted"),
+    "dump open x": (
+        "f.dump",
+        sub(DUMP, "BOX BOUNDS pp pp pp", "BOX BOUNDS ff pp pp"),
+        {},
+        "boundaries ff pp pp",
+    ),
+    "dump shrink y": (
+        "f.dump",
+        sub(DUMP, "BOX BOUNDS pp pp pp", "BOX BOUNDS pp sm pp"),
+        {},
+        "periodic in x and y",
+    ),
+    "dump tilted": (
+        "f.dump",
+        sub(
+            sub(DUMP, "BOX BOUNDS pp pp pp", "BOX BOUNDS xy xz yz pp pp pp"),
+            "4.5458440738341279e+00\n",
+            "4.5458440738341279e+00 0.25\n",
+        ),
+        {},
+        "tilted",
+    ),
     "dump truncated": ("f.dump", DUMP[: len(DUMP) // 2].rsplit("\n", 1)[0], {}, "truncated"),
     "dump no coordinates": ("f.dump", DUMP.replace(" x y z ", " a b z "), {}, "coordinate"),
-    "dump no diameter": ("f.dump", DUMP.replace("type x y z diameter", "kind x y z width"), {},
-                         "neither a diameter"),
-    "dump huge count": ("f.dump", sub(DUMP, "ATOMS\n16", "ATOMS\n999999999999"), {},
-                        "declares 999999999999"),
+    "dump no diameter": (
+        "f.dump",
+        DUMP.replace("type x y z diameter", "kind x y z width"),
+        {},
+        "neither a diameter",
+    ),
+    "dump huge count": (
+        "f.dump",
+        sub(DUMP, "ATOMS\n16", "ATOMS\n999999999999"),
+        {},
+        "declares 999999999999",
+    ),
     "dump 3D": ("f.dump", sub(DUMP, " 0 1 ", " 0.1 1 "), {}, "3D data"),
     "dump NaN": ("f.dump", sub(DUMP, " 0 1 ", " 0 nan "), {}, "NaN"),
     "dump no frame 3": ("f.dump", DUMP, {"frame": 3}, "no frame 3"),
     "dump not a dump": ("f.dump", "ITEM: SOMETHING\n1\n", {}, "ITEM: TIMESTEP"),
-    "gsd 3D": ("f.gsd", lambda p: _gsd(p, (4, 4, 4, 0, 0, 0), [[0, 0, 0], [1, 1, 1], [1, 0, 0]],
-                                      3), {}, "3D data"),
+    "gsd 3D": (
+        "f.gsd",
+        lambda p: _gsd(p, (4, 4, 4, 0, 0, 0), [[0, 0, 0], [1, 1, 1], [1, 0, 0]], 3),
+        {},
+        "3D data",
+    ),
     "gsd tilted": ("f.gsd", lambda p: _gsd(p, (4, 4, 0, 0.3, 0, 0)), {}, "tilted"),
     "gsd box 0": ("f.gsd", lambda p: _gsd(p, (0, 4, 0, 0, 0, 0)), {}, "box"),
-    "gsd NaN": ("f.gsd", lambda p: _gsd(p, pos=[[0, 0, 0], [np.nan, 1, 0], [1, 0, 0]]), {},
-                "NaN"),
-    "gsd duplicate": ("f.gsd", lambda p: _gsd(p, pos=[[0, 0, 0], [1, 1, 0], [1, 1, 0]]), {},
-                      "same position"),
-    "gsd type without diameter": ("f.gsd", lambda p: _gsd(p, diameter=False),
-                                  {"type_diameters": {1: 1.0}}, "type(s) 0"),
+    "gsd NaN": ("f.gsd", lambda p: _gsd(p, pos=[[0, 0, 0], [np.nan, 1, 0], [1, 0, 0]]), {}, "NaN"),
+    "gsd duplicate": (
+        "f.gsd",
+        lambda p: _gsd(p, pos=[[0, 0, 0], [1, 1, 0], [1, 1, 0]]),
+        {},
+        "same position",
+    ),
+    "gsd type without diameter": (
+        "f.gsd",
+        lambda p: _gsd(p, diameter=False),
+        {"type_diameters": {1: 1.0}},
+        "type(s) 0",
+    ),
     "gsd truncated": ("f.gsd", _truncated_gsd, {}, "cannot be read as GSD"),
     "gsd huge count": ("f.gsd", _huge_gsd, {}, "declares 1000000000 particles"),
     "gsd not gsd": ("f.gsd", "just text\n", {}, "cannot be read as GSD"),
@@ -486,24 +613,47 @@ HOSTILE = {
     "csv box 0": ("f.csv", CSV, {"box": (4, 0)}, "box"),
     "csv empty": ("f.csv", "", {"box": 4}, "no table"),
     "npz no positions": ("f.npz", lambda p: _npz(p, a=np.zeros(3)), {}, "neither positions"),
-    "npz shapes": ("f.npz", lambda p: _npz(p, **{**OK_NPZ, "diameters": np.ones(3)}), {},
-                   "diameters of shape"),
-    "npz box 0": ("f.npz", lambda p: _npz(p, **{**OK_NPZ, "box": np.array([4.0, 0.0])}), {},
-                  "box"),
-    "npz 3D positions": ("f.npz", lambda p: _npz(p, **{**OK_NPZ, "positions": np.zeros((2, 3))}),
-                         {}, "not (N, 2)"),
-    "npz pickle": ("f.npz", lambda p: _npz(p, positions=np.array([{}], dtype=object)), {},
-                   "cannot be read"),
+    "npz shapes": (
+        "f.npz",
+        lambda p: _npz(p, **{**OK_NPZ, "diameters": np.ones(3)}),
+        {},
+        "diameters of shape",
+    ),
+    "npz box 0": ("f.npz", lambda p: _npz(p, **{**OK_NPZ, "box": np.array([4.0, 0.0])}), {}, "box"),
+    "npz 3D positions": (
+        "f.npz",
+        lambda p: _npz(p, **{**OK_NPZ, "positions": np.zeros((2, 3))}),
+        {},
+        "not (N, 2)",
+    ),
+    "npz pickle": (
+        "f.npz",
+        lambda p: _npz(p, positions=np.array([{}], dtype=object)),
+        {},
+        "cannot be read",
+    ),
     "npz bomb": ("f.npz", _bomb, {}, "unpacks to"),
     "npz not zip": ("f.npz", "text\n", {}, "cannot be read"),
-    "npz inf": ("f.npz", lambda p: _npz(p, **{**OK_NPZ, "diameters": np.array([1, np.inf])}),
-                {}, "infinite"),
+    "npz inf": (
+        "f.npz",
+        lambda p: _npz(p, **{**OK_NPZ, "diameters": np.array([1, np.inf])}),
+        {},
+        "infinite",
+    ),
     "unknown extension": ("f.pdb", "x", {}, "names no format"),
     "missing file": ("nothere.xyz", None, {}, "does not exist"),
-    "option the format lacks": ("f.xyz", XYZ, {"type_diameters": {1: 1.0}},
-                                "takes no type_diameters option"),
-    "ragged ensemble": ("f.xyz", XYZ + XYZ.replace("3\n", "2\n", 1).rsplit("X", 1)[0], {},
-                        "same N"),
+    "option the format lacks": (
+        "f.xyz",
+        XYZ,
+        {"type_diameters": {1: 1.0}},
+        "takes no type_diameters option",
+    ),
+    "ragged ensemble": (
+        "f.xyz",
+        XYZ + XYZ.replace("3\n", "2\n", 1).rsplit("X", 1)[0],
+        {},
+        "same N",
+    ),
 }
 
 

@@ -45,7 +45,7 @@ def fd_hessian(pos, L, diam, pot):
         q -= L * np.round(q / L)  # b at the origin, neighbours unwrapped around it
         pairs = build_pairs(q, diam, L, SKIN)
         H, _ = hessian_csr(q, L, diam, pairs, pot)
-        an[:, 2 * b:2 * b + 2] = H[:, 2 * b:2 * b + 2].toarray()
+        an[:, 2 * b : 2 * b + 2] = H[:, 2 * b : 2 * b + 2].toarray()
         mine = (pairs[:, 0] == b) | (pairs[:, 1] == b)
         pm = pairs[mine]
         d = q[pm[:, 1]] - q[pm[:, 0]] + pm[:, 2:] * L
@@ -80,8 +80,9 @@ def test_hessian_matches_finite_difference(packings, pot, n, dphi):
     # with overlap ~1e-11 σ must use h < overlap, and forces carry ~1e-16 σ·V″ rounding
     floor = 8.0 * np.finfo(float).eps / steps
     bad = err > np.maximum(1e-6, floor)
-    assert not bad.any(), (f"FD relative error {err.max():.2e} in columns {np.flatnonzero(bad)}"
-                           f" (steps {steps[bad]})")
+    assert not bad.any(), (
+        f"FD relative error {err.max():.2e} in columns {np.flatnonzero(bad)} (steps {steps[bad]})"
+    )
     # and the analytic matrix is symmetric and annihilates the translations
     pairs = build_pairs(p["positions"], p["diameters"], p["box"], 0.0)
     H, _ = hessian_csr(p["positions"], p["box"], p["diameters"], pairs, pot)

@@ -41,10 +41,12 @@ def snapshot(root):
 def stores(tmp_path_factory):
     """Small real stores (3 packings, N = 12) made by the stages, to copy and damage."""
     d = tmp_path_factory.mktemp("hostile-stores")
-    steps = [("pack", "--set", "pack.packings=3", "-q", "-o", d / "p.zarr"),
-             ("modes", d / "p.zarr", "-q", "-o", d / "m.zarr"),
-             ("deltac", d / "m.zarr", "-q", "-o", d / "d.zarr"),
-             ("pack", "--set", "pack.seed=3", "-q", "-o", d / "p3.zarr")]
+    steps = [
+        ("pack", "--set", "pack.packings=3", "-q", "-o", d / "p.zarr"),
+        ("modes", d / "p.zarr", "-q", "-o", d / "m.zarr"),
+        ("deltac", d / "m.zarr", "-q", "-o", d / "d.zarr"),
+        ("pack", "--set", "pack.seed=3", "-q", "-o", d / "p3.zarr"),
+    ]
     for args in steps:
         r = cli(*args)
         assert r.exit_code == 0, r.output
@@ -52,6 +54,7 @@ def stores(tmp_path_factory):
 
 
 # --- the table: name → (setup(tmp, stores) → command args, exit code, text in the line) ---
+
 
 def _copy(stores, tmp, name):
     shutil.copytree(stores / name, tmp / name)
@@ -82,6 +85,7 @@ def _damaged(what):
         elif what == "zarr.json":
             (m / "zarr.json").unlink()
         return ["deltac", m, "-q", "-o", tmp / "out.zarr"]
+
     return setup
 
 
@@ -102,124 +106,270 @@ def _foreign_zarr(tmp, stores):
 def _scene(text, *extra):
     def setup(tmp, stores):
         return ["run", _text(tmp, "scene.yaml", text), "-d", tmp / "out", "-q", *extra]
+
     return setup
 
 
 def _run_over_user_dir(tmp, stores):
     (tmp / "out" / "pack.zarr").mkdir(parents=True)
     (tmp / "out" / "pack.zarr" / "notes.txt").write_text("mine")
-    return ["run", _text(tmp, "scene.yaml", "pack:\n  N: 12\n"), "-d", tmp / "out", "-q",
-            "--force"]
+    return ["run", _text(tmp, "scene.yaml", "pack:\n  N: 12\n"), "-d", tmp / "out", "-q", "--force"]
 
 
 CASES = {
     # configuration files and --set
-    "yaml not utf-8": (lambda t, s: ["pack", "-c", _text(t, "s.yaml", b"pack:\n  N: 12\xe9\n"),
-                                     "-o", t / "o.zarr"], 2, "not UTF-8"),
-    "yaml duplicate key": (lambda t, s: ["pack", "-c", _text(t, "s.yaml", "pack:\n  N: 12\n"
-                                                             "  dphi: 1e-4\n  N: 20\n"),
-                                         "-o", t / "o.zarr"], 2, "duplicate key 'N' on line 4"),
-    "yaml duplicate section": (lambda t, s: ["pack", "-c", _text(t, "s.yaml", "pack:\n  N: 12\n"
-                                                                 "pack:\n  N: 20\n"),
-                                             "-o", t / "o.zarr"], 2, "duplicate key 'pack'"),
-    "--set duplicate key": (lambda t, s: ["pack", "--set", "perturb.delta={ratio: [1], "
-                                          "ratio: [2]}", "-o", t / "o.zarr"], 2,
-                            "duplicate key 'ratio'"),
-    "yaml invalid": (lambda t, s: ["pack", "-c", _text(t, "s.yaml", "pack: {N: 12\n"),
-                                   "-o", t / "o.zarr"], 2, "not valid YAML"),
-    "yaml missing": (lambda t, s: ["pack", "-c", t / "nope.yaml", "-o", t / "o.zarr"], 2,
-                     "cannot read config"),
-    "yaml is a directory": (lambda t, s: ["pack", "-c", t, "-o", t / "o.zarr"], 2,
-                            "cannot read config"),
-    "dphi beyond reach": (lambda t, s: ["pack", "--set", "pack.dphi=0.9", "-o", t / "o.zarr"],
-                          2, "pack.dphi"),
-    "N too small": (lambda t, s: ["pack", "--set", "pack.N=3", "-o", t / "o.zarr"], 2,
-                    "pack.N"),
-    "unknown potential": (lambda t, s: ["pack", "--set", "pack.potential=sprign", "-o",
-                                        t / "o.zarr"], 2, "did you mean 'spring'"),
-    "--set without =": (lambda t, s: ["pack", "--set", "pack.N", "-o", t / "o.zarr"], 2,
-                        "section.key=value"),
+    "yaml not utf-8": (
+        lambda t, s: [
+            "pack",
+            "-c",
+            _text(t, "s.yaml", b"pack:\n  N: 12\xe9\n"),
+            "-o",
+            t / "o.zarr",
+        ],
+        2,
+        "not UTF-8",
+    ),
+    "yaml duplicate key": (
+        lambda t, s: [
+            "pack",
+            "-c",
+            _text(t, "s.yaml", "pack:\n  N: 12\n  dphi: 1e-4\n  N: 20\n"),
+            "-o",
+            t / "o.zarr",
+        ],
+        2,
+        "duplicate key 'N' on line 4",
+    ),
+    "yaml duplicate section": (
+        lambda t, s: [
+            "pack",
+            "-c",
+            _text(t, "s.yaml", "pack:\n  N: 12\npack:\n  N: 20\n"),
+            "-o",
+            t / "o.zarr",
+        ],
+        2,
+        "duplicate key 'pack'",
+    ),
+    "--set duplicate key": (
+        lambda t, s: [
+            "pack",
+            "--set",
+            "perturb.delta={ratio: [1], ratio: [2]}",
+            "-o",
+            t / "o.zarr",
+        ],
+        2,
+        "duplicate key 'ratio'",
+    ),
+    "yaml invalid": (
+        lambda t, s: ["pack", "-c", _text(t, "s.yaml", "pack: {N: 12\n"), "-o", t / "o.zarr"],
+        2,
+        "not valid YAML",
+    ),
+    "yaml missing": (
+        lambda t, s: ["pack", "-c", t / "nope.yaml", "-o", t / "o.zarr"],
+        2,
+        "cannot read config",
+    ),
+    "yaml is a directory": (
+        lambda t, s: ["pack", "-c", t, "-o", t / "o.zarr"],
+        2,
+        "cannot read config",
+    ),
+    "dphi beyond reach": (
+        lambda t, s: ["pack", "--set", "pack.dphi=0.9", "-o", t / "o.zarr"],
+        2,
+        "pack.dphi",
+    ),
+    "N too small": (lambda t, s: ["pack", "--set", "pack.N=3", "-o", t / "o.zarr"], 2, "pack.N"),
+    "unknown potential": (
+        lambda t, s: ["pack", "--set", "pack.potential=sprign", "-o", t / "o.zarr"],
+        2,
+        "did you mean 'spring'",
+    ),
+    "--set without =": (
+        lambda t, s: ["pack", "--set", "pack.N", "-o", t / "o.zarr"],
+        2,
+        "section.key=value",
+    ),
     # outputs that would lose data (bug 5)
-    "-o is a file, --force": (lambda t, s: ["pack", "-q", "-o", _text(t, "data.csv", "1,2\n"),
-                                            "--force"], 2, "is a file"),
+    "-o is a file, --force": (
+        lambda t, s: ["pack", "-q", "-o", _text(t, "data.csv", "1,2\n"), "--force"],
+        2,
+        "is a file",
+    ),
     "-o is a user directory, --force": (_user_dir, 2, "not a jamcli store"),
-    "-o is an empty directory, --force": (lambda t, s: [
-        "pack", "-q", "-o", (t / "e").mkdir() or t / "e", "--force"], 2, "empty directory"),
+    "-o is an empty directory, --force": (
+        lambda t, s: ["pack", "-q", "-o", (t / "e").mkdir() or t / "e", "--force"],
+        2,
+        "empty directory",
+    ),
     "-o is a foreign zarr store, --force": (_foreign_zarr, 2, "not written by jamcli"),
-    "-o is the input, --force": (lambda t, s: [
-        "modes", _copy(s, t, "p.zarr"), "-q", "-o", t / "p.zarr", "--force"], 2,
-        "an input of this command"),
-    "-o is the --deltac input, --force": (lambda t, s: [
-        "perturb", _copy(s, t, "m.zarr"), "--deltac", _copy(s, t, "d.zarr"), "-q",
-        "-o", t / "d.zarr", "--force"], 2, "an input of this command"),
-    "-o is a merge input, --force": (lambda t, s: [
-        "merge", _copy(s, t, "p.zarr"), _copy(s, t, "p3.zarr"), "-o", t / "p3.zarr",
-        "--force"], 2, "an input of this command"),
-    "-o is a scaling input, --force": (lambda t, s: [
-        "scaling", _copy(s, t, "d.zarr"), "-o", t / "d.zarr", "--force"], 2,
-        "an input of this command"),
-    "-o exists, no --force": (lambda t, s: ["pack", "-q", "-o", _copy(s, t, "p.zarr")], 2,
-                              "--force"),
-    "-o in a missing directory": (lambda t, s: ["pack", "-q", "-o", t / "no" / "p.zarr"], 2,
-                                  "does not exist"),
-    "-o inside a store": (lambda t, s: ["modes", _copy(s, t, "p.zarr"), "-q",
-                                        "-o", t / "p.zarr" / "m.zarr"], 2, "inside the zarr"),
+    "-o is the input, --force": (
+        lambda t, s: ["modes", _copy(s, t, "p.zarr"), "-q", "-o", t / "p.zarr", "--force"],
+        2,
+        "an input of this command",
+    ),
+    "-o is the --deltac input, --force": (
+        lambda t, s: [
+            "perturb",
+            _copy(s, t, "m.zarr"),
+            "--deltac",
+            _copy(s, t, "d.zarr"),
+            "-q",
+            "-o",
+            t / "d.zarr",
+            "--force",
+        ],
+        2,
+        "an input of this command",
+    ),
+    "-o is a merge input, --force": (
+        lambda t, s: [
+            "merge",
+            _copy(s, t, "p.zarr"),
+            _copy(s, t, "p3.zarr"),
+            "-o",
+            t / "p3.zarr",
+            "--force",
+        ],
+        2,
+        "an input of this command",
+    ),
+    "-o is a scaling input, --force": (
+        lambda t, s: ["scaling", _copy(s, t, "d.zarr"), "-o", t / "d.zarr", "--force"],
+        2,
+        "an input of this command",
+    ),
+    "-o exists, no --force": (
+        lambda t, s: ["pack", "-q", "-o", _copy(s, t, "p.zarr")],
+        2,
+        "--force",
+    ),
+    "-o in a missing directory": (
+        lambda t, s: ["pack", "-q", "-o", t / "no" / "p.zarr"],
+        2,
+        "does not exist",
+    ),
+    "-o inside a store": (
+        lambda t, s: ["modes", _copy(s, t, "p.zarr"), "-q", "-o", t / "p.zarr" / "m.zarr"],
+        2,
+        "inside the zarr",
+    ),
     # damaged or wrong inputs (bug 7)
     "input: missing chunk": (_damaged("chunk"), 2, "chunk 1/0 of array `omega` is missing"),
     "input: truncated chunk": (_damaged("truncated"), 2, "`positions` has an unreadable chunk"),
     "input: corrupted chunk": (_damaged("corrupt"), 2, "`omega` has an unreadable chunk"),
     "input: missing array": (_damaged("array"), 2, "`rattler` is missing"),
     "input: missing zarr.json": (_damaged("zarr.json"), 2, "root zarr.json is missing"),
-    "input does not exist": (lambda t, s: ["modes", t / "nope.zarr", "-o", t / "o.zarr"], 2,
-                             "does not exist"),
-    "input is a file": (lambda t, s: ["modes", _text(t, "p.zarr", "x"), "-o", t / "o.zarr"],
-                        2, "is a file"),
-    "input of the wrong stage": (lambda t, s: ["deltac", _copy(s, t, "p.zarr"), "-q",
-                                               "-o", t / "o.zarr"], 2, "`modes` needed"),
+    "input does not exist": (
+        lambda t, s: ["modes", t / "nope.zarr", "-o", t / "o.zarr"],
+        2,
+        "does not exist",
+    ),
+    "input is a file": (
+        lambda t, s: ["modes", _text(t, "p.zarr", "x"), "-o", t / "o.zarr"],
+        2,
+        "is a file",
+    ),
+    "input of the wrong stage": (
+        lambda t, s: ["deltac", _copy(s, t, "p.zarr"), "-q", "-o", t / "o.zarr"],
+        2,
+        "`modes` needed",
+    ),
     # run checks the whole chain first (bug 8) and leaves no empty -d (bug 10)
-    "run: deltac without modes": (_scene("pack:\n  N: 12\ndeltac:\n"), 2,
-                                  "`deltac` needs `modes`"),
-    "run: spectrum without perturb": (_scene("pack:\nmodes:\nspectrum:\n"), 2,
-                                      "`spectrum` needs `perturb`"),
+    "run: deltac without modes": (_scene("pack:\n  N: 12\ndeltac:\n"), 2, "`deltac` needs `modes`"),
+    "run: spectrum without perturb": (
+        _scene("pack:\nmodes:\nspectrum:\n"),
+        2,
+        "`spectrum` needs `perturb`",
+    ),
     "run: modes without pack": (_scene("modes:\n"), 2, "`modes` needs `pack`"),
-    "run: ratio grid without deltac": (_scene("pack:\nmodes:\nperturb:\n  delta: "
-                                              "{ratio: [0.5]}\n"), 2, "needs δ_c from"),
-    "run: bisect without deltac": (_scene("pack:\nmodes:\nperturb:\n  bisect: true\n"), 2,
-                                   "bisect needs δ_c"),
+    "run: ratio grid without deltac": (
+        _scene("pack:\nmodes:\nperturb:\n  delta: {ratio: [0.5]}\n"),
+        2,
+        "needs δ_c from",
+    ),
+    "run: bisect without deltac": (
+        _scene("pack:\nmodes:\nperturb:\n  bisect: true\n"),
+        2,
+        "bisect needs δ_c",
+    ),
     "run: no stage": (_scene("{}\n"), 2, "names no stage"),
     "run: bad key": (_scene("pack:\n  NN: 12\n"), 2, "did you mean 'N'"),
     "run: -d holds a user directory": (_run_over_user_dir, 2, "not a jamcli store"),
     # merge and scaling (bug 10)
-    "merge: overlapping seeds": (lambda t, s: [
-        "merge", _copy(s, t, "p.zarr"), t / "p.zarr", "-o", t / "o.zarr"], 2,
-        "seed(s) 0 (in"),
-    "merge: stores of different stages": (lambda t, s: [
-        "merge", _copy(s, t, "p.zarr"), _copy(s, t, "m.zarr"), "-o", t / "o.zarr"], 2,
-        "is a `modes` store"),
-    "scaling: one group": (lambda t, s: ["scaling", _copy(s, t, "d.zarr"), "-o",
-                                         t / "o.zarr"], 2, "≥ 2 groups"),
-    "scaling: a packing twice": (lambda t, s: [
-        "scaling", _copy(s, t, "d.zarr"), t / "d.zarr", "-o", t / "o.zarr"], 2,
-        "overlap: seed(s) 0"),
+    "merge: overlapping seeds": (
+        lambda t, s: ["merge", _copy(s, t, "p.zarr"), t / "p.zarr", "-o", t / "o.zarr"],
+        2,
+        "seed(s) 0 (in",
+    ),
+    "merge: stores of different stages": (
+        lambda t, s: ["merge", _copy(s, t, "p.zarr"), _copy(s, t, "m.zarr"), "-o", t / "o.zarr"],
+        2,
+        "is a `modes` store",
+    ),
+    "scaling: one group": (
+        lambda t, s: ["scaling", _copy(s, t, "d.zarr"), "-o", t / "o.zarr"],
+        2,
+        "≥ 2 groups",
+    ),
+    "scaling: a packing twice": (
+        lambda t, s: ["scaling", _copy(s, t, "d.zarr"), t / "d.zarr", "-o", t / "o.zarr"],
+        2,
+        "overlap: seed(s) 0",
+    ),
     # figures
-    "plot -o is a directory": (lambda t, s: ["plot", _copy(s, t, "p.zarr"), "-o", t], 2,
-                               "is a directory"),
-    "plot -o is the store": (lambda t, s: ["plot", _copy(s, t, "p.zarr"), "-o", t / "p.zarr"],
-                             2, "is a directory"),
+    "plot -o is a directory": (
+        lambda t, s: ["plot", _copy(s, t, "p.zarr"), "-o", t],
+        2,
+        "is a directory",
+    ),
+    "plot -o is the store": (
+        lambda t, s: ["plot", _copy(s, t, "p.zarr"), "-o", t / "p.zarr"],
+        2,
+        "is a directory",
+    ),
 }
 
 
 #: Bad inputs of issue 9 caught by a stage itself (bug 6 in `modes`, the δ beyond the basin
 #: in `perturb`) rather than by the shared store/CLI mechanism.
-CASES.update({
-    "selection beyond the modes": (lambda t, s: [
-        "modes", _copy(s, t, "p.zarr"), "--set", "modes.select=1-1000", "-q",
-        "-o", t / "o.zarr"], 2, "modes"),
-    "delta beyond the basin": (lambda t, s: [
-        "perturb", _copy(s, t, "m.zarr"), "--set", "perturb.delta=[5]", "--set",
-        "perturb.packings=[0]", "--set", "perturb.oscillations=2", "-q", "-o", t / "o.zarr"],
-        2, "perturb.delta"),
-})
+CASES.update(
+    {
+        "selection beyond the modes": (
+            lambda t, s: [
+                "modes",
+                _copy(s, t, "p.zarr"),
+                "--set",
+                "modes.select=1-1000",
+                "-q",
+                "-o",
+                t / "o.zarr",
+            ],
+            2,
+            "modes",
+        ),
+        "delta beyond the basin": (
+            lambda t, s: [
+                "perturb",
+                _copy(s, t, "m.zarr"),
+                "--set",
+                "perturb.delta=[5]",
+                "--set",
+                "perturb.packings=[0]",
+                "--set",
+                "perturb.oscillations=2",
+                "-q",
+                "-o",
+                t / "o.zarr",
+            ],
+            2,
+            "perturb.delta",
+        ),
+    }
+)
 
 
 @pytest.mark.parametrize("name", list(CASES))
@@ -252,14 +402,27 @@ def test_terminal_shows_one_line(stores, tmp_path):
 def _readonly_mount(path):
     """Command prefix running inside a mount namespace where ``path`` is read-only (None if
     this machine cannot make one)."""
-    probe = subprocess.run(["unshare", "-m", "sh", "-c",
-                            f"mount --bind {path} {path} && mount -o remount,bind,ro {path} "
-                            f"{path} && ! touch {path}/probe"], capture_output=True)
+    probe = subprocess.run(
+        [
+            "unshare",
+            "-m",
+            "sh",
+            "-c",
+            f"mount --bind {path} {path} && mount -o remount,bind,ro {path} "
+            f"{path} && ! touch {path}/probe",
+        ],
+        capture_output=True,
+    )
     if probe.returncode != 0:
         return None
-    return ["unshare", "-m", "sh", "-c",
-            f'mount --bind {path} {path} && mount -o remount,bind,ro {path} {path} && '
-            'exec "$@"', "sh"]
+    return [
+        "unshare",
+        "-m",
+        "sh",
+        "-c",
+        f'mount --bind {path} {path} && mount -o remount,bind,ro {path} {path} && exec "$@"',
+        "sh",
+    ]
 
 
 def test_read_only_output_directory(tmp_path):
@@ -272,8 +435,9 @@ def test_read_only_output_directory(tmp_path):
         prefix = []
     if prefix is None:
         pytest.skip("root without mount namespaces: no way to make a read-only directory")
-    p = subprocess.run(prefix + JAMCLI + ["pack", "-q", "-o", str(ro / "p.zarr")],
-                       capture_output=True, text=True)
+    p = subprocess.run(
+        prefix + JAMCLI + ["pack", "-q", "-o", str(ro / "p.zarr")], capture_output=True, text=True
+    )
     assert p.returncode == 2, p.stderr
     assert p.stderr.count("\n") == 1 and str(ro) in p.stderr and "Traceback" not in p.stderr
     assert list(ro.iterdir()) == []
@@ -294,10 +458,11 @@ def test_permission_error_mid_run_is_one_line(tmp_path, monkeypatch):
     assert list(tmp_path.iterdir()) == []
 
 
-@pytest.mark.parametrize("signal_exc, code, word", [(KeyboardInterrupt, 130, "interrupted"),
-                                                     ("Terminated", 143, "terminated")])
-def test_interrupt_wrapped_by_numba_is_an_interrupt(tmp_path, monkeypatch, signal_exc, code,
-                                                    word):
+@pytest.mark.parametrize(
+    "signal_exc, code, word",
+    [(KeyboardInterrupt, 130, "interrupted"), ("Terminated", 143, "terminated")],
+)
+def test_interrupt_wrapped_by_numba_is_an_interrupt(tmp_path, monkeypatch, signal_exc, code, word):
     """A signal landing while numba unpickles a compiled function's constants surfaces as
     SystemError chained to the KeyboardInterrupt (seen in CI): still exit 130 / 143, one
     line; a SystemError without an interrupt behind it is not swallowed. (Raised where the
@@ -328,8 +493,14 @@ def test_interrupt_wrapped_by_numba_is_an_interrupt(tmp_path, monkeypatch, signa
 
 
 def _start(args, cwd):
-    return subprocess.Popen(JAMCLI + list(map(str, args)), cwd=cwd, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, start_new_session=True)
+    return subprocess.Popen(
+        JAMCLI + list(map(str, args)),
+        cwd=cwd,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
 
 
 @pytest.fixture
@@ -353,8 +524,18 @@ def _done(part):
 
 # long enough that it cannot finish between two checkpoints and the signal, even on a loaded
 # machine (60 packings did: FIRE got 3× faster and the run ended before SIGINT arrived)
-LONG_PACK = ["pack", "--set", "pack.N=40", "--set", "pack.packings=2000", "--set",
-             "pack.workers=1", "-q", "-o", "p.zarr"]
+LONG_PACK = [
+    "pack",
+    "--set",
+    "pack.N=40",
+    "--set",
+    "pack.packings=2000",
+    "--set",
+    "pack.workers=1",
+    "-q",
+    "-o",
+    "p.zarr",
+]
 
 
 @pytest.mark.parametrize("workers, to", [(1, "process"), (2, "group")])
@@ -414,8 +595,9 @@ def test_sigkill_leftovers_are_cleaned_by_the_next_run(tmp_path, start):
     other = tmp_path / ".q.zarr.tmp-1"  # another output's
     other.mkdir()
     done = _done(part)
-    r = cli("pack", "--set", "pack.N=40", "--set", "pack.packings=3", "-q",
-            "-o", tmp_path / "p.zarr")
+    r = cli(
+        "pack", "--set", "pack.N=40", "--set", "pack.packings=3", "-q", "-o", tmp_path / "p.zarr"
+    )
     assert r.exit_code == 0, r.output
     assert not stale.exists() and live.exists() and alive.exists() and other.exists()
     assert not part.exists() and done  # resumed and then cleared

@@ -26,10 +26,13 @@ def refused(r, *words):
     return lines[0]
 
 
-@pytest.mark.parametrize("sets, words", [
-    (["pack.dphi=1e-300"], ["pack.dphi", "[1e-08, 0.1]"]),
-    (["pack.seed=9223372036854775807", "pack.packings=2"], ["pack.seed", "2^63"]),
-])
+@pytest.mark.parametrize(
+    "sets, words",
+    [
+        (["pack.dphi=1e-300"], ["pack.dphi", "[1e-08, 0.1]"]),
+        (["pack.seed=9223372036854775807", "pack.packings=2"], ["pack.seed", "2^63"]),
+    ],
+)
 def test_pack_refuses_before_any_work(tmp_path, sets, words):
     """Δφ = 1e-300 and a last seed past int64 were a traceback and a `.partial`."""
     out = tmp_path / "p.zarr"
@@ -81,8 +84,21 @@ def test_modes_says_failed_packings_were_skipped(tmp_path):
 def test_merge_names_the_keys_that_differ(tmp_path):
     a, c = tmp_path / "a.zarr", tmp_path / "c.zarr"
     assert cli("pack", "--set", "pack.workers=1", "-q", "-o", a).exit_code == 0
-    assert cli("pack", "--set", "pack.N=13", "--set", "pack.seed=1", "--set",
-               "pack.max_attempts=3", "-q", "-o", c).exit_code == 0
+    assert (
+        cli(
+            "pack",
+            "--set",
+            "pack.N=13",
+            "--set",
+            "pack.seed=1",
+            "--set",
+            "pack.max_attempts=3",
+            "-q",
+            "-o",
+            c,
+        ).exit_code
+        == 0
+    )
     line = refused(cli("merge", a, c, "-o", tmp_path / "m.zarr"), "different config")
     assert "pack.N 12 vs 13" in line and "pack.max_attempts 4 vs 3" in line
     assert "pack.seed" not in line  # a shard key
@@ -94,8 +110,11 @@ def test_spectrum_has_no_constant_row_at_zero_frequency(window):
     Hann taper the plain trapezoid mean left |R(0)|² ~1e-6 of the peak at every δ (issue 21)."""
     dt, S = 0.05, 4001
     t = dt * np.arange(S)
-    x = (0.3 + np.cos(1.3 * t + 0.4)[:, None] * np.array([1.0, -0.5])
-         + 0.01 * np.cos(5.1 * t)[:, None])
+    x = (
+        0.3
+        + np.cos(1.3 * t + 0.4)[:, None] * np.array([1.0, -0.5])
+        + 0.01 * np.cos(5.1 * t)[:, None]
+    )
     om = np.linspace(0.0, 8.0, 801)
     P = spectra.power_spectrum(x, dt, om, window=window)
     assert P[0] <= 1e-20 * P.max(), P[0] / P.max()
@@ -109,9 +128,23 @@ def deltac_stores(tmp_path_factory):
     out = {}
     for name, n, seed, m in (("a", 12, 0, 8), ("b", 16, 0, 8), ("a2", 12, 8, 2)):
         p, mo, dc = (d / f"{s}{name}.zarr" for s in ("p", "m", "d"))
-        for args in (("pack", "--set", f"pack.N={n}", "--set", f"pack.seed={seed}", "--set",
-                      f"pack.packings={m}", "--set", "pack.dphi=1e-3", "-o", p),
-                     ("modes", p, "-o", mo), ("deltac", mo, "-o", dc)):
+        for args in (
+            (
+                "pack",
+                "--set",
+                f"pack.N={n}",
+                "--set",
+                f"pack.seed={seed}",
+                "--set",
+                f"pack.packings={m}",
+                "--set",
+                "pack.dphi=1e-3",
+                "-o",
+                p,
+            ),
+            ("modes", p, "-o", mo),
+            ("deltac", mo, "-o", dc),
+        ):
             r = cli(*args, "-q")
             assert r.exit_code == 0, r.output
         out[name] = dc
@@ -135,6 +168,10 @@ def test_scaling_alpha_is_the_deltac_alpha(deltac_stores, tmp_path):
 def test_deltac_shards_are_refused_by_merge(deltac_stores, tmp_path):
     """The README promised deltac shards merge; they cannot (P(δ_c), ⟨δ_c⟩ and E* are
     statistics of the whole ensemble): one line says so and what to merge instead."""
-    refused(cli("merge", deltac_stores["a"], deltac_stores["a2"], "-o", tmp_path / "m.zarr"),
-            "`deltac` store", "merge joins pack and modes", "merge the `modes` shards")
+    refused(
+        cli("merge", deltac_stores["a"], deltac_stores["a2"], "-o", tmp_path / "m.zarr"),
+        "`deltac` store",
+        "merge joins pack and modes",
+        "merge the `modes` shards",
+    )
     assert not (tmp_path / "m.zarr").exists()

@@ -35,8 +35,10 @@ def cli(*args):
 def modes(tmp_path_factory):
     """A modes store of 2 packings, N = 12."""
     d = tmp_path_factory.mktemp("interrupt-stores")
-    for args in (("pack", "--set", "pack.packings=2", "-q", "-o", d / "p.zarr"),
-                 ("modes", d / "p.zarr", "-q", "-o", d / "m.zarr")):
+    for args in (
+        ("pack", "--set", "pack.packings=2", "-q", "-o", d / "p.zarr"),
+        ("modes", d / "p.zarr", "-q", "-o", d / "m.zarr"),
+    ):
         r = cli(*args)
         assert r.exit_code == 0, r.output
     return d / "m.zarr"
@@ -62,8 +64,13 @@ def started(tmp_path):
 
     def start(*args, out):
         err = open(tmp_path / f"{out}.err", "w")
-        p = subprocess.Popen([*JAMCLI, *map(str, args), "-o", tmp_path / out], cwd=tmp_path,
-                             stdout=subprocess.DEVNULL, stderr=err, start_new_session=True)
+        p = subprocess.Popen(
+            [*JAMCLI, *map(str, args), "-o", tmp_path / out],
+            cwd=tmp_path,
+            stdout=subprocess.DEVNULL,
+            stderr=err,
+            start_new_session=True,
+        )
         err.close()
         p.errfile = tmp_path / f"{out}.err"
         runs.append((p, []))
@@ -77,9 +84,19 @@ def started(tmp_path):
 
 def long_perturb(modes, workers, *extra):
     """A perturb whose every task takes hours (10⁷ periods)."""
-    return ("perturb", modes, "--set", "perturb.oscillations=10000000", "--set",
-            "perturb.modes=[1, 2]" if workers > 1 else "perturb.modes=[1]",
-            "--set", "perturb.packings=[0]", "--set", f"perturb.workers={workers}", *extra)
+    return (
+        "perturb",
+        modes,
+        "--set",
+        "perturb.oscillations=10000000",
+        "--set",
+        "perturb.modes=[1, 2]" if workers > 1 else "perturb.modes=[1]",
+        "--set",
+        "perturb.packings=[0]",
+        "--set",
+        f"perturb.workers={workers}",
+        *extra,
+    )
 
 
 def _computing(p, pids, part):
@@ -98,10 +115,16 @@ def _computing(p, pids, part):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("sig, to, workers, code", [
-    (signal.SIGINT, "process", 1, 130), (signal.SIGINT, "group", 1, 130),
-    (signal.SIGTERM, "process", 1, 143), (signal.SIGINT, "process", 2, 130),
-    (signal.SIGTERM, "process", 2, 143)])
+@pytest.mark.parametrize(
+    "sig, to, workers, code",
+    [
+        (signal.SIGINT, "process", 1, 130),
+        (signal.SIGINT, "group", 1, 130),
+        (signal.SIGTERM, "process", 1, 143),
+        (signal.SIGINT, "process", 2, 130),
+        (signal.SIGTERM, "process", 2, 143),
+    ],
+)
 def test_a_long_task_stops_on_signal(modes, tmp_path, started, sig, to, workers, code):
     """A task hours long (one, or one per worker) inside its kernel: SIGINT / SIGTERM (to
     jamcli, or Ctrl-C to the group) → exit 130 / 143 without waiting for it, one line that
@@ -134,8 +157,17 @@ def test_interrupt_names_the_kept_checkpoint(modes, tmp_path, monkeypatch):
         n.append(name)
         save(self, name, res)
 
-    args = ("perturb", modes, "--set", "perturb.oscillations=3", "--set",
-            "perturb.workers=1", "-q", "-o", tmp_path / "p.zarr")
+    args = (
+        "perturb",
+        modes,
+        "--set",
+        "perturb.oscillations=3",
+        "--set",
+        "perturb.workers=1",
+        "-q",
+        "-o",
+        tmp_path / "p.zarr",
+    )
     monkeypatch.setattr(store.Checkpoint, "save", interrupt_third)
     r = cli(*args)
     part = (tmp_path / "p.zarr.partial").resolve()
@@ -166,8 +198,17 @@ def test_full_disk_names_the_path_and_the_kept_checkpoint(modes, tmp_path, monke
 
     real = np.savez
     monkeypatch.setattr(store.np, "savez", full)
-    r = cli("perturb", modes, "--set", "perturb.oscillations=3", "--set",
-            "perturb.workers=1", "-q", "-o", tmp_path / "p.zarr")
+    r = cli(
+        "perturb",
+        modes,
+        "--set",
+        "perturb.oscillations=3",
+        "--set",
+        "perturb.workers=1",
+        "-q",
+        "-o",
+        tmp_path / "p.zarr",
+    )
     part = (tmp_path / "p.zarr.partial").resolve()
     assert r.exit_code == 1, r.output
     lines = r.output.splitlines()
@@ -216,5 +257,7 @@ def test_a_concurrent_identical_run_that_won_is_reported_truly(modes, tmp_path, 
     r = cli("pack", "--set", "pack.packings=2", "--set", "pack.workers=1", "-q", "-o", out)
     assert r.exit_code == 1 and isinstance(r.exception, SystemExit), repr(r.exception)
     lines = r.output.splitlines()
-    assert lines == [f"Error: the result of task seed-0 vanished from {out}.partial (another "
-                     "run of the same command finished and removed it?); nothing written"]
+    assert lines == [
+        f"Error: the result of task seed-0 vanished from {out}.partial (another "
+        "run of the same command finished and removed it?); nothing written"
+    ]

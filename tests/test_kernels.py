@@ -37,7 +37,8 @@ def _reference(sysm, u, v):
     with localcontext() as ctx:
         ctx.prec = 60
         return sum((Decimal(float(x)) ** 2 for x in v.ravel()), Decimal(0)) / 2 + energy_ref(
-            sysm, u)
+            sysm, u
+        )
 
 
 @pytest.mark.parametrize("law", ["one-sided", "two-sided"])
@@ -65,7 +66,7 @@ def test_fused_energy_matches_lane_energy(packings, name, law):
         assert float(abs(Decimal(float(fused[b])) - ref[b])) <= 1e-14 * e0, DELTAS[b]
     # one trajectory (lane count 1): the same numbers as its lane in the batch
     for b in (0, B - 1):
-        u1, v1 = np.ascontiguousarray(u[:, :, b:b + 1]), np.ascontiguousarray(v[:, :, b:b + 1])
+        u1, v1 = np.ascontiguousarray(u[:, :, b : b + 1]), np.ascontiguousarray(v[:, :, b : b + 1])
         f1, e1 = np.empty_like(u1), np.zeros(1)
         brk1, frm1 = np.zeros(1), np.zeros(1)
         lane_forces_energy(sysm.tables, u1, f1, brk1, frm1, e1)
@@ -78,8 +79,9 @@ def test_fused_energy_matches_lane_energy(packings, name, law):
         assert np.array_equal(f2, f1) and brk2[0] == brk[b] and frm2[0] == frm[b]
 
 
-@pytest.mark.parametrize("law,name", [("one-sided", "spring"), ("one-sided", "hertz"),
-                                      ("two-sided", "rlj")])
+@pytest.mark.parametrize(
+    "law,name", [("one-sided", "spring"), ("one-sided", "hertz"), ("two-sided", "rlj")]
+)
 def test_one_trajectory_is_its_lane_of_a_batch(packings, name, law):
     """integrate_batch on one mode (the scalar path) gives, bit for bit, the trajectory,
     observables and energy error of the same mode run as lane 0 of 17 (vector lanes + the
@@ -91,8 +93,16 @@ def test_one_trajectory_is_its_lane_of_a_batch(packings, name, law):
         kw = dict(n_periods=3, spp=64, omega_max=wmax, record=True, energy_every=3)
         one = nve.integrate_batch(sysm, modes[:1], w[:1], delta, **kw)
         many = nve.integrate_batch(sysm, modes, w, delta, **kw)
-        for key in ("A", "nc_mean", "t_change", "energy_error", "energy_start", "u", "v",
-                    "samples"):
+        for key in (
+            "A",
+            "nc_mean",
+            "t_change",
+            "energy_error",
+            "energy_start",
+            "u",
+            "v",
+            "samples",
+        ):
             assert np.array_equal(one[key][0], many[key][0], equal_nan=True), (key, delta)
         assert one["changed"][0] == (delta > 1e-6 and law == "one-sided")
         assert 0 < one["energy_error"][0] < 1e-2

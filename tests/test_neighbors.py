@@ -36,8 +36,17 @@ def canonical(pairs):
     return out
 
 
-@pytest.mark.parametrize("n, phi, skin", [(6, 0.8, 0.3), (12, 0.85, 0.0), (60, 0.85, 0.3),
-                                          (200, 0.9, 0.1), (200, 0.5, 1.0), (120, 0.95, 2.5)])
+@pytest.mark.parametrize(
+    "n, phi, skin",
+    [
+        (6, 0.8, 0.3),
+        (12, 0.85, 0.0),
+        (60, 0.85, 0.3),
+        (200, 0.9, 0.1),
+        (200, 0.5, 1.0),
+        (120, 0.95, 2.5),
+    ],
+)
 def test_build_pairs_is_brute_force(n, phi, skin):
     """Every image pair within σ_ij + skin exactly once, for unwrapped positions (random image
     offsets), disks at exactly 0 and L, the exhaustive small-box search and the cell list, and

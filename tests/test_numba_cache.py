@@ -32,15 +32,21 @@ def test_kernel_tag_follows_every_physics_byte(tmp_path):
 
 def test_import_points_numba_at_the_keyed_directory(tmp_path):
     env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
-    code = ("import numba, jamcli, os; from numba.core import config; "
-            "print(os.environ['NUMBA_CACHE_DIR']); print(config.CACHE_DIR)")
+    code = (
+        "import numba, jamcli, os; from numba.core import config; "
+        "print(os.environ['NUMBA_CACHE_DIR']); print(config.CACHE_DIR)"
+    )
     r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     env_dir, cfg_dir = r.stdout.split()
     assert env_dir == cfg_dir and env_dir.endswith(f"numba-{jamcli.kernel_tag()}")
     own = tmp_path / "mine"
-    r = subprocess.run([sys.executable, "-c", code], env={**env, "NUMBA_CACHE_DIR": str(own)},
-                       capture_output=True, text=True)
+    r = subprocess.run(
+        [sys.executable, "-c", code],
+        env={**env, "NUMBA_CACHE_DIR": str(own)},
+        capture_output=True,
+        text=True,
+    )
     assert r.stdout.split() == [str(own), str(own)]  # a user's choice is kept
 
 
@@ -51,14 +57,17 @@ def test_editing_a_callee_in_another_module_recompiles_the_caller(tmp_path):
     shutil.copytree(PKG, tmp_path / "jamcli", ignore=shutil.ignore_patterns("__pycache__"))
     env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
     env["PYTHONPATH"] = str(tmp_path)
-    code = (f"import numpy as np, jamcli; assert jamcli.__file__.startswith({str(tmp_path)!r}); "
-            "from jamcli.physics.interactions.forces import contact_mask; "
-            "pos = np.array([[0.5, 0.5], [1.3, 0.5]]); pairs = np.array([[0, 1, 0, 0]]); "
-            "print(int(contact_mask(pos, 10.0, np.ones(2), pairs)[0]))")
+    code = (
+        f"import numpy as np, jamcli; assert jamcli.__file__.startswith({str(tmp_path)!r}); "
+        "from jamcli.physics.interactions.forces import contact_mask; "
+        "pos = np.array([[0.5, 0.5], [1.3, 0.5]]); pairs = np.array([[0, 1, 0, 0]]); "
+        "print(int(contact_mask(pos, 10.0, np.ones(2), pairs)[0]))"
+    )
 
     def run():
-        r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
-                           text=True, cwd=tmp_path)
+        r = subprocess.run(
+            [sys.executable, "-c", code], env=env, capture_output=True, text=True, cwd=tmp_path
+        )
         assert r.returncode == 0, r.stderr
         return r.stdout.strip()
 
@@ -66,6 +75,9 @@ def test_editing_a_callee_in_another_module_recompiles_the_caller(tmp_path):
     nb = tmp_path / "jamcli" / "physics" / "interactions" / "neighbors.py"
     src = nb.read_text()
     assert "pos[j, 0] - pos[i, 0] + pairs[p, 2] * L" in src
-    nb.write_text(src.replace("pos[j, 0] - pos[i, 0] + pairs[p, 2] * L",
-                              "pos[j, 0] - pos[i, 0] + pairs[p, 2] * L + L"))
+    nb.write_text(
+        src.replace(
+            "pos[j, 0] - pos[i, 0] + pairs[p, 2] * L", "pos[j, 0] - pos[i, 0] + pairs[p, 2] * L + L"
+        )
+    )
     assert run() == "0"  # the moved image no longer overlaps: not the stale cached answer

@@ -47,8 +47,10 @@ def packing(n, dphi=1e-5, pot=SPRING, seed=1):
 def brute_delta_c(sysm, modes):
     """(K,) smallest |δ| at which any pair of the list changes overlap state along each mode."""
     out = []
-    ij = [(sysm.ci, sysm.cj, sysm.cg[:, 0:2], sysm.cg[:, 7]),
-          (sysm.ni, sysm.nj, sysm.ng[:, 0:2], sysm.ng[:, 6])]
+    ij = [
+        (sysm.ci, sysm.cj, sysm.cg[:, 0:2], sysm.cg[:, 7]),
+        (sysm.ni, sysm.nj, sysm.ng[:, 0:2], sysm.ng[:, 6]),
+    ]
     m = sysm.modes_layout(modes)
     for e in m:
         best = np.inf
@@ -67,8 +69,9 @@ def run(p, modes, w, delta, n, contact="one-sided", pot=SPRING, omega_max=None, 
     """run_batch on packing p; omega_max defaults to the packing's largest frequency."""
     if omega_max is None:
         omega_max = p["omega_max"]
-    return nve.run_batch(p["positions"], p["diameters"], p["box"], pot, contact, modes, w,
-                         delta, n, omega_max, **kw)
+    return nve.run_batch(
+        p["positions"], p["diameters"], p["box"], pot, contact, modes, w, delta, n, omega_max, **kw
+    )
 
 
 @pytest.mark.parametrize("n", [12, pytest.param(58, marks=pytest.mark.slow)])
@@ -96,8 +99,9 @@ def test_exact_harmonic_solution():
     p, w, V, _ = packing(12)
     k = [0, len(w) // 2, len(w) - 1]
     spp = 40
-    r = run(p, V[k], w[k], 1e-10, 3, "two-sided", spp=spp, record=True,
-            oversample=1e-9, energy_every=1)  # oversample → stride 1: every step recorded
+    r = run(
+        p, V[k], w[k], 1e-10, 3, "two-sided", spp=spp, record=True, oversample=1e-9, energy_every=1
+    )  # oversample → stride 1: every step recorded
     for a, kk in enumerate(k):
         u = r["samples"][a].reshape(len(r["samples"][a]), -1)
         dt = r["dt"][a]
@@ -116,8 +120,7 @@ def test_energy_error_order(integrator, order):
     k = [len(w) - 1]
     errs = []
     for spp in (40, 80, 160):
-        r = run(p, V[k], w[k], 1e-7, 5, "two-sided", integrator=integrator,
-                spp=spp, energy_every=1)
+        r = run(p, V[k], w[k], 1e-7, 5, "two-sided", integrator=integrator, spp=spp, energy_every=1)
         errs.append(r["energy_error"][0])
     rates = np.log2(np.array(errs[:-1]) / np.array(errs[1:]))
     assert np.all(np.abs(rates - order) < 0.3), (errs, rates)
@@ -138,14 +141,13 @@ def test_step_beyond_stability_refused():
 def test_steps_per_period_rule():
     spp = nve.steps_per_period(np.array([0.1, 1.0]), 1.0, "verlet", energy_tol=1e-2)
     assert np.all(spp % 2 == 0)
-    x = 2 * np.sin(np.pi / spp)                              # Verlet's matched ω_k dt
-    x_max = x * np.array([10.0, 1.0])                        # ω_max dt
+    x = 2 * np.sin(np.pi / spp)  # Verlet's matched ω_k dt
+    x_max = x * np.array([10.0, 1.0])  # ω_max dt
     _, en, _ = nve.harmonic_errors(x_max, "verlet")
-    assert np.all(en <= 1e-2)                                # the energy target holds …
-    _, en2, _ = nve.harmonic_errors(2 * np.sin(np.pi / (spp - 2)) * np.array([10.0, 1.0]),
-                                    "verlet")
-    assert np.all(en2 > 1e-2)                                # … and is what binds
-    assert np.all(np.abs(x_max - 0.2) < 0.02)                # (ω_max dt)²/4 ≈ 1e-2
+    assert np.all(en <= 1e-2)  # the energy target holds …
+    _, en2, _ = nve.harmonic_errors(2 * np.sin(np.pi / (spp - 2)) * np.array([10.0, 1.0]), "verlet")
+    assert np.all(en2 > 1e-2)  # … and is what binds
+    assert np.all(np.abs(x_max - 0.2) < 0.02)  # (ω_max dt)²/4 ≈ 1e-2
     assert nve.steps_per_period(1.0, 1.0, "bm4")[0] < spp[1]
 
 
@@ -159,7 +161,7 @@ def test_matched_step_closes_the_orbit(integrator):
         cos_t, sin_t = 0.5 * (M[0, 0] + M[1, 1]), np.sqrt(-M[0, 1] * M[1, 0])
         theta = np.arctan2(sin_t, cos_t)
         assert abs(theta * spp / (2 * np.pi) - 1) < 1e-13
-        assert abs(cos_t**2 + sin_t**2 - 1) < 1e-14            # det M = 1
+        assert abs(cos_t**2 + sin_t**2 - 1) < 1e-14  # det M = 1
     with pytest.raises(ValueError, match="3 steps"):
         matched_x(2, integrator)
     if integrator == "fr4":  # θ(x) peaks at 0.98 rad < 2π/6
@@ -199,8 +201,18 @@ def test_one_sided_threshold_every_mode():
 def test_bisection_matches_brute_force():
     p, w, V, sysm = packing(12)
     dc = brute_delta_c(sysm, V)
-    b = bisect_delta_c(p["positions"], p["diameters"], p["box"], SPRING, V, w, w.max(),
-                       n_b=2, rtol=1e-5, system=sysm)
+    b = bisect_delta_c(
+        p["positions"],
+        p["diameters"],
+        p["box"],
+        SPRING,
+        V,
+        w,
+        w.max(),
+        n_b=2,
+        rtol=1e-5,
+        system=sysm,
+    )
     assert np.all(np.abs(b["delta_ca"] / dc - 1.0) < 1e-3), np.abs(b["delta_ca"] / dc - 1)
     assert np.all(b["lo"] < b["delta_ca"])
 

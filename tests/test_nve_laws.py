@@ -45,11 +45,13 @@ def system(packings, name, law, n=12, dphi=1e-5):
 
 
 def run(sysm, modes, w, delta, n, wmax, **kw):
-    return nve.run_batch(None, None, None, sysm.pot, sysm.law, modes, w, delta, n, wmax,
-                         system=sysm, **kw)
+    return nve.run_batch(
+        None, None, None, sysm.pot, sysm.law, modes, w, delta, n, wmax, system=sysm, **kw
+    )
 
 
 # ---- exact references ---------------------------------------------------------------------
+
 
 def _v(pot, r, s, d=0):
     """V, V′ or V″ (d = 0, 1, 2) of a one-sided potential in Decimal arithmetic."""
@@ -59,8 +61,11 @@ def _v(pot, r, s, d=0):
     if pot == SPRING:
         return (u * u / 2, -u / s, 1 / (s * s))[d]
     if pot == HERTZ:
-        return (Decimal(2) / 5 * u ** Decimal("2.5"), -u * u.sqrt() / s,
-                Decimal("1.5") * u.sqrt() / (s * s))[d]
+        return (
+            Decimal(2) / 5 * u ** Decimal("2.5"),
+            -u * u.sqrt() / s,
+            Decimal("1.5") * u.sqrt() / (s * s),
+        )[d]
     q = (s / r) ** 6 - 1
     return (q * q, -12 * (1 + q) * q / r, (1 + q) * (72 + 156 * q) / (r * r))[d]
 
@@ -109,6 +114,7 @@ def kernel_force(sysm, u):
 
 # ---- pair helpers ---------------------------------------------------------------------------
 
+
 @pytest.mark.parametrize("pot", [SPRING, HERTZ, RLJ])
 def test_pair_remainder_and_derivative_change_exact(pot):
     worst = 0.0
@@ -117,8 +123,21 @@ def test_pair_remainder_and_derivative_change_exact(pot):
         for s in (1.0, 1.2, 1.4):
             for ov in (1e-9, 1e-6, 1e-3, 0.05):
                 r0 = s - ov
-                for dr in (1e-16, -1e-16, 1e-12, -1e-9, 3e-4, -2e-3, 0.5 * ov, -0.7 * ov,
-                           0.999 * ov, ov, 1.5 * ov, 1e-2, -1e-2):
+                for dr in (
+                    1e-16,
+                    -1e-16,
+                    1e-12,
+                    -1e-9,
+                    3e-4,
+                    -2e-3,
+                    0.5 * ov,
+                    -0.7 * ov,
+                    0.999 * ov,
+                    ov,
+                    1.5 * ov,
+                    1e-2,
+                    -1e-2,
+                ):
                     R0, Dr, S = Decimal(r0), Decimal(dr), Decimal(s)
                     ref = _v(pot, R0 + Dr, S) - _v(pot, R0, S) - _v(pot, R0, S, 1) * Dr
                     got = taylor_remainder(pot, r0, dr, s)
@@ -130,6 +149,7 @@ def test_pair_remainder_and_derivative_change_exact(pot):
 
 
 # ---- energy and force of the simulated system ----------------------------------------------
+
 
 @pytest.mark.parametrize("law", ["one-sided", "two-sided"])
 @pytest.mark.parametrize("name", ["spring", "hertz", "rlj"])
@@ -175,6 +195,7 @@ def test_two_sided_bond_reproduces_the_packing_hessian(packings):
 
 # ---- dynamics: harmonic limit and δ_c/2 for every potential × law × integrator -------------
 
+
 @pytest.mark.parametrize("integrator", ["verlet", "bm4", "fr4"])
 @pytest.mark.parametrize("law", ["one-sided", "two-sided"])
 @pytest.mark.parametrize("name", ["spring", "hertz", "rlj"])
@@ -191,8 +212,9 @@ def test_harmonic_limit_and_half_delta_c(packings, name, law, integrator):
         assert np.all(r["energy_error"] <= 1e-3) and not r["flag_reason"].any()
         assert not r["changed"].any()
         if name == "hertz" and law == "one-sided" and delta[0] > 1e-12:
-            fine = run(sysm, V, w, delta, 30, wmax, integrator=integrator,
-                       spp=2 * r["steps_per_period"])
+            fine = run(
+                sysm, V, w, delta, 30, wmax, integrator=integrator, spp=2 * r["steps_per_period"]
+            )
             assert np.abs(r["A"] - fine["A"]).max() < 1e-3
             assert np.abs(r["A"] - 1.0).max() > 1e-2  # the anharmonicity is real and large
         else:
@@ -203,8 +225,7 @@ def test_hertz_one_sided_anharmonicity_vanishes_with_delta(packings):
     # max_k |A − 1| measured (N = 12, n = 30): 0.34, 3.2e-2, 7.8e-3, 2.0e-3, 7.7e-4, 3.8e-4 at
     # δ/δ_c = 0.5, 0.2, 0.1, 0.05, 0.02, 0.01: a property of the Hertz law, not of the step
     sysm, w, V, dc, wmax = system(packings, "hertz", "one-sided")
-    dev = [np.abs(run(sysm, V, w, q * dc, 30, wmax)["A"] - 1.0).max()
-           for q in (0.5, 0.1, 0.02)]
+    dev = [np.abs(run(sysm, V, w, q * dc, 30, wmax)["A"] - 1.0).max() for q in (0.5, 0.1, 0.02)]
     assert dev[0] > 3 * dev[1] > 9 * dev[2] and dev[2] < 1e-3, dev
 
 
@@ -226,8 +247,7 @@ def test_no_false_flags_at_tiny_delta(packings, name):
     K = len(w)
     deltas = np.array([1e-12, 1e-11, 1e-10, 1e-9, 1e-8])
     modes = np.repeat(V, len(deltas), axis=0)
-    r = run(sysm, modes, np.repeat(w, len(deltas)), np.tile(deltas, K), 100, wmax,
-            energy_tol=1e-3)
+    r = run(sysm, modes, np.repeat(w, len(deltas)), np.tile(deltas, K), 100, wmax, energy_tol=1e-3)
     assert not r["flag_reason"].any(), r["energy_error"].max()
     assert np.all(np.abs(r["A"] - 1.0) < 1e-3)
     # the energy error is the integrator's harmonic fluctuation of the excited mode at its
@@ -238,14 +258,16 @@ def test_no_false_flags_at_tiny_delta(packings, name):
 
 # ---- the automatic step meets energy_tol ---------------------------------------------------
 
+
 @pytest.mark.parametrize("name", ["spring", "hertz", "rlj"])
 def test_automatic_step_meets_energy_tol_across_delta_c(packings, name):
     # bug 4: contact changes spread energy into the fast modes; refinement must catch it
     sysm, w, V, dc, wmax = system(packings, name, "one-sided")
     ratios = np.array([2.0, 5.0])
     modes = np.repeat(V, 2, axis=0)
-    r = run(sysm, modes, np.repeat(w, 2), (dc[:, None] * ratios).ravel(), 100, wmax,
-            energy_tol=1e-3)
+    r = run(
+        sysm, modes, np.repeat(w, 2), (dc[:, None] * ratios).ravel(), 100, wmax, energy_tol=1e-3
+    )
     assert r["changed"].mean() > 0.5
     assert np.all(r["energy_error"] <= 1e-3), r["energy_error"].max()
     assert not r["flag_reason"].any()
@@ -256,12 +278,20 @@ def test_refinement_meets_energy_tol_from_a_coarse_guess(packings, monkeypatch):
     # guess 10× too loose in energy (ω_max dt ≈ 0.6) and the refinement must still deliver
     sysm, w, V, dc, wmax = system(packings, "spring", "one-sided")
     guess = nve.steps_per_period
-    monkeypatch.setattr(nve, "steps_per_period",
-                        lambda om, wm, integ, tol: guess(om, wm, integ, 1e-1))
+    monkeypatch.setattr(
+        nve, "steps_per_period", lambda om, wm, integ, tol: guess(om, wm, integ, 1e-1)
+    )
     ratios = np.array([0.5, 2.0, 5.0])
     K = len(w)
-    r = run(sysm, np.repeat(V, 3, axis=0), np.repeat(w, 3), (dc[:, None] * ratios).ravel(), 50,
-            wmax, energy_tol=1e-3)
+    r = run(
+        sysm,
+        np.repeat(V, 3, axis=0),
+        np.repeat(w, 3),
+        (dc[:, None] * ratios).ravel(),
+        50,
+        wmax,
+        energy_tol=1e-3,
+    )
     assert r["refinements"].any() and r["refinements"].max() <= nve.REFINE
     ok = r["flag_reason"] == 0
     assert np.all(r["energy_error"][ok] <= 1e-3)
@@ -282,13 +312,20 @@ def test_user_step_near_and_beyond_stability_limit(tmp_path):
     cli = CliRunner()
     d = tmp_path
     assert cli.invoke(main, ["pack", "-q", "-o", str(d / "p.zarr")]).exit_code == 0
-    assert cli.invoke(main, ["modes", "-q", str(d / "p.zarr"), "-o",
-                             str(d / "m.zarr")]).exit_code == 0
+    assert (
+        cli.invoke(main, ["modes", "-q", str(d / "p.zarr"), "-o", str(d / "m.zarr")]).exit_code == 0
+    )
     g, _ = open_store(d / "m.zarr", "modes")
     wmax = float(np.sqrt(g["lambda_max"][0]))
     K = int(g["mode"][-1])
-    base = ["perturb", str(d / "m.zarr"), "--set", f"perturb.modes=[{K}]",
-            "--set", "perturb.oscillations=5"]
+    base = [
+        "perturb",
+        str(d / "m.zarr"),
+        "--set",
+        f"perturb.modes=[{K}]",
+        "--set",
+        "perturb.oscillations=5",
+    ]
     r = cli.invoke(main, base + ["--set", f"perturb.dt={1.95 / wmax}", "-o", str(d / "a.zarr")])
     assert r.exit_code == 0, r.output
     g, meta = open_store(d / "a.zarr", "perturb")

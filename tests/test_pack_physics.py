@@ -66,8 +66,9 @@ def test_packing_is_valid(packings, n, dphi):
 def test_force_balance(packings, n, dphi):
     """Largest net force, recomputed by brute force, ≤ 1e-13 ε/σ."""
     pk, st, _ = checked(packings, n, dphi)
-    print(f"N={n} Δφ={dphi:g}: reference max|F| = {st['max_force']:.2e}, "
-          f"stored {pk['max_force']:.2e}")
+    print(
+        f"N={n} Δφ={dphi:g}: reference max|F| = {st['max_force']:.2e}, stored {pk['max_force']:.2e}"
+    )
     assert st["max_force"] <= FTOL
 
 
@@ -82,8 +83,10 @@ def test_energy_and_pressure_match_reference(packings, n, dphi):
 def test_isostatic_after_rattler_removal(packings, n, dphi):
     """Reference contacts, iterative rattler removal (< 3 contacts): N_c ≥ 2N′ − 1."""
     pk, st, (_, nb, nc) = checked(packings, n, dphi)
-    print(f"N={n} Δφ={dphi:g}: N′={nb} N_c={nc} (2N′−1={2 * nb - 1}); "
-          f"stored N′={pk['n_backbone']} N_c={pk['n_contacts']}")
+    print(
+        f"N={n} Δφ={dphi:g}: N′={nb} N_c={nc} (2N′−1={2 * nb - 1}); "
+        f"stored N′={pk['n_backbone']} N_c={pk['n_contacts']}"
+    )
     assert nb > 0
     assert nc >= 2 * nb - 1
 
@@ -110,8 +113,10 @@ def test_phi_J_independent_estimate(packings, n, dphi):
     pk, st, _ = checked(packings, n, dphi)
     est = 2 * st["energy"] * pk["phi"] / (st["pressure"] * pk["box"] ** 2)
     err = abs(est / dphi - 1)
-    print(f"N={n} Δφ={dphi:g}: Δφ_est/target − 1 = {est / dphi - 1:+.2e}; "
-          f"(φ−φ_J)/target − 1 = {(pk['phi'] - pk['phi_J']) / dphi - 1:+.2e}")
+    print(
+        f"N={n} Δφ={dphi:g}: Δφ_est/target − 1 = {est / dphi - 1:+.2e}; "
+        f"(φ−φ_J)/target − 1 = {(pk['phi'] - pk['phi_J']) / dphi - 1:+.2e}"
+    )
     assert err <= dphi_tol(dphi)
 
 
@@ -127,13 +132,17 @@ def fit(packings, dphis, n=240):
     for d in dphis:
         for s in SCALING_SEEDS:
             pk, st, _ = checked(packings, n, d, SPRING, s)
-            x.append(pk["phi"] - pk["phi_J"]); v.append(st["energy"] / n); p.append(st["pressure"])
+            x.append(pk["phi"] - pk["phi_J"])
+            v.append(st["energy"] / n)
+            p.append(st["pressure"])
     x, v, p = map(np.array, (x, v, p))
     k = len(SCALING_SEEDS)
     for m, d in enumerate(dphis):
         sl = slice(m * k, (m + 1) * k)
-        print(f"  Δφ={d:g}: V/(NΔφ²) = {np.array2string(v[sl] / x[sl] ** 2, precision=4)}, "
-              f"p/Δφ = {np.array2string(p[sl] / x[sl], precision=4)}")
+        print(
+            f"  Δφ={d:g}: V/(NΔφ²) = {np.array2string(v[sl] / x[sl] ** 2, precision=4)}, "
+            f"p/Δφ = {np.array2string(p[sl] / x[sl], precision=4)}"
+        )
     lx = np.log(x)
     return np.polyfit(lx, np.log(v), 1)[0], np.polyfit(lx, np.log(p), 1)[0]
 
@@ -160,9 +169,11 @@ def test_energy_and_pressure_scaling(packings):
 @pytest.mark.parametrize("dphi", [1e-6, 1e-2])
 def test_other_potentials_force_balance(packings, pot, n, dphi):
     pk, st, (_, nb, nc) = checked(packings, n, dphi, pot)
-    print(f"pot={pot} N={n} Δφ={dphi:g}: reference max|F| = {st['max_force']:.2e}, "
-          f"Δφ/target − 1 = {(pk['phi'] - pk['phi_J']) / dphi - 1:+.1e}, N_c−(2N′−1) = "
-          f"{nc - 2 * nb + 1}")
+    print(
+        f"pot={pot} N={n} Δφ={dphi:g}: reference max|F| = {st['max_force']:.2e}, "
+        f"Δφ/target − 1 = {(pk['phi'] - pk['phi_J']) / dphi - 1:+.1e}, N_c−(2N′−1) = "
+        f"{nc - 2 * nb + 1}"
+    )
     assert "reason" not in pk, pk["reason"]
     assert st["max_force"] <= FTOL
 
@@ -190,9 +201,25 @@ def test_same_seed_same_packing_across_processes(tmp_path, packings):
     outs = []
     for k in range(2):
         out = tmp_path / f"run{k}.zarr"
-        subprocess.run([jam, "pack", "-q", "--set", "pack.N=12", "--set", "pack.dphi=1e-4",
-                        "--set", "pack.packings=2", "--set", "pack.seed=5", "-o", str(out)],
-                       check=True, capture_output=True)
+        subprocess.run(
+            [
+                jam,
+                "pack",
+                "-q",
+                "--set",
+                "pack.N=12",
+                "--set",
+                "pack.dphi=1e-4",
+                "--set",
+                "pack.packings=2",
+                "--set",
+                "pack.seed=5",
+                "-o",
+                str(out),
+            ],
+            check=True,
+            capture_output=True,
+        )
         outs.append(zarr.open_group(str(out), mode="r", zarr_format=3))
     a, b = outs
     assert a["ok"][:].all() and b["ok"][:].all()

@@ -33,8 +33,7 @@ def cases():
                 marks = [pytest.mark.slow] if n > 12 else []
                 out.append(pytest.param(name, n, d, marks=marks, id=f"{name}-N{n}-{d:g}"))
         for d in (1e-8, 1e-1):  # N = 240 at both ends (the full grid is benchmarks/pack.py)
-            out.append(pytest.param(name, 240, d, marks=pytest.mark.slow,
-                                    id=f"{name}-N240-{d:g}"))
+            out.append(pytest.param(name, 240, d, marks=pytest.mark.slow, id=f"{name}-N240-{d:g}"))
     return out
 
 
@@ -60,18 +59,19 @@ def backbone_lowest(pk, pot):
     r = np.sqrt((d * d).sum(1))
     _, dv = ref.pair_v_dv(pot, r, s)
     nv = d / r[:, None]
-    k = (d2v(pot, r, s)[:, None, None] * nv[:, :, None] * nv[:, None, :]
-         + (dv / r)[:, None, None] * (np.eye(2) - nv[:, :, None] * nv[:, None, :]))
+    k = d2v(pot, r, s)[:, None, None] * nv[:, :, None] * nv[:, None, :] + (dv / r)[
+        :, None, None
+    ] * (np.eye(2) - nv[:, :, None] * nv[:, None, :])
     k = k.astype(np.float64)
     idx = -np.ones(n, dtype=int)
     idx[alive] = np.arange(nb)
     H = np.zeros((2 * nb, 2 * nb))
     for a, b, blk in zip(idx[i], idx[j], k):
         for p, q, sign in ((a, a, 1), (b, b, 1), (a, b, -1), (b, a, -1)):
-            H[2 * p:2 * p + 2, 2 * q:2 * q + 2] += sign * blk
+            H[2 * p : 2 * p + 2, 2 * q : 2 * q + 2] += sign * blk
     T = np.zeros((2 * nb, 2))
     T[0::2, 0] = T[1::2, 1] = 1 / np.sqrt(nb)
-    Q = np.linalg.qr(np.hstack([T, np.eye(2 * nb)]))[0][:, 2:2 * nb]
+    Q = np.linalg.qr(np.hstack([T, np.eye(2 * nb)]))[0][:, 2 : 2 * nb]
     w = np.linalg.eigvalsh(Q.T @ H @ Q)
     return w[0], w[-1]
 
@@ -103,10 +103,12 @@ def test_ms_packing_every_law(packings, name, n, dphi):
     floor = 4 * EPS * pk["box"] * kmax
     err = abs((pk["phi"] - pk["phi_J"]) / dphi - 1)
     lmin, lmax = backbone_lowest(pk, pot)
-    print(f"{name} N={n} Δφ={dphi:g}: max|F| = {st['max_force']:.2e} (floor {floor:.1e}, "
-          f"relative to mean contact force {st['max_force'] / fmean:.1e}), |Δφ/t−1| = {err:.1e},"
-          f" N_c−(2N′−1) = {nc - 2 * nb + 1}, λ_min/λ_max = {lmin / lmax:.2e}, "
-          f"attempts {pk['attempts']}")
+    print(
+        f"{name} N={n} Δφ={dphi:g}: max|F| = {st['max_force']:.2e} (floor {floor:.1e}, "
+        f"relative to mean contact force {st['max_force'] / fmean:.1e}), |Δφ/t−1| = {err:.1e},"
+        f" N_c−(2N′−1) = {nc - 2 * nb + 1}, λ_min/λ_max = {lmin / lmax:.2e}, "
+        f"attempts {pk['attempts']}"
+    )
     assert st["max_force"] <= max(FTOL, floor)
     # also relative: Hertz forces at 1e-8 are ~1e-12 ε/σ; the spring target 1e-14 ε/σ is
     # 2e-6 of its contact force at Δφ = 1e-8, and the Hertz target is scaled to match
@@ -127,7 +129,9 @@ def test_energy_pressure_scaling_and_phi_J(packings, name):
     x, v, p = [], [], []
     for d in ds:
         pk, st, *_ = checked(packings, name, 58, d)
-        x.append(pk["phi"] - pk["phi_J"]); v.append(st["energy"] / 58); p.append(st["pressure"])
+        x.append(pk["phi"] - pk["phi_J"])
+        v.append(st["energy"] / 58)
+        p.append(st["pressure"])
         est = a * st["energy"] * pk["phi"] / (st["pressure"] * pk["box"] ** 2)
         if d <= 1e-5:  # nonlinear corrections are O(Δφ)
             assert abs(est / x[-1] - 1) <= 1e-4 + 3 * d
@@ -154,8 +158,9 @@ def test_force_scale_law_matches_potential():
 
 
 def test_attempt_zero_is_the_seed_and_attempts_differ():
-    assert np.array_equal(attempt_rng(7, 0).uniform(size=5),
-                          np.random.default_rng(7).uniform(size=5))
+    assert np.array_equal(
+        attempt_rng(7, 0).uniform(size=5), np.random.default_rng(7).uniform(size=5)
+    )
     draws = [attempt_rng(7, k).uniform(size=5) for k in range(4)]
     assert all(not np.array_equal(draws[a], draws[b]) for a in range(4) for b in range(a))
     assert np.array_equal(attempt_rng(7, 2).uniform(size=5), draws[2])  # a pure function
@@ -171,7 +176,8 @@ def test_failed_attempt_restarts_deterministically():
     assert pk["attempts"] == 2 and not pk.get("reason")
     assert pk["attempt_failures"] == [
         "attempt 0: no stable MS packing near dphi=1.0e-06: 13 force-balanced states were "
-        "floppy or saddles"]
+        "floppy or saddles"
+    ]
     alone = _Jammer(12, ref.SPRING, 1153, proto, 1).run(1e-5)
     assert np.array_equal(pk["positions"], alone["positions"]) and pk["box"] == alone["box"]
     with pytest.raises(PackingFailed) as exc:
@@ -187,8 +193,9 @@ def test_pack_store_records_attempts(tmp_path):
     from jamcli import config
     from jamcli.stages import pack
 
-    cfg = config.load(None, ["pack.N=12", "pack.dphi=1e-5", "pack.seed=1152",
-                             "pack.packings=3", "pack.workers=1"])
+    cfg = config.load(
+        None, ["pack.N=12", "pack.dphi=1e-5", "pack.seed=1152", "pack.packings=3", "pack.workers=1"]
+    )
     line = pack.run(cfg, tmp_path / "p.zarr", quiet=True)
     assert "3/3 packings ok" in line and "1 restarted" in line
     g = zarr.open_group(str(tmp_path / "p.zarr"), mode="r", zarr_format=3)

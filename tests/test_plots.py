@@ -26,9 +26,17 @@ def spectra(D=12, F=300):
     om = np.linspace(0, 3, F)
     lines = np.array([0.5, 0.9, 1.3, 1.8, 2.4])
     delta = np.logspace(-8, -3, D)
-    P = np.array([d ** 2 * (1e-9 + np.exp(-((om - 1.3) / 0.02) ** 2)
-                            + (d > 1e-6) * sum(np.exp(-((om - w) / 0.02) ** 2) / w ** 2
-                                               for w in lines)) for d in delta])
+    P = np.array(
+        [
+            d**2
+            * (
+                1e-9
+                + np.exp(-(((om - 1.3) / 0.02) ** 2))
+                + (d > 1e-6) * sum(np.exp(-(((om - w) / 0.02) ** 2)) / w**2 for w in lines)
+            )
+            for d in delta
+        ]
+    )
     return delta, om, P, lines
 
 
@@ -39,16 +47,19 @@ def test_packing(tmp_path):
     d = np.where(np.arange(n) < 8, 1.0, 1.4)
     rat = np.zeros(n, bool)
     rat[3] = True
-    check_png(af.packing_figure(pos, d, L, rat, RNG.normal(size=(n, 2)), title="t"),
-              tmp_path / "pack.png")
+    check_png(
+        af.packing_figure(pos, d, L, rat, RNG.normal(size=(n, 2)), title="t"), tmp_path / "pack.png"
+    )
     check_png(af.packing_figure(pos, d, L), tmp_path / "pack0.png")
 
 
 def test_spectrum_map(tmp_path):
     delta, om, P, lines = spectra()
     for norm in ("max", "delta2", None):
-        check_png(af.spectrum_map_figure(delta, om, P, lines, omega_k=1.3, delta_c=1e-6,
-                                            normalize=norm), tmp_path / f"map{norm}.png")
+        check_png(
+            af.spectrum_map_figure(delta, om, P, lines, omega_k=1.3, delta_c=1e-6, normalize=norm),
+            tmp_path / f"map{norm}.png",
+        )
 
 
 def test_harmonicity(tmp_path):
@@ -56,10 +67,10 @@ def test_harmonicity(tmp_path):
     dcs = np.array([1e-7, 1e-6, 1e-5])
     A = np.array([np.where(delta < d, 1.0, np.exp(-(delta - d) / d)) for d in dcs])
     dN = 1.0 - A
-    check_png(af.harmonicity_figure(delta, A, dN, [3, 7, 11], delta_ca=dcs),
-              tmp_path / "harm.png")
-    check_png(af.harmonicity_figure(delta, A, dN, [3, 7, 11], delta_ca=1e-6),
-              tmp_path / "harm1.png")
+    check_png(af.harmonicity_figure(delta, A, dN, [3, 7, 11], delta_ca=dcs), tmp_path / "harm.png")
+    check_png(
+        af.harmonicity_figure(delta, A, dN, [3, 7, 11], delta_ca=1e-6), tmp_path / "harm1.png"
+    )
 
 
 def test_deltac_comparison(tmp_path):
@@ -71,8 +82,9 @@ def test_deltac_comparison(tmp_path):
 
 def test_harmonicity_offset(tmp_path):
     off = np.logspace(-9, -3, 15)
-    A = np.array([np.clip(1 - RNG.uniform(0.5, 2, (6, 1)) * off * n * 1e5, 0, 1)
-                  for n in (1, 100, 10000)])
+    A = np.array(
+        [np.clip(1 - RNG.uniform(0.5, 2, (6, 1)) * off * n * 1e5, 0, 1) for n in (1, 100, 10000)]
+    )
     check_png(af.harmonicity_offset_figure(off, A, [1, 100, 10000]), tmp_path / "off.png")
     # per-mode offsets, some at or below δ_c: symmetric-log axis
     off2 = np.tile(np.linspace(-1e-6, 1e-4, 15), (6, 1))
@@ -85,8 +97,15 @@ def test_deltac_statistics(tmp_path):
         for dp in (1e-2, 1e-5):
             x = (RNG.pareto(1.0, 500) + 1) * 0.3
             groups.append(dict(N=N, dphi=dp, delta_c=x * dp / N))
-            means.append(dict(N=N, dphi=dp, delta_c_mean=dp / N ** 0.7, delta_c_err=dp / N,
-                              E_star=dp ** 2 / N ** 1.7))
+            means.append(
+                dict(
+                    N=N,
+                    dphi=dp,
+                    delta_c_mean=dp / N**0.7,
+                    delta_c_err=dp / N,
+                    E_star=dp**2 / N**1.7,
+                )
+            )
     check_png(af.deltac_distribution_figure(groups), tmp_path / "dist.png")
     check_png(af.deltac_scaling_figure(means), tmp_path / "scal.png")
     for m in means:
@@ -94,27 +113,47 @@ def test_deltac_statistics(tmp_path):
     check_png(af.deltac_scaling_figure(means), tmp_path / "scal1.png")
 
 
-@pytest.mark.parametrize("call, match", [
-    (lambda: af.packing_figure(np.zeros((4, 3)), np.ones(4), 2.0), "positions"),
-    (lambda: af.packing_figure(np.zeros((4, 2)), np.ones(5), 2.0), "diameters"),
-    (lambda: af.packing_figure(np.zeros((4, 2)), np.ones(4), 2.0,
-                                  mode=np.zeros((3, 2))), "mode"),
-    (lambda: af.packing_figure(np.zeros((4, 2)), np.ones(4), -1.0), "L"),
-    (lambda: af.spectrum_map_figure(np.logspace(-8, -3, 5), np.arange(10.0),
-                                       np.ones((10, 5)), [1.0]), "power"),
-    (lambda: af.spectrum_map_figure(np.array([0.0, 1.0]), np.arange(3.0), np.ones((2, 3)),
-                                       [1.0]), "positive"),
-    (lambda: af.harmonicity_figure(np.logspace(-8, -3, 5), np.ones((2, 5)),
-                                      np.ones((2, 4)), [1, 2]), "dNc"),
-    (lambda: af.harmonicity_figure(np.logspace(-8, -3, 5), np.ones((3, 5)),
-                                      np.ones((3, 5)), [1, 2]), "A"),
-    (lambda: af.deltac_comparison_figure(np.ones(3), np.ones(4)), "delta_ca"),
-    (lambda: af.harmonicity_offset_figure(np.ones(4), np.ones((2, 3, 5)), [1, 2]),
-     "offsets"),
-    (lambda: af.harmonicity_offset_figure(np.ones(5), np.ones((2, 3, 5)), [1]), "n_values"),
-    (lambda: af.deltac_distribution_figure([dict(N=12, delta_c=[1.0])]), "dphi"),
-    (lambda: af.deltac_scaling_figure([]), "empty"),
-])
+@pytest.mark.parametrize(
+    "call, match",
+    [
+        (lambda: af.packing_figure(np.zeros((4, 3)), np.ones(4), 2.0), "positions"),
+        (lambda: af.packing_figure(np.zeros((4, 2)), np.ones(5), 2.0), "diameters"),
+        (
+            lambda: af.packing_figure(np.zeros((4, 2)), np.ones(4), 2.0, mode=np.zeros((3, 2))),
+            "mode",
+        ),
+        (lambda: af.packing_figure(np.zeros((4, 2)), np.ones(4), -1.0), "L"),
+        (
+            lambda: af.spectrum_map_figure(
+                np.logspace(-8, -3, 5), np.arange(10.0), np.ones((10, 5)), [1.0]
+            ),
+            "power",
+        ),
+        (
+            lambda: af.spectrum_map_figure(
+                np.array([0.0, 1.0]), np.arange(3.0), np.ones((2, 3)), [1.0]
+            ),
+            "positive",
+        ),
+        (
+            lambda: af.harmonicity_figure(
+                np.logspace(-8, -3, 5), np.ones((2, 5)), np.ones((2, 4)), [1, 2]
+            ),
+            "dNc",
+        ),
+        (
+            lambda: af.harmonicity_figure(
+                np.logspace(-8, -3, 5), np.ones((3, 5)), np.ones((3, 5)), [1, 2]
+            ),
+            "A",
+        ),
+        (lambda: af.deltac_comparison_figure(np.ones(3), np.ones(4)), "delta_ca"),
+        (lambda: af.harmonicity_offset_figure(np.ones(4), np.ones((2, 3, 5)), [1, 2]), "offsets"),
+        (lambda: af.harmonicity_offset_figure(np.ones(5), np.ones((2, 3, 5)), [1]), "n_values"),
+        (lambda: af.deltac_distribution_figure([dict(N=12, delta_c=[1.0])]), "dphi"),
+        (lambda: af.deltac_scaling_figure([]), "empty"),
+    ],
+)
 def test_bad_shapes_raise(call, match):
     with pytest.raises(ValueError, match=match):
         call()
@@ -143,13 +182,22 @@ def _overlaps(fig):
     bad = []
     for ax in fig.axes:
         for axis in (ax.xaxis, ax.yaxis):
-            labels = [t for t in axis.get_majorticklabels() + axis.get_minorticklabels()
-                      if t.get_visible() and t.get_text()
-                      and axis.get_view_interval().min() <= t.get_position()[axis is ax.yaxis]
-                      <= axis.get_view_interval().max()]
+            labels = [
+                t
+                for t in axis.get_majorticklabels() + axis.get_minorticklabels()
+                if t.get_visible()
+                and t.get_text()
+                and axis.get_view_interval().min()
+                <= t.get_position()[axis is ax.yaxis]
+                <= axis.get_view_interval().max()
+            ]
             boxes = [(t.get_text(), t.get_window_extent(r)) for t in labels]
-            bad += [(a, b) for i, (a, ba) in enumerate(boxes) for b, bb in boxes[i + 1:]
-                    if ba.padded(3).overlaps(bb.padded(3))]
+            bad += [
+                (a, b)
+                for i, (a, ba) in enumerate(boxes)
+                for b, bb in boxes[i + 1 :]
+                if ba.padded(3).overlaps(bb.padded(3))
+            ]
     return bad
 
 
@@ -157,8 +205,9 @@ def test_deltac_comparison_labels_do_not_overlap():
     """δ_c within one decade (issue 21: 2×10⁻³ 3×10⁻³ 4×10⁻³ … overlapped on the x axis);
     the right panel's title is the caller's note, and nothing else computes a statistic."""
     dc = np.array([1.3e-3, 1.5e-3, 7.1e-3])
-    fig = af.deltac_comparison_figure(dc, dc * (1 + np.array([3e-4, 6e-4, 4e-2])),
-                                      note="ensemble: median 6.0e-06")
+    fig = af.deltac_comparison_figure(
+        dc, dc * (1 + np.array([3e-4, 6e-4, 4e-2])), note="ensemble: median 6.0e-06"
+    )
     assert _overlaps(fig) == []
     assert fig.axes[1].get_title() == "ensemble: median 6.0e-06"
     for ax in fig.axes:  # at least two labelled decades on each axis

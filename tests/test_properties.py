@@ -92,8 +92,9 @@ def info_has_check():
 
 def yaml_value(v):
     """A --set value as the user would type it (YAML flow style)."""
-    return yaml.safe_dump(v, default_flow_style=True, width=1000).strip().removesuffix(
-        "...").strip()
+    return (
+        yaml.safe_dump(v, default_flow_style=True, width=1000).strip().removesuffix("...").strip()
+    )
 
 
 def sets(section, values):
@@ -193,8 +194,10 @@ class Study:
         if r.exception is not None and not isinstance(r.exception, SystemExit):
             tb = traceback.format_exception(*r.exc_info)
             where = "".join(tb[-3:]).strip()
-            self.fail(f"{what}: uncaught {type(r.exception).__name__} (a traceback for the "
-                      f"user) in `{cmd}`:\n{where}")
+            self.fail(
+                f"{what}: uncaught {type(r.exception).__name__} (a traceback for the "
+                f"user) in `{cmd}`:\n{where}"
+            )
             event(f"{what}: traceback {type(r.exception).__name__}")
             return None
         code = r.exit_code
@@ -203,19 +206,24 @@ class Study:
             self.fail(f"{what}: traceback in the output of `{cmd}`")
         if shown:
             w = shown[0]
-            self.fail(f"{what}: a Python warning reaches the user in `{cmd}`: "
-                      f"{Path(w.filename).name}:{w.lineno}: {w.category.__name__}: {w.message}")
+            self.fail(
+                f"{what}: a Python warning reaches the user in `{cmd}`: "
+                f"{Path(w.filename).name}:{w.lineno}: {w.category.__name__}: {w.message}"
+            )
         elif PY_WARNING.search(out):
             line = next(ln for ln in out.splitlines() if PY_WARNING.search(ln))
             self.fail(f"{what}: a Python warning reaches the user in `{cmd}`: {line.strip()}")
         if code not in allowed:
-            self.fail(f"{what}: exit {code}, expected {sorted(allowed)}, in `{cmd}`: "
-                      f"{out.strip()[-400:]}")
+            self.fail(
+                f"{what}: exit {code}, expected {sorted(allowed)}, in `{cmd}`: {out.strip()[-400:]}"
+            )
         if code != 0:
             lines = [ln for ln in out.splitlines() if ln.strip()]
             if len(lines) != 1 or not lines[0].startswith("Error:"):
-                self.fail(f"{what}: exit {code} must print one 'Error:' line, got "
-                          f"{len(lines)} in `{cmd}`: {out.strip()[:400]}")
+                self.fail(
+                    f"{what}: exit {code} must print one 'Error:' line, got "
+                    f"{len(lines)} in `{cmd}`: {out.strip()[:400]}"
+                )
         if "-o" in args:
             self.leftovers(cmd, Path(args[args.index("-o") + 1]), partial_ok=code == 1)
         return code
@@ -252,16 +260,25 @@ class Study:
             a = g[n][...]
             bad = ~np.isfinite(a[rows]) if a.dtype.kind == "f" else np.zeros(1, bool)
             if bad.any():
-                self.fail(f"{stage}: NaN/inf in `{n}` of {what} row(s) "
-                          f"{np.flatnonzero(rows)[np.any(bad.reshape(bad.shape[0], -1), 1)]}")
+                self.fail(
+                    f"{stage}: NaN/inf in `{n}` of {what} row(s) "
+                    f"{np.flatnonzero(rows)[np.any(bad.reshape(bad.shape[0], -1), 1)]}"
+                )
 
     # ---------------------------------------------------------------- stages
     def pack(self):
         sc = self.sc
-        cfg = {"N": sc.N, "dphi": sc.dphi, "potential": sc.potential,
-               "packings": sc.packings, "seed": sc.seed, "workers": WORKERS}
-        code = self.invoke(["pack", "-q", *sets("pack", cfg), "-o", self.path("pack.zarr")],
-                           {0, 1}, "pack")
+        cfg = {
+            "N": sc.N,
+            "dphi": sc.dphi,
+            "potential": sc.potential,
+            "packings": sc.packings,
+            "seed": sc.seed,
+            "workers": WORKERS,
+        }
+        code = self.invoke(
+            ["pack", "-q", *sets("pack", cfg), "-o", self.path("pack.zarr")], {0, 1}, "pack"
+        )
         if code != 0:
             return None
         g = self.store("pack.zarr", "pack")
@@ -270,10 +287,15 @@ class Study:
         ok = g["ok"][...]
         event(f"pack: {int((~ok).sum())} of {ok.size} packings failed")
         if not np.array_equal(g["seed"][...], np.arange(sc.seed, sc.seed + sc.packings)):
-            self.fail(f"pack: seeds {g['seed'][...]} are not {sc.seed} … "
-                      f"{sc.seed + sc.packings - 1}")
-        self.finite_rows(g, "pack", ("positions", "diameters", "box", "phi", "phi_J",
-                                     "energy", "pressure", "max_force"), ok)
+            self.fail(
+                f"pack: seeds {g['seed'][...]} are not {sc.seed} … {sc.seed + sc.packings - 1}"
+            )
+        self.finite_rows(
+            g,
+            "pack",
+            ("positions", "diameters", "box", "phi", "phi_J", "energy", "pressure", "max_force"),
+            ok,
+        )
         if ok.any():
             err = np.abs((g["phi"][...][ok] - g["phi_J"][...][ok]) / sc.dphi - 1.0)
             if not np.all(err <= 5e-2):
@@ -290,9 +312,18 @@ class Study:
             allowed, why = {2}, f" (mode {sel.max()} > {nm.max()} modes of every packing)"
         else:
             allowed, why = {0, 2}, ""
-        code = self.invoke(["modes", self.path("pack.zarr"), "-q",
-                            *sets("modes", {"select": self.sc.select, "workers": WORKERS}),
-                            "-o", self.path("modes.zarr")], allowed, "modes" + why)
+        code = self.invoke(
+            [
+                "modes",
+                self.path("pack.zarr"),
+                "-q",
+                *sets("modes", {"select": self.sc.select, "workers": WORKERS}),
+                "-o",
+                self.path("modes.zarr"),
+            ],
+            allowed,
+            "modes" + why,
+        )
         if code != 0:
             return None
         g = self.store("modes.zarr", "modes")
@@ -309,17 +340,28 @@ class Study:
             real = mode <= g["n_modes"][m]
             w = omega[m, real]
             if not (np.all(np.isfinite(w) & (w > 0)) and np.all(np.isfinite(lam[m, real]))):
-                self.fail(f"modes: NaN or ω ≤ 0 among the real modes of ok packing {m}: "
-                          f"modes {mode[real][~(np.isfinite(w) & (w > 0))]}")
+                self.fail(
+                    f"modes: NaN or ω ≤ 0 among the real modes of ok packing {m}: "
+                    f"modes {mode[real][~(np.isfinite(w) & (w > 0))]}"
+                )
             elif np.any(np.diff(w) < 0):
                 self.fail(f"modes: ω of packing {m} not ascending in k")
         self.finite_rows(g, "modes", ("residual", "orthonormality", "lambda_max"), ok_m)
         return g
 
     def deltac(self):
-        code = self.invoke(["deltac", self.path("modes.zarr"), "-q",
-                            *sets("deltac", {"form": self.sc.form, "workers": WORKERS}),
-                            "-o", self.path("deltac.zarr")], {0}, "deltac")
+        code = self.invoke(
+            [
+                "deltac",
+                self.path("modes.zarr"),
+                "-q",
+                *sets("deltac", {"form": self.sc.form, "workers": WORKERS}),
+                "-o",
+                self.path("deltac.zarr"),
+            ],
+            {0},
+            "deltac",
+        )
         if code != 0:
             return None
         g = self.store("deltac.zarr", "deltac")
@@ -332,16 +374,23 @@ class Study:
             real = mode <= gm["n_modes"][m]
             bad = np.isnan(dc[m, real]) | np.isnan(ec[m, real]) | ~(dc[m, real] > 0)
             if bad.any():
-                self.fail(f"deltac: NaN or δ_c ≤ 0 for real modes {mode[real][bad]} of ok "
-                          f"packing {m}")
+                self.fail(
+                    f"deltac: NaN or δ_c ≤ 0 for real modes {mode[real][bad]} of ok packing {m}"
+                )
         return g
 
-    def perturb_config(self, modes_spec, packings_spec, delta, contact, bisect=False,
-                       record=False):
-        return {"packings": packings_spec, "modes": modes_spec, "delta": delta,
-                "oscillations": self.sc.oscillations, "contact": contact,
-                "integrator": self.sc.integrator, "bisect": bisect, "record": record,
-                "workers": WORKERS}
+    def perturb_config(self, modes_spec, packings_spec, delta, contact, bisect=False, record=False):
+        return {
+            "packings": packings_spec,
+            "modes": modes_spec,
+            "delta": delta,
+            "oscillations": self.sc.oscillations,
+            "contact": contact,
+            "integrator": self.sc.integrator,
+            "bisect": bisect,
+            "record": record,
+            "workers": WORKERS,
+        }
 
     def expect_perturb(self, gm, gd, c):
         """Allowed exit codes of a perturb run of config ``c``, and the real (p, k) cells."""
@@ -379,8 +428,14 @@ class Study:
         allowed, why, real = self.expect_perturb(gm, gd, c)
         if may_fail and allowed != {2}:  # a scene's own runs may fail on valid input (exit 1)
             allowed = allowed | {1}
-        args = ["perturb", self.path("modes.zarr"), "-q", *sets("perturb", c),
-                "-o", self.path(name)]
+        args = [
+            "perturb",
+            self.path("modes.zarr"),
+            "-q",
+            *sets("perturb", c),
+            "-o",
+            self.path(name),
+        ]
         if gd is not None:
             args[2:2] = ["--deltac", self.path("deltac.zarr")]
         code = self.invoke(args, allowed, what + why)
@@ -406,23 +461,35 @@ class Study:
         bad = cells & ~(err <= tol) & ~(flag & reason)
         if bad.any():
             i = tuple(np.argwhere(bad)[0])
-            self.fail(f"{what}: {int(bad.sum())} run(s) with energy error above {tol:g} "
-                      f"{'flagged without a reason' if flag[i] else 'NOT flagged'}, e.g. "
-                      f"packing {g['packing'][i[0]]} mode {g['mode'][i[1]]} δ = "
-                      f"{g['amplitude'][i]:.3g}: energy error {err[i]:.3g}")
+            self.fail(
+                f"{what}: {int(bad.sum())} run(s) with energy error above {tol:g} "
+                f"{'flagged without a reason' if flag[i] else 'NOT flagged'}, e.g. "
+                f"packing {g['packing'][i[0]]} mode {g['mode'][i[1]]} δ = "
+                f"{g['amplitude'][i]:.3g}: energy error {err[i]:.3g}"
+            )
         unflagged = cells & ~flag
         for n in ("A", "nc_mean", "energy_error", "dt", "steps_per_period", "amplitude"):
             v = g[n][...]
             if np.any(unflagged & ~np.isfinite(v)):
                 i = tuple(np.argwhere(unflagged & ~np.isfinite(v))[0])
-                self.fail(f"{what}: NaN `{n}` in an unflagged run: packing "
-                          f"{g['packing'][i[0]]} mode {g['mode'][i[1]]} δ = "
-                          f"{g['amplitude'][i]:.3g}")
+                self.fail(
+                    f"{what}: NaN `{n}` in an unflagged run: packing "
+                    f"{g['packing'][i[0]]} mode {g['mode'][i[1]]} δ = "
+                    f"{g['amplitude'][i]:.3g}"
+                )
 
     def spectrum(self, real):
-        code = self.invoke(["spectrum", self.path("perturb.zarr"),
-                            *sets("spectrum", {"window": self.sc.window}),
-                            "-o", self.path("spectrum.zarr")], {0}, "spectrum")
+        code = self.invoke(
+            [
+                "spectrum",
+                self.path("perturb.zarr"),
+                *sets("spectrum", {"window": self.sc.window}),
+                "-o",
+                self.path("spectrum.zarr"),
+            ],
+            {0},
+            "spectrum",
+        )
         if code != 0:
             return
         g = self.store("spectrum.zarr", "spectrum")
@@ -460,10 +527,12 @@ class Study:
             if bad.any():
                 a = A[..., d]
                 p, k = np.argwhere(bad)[np.argmax(np.abs(a[bad] - 1.0))]
-                self.fail(f"A_k^k ≠ 1 ± {tol:g} at δ = {ratio:g} δ_c ({sc.contact}, "
-                          f"{sc.integrator}, {sc.potential}) for {int(bad.sum())} of "
-                          f"{int(cells.sum())} real modes; worst: packing {g['packing'][p]} "
-                          f"mode {g['mode'][k]}: A = {a[p, k]:.6g}")
+                self.fail(
+                    f"A_k^k ≠ 1 ± {tol:g} at δ = {ratio:g} δ_c ({sc.contact}, "
+                    f"{sc.integrator}, {sc.potential}) for {int(bad.sum())} of "
+                    f"{int(cells.sum())} real modes; worst: packing {g['packing'][p]} "
+                    f"mode {g['mode'][k]}: A = {a[p, k]:.6g}"
+                )
 
     def run(self):
         sc = self.sc
@@ -481,11 +550,17 @@ class Study:
             return
         needs_dc = sc.delta[0] in ("ratio", "offset") or sc.bisect
         if gd is not None or not needs_dc:  # without δ_c such a scene's runs cannot be made
-            c = self.perturb_config(resolve_modes(sc.p_modes, stored),
-                                    resolve_packings(sc.p_packings, gm["ok"].shape[0]),
-                                    delta_value(sc.delta), sc.contact, sc.bisect, sc.record)
-            g, real = self.perturb("perturb.zarr", gm, gd if sc.use_deltac else None, c,
-                                   "perturb", may_fail=True)
+            c = self.perturb_config(
+                resolve_modes(sc.p_modes, stored),
+                resolve_packings(sc.p_packings, gm["ok"].shape[0]),
+                delta_value(sc.delta),
+                sc.contact,
+                sc.bisect,
+                sc.record,
+            )
+            g, real = self.perturb(
+                "perturb.zarr", gm, gd if sc.use_deltac else None, c, "perturb", may_fail=True
+            )
             if g is not None and sc.record:
                 self.spectrum(real)
         self.harmonicity(gm, gd)
@@ -542,8 +617,16 @@ def check_scene(sc):
         return
     if survey:
         with open(survey, "a", encoding="utf-8") as fh:
-            fh.write(json.dumps({"scene": dataclasses.asdict(sc), "commands": study.commands,
-                                 "violations": study.violations}) + "\n")
+            fh.write(
+                json.dumps(
+                    {
+                        "scene": dataclasses.asdict(sc),
+                        "commands": study.commands,
+                        "violations": study.violations,
+                    }
+                )
+                + "\n"
+            )
         return
     pytest.fail(report(study), pytrace=False)
 
@@ -553,16 +636,60 @@ def check_scene(sc):
 # found by the long profile: Hertz at δ_c/2 drifts in phase (A = 0.787 at n = 10, network intact);
 # a soft rlj mode has A − 1 = 1.4e-3 at δ_c/500 (κ₃δ/6ω², linear in δ); `perturb.modes: all`
 # with a packing chosen that lacks the store's top modes (it meant: the modes it has)
-@example(scene(N=6, dphi=1e-3, potential="hertz", seed=15, form=False, p_modes="all",
-               delta=("ratio", (0.5,)), oscillations=10))
-@example(scene(N=23, dphi=6.46e-3, potential="rlj", packings=3, seed=462, form=False,
-               p_modes=("pick", (0.0,)), delta=("ratio", (0.5,)), oscillations=2))
-@example(scene(N=14, dphi=1e-2, packings=2, seed=3, form=False, p_packings=("pick", (0.0,)),
-               p_modes="all", delta=("ratio", (0.5,)), oscillations=2))
+@example(
+    scene(
+        N=6,
+        dphi=1e-3,
+        potential="hertz",
+        seed=15,
+        form=False,
+        p_modes="all",
+        delta=("ratio", (0.5,)),
+        oscillations=10,
+    )
+)
+@example(
+    scene(
+        N=23,
+        dphi=6.46e-3,
+        potential="rlj",
+        packings=3,
+        seed=462,
+        form=False,
+        p_modes=("pick", (0.0,)),
+        delta=("ratio", (0.5,)),
+        oscillations=2,
+    )
+)
+@example(
+    scene(
+        N=14,
+        dphi=1e-2,
+        packings=2,
+        seed=3,
+        form=False,
+        p_packings=("pick", (0.0,)),
+        p_modes="all",
+        delta=("ratio", (0.5,)),
+        oscillations=2,
+    )
+)
 # found by the long profile on the merged code: a selection (41) only one packing has gave the
 # other (ok) packing NaN eigen-residual/orthonormality
-@example(scene(N=23, dphi=1e-3, packings=2, seed=0, select="41-41", form=False,
-               p_modes=("pick", (0.0,)), delta=("list", (0.1,)), oscillations=2, bisect=True))
+@example(
+    scene(
+        N=23,
+        dphi=1e-3,
+        packings=2,
+        seed=0,
+        select="41-41",
+        form=False,
+        p_modes=("pick", (0.0,)),
+        delta=("list", (0.1,)),
+        oscillations=2,
+        bisect=True,
+    )
+)
 @example(scene(packings=3, p_modes="all", delta=("list", (1e-9,)), oscillations=5))  # bug 1
 @example(scene(packings=3, delta=("ratio", (0.5,))))  # bug 1 (ratio grid)
 @example(scene(potential="hertz", seed=2, contact="two-sided", tiny=1e-6))  # bug 2
@@ -570,22 +697,67 @@ def check_scene(sc):
 @example(scene(select="1-1000"))  # bug 6
 # found by the long profile: two packings whose δ_c agree to one ulp gave zero-width histogram
 # bins (0/0 warning from `deltac`)
-@example(scene(N=4, dphi=0.0794, potential="rlj", packings=2, seed=4, select="1-1", form=False,
-               p_modes=("pick", (0.0,)), delta=("list", (1e-12,)), oscillations=2, bisect=True))
-@example(scene(N=4, dphi=1e-3, packings=2, p_modes=("pick", (0.0, 0.5)),
-               delta=("ratio", (0.5, 2.0)), oscillations=5, record=True))  # spectrum warning
+@example(
+    scene(
+        N=4,
+        dphi=0.0794,
+        potential="rlj",
+        packings=2,
+        seed=4,
+        select="1-1",
+        form=False,
+        p_modes=("pick", (0.0,)),
+        delta=("list", (1e-12,)),
+        oscillations=2,
+        bisect=True,
+    )
+)
+@example(
+    scene(
+        N=4,
+        dphi=1e-3,
+        packings=2,
+        p_modes=("pick", (0.0, 0.5)),
+        delta=("ratio", (0.5, 2.0)),
+        oscillations=5,
+        record=True,
+    )
+)  # spectrum warning
 # found by the long profile: the automatic step of fr4 misses A_k^k = 1 ± 1e-3 on short runs
 # (A − 1 has a term −(phase error per period)/4π that the old phase_tol rule did not bound;
 # the matched step removes both: A = 1 to rounding)
 @example(scene(N=11, dphi=1.16e-8, seed=423, integrator="fr4", oscillations=2))
 # found by the long profile: an escaped run (record=true) crashes `spectrum` (1-sample
 # placeholder trajectory); and when every run of a task escapes, `perturb` crashes
-@example(scene(N=17, dphi=5.28e-5, potential="hertz", packings=3, seed=4188, select="13-16",
-               p_packings=("pick", (0.0, 0.745)), p_modes=("pick", (0.0,)),
-               delta=("range", 4.57e-5, 0.0076, 3), oscillations=5, integrator="bm4",
-               use_deltac=False, record=True))
-@example(scene(N=17, dphi=5.28e-5, potential="hertz", seed=4188, select=[13],
-               delta=("list", (0.0076,)), oscillations=5, integrator="bm4"))
+@example(
+    scene(
+        N=17,
+        dphi=5.28e-5,
+        potential="hertz",
+        packings=3,
+        seed=4188,
+        select="13-16",
+        p_packings=("pick", (0.0, 0.745)),
+        p_modes=("pick", (0.0,)),
+        delta=("range", 4.57e-5, 0.0076, 3),
+        oscillations=5,
+        integrator="bm4",
+        use_deltac=False,
+        record=True,
+    )
+)
+@example(
+    scene(
+        N=17,
+        dphi=5.28e-5,
+        potential="hertz",
+        seed=4188,
+        select=[13],
+        delta=("list", (0.0076,)),
+        oscillations=5,
+        integrator="bm4",
+    )
+)
 @pytest.mark.slow
 def test_scene(sc: Scene):
     check_scene(sc)

@@ -16,8 +16,11 @@ def test_quickstart_scene_end_to_end(tmp_path):
     pytest.importorskip("matplotlib")
     jamcli = shutil.which("jamcli") or str(Path(sys.executable).parent / "jamcli")
     out = tmp_path / "demo"
-    p = subprocess.run([jamcli, "run", str(ROOT / "configs" / "quickstart.yaml"), "-d",
-                        str(out), "-q"], capture_output=True, text=True)
+    p = subprocess.run(
+        [jamcli, "run", str(ROOT / "configs" / "quickstart.yaml"), "-d", str(out), "-q"],
+        capture_output=True,
+        text=True,
+    )
     assert p.returncode == 0, p.stderr
     assert "outputs:" in p.stdout
     for stage in ("pack", "modes", "deltac", "perturb", "spectrum"):

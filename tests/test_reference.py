@@ -80,7 +80,8 @@ def test_forces_are_minus_energy_gradient(pot, n):
     for a in range(n):
         for k in range(2):
             p1, p2 = pos.copy(), pos.copy()
-            p1[a, k] += h; p2[a, k] -= h
+            p1[a, k] += h
+            p2[a, k] -= h
             fd[a, k] = -(ref.energy(p1, diam, L, pot) - ref.energy(p2, diam, L, pot)) / (2 * h)
     np.testing.assert_allclose(fd, f, atol=1e-7 * np.abs(f).max())
     np.testing.assert_allclose(f.sum(0), 0, atol=1e-14 * np.abs(f).max())  # Newton 3

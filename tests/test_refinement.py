@@ -46,11 +46,24 @@ def test_one_rerun_suffices_where_the_error_is_dt_squared(packings, monkeypatch)
     w2, V = np.linalg.eigh(H.toarray())
     w, V = np.sqrt(w2[2:]), np.ascontiguousarray(V[:, 2:].T)
     guess = nve.steps_per_period
-    monkeypatch.setattr(nve, "steps_per_period",
-                        lambda om, wm, integ, tol: guess(om, wm, integ, 1e-1))
+    monkeypatch.setattr(
+        nve, "steps_per_period", lambda om, wm, integ, tol: guess(om, wm, integ, 1e-1)
+    )
     n = 20
-    r = nve.run_batch(None, None, None, SPRING, "two-sided", V, w, 1e-3, n, float(w[-1]),
-                      system=sysm, energy_tol=1e-3)
+    r = nve.run_batch(
+        None,
+        None,
+        None,
+        SPRING,
+        "two-sided",
+        V,
+        w,
+        1e-3,
+        n,
+        float(w[-1]),
+        system=sysm,
+        energy_tol=1e-3,
+    )
     first = guess(w, float(w[-1]), "verlet", 1e-1)
     refined = r["refinements"] > 0
     assert refined.any() and r["refinements"].max() == 1

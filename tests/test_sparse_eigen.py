@@ -22,9 +22,13 @@ from jamcli.physics.interactions.potentials import HERTZ, RLJ, SPRING
 
 # (N, Δφ, potential): all three laws, both Δφ; (240, 1e-8, spring) has 9 rattlers, (58, 1e-8,
 # Hertz) 2
-CASES = [(12, 1e-1, SPRING), (58, 1e-8, HERTZ), (58, 1e-1, RLJ),
-         pytest.param(240, 1e-8, SPRING, marks=pytest.mark.slow),
-         pytest.param(240, 1e-1, HERTZ, marks=pytest.mark.slow)]
+CASES = [
+    (12, 1e-1, SPRING),
+    (58, 1e-8, HERTZ),
+    (58, 1e-1, RLJ),
+    pytest.param(240, 1e-8, SPRING, marks=pytest.mark.slow),
+    pytest.param(240, 1e-1, HERTZ, marks=pytest.mark.slow),
+]
 _DENSE = {}
 
 
@@ -83,7 +87,7 @@ def test_lowest_and_window_equal_dense(packings, n, dphi, pot):
     _compare(s, d)
     # a window in the middle of the spectrum, edges between modes
     a, b = nm // 3, nm // 2
-    w = (np.sqrt(lam[a - 1:a + 1].mean()), np.sqrt(lam[b - 1:b + 1].mean()))
+    w = (np.sqrt(lam[a - 1 : a + 1].mean()), np.sqrt(lam[b - 1 : b + 1].mean()))
     s = sparse_modes(*_args(p, pot), window=w)
     np.testing.assert_array_equal(s["mode"], np.arange(a + 1, b + 1))
     _compare(s, d)
@@ -130,8 +134,12 @@ def test_count_equals_dense_at_many_sigma(packings):
         H = backbone_hessian(*_args(p, pot))["H"]
         mids = 0.5 * (lam[:-1] + lam[1:])
         rng = np.random.default_rng(0)
-        sig = np.concatenate([mids if n == 12 else rng.choice(mids, 30, replace=False),
-                              [-1.0, -1e-6 * lam[-1], 1.5 * lam[-1]]])
+        sig = np.concatenate(
+            [
+                mids if n == 12 else rng.choice(mids, 30, replace=False),
+                [-1.0, -1e-6 * lam[-1], 1.5 * lam[-1]],
+            ]
+        )
         for s in sig:
             assert count_below(H, s, d["lambda_max"]) == (lam < s).sum(), s
     # ω form: modes below a frequency
@@ -153,8 +161,9 @@ def test_bad_selections_are_clear_errors(packings):
     p, d = _dense(packings, 12, 1e-1, SPRING)
     a = _args(p, SPRING)
     nm, om = d["n_modes"], d["omega"]
-    with pytest.raises(ValueError, match=f"lowest = {nm + 1} modes asked for, but the backbone "
-                                         f"has {nm}"):
+    with pytest.raises(
+        ValueError, match=f"lowest = {nm + 1} modes asked for, but the backbone has {nm}"
+    ):
         sparse_modes(*a, lowest=nm + 1)
     for bad in (0, -3, 2.5):
         with pytest.raises(ValueError, match="positive integer"):
@@ -202,8 +211,10 @@ def test_not_ms_same_verdict_as_dense(packings):
     d = normal_modes(pos, L, diam, SPRING, pairs=cut)
     for sel in (dict(lowest=3), dict(window=(d["omega"][5], d["omega"][9]))):
         s = sparse_modes(pos, L, diam, SPRING, pairs=cut, **sel)
-        assert not d["ok"] and not s["ok"] and s["reason"] == d["reason"], (s["reason"],
-                                                                           d["reason"])
+        assert not d["ok"] and not s["ok"] and s["reason"] == d["reason"], (
+            s["reason"],
+            d["reason"],
+        )
         assert s["lambda_min"] == pytest.approx(d["lambda_min"], rel=1e-6, abs=1e-13)
 
 

@@ -9,8 +9,10 @@ from jamcli.physics.analysis import spectra as sp
 
 def cos_transform(wk, T, w):
     """Closed form of ∫₀^T cos(ω_k t) e^{iωt} dt."""
+
     def e(a):  # ∫₀^T e^{iat} dt
         return T if a == 0 else (np.exp(1j * a * T) - 1.0) / (1j * a)
+
     return 0.5 * (e(w + wk) + e(w - wk))
 
 
@@ -49,16 +51,16 @@ def test_czt_equals_direct_sum(window):
     if window is None:
         np.testing.assert_allclose(Pd[::50], direct_power(x, dt, om[::50]), rtol=1e-10)
     # (S, N', 2) and (S, 2N') are the same signal
-    np.testing.assert_allclose(sp.power_spectrum(x.reshape(777, 10), dt, om, window=window),
-                               Pc, rtol=1e-12)
+    np.testing.assert_allclose(
+        sp.power_spectrum(x.reshape(777, 10), dt, om, window=window), Pc, rtol=1e-12
+    )
 
 
 def test_nonuniform_grid_uses_direct_sum():
     rng = np.random.default_rng(4)
     x = rng.standard_normal((300, 4))
     om = np.sort(rng.uniform(0, 10, 40))
-    np.testing.assert_allclose(sp.power_spectrum(x, 0.1, om), direct_power(x, 0.1, om),
-                               rtol=1e-10)
+    np.testing.assert_allclose(sp.power_spectrum(x, 0.1, om), direct_power(x, 0.1, om), rtol=1e-10)
     with pytest.raises(ValueError, match="uniform"):
         sp.power_spectrum(x, 0.1, om, method="czt")
 
@@ -79,8 +81,7 @@ def test_single_cosine_fraction_tends_to_one():
         t = dt * np.arange(16 * n + 1)
         om, info = sp.frequency_grid([wk], T, 2.0)
         assert info["spacing"] <= 2 * np.pi / T / 4 + 1e-15 and om[-1] >= 2.4
-        fr.append(sp.power_fraction_at(om, sp.power_spectrum(0.3 * np.cos(wk * t), dt, om),
-                                       wk, hw))
+        fr.append(sp.power_fraction_at(om, sp.power_spectrum(0.3 * np.cos(wk * t), dt, om), wk, hw))
     assert fr[0] < fr[1] < fr[2] and fr[2] > 0.995, fr
     # the plain spectrum leaks ≈ 2/(π T hw); the Hann taper almost nothing
     assert abs((1 - fr[1]) - 2 / (np.pi * 100 * 2 * np.pi * hw)) < 0.3 * (1 - fr[1])
@@ -166,16 +167,19 @@ def test_onset_amplitude():
     assert out[0] == delta[3] and np.isnan(out[1])
 
 
-@pytest.mark.parametrize("bad", [
-    lambda: sp.power_spectrum(np.zeros((10, 3, 3)), 0.1, [1.0]),
-    lambda: sp.power_spectrum(np.zeros((1, 4)), 0.1, [1.0]),
-    lambda: sp.power_spectrum(np.zeros((10, 4)), -0.1, [1.0]),
-    lambda: sp.power_spectrum(np.zeros((10, 4)), 0.1, [1.0], window="kaiser"),
-    lambda: sp.frequency_grid([1.0], 0.0, 2.0),
-    lambda: sp.frequency_grid([1.0], 10.0, 2.0, oversample=0.5),
-    lambda: sp.power_fraction_at(np.arange(5.0), np.ones(4), 1.0, 0.5),
-    lambda: sp.onset_amplitude(np.arange(3.0), np.ones(4)),
-])
+@pytest.mark.parametrize(
+    "bad",
+    [
+        lambda: sp.power_spectrum(np.zeros((10, 3, 3)), 0.1, [1.0]),
+        lambda: sp.power_spectrum(np.zeros((1, 4)), 0.1, [1.0]),
+        lambda: sp.power_spectrum(np.zeros((10, 4)), -0.1, [1.0]),
+        lambda: sp.power_spectrum(np.zeros((10, 4)), 0.1, [1.0], window="kaiser"),
+        lambda: sp.frequency_grid([1.0], 0.0, 2.0),
+        lambda: sp.frequency_grid([1.0], 10.0, 2.0, oversample=0.5),
+        lambda: sp.power_fraction_at(np.arange(5.0), np.ones(4), 1.0, 0.5),
+        lambda: sp.onset_amplitude(np.arange(3.0), np.ones(4)),
+    ],
+)
 def test_bad_input_raises(bad):
     with pytest.raises(ValueError):
         bad()
@@ -192,8 +196,19 @@ def test_real_two_sided_run_is_one_line(packings):
     k = 5  # mode 6, as in the paper's Fig. 1
     wk, wmax = m["omega"][k], float(np.nanmax(m["omega"]))
     vec = m["vectors"][k][~m["rattler"]]
-    r = nve.run_batch(p["positions"], p["diameters"], p["box"], 0, "two-sided", vec[None],
-                      [wk], [1e-9], 100, wmax, record=True)
+    r = nve.run_batch(
+        p["positions"],
+        p["diameters"],
+        p["box"],
+        0,
+        "two-sided",
+        vec[None],
+        [wk],
+        [1e-9],
+        100,
+        wmax,
+        record=True,
+    )
     u, dt = r["samples"][0], float(r["sample_dt"][0])
     spp = int(r["steps_per_period"][0])  # 100 discrete periods at the matched step
     run_T = float(r["steps"][0] * r["dt"][0])

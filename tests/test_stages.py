@@ -26,8 +26,9 @@ def cli(*args):
 def chain(tmp_path_factory):
     d = tmp_path_factory.mktemp("chain")
     p, m, dc = d / "pack.zarr", d / "modes.zarr", d / "deltac.zarr"
-    assert cli("pack", "--set", "pack.N=12", "--set", "pack.packings=2", "-q",
-               "-o", p).exit_code == 0
+    assert (
+        cli("pack", "--set", "pack.N=12", "--set", "pack.packings=2", "-q", "-o", p).exit_code == 0
+    )
     r = cli("modes", p, "-q", "-o", m)
     assert r.exit_code == 0, r.output
     assert "eigen-residual" in r.output and "orthonormality" in r.output
@@ -68,12 +69,19 @@ def test_deltac_store_matches_physics(chain):
     _, _, m, dc = chain
     g, _ = open_store(m)
     gd, meta = open_store(dc, "deltac")
-    ref = critical_amplitudes(g["positions"][0], g["box"][0], g["diameters"][0],
-                              g["vectors"][0], omega=g["omega"][0], rattler=g["rattler"][0])
+    ref = critical_amplitudes(
+        g["positions"][0],
+        g["box"][0],
+        g["diameters"][0],
+        g["vectors"][0],
+        omega=g["omega"][0],
+        rattler=g["rattler"][0],
+    )
     k = int(np.isfinite(g["omega"][0]).sum())
     np.testing.assert_array_equal(gd["delta_c"][0, :k], ref["delta_c"][:k])
-    np.testing.assert_allclose(gd["energy_c"][0, :k],
-                               0.5 * g["omega"][0, :k] ** 2 * ref["delta_c"][:k] ** 2)
+    np.testing.assert_allclose(
+        gd["energy_c"][0, :k], 0.5 * g["omega"][0, :k] ** 2 * ref["delta_c"][:k] ** 2
+    )
     assert meta["metrics"]["root_residual"] < 1e-6
     assert np.isfinite(meta["metrics"]["mean_delta_c"])
 
@@ -97,9 +105,23 @@ def test_wrong_input_stage(chain):
 def test_perturb_tiny_delta_is_harmonic(chain):
     d, _, m, dc = chain
     out = d / "pert.zarr"
-    r = cli("perturb", m, "--deltac", dc, "--set", "perturb.modes=[1,6,20]",
-            "--set", "perturb.delta=[1e-12, 1e-9]", "--set", "perturb.packings=[0]",
-            "--set", "perturb.oscillations=20", "-q", "-o", out)
+    r = cli(
+        "perturb",
+        m,
+        "--deltac",
+        dc,
+        "--set",
+        "perturb.modes=[1,6,20]",
+        "--set",
+        "perturb.delta=[1e-12, 1e-9]",
+        "--set",
+        "perturb.packings=[0]",
+        "--set",
+        "perturb.oscillations=20",
+        "-q",
+        "-o",
+        out,
+    )
     assert r.exit_code == 0, r.output
     g, meta = open_store(out, "perturb")
     assert g["A"].shape == (1, 3, 2)
@@ -121,8 +143,21 @@ def test_perturb_too_large_step_refused(chain):
 def test_perturb_ratio_grid_and_bisection(chain):
     d, _, m, dc = chain
     out = d / "bis.zarr"
-    r = cli("perturb", m, "--deltac", dc, "--set", "perturb.delta={ratio: [0.999, 1.001]}",
-            "--set", "perturb.bisect=true", "--set", "perturb.packings=[0]", "-q", "-o", out)
+    r = cli(
+        "perturb",
+        m,
+        "--deltac",
+        dc,
+        "--set",
+        "perturb.delta={ratio: [0.999, 1.001]}",
+        "--set",
+        "perturb.bisect=true",
+        "--set",
+        "perturb.packings=[0]",
+        "-q",
+        "-o",
+        out,
+    )
     assert r.exit_code == 0, r.output
     g, meta = open_store(out)
     gd, _ = open_store(dc)
@@ -161,14 +196,26 @@ def test_perturb_killed_and_resumed_is_identical(tmp_path):
     p, m = tmp_path / "p.zarr", tmp_path / "m.zarr"
     assert cli("pack", "--set", "pack.N=58", "-q", "-o", p).exit_code == 0
     assert cli("modes", p, "-q", "-o", m).exit_code == 0
-    args = ["perturb", str(m), "-q", "--set", "perturb.delta=[1e-9, 1e-7]",
-            "--set", "perturb.oscillations=200", "--set", "perturb.workers=1"]
+    args = [
+        "perturb",
+        str(m),
+        "-q",
+        "--set",
+        "perturb.delta=[1e-9, 1e-7]",
+        "--set",
+        "perturb.oscillations=200",
+        "--set",
+        "perturb.workers=1",
+    ]
     jamcli = [sys.executable, "-m", "jamcli.cli", *args, "-o"]
     ref = tmp_path / "ref.zarr"
     subprocess.run([*jamcli, str(ref)], check=True, capture_output=True)
     out = tmp_path / "out.zarr"
-    killed = subprocess.run([sys.executable, "-c", KILLED_AFTER_TWO, *args, "-o", str(out)],
-                            capture_output=True, text=True)
+    killed = subprocess.run(
+        [sys.executable, "-c", KILLED_AFTER_TWO, *args, "-o", str(out)],
+        capture_output=True,
+        text=True,
+    )
     assert killed.returncode == -signal.SIGKILL, killed.stderr
     assert not out.exists()  # no half-written store
     partial = tmp_path / "out.zarr.partial"
@@ -198,8 +245,21 @@ def test_a_task_whose_every_run_leaves_the_basin_is_flagged_not_a_crash(tmp_path
     p, m, t = (tmp_path / f"{s}.zarr" for s in ("p", "m", "t"))
     cli("pack", "-q", "-o", p)
     cli("modes", p, "-q", "-o", m)
-    out = cli("perturb", m, "--set", "perturb.delta=[0.9]", "--set", "perturb.modes=[1]",
-              "--set", "perturb.oscillations=5", "--set", "perturb.workers=1", "-q", "-o", t)
+    out = cli(
+        "perturb",
+        m,
+        "--set",
+        "perturb.delta=[0.9]",
+        "--set",
+        "perturb.modes=[1]",
+        "--set",
+        "perturb.oscillations=5",
+        "--set",
+        "perturb.workers=1",
+        "-q",
+        "-o",
+        t,
+    )
     assert "1 FLAGGED" in out and "escaped" in out and "nan" not in out
     g, meta = open_store(t)
     assert g["escaped"][...].all() and g["flag"][...].all() and np.isnan(g["A"][...]).all()
@@ -254,8 +314,7 @@ def test_runner_skeleton_writes_resumes_and_keys_on_results(tmp_path, monkeypatc
     line = Cubes(cfg, out).run()  # resumed: no task reruns
     assert _cube.calls == 0 and line.startswith("cubes: Σ = 160;")
     g, meta = open_store(out)
-    assert g["y"][...].tolist() == [8.0, 27.0, 125.0] and meta["metrics"] == {"sum": 160.0,
-                                                                             "N": 12}
+    assert g["y"][...].tolist() == [8.0, 27.0, 125.0] and meta["metrics"] == {"sum": 160.0, "N": 12}
     assert meta["config"] == {"pack": dict(cfg.pack.raw)} and meta["runtime"]["resumed"] == 3
     assert not (tmp_path / "c.zarr.partial").exists()
     job = Cubes(config.load(None, ["pack.N=16", "pack.workers=1"]), tmp_path / "d.zarr")
@@ -282,28 +341,41 @@ def test_deltac_second_order_only_when_asked(chain, tmp_path):
     k = int(g["n_modes"][0])
     vec, om = g["vectors"][0][:k], g["omega"][0][:k]
     for j in (0, k // 2, k - 1):
-        ref = second_order_delta_c(g["positions"][0], float(g["box"][0]), g["diameters"][0],
-                                   vec, om, j)["delta_c2"]
+        ref = second_order_delta_c(
+            g["positions"][0], float(g["box"][0]), g["diameters"][0], vec, om, j
+        )["delta_c2"]
         assert gd["delta_c2"][0, j] == ref
     rel = np.abs(gd["delta_c2"][0, :k] / gd["delta_c"][0, :k] - 1)
     assert meta["metrics"]["delta_c2_shift_max"] == pytest.approx(rel.max())
     r = cli("modes", p, "--set", "modes.select=1-3", "-o", tmp_path / "m3.zarr")
     assert r.exit_code == 0, r.output
-    r = cli("deltac", tmp_path / "m3.zarr", "--set", "deltac.second_order=true",
-            "-o", tmp_path / "x.zarr")
+    r = cli(
+        "deltac",
+        tmp_path / "m3.zarr",
+        "--set",
+        "deltac.second_order=true",
+        "-o",
+        tmp_path / "x.zarr",
+    )
     assert r.exit_code == 2 and "needs all modes" in r.output
     assert not (tmp_path / "x.zarr").exists()
-    r = cli("pack", "--set", "pack.N=8", "--set", "pack.potential=hertz", "-o",
-            tmp_path / "h.zarr")
+    r = cli("pack", "--set", "pack.N=8", "--set", "pack.potential=hertz", "-o", tmp_path / "h.zarr")
     assert r.exit_code == 0, r.output
     assert cli("modes", tmp_path / "h.zarr", "-o", tmp_path / "hm.zarr").exit_code == 0
-    r = cli("deltac", tmp_path / "hm.zarr", "--set", "deltac.second_order=true",
-            "-o", tmp_path / "x.zarr")
+    r = cli(
+        "deltac",
+        tmp_path / "hm.zarr",
+        "--set",
+        "deltac.second_order=true",
+        "-o",
+        tmp_path / "x.zarr",
+    )
     assert r.exit_code == 2 and "springs only" in r.output
 
 
-@given(st.lists(st.floats(0.0, 1e6), min_size=0, max_size=300), st.integers(1, 20),
-       st.integers(1, 40))
+@given(
+    st.lists(st.floats(0.0, 1e6), min_size=0, max_size=300), st.integers(1, 20), st.integers(1, 40)
+)
 def test_split_by_cost_covers_in_order_within_caps(costs, min_tasks, most):
     """perturb's task split: consecutive runs covering every mode once, in order, at most
     ``most`` modes each, each within the cost cap unless it is one mode alone."""

@@ -102,6 +102,7 @@ def test_jsonable():
 
 # --- outputs: --force replaces only a jamcli store that is no input -----------------------
 
+
 def test_force_replaces_a_store_and_leaves_no_trash(tmp_path):
     p = make(tmp_path / "a.zarr")
     first = open_store(p)[1]["id"]
@@ -110,8 +111,7 @@ def test_force_replaces_a_store_and_leaves_no_trash(tmp_path):
     assert sorted(f.name for f in tmp_path.iterdir()) == ["a.zarr"]
 
 
-@pytest.mark.parametrize("kind", ["file", "user dir", "empty dir", "foreign zarr",
-                                  "no zarr.json"])
+@pytest.mark.parametrize("kind", ["file", "user dir", "empty dir", "foreign zarr", "no zarr.json"])
 def test_force_never_replaces_what_is_not_a_store(tmp_path, kind):
     out = tmp_path / "x.zarr"
     if kind == "file":
@@ -148,8 +148,11 @@ def test_output_may_not_be_or_contain_an_input(tmp_path):
 
 def test_usage_error_mid_write_removes_the_checkpoint_other_failures_keep_it(tmp_path):
     out = tmp_path / "a.zarr"
-    for exc, kept in ((UsageError("bad δ"), False), (RuntimeError("crash"), True),
-                      (KeyboardInterrupt(), True)):
+    for exc, kept in (
+        (UsageError("bad δ"), False),
+        (RuntimeError("crash"), True),
+        (KeyboardInterrupt(), True),
+    ):
         with pytest.raises(type(exc)):
             with StoreWriter(out, "pack", {}):
                 Checkpoint(out, "k").save("t", {"a": 1})
@@ -163,16 +166,23 @@ def test_stale_writers_are_cleaned(tmp_path):
     q.wait()
     dead = q.pid
     out = make(tmp_path / "a.zarr")
-    for name in (f".a.zarr.tmp-{dead}", f".a.zarr.tmp-{os.getppid()}", f".b.zarr.tmp-{dead}",
-                 f".a.zarr.tmp-{dead}.bak", f".a.zarr.old-{dead}"):
+    for name in (
+        f".a.zarr.tmp-{dead}",
+        f".a.zarr.tmp-{os.getppid()}",
+        f".b.zarr.tmp-{dead}",
+        f".a.zarr.tmp-{dead}.bak",
+        f".a.zarr.old-{dead}",
+    ):
         (tmp_path / name).mkdir()
     make(out, force=True)
     left = sorted(f.name for f in tmp_path.iterdir())
-    assert left == sorted(["a.zarr", f".a.zarr.tmp-{os.getppid()}", f".b.zarr.tmp-{dead}",
-                           f".a.zarr.tmp-{dead}.bak"])
+    assert left == sorted(
+        ["a.zarr", f".a.zarr.tmp-{os.getppid()}", f".b.zarr.tmp-{dead}", f".a.zarr.tmp-{dead}.bak"]
+    )
 
 
 # --- damage: every chunk written and checksummed; reads and check_store report it --------
+
 
 def damaged_store(tmp_path, what):
     p = tmp_path / "a.zarr"
@@ -202,9 +212,14 @@ def test_every_chunk_is_written(tmp_path):
     assert problems == [] and meta["chunks_read"] == 3 + 12
 
 
-@pytest.mark.parametrize("what, text", [("chunk", "chunk 1/0 of array `omega` is missing"),
-                                        ("bitflip", "`omega` has an unreadable chunk"),
-                                        ("array", "`omega` is missing")])
+@pytest.mark.parametrize(
+    "what, text",
+    [
+        ("chunk", "chunk 1/0 of array `omega` is missing"),
+        ("bitflip", "`omega` has an unreadable chunk"),
+        ("array", "`omega` is missing"),
+    ],
+)
 def test_damage_is_a_store_error_naming_it(tmp_path, what, text):
     p = damaged_store(tmp_path, what)
     g, _ = open_store(p)

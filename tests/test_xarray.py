@@ -23,28 +23,56 @@ from jamcli.errors import StoreError
 N = 12
 MODES = (2, 5)
 RATIO = (0.5, 2.0)
-STAGES = ("pack", "modes", "deltac", "perturb", "spectrum", "scaling", "merged", "thermal",
-          "effective")
+STAGES = (
+    "pack",
+    "modes",
+    "deltac",
+    "perturb",
+    "spectrum",
+    "scaling",
+    "merged",
+    "thermal",
+    "effective",
+)
 #: what units the physics gives some arrays (reduced units σ, ε, m)
-UNITS = {("modes", "omega"): "sqrt(epsilon/m)/sigma", ("modes", "positions"): "sigma",
-         ("modes", "eigenvalue"): "epsilon/(m*sigma^2)", ("pack", "max_force"): "epsilon/sigma",
-         ("deltac", "delta_c"): "sigma", ("deltac", "energy_c"): "epsilon",
-         ("deltac", "hist_density"): "1/sigma", ("scaling", "E_star"): "epsilon",
-         ("scaling", "mean_delta_c"): "sigma", ("perturb", "A"): "1",
-         ("perturb", "amplitude"): "sigma", ("perturb", "delta"): "1",  # a δ/δ_c grid
-         ("perturb", "dt"): "sigma*sqrt(m/epsilon)", ("spectrum", "onset"): "sigma",
-         ("spectrum", "omega_grid"): "sqrt(epsilon/m)/sigma", ("spectrum", "delta"): "1",
-         ("thermal", "sum_uu"): "sigma^2", ("thermal", "sum_vv"): "epsilon/m",
-         ("thermal", "energy"): "epsilon", ("thermal", "level"): "1",  # an E/E* grid
-         ("effective", "omega_eff"): "sqrt(epsilon/m)/sigma", ("effective", "energy"): "epsilon",
-         ("effective", "mean_shift"): "sigma", ("effective", "overlap"): "1"}
+UNITS = {
+    ("modes", "omega"): "sqrt(epsilon/m)/sigma",
+    ("modes", "positions"): "sigma",
+    ("modes", "eigenvalue"): "epsilon/(m*sigma^2)",
+    ("pack", "max_force"): "epsilon/sigma",
+    ("deltac", "delta_c"): "sigma",
+    ("deltac", "energy_c"): "epsilon",
+    ("deltac", "hist_density"): "1/sigma",
+    ("scaling", "E_star"): "epsilon",
+    ("scaling", "mean_delta_c"): "sigma",
+    ("perturb", "A"): "1",
+    ("perturb", "amplitude"): "sigma",
+    ("perturb", "delta"): "1",  # a δ/δ_c grid
+    ("perturb", "dt"): "sigma*sqrt(m/epsilon)",
+    ("spectrum", "onset"): "sigma",
+    ("spectrum", "omega_grid"): "sqrt(epsilon/m)/sigma",
+    ("spectrum", "delta"): "1",
+    ("thermal", "sum_uu"): "sigma^2",
+    ("thermal", "sum_vv"): "epsilon/m",
+    ("thermal", "energy"): "epsilon",
+    ("thermal", "level"): "1",  # an E/E* grid
+    ("effective", "omega_eff"): "sqrt(epsilon/m)/sigma",
+    ("effective", "energy"): "epsilon",
+    ("effective", "mean_shift"): "sigma",
+    ("effective", "overlap"): "1",
+}
 #: coordinates each store must have (besides those named as their dimension)
-COORDS = {"pack": {"seed"}, "merged": {"seed"}, "modes": {"mode", "seed"},
-          "deltac": {"mode", "seed"}, "scaling": {"N", "dphi"},
-          "perturb": {"packing", "seed", "mode", "delta", "amplitude"},
-          "spectrum": {"packing", "seed", "mode", "delta", "amplitude", "omega_grid"},
-          "thermal": {"packing", "seed", "mode", "run", "run_level", "run_repeat", "level"},
-          "effective": {"packing", "seed", "mode", "run", "run_level", "run_repeat", "level"}}
+COORDS = {
+    "pack": {"seed"},
+    "merged": {"seed"},
+    "modes": {"mode", "seed"},
+    "deltac": {"mode", "seed"},
+    "scaling": {"N", "dphi"},
+    "perturb": {"packing", "seed", "mode", "delta", "amplitude"},
+    "spectrum": {"packing", "seed", "mode", "delta", "amplitude", "omega_grid"},
+    "thermal": {"packing", "seed", "mode", "run", "run_level", "run_repeat", "level"},
+    "effective": {"packing", "seed", "mode", "run", "run_level", "run_repeat", "level"},
+}
 
 
 def cli(*args):
@@ -66,14 +94,39 @@ def stores(tmp_path_factory):
     cli("merge", s["shard"], s["pack"], "-o", s["merged"])
     cli("modes", s["merged"], "-q", "-o", s["modes"])
     cli("deltac", s["modes"], "-q", "-o", s["deltac"])
-    cli("perturb", s["modes"], "--deltac", s["deltac"], "--set",
-        f"perturb.modes={list(MODES)}", "--set", f"perturb.delta={{ratio: {list(RATIO)}}}",
-        "--set", "perturb.oscillations=10", "--set", "perturb.record=true", "-q",
-        "-o", s["perturb"])
+    cli(
+        "perturb",
+        s["modes"],
+        "--deltac",
+        s["deltac"],
+        "--set",
+        f"perturb.modes={list(MODES)}",
+        "--set",
+        f"perturb.delta={{ratio: {list(RATIO)}}}",
+        "--set",
+        "perturb.oscillations=10",
+        "--set",
+        "perturb.record=true",
+        "-q",
+        "-o",
+        s["perturb"],
+    )
     cli("spectrum", s["perturb"], "-o", s["spectrum"])
-    cli("perturb", s["modes"], "--deltac", s["deltac"], "--set", "perturb.initial=thermal",
-        "--set", "perturb.energy={ratio: [0.01, 1.0]}", "--set", "perturb.oscillations=20",
-        "-q", "-o", s["thermal"])
+    cli(
+        "perturb",
+        s["modes"],
+        "--deltac",
+        s["deltac"],
+        "--set",
+        "perturb.initial=thermal",
+        "--set",
+        "perturb.energy={ratio: [0.01, 1.0]}",
+        "--set",
+        "perturb.oscillations=20",
+        "-q",
+        "-o",
+        s["thermal"],
+    )
     cli("effective", s["thermal"], "-q", "-o", s["effective"])
     p2, m2 = d / "pack2.zarr", d / "modes2.zarr"
     cli(*pack, "--set", "pack.dphi=1e-4", "--set", "pack.packings=1", "-o", p2)
@@ -116,14 +169,15 @@ def test_coordinates_carry_the_physics(stores):
     m, dc = open_quietly(stores["modes"]), open_quietly(stores["deltac"])
     np.testing.assert_array_equal(m.seed, dc.seed)
     assert list(dc.mode.values) == list(range(1, m.sizes["mode"] + 1))
-    ec = 0.5 * m.omega ** 2 * dc.delta_c ** 2
+    ec = 0.5 * m.omega**2 * dc.delta_c**2
     np.testing.assert_allclose(ec.values, dc.energy_c.values, rtol=1e-14)
     pt = open_quietly(stores["perturb"])
     assert list(pt.mode.values) == list(MODES) and list(pt.delta.values) == list(RATIO)
     assert list(pt.seed.values) == list(m.seed.values[pt.packing.values])
     sel = dc.delta_c.isel(packing=pt.packing.values).sel(mode=list(MODES))
-    np.testing.assert_allclose((pt.delta * sel).transpose(*pt.amplitude.dims).values,
-                               pt.amplitude.values, rtol=1e-15)
+    np.testing.assert_allclose(
+        (pt.delta * sel).transpose(*pt.amplitude.dims).values, pt.amplitude.values, rtol=1e-15
+    )
     a = pt.A.sel(mode=MODES[0], delta=RATIO[0]).values  # below δ_c: nearly harmonic
     assert np.all(np.abs(a - 1) < 0.05), a
 
@@ -132,8 +186,13 @@ def test_trajectories_are_named_by_packing_and_mode_number(stores):
     g, _ = open_store(stores["perturb"])
     traj = open_quietly(stores["perturb"], group="trajectories")
     pres = g["present"][...]
-    want = {trajectory_name(p, k, d) for a, p in enumerate(g["packing"][...])
-            for j, k in enumerate(g["mode"][...]) if pres[a, j] for d in range(len(RATIO))}
+    want = {
+        trajectory_name(p, k, d)
+        for a, p in enumerate(g["packing"][...])
+        for j, k in enumerate(g["mode"][...])
+        if pres[a, j]
+        for d in range(len(RATIO))
+    }
     assert set(traj.data_vars) == want and len(want) == pres.sum() * len(RATIO)
     name = sorted(want)[0]
     v = traj[name]
@@ -163,8 +222,9 @@ def test_a_store_written_before_consolidation_still_works(stores, tmp_path):
     shutil.copytree(stores["merged"], old)
     _strip(old)
     g, meta = open_store(old, "pack")
-    np.testing.assert_array_equal(g["positions"][...], open_store(stores["merged"])[0]
-                                  ["positions"][...])
+    np.testing.assert_array_equal(
+        g["positions"][...], open_store(stores["merged"])[0]["positions"][...]
+    )
     assert check_store(old)[1] == [] and describe(old)["damage"] == []
     assert not describe(old)["consolidated"]
     cli("modes", old, "-q", "-o", tmp_path / "m.zarr")  # a downstream stage reads it
@@ -190,16 +250,30 @@ def test_damage_is_still_seen_under_consolidated_metadata(stores, tmp_path):
 def test_force_replaces_a_consolidated_store_and_old_schemas_are_refused(stores, tmp_path):
     out = tmp_path / "p.zarr"
     shutil.copytree(stores["shard"], out)
-    cli("pack", "--set", f"pack.N={N}", "--set", "pack.seed=3", "--set", "pack.packings=1",
-        "-q", "--force", "-o", out)
+    cli(
+        "pack",
+        "--set",
+        f"pack.N={N}",
+        "--set",
+        "pack.seed=3",
+        "--set",
+        "pack.packings=1",
+        "-q",
+        "--force",
+        "-o",
+        out,
+    )
     assert list(open_quietly(out).seed.values) == [3]
     old = tmp_path / "perturb-v2.zarr"
     shutil.copytree(stores["perturb"], old)
     doc = json.loads((old / "zarr.json").read_text())
     doc["attributes"]["jamcli"]["schema"] = 2  # trajectories named by the mode's position
     (old / "zarr.json").write_text(json.dumps(doc))
-    with pytest.raises(StoreError, match=r"schema 2 .*\(reads schema 3: trajectories are "
-                       "named by packing and mode number"):
+    with pytest.raises(
+        StoreError,
+        match=r"schema 2 .*\(reads schema 3: trajectories are "
+        "named by packing and mode number",
+    ):
         open_store(old, "perturb")
 
 
@@ -207,8 +281,9 @@ def test_explore_example_reads_a_study(stores, tmp_path, monkeypatch, capsys):
     """examples/explore.py on the stores: ⟨δ_c⟩ as deltac reports it, a figure written."""
     png = tmp_path / "explore.png"
     script = Path(__file__).parent.parent / "examples" / "explore.py"
-    monkeypatch.setattr(sys, "argv", [str(script), str(stores["deltac"]),
-                                      str(stores["perturb"]), str(png)])
+    monkeypatch.setattr(
+        sys, "argv", [str(script), str(stores["deltac"]), str(stores["perturb"]), str(png)]
+    )
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         runpy.run_path(str(script), run_name="__main__")

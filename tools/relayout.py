@@ -75,8 +75,11 @@ def rewrite_file(path, root, mapping, new_mod, new_is_pkg, in_pkg):
 
     for node in ast.walk(tree):
         if isinstance(node, ast.ImportFrom):
-            absmod = resolve(cur_old, is_pkg(path), node.level, node.module) if in_pkg or \
-                node.level == 0 else None
+            absmod = (
+                resolve(cur_old, is_pkg(path), node.level, node.module)
+                if in_pkg or node.level == 0
+                else None
+            )
             if absmod is None:
                 continue
             groups = {}  # target module -> list of alias texts
@@ -86,8 +89,11 @@ def rewrite_file(path, root, mapping, new_mod, new_is_pkg, in_pkg):
                 full = f"{absmod}.{a.name}"
                 if full in mapping:  # a module imported by name from its package
                     tpkg, _, tname = mapping[full].rpartition(".")
-                    txt = tname if a.asname is None and tname == a.name else \
-                        f"{tname} as {a.asname or a.name}"
+                    txt = (
+                        tname
+                        if a.asname is None and tname == a.name
+                        else f"{tname} as {a.asname or a.name}"
+                    )
                     key = tpkg
                     changed = True
                 else:
@@ -139,13 +145,16 @@ def rewrite_file(path, root, mapping, new_mod, new_is_pkg, in_pkg):
     for start, end, txt in sorted(edits, reverse=True):
         src = src[:start] + txt + src[end:]
     # dotted strings and attribute paths naming moved modules (longest first)
-    short = {o.removeprefix("jamcli."): n.removeprefix("jamcli.") for o, n in mapping.items()
-             if o.count(".") >= 2}
+    short = {
+        o.removeprefix("jamcli."): n.removeprefix("jamcli.")
+        for o, n in mapping.items()
+        if o.count(".") >= 2
+    }
     # one pass per table, so a rewritten name is never rewritten again (jamcli.storecheck →
     # jamcli.store.check must not then match jamcli.store)
     for table in (mapping, short):
         alts = "|".join(re.escape(o) for o in sorted(table, key=len, reverse=True))
-        src = re.sub(rf"(?<![\w.])(?:{alts})(?![\w])", lambda m: table[m.group(0)], src)
+        src = re.sub(rf"(?<![\w.])(?:{alts})(?![\w])", lambda m, t=table: t[m.group(0)], src)
     return src
 
 
@@ -153,8 +162,12 @@ def main():
     root = Path(sys.argv[1]).resolve()
     mapping = json.loads(Path(sys.argv[2]).read_text())
     dry = "--dry" in sys.argv
-    files = [p for d in ("jamcli", "tests", "benchmarks", "examples") for p in
-             (root / d).rglob("*.py") if ".venv" not in p.parts]
+    files = [
+        p
+        for d in ("jamcli", "tests", "benchmarks", "examples")
+        for p in (root / d).rglob("*.py")
+        if ".venv" not in p.parts
+    ]
     new_src = {}
     for p in files:
         in_pkg = p.is_relative_to(root / "jamcli")

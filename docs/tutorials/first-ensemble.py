@@ -121,8 +121,17 @@ jamcli("deltac", "modes.zarr", "-q", "-o", "deltac.zarr")
 # on the mode, smaller once the energy leaks into other modes — and whether contacts changed.
 
 # %%
-jamcli("perturb", "modes.zarr", "--deltac", "deltac.zarr",
-       "-c", "scene.yaml", "-q", "-o", "perturb.zarr")
+jamcli(
+    "perturb",
+    "modes.zarr",
+    "--deltac",
+    "deltac.zarr",
+    "-c",
+    "scene.yaml",
+    "-q",
+    "-o",
+    "perturb.zarr",
+)
 
 # %% [markdown]
 # ## 5. Spectra
@@ -177,20 +186,21 @@ print(perturb.A.mean("packing").to_pandas().round(4))
 # Δφ → 0.
 
 # %%
-fig, (left, right) = plt.subplots(1, 2, figsize=(10, 4),
-                                 layout="constrained")
+fig, (left, right) = plt.subplots(1, 2, figsize=(10, 4), layout="constrained")
 edges = deltac.hist_edges.values
 density = deltac.hist_density.where(deltac.hist_density > 0)
 left.loglog(np.sqrt(edges[1:] * edges[:-1]), density, "o-")
 M = deltac.sizes["packing"]
-left.set(xlabel=f"δ_c [{deltac.hist_edges.units}]", ylabel="P(δ_c)",
-         title=f"{int(dc.count())} modes of {M} packings")
+left.set(
+    xlabel=f"δ_c [{deltac.hist_edges.units}]",
+    ylabel="P(δ_c)",
+    title=f"{int(dc.count())} modes of {M} packings",
+)
 for k in perturb.mode.values:
     mean_a = perturb.A.sel(mode=k).mean("packing")
     right.semilogx(perturb.delta, mean_a, "o-", label=f"k = {k}")
 right.axvline(1, color="grey", lw=0.8, ls="--")
-right.set(xlabel="δ / δ_c", ylabel="⟨A_k^k⟩ over packings",
-          title="harmonicity")
+right.set(xlabel="δ / δ_c", ylabel="⟨A_k^k⟩ over packings", title="harmonicity")
 right.legend()
 plt.show()
 

@@ -22,12 +22,18 @@ def main():
     rec = formats.read(ROOT / "tests/data/lammps_sphere.data")
     fr = rec.frames[0]
     m = normal_modes(fr.positions, fr.box[0], fr.diameters, 0, select=[1])
-    data = formats.Packings([formats.Frame(fr.positions, fr.diameters, fr.box, fr.origin,
-                                           types=fr.types)])
+    data = formats.Packings(
+        [formats.Frame(fr.positions, fr.diameters, fr.box, fr.origin, types=fr.types)]
+    )
     fr.vectors = {"mode_1": m["vectors"][0]}
-    for name, r in (("bidisperse16.data", data), ("bidisperse16.dump", rec),
-                    ("bidisperse16.gsd", rec), ("bidisperse16.xyz", rec),
-                    ("bidisperse16.csv", rec), ("bidisperse16.npz", rec)):
+    for name, r in (
+        ("bidisperse16.data", data),
+        ("bidisperse16.dump", rec),
+        ("bidisperse16.gsd", rec),
+        ("bidisperse16.xyz", rec),
+        ("bidisperse16.csv", rec),
+        ("bidisperse16.npz", rec),
+    ):
         formats.write(HERE / name, r)
         print(HERE / name)
 

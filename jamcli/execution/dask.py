@@ -37,8 +37,13 @@ WORKERS_WRITE = True
 #: connection, or a reconnect that timed out.
 _LOST = (CommClosedError, OSError, TimeoutError)
 #: Keys a ``--security`` file may set (``distributed.Security`` keyword arguments).
-SECURITY_KEYS = ("tls_ca_file", "tls_client_cert", "tls_client_key", "require_encryption",
-                 "tls_min_version")
+SECURITY_KEYS = (
+    "tls_ca_file",
+    "tls_client_cert",
+    "tls_client_key",
+    "require_encryption",
+    "tls_min_version",
+)
 
 
 def read_security(path):
@@ -67,8 +72,11 @@ def read_security(path):
 def _quiet_logs():
     """Silence distributed's log lines in this process (connection retries, the traceback of
     a failed reconnect to a lost scheduler): jamcli's error says what happened in one line."""
-    names = [n for n in logging.Logger.manager.loggerDict
-             if n == "distributed" or n.startswith("distributed.")]
+    names = [
+        n
+        for n in logging.Logger.manager.loggerDict
+        if n == "distributed" or n.startswith("distributed.")
+    ]
     logs = [logging.getLogger(n) for n in ["distributed", *names]]  # dask sets child levels
     levels = [log.level for log in logs]
     for log in logs:
@@ -107,14 +115,18 @@ def _address(scheduler, scheduler_file):
         except FileNotFoundError:
             raise UsageError(f"scheduler file {scheduler_file} does not exist") from None
         except (OSError, ValueError, TypeError, KeyError) as exc:
-            raise UsageError(f"scheduler file {scheduler_file} is not one that `dask "
-                             f"scheduler --scheduler-file` writes (JSON with an address): "
-                             f"{type(exc).__name__}") from None
+            raise UsageError(
+                f"scheduler file {scheduler_file} is not one that `dask "
+                f"scheduler --scheduler-file` writes (JSON with an address): "
+                f"{type(exc).__name__}"
+            ) from None
     scheme = parse_address(str(scheduler))[0]
     if scheme not in backends:
-        raise UsageError(f"the Dask scheduler address {scheduler} has protocol {scheme}://, "
-                         "which Dask does not speak (use tcp:// or tls://; an http:// "
-                         "address is a dashboard's)")
+        raise UsageError(
+            f"the Dask scheduler address {scheduler} has protocol {scheme}://, "
+            "which Dask does not speak (use tcp:// or tls://; an http:// "
+            "address is a dashboard's)"
+        )
     return scheduler
 
 
@@ -141,8 +153,10 @@ class DaskCluster:
                 client = Client(address, timeout=CONNECT_TIMEOUT, set_as_default=False, **kw)
             except (OSError, TimeoutError, ValueError, TypeError) as exc:
                 reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-                raise UsageError(f"cannot reach the Dask scheduler at {where} within "
-                                 f"{CONNECT_TIMEOUT} s: {reason}") from None
+                raise UsageError(
+                    f"cannot reach the Dask scheduler at {where} within "
+                    f"{CONNECT_TIMEOUT} s: {reason}"
+                ) from None
             try:
                 yield cls(client, client.scheduler.address)
             finally:
@@ -155,9 +169,12 @@ class DaskCluster:
         """``args`` with large numpy arrays replaced by futures of data scattered to workers."""
         import numpy as np
 
-        return tuple(self.client.scatter(a, hash=False)
-                     if isinstance(a, np.ndarray) and a.nbytes > SCATTER_BYTES else a
-                     for a in args)
+        return tuple(
+            self.client.scatter(a, hash=False)
+            if isinstance(a, np.ndarray) and a.nbytes > SCATTER_BYTES
+            else a
+            for a in args
+        )
 
     def run(self, fn, todo, checkpoint, bar, log, desc):
         """Run ``todo`` on the cluster, saving results to ``checkpoint``; runtime dict.
@@ -169,8 +186,9 @@ class DaskCluster:
         client = self.client
         nw0 = self.n_workers()
         if nw0 == 0 and todo:
-            bar.write(f"{desc}: no workers on {self.address} yet; waiting for them",
-                      file=sys.stderr)
+            bar.write(
+                f"{desc}: no workers on {self.address} yet; waiting for them", file=sys.stderr
+            )
         probe = checkpoint.dir / f".probe-{uuid.uuid4().hex}"
         if WORKERS_WRITE:
             probe.touch()
@@ -182,18 +200,28 @@ class DaskCluster:
         shared = 0
 
         def lost(name):
-            return RunError(f"{desc} task {name} was cancelled: lost the scheduler at "
-                            f"{self.address}? Rerun the command to resume from the "
-                            "checkpoint")
+            return RunError(
+                f"{desc} task {name} was cancelled: lost the scheduler at "
+                f"{self.address}? Rerun the command to resume from the "
+                "checkpoint"
+            )
 
         def submit_more(last):
             try:
                 nthreads = sum(client.nthreads().values()) if queue else 0
                 while queue and pending.count() < 2 * max(nthreads, 1):
                     name, args = queue.pop()
-                    fut = client.submit(_remote, fn, name, self._scatter(args), checkpoint,
-                                        str(probe), key=f"jamcli-{desc}-{name}-{run_id}",
-                                        pure=False, retries=0)
+                    fut = client.submit(
+                        _remote,
+                        fn,
+                        name,
+                        self._scatter(args),
+                        checkpoint,
+                        str(probe),
+                        key=f"jamcli-{desc}-{name}-{run_id}",
+                        pure=False,
+                        retries=0,
+                    )
                     names[fut.key] = name
                     pending.add(fut)
             except _LOST as exc:
@@ -206,8 +234,10 @@ class DaskCluster:
                 try:
                     res, wall, where = fut.result()
                 except KilledWorker as exc:
-                    raise RunError(f"{desc} task {name}: {exc}; the workers keep dying "
-                                   "(memory? see the worker logs)") from None
+                    raise RunError(
+                        f"{desc} task {name}: {exc}; the workers keep dying "
+                        "(memory? see the worker logs)"
+                    ) from None
                 except (CancelledError, *_LOST):
                     raise lost(name) from None
                 if res is None:
@@ -224,8 +254,13 @@ class DaskCluster:
             for fut in list(pending.futures):
                 fut.cancel()
         used = sorted({w for w, _ in log.values()})
-        return {"executor": "dask", "scheduler": self.address, "workers": max(nw0, len(used)),
-                "workers_used": len(used), "written_by_workers": shared}
+        return {
+            "executor": "dask",
+            "scheduler": self.address,
+            "workers": max(nw0, len(used)),
+            "workers_used": len(used),
+            "written_by_workers": shared,
+        }
 
 
 def _wait_visible(checkpoint, name, timeout=30.0):
@@ -233,6 +268,8 @@ def _wait_visible(checkpoint, name, timeout=30.0):
     t_end = time.monotonic() + timeout
     while not checkpoint.has(name):
         if time.monotonic() > t_end:
-            raise RunError(f"task {name}: a worker wrote its result in {checkpoint.dir} but "
-                           f"it is not visible here after {timeout:g} s")
+            raise RunError(
+                f"task {name}: a worker wrote its result in {checkpoint.dir} but "
+                f"it is not visible here after {timeout:g} s"
+            )
         time.sleep(0.2)

@@ -111,8 +111,9 @@ def executor(scheduler=None, scheduler_file=None, security=None):
     except ImportError as exc:
         from ..errors import UsageError
 
-        raise UsageError(f"a scheduler needs the `dask` extra (pip install 'jamcli[dask]'): "
-                         f"{exc}") from None
+        raise UsageError(
+            f"a scheduler needs the `dask` extra (pip install 'jamcli[dask]'): {exc}"
+        ) from None
     with DaskCluster.connect(scheduler, scheduler_file, security) as cl:
         token = _CLUSTER.set(cl)
         try:
@@ -157,9 +158,11 @@ def _local(fn, todo, checkpoint, workers, bar, log):
             bar.update()
     except BrokenProcessPool:  # killed from outside (OOM killer, kill -9)
         _stop(pool)
-        raise RunError("a worker process died (killed, or out of memory); the finished "
-                       f"tasks are kept in {checkpoint.dir}: rerun the same command to "
-                       "resume") from None
+        raise RunError(
+            "a worker process died (killed, or out of memory); the finished "
+            f"tasks are kept in {checkpoint.dir}: rerun the same command to "
+            "resume"
+        ) from None
     except BaseException:  # Ctrl-C, SIGTERM or a failed task: queued tasks are not run
         _stop(pool)
         raise
@@ -177,8 +180,15 @@ def run_tasks(fn, tasks, checkpoint, workers=0, quiet=False, desc="tasks"):
     """
     done = checkpoint.done()
     todo = [(name, args) for name, args in tasks if name not in done]
-    bar = tqdm(total=len(tasks), initial=len(tasks) - len(todo), desc=desc, unit="task",
-               file=sys.stderr, disable=True if quiet else None, dynamic_ncols=True)
+    bar = tqdm(
+        total=len(tasks),
+        initial=len(tasks) - len(todo),
+        desc=desc,
+        unit="task",
+        file=sys.stderr,
+        disable=True if quiet else None,
+        dynamic_ncols=True,
+    )
     t0 = time.perf_counter()
     log = {}
     try:
@@ -189,6 +199,11 @@ def run_tasks(fn, tasks, checkpoint, workers=0, quiet=False, desc="tasks"):
             info = _local(fn, todo, checkpoint, workers, bar, log)
     finally:
         bar.close()
-    checkpoint.runtime = {**info, "tasks": len(tasks), "resumed": len(tasks) - len(todo),
-                          "wall_seconds": round(time.perf_counter() - t0, 3), "task_log": log}
+    checkpoint.runtime = {
+        **info,
+        "tasks": len(tasks),
+        "resumed": len(tasks) - len(todo),
+        "wall_seconds": round(time.perf_counter() - t0, 3),
+        "task_log": log,
+    }
     return len(todo)

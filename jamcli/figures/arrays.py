@@ -74,8 +74,8 @@ def save(fig, path, dpi=120):
 # Fig. 1a: the packing
 # --------------------------------------------------------------------------------------------
 
-def packing_figure(positions, diameters, L, rattler=None, mode=None, title=None,
-                   arrow_length=None):
+
+def packing_figure(positions, diameters, L, rattler=None, mode=None, title=None, arrow_length=None):
     """Disks to scale in the periodic box (Fig. 1a), optionally a mode as arrows.
 
     positions (N, 2) [σ], diameters (N,) [σ], L box side [σ]; rattler (N,) bool drawn grey and
@@ -116,37 +116,65 @@ def packing_figure(positions, diameters, L, rattler=None, mode=None, title=None,
                     kw = dict(fc="#9ecae1" if small[i] else "#fdae6b", ec="black", lw=0.8)
                 c = ax.add_patch(Circle((pos[i, 0] + ox, pos[i, 1] + oy), r, zorder=2, **kw))
                 c.set_clip_path(box.get_path(), box.get_transform())
-    handles = [Patch(fc="#9ecae1", ec="black", label=f"σ = {d.min():.3g}"),
-               Patch(fc="#fdae6b", ec="black", label=f"σ = {d.max():.3g}")]
+    handles = [
+        Patch(fc="#9ecae1", ec="black", label=f"σ = {d.min():.3g}"),
+        Patch(fc="#fdae6b", ec="black", label=f"σ = {d.max():.3g}"),
+    ]
     if np.ptp(d) == 0:
         handles = handles[:1]
     if rat.any():
         handles.append(Patch(fc="0.85", ec="0.45", hatch="///", label=f"rattler ({rat.sum()})"))
     if mode is not None:
-        norm = np.sqrt((mode ** 2).sum(1))
+        norm = np.sqrt((mode**2).sum(1))
         big = float(norm.max())
         if big > 0:
             s = (0.8 if arrow_length is None else float(arrow_length)) / big
-            ax.quiver(pos[:, 0], pos[:, 1], s * mode[:, 0], s * mode[:, 1], angles="xy",
-                      scale_units="xy", scale=1.0, color="#d62728", width=0.006, zorder=6)
+            ax.quiver(
+                pos[:, 0],
+                pos[:, 1],
+                s * mode[:, 0],
+                s * mode[:, 1],
+                angles="xy",
+                scale_units="xy",
+                scale=1.0,
+                color="#d62728",
+                width=0.006,
+                zorder=6,
+            )
             from matplotlib.lines import Line2D
 
-            handles.append(Line2D([], [], color="#d62728", marker=r"$\rightarrow$", ls="",
-                                  markersize=14, label="mode (∝ displacement)"))
+            handles.append(
+                Line2D(
+                    [],
+                    [],
+                    color="#d62728",
+                    marker=r"$\rightarrow$",
+                    ls="",
+                    markersize=14,
+                    label="mode (∝ displacement)",
+                )
+            )
     ax.set_xlim(-0.02 * L, 1.02 * L)
     ax.set_ylim(-0.02 * L, 1.02 * L)
     ax.set_aspect("equal")
     ax.set_xlabel(f"x [{U_LEN}]")
     ax.set_ylabel(f"y [{U_LEN}]")
     ax.set_title(title or f"N = {n}, L = {L:.4g}σ")
-    ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.1), ncol=4,
-              frameon=False, fontsize=8)
+    ax.legend(
+        handles=handles,
+        loc="upper center",
+        bbox_to_anchor=(0.5, -0.1),
+        ncol=4,
+        frameon=False,
+        fontsize=8,
+    )
     return fig
 
 
 # --------------------------------------------------------------------------------------------
 # Fig. 1b/c: the spectrum map
 # --------------------------------------------------------------------------------------------
+
 
 def _edges(c, log=False):
     c = np.log10(c) if log else np.asarray(c, float)
@@ -158,8 +186,17 @@ def _edges(c, log=False):
     return e
 
 
-def spectrum_map_figure(delta, omega_grid, power, omega_harmonic, omega_k=None, delta_c=None,
-                        normalize="max", decades=12.0, title=None):
+def spectrum_map_figure(
+    delta,
+    omega_grid,
+    power,
+    omega_harmonic,
+    omega_k=None,
+    delta_c=None,
+    normalize="max",
+    decades=12.0,
+    title=None,
+):
     """log₁₀|R(ω)|² as an intensity map over (log₁₀ δ, ω) (Fig. 1b/c).
 
     delta (D,) amplitudes [σ] (> 0), omega_grid (F,) [√(ε/m)/σ], power (D, F) |R(ω)|²
@@ -173,8 +210,10 @@ def spectrum_map_figure(delta, omega_grid, power, omega_harmonic, omega_k=None, 
     om = _arr("omega_grid", omega_grid, 1, finite=True)
     P = _arr("power", power, 2)
     if P.shape != (dl.size, om.size):
-        raise ValueError(f"power must have shape (len(delta), len(omega_grid)) = "
-                         f"{(dl.size, om.size)}, got {P.shape}")
+        raise ValueError(
+            f"power must have shape (len(delta), len(omega_grid)) = "
+            f"{(dl.size, om.size)}, got {P.shape}"
+        )
     if np.any(dl <= 0):
         raise ValueError("delta must be positive (the map is over log10 delta)")
     wh = _arr("omega_harmonic", omega_harmonic, 1)
@@ -195,19 +234,36 @@ def spectrum_map_figure(delta, omega_grid, power, omega_harmonic, omega_k=None, 
     vmax = float(np.nanmax(Z)) if np.isfinite(Z).any() else 0.0
     fig = _figure(6.4, 4.6)
     ax = fig.add_subplot()
-    mesh = ax.pcolormesh(_edges(dl, log=True), _edges(om), Z.T, cmap="inferno",
-                         vmin=vmax - float(decades), vmax=vmax, shading="flat",
-                         rasterized=True)
+    mesh = ax.pcolormesh(
+        _edges(dl, log=True),
+        _edges(om),
+        Z.T,
+        cmap="inferno",
+        vmin=vmax - float(decades),
+        vmax=vmax,
+        shading="flat",
+        rasterized=True,
+    )
     cb = fig.colorbar(mesh, ax=ax, pad=0.02)
     cb.set_label(label)
     for w in wh[np.isfinite(wh)]:
         ax.axhline(w, color="white", lw=0.5, alpha=0.55)
     if omega_k is not None:
-        ax.axhline(float(omega_k), color="#00e5ff", lw=1.4, ls="--",
-                   label=rf"excited $\omega_k$ = {float(omega_k):.4g}")
+        ax.axhline(
+            float(omega_k),
+            color="#00e5ff",
+            lw=1.4,
+            ls="--",
+            label=rf"excited $\omega_k$ = {float(omega_k):.4g}",
+        )
     if delta_c is not None and np.isfinite(delta_c) and delta_c > 0:
-        ax.axvline(np.log10(float(delta_c)), color="#7CFC00", lw=1.4, ls="--",
-                   label=rf"$\delta_c$ = {float(delta_c):.3g}σ")
+        ax.axvline(
+            np.log10(float(delta_c)),
+            color="#7CFC00",
+            lw=1.4,
+            ls="--",
+            label=rf"$\delta_c$ = {float(delta_c):.3g}σ",
+        )
     if omega_k is not None or delta_c is not None:
         ax.legend(loc="upper right", fontsize=8, framealpha=0.8)
     ax.set_ylim(om[0], om[-1])
@@ -221,8 +277,18 @@ def spectrum_map_figure(delta, omega_grid, power, omega_harmonic, omega_k=None, 
 # Fig. 2: harmonicity
 # --------------------------------------------------------------------------------------------
 
-_COLORS = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#e377c2",
-           "#17becf", "#7f7f7f", "#bcbd22"]
+_COLORS = [
+    "#1f77b4",
+    "#d62728",
+    "#2ca02c",
+    "#9467bd",
+    "#ff7f0e",
+    "#8c564b",
+    "#e377c2",
+    "#17becf",
+    "#7f7f7f",
+    "#bcbd22",
+]
 
 
 def harmonicity_figure(delta, A, dNc, modes, delta_ca=None, title=None):
@@ -241,8 +307,11 @@ def harmonicity_figure(delta, A, dNc, modes, delta_ca=None, title=None):
         raise ValueError("delta must be positive (log axis)")
     dca = None
     if delta_ca is not None:
-        dca = np.broadcast_to(np.asarray(delta_ca, float), (K,)) if np.ndim(delta_ca) == 0 \
+        dca = (
+            np.broadcast_to(np.asarray(delta_ca, float), (K,))
+            if np.ndim(delta_ca) == 0
             else _arr("delta_ca", delta_ca, shape=(K,))
+        )
     o = np.argsort(dl)
     fig = _figure(6.4, 4.4)
     ax = fig.add_subplot()
@@ -344,8 +413,9 @@ def harmonicity_offset_figure(offsets, A, n_values, title=None):
     pos = fin.size and np.all(fin > 0)
     for r in range(R):
         c = _COLORS[r % len(_COLORS)]
-        ax.plot(off.ravel(), Aa[r].ravel(), markers[r % 5], mfc="none", mec=c, ms=4, alpha=0.35,
-                ls="")
+        ax.plot(
+            off.ravel(), Aa[r].ravel(), markers[r % 5], mfc="none", mec=c, ms=4, alpha=0.35, ls=""
+        )
         if off.shape[0] and np.allclose(off, off[0], equal_nan=True):
             x = off[0]
         else:
@@ -353,8 +423,16 @@ def harmonicity_offset_figure(offsets, A, n_values, title=None):
         with np.errstate(invalid="ignore"):
             mean = np.nanmean(np.where(np.isfinite(Aa[r]), Aa[r], np.nan), axis=0)
         o = np.argsort(x)
-        ax.plot(x[o], mean[o], ls=styles[r % 5], color=c, lw=2.0, marker=markers[r % 5],
-                ms=5, label=f"n = {nv[r]:g}")
+        ax.plot(
+            x[o],
+            mean[o],
+            ls=styles[r % 5],
+            color=c,
+            lw=2.0,
+            marker=markers[r % 5],
+            ms=5,
+            label=f"n = {nv[r]:g}",
+        )
     if pos:
         ax.set_xscale("log")
     else:
@@ -423,9 +501,15 @@ def deltac_distribution_figure(groups, ref_slopes=(-1.5, -2.0), bins_per_decade=
         h, e = np.histogram(x, bins=edges, density=True)
         c = np.sqrt(e[1:] * e[:-1])
         keep = h > 0
-        ax.plot(c[keep], h[keep], color=_COLORS[Ns.index(int(g["N"])) % len(_COLORS)],
-                ls=_DPHI_STYLE[dps.index(float(g["dphi"])) % len(_DPHI_STYLE)], lw=1.6,
-                marker="o", ms=3)
+        ax.plot(
+            c[keep],
+            h[keep],
+            color=_COLORS[Ns.index(int(g["N"])) % len(_COLORS)],
+            ls=_DPHI_STYLE[dps.index(float(g["dphi"])) % len(_DPHI_STYLE)],
+            lw=1.6,
+            marker="o",
+            ms=3,
+        )
         allx.append(c[keep])
         ally.append(h[keep])
     if not allx:
@@ -438,12 +522,24 @@ def deltac_distribution_figure(groups, ref_slopes=(-1.5, -2.0), bins_per_decade=
     tail = X >= np.median(X)
     for s, ls in zip(ref_slopes, ["-", "--"]):
         _ref_line(ax, X[tail], s, 3 * np.exp(np.mean(np.log(Y[tail]))), f"slope {s:g}", ls=ls)
-    handles = [Line2D([], [], color=_COLORS[i % len(_COLORS)], lw=2, label=f"N = {n}")
-               for i, n in enumerate(Ns)]
-    handles += [Line2D([], [], color="0.3", ls=_DPHI_STYLE[i % len(_DPHI_STYLE)],
-                       label=rf"$\Delta\phi$ = {d:.0e}") for i, d in enumerate(dps)]
-    handles += [Line2D([], [], color="k", ls=ls, label=f"slope {s:g}")
-                for s, ls in zip(ref_slopes, ["-", "--"])]
+    handles = [
+        Line2D([], [], color=_COLORS[i % len(_COLORS)], lw=2, label=f"N = {n}")
+        for i, n in enumerate(Ns)
+    ]
+    handles += [
+        Line2D(
+            [],
+            [],
+            color="0.3",
+            ls=_DPHI_STYLE[i % len(_DPHI_STYLE)],
+            label=rf"$\Delta\phi$ = {d:.0e}",
+        )
+        for i, d in enumerate(dps)
+    ]
+    handles += [
+        Line2D([], [], color="k", ls=ls, label=f"slope {s:g}")
+        for s, ls in zip(ref_slopes, ["-", "--"])
+    ]
     ax.legend(handles=handles, fontsize=7, ncol=2, loc="lower left")
     ax.set_xlabel(r"$\delta_c N/\Delta\phi$ [$\sigma$]")
     ax.set_ylabel(r"$P(\delta_c)\,\Delta\phi/N$ [$1/\sigma$]")
@@ -471,20 +567,26 @@ def deltac_scaling_figure(groups_mean, ref_slopes=(-1.0, -0.5), e_slope=-1.7, ti
         N = np.array([g["N"] for g in sel], float)
         m = np.array([g["delta_c_mean"] for g in sel], float)
         err = np.array([g.get("delta_c_err", np.nan) for g in sel], float)
-        kw = dict(marker=_DPHI_MARK[j % len(_DPHI_MARK)], color=_COLORS[j % len(_COLORS)],
-                  ls="-", lw=0.8, ms=6, mfc="none", label=rf"$\Delta\phi$ = {dp:.0e}")
+        kw = dict(
+            marker=_DPHI_MARK[j % len(_DPHI_MARK)],
+            color=_COLORS[j % len(_COLORS)],
+            ls="-",
+            lw=0.8,
+            ms=6,
+            mfc="none",
+            label=rf"$\Delta\phi$ = {dp:.0e}",
+        )
         ax.errorbar(N, m, yerr=np.where(np.isfinite(err), err, 0), capsize=2, **kw)
         if has_e:
-            E = np.array([g.get("E_star", np.nan) for g in sel], float) / dp ** 2
-            Ee = np.array([g.get("E_star_err", np.nan) for g in sel], float) / dp ** 2
+            E = np.array([g.get("E_star", np.nan) for g in sel], float) / dp**2
+            Ee = np.array([g.get("E_star_err", np.nan) for g in sel], float) / dp**2
             axes[1].errorbar(N, E, yerr=np.where(np.isfinite(Ee), Ee, 0), capsize=2, **kw)
     allN = np.array([g["N"] for g in groups], float)
     allm = np.array([g["delta_c_mean"] for g in groups], float)
     okm = np.isfinite(allm) & (allm > 0)
     for s, ls in zip(ref_slopes, ["-", "--"]):
         if okm.any():
-            _ref_line(ax, allN, s, 0.5 * np.exp(np.mean(np.log(allm[okm]))), f"slope {s:g}",
-                      ls=ls)
+            _ref_line(ax, allN, s, 0.5 * np.exp(np.mean(np.log(allm[okm]))), f"slope {s:g}", ls=ls)
     from matplotlib.ticker import FixedLocator, NullFormatter, ScalarFormatter
 
     Nticks = sorted({int(g["N"]) for g in groups})
@@ -504,12 +606,19 @@ def deltac_scaling_figure(groups_mean, ref_slopes=(-1.0, -0.5), e_slope=-1.7, ti
         E = E / np.array([float(g["dphi"]) for g in groups]) ** 2
         ok = np.isfinite(E) & (E > 0)
         if ok.any():
-            _ref_line(axes[1], allN[ok], e_slope, 0.5 * np.exp(np.mean(np.log(E[ok]))),
-                      f"slope {e_slope:g}")
+            _ref_line(
+                axes[1],
+                allN[ok],
+                e_slope,
+                0.5 * np.exp(np.mean(np.log(E[ok]))),
+                f"slope {e_slope:g}",
+            )
         axes[1].set_ylabel(rf"$E^*/\Delta\phi^2$ [{U_E}]")
         axes[1].legend(fontsize=7, ncol=2)
-        axes[1].set_title(r"deformation energy $E^* = \langle\omega_k^2\delta_c^2\rangle$"
-                          r" $= 2\langle E_c\rangle$")
+        axes[1].set_title(
+            r"deformation energy $E^* = \langle\omega_k^2\delta_c^2\rangle$"
+            r" $= 2\langle E_c\rangle$"
+        )
     if title:
         fig.suptitle(title)
     return fig
@@ -518,8 +627,9 @@ def deltac_scaling_figure(groups_mean, ref_slopes=(-1.0, -0.5), e_slope=-1.7, ti
 # --------------------------------------------------------------------------------------------
 # Past the paper: effective modes of thermal runs (issue 14)
 # --------------------------------------------------------------------------------------------
-def effective_figure(omega, omega_eff, levels, x, overlap_median, overlap_lo, overlap_hi,
-                     xlabel, shown, title=None):
+def effective_figure(
+    omega, omega_eff, levels, x, overlap_median, overlap_lo, overlap_hi, xlabel, shown, title=None
+):
     """Effective against harmonic modes, in three panels.
 
     (a) ω_eff against ω_k of one packing at the energies ``shown`` (indices into levels);
@@ -533,25 +643,38 @@ def effective_figure(omega, omega_eff, levels, x, overlap_median, overlap_lo, ov
     L = np.asarray(levels).size
     oe = _arr("omega_eff", omega_eff, shape=(L, om.size))
     xs = _arr("x", x, shape=(L,))
-    med, lo, hi = (_arr(n, v, shape=(L,)) for n, v in (("overlap_median", overlap_median),
-                                                        ("overlap_lo", overlap_lo),
-                                                        ("overlap_hi", overlap_hi)))
+    med, lo, hi = (
+        _arr(n, v, shape=(L,))
+        for n, v in (
+            ("overlap_median", overlap_median),
+            ("overlap_lo", overlap_lo),
+            ("overlap_hi", overlap_hi),
+        )
+    )
     fig = _figure(13.0, 4.2)
     ax1, ax2, ax3 = fig.subplots(1, 3)
     good = np.isfinite(om)
     top = float(np.nanmax(om)) * 1.05
     ax1.plot([0, top], [0, top], "k-", lw=0.8, label=r"$\omega_{\rm eff} = \omega_k$")
     bins = np.linspace(0.0, top, 25)
-    ax3.hist(om[good], bins=bins, density=True, histtype="stepfilled", color="0.8",
-             label="harmonic")
+    ax3.hist(
+        om[good], bins=bins, density=True, histtype="stepfilled", color="0.8", label="harmonic"
+    )
     for j, i in enumerate(shown):
         if not np.isfinite(oe[i]).any():
             continue
         c = _COLORS[j % len(_COLORS)]
         lab = f"{np.asarray(levels)[i]:.3g}"
         ax1.plot(om[good], oe[i][good], "o", ms=3, color=c, label=lab)
-        ax3.hist(oe[i][np.isfinite(oe[i])], bins=bins, density=True, histtype="step",
-                 color=c, lw=1.5, label=lab)
+        ax3.hist(
+            oe[i][np.isfinite(oe[i])],
+            bins=bins,
+            density=True,
+            histtype="step",
+            color=c,
+            lw=1.5,
+            label=lab,
+        )
     ax1.set_xlabel(rf"$\omega_k$ [{U_OMEGA}]")
     ax1.set_ylabel(rf"$\omega_{{\rm eff}}$ [{U_OMEGA}]")
     ax1.legend(fontsize=7, title=xlabel, title_fontsize=7)

@@ -25,12 +25,30 @@ FORMATS = {
     "npz": (table.read_npz, table.write_npz),
 }
 #: file name ending → format name
-EXTENSIONS = {".data": "lammps-data", ".lmp": "lammps-data", ".dump": "lammps-dump",
-              ".lammpstrj": "lammps-dump", ".gsd": "gsd", ".xyz": "extxyz",
-              ".extxyz": "extxyz", ".csv": "csv", ".npz": "npz"}
+EXTENSIONS = {
+    ".data": "lammps-data",
+    ".lmp": "lammps-data",
+    ".dump": "lammps-dump",
+    ".lammpstrj": "lammps-dump",
+    ".gsd": "gsd",
+    ".xyz": "extxyz",
+    ".extxyz": "extxyz",
+    ".csv": "csv",
+    ".npz": "npz",
+}
 
-__all__ = ["EXTENSIONS", "FORMATS", "Frame", "Packings", "ensemble", "format_of",
-           "frames_from_arrays", "in_sigma", "read", "write"]
+__all__ = [
+    "EXTENSIONS",
+    "FORMATS",
+    "Frame",
+    "Packings",
+    "ensemble",
+    "format_of",
+    "frames_from_arrays",
+    "in_sigma",
+    "read",
+    "write",
+]
 
 
 def format_of(path, format=None):
@@ -41,18 +59,24 @@ def format_of(path, format=None):
         return format
     ext = Path(path).suffix.lower()
     if ext not in EXTENSIONS:
-        fail(path, f"the extension {ext or '(none)'!r} names no format",
-             f"name the format ({', '.join(FORMATS)})")
+        fail(
+            path,
+            f"the extension {ext or '(none)'!r} names no format",
+            f"name the format ({', '.join(FORMATS)})",
+        )
     return EXTENSIONS[ext]
 
 
 def _call(fn, path, fmt, args, options):
     """``fn(*args, **options)``, refusing options the format does not take (one line)."""
-    takes = list(inspect.signature(fn).parameters)[len(args):]
+    takes = list(inspect.signature(fn).parameters)[len(args) :]
     extra = sorted(k for k in options if k not in takes)
     if extra:
-        fail(path, f"the {fmt} format takes no {', '.join(extra)} option",
-             f"its options: {', '.join(takes) or 'none'}")
+        fail(
+            path,
+            f"the {fmt} format takes no {', '.join(extra)} option",
+            f"its options: {', '.join(takes) or 'none'}",
+        )
     return fn(*args, **options)
 
 

@@ -60,8 +60,12 @@ class Packings:
 
     def mapping(self):
         """The provenance a store records: source, checksum, format and unit mapping."""
-        return {"source": self.source, "sha256": self.sha256, "format": self.format,
-                "length_unit": {"sigma_in_file_units": self.scale, "chosen_as": self.unit}}
+        return {
+            "source": self.source,
+            "sha256": self.sha256,
+            "format": self.format,
+            "length_unit": {"sigma_in_file_units": self.scale, "chosen_as": self.unit},
+        }
 
 
 def fail(path, what, todo=""):
@@ -85,8 +89,11 @@ def read_text(path):
     try:
         size = os.path.getsize(p)
         if size > MAX_BYTES:
-            fail(p, f"is {size} bytes, more than the {MAX_BYTES} a text packing file may be",
-                 "split it into smaller files")
+            fail(
+                p,
+                f"is {size} bytes, more than the {MAX_BYTES} a text packing file may be",
+                "split it into smaller files",
+            )
         data = p.read_bytes()
     except OSError as exc:
         fail(p, f"cannot be read ({exc.strerror or exc})")
@@ -103,8 +110,11 @@ def check_count(path, n, size, min_bytes, what="atoms"):
     if n <= 0:
         fail(path, f"declares {n} {what}", "a packing needs at least one particle")
     if n * min_bytes > size:
-        fail(path, f"declares {n} {what} but is only {size} bytes (each needs ≥ {min_bytes})",
-             "the header is damaged or the file truncated")
+        fail(
+            path,
+            f"declares {n} {what} but is only {size} bytes (each needs ≥ {min_bytes})",
+            "the header is damaged or the file truncated",
+        )
 
 
 def floats(path, rows, what):
@@ -126,15 +136,19 @@ def check_frame(path, fr, where=""):
     at = f" ({where})" if where else ""
     box = np.asarray(fr.box, dtype=float)
     if box.shape != (2,) or not np.isfinite(box).all() or (box <= 0).any():
-        fail(path, f"has a box of sides {tuple(box.tolist())}{at}",
-             "a periodic box needs two finite sides > 0")
+        fail(
+            path,
+            f"has a box of sides {tuple(box.tolist())}{at}",
+            "a periodic box needs two finite sides > 0",
+        )
     if not np.isfinite(np.asarray(fr.origin, dtype=float)).all():
         fail(path, f"has a non-finite box origin{at}")
     x, d = fr.positions, fr.diameters
     if x.shape != (fr.n, 2):
         fail(path, f"has positions of shape {x.shape} for {fr.n} diameters{at}")
     for name, a in (("positions", x), ("diameters", d)) + tuple(
-            (f"vector {k!r}", v) for k, v in fr.vectors.items()):
+        (f"vector {k!r}", v) for k, v in fr.vectors.items()
+    ):
         if not np.isfinite(a).all():
             fail(path, f"has NaN or infinite {name}{at}", "fix or drop those particles")
     if (d <= 0).any():
@@ -144,8 +158,11 @@ def check_frame(path, fr, where=""):
     if (count > 1).any():
         i = int(first[np.argmax(count > 1)])
         j = int(np.flatnonzero((w == w[i]).all(axis=1))[1])
-        fail(path, f"has particles {i + 1} and {j + 1} at the same position "
-                   f"{tuple(x[i].tolist())}{at}", "remove the duplicates")
+        fail(
+            path,
+            f"has particles {i + 1} and {j + 1} at the same position {tuple(x[i].tolist())}{at}",
+            "remove the duplicates",
+        )
 
 
 def wrapped(x, origin, box):
@@ -163,8 +180,11 @@ def check_z(path, z, where=""):
     if z.size and not np.isfinite(z).all():
         fail(path, f"has NaN or infinite z coordinates{f' ({where})' if where else ''}")
     if z.size and (z != z[0]).any():
-        fail(path, f"holds 3D data (z from {z.min():g} to {z.max():g}"
-                   f"{f', {where}' if where else ''})", "jamcli takes 2D packings only")
+        fail(
+            path,
+            f"holds 3D data (z from {z.min():g} to {z.max():g}{f', {where}' if where else ''})",
+            "jamcli takes 2D packings only",
+        )
 
 
 def in_sigma(rec, scale=None):
@@ -180,8 +200,15 @@ def in_sigma(rec, scale=None):
     for fr in rec.frames:
         box = tuple(float(b) / scale for b in fr.box)
         x = wrapped(fr.positions, fr.origin, fr.box) / scale
-        frames.append(replace(fr, positions=wrapped(x, (0.0, 0.0), box),
-                              diameters=fr.diameters / scale, box=box, origin=(0.0, 0.0)))
+        frames.append(
+            replace(
+                fr,
+                positions=wrapped(x, (0.0, 0.0), box),
+                diameters=fr.diameters / scale,
+                box=box,
+                origin=(0.0, 0.0),
+            )
+        )
     return replace(rec, frames=frames, scale=scale, unit=unit)
 
 
@@ -190,11 +217,16 @@ def ensemble(rec):
     the same number of particles."""
     ns = sorted({fr.n for fr in rec.frames})
     if len(ns) > 1:
-        fail(rec.source, f"holds frames of {', '.join(map(str, ns))} particles",
-             "an ensemble needs the same N in every packing: import the frames separately")
-    return (np.stack([fr.positions for fr in rec.frames]),
-            np.stack([fr.diameters for fr in rec.frames]),
-            np.array([fr.box for fr in rec.frames], dtype=float))
+        fail(
+            rec.source,
+            f"holds frames of {', '.join(map(str, ns))} particles",
+            "an ensemble needs the same N in every packing: import the frames separately",
+        )
+    return (
+        np.stack([fr.positions for fr in rec.frames]),
+        np.stack([fr.diameters for fr in rec.frames]),
+        np.array([fr.box for fr in rec.frames], dtype=float),
+    )
 
 
 def frames_from_arrays(positions, diameters, box, vectors=None, types=None):
@@ -206,9 +238,15 @@ def frames_from_arrays(positions, diameters, box, vectors=None, types=None):
     out = []
     for m in range(len(positions)):
         t = None if types is None else np.asarray(types)
-        out.append(Frame(positions[m], diameters[m], (float(box[m, 0]), float(box[m, 1])),
-                         vectors={k: np.asarray(v, float)[m] for k, v in (vectors or {}).items()},
-                         types=None if t is None else (t[m] if t.ndim == 2 else t)))
+        out.append(
+            Frame(
+                positions[m],
+                diameters[m],
+                (float(box[m, 0]), float(box[m, 1])),
+                vectors={k: np.asarray(v, float)[m] for k, v in (vectors or {}).items()},
+                types=None if t is None else (t[m] if t.ndim == 2 else t),
+            )
+        )
     return out
 
 
@@ -217,8 +255,11 @@ def pick(path, frames, frame):
     if frame is None:
         return frames
     if not -len(frames) <= frame < len(frames):
-        fail(path, f"has {len(frames)} frame(s), no frame {frame}",
-             f"choose a frame in 0 … {len(frames) - 1} (or −1 for the last)")
+        fail(
+            path,
+            f"has {len(frames)} frame(s), no frame {frame}",
+            f"choose a frame in 0 … {len(frames) - 1} (or −1 for the last)",
+        )
     return [frames[frame]]
 
 
@@ -228,8 +269,11 @@ def diameters_of_types(path, types, table):
         fail(path, "carries no diameters", "give a diameter per atom type")
     missing = sorted(set(np.unique(types).tolist()) - set(table))
     if missing:
-        fail(path, f"has atom type(s) {', '.join(map(str, missing))} without a given diameter",
-             f"give diameters for types {', '.join(map(str, sorted(np.unique(types).tolist())))}")
+        fail(
+            path,
+            f"has atom type(s) {', '.join(map(str, missing))} without a given diameter",
+            f"give diameters for types {', '.join(map(str, sorted(np.unique(types).tolist())))}",
+        )
     return np.array([float(table[t]) for t in types.tolist()], dtype=np.float64)
 
 

@@ -70,8 +70,11 @@ def _properties(path, spec, k):
 
 def _box(path, info, k):
     if "lattice" not in info:
-        fail(path, f"frame {k} has no Lattice (the periodic box)",
-             'add Lattice="Lx 0 0 0 Ly 0 0 0 1"')
+        fail(
+            path,
+            f"frame {k} has no Lattice (the periodic box)",
+            'add Lattice="Lx 0 0 0 Ly 0 0 0 1"',
+        )
     try:
         a = np.array(info["lattice"].split(), dtype=np.float64)
     except ValueError:
@@ -80,14 +83,20 @@ def _box(path, info, k):
         fail(path, f"frame {k}: Lattice has {a.size} numbers, not 9")
     a = a.reshape(3, 3)
     if a[0, 1] or a[0, 2] or a[1, 0] or a[1, 2] or a[2, 0] or a[2, 1]:
-        fail(path, f"frame {k} has a tilted lattice {a.ravel().tolist()}",
-             "jamcli takes orthogonal periodic boxes only (a along x, b along y)")
+        fail(
+            path,
+            f"frame {k} has a tilted lattice {a.ravel().tolist()}",
+            "jamcli takes orthogonal periodic boxes only (a along x, b along y)",
+        )
     pbc = info.get("pbc", "T T T").lower().split()
     if len(pbc) != 3 or any(v not in _TRUE | _FALSE for v in pbc):
         fail(path, f"frame {k}: pbc={info.get('pbc')!r} is not three booleans")
     if pbc[0] in _FALSE or pbc[1] in _FALSE:
-        fail(path, f"frame {k} has open boundaries (pbc={info.get('pbc')!r})",
-             "jamcli takes boxes periodic in x and y")
+        fail(
+            path,
+            f"frame {k} has open boundaries (pbc={info.get('pbc')!r})",
+            "jamcli takes boxes periodic in x and y",
+        )
     try:
         origin = np.array(info.get("origin", "0 0 0").split(), dtype=np.float64)
     except ValueError:
@@ -108,8 +117,11 @@ def _frame(path, n, comment, rows, k):
         at += c
     for i, r in enumerate(rows):
         if len(r) != width:
-            fail(path, f"frame {k}, particle {i + 1}: {len(r)} columns, Properties has {width}",
-                 "the file is truncated or damaged")
+            fail(
+                path,
+                f"frame {k}, particle {i + 1}: {len(r)} columns, Properties has {width}",
+                "the file is truncated or damaged",
+            )
     if "pos" not in cols or cols["pos"][1].stop - cols["pos"][1].start not in (2, 3):
         fail(path, f"frame {k} has no pos column of 2 or 3 components", "add pos:R:3")
 
@@ -126,14 +138,21 @@ def _frame(path, n, comment, rows, k):
         d = 2 * real("radius")[:, 0]
     else:
         fail(path, f"frame {k} has no diameter or radius column", "add radius:R:1")
-    tcol = "type_id" if "type_id" in cols else ("type" if "type" in cols and
-                                                  cols["type"][0] == "I" else None)
+    tcol = (
+        "type_id"
+        if "type_id" in cols
+        else ("type" if "type" in cols and cols["type"][0] == "I" else None)
+    )
     types = real(tcol)[:, 0].astype(np.int64) if tcol else None
-    vectors = {name: vector2(real(name), n) for name, (t, s) in cols.items()
-               if t == "R" and name != "pos" and s.stop - s.start in (2, 3)}
+    vectors = {
+        name: vector2(real(name), n)
+        for name, (t, s) in cols.items()
+        if t == "R" and name != "pos" and s.stop - s.start in (2, 3)
+    }
     vectors = {k: v for k, v in vectors.items() if v is not None}
-    fr = Frame(np.ascontiguousarray(pos[:, :2]), np.ascontiguousarray(d), box, origin,
-               vectors, types)
+    fr = Frame(
+        np.ascontiguousarray(pos[:, :2]), np.ascontiguousarray(d), box, origin, vectors, types
+    )
     check_frame(path, fr, f"frame {k}")
     return fr
 
@@ -148,12 +167,19 @@ def read(path, frame=None):
         try:
             n = int(lines[i].strip())
         except ValueError:
-            fail(path, f"line {i + 1} should be a frame's particle count, not "
-                       f"{lines[i].strip()[:60]!r}", "is it an (extended) XYZ file?")
+            fail(
+                path,
+                f"line {i + 1} should be a frame's particle count, not {lines[i].strip()[:60]!r}",
+                "is it an (extended) XYZ file?",
+            )
         check_count(path, n, size, 4, "particles")
         if i + 2 + n > len(lines):
-            fail(path, f"frame {len(heads)} declares {n} particles but the file ends after "
-                       f"{max(len(lines) - i - 2, 0)}", "the file is truncated")
+            fail(
+                path,
+                f"frame {len(heads)} declares {n} particles but the file ends after "
+                f"{max(len(lines) - i - 2, 0)}",
+                "the file is truncated",
+            )
         heads.append((i, n))
         i += 2 + n
     if not heads:
@@ -161,9 +187,16 @@ def read(path, frame=None):
     if any(s.strip() for s in lines[i:]):
         fail(path, f"line {i + 1} follows a blank line inside the file", "remove blank lines")
     idx = list(range(len(heads)))
-    frames = [_frame(path, heads[k][1], lines[heads[k][0] + 1],
-                     [s.split() for s in lines[heads[k][0] + 2:heads[k][0] + 2 + heads[k][1]]],
-                     k) for k in pick(path, idx, frame)]
+    frames = [
+        _frame(
+            path,
+            heads[k][1],
+            lines[heads[k][0] + 1],
+            [s.split() for s in lines[heads[k][0] + 2 : heads[k][0] + 2 + heads[k][1]]],
+            k,
+        )
+        for k in pick(path, idx, frame)
+    ]
     return Packings(frames, str(path), digest, "extxyz")
 
 
@@ -174,13 +207,18 @@ def write(path, rec):
         (Lx, Ly), (x0, y0) = fr.box, fr.origin
         Lz = float(fr.diameters.max())
         props = "species:S:1:pos:R:3:radius:R:1:type_id:I:1" + "".join(
-            f":{name}:R:3" for name in fr.vectors)
-        out += [str(fr.n), f'Lattice="{fmt(Lx)} 0.0 0.0 0.0 {fmt(Ly)} 0.0 0.0 0.0 {fmt(Lz)}" '
-                           f'Origin="{fmt(x0)} {fmt(y0)} 0.0" Properties={props} pbc="T T F"']
+            f":{name}:R:3" for name in fr.vectors
+        )
+        out += [
+            str(fr.n),
+            f'Lattice="{fmt(Lx)} 0.0 0.0 0.0 {fmt(Ly)} 0.0 0.0 0.0 {fmt(Lz)}" '
+            f'Origin="{fmt(x0)} {fmt(y0)} 0.0" Properties={props} pbc="T T F"',
+        ]
         types = np.ones(fr.n, np.int64) if fr.types is None else np.asarray(fr.types)
         vs = [np.asarray(v).tolist() for v in fr.vectors.values()]
-        for i, ((x, y), d, t) in enumerate(zip(fr.positions.tolist(), fr.diameters.tolist(),
-                                               types.tolist())):
+        for i, ((x, y), d, t) in enumerate(
+            zip(fr.positions.tolist(), fr.diameters.tolist(), types.tolist())
+        ):
             extra = "".join(f" {fmt(v[i][0])} {fmt(v[i][1])} 0.0" for v in vs)
             out.append(f"X {fmt(x)} {fmt(y)} 0.0 {fmt(d / 2)} {t}{extra}")
     with open(path, "w", encoding="utf-8") as f:

@@ -38,8 +38,11 @@ def _gsd(path):
     try:
         import gsd.hoomd
     except ImportError:
-        fail(path, "needs the gsd package to be read or written",
-             "install it: pip install 'jamcli[formats]'")
+        fail(
+            path,
+            "needs the gsd package to be read or written",
+            "install it: pip install 'jamcli[formats]'",
+        )
     return gsd.hoomd
 
 
@@ -47,8 +50,11 @@ def _frame(path, f, i, type_diameters):
     where = f"frame {i}"
     b = np.asarray(f.configuration.box, dtype=np.float64)
     if b[3:].any():
-        fail(path, f"has a tilted box, xy xz yz = {tuple(b[3:].tolist())} ({where})",
-             "jamcli takes orthogonal periodic boxes only")
+        fail(
+            path,
+            f"has a tilted box, xy xz yz = {tuple(b[3:].tolist())} ({where})",
+            "jamcli takes orthogonal periodic boxes only",
+        )
     pos = np.asarray(f.particles.position, dtype=np.float64)
     n = int(f.particles.N)
     if pos.shape != (n, 3):
@@ -56,28 +62,44 @@ def _frame(path, f, i, type_diameters):
     check_z(path, pos[:, 2], where)
     types = np.asarray(f.particles.typeid, dtype=np.int64)
     names = list(f.particles.types or [])
-    if names and all(t.lstrip("-").isdigit() for t in names) and types.size and \
-            types.max() < len(names):  # jamcli writes type ids as the names
+    if (
+        names
+        and all(t.lstrip("-").isdigit() for t in names)
+        and types.size
+        and types.max() < len(names)
+    ):  # jamcli writes type ids as the names
         types = np.array([int(t) for t in names], dtype=np.int64)[types]
     d = np.asarray(f.particles.diameter, dtype=np.float64)  # the schema's default: 1
     log = f.log or {}
-    vectors = {k.split("/", 1)[1]: vector2(v, n) for k, v in log.items()
-               if k.startswith("particles/")}
+    vectors = {
+        k.split("/", 1)[1]: vector2(v, n) for k, v in log.items() if k.startswith("particles/")
+    }
     vectors = {k: v for k, v in vectors.items() if v is not None}
     origin, box = (-b[0] / 2, -b[1] / 2), (b[0], b[1])
     x = pos[:, :2]
     ex = [log.get(f"jamcli/{k}") for k in ("position", "diameter", "box")]
     if all(e is not None for e in ex):
         ex = [np.asarray(e, dtype=np.float64) for e in ex]
-        if ex[0].shape == (n, 2) and ex[1].shape == (n,) and ex[2].shape == (4,) and \
-                np.allclose(ex[2][:2], b[:2], rtol=1e-6, atol=0) and \
-                _near(_hoomd_xy(ex[0], ex[2][:2]), x, ex[2][:2]) and \
-                np.allclose(ex[1], d, rtol=1e-6, atol=0):
+        if (
+            ex[0].shape == (n, 2)
+            and ex[1].shape == (n,)
+            and ex[2].shape == (4,)
+            and np.allclose(ex[2][:2], b[:2], rtol=1e-6, atol=0)
+            and _near(_hoomd_xy(ex[0], ex[2][:2]), x, ex[2][:2])
+            and np.allclose(ex[1], d, rtol=1e-6, atol=0)
+        ):
             x, d, box, origin = ex[0], ex[1], tuple(ex[2][:2]), tuple(ex[2][2:])
     if type_diameters:
         d = diameters_of_types(path, types, type_diameters)
-    fr = Frame(np.ascontiguousarray(x), d, tuple(map(float, box)),
-               tuple(map(float, origin)), vectors, types, int(f.configuration.step))
+    fr = Frame(
+        np.ascontiguousarray(x),
+        d,
+        tuple(map(float, box)),
+        tuple(map(float, origin)),
+        vectors,
+        types,
+        int(f.configuration.step),
+    )
     check_frame(path, fr, where)
     return fr
 
@@ -114,8 +136,11 @@ def read(path, frame=None, type_diameters=None):
                 check_count(path, n, size, 12, "particles")
                 frames.append(_frame(path, traj[i], i, type_diameters))
     except (OSError, RuntimeError, ValueError, KeyError) as exc:
-        fail(path, f"cannot be read as GSD ({' '.join(str(exc).split())[:120]})",
-             "the file is damaged, truncated or not a GSD file")
+        fail(
+            path,
+            f"cannot be read as GSD ({' '.join(str(exc).split())[:120]})",
+            "the file is damaged, truncated or not a GSD file",
+        )
     return Packings(frames, str(path), sha256_of(path), "gsd")
 
 
@@ -129,8 +154,11 @@ def write(path, rec):
             f.configuration.box = [Lx, Ly, 0.0, 0.0, 0.0, 0.0]
             f.configuration.dimensions = 2
             f.configuration.step = fr.step if fr.step is not None else k
-            types = np.zeros(fr.n, dtype=np.int64) if fr.types is None else \
-                np.asarray(fr.types, dtype=np.int64)
+            types = (
+                np.zeros(fr.n, dtype=np.int64)
+                if fr.types is None
+                else np.asarray(fr.types, dtype=np.int64)
+            )
             lo = int(types.min())
             f.particles.N = fr.n
             f.particles.types = [str(t) for t in range(lo, int(types.max()) + 1)]
@@ -140,11 +168,13 @@ def write(path, rec):
             x32 = np.where(x32 >= half, x32 - 2 * half, x32)  # rounding up onto +L/2
             f.particles.position = np.column_stack([x32, np.zeros(fr.n, np.float32)])
             f.particles.diameter = fr.diameters.astype(np.float32)
-            f.log = {"jamcli/position": np.ascontiguousarray(fr.positions, np.float64),
-                     "jamcli/diameter": np.ascontiguousarray(fr.diameters, np.float64),
-                     "jamcli/box": np.array([Lx, Ly, *map(float, fr.origin)], np.float64)}
+            f.log = {
+                "jamcli/position": np.ascontiguousarray(fr.positions, np.float64),
+                "jamcli/diameter": np.ascontiguousarray(fr.diameters, np.float64),
+                "jamcli/box": np.array([Lx, Ly, *map(float, fr.origin)], np.float64),
+            }
             for name, v in fr.vectors.items():
                 f.log[f"particles/{name}"] = np.column_stack(
-                    [np.asarray(v, np.float64), np.zeros(fr.n)])
+                    [np.asarray(v, np.float64), np.zeros(fr.n)]
+                )
             traj.append(f)
-

@@ -36,8 +36,10 @@ from .common import (
 )
 
 #: Columns of each supported atom style before the optional image flags.
-STYLES = {"sphere": ("id", "type", "diameter", "density", "x", "y", "z"),
-          "atomic": ("id", "type", "x", "y", "z")}
+STYLES = {
+    "sphere": ("id", "type", "diameter", "density", "x", "y", "z"),
+    "atomic": ("id", "type", "x", "y", "z"),
+}
 _SECTION = re.compile(r"^[A-Z][A-Za-z]*( [A-Z][A-Za-z]*)*\s*(#.*)?$")
 
 
@@ -71,13 +73,15 @@ def read(path, atom_style=None, type_diameters=None):
     text, digest = read_text(path)
     lines = text.splitlines()
     head, tilt, i = _header(path, lines)
-    for k, what in (("atoms", "'N atoms' line"), ("x", "'xlo xhi' line"),
-                    ("y", "'ylo yhi' line")):
+    for k, what in (("atoms", "'N atoms' line"), ("x", "'xlo xhi' line"), ("y", "'ylo yhi' line")):
         if k not in head:
             fail(path, f"has no {what} in its header", "is it a LAMMPS data file?")
     if tilt is not None and any(tilt):
-        fail(path, f"has a tilted (triclinic) box, xy xz yz = {tilt}",
-             "jamcli takes orthogonal periodic boxes only")
+        fail(
+            path,
+            f"has a tilted (triclinic) box, xy xz yz = {tilt}",
+            "jamcli takes orthogonal periodic boxes only",
+        )
     while i < len(lines) and lines[i].split("#")[0].strip() != "Atoms":
         i += 1
     if i == len(lines):
@@ -85,11 +89,17 @@ def read(path, atom_style=None, type_diameters=None):
     comment = lines[i].partition("#")[2].strip()
     style = atom_style or (comment.split()[0] if comment else None)
     if style is None:
-        fail(path, "does not name its atom_style ('Atoms # sphere')",
-             "give the atom_style (sphere or atomic)")
+        fail(
+            path,
+            "does not name its atom_style ('Atoms # sphere')",
+            "give the atom_style (sphere or atomic)",
+        )
     if style not in STYLES:
-        fail(path, f"has atom_style {style!r}, which jamcli does not read",
-             f"use one of {', '.join(STYLES)} (sphere carries the diameter)")
+        fail(
+            path,
+            f"has atom_style {style!r}, which jamcli does not read",
+            f"use one of {', '.join(STYLES)} (sphere carries the diameter)",
+        )
     cols = STYLES[style]
     n = head["atoms"]
     check_count(path, n, os.path.getsize(path), 2 * len(cols))
@@ -102,13 +112,19 @@ def read(path, atom_style=None, type_diameters=None):
                 break
             continue
         if len(s) not in (len(cols), len(cols) + 3):
-            fail(path, f"line {j} has {len(s)} columns, atom_style {style} has {len(cols)} "
-                       f"({' '.join(cols)}) or {len(cols) + 3} with image flags",
-                 "check the atom_style")
-        rows.append(s[:len(cols)])
+            fail(
+                path,
+                f"line {j} has {len(s)} columns, atom_style {style} has {len(cols)} "
+                f"({' '.join(cols)}) or {len(cols) + 3} with image flags",
+                "check the atom_style",
+            )
+        rows.append(s[: len(cols)])
     if len(rows) < n:
-        fail(path, f"declares {n} atoms but its Atoms section has {len(rows)}",
-             "the file is truncated")
+        fail(
+            path,
+            f"declares {n} atoms but its Atoms section has {len(rows)}",
+            "the file is truncated",
+        )
     a = floats(path, rows, "Atoms")
     ids = a[:, 0].astype(np.int64)
     if np.unique(ids).size != n:
@@ -117,11 +133,15 @@ def read(path, atom_style=None, type_diameters=None):
     c = {k: a[:, cols.index(k)] for k in cols}
     check_z(path, c["z"])
     types = c["type"].astype(np.int64)
-    d = c["diameter"] if style == "sphere" else \
-        diameters_of_types(path, types, type_diameters)
+    d = c["diameter"] if style == "sphere" else diameters_of_types(path, types, type_diameters)
     (xlo, xhi), (ylo, yhi) = head["x"], head["y"]
-    fr = Frame(np.ascontiguousarray(np.stack([c["x"], c["y"]], axis=1)),
-               np.ascontiguousarray(d), (xhi - xlo, yhi - ylo), (xlo, ylo), types=types)
+    fr = Frame(
+        np.ascontiguousarray(np.stack([c["x"], c["y"]], axis=1)),
+        np.ascontiguousarray(d),
+        (xhi - xlo, yhi - ylo),
+        (xlo, ylo),
+        types=types,
+    )
     check_frame(path, fr)
     return Packings([fr], str(path), digest, "lammps-data")
 
@@ -130,19 +150,32 @@ def write(path, rec, atom_style="sphere", density=1.0):
     """Write the one frame of ``rec`` as a LAMMPS data file (``sphere``: with its diameters;
     ``atomic``: types only, ids 1 … N in the frame's order)."""
     if len(rec.frames) != 1:
-        fail(path, f"a LAMMPS data file holds one packing, not {len(rec.frames)}",
-             "write one file per packing, or use a dump or GSD file")
+        fail(
+            path,
+            f"a LAMMPS data file holds one packing, not {len(rec.frames)}",
+            "write one file per packing, or use a dump or GSD file",
+        )
     if atom_style not in STYLES:
         fail(path, f"atom_style {atom_style!r} cannot be written", f"use {' or '.join(STYLES)}")
     fr = rec.frames[0]
     (x0, y0), (Lx, Ly) = fr.origin, fr.box
     types = np.ones(fr.n, dtype=np.int64) if fr.types is None else np.asarray(fr.types)
-    out = ["LAMMPS data file written by jamcli (2D periodic disk packing)", "",
-           f"{fr.n} atoms", f"{int(types.max())} atom types", "",
-           f"{fmt(x0)} {fmt(x0 + Lx)} xlo xhi", f"{fmt(y0)} {fmt(y0 + Ly)} ylo yhi",
-           "-0.5 0.5 zlo zhi", "", f"Atoms # {atom_style}", ""]
-    for i, ((x, y), d, t) in enumerate(zip(fr.positions.tolist(), fr.diameters.tolist(),
-                                           types.tolist())):
+    out = [
+        "LAMMPS data file written by jamcli (2D periodic disk packing)",
+        "",
+        f"{fr.n} atoms",
+        f"{int(types.max())} atom types",
+        "",
+        f"{fmt(x0)} {fmt(x0 + Lx)} xlo xhi",
+        f"{fmt(y0)} {fmt(y0 + Ly)} ylo yhi",
+        "-0.5 0.5 zlo zhi",
+        "",
+        f"Atoms # {atom_style}",
+        "",
+    ]
+    for i, ((x, y), d, t) in enumerate(
+        zip(fr.positions.tolist(), fr.diameters.tolist(), types.tolist())
+    ):
         mid = f" {fmt(d)} {fmt(density)}" if atom_style == "sphere" else ""
         out.append(f"{i + 1} {t}{mid} {fmt(x)} {fmt(y)} 0.0")
     with open(path, "w", encoding="utf-8") as f:

@@ -39,8 +39,12 @@ from .common import (
     read_text,
 )
 
-_COORDS = (("x", "y", "z", False), ("xu", "yu", "zu", False), ("xs", "ys", "zs", True),
-           ("xsu", "ysu", "zsu", True))
+_COORDS = (
+    ("x", "y", "z", False),
+    ("xu", "yu", "zu", False),
+    ("xs", "ys", "zs", True),
+    ("xsu", "ysu", "zsu", True),
+)
 _NAMED = {"v": ("vx", "vy", "vz"), "f": ("fx", "fy", "fz")}
 
 
@@ -65,9 +69,12 @@ class _Lines:
     def item(self, name, what):
         s = self.next(what)
         if not s.startswith(f"ITEM: {name}"):
-            fail(self.path, f"line {self.i}: expected 'ITEM: {name}', found {s[:60]!r}",
-                 "is it a LAMMPS text dump (dump custom)?")
-        return s[len(f"ITEM: {name}"):].split()
+            fail(
+                self.path,
+                f"line {self.i}: expected 'ITEM: {name}', found {s[:60]!r}",
+                "is it a LAMMPS text dump (dump custom)?",
+            )
+        return s[len(f"ITEM: {name}") :].split()
 
 
 def _number(lines, what, kind=float):
@@ -94,12 +101,18 @@ def _snapshot(lines, size, parse):
     tilted = flags[:3] == ["xy", "xz", "yz"]
     flags = flags[3:] if tilted else flags
     if len(flags) < 2 or flags[0] != "pp" or flags[1] != "pp":
-        fail(lines.path, f"has boundaries {' '.join(flags) or '(none given)'} in its snapshot at "
-                         f"step {step}", "jamcli takes boxes periodic in x and y (pp pp)")
+        fail(
+            lines.path,
+            f"has boundaries {' '.join(flags) or '(none given)'} in its snapshot at step {step}",
+            "jamcli takes boxes periodic in x and y (pp pp)",
+        )
     bounds = [_number(lines, "the box bounds") for _ in range(3)]
     if tilted and any(b[2] != 0 for b in bounds if len(b) > 2):
-        fail(lines.path, f"has a tilted (triclinic) box at step {step}",
-             "jamcli takes orthogonal periodic boxes only")
+        fail(
+            lines.path,
+            f"has a tilted (triclinic) box at step {step}",
+            "jamcli takes orthogonal periodic boxes only",
+        )
     cols = lines.item("ATOMS", "the atom columns")
     if not parse:
         lines.i += n
@@ -109,13 +122,19 @@ def _snapshot(lines, size, parse):
     rows = []
     for _ in range(n):
         if lines.i >= len(lines.lines):
-            fail(lines.path, f"ends after {len(rows)} of the {n} atoms of step {step}",
-                 "the file is truncated")
+            fail(
+                lines.path,
+                f"ends after {len(rows)} of the {n} atoms of step {step}",
+                "the file is truncated",
+            )
         r = lines.lines[lines.i].split()
         lines.i += 1
         if len(r) != len(cols):
-            fail(lines.path, f"line {lines.i} has {len(r)} values for {len(cols)} columns "
-                             f"({' '.join(cols)})", "the file is truncated or damaged")
+            fail(
+                lines.path,
+                f"line {lines.i} has {len(r)} values for {len(cols)} columns ({' '.join(cols)})",
+                "the file is truncated or damaged",
+            )
         rows.append(r)
     return step, n, bounds, cols, floats(lines.path, rows, f"ATOMS (step {step})")
 
@@ -142,8 +161,12 @@ def _frame(path, step, bounds, cols, a, type_diameters):
                 check_z(path, c[cz], at)
             break
     else:
-        fail(path, f"has no coordinate columns (x y, xu yu, xs ys or xsu ysu) in "
-                   f"'ITEM: ATOMS {' '.join(cols)}'", "dump x y (and diameter or type)")
+        fail(
+            path,
+            f"has no coordinate columns (x y, xu yu, xs ys or xsu ysu) in "
+            f"'ITEM: ATOMS {' '.join(cols)}'",
+            "dump x y (and diameter or type)",
+        )
     types = c["type"].astype(np.int64) if "type" in c else None
     if "diameter" in c:
         d = c["diameter"]
@@ -152,17 +175,22 @@ def _frame(path, step, bounds, cols, a, type_diameters):
     elif types is not None:
         d = diameters_of_types(path, types, type_diameters)
     else:
-        fail(path, f"has neither a diameter, radius nor type column in "
-                   f"'ITEM: ATOMS {' '.join(cols)}'", "dump diameter (or type, with diameters)")
+        fail(
+            path,
+            f"has neither a diameter, radius nor type column in 'ITEM: ATOMS {' '.join(cols)}'",
+            "dump diameter (or type, with diameters)",
+        )
     vectors = {}
     for k in cols:
         if k.endswith("[1]") and k[:-3] + "[2]" in c:
             vectors[k[:-3]] = (k, k[:-3] + "[2]", k[:-3] + "[3]")
     vectors.update({name: cs for name, cs in _NAMED.items() if cs[0] in c and cs[1] in c})
-    vec = {name: np.column_stack([c[a1], c[a2]]) for name, (a1, a2, a3) in vectors.items()
-           if a3 not in c or not c[a3].any()}
-    fr = Frame(np.column_stack([x, y]), np.ascontiguousarray(d), L, (xlo, ylo), vec, types,
-               step)
+    vec = {
+        name: np.column_stack([c[a1], c[a2]])
+        for name, (a1, a2, a3) in vectors.items()
+        if a3 not in c or not c[a3].any()
+    }
+    fr = Frame(np.column_stack([x, y]), np.ascontiguousarray(d), L, (xlo, ylo), vec, types, step)
     check_frame(path, fr, at)
     return fr
 
@@ -194,16 +222,22 @@ def write(path, rec, scaled=False):
         types = np.ones(fr.n, np.int64) if fr.types is None else np.asarray(fr.types)
         xyz = "xs ys zs" if scaled else "x y z"
         vcols = "".join(f" {v}[1] {v}[2] {v}[3]" for v in fr.vectors)
-        out += ["ITEM: TIMESTEP", str(fr.step if fr.step is not None else k),
-                "ITEM: NUMBER OF ATOMS", str(fr.n), "ITEM: BOX BOUNDS pp pp pp",
-                f"{fmt(x0)} {fmt(x0 + Lx)}", f"{fmt(y0)} {fmt(y0 + Ly)}", "-0.5 0.5",
-                f"ITEM: ATOMS id type {xyz} diameter{vcols}"]
+        out += [
+            "ITEM: TIMESTEP",
+            str(fr.step if fr.step is not None else k),
+            "ITEM: NUMBER OF ATOMS",
+            str(fr.n),
+            "ITEM: BOX BOUNDS pp pp pp",
+            f"{fmt(x0)} {fmt(x0 + Lx)}",
+            f"{fmt(y0)} {fmt(y0 + Ly)}",
+            "-0.5 0.5",
+            f"ITEM: ATOMS id type {xyz} diameter{vcols}",
+        ]
         x = fr.positions
         if scaled:
             x = (x - np.asarray(fr.origin)) / np.asarray(fr.box, dtype=float)
         vs = [np.asarray(v).tolist() for v in fr.vectors.values()]
-        for i, ((a, b), d, t) in enumerate(zip(x.tolist(), fr.diameters.tolist(),
-                                               types.tolist())):
+        for i, ((a, b), d, t) in enumerate(zip(x.tolist(), fr.diameters.tolist(), types.tolist())):
             extra = "".join(f" {fmt(v[i][0])} {fmt(v[i][1])} 0.0" for v in vs)
             out.append(f"{i + 1} {t} {fmt(a)} {fmt(b)} 0.0 {fmt(d)}{extra}")
     with open(path, "w", encoding="utf-8") as f:

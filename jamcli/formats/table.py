@@ -76,15 +76,21 @@ def read_csv(path, box=None, origin=(0.0, 0.0), frame=None):
         fail(path, f"has repeated column names in its header {','.join(head)}")
     for c in ("x", "y"):
         if c not in head:
-            fail(path, f"has no {c!r} column in its header {','.join(head)[:80]!r}",
-                 "name the columns x, y, diameter")
+            fail(
+                path,
+                f"has no {c!r} column in its header {','.join(head)[:80]!r}",
+                "name the columns x, y, diameter",
+            )
     body = rows[1:]
     if not body:
         fail(path, "has a header but no particle rows", "the file is truncated")
     for i, r in enumerate(body):
         if len(r) != len(head):
-            fail(path, f"row {i + 2} has {len(r)} values for {len(head)} columns",
-                 "the file is truncated or damaged")
+            fail(
+                path,
+                f"row {i + 2} has {len(r)} values for {len(head)} columns",
+                "the file is truncated or damaged",
+            )
     a = floats(path, [[v.strip() for v in r] for r in body], "table")
     col = {h: a[:, i] for i, h in enumerate(head)}
     b, o = _given_box(path, box, origin)
@@ -97,10 +103,14 @@ def read_csv(path, box=None, origin=(0.0, 0.0), frame=None):
     frames = []
     for k in pick(path, keys, frame):
         s = fno == k
-        fr = Frame(np.column_stack([col["x"][s], col["y"][s]]), np.ascontiguousarray(d[s]),
-                   b, o, {v: np.column_stack([col[v + "_x"][s], col[v + "_y"][s]])
-                          for v in vec},
-                   col["type"][s].astype(np.int64) if "type" in col else None)
+        fr = Frame(
+            np.column_stack([col["x"][s], col["y"][s]]),
+            np.ascontiguousarray(d[s]),
+            b,
+            o,
+            {v: np.column_stack([col[v + "_x"][s], col[v + "_y"][s]]) for v in vec},
+            col["type"][s].astype(np.int64) if "type" in col else None,
+        )
         check_frame(path, fr, f"frame {k:g}" if "frame" in col else "")
         frames.append(fr)
     return Packings(frames, str(path), digest, "csv")
@@ -111,15 +121,23 @@ def write_csv(path, rec):
     many = len(rec.frames) > 1
     types = any(fr.types is not None for fr in rec.frames)
     vec = list(rec.frames[0].vectors)
-    head = (["frame"] if many else []) + ["x", "y", "diameter"] + (["type"] if types else []) \
+    head = (
+        (["frame"] if many else [])
+        + ["x", "y", "diameter"]
+        + (["type"] if types else [])
         + [f"{v}_{c}" for v in vec for c in "xy"]
+    )
     out = [",".join(head)]
     for k, fr in enumerate(rec.frames):
         t = np.ones(fr.n, np.int64) if fr.types is None else np.asarray(fr.types)
         vs = [np.asarray(fr.vectors[v]).tolist() for v in vec]
         for i, ((x, y), d) in enumerate(zip(fr.positions.tolist(), fr.diameters.tolist())):
-            row = ([str(k)] if many else []) + [fmt(x), fmt(y), fmt(d)] + \
-                ([str(int(t[i]))] if types else []) + [fmt(c) for v in vs for c in v[i]]
+            row = (
+                ([str(k)] if many else [])
+                + [fmt(x), fmt(y), fmt(d)]
+                + ([str(int(t[i]))] if types else [])
+                + [fmt(c) for v in vs for c in v[i]]
+            )
             out.append(",".join(row))
     with open(path, "w", encoding="utf-8") as f:
         f.write("\n".join(out) + "\n")
@@ -132,15 +150,23 @@ def _npz_arrays(path):
     try:
         with zipfile.ZipFile(path) as z:
             for info in z.infolist():
-                if info.file_size > 64 * info.compress_size + (1 << 20) or \
-                        info.file_size > 16 * size + (1 << 20):
-                    fail(path, f"member {info.filename} unpacks to {info.file_size} bytes from "
-                               f"{info.compress_size}", "the file is damaged or hostile")
+                if info.file_size > 64 * info.compress_size + (
+                    1 << 20
+                ) or info.file_size > 16 * size + (1 << 20):
+                    fail(
+                        path,
+                        f"member {info.filename} unpacks to {info.file_size} bytes from "
+                        f"{info.compress_size}",
+                        "the file is damaged or hostile",
+                    )
         with np.load(path, allow_pickle=False) as z:
             return {k: z[k] for k in z.files}
     except (zipfile.BadZipFile, OSError, ValueError, EOFError) as exc:
-        fail(path, f"cannot be read as .npz ({' '.join(str(exc).split())[:100]})",
-             "the file is damaged, truncated or not an .npz")
+        fail(
+            path,
+            f"cannot be read as .npz ({' '.join(str(exc).split())[:100]})",
+            "the file is damaged, truncated or not an .npz",
+        )
 
 
 def read_npz(path, box=None, origin=(0.0, 0.0), frame=None):
@@ -155,15 +181,21 @@ def read_npz(path, box=None, origin=(0.0, 0.0), frame=None):
         d = z[dk] if dk else (2 * z["radius"] if "radius" in z else None)
     elif "x" in z and "y" in z:
         if np.shape(z["x"]) != np.shape(z["y"]) or np.ndim(z["x"]) not in (1, 2):
-            fail(path, f"x and y have shapes {np.shape(z['x'])} and {np.shape(z['y'])}, "
-                       "not one (N,) or (M, N)")
+            fail(
+                path,
+                f"x and y have shapes {np.shape(z['x'])} and {np.shape(z['y'])}, "
+                "not one (N,) or (M, N)",
+            )
         x = np.stack([z["x"], z["y"]], axis=-1)
         x = x[None] if x.ndim == 2 else x
         d = z.get("diameter", z.get("diameters"))
         d = 2 * z["radius"] if d is None and "radius" in z else d
     else:
-        fail(path, f"has neither positions nor x, y (arrays: {', '.join(sorted(z)) or 'none'})",
-             "save positions (N, 2) and diameters (N,), or x, y, diameter")
+        fail(
+            path,
+            f"has neither positions nor x, y (arrays: {', '.join(sorted(z)) or 'none'})",
+            "save positions (N, 2) and diameters (N,), or x, y, diameter",
+        )
     if d is None:
         fail(path, "has no diameters (or diameter / radius) array")
     if x.dtype.kind not in "iuf" or np.asarray(d).dtype.kind not in "iuf":
@@ -187,16 +219,23 @@ def read_npz(path, box=None, origin=(0.0, 0.0), frame=None):
         boxes = per_frame("box", np.repeat(b, 2) if b.ndim == 0 else b, (M, 2))
     else:
         boxes = np.broadcast_to(_given_box(path, box, origin)[0], (M, 2))
-    origins = per_frame("origin", z["origin"], (M, 2)) if "origin" in z else \
-        np.broadcast_to(_given_box(path, (1.0, 1.0), origin)[1], (M, 2))
+    origins = (
+        per_frame("origin", z["origin"], (M, 2))
+        if "origin" in z
+        else np.broadcast_to(_given_box(path, (1.0, 1.0), origin)[1], (M, 2))
+    )
     types = per_frame("types", z["types"], (M, N)).astype(np.int64) if "types" in z else None
     vec = {k[7:]: per_frame(k, z[k], (M, N, 2)) for k in z if k.startswith("vector_")}
     frames = []
     for m in pick(path, list(range(M)), frame):
-        fr = Frame(np.ascontiguousarray(x[m], dtype=np.float64), np.ascontiguousarray(d[m]),
-                   tuple(map(float, boxes[m])), tuple(map(float, origins[m])),
-                   {k: np.ascontiguousarray(v[m]) for k, v in vec.items()},
-                   None if types is None else types[m])
+        fr = Frame(
+            np.ascontiguousarray(x[m], dtype=np.float64),
+            np.ascontiguousarray(d[m]),
+            tuple(map(float, boxes[m])),
+            tuple(map(float, origins[m])),
+            {k: np.ascontiguousarray(v[m]) for k, v in vec.items()},
+            None if types is None else types[m],
+        )
         check_frame(path, fr, f"packing {m}" if M > 1 else "")
         frames.append(fr)
     return Packings(frames, str(path), sha256_of(path), "npz")
@@ -206,13 +245,19 @@ def write_npz(path, rec):
     """Write the frames of ``rec`` (all of one N) as an ``.npz`` of float64 arrays."""
     ns = sorted({fr.n for fr in rec.frames})
     if len(ns) > 1:
-        fail(path, f"cannot hold frames of {', '.join(map(str, ns))} particles (its arrays "
-                   "are rectangular)", "write one .npz per packing, or use CSV, GSD or XYZ")
+        fail(
+            path,
+            f"cannot hold frames of {', '.join(map(str, ns))} particles (its arrays "
+            "are rectangular)",
+            "write one .npz per packing, or use CSV, GSD or XYZ",
+        )
     fs = rec.frames
-    a = {"positions": np.stack([fr.positions for fr in fs]),
-         "diameters": np.stack([fr.diameters for fr in fs]),
-         "box": np.array([fr.box for fr in fs], np.float64),
-         "origin": np.array([fr.origin for fr in fs], np.float64)}
+    a = {
+        "positions": np.stack([fr.positions for fr in fs]),
+        "diameters": np.stack([fr.diameters for fr in fs]),
+        "box": np.array([fr.box for fr in fs], np.float64),
+        "origin": np.array([fr.origin for fr in fs], np.float64),
+    }
     if all(fr.types is not None for fr in fs):
         a["types"] = np.stack([np.asarray(fr.types, np.int64) for fr in fs])
     for k in fs[0].vectors:

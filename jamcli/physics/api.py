@@ -16,7 +16,12 @@ benchmark measures the code the pipeline runs. Names:
   energy in every mode, random phases) and its effective modes K ê = ω² C ê.
 """
 
+from __future__ import annotations
+
+from typing import Any
+
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .dynamics.integrators import INTEGRATORS, check_step, steps_per_period
 from .dynamics.nve import PAD, integrate_batch, lane_count, lane_energy, lane_forces, run_batch
@@ -26,13 +31,36 @@ from .dynamics.thermal import effective_run
 from .packing.fire import fire
 from .packing.protocol import make_packing
 
-__all__ = ["INTEGRATORS", "PAD", "System", "bisect_delta_c", "check_step", "effective_run",
-           "integrate_batch", "lane_count", "lane_energy", "lane_forces", "linear_delta_c",
-           "make_packing", "minimise_packing", "root_residual", "run_batch",
-           "steps_per_period"]
+__all__ = [
+    "INTEGRATORS",
+    "PAD",
+    "System",
+    "bisect_delta_c",
+    "check_step",
+    "effective_run",
+    "integrate_batch",
+    "lane_count",
+    "lane_energy",
+    "lane_forces",
+    "linear_delta_c",
+    "make_packing",
+    "minimise_packing",
+    "root_residual",
+    "run_batch",
+    "steps_per_period",
+]
 
 
-def minimise_packing(pos, L, diam, pot, ftol, max_steps=10**7, dt_max=0.5, skin=0.3):
+def minimise_packing(
+    pos: ArrayLike,
+    L: float,
+    diam: ArrayLike,
+    pot: int,
+    ftol: float,
+    max_steps: int = 10**7,
+    dt_max: float = 0.5,
+    skin: float = 0.3,
+) -> dict[str, Any]:
     """Relax disks by FIRE 2.0 until the largest force |F_i| < ``ftol`` [ε/σ].
 
     pos (N, 2) float64 [σ] (not modified), L box side [σ], diam (N,) [σ], pot potential id;
@@ -41,8 +69,24 @@ def minimise_packing(pos, L, diam, pot, ftol, max_steps=10**7, dt_max=0.5, skin=
     ``energy`` V [ε], ``virial`` W [ε] and ``max_force`` [ε/σ] at the end.
     """
     x = np.array(pos, dtype=float, order="C")
-    status, steps, V, W, fmax = fire(x, float(L), np.ascontiguousarray(diam, float), int(pot),
-                                     np.ones(len(x), np.bool_), float(ftol), 0.0,
-                                     int(max_steps), float(dt_max), float(skin))
-    return dict(positions=x, converged=bool(fmax < ftol), steps=int(steps), energy=float(V),
-                virial=float(W), max_force=float(fmax), status=int(status))
+    status, steps, V, W, fmax = fire(
+        x,
+        float(L),
+        np.ascontiguousarray(diam, float),
+        int(pot),
+        np.ones(len(x), np.bool_),
+        float(ftol),
+        0.0,
+        int(max_steps),
+        float(dt_max),
+        float(skin),
+    )
+    return dict(
+        positions=x,
+        converged=bool(fmax < ftol),
+        steps=int(steps),
+        energy=float(V),
+        virial=float(W),
+        max_force=float(fmax),
+        status=int(status),
+    )

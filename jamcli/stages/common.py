@@ -29,8 +29,10 @@ def pick_packings(idx, m):
     if idx is None:
         return np.arange(m)
     if idx.size and (idx[0] < 0 or idx[-1] >= m):
-        raise UsageError(f"packing index {idx[-1] if idx[-1] >= m else idx[0]} out of range: "
-                         f"the store holds {m} packing(s), indices 0 … {m - 1}")
+        raise UsageError(
+            f"packing index {idx[-1] if idx[-1] >= m else idx[0]} out of range: "
+            f"the store holds {m} packing(s), indices 0 … {m - 1}"
+        )
     return idx
 
 
@@ -47,10 +49,11 @@ def bisection_metrics(err):
     figure (``jamcli plot``) report them."""
     ae = np.abs(np.asarray(err, float))
     ae = ae[np.isfinite(ae)]
-    return dict(delta_ca_error_max=worst(ae),
-                delta_ca_error_median=float(np.median(ae)) if ae.size else np.nan,
-                delta_ca_error_quantiles=np.quantile(ae, [0.5, 0.9, 0.99]).tolist()
-                if ae.size else [])
+    return dict(
+        delta_ca_error_max=worst(ae),
+        delta_ca_error_median=float(np.median(ae)) if ae.size else np.nan,
+        delta_ca_error_quantiles=np.quantile(ae, [0.5, 0.9, 0.99]).tolist() if ae.size else [],
+    )
 
 
 def write_flags(w, reason, dims, chunks, legend):
@@ -58,14 +61,18 @@ def write_flags(w, reason, dims, chunks, legend):
     as an attribute) of a stage's runs into StoreWriter ``w``."""
     w.array("flag", reason != 0, dims, chunks=chunks)
     w.array("flag_reason", reason, dims, chunks=chunks).attrs["legend"] = {
-        str(k): v for k, v in legend.items()}
+        str(k): v for k, v in legend.items()
+    }
 
 
 def flag_counts(reason, legend):
     """{short reason: count} of the flagged runs (codes ≠ 0 that occur), the short reason
     being the legend text before its colon."""
-    return {legend[k].split(":")[0]: int((reason == k).sum())
-            for k in legend if k and (reason == k).any()}
+    return {
+        legend[k].split(":")[0]: int((reason == k).sum())
+        for k in legend
+        if k and (reason == k).any()
+    }
 
 
 def flagged_text(m, what="FLAGGED"):
@@ -105,6 +112,8 @@ def open_deltac_of(stage, deltac_path, modes_meta):
     ``modes_meta``."""
     gd, md = stage.open(deltac_path, "deltac")
     if md["inputs"][0]["id"] != modes_meta["id"]:
-        raise UsageError(f"{deltac_path} was computed from another modes store "
-                         f"(id {md['inputs'][0]['id']}, not {modes_meta['id']})")
+        raise UsageError(
+            f"{deltac_path} was computed from another modes store "
+            f"(id {md['inputs'][0]['id']}, not {modes_meta['id']})"
+        )
     return gd

@@ -35,14 +35,20 @@ def one_packing(pos, L, diam, vectors, omega, rattler, form, second_order=False)
     """δ_c of every given mode of one packing (vectors (K, N, 2), omega (K,)); with
     ``second_order`` (the K vectors must be all the packing's modes) also δ_c^(2) (K,) [σ]."""
     t0 = time.perf_counter()
-    res = critical_amplitudes(pos, L, diam, vectors, omega=omega, rattler=rattler,
-                              max_reach=None if form else 0.0)
+    res = critical_amplitudes(
+        pos, L, diam, vectors, omega=omega, rattler=rattler, max_reach=None if form else 0.0
+    )
     out = {k: res[k] for k in FIELDS + ("event", "pair", "sign")}
     out["root_residual"] = root_residual(pos, L, diam, vectors, res)
     if second_order:
-        out["delta_c2"] = np.array([
-            second_order_delta_c(pos, L, diam, vectors, omega, k)["delta_c2"]
-            if np.isfinite(res["delta_c"][k]) else np.inf for k in range(len(omega))])
+        out["delta_c2"] = np.array(
+            [
+                second_order_delta_c(pos, L, diam, vectors, omega, k)["delta_c2"]
+                if np.isfinite(res["delta_c"][k])
+                else np.inf
+                for k in range(len(omega))
+            ]
+        )
     out["wall"] = time.perf_counter() - t0
     return out
 
@@ -65,21 +71,38 @@ class Deltac(Stage):
         self.present = present = g["present"][...] & self.ok[:, None]
         if self.c.second_order:
             self._check_second_order(g, modes_path)
-        return [Task(f"packing-{m}", (g["positions"][m], float(g["box"][m]), g["diameters"][m],
-                                      g["vectors"][m][present[m]], g["omega"][m][present[m]],
-                                      g["rattler"][m], self.c.form, self.c.second_order), m)
-                for m in np.flatnonzero(self.ok)]
+        return [
+            Task(
+                f"packing-{m}",
+                (
+                    g["positions"][m],
+                    float(g["box"][m]),
+                    g["diameters"][m],
+                    g["vectors"][m][present[m]],
+                    g["omega"][m][present[m]],
+                    g["rattler"][m],
+                    self.c.form,
+                    self.c.second_order,
+                ),
+                m,
+            )
+            for m in np.flatnonzero(self.ok)
+        ]
 
     def _check_second_order(self, g, modes_path):
         """δ_c^(2) needs one-sided springs and every mode of each packing in the store."""
         if potential_id(self.pk["potential"]) != SPRING:
-            raise UsageError("deltac.second_order: the second-order onset is derived for "
-                             f"springs only (this packing: {self.pk['potential']})")
+            raise UsageError(
+                "deltac.second_order: the second-order onset is derived for "
+                f"springs only (this packing: {self.pk['potential']})"
+            )
         have = self.present.sum(1)[self.ok]
         need = g["n_modes"][...][self.ok]
         if np.any(have != need):
-            raise UsageError(f"deltac.second_order needs all modes of each packing, {modes_path} "
-                             "holds a selection: rerun modes with modes.select: all")
+            raise UsageError(
+                f"deltac.second_order needs all modes of each packing, {modes_path} "
+                "holds a selection: rerun modes with modes.select: all"
+            )
 
     def reduce(self, w, results):
         g, present, ok_in, pk = self.g, self.present, self.ok, self.pk
@@ -113,16 +136,27 @@ class Deltac(Stage):
         if self.c.second_order:  # how far the second-order onset moves from δ_c
             rel = np.abs(arr["delta_c2"] / arr["delta_c"] - 1.0)
             rel = rel[np.isfinite(rel)]
-            shift = {"delta_c2_shift_median": float(np.median(rel)) if rel.size else np.nan,
-                     "delta_c2_shift_max": worst(rel)}
-        return {**shift,
-            "packings": M, "ok": int(ok_in.sum()), "modes": int(K),
+            shift = {
+                "delta_c2_shift_median": float(np.median(rel)) if rel.size else np.nan,
+                "delta_c2_shift_max": worst(rel),
+            }
+        return {
+            **shift,
+            "packings": M,
+            "ok": int(ok_in.sum()),
+            "modes": int(K),
             "present": int(present.sum()),
-            "N": pk["N"], "dphi": pk["dphi"], "potential": pk["potential"],
-            "mean_delta_c": summ["mean_delta"], "se_delta_c": summ["se_delta"],
-            "E_star": summ["E_star"], "se_E_star": summ["se_E"],
-            "tail_slope": tail["alpha"], "tail_slope_err": tail["alpha_err"],
-            "events_form_first": int((event == 1).sum()), "events_total": int((event >= 0).sum()),
+            "N": pk["N"],
+            "dphi": pk["dphi"],
+            "potential": pk["potential"],
+            "mean_delta_c": summ["mean_delta"],
+            "se_delta_c": summ["se_delta"],
+            "E_star": summ["E_star"],
+            "se_E_star": summ["se_E"],
+            "tail_slope": tail["alpha"],
+            "tail_slope_err": tail["alpha_err"],
+            "events_form_first": int((event == 1).sum()),
+            "events_total": int((event >= 0).sum()),
             "root_residual": worst(resid, 0.0),
             "wall_per_packing_median": float(np.median(walls)) if walls else float("nan"),
         }
@@ -138,24 +172,30 @@ class Deltac(Stage):
 
     def summary(self, m, wall):
         pk, summ, tail, n_form = self.pk, self.summ, self.tail, m["events_form_first"]
-        table = (f"  {'N':>6} {'Δφ':>8} {'⟨δ_c⟩ [σ]':>12} {'± se':>9} {'E* [ε]':>11} "
-                 f"{'± se':>9} {'α':>6} {'form first':>10}\n"
-                 f"  {pk['N']:>6} {pk['dphi']:>8.1e} {summ['mean_delta']:>12.4e} "
-                 f"{summ['se_delta']:>9.1e} {summ['E_star']:>11.4e} {summ['se_E']:>9.1e} "
-                 + (f"{tail['alpha']:>6.2f}" if np.isfinite(tail["alpha"]) else f"{'—':>6}")
-                 + f" {n_form:>10d}")
-        return (f"deltac: {m['ok']}/{m['packings']} packings, {m['modes']} modes, "
-                f"{m['present']} present; ⟨δ_c⟩ = {summ['mean_delta']:.3e} σ, E* = "
-                f"{summ['E_star']:.3e} ε, {n_form} new-contact-first; root residual ≤ "
-                f"{m['root_residual']:.1e}{self._second_order_note(m)}; wall {wall:.2f} s → "
-                f"{self.out}\n{table}")
+        table = (
+            f"  {'N':>6} {'Δφ':>8} {'⟨δ_c⟩ [σ]':>12} {'± se':>9} {'E* [ε]':>11} "
+            f"{'± se':>9} {'α':>6} {'form first':>10}\n"
+            f"  {pk['N']:>6} {pk['dphi']:>8.1e} {summ['mean_delta']:>12.4e} "
+            f"{summ['se_delta']:>9.1e} {summ['E_star']:>11.4e} {summ['se_E']:>9.1e} "
+            + (f"{tail['alpha']:>6.2f}" if np.isfinite(tail["alpha"]) else f"{'—':>6}")
+            + f" {n_form:>10d}"
+        )
+        return (
+            f"deltac: {m['ok']}/{m['packings']} packings, {m['modes']} modes, "
+            f"{m['present']} present; ⟨δ_c⟩ = {summ['mean_delta']:.3e} σ, E* = "
+            f"{summ['E_star']:.3e} ε, {n_form} new-contact-first; root residual ≤ "
+            f"{m['root_residual']:.1e}{self._second_order_note(m)}; wall {wall:.2f} s → "
+            f"{self.out}\n{table}"
+        )
 
     @staticmethod
     def _second_order_note(m):
         if "delta_c2_shift_max" not in m:
             return ""
-        return (f"; |δ_c^(2)/δ_c − 1| median {m['delta_c2_shift_median']:.1e}, "
-                f"max {m['delta_c2_shift_max']:.1e}")
+        return (
+            f"; |δ_c^(2)/δ_c − 1| median {m['delta_c2_shift_median']:.1e}, "
+            f"max {m['delta_c2_shift_max']:.1e}"
+        )
 
 
 def run(cfg, modes_path, out, force=False, quiet=False):

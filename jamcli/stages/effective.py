@@ -29,8 +29,11 @@ from .common import flag_counts, flagged_text, worst, write_flags
 from .runner import Stage, Task
 
 #: flag reasons: the perturb store's (1–4) and the effective stage's own
-REASONS = {**FLAG_REASONS, 5: "singular: the displacement covariance C is singular (run too "
-                              "short for the time-bandwidth count)"}
+REASONS = {
+    **FLAG_REASONS,
+    5: "singular: the displacement covariance C is singular (run too "
+    "short for the time-bandwidth count)",
+}
 PER_MODE = ("omega_eff", "overlap", "participation", "frequency_error")
 
 
@@ -68,8 +71,12 @@ def one_run(sums, count, harmonic, omega, duration):
         out.update(mean_shift=np.nan, residual=np.nan, reason=5)
     else:
         out = {k: r[k] for k in ("omega_eff", "overlap", "participation")}
-        out.update(frequency_error=r["omega_eff"] / omega - 1.0, mean_shift=r["mean_shift"],
-                   residual=r["residual"], reason=0)
+        out.update(
+            frequency_error=r["omega_eff"] / omega - 1.0,
+            mean_shift=r["mean_shift"],
+            residual=r["residual"],
+            reason=0,
+        )
     out["wall"] = time.perf_counter() - t0
     return out
 
@@ -86,9 +93,11 @@ class Effective(Stage):
     def prepare(self, perturb_path):
         g, meta = self.open(perturb_path, "perturb")
         if meta["config"]["perturb"].get("initial", "mode") != "thermal":
-            raise UsageError(f"{perturb_path} holds runs from a mode start (perturb.initial: "
-                             "mode); effective needs thermal runs: rerun perturb with --set "
-                             "perturb.initial=thermal")
+            raise UsageError(
+                f"{perturb_path} holds runs from a mode start (perturb.initial: "
+                "mode); effective needs thermal runs: rerun perturb with --set "
+                "perturb.initial=thermal"
+            )
         self.g, self.pc = g, meta["config"]["perturb"]
         self.energy_kind = meta["metrics"]["energy_kind"]  # 'ratio' (E/E*) or 'absolute' (ε_p)
         self.flag0 = g["flag_reason"][...]
@@ -103,9 +112,19 @@ class Effective(Stage):
             for r in range(self.flag0.shape[1]):
                 if self.flag0[a, r] == 3:  # escaped: no sums
                     continue
-                tasks.append(Task(f"p{a}-r{r}", (
-                    RunSums(perturb_path, a, r, 2 * int(nb[a])), int(count[a, r]), vec, om,
-                    float(steps[a, r] * dt[a, r])), (a, r)))
+                tasks.append(
+                    Task(
+                        f"p{a}-r{r}",
+                        (
+                            RunSums(perturb_path, a, r, 2 * int(nb[a])),
+                            int(count[a, r]),
+                            vec,
+                            om,
+                            float(steps[a, r] * dt[a, r]),
+                        ),
+                        (a, r),
+                    )
+                )
         return tasks
 
     def reduce(self, w, results):
@@ -141,8 +160,12 @@ class Effective(Stage):
         if "E_star" in g:
             e_star = g["E_star"][...]
             w.array("E_star", e_star, ("packing",))
-            w.array("energy_ratio", g["energy"][...] * g["n_backbone"][...][:, None]
-                    / e_star[:, None], ("packing", "run"), chunks=(P, R))
+            w.array(
+                "energy_ratio",
+                g["energy"][...] * g["n_backbone"][...][:, None] / e_star[:, None],
+                ("packing", "run"),
+                chunks=(P, R),
+            )
         return self._metrics(res, resid, shift, reason, walls)
 
     def _metrics(self, res, resid, shift, reason, walls):
@@ -158,32 +181,44 @@ class Effective(Stage):
             med_err.append(float(np.nanmedian(e)) if np.isfinite(e).any() else np.nan)
             med_ov.append(float(np.nanmedian(o)) if np.isfinite(o).any() else np.nan)
         P, R = reason.shape
-        return {"runs": P * R, "packings": P, "levels": int(levels.size),
-                "repeats": int(self.pc["repeats"]),
-                "energy_kind": self.energy_kind,
-                "level": levels.tolist(), "flagged": int((reason != 0).sum()),
-                "flag_reasons": flag_counts(reason, REASONS),
-                "energy_error": worst(g["energy_error"][...].ravel()),
-                "eigen_residual": worst(resid.ravel()),
-                "median_frequency_error": med_err, "median_overlap": med_ov,
-                "mean_shift_max": worst(shift[good].ravel()),
-                "wall_per_task_median": float(np.median(walls)) if walls else np.nan}
+        return {
+            "runs": P * R,
+            "packings": P,
+            "levels": int(levels.size),
+            "repeats": int(self.pc["repeats"]),
+            "energy_kind": self.energy_kind,
+            "level": levels.tolist(),
+            "flagged": int((reason != 0).sum()),
+            "flag_reasons": flag_counts(reason, REASONS),
+            "energy_error": worst(g["energy_error"][...].ravel()),
+            "eigen_residual": worst(resid.ravel()),
+            "median_frequency_error": med_err,
+            "median_overlap": med_ov,
+            "mean_shift_max": worst(shift[good].ravel()),
+            "wall_per_task_median": float(np.median(walls)) if walls else np.nan,
+        }
 
     def summary(self, m, wall):
         lv = "E/E*" if m["energy_kind"] == "ratio" else "ε_p"
         ends = [i for i in (0, m["levels"] - 1) if np.isfinite(m["median_overlap"][i])]
-        span = "; ".join(f"{lv} = {m['level'][i]:.3g}: median |ω_eff/ω_k − 1| "
-                         f"{m['median_frequency_error'][i]:.1e}, median best overlap "
-                         f"{m['median_overlap'][i]:.3f}" for i in dict.fromkeys(ends))
+        span = "; ".join(
+            f"{lv} = {m['level'][i]:.3g}: median |ω_eff/ω_k − 1| "
+            f"{m['median_frequency_error'][i]:.1e}, median best overlap "
+            f"{m['median_overlap'][i]:.3f}"
+            for i in dict.fromkeys(ends)
+        )
         flagged = flagged_text(m)
+
         def most(x, unit=""):
             return f"≤ {x:.1e}{unit}" if np.isfinite(x) else "n/a"
 
-        return (f"effective: {m['runs']} runs ({m['packings']} packings × {m['levels']} "
-                f"energies × {m['repeats']} repeats){flagged}; {span or 'no run solved'}; "
-                f"energy error {most(m['energy_error'])}, eigen-residual "
-                f"{most(m['eigen_residual'])}; mean shift {most(m['mean_shift_max'], ' σ')}; "
-                f"wall {wall:.2f} s → {self.out}")
+        return (
+            f"effective: {m['runs']} runs ({m['packings']} packings × {m['levels']} "
+            f"energies × {m['repeats']} repeats){flagged}; {span or 'no run solved'}; "
+            f"energy error {most(m['energy_error'])}, eigen-residual "
+            f"{most(m['eigen_residual'])}; mean shift {most(m['mean_shift_max'], ' σ')}; "
+            f"wall {wall:.2f} s → {self.out}"
+        )
 
 
 def run(cfg, perturb_path, out, force=False, quiet=False):

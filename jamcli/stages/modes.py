@@ -58,13 +58,18 @@ def check_selection(select, counts, path):
     if select is None or not counts.size or select[-1] <= counts.max():
         return
     lo, hi = int(counts.min()), int(counts.max())
-    have = (f"the packing of {path} has {hi} modes" if counts.size == 1 else
-            f"the {counts.size} packings of {path} have {lo} to {hi} modes" if lo < hi else
-            f"each of the {counts.size} packings of {path} has {hi} modes")
-    raise UsageError(f"modes.select asks for mode {int(select[-1])}, but {have} (2N′ − 2, N′ "
-                     f"the disks left after removing rattlers): select within 1-{hi}"
-                     + (" (a mode only some packings lack is stored as absent)"
-                        if lo < hi else ""))
+    have = (
+        f"the packing of {path} has {hi} modes"
+        if counts.size == 1
+        else f"the {counts.size} packings of {path} have {lo} to {hi} modes"
+        if lo < hi
+        else f"each of the {counts.size} packings of {path} has {hi} modes"
+    )
+    raise UsageError(
+        f"modes.select asks for mode {int(select[-1])}, but {have} (2N′ − 2, N′ "
+        f"the disks left after removing rattlers): select within 1-{hi}"
+        + (" (a mode only some packings lack is stored as absent)" if lo < hi else "")
+    )
 
 
 class Modes(Stage):
@@ -84,12 +89,29 @@ class Modes(Stage):
         pot = potential_id(meta["config"]["pack"]["potential"])
         self.todo = todo = [m for m in range(M) if pk["ok"][m]]
         select = self.c.select
-        check_selection(select, np.array([mode_count(pk["positions"][m], pk["box"][m],
-                                                     pk["diameters"][m]) for m in todo],
-                                         np.int64), pack_path)
-        return [Task(f"packing-{m}", (pk["positions"][m], float(pk["box"][m]),
-                                      pk["diameters"][m], pot, select, self.c.zero_tol), m)
-                for m in todo]
+        check_selection(
+            select,
+            np.array(
+                [mode_count(pk["positions"][m], pk["box"][m], pk["diameters"][m]) for m in todo],
+                np.int64,
+            ),
+            pack_path,
+        )
+        return [
+            Task(
+                f"packing-{m}",
+                (
+                    pk["positions"][m],
+                    float(pk["box"][m]),
+                    pk["diameters"][m],
+                    pot,
+                    select,
+                    self.c.zero_tol,
+                ),
+                m,
+            )
+            for m in todo
+        ]
 
     def reduce(self, w, results):
         pk, todo, select = self.pk, self.todo, self.c.select
@@ -99,8 +121,14 @@ class Modes(Stage):
         K = modes.size
         copy_packings(w, pk)
         w.array("mode", modes.astype(np.int64), ("mode",), chunks=(max(K, 1),))
-        vec = w.create("vectors", (M, K, N, 2), "f8", ("packing", "mode", "particle", "xy"),
-                       chunks=(1, VECTOR_CHUNK, N, 2), fill_value=0.0)
+        vec = w.create(
+            "vectors",
+            (M, K, N, 2),
+            "f8",
+            ("packing", "mode", "particle", "xy"),
+            chunks=(1, VECTOR_CHUNK, N, 2),
+            fill_value=0.0,
+        )
         a = _gather(results, M, K, N, vec)
         failures = {str(m): "packing failed in `pack`" for m in range(M) if not pk["ok"][m]}
         failures.update(a.pop("failures"))
@@ -116,23 +144,33 @@ class Modes(Stage):
             w.array(name, errs[name], ("packing",), chunks=(M,))
         w.array("ok", ok, ("packing",), chunks=(M,))
         self.counts = ints["n_modes"][todo]
-        return {"packings": M, "ok": int(ok.sum()), "failures": failures, "modes": int(K),
-                "present": int(present.sum()), "absent": int((~present[todo]).sum()),
-                "eigen_residual": worst(errs["residual"][ok]),
-                "orthonormality": worst(errs["orthonormality"][ok]),
-                "wall_per_packing_median": float(np.nanmedian(errs["wall"]))
-                if todo else float("nan")}
+        return {
+            "packings": M,
+            "ok": int(ok.sum()),
+            "failures": failures,
+            "modes": int(K),
+            "present": int(present.sum()),
+            "absent": int((~present[todo]).sum()),
+            "eigen_residual": worst(errs["residual"][ok]),
+            "orthonormality": worst(errs["orthonormality"][ok]),
+            "wall_per_packing_median": float(np.nanmedian(errs["wall"])) if todo else float("nan"),
+        }
 
     def summary(self, m, wall):
         M, ok, absent, counts = m["packings"], m["ok"], m["absent"], self.counts
-        gaps = (f" ({absent} absent: the packings have {counts.min()} to {counts.max()} "
-                "modes)" if absent else "")
+        gaps = (
+            f" ({absent} absent: the packings have {counts.min()} to {counts.max()} modes)"
+            if absent
+            else ""
+        )
         skipped, not_ms = M - len(self.todo), len(self.todo) - ok
-        return (f"modes: {ok}/{M} packings MS, {m['modes']} modes{gaps}"
-                f"{f', {skipped} packing(s) that failed in `pack` skipped' if skipped else ''}"
-                f"{f', {not_ms} not MS (see jamcli info)' if not_ms else ''}; "
-                f"eigen-residual ≤ {m['eigen_residual']:.1e}, orthonormality ≤ "
-                f"{m['orthonormality']:.1e}; wall {wall:.2f} s → {self.out}")
+        return (
+            f"modes: {ok}/{M} packings MS, {m['modes']} modes{gaps}"
+            f"{f', {skipped} packing(s) that failed in `pack` skipped' if skipped else ''}"
+            f"{f', {not_ms} not MS (see jamcli info)' if not_ms else ''}; "
+            f"eigen-residual ≤ {m['eigen_residual']:.1e}, orthonormality ≤ "
+            f"{m['orthonormality']:.1e}; wall {wall:.2f} s → {self.out}"
+        )
 
 
 def _gather(results, M, K, N, vec):
@@ -140,8 +178,10 @@ def _gather(results, M, K, N, vec):
     omega, lam = np.full((M, K), np.nan), np.full((M, K), np.nan)
     rattler = np.zeros((M, N), bool)
     ints = {k: np.full(M, -1, np.int64) for k in ("n_contacts", "n_backbone", "n_modes")}
-    errs = {k: np.full(M, np.nan) for k in ("residual", "orthonormality", "lambda_min",
-                                             "lambda_max", "wall")}
+    errs = {
+        k: np.full(M, np.nan)
+        for k in ("residual", "orthonormality", "lambda_min", "lambda_max", "wall")
+    }
     ok, failures = np.zeros(M, bool), {}
     for t, r in results:
         m, k = t.slot, r["mode"].size
@@ -155,8 +195,15 @@ def _gather(results, M, K, N, vec):
             failures[str(m)] = str(r["reason"])
         if k:
             vec[m, :k] = r["vectors"]
-    return {"omega": omega, "lam": lam, "rattler": rattler, "ints": ints, "errs": errs,
-            "ok": ok, "failures": failures}
+    return {
+        "omega": omega,
+        "lam": lam,
+        "rattler": rattler,
+        "ints": ints,
+        "errs": errs,
+        "ok": ok,
+        "failures": failures,
+    }
 
 
 def run(cfg, pack_path, out, force=False, quiet=False):

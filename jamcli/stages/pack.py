@@ -35,13 +35,19 @@ def one_packing(n, dphi, pot, seed, proto):
     try:
         res = make_packing(n, dphi, pot, seed, proto)
     except PackingFailed as exc:
-        res = {"reason": str(exc), "attempts": getattr(exc, "attempts", 1),
-               "attempt_failures": getattr(exc, "attempt_failures", [str(exc)])}
+        res = {
+            "reason": str(exc),
+            "attempts": getattr(exc, "attempts", 1),
+            "attempt_failures": getattr(exc, "attempt_failures", [str(exc)]),
+        }
     res["wall"] = time.perf_counter() - t0
     res["seed"] = seed
     if "positions" not in res:
-        res.update(positions=np.full((n, 2), np.nan), diameters=bidisperse_diameters(n),
-                   **{k: math.nan for k in SCALARS})
+        res.update(
+            positions=np.full((n, 2), np.nan),
+            diameters=bidisperse_diameters(n),
+            **{k: math.nan for k in SCALARS},
+        )
     res.setdefault("reason", "")
     return res
 
@@ -65,8 +71,10 @@ class Pack(Stage):
     def prepare(self):
         c = self.c
         proto, pot = protocol_from(c), potential_id(c.potential)
-        return [Task(f"seed-{s}", (c.N, c.dphi, pot, s, proto))
-                for s in range(c.seed, c.seed + c.packings)]
+        return [
+            Task(f"seed-{s}", (c.N, c.dphi, pot, s, proto))
+            for s in range(c.seed, c.seed + c.packings)
+        ]
 
     def reduce(self, w, results):
         c = self.c
@@ -74,16 +82,21 @@ class Pack(Stage):
         ok = np.array([r["reason"] == "" for r in rs])
         if not ok.any():
             results.discard()
-            raise RunError("no packing succeeded: " + "; ".join(
-                f"seed {r['seed']}: {r['reason']}" for r in rs[:5]))
+            raise RunError(
+                "no packing succeeded: "
+                + "; ".join(f"seed {r['seed']}: {r['reason']}" for r in rs[:5])
+            )
         M = len(rs)
-        w.array("positions", np.stack([r["positions"] for r in rs]),
-                ("packing", "particle", "xy"), chunks=(1, c.N, 2))
+        w.array(
+            "positions",
+            np.stack([r["positions"] for r in rs]),
+            ("packing", "particle", "xy"),
+            chunks=(1, c.N, 2),
+        )
         w.array("diameters", np.stack([r["diameters"] for r in rs]), ("packing", "particle"))
         for k in SCALARS:
             w.array(k, np.array([float(r[k]) for r in rs]), ("packing",), chunks=(M,))
-        w.array("seed", np.arange(c.seed, c.seed + M, dtype=np.int64), ("packing",),
-                chunks=(M,))
+        w.array("seed", np.arange(c.seed, c.seed + M, dtype=np.int64), ("packing",), chunks=(M,))
         w.array("ok", ok, ("packing",), chunks=(M,))
         for k in ("n_contacts", "n_backbone"):
             w.array(k, np.array([int(r.get(k, -1)) for r in rs]), ("packing",), chunks=(M,))
@@ -93,7 +106,8 @@ class Pack(Stage):
         good = [r for r, g in zip(rs, ok) if g]
         walls = np.array([r["wall"] for r in rs])
         return {
-            "packings": M, "ok": int(ok.sum()),
+            "packings": M,
+            "ok": int(ok.sum()),
             "failures": {str(r["seed"]): r["reason"] for r in rs if r["reason"]},
             "attempt_failures": {str(r["seed"]): reasons(r) for r in rs if reasons(r)},
             "attempts_max": int(attempts.max()),
@@ -106,12 +120,14 @@ class Pack(Stage):
 
     def summary(self, m, wall):
         c, M, ok, again = self.c, m["packings"], m["ok"], self.restarted
-        return (f"pack: {ok}/{M} packings ok (N={c.N}, {c.potential}, "
-                f"Δφ={c.dphi:g}){f', {M - ok} FAILED (see jamcli info)' if M - ok else ''}"
-                f"{f', {again} restarted' if again else ''}; "
-                f"max|F|={m['max_force']:.1e} ε/σ, |Δφ/target−1|≤{m['dphi_rel_error']:.1e}; "
-                f"wall {wall:.2f} s (task median {m['wall_per_packing_median']:.2f} s per "
-                f"packing) → {self.out}")
+        return (
+            f"pack: {ok}/{M} packings ok (N={c.N}, {c.potential}, "
+            f"Δφ={c.dphi:g}){f', {M - ok} FAILED (see jamcli info)' if M - ok else ''}"
+            f"{f', {again} restarted' if again else ''}; "
+            f"max|F|={m['max_force']:.1e} ε/σ, |Δφ/target−1|≤{m['dphi_rel_error']:.1e}; "
+            f"wall {wall:.2f} s (task median {m['wall_per_packing_median']:.2f} s per "
+            f"packing) → {self.out}"
+        )
 
 
 def run(cfg, out, force=False, quiet=False):

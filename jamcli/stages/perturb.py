@@ -55,8 +55,16 @@ MIN_TASKS = 8
 SECONDS_PER_PLS = 2e-8
 #: print the planned cost of a scene whose estimated time exceeds this [s].
 LONG_RUN = 600.0
-RESULTS = ("A", "nc_mean", "changed", "t_change", "energy_error", "dt", "steps_per_period",
-           "refinements")
+RESULTS = (
+    "A",
+    "nc_mean",
+    "changed",
+    "t_change",
+    "energy_error",
+    "dt",
+    "steps_per_period",
+    "refinements",
+)
 
 
 def _runs(R0, diam, L, pot, c, modes, omega, amp, omega_max):
@@ -70,10 +78,22 @@ def _runs(R0, diam, L, pot, c, modes, omega, amp, omega_max):
     lanes = np.repeat(np.arange(k), D)
 
     def batch(sel):
-        return run_batch(R0, diam, L, pot, c.contact, modes[lanes[sel]], omega[lanes[sel]],
-                         amp.ravel()[sel], c.oscillations, omega_max,
-                         integrator=c.integrator, dt=c.dt or None,
-                         energy_tol=c.energy_tol, record=c.record)
+        return run_batch(
+            R0,
+            diam,
+            L,
+            pot,
+            c.contact,
+            modes[lanes[sel]],
+            omega[lanes[sel]],
+            amp.ravel()[sel],
+            c.oscillations,
+            omega_max,
+            integrator=c.integrator,
+            dt=c.dt or None,
+            energy_tol=c.energy_tol,
+            record=c.record,
+        )
 
     escaped = np.zeros(k * D, bool)
     try:
@@ -94,8 +114,9 @@ def _runs(R0, diam, L, pot, c, modes, omega, amp, omega_max):
         res[name] = np.array([np.nan if r is None else r[name][0] for r in parts])
     res["changed"] = np.array([True if r is None else r["changed"][0] for r in parts])
     if c.record:
-        res["samples"] = [np.zeros((1, modes.shape[1], 2)) if r is None else r["samples"][0]
-                          for r in parts]
+        res["samples"] = [
+            np.zeros((1, modes.shape[1], 2)) if r is None else r["samples"][0] for r in parts
+        ]
         res["sample_dt"] = np.array([1.0 if r is None else r["sample_dt"][0] for r in parts])
     return res, escaped
 
@@ -119,9 +140,19 @@ def one_task(R0, diam, L, pot, c, vectors, rattler, omega, amp, omega_max, delta
         # the bracket starts around 1.1 δ_c so that no bisection point sits on δ_c itself;
         # δ_c^a is the geometric centre of the final bracket [lo, hi] (hi/lo − 1 ≤ rtol)
         guess = 1.1 * delta_c if np.all(np.isfinite(delta_c)) else None
-        bis = bisect_delta_c(R0, diam, L, pot, modes, omega, omega_max,
-                             n_b=c.bisect_oscillations, rtol=c.bisect_rtol,
-                             guess=guess, integrator=c.integrator)
+        bis = bisect_delta_c(
+            R0,
+            diam,
+            L,
+            pot,
+            modes,
+            omega,
+            omega_max,
+            n_b=c.bisect_oscillations,
+            rtol=c.bisect_rtol,
+            guess=guess,
+            integrator=c.integrator,
+        )
         out["delta_ca"] = np.sqrt(bis["lo"] * bis["delta_ca"])
     out["wall"] = time.perf_counter() - t0
     return out
@@ -164,10 +195,12 @@ def check_reach(vectors, amp, L, packing, modes):
     move = amp * reach[:, None]
     if np.any(move >= 0.25 * L):
         k, d = np.unravel_index(int(np.argmax(move >= 0.25 * L)), move.shape)
-        raise UsageError(f"perturb.delta: δ = {amp[k, d]:.3g} σ moves a disk of packing "
-                         f"{packing} by {move[k, d]:.3g} σ along mode {modes[k]}, beyond a "
-                         f"quarter of its box (L/4 = {0.25 * L:.3g} σ), the most a run can "
-                         f"follow; use δ < {0.25 * L / reach[k]:.3g} σ for that mode")
+        raise UsageError(
+            f"perturb.delta: δ = {amp[k, d]:.3g} σ moves a disk of packing "
+            f"{packing} by {move[k, d]:.3g} σ along mode {modes[k]}, beyond a "
+            f"quarter of its box (L/4 = {0.25 * L:.3g} σ), the most a run can "
+            f"follow; use δ < {0.25 * L / reach[k]:.3g} σ for that mode"
+        )
 
 
 def _chosen_modes(g, c, packs, path):
@@ -179,8 +212,10 @@ def _chosen_modes(g, c, packs, path):
     want = stored if c.modes is None else c.modes
     missing = np.setdiff1d(want, stored)
     if missing.size:
-        raise UsageError(f"mode(s) {missing[:5].tolist()} are not in {path} (it holds "
-                         f"{stored.size} modes); rerun `modes` with them in modes.select")
+        raise UsageError(
+            f"mode(s) {missing[:5].tolist()} are not in {path} (it holds "
+            f"{stored.size} modes); rerun `modes` with them in modes.select"
+        )
     col = np.searchsorted(stored, want)
     present = g["present"][...][np.ix_(packs, col)]  # (P, K): the mode exists in the packing
     held = present.any(axis=0)
@@ -189,23 +224,28 @@ def _chosen_modes(g, c, packs, path):
     if not held.all():
         counts = np.unique(g["n_modes"][...][packs])
         have = f"{counts[0]}" if counts.size == 1 else f"{counts[0]} to {counts[-1]}"
-        raise UsageError(f"mode(s) {want[~held][:5].tolist()} exist in none of the chosen "
-                         f"packings (they have {have} modes)")
+        raise UsageError(
+            f"mode(s) {want[~held][:5].tolist()} exist in none of the chosen "
+            f"packings (they have {have} modes)"
+        )
     return want, col, present
 
 
 def _amplitudes(grid, delta_c, packs, want, present):
     """δ [σ] of every (packing, mode, δ) run (P, K, D); NaN where the mode is absent.
     Refuses an amplitude that is not positive and finite (δ − δ_c ≤ 0, δ_c = inf)."""
-    amp = np.stack([grid.amplitudes(delta_c[p] if delta_c is not None else
-                                    np.zeros(want.size)) for p in packs])
+    amp = np.stack(
+        [grid.amplitudes(delta_c[p] if delta_c is not None else np.zeros(want.size)) for p in packs]
+    )
     amp[~present] = np.nan  # absent modes are not run
     bad = present[:, :, None] & ~(np.isfinite(amp) & (amp > 0))
     if bad.any():
         a, k, d = (int(i[0]) for i in np.nonzero(bad))
-        raise UsageError(f"some amplitudes δ are not positive and finite (first: packing "
-                         f"{packs[a]}, mode {want[k]}, δ = {amp[a, k, d]:g}; δ − δ_c ≤ 0, or "
-                         "a mode whose contacts never change); adjust perturb.delta")
+        raise UsageError(
+            f"some amplitudes δ are not positive and finite (first: packing "
+            f"{packs[a]}, mode {want[k]}, δ = {amp[a, k, d]:g}; δ − δ_c ≤ 0, or "
+            "a mode whose contacts never change); adjust perturb.delta"
+        )
     return amp
 
 
@@ -236,8 +276,7 @@ class Perturb(Stage):
         self._announce(len(tasks))
         if c.contact == "one-sided":
             for t in tasks:
-                check_reach(t.args[5], t.args[8], t.args[2], packs[t.slot[0]],
-                            want[t.slot[1]])
+                check_reach(t.args[5], t.args[8], t.args[2], packs[t.slot[0]], want[t.slot[1]])
         return tasks
 
     def _delta_c(self, deltac_path, meta, want):
@@ -245,8 +284,9 @@ class Perturb(Stage):
         if deltac_path is None and self.c.delta.kind == "absolute" and not self.c.bisect:
             return None
         if deltac_path is None:
-            raise UsageError("this scene needs δ_c (a ratio/offset δ grid or bisect): "
-                             "pass --deltac DELTAC.zarr")
+            raise UsageError(
+                "this scene needs δ_c (a ratio/offset δ grid or bisect): pass --deltac DELTAC.zarr"
+            )
         gd = open_deltac_of(self, deltac_path, meta)
         return gd["delta_c"][...][:, np.searchsorted(gd["mode"][...], want)]
 
@@ -259,10 +299,13 @@ class Perturb(Stage):
         nw = n_workers(self.c.workers, n_tasks)
         secs = work * SECONDS_PER_PLS / nw
         if secs > LONG_RUN:
-            print(f"perturb: planned {lane_steps:.2g} lane-steps (before any step refinement); "
-                  f"estimated ≈ {secs / 3600:.2g} h on {nw} worker{'s' if nw > 1 else ''} "
-                  f"(at ≈ {SECONDS_PER_PLS * 1e9:g} ns per particle-lane-step; Ctrl-C stops "
-                  "it and keeps the finished tasks)", file=sys.stderr)
+            print(
+                f"perturb: planned {lane_steps:.2g} lane-steps (before any step refinement); "
+                f"estimated ≈ {secs / 3600:.2g} h on {nw} worker{'s' if nw > 1 else ''} "
+                f"(at ≈ {SECONDS_PER_PLS * 1e9:g} ns per particle-lane-step; Ctrl-C stops "
+                "it and keeps the finished tasks)",
+                file=sys.stderr,
+            )
 
     def _tasks(self, pot):
         """Tasks per packing: runs of consecutive present modes of about equal cost
@@ -277,13 +320,26 @@ class Perturb(Stage):
             lanes = c.oscillations * D * steps.sum()
             plan += lanes, lanes * (~g["rattler"][p]).sum()
             for ks in split_by_cost(have, steps):
-                dc = self.delta_c[p][ks] if self.delta_c is not None else np.full(ks.size,
-                                                                                   np.nan)
-                tasks.append(Task(f"p{p}-k{ks[0]}", (
-                    g["positions"][p], g["diameters"][p], float(g["box"][p]), pot, c,
-                    np.stack([vec[p, col[k]] for k in ks]), g["rattler"][p],
-                    omega[p, col[ks]], self.amp[a, ks], float(self.omega_max[a]), dc),
-                    (a, ks)))
+                dc = self.delta_c[p][ks] if self.delta_c is not None else np.full(ks.size, np.nan)
+                tasks.append(
+                    Task(
+                        f"p{p}-k{ks[0]}",
+                        (
+                            g["positions"][p],
+                            g["diameters"][p],
+                            float(g["box"][p]),
+                            pot,
+                            c,
+                            np.stack([vec[p, col[k]] for k in ks]),
+                            g["rattler"][p],
+                            omega[p, col[ks]],
+                            self.amp[a, ks],
+                            float(self.omega_max[a]),
+                            dc,
+                        ),
+                        (a, ks),
+                    )
+                )
         self.plan = plan
         return tasks
 
@@ -332,8 +388,9 @@ class Perturb(Stage):
         w.array("omega_max", self.omega_max, ("packing",), chunks=(P,))
         if c.record:  # what a spectrum needs: sampling steps and every harmonic line
             w.array("sample_dt", res["sample_dt"], dims, chunks=(1, K, D))
-            w.array("omega_harmonic", omega[packs], ("packing", "harmonic"),
-                    chunks=(P, omega.shape[1]))
+            w.array(
+                "omega_harmonic", omega[packs], ("packing", "harmonic"), chunks=(P, omega.shape[1])
+            )
         if self.delta_c is not None:
             w.array("delta_c", self.delta_c[packs], ("packing", "mode"), chunks=(P, K))
         metrics = _metrics(res, reason, present, c)
@@ -354,15 +411,22 @@ class Perturb(Stage):
         flagged = flagged_text(m, f"FLAGGED above {c.energy_tol:g}")
         refined = f", step refined in {m['refined']}" if m["refined"] else ""
         skipped = f", {m['absent']} absent (packing, mode) pairs skipped" if m["absent"] else ""
-        line = (f"perturb: {m['runs']} runs ({m['packings']} packings × {m['modes']} modes × "
-                f"{m['deltas']} δ{skipped}), n = {c.oscillations}, {c.contact}, "
-                f"{c.integrator}; energy error "
-                + (f"≤ {m['energy_error']:.1e}" if np.isfinite(m["energy_error"])
-                   else "n/a (no run finished)")
-                + f"{flagged}{refined}; network changed in {m['changed']}")
+        line = (
+            f"perturb: {m['runs']} runs ({m['packings']} packings × {m['modes']} modes × "
+            f"{m['deltas']} δ{skipped}), n = {c.oscillations}, {c.contact}, "
+            f"{c.integrator}; energy error "
+            + (
+                f"≤ {m['energy_error']:.1e}"
+                if np.isfinite(m["energy_error"])
+                else "n/a (no run finished)"
+            )
+            + f"{flagged}{refined}; network changed in {m['changed']}"
+        )
         if c.bisect:
-            line += (f"; |δ_c^a/δ_c − 1| median {m['delta_ca_error_median']:.1e}, "
-                     f"max {m['delta_ca_error_max']:.1e}")
+            line += (
+                f"; |δ_c^a/δ_c − 1| median {m['delta_ca_error_median']:.1e}, "
+                f"max {m['delta_ca_error_max']:.1e}"
+            )
         return line + f"; {m['lane_steps']:.2e} lane-steps, wall {wall:.2f} s → {self.out}"
 
 
@@ -377,16 +441,23 @@ def _write_trajectories(w, r, packing, modes, D):
 def _metrics(res, reason, present, c):
     """The stage's metrics: run counts, the worst energy error, flags and their reasons."""
     P, K, D = reason.shape
-    return {"runs": int(present.sum()) * D, "packings": P, "modes": K, "deltas": D,
-            "absent": int((~present).sum()),
-            "delta_kind": c.delta.kind, "energy_error": worst(res["energy_error"].ravel()),
-            "flagged": int((reason != 0).sum()), "changed": int(res["changed"].sum()),
-            "flag_reasons": flag_counts(reason, FLAG_REASONS),
-            "refined": int((res["refinements"] > 0).sum()),
-            "escaped": int(res["escaped"].sum()),
-            "dt_min": -worst(-res["dt"].ravel()),
-            "lane_steps": int(res["lane_steps"]),
-            "wall_per_task_median": float(np.median(res["walls"]))}
+    return {
+        "runs": int(present.sum()) * D,
+        "packings": P,
+        "modes": K,
+        "deltas": D,
+        "absent": int((~present).sum()),
+        "delta_kind": c.delta.kind,
+        "energy_error": worst(res["energy_error"].ravel()),
+        "flagged": int((reason != 0).sum()),
+        "changed": int(res["changed"].sum()),
+        "flag_reasons": flag_counts(reason, FLAG_REASONS),
+        "refined": int((res["refinements"] > 0).sum()),
+        "escaped": int(res["escaped"].sum()),
+        "dt_min": -worst(-res["dt"].ravel()),
+        "lane_steps": int(res["lane_steps"]),
+        "wall_per_task_median": float(np.median(res["walls"])),
+    }
 
 
 def run(cfg, modes_path, out, deltac_path=None, force=False, quiet=False):

@@ -18,8 +18,12 @@ A stage is a ``Stage`` subclass that supplies what is its own:
 key, so a rerun with another worker count resumes). Wall time runs from the stage's start.
 """
 
+from __future__ import annotations
+
 import time
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
+from typing import Any
 
 from ..errors import RunError
 from ..execution.tasks import run_tasks
@@ -33,31 +37,35 @@ class Task:
     stage's arrays (e.g. (packing row, mode columns); stays on the driver)."""
 
     name: str
-    args: tuple
-    slot: object = None
+    args: tuple[Any, ...]
+    slot: Any = None
 
 
 class Results:
     """The finished tasks' results, loaded from the checkpoint one at a time."""
 
-    def __init__(self, checkpoint, tasks):
+    def __init__(self, checkpoint: Checkpoint | None, tasks: list[Task] | None) -> None:
         self.checkpoint, self.tasks = checkpoint, tasks or []
 
-    def __iter__(self):
+    def __iter__(self) -> Iterator[tuple[Task, dict[str, Any]]]:
         """(task, result dict) in task order."""
+        ckpt = self.checkpoint
         for t in self.tasks:
+            assert ckpt is not None, "tasks without a checkpoint"
             try:
-                res = self.checkpoint.load(t.name)
+                res = ckpt.load(t.name)
             except FileNotFoundError:
-                raise RunError(f"the result of task {t.name} vanished from "
-                               f"{self.checkpoint.dir} (another run of the same command "
-                               "finished and removed it?); nothing written") from None
+                raise RunError(
+                    f"the result of task {t.name} vanished from "
+                    f"{ckpt.dir} (another run of the same command "
+                    "finished and removed it?); nothing written"
+                ) from None
             yield t, res
 
-    def __len__(self):
+    def __len__(self) -> int:
         return len(self.tasks)
 
-    def discard(self):
+    def discard(self) -> None:
         """Drop the checkpoint (a result that no rerun could change, e.g. every task failed)."""
         if self.checkpoint is not None:
             self.checkpoint.clear()
@@ -66,68 +74,78 @@ class Results:
 class Stage:
     """Base of a stage (see the module docstring); ``run(*paths)`` runs it."""
 
-    name = None
-    task = None
-    fixed = ("workers",)
+    name: str = ""
+    task: Callable[..., dict[str, Any]] | None = None
+    fixed: tuple[str, ...] = ("workers",)
     #: upstream config sections the store records (None: all of its first input's).
-    carries = None
+    carries: tuple[str, ...] | None = None
 
-    def __init__(self, cfg, out, force=False, quiet=False):
+    def __init__(self, cfg: Any, out: str, force: bool = False, quiet: bool = False) -> None:
         self.t0 = time.perf_counter()
-        self.c = getattr(cfg, self.name) if cfg is not None else None
+        self.c: Any = getattr(cfg, self.name) if cfg is not None else None
         self.out, self.force, self.quiet = out, force, quiet
-        self.inputs, self.upstream = [], {}
+        self.inputs: list[dict[str, Any]] = []
+        self.upstream: dict[str, Any] = {}
 
-    def open(self, path, stage):
+    def open(self, path: str, stage: str) -> tuple[Any, dict[str, Any]]:
         """Open the input store at ``path`` (must be a ``stage`` store); record it as an input
         (the first one's config is carried into this store's config)."""
         g, meta = open_store(path, stage)
         if not self.inputs:
-            self.upstream = {s: v for s, v in meta["config"].items()
-                             if self.carries is None or s in self.carries}
+            self.upstream = {
+                s: v for s, v in meta["config"].items() if self.carries is None or s in self.carries
+            }
         self.inputs.append(input_ref(path, meta))
         return g, meta
 
-    def config(self):
+    def config(self) -> dict[str, Any]:
         """The config the store records: the upstream sections and this stage's, as given."""
         return {**self.upstream, self.name: dict(self.c.raw)}
 
-    def key(self):
+    def key(self) -> dict[str, Any]:
         """What identifies the tasks' results: stage, input ids, config minus ``fixed``."""
-        key = {"stage": self.name}
+        key: dict[str, Any] = {"stage": self.name}
         if self.inputs:
             key["inputs"] = [i["id"] for i in self.inputs]
         key["config"] = {k: v for k, v in self.c.raw.items() if k not in self.fixed}
         return key
 
-    def prepare(self, *paths):
+    def prepare(self, *paths: str) -> list[Task] | None:
         raise NotImplementedError
 
-    def reduce(self, w, results):
+    def reduce(self, w: StoreWriter, results: Results) -> dict[str, Any]:
         raise NotImplementedError
 
-    def summary(self, metrics, wall):
+    def summary(self, metrics: dict[str, Any], wall: float) -> str:
         raise NotImplementedError
 
-    def run(self, *paths):
+    def run(self, *paths: str) -> str:
         """Run the stage on its input ``paths``; return the summary line. An exception leaving
         it carries ``checkpoint`` (the Checkpoint or None) and ``out``, for the CLI's message
         of where the finished tasks are kept."""
         ckpt = None
         try:
             tasks = self.prepare(*paths)
-            with StoreWriter(self.out, self.name, self.config(), self.inputs,
-                             force=self.force) as w:
+            with StoreWriter(
+                self.out, self.name, self.config(), self.inputs, force=self.force
+            ) as w:
                 if tasks is not None:
                     ckpt = Checkpoint(self.out, fingerprint(self.key()))
-                    run_tasks(self.task, [(t.name, t.args) for t in tasks], ckpt,
-                              self.c.workers, self.quiet, desc=self.name)
+                    run_tasks(
+                        self.task,
+                        [(t.name, t.args) for t in tasks],
+                        ckpt,
+                        self.c.workers,
+                        self.quiet,
+                        desc=self.name,
+                    )
                 metrics = self.reduce(w, Results(ckpt, tasks))
                 wall = time.perf_counter() - self.t0
                 w.finish(metrics, wall, runtime=ckpt.runtime if ckpt is not None else None)
                 if ckpt is not None:
                     ckpt.clear()
         except BaseException as exc:
-            exc.checkpoint, exc.out = ckpt, self.out
+            setattr(exc, "checkpoint", ckpt)  # noqa: B010 - read by the CLI's message
+            setattr(exc, "out", self.out)  # noqa: B010
             raise
         return self.summary(metrics, wall)

@@ -27,8 +27,12 @@ from .runner import Stage
 #: deltac.bins of a store whose provenance lacks it (the default)
 BINS = SCHEMA["deltac"]["bins"].default
 #: exponent → (fit: "d" ⟨δ_c⟩ or "e" E*, value key, error key, what the groups must vary in)
-EXPONENTS = (("a", "d", "a", "a_err", "dphi"), ("lambda", "d", "lam", "lam_err", "N"),
-             ("beta", "e", "beta", "beta_err", "N"), ("gamma", "e", "gamma", "gamma_err", "both"))
+EXPONENTS = (
+    ("a", "d", "a", "a_err", "dphi"),
+    ("lambda", "d", "lam", "lam_err", "N"),
+    ("beta", "e", "beta", "beta_err", "N"),
+    ("gamma", "e", "gamma", "gamma_err", "both"),
+)
 
 
 def _finite(x):
@@ -43,8 +47,9 @@ def _read_groups(stage, paths):
         g, meta = stage.open(p, "deltac")
         pk = meta["config"]["pack"]
         key = (pk["N"], pk["dphi"], pk["potential"])
-        grp = groups.setdefault(key, {"delta_c": [], "omega2d2": [], "seeds": [], "paths": [],
-                                      "bins": set()})
+        grp = groups.setdefault(
+            key, {"delta_c": [], "omega2d2": [], "seeds": [], "paths": [], "bins": set()}
+        )
         grp["bins"].add(meta["config"].get("deltac", {}).get("bins", BINS))
         grp["delta_c"].append(g["delta_c"][...])
         grp["omega2d2"].append(2.0 * g["energy_c"][...])  # ω_k² δ_c² = 2 energy_c
@@ -54,9 +59,11 @@ def _read_groups(stage, paths):
         what = f"stores of group N = {n}, Δφ = {dphi:g} ({pot})"
         check_disjoint_seeds(grp["paths"], grp["seeds"], what)
         if len(grp["bins"]) > 1:
-            raise UsageError(f"{what} were made with different deltac.bins ("
-                             f"{', '.join(map(str, sorted(grp['bins'])))}): their pooled tail "
-                             "slope α needs one binning; rerun deltac with one value")
+            raise UsageError(
+                f"{what} were made with different deltac.bins ("
+                f"{', '.join(map(str, sorted(grp['bins'])))}): their pooled tail "
+                "slope α needs one binning; rerun deltac with one value"
+            )
     return groups
 
 
@@ -68,8 +75,7 @@ def _why_not(var, R):
         return f"not fitted: needs ≥ 2 values of N, the groups all have N = {Ns}"
     if var == "dphi":
         return f"not fitted: needs ≥ 2 values of Δφ, the groups all have Δφ = {dphis}"
-    return (f"not fitted: needs ≥ 3 groups spanning ≥ 2 values of both N ({Ns}) and "
-            f"Δφ ({dphis})")
+    return f"not fitted: needs ≥ 3 groups spanning ≥ 2 values of both N ({Ns}) and Δφ ({dphis})"
 
 
 def _exponents(fd, fe, R):
@@ -93,8 +99,11 @@ def _fmt(name, sym, exps, notes):
     if v is None:
         return f"{sym} {notes[name]}"
     val, err = v
-    return f"{sym} = {val:.3f} ± {err:.3f}" if err is not None else \
-        f"{sym} = {val:.3f} ({notes[name]})"
+    return (
+        f"{sym} = {val:.3f} ± {err:.3f}"
+        if err is not None
+        else f"{sym} = {val:.3f} ({notes[name]})"
+    )
 
 
 def _group_row(grp, key):
@@ -106,8 +115,16 @@ def _group_row(grp, key):
     me = ensemble_mean(np.where(finite, e, np.nan))
     (bins,) = grp["bins"]
     t = tail_slope(d[finite], bins=bins)  # deltac's own estimate, on deltac's bins
-    return (key[0], key[1], md["mean"], md["se"], me["mean"], me["se"], t["alpha"],
-            md["n_packings"])
+    return (
+        key[0],
+        key[1],
+        md["mean"],
+        md["se"],
+        me["mean"],
+        me["se"],
+        t["alpha"],
+        md["n_packings"],
+    )
 
 
 class Scaling(Stage):
@@ -125,23 +142,28 @@ class Scaling(Stage):
         groups = _read_groups(self, paths)
         pots = {k[2] for k in groups}
         if len(pots) > 1:
-            raise UsageError(f"stores mix potentials ({', '.join(sorted(pots))}); fit one at "
-                             "a time")
+            raise UsageError(
+                f"stores mix potentials ({', '.join(sorted(pots))}); fit one at a time"
+            )
         keys = sorted(groups)
         if len(keys) < 2:
             n, dphi, pot = keys[0]
-            raise UsageError(f"scaling fits exponents across ≥ 2 groups (N, Δφ); all "
-                             f"{len(paths)} store(s) are N = {n}, Δφ = {dphi:g} ({pot}): add "
-                             "stores at other N or Δφ (one group's ⟨δ_c⟩ and E* are in its "
-                             "deltac summary, `jamcli info`)")
+            raise UsageError(
+                f"scaling fits exponents across ≥ 2 groups (N, Δφ); all "
+                f"{len(paths)} store(s) are N = {n}, Δφ = {dphi:g} ({pot}): add "
+                "stores at other N or Δφ (one group's ⟨δ_c⟩ and E* are in its "
+                "deltac summary, `jamcli info`)"
+            )
         self.rows = [_group_row(groups[key], key) for key in keys]
         R = np.array(self.rows, dtype=float)
         try:
             self.fd = fit_delta_scaling(R[:, 2], R[:, 3], R[:, 0], R[:, 1])
         except ValueError:  # fewer groups than parameters: a and λ cannot be told apart
-            raise UsageError(f"{len(keys)} groups that differ in both N and Δφ cannot "
-                             "separate a from λ in ⟨δ_c⟩ ∝ Δφ^a N^-λ: add a group at another "
-                             "N or Δφ") from None
+            raise UsageError(
+                f"{len(keys)} groups that differ in both N and Δφ cannot "
+                "separate a from λ in ⟨δ_c⟩ ∝ Δφ^a N^-λ: add a group at another "
+                "N or Δφ"
+            ) from None
         self.fe = fit_energy_scaling(R[:, 4], R[:, 5], R[:, 0], R[:, 1])
         self.exps, self.notes = _exponents(self.fd, self.fe, R)
         self.R = R
@@ -149,8 +171,16 @@ class Scaling(Stage):
 
     def reduce(self, w, results):
         fd, fe = self.fd, self.fe
-        names = ("N", "dphi", "mean_delta_c", "se_delta_c", "E_star", "se_E_star",
-                 "tail_slope", "packings")
+        names = (
+            "N",
+            "dphi",
+            "mean_delta_c",
+            "se_delta_c",
+            "E_star",
+            "se_E_star",
+            "tail_slope",
+            "packings",
+        )
         for i, n in enumerate(names):
             w.array(n, self.R[:, i], ("group",))
         metrics = {"groups": len(self.rows), "not_fitted": self.notes}
@@ -163,18 +193,28 @@ class Scaling(Stage):
 
     def summary(self, m, wall):
         exps, notes = self.exps, self.notes
-        lines = [f"  {'N':>6} {'Δφ':>8} {'⟨δ_c⟩ [σ]':>11} {'± se':>8} {'E* [ε]':>11} "
-                 f"{'± se':>8} {'α':>6} {'M':>4}"]
+        lines = [
+            f"  {'N':>6} {'Δφ':>8} {'⟨δ_c⟩ [σ]':>11} {'± se':>8} {'E* [ε]':>11} "
+            f"{'± se':>8} {'α':>6} {'M':>4}"
+        ]
         for r in self.rows:
             alpha = f"{r[6]:>6.2f}" if math.isfinite(r[6]) else f"{'—':>6}"
-            lines.append(f"  {r[0]:>6.0f} {r[1]:>8.1e} {r[2]:>11.3e} {r[3]:>8.1e} "
-                         f"{r[4]:>11.3e} {r[5]:>8.1e} {alpha} {r[7]:>4.0f}")
-        lines.append(f"  fit ⟨δ_c⟩ ∝ Δφ^a N^-λ: {_fmt('a', 'a', exps, notes)}, "
-                     f"{_fmt('lambda', 'λ', exps, notes)}   (paper: a ≈ 1, 0.5 < λ < 1)")
-        lines.append(f"  fit E* ∝ Δφ² N^-β: {_fmt('beta', 'β', exps, notes)}; free Δφ "
-                     f"exponent {_fmt('gamma', 'γ', exps, notes)}   (paper: β ≈ 1.7)")
-        return (f"scaling: {m['groups']} groups from {len(self.paths)} stores; wall "
-                f"{wall:.2f} s → {self.out}\n" + "\n".join(lines))
+            lines.append(
+                f"  {r[0]:>6.0f} {r[1]:>8.1e} {r[2]:>11.3e} {r[3]:>8.1e} "
+                f"{r[4]:>11.3e} {r[5]:>8.1e} {alpha} {r[7]:>4.0f}"
+            )
+        lines.append(
+            f"  fit ⟨δ_c⟩ ∝ Δφ^a N^-λ: {_fmt('a', 'a', exps, notes)}, "
+            f"{_fmt('lambda', 'λ', exps, notes)}   (paper: a ≈ 1, 0.5 < λ < 1)"
+        )
+        lines.append(
+            f"  fit E* ∝ Δφ² N^-β: {_fmt('beta', 'β', exps, notes)}; free Δφ "
+            f"exponent {_fmt('gamma', 'γ', exps, notes)}   (paper: β ≈ 1.7)"
+        )
+        return (
+            f"scaling: {m['groups']} groups from {len(self.paths)} stores; wall "
+            f"{wall:.2f} s → {self.out}\n" + "\n".join(lines)
+        )
 
 
 def run(paths, out, force=False):

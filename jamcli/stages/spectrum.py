@@ -16,7 +16,6 @@ spectrum does not depend on the ensemble it is in. Absent modes (``present`` fal
 ``stages.modes``) have no runs: their power and quantifiers are NaN.
 """
 
-
 import numpy as np
 
 from ..errors import UsageError
@@ -55,8 +54,15 @@ def _one_mode(samples, sdt, amp, omega_k, t_total, om, h, window, c, usable=None
     defect = np.full(D, np.nan)
     frac = np.full(D, np.nan)
     contrast = np.full(D, np.nan)
-    out = {"power": pw, "fraction": frac, "line_contrast": contrast, "defect": defect,
-           "onset": np.nan, "line_slope": np.nan, "band_merge": np.nan}
+    out = {
+        "power": pw,
+        "fraction": frac,
+        "line_contrast": contrast,
+        "defect": defect,
+        "onset": np.nan,
+        "line_slope": np.nan,
+        "band_merge": np.nan,
+    }
     idx = np.flatnonzero(use)
     if idx.size == 0:
         return out
@@ -75,8 +81,9 @@ def _one_mode(samples, sdt, amp, omega_k, t_total, om, h, window, c, usable=None
     hw_lines = min(3.0 * res, 0.5 * gaps.min()) if gaps.size else 3.0 * res
     contrast[idx] = sp.line_contrast(om, p, h, hw_lines)
     found = np.isfinite(onset)
-    out["band_merge"] = sp.band_merge_amplitude(a, contrast[idx], c.contrast,
-                                                after=onset if found else None)
+    out["band_merge"] = sp.band_merge_amplitude(
+        a, contrast[idx], c.contrast, after=onset if found else None
+    )
     if found:
         d0 = int(np.flatnonzero(a >= onset)[0])
         out["line_slope"] = sp.line_power_slope(om, p[d0], h, hw_lines, exclude=omega_k)[0]
@@ -92,13 +99,15 @@ def _grids(lines, t_total, omax, present, oversample):
         if not present[a].any():  # none of the perturbed modes exists in this packing
             grids.append(np.zeros(0))
             continue
-        gr, inf = sp.frequency_grid(lines[a], np.max(t_total[a, present[a]]), omax[a],
-                                    oversample=oversample)
+        gr, inf = sp.frequency_grid(
+            lines[a], np.max(t_total[a, present[a]]), omax[a], oversample=oversample
+        )
         grids.append(gr)
         infos.append(inf)
         for k in np.flatnonzero(present[a]):
-            resolved.append((a, k, sp.frequency_grid(lines[a], t_total[a, k], omax[a],
-                                                     oversample=1)[1]))
+            resolved.append(
+                (a, k, sp.frequency_grid(lines[a], t_total[a, k], omax[a], oversample=1)[1])
+            )
     return grids, infos, resolved
 
 
@@ -110,9 +119,11 @@ class Spectrum(Stage):
     def prepare(self, perturb_path, reference=None):
         g, meta = self.open(perturb_path, "perturb")
         if "trajectories" not in list(g.group_keys()):
-            raise UsageError(f"{perturb_path} holds no trajectories: rerun perturb with "
-                             "--set perturb.record=true (a scene with a spectrum section sets "
-                             "it)")
+            raise UsageError(
+                f"{perturb_path} holds no trajectories: rerun perturb with "
+                "--set perturb.record=true (a scene with a spectrum section sets "
+                "it)"
+            )
         self.g, c = g, self.c
         amp = g["amplitude"][...]
         P, K, D = amp.shape
@@ -121,17 +132,21 @@ class Spectrum(Stage):
         harm = g["omega_harmonic"][...]
         t_total = meta["config"]["perturb"]["oscillations"] * 2 * np.pi / omega  # NaN: absent
         lines = [harm[a][np.isfinite(harm[a])] for a in range(P)]
-        grids, self.infos, resolved = _grids(lines, t_total, g["omega_max"][...], present,
-                                             c.oversample)
+        grids, self.infos, resolved = _grids(
+            lines, t_total, g["omega_max"][...], present, c.oversample
+        )
         self.F = F = max(gr.size for gr in grids)
         self.grid = np.full((P, F), np.nan)
         for a, gr in enumerate(grids):
-            self.grid[a, :gr.size] = gr
+            self.grid[a, : gr.size] = gr
         self.q = self._spectra(amp, omega, t_total, grids, lines)
         self.ref_ratio = self._reference(reference)
         self.unresolved = [
             f"packing {a} mode {int(g['mode'][k])}: run {t_total[a, k]:.3g}, needs "
-            f"{i['t_needed']:.3g} σ√(m/ε)" for a, k, i in resolved if not i["resolved"]]
+            f"{i['t_needed']:.3g} σ√(m/ε)"
+            for a, k, i in resolved
+            if not i["resolved"]
+        ]
         self.amp, self.present, self.omega, self.harm = amp, present, omega, harm
         self.grid_size = np.array([gr.size for gr in grids], np.int64)
         return None
@@ -151,9 +166,19 @@ class Spectrum(Stage):
         for a in range(P):
             for k in np.flatnonzero(present[a]):
                 samples = [traj[trajectory_name(pnum[a], mode[k], d)][...] for d in range(D)]
-                r = _one_mode(samples, sdt[a, k], amp[a, k], omega[a, k], t_total[a, k],
-                              grids[a], lines[a], window, c, usable=~escaped[a, k])
-                q["power"][a, k, :, :grids[a].size] = r.pop("power")
+                r = _one_mode(
+                    samples,
+                    sdt[a, k],
+                    amp[a, k],
+                    omega[a, k],
+                    t_total[a, k],
+                    grids[a],
+                    lines[a],
+                    window,
+                    c,
+                    usable=~escaped[a, k],
+                )
+                q["power"][a, k, :, : grids[a].size] = r.pop("power")
                 for name, v in r.items():
                     q[name][a, k] = v
         return q
@@ -165,8 +190,10 @@ class Spectrum(Stage):
         rg, _ = self.open(reference, "spectrum")
         onset = self.q["onset"]
         if rg["onset"].shape != onset.shape:
-            raise UsageError(f"{reference} has onsets of shape {rg['onset'].shape}, "
-                             f"this run {onset.shape}: compare runs of the same modes")
+            raise UsageError(
+                f"{reference} has onsets of shape {rg['onset'].shape}, "
+                f"this run {onset.shape}: compare runs of the same modes"
+            )
         return rg["onset"][...] / onset
 
     def reduce(self, w, results):
@@ -197,12 +224,17 @@ class Spectrum(Stage):
         if ref_ratio is not None:
             w.array("reference_onset_ratio", ref_ratio, ("packing", "mode"), chunks=onset.shape)
         w.array("escaped", self.escaped, dims, chunks=(1, K, D))
-        metrics = {"runs": int(present.sum()) * D, "escaped": int(self.escaped.sum()),
-                   "grid_points": int(self.F),
-                   "grid_spacing": max(inf["spacing"] for inf in self.infos),
-                   "resolved": not self.unresolved, "unresolved": self.unresolved[:20],
-                   "parseval_defect": worst(defect[present].ravel()),
-                   "onset_median": _median(onset), "line_slope_median": _median(q["line_slope"])}
+        metrics = {
+            "runs": int(present.sum()) * D,
+            "escaped": int(self.escaped.sum()),
+            "grid_points": int(self.F),
+            "grid_spacing": max(inf["spacing"] for inf in self.infos),
+            "resolved": not self.unresolved,
+            "unresolved": self.unresolved[:20],
+            "parseval_defect": worst(defect[present].ravel()),
+            "onset_median": _median(onset),
+            "line_slope_median": _median(q["line_slope"]),
+        }
         if has_dc:
             metrics["onset_over_delta_c"] = ratio_dc[present].tolist()[:50]
         if ref_ratio is not None:
@@ -210,17 +242,21 @@ class Spectrum(Stage):
         return metrics
 
     def summary(self, m, wall):
-        parts = [f"spectrum: {m['runs']} runs on ≤ {self.F} frequencies (Δω ≤ "
-                 f"{m['grid_spacing']:.2e})"]
+        parts = [
+            f"spectrum: {m['runs']} runs on ≤ {self.F} frequencies (Δω ≤ {m['grid_spacing']:.2e})"
+        ]
         if self.unresolved:
-            parts.append(f"RUN TOO SHORT to resolve neighbouring lines for "
-                         f"{len(self.unresolved)} mode(s) ({self.unresolved[0]})")
+            parts.append(
+                f"RUN TOO SHORT to resolve neighbouring lines for "
+                f"{len(self.unresolved)} mode(s) ({self.unresolved[0]})"
+            )
         if m["escaped"]:
             parts.append(f"{m['escaped']} escaped run(s) skipped (no trajectory)")
         if np.isfinite(m["onset_median"]):
-            parts.append(f"onset δ = {m['onset_median']:.3g} σ"
-                         + (f" = {_median(self.ratio_dc):.3g} δ_c"
-                            if self.ratio_dc is not None else ""))
+            parts.append(
+                f"onset δ = {m['onset_median']:.3g} σ"
+                + (f" = {_median(self.ratio_dc):.3g} δ_c" if self.ratio_dc is not None else "")
+            )
         elif m["escaped"] < m["runs"]:
             parts.append("no onset within the δ grid (the power stays at ω_k)")
         if self.ref_ratio is not None and np.isfinite(_median(self.ref_ratio)):

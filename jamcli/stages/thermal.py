@@ -45,9 +45,18 @@ from .common import (
 from .runner import Stage, Task
 
 #: per-run results stored as (P, R) arrays, with their fill for an escaped run
-RUN_FIELDS = {"energy_start": np.nan, "energy_error": np.nan, "dt": np.nan, "steps": 0,
-              "sample_stride": 0, "samples": 0, "refinements": 0, "changed": True,
-              "escaped": False, "wall": np.nan}
+RUN_FIELDS = {
+    "energy_start": np.nan,
+    "energy_error": np.nan,
+    "dt": np.nan,
+    "steps": 0,
+    "sample_stride": 0,
+    "samples": 0,
+    "refinements": 0,
+    "changed": True,
+    "escaped": False,
+    "wall": np.nan,
+}
 
 
 def thermal_task(R0, diam, L, pot, c, vectors, rattler, omega, energy, seed):
@@ -58,26 +67,37 @@ def thermal_task(R0, diam, L, pot, c, vectors, rattler, omega, energy, seed):
     t0 = time.perf_counter()
     system = System(R0, diam, L, pot, c.contact)
     if not np.array_equal(system.keep, ~np.asarray(rattler, bool)):
-        raise RuntimeError("the backbone of the packing differs from the modes store's "
-                           "(rattlers); remake the modes store")
+        raise RuntimeError(
+            "the backbone of the packing differs from the modes store's "
+            "(rattlers); remake the modes store"
+        )
     modes = vectors[:, system.keep, :]
     dt = c.dt or None
     out = {"refinements": 0}
     for attempt in range(REFINE + 1):
         try:
-            mom, info = thermal_moments(system, modes, omega, energy, c.oscillations, seed,
-                                        c.integrator, dt, c.energy_tol)
+            mom, info = thermal_moments(
+                system, modes, omega, energy, c.oscillations, seed, c.integrator, dt, c.energy_tol
+            )
         except LeftBasin:
             D = 2 * system.n
             out = dict(RUN_FIELDS, escaped=True)
             out.update(sum_u=np.zeros(D), sum_uu=np.zeros((D, D)), sum_vv=np.zeros((D, D)))
             break
-        out = {"sum_u": mom.sum_u, "sum_uu": np.ascontiguousarray(mom.sum_uu),
-               "sum_vv": np.ascontiguousarray(mom.sum_vv), "samples": mom.count,
-               "energy_start": info["energy_start"] / system.n,
-               "energy_error": info["energy_error"], "dt": info["dt"], "steps": info["steps"],
-               "sample_stride": info["stride"], "changed": info["changed"], "escaped": False,
-               "refinements": attempt}
+        out = {
+            "sum_u": mom.sum_u,
+            "sum_uu": np.ascontiguousarray(mom.sum_uu),
+            "sum_vv": np.ascontiguousarray(mom.sum_vv),
+            "samples": mom.count,
+            "energy_start": info["energy_start"] / system.n,
+            "energy_error": info["energy_error"],
+            "dt": info["dt"],
+            "steps": info["steps"],
+            "sample_stride": info["stride"],
+            "changed": info["changed"],
+            "escaped": False,
+            "refinements": attempt,
+        }
         if c.dt or info["energy_error"] <= c.energy_tol:
             break
         dt = info["dt"] / float(refine_factor(info["energy_error"], c.energy_tol))
@@ -110,20 +130,26 @@ class Thermal(Stage):
         self.packs = packs = chosen_ms_packings(g, c, modes_path)
         n_modes, present = g["n_modes"][...][packs], g["present"][...][packs]
         if np.any(present.sum(1) != n_modes):
-            raise UsageError(f"perturb.initial: thermal excites every mode, but {modes_path} "
-                             "holds a selection: rerun modes with modes.select: all")
+            raise UsageError(
+                f"perturb.initial: thermal excites every mode, but {modes_path} "
+                "holds a selection: rerun modes with modes.select: all"
+            )
         self.present, self.n_backbone = present, (n_modes + 2) // 2
         self.e_star = self._e_star(deltac_path, meta)
         grid = c.energy
         if grid.kind == "ratio":
             if self.e_star is None:
-                raise UsageError("perturb.energy: a {ratio: [...]} grid needs E* of each "
-                                 "packing: pass --deltac DELTAC.zarr")
+                raise UsageError(
+                    "perturb.energy: a {ratio: [...]} grid needs E* of each "
+                    "packing: pass --deltac DELTAC.zarr"
+                )
             bad = ~np.isfinite(self.e_star)
             if bad.any():
-                raise UsageError(f"perturb.energy: packing {packs[np.argmax(bad)]} has no "
-                                 "finite δ_c (no contact ever changes), so no E* for a ratio; "
-                                 "give energies in ε")
+                raise UsageError(
+                    f"perturb.energy: packing {packs[np.argmax(bad)]} has no "
+                    "finite δ_c (no contact ever changes), so no E* for a ratio; "
+                    "give energies in ε"
+                )
             scale = self.e_star / self.n_backbone  # E*/N′: ratio → ε_p [ε per particle]
         else:
             scale = np.ones(len(packs))
@@ -147,23 +173,41 @@ class Thermal(Stage):
         for a, p in enumerate(self.packs):
             have = self.present[a]
             vec, om = g["vectors"][p][have], g["omega"][p][have]
-            base = (g["positions"][p], g["diameters"][p], float(g["box"][p]), pot, c, vec,
-                    g["rattler"][p], om)
+            base = (
+                g["positions"][p],
+                g["diameters"][p],
+                float(g["box"][p]),
+                pot,
+                c,
+                vec,
+                g["rattler"][p],
+                om,
+            )
             for r, eps in enumerate(self.energy[a]):
                 e, rep = divmod(r, c.repeats)
-                tasks.append(Task(f"p{p}-e{e}-r{rep}",
-                                  base + (float(eps), (int(seeds[p]), e, rep)), (a, r)))
+                tasks.append(
+                    Task(f"p{p}-e{e}-r{rep}", base + (float(eps), (int(seeds[p]), e, rep)), (a, r))
+                )
         return tasks
 
     def reduce(self, w, results):
         c = self.c
         P, R = self.energy.shape
         D = 2 * int(self.n_backbone.max())
-        sums = {"sum_u": w.create("sum_u", (P, R, D), "f8", ("packing", "run", "coord"),
-                                  (1, 1, D), fill_value=0.0)}
+        sums = {
+            "sum_u": w.create(
+                "sum_u", (P, R, D), "f8", ("packing", "run", "coord"), (1, 1, D), fill_value=0.0
+            )
+        }
         for n in ("sum_uu", "sum_vv"):
-            sums[n] = w.create(n, (P, R, D, D), "f8", ("packing", "run", "coord", "coord_j"),
-                               (1, 1, D, D), fill_value=0.0)
+            sums[n] = w.create(
+                n,
+                (P, R, D, D),
+                "f8",
+                ("packing", "run", "coord", "coord_j"),
+                (1, 1, D, D),
+                fill_value=0.0,
+            )
         res = {k: np.full((P, R), v) for k, v in RUN_FIELDS.items()}
         for t, r in results:
             a, j = t.slot
@@ -197,15 +241,23 @@ class Thermal(Stage):
         w.array("run", np.arange(R, dtype=np.int64), ("run",))
         w.array("run_level", np.arange(R, dtype=np.int64) // c.repeats, ("run",))
         w.array("run_repeat", np.arange(R, dtype=np.int64) % c.repeats, ("run",))
-        units = ("1", "energy grid E/E* (total energy over the packing's E*)") \
-            if c.energy.kind == "ratio" else ("epsilon", "energy grid eps_p per backbone "
-                                                         "particle")
+        units = (
+            ("1", "energy grid E/E* (total energy over the packing's E*)")
+            if c.energy.kind == "ratio"
+            else ("epsilon", "energy grid eps_p per backbone particle")
+        )
         w.array("level", levels, ("level",), attrs={"units": units[0], "long_name": units[1]})
         w.array("mode", np.arange(1, K + 1, dtype=np.int64), ("mode",))
         w.array("present", self.present[:, :K], ("packing", "mode"), chunks=(P, K))
         w.array("omega", g["omega"][...][packs][:, :K], ("packing", "mode"), chunks=(P, K))
-        vec = w.create("vectors", (P, K, N, 2), "f8", ("packing", "mode", "particle", "xy"),
-                       chunks=(1, 16, N, 2), fill_value=0.0)
+        vec = w.create(
+            "vectors",
+            (P, K, N, 2),
+            "f8",
+            ("packing", "mode", "particle", "xy"),
+            chunks=(1, 16, N, 2),
+            fill_value=0.0,
+        )
         for a, p in enumerate(packs):
             vec[a] = g["vectors"][p][:K]
         w.array("rattler", g["rattler"][...][packs], ("packing", "particle"), chunks=(P, N))
@@ -217,24 +269,36 @@ class Thermal(Stage):
     def _metrics(self, res, reason):
         c = self.c
         P, R = reason.shape
-        return {"initial": "thermal", "runs": P * R, "packings": P,
-                "levels": int(c.energy.values.size), "repeats": c.repeats,
-                "energy_kind": c.energy.kind, "energy_error": worst(res["energy_error"].ravel()),
-                "flagged": int((reason != 0).sum()), "escaped": int(res["escaped"].sum()),
-                "changed": int(res["changed"].sum()),
-                "flag_reasons": flag_counts(reason, FLAG_REASONS),
-                "refined": int((res["refinements"] > 0).sum()),
-                "dt_min": -worst(-res["dt"].ravel()),
-                "samples_min": int(res["samples"][~res["escaped"]].min(initial=0)),
-                "wall_per_task_median": float(np.nanmedian(res["wall"]))}
+        return {
+            "initial": "thermal",
+            "runs": P * R,
+            "packings": P,
+            "levels": int(c.energy.values.size),
+            "repeats": c.repeats,
+            "energy_kind": c.energy.kind,
+            "energy_error": worst(res["energy_error"].ravel()),
+            "flagged": int((reason != 0).sum()),
+            "escaped": int(res["escaped"].sum()),
+            "changed": int(res["changed"].sum()),
+            "flag_reasons": flag_counts(reason, FLAG_REASONS),
+            "refined": int((res["refinements"] > 0).sum()),
+            "dt_min": -worst(-res["dt"].ravel()),
+            "samples_min": int(res["samples"][~res["escaped"]].min(initial=0)),
+            "wall_per_task_median": float(np.nanmedian(res["wall"])),
+        }
 
     def summary(self, m, wall):
         c = self.c
         flagged = flagged_text(m)
         refined = f", step refined in {m['refined']}" if m["refined"] else ""
-        err = (f"≤ {m['energy_error']:.1e}" if np.isfinite(m["energy_error"])
-               else "n/a (every run escaped)")
-        return (f"perturb: {m['runs']} thermal runs ({m['packings']} packings × {m['levels']} "
-                f"energies × {m['repeats']} repeats), n = {c.oscillations} periods of ω_min, "
-                f"{c.contact}, {c.integrator}; energy error {err}{flagged}{refined}; network "
-                f"changed in {m['changed']}; wall {wall:.2f} s → {self.out}")
+        err = (
+            f"≤ {m['energy_error']:.1e}"
+            if np.isfinite(m["energy_error"])
+            else "n/a (every run escaped)"
+        )
+        return (
+            f"perturb: {m['runs']} thermal runs ({m['packings']} packings × {m['levels']} "
+            f"energies × {m['repeats']} repeats), n = {c.oscillations} periods of ω_min, "
+            f"{c.contact}, {c.integrator}; energy error {err}{flagged}{refined}; network "
+            f"changed in {m['changed']}; wall {wall:.2f} s → {self.out}"
+        )

@@ -73,17 +73,22 @@ def _stores_inside(path):
     p = Path(path)
     if not p.is_dir() or (p / "zarr.json").exists():
         return []
-    return sorted(d.name for d in p.iterdir()
-                  if d.is_dir() and (d / "zarr.json").is_file() and not _not_a_store(d))
+    return sorted(
+        d.name
+        for d in p.iterdir()
+        if d.is_dir() and (d / "zarr.json").is_file() and not _not_a_store(d)
+    )
 
 
 def _not_a_directory_of_stores(path):
     """Refuse a directory of stores (``jamcli run -d``): name them, and how to pick one."""
     inside = _stores_inside(path)
     if inside:
-        raise UsageError(f"{path} is a directory of {len(inside)} jamcli store(s), not a "
-                         f"store: {', '.join(inside)}; name one, e.g. "
-                         f"`jamcli info {Path(path) / inside[0]}`")
+        raise UsageError(
+            f"{path} is a directory of {len(inside)} jamcli store(s), not a "
+            f"store: {', '.join(inside)}; name one, e.g. "
+            f"`jamcli info {Path(path) / inside[0]}`"
+        )
 
 
 def check_store(path):
@@ -96,8 +101,13 @@ def check_store(path):
     """
     _not_a_directory_of_stores(path)
     g, meta = _open_root(path)
-    sg = StoreGroup(g, Path(path), meta["stage"], str(Path(path).resolve()),
-                    bool((meta.get("layout") or {}).get("complete_chunks")))
+    sg = StoreGroup(
+        g,
+        Path(path),
+        meta["stage"],
+        str(Path(path).resolve()),
+        bool((meta.get("layout") or {}).get("complete_chunks")),
+    )
     nodes, unreadable = _walk(path, g)
     problems = _damage(nodes, unreadable, meta) + _unconsolidated(path, meta)
     n_chunks = 0
@@ -108,14 +118,17 @@ def check_store(path):
         for coords in _chunk_grid(a):
             n_chunks += 1
             if sg.complete_chunks and sa.missing_chunk([coords]) is not None:
-                problems.append(f"array `{name}`: chunk {'/'.join(map(str, coords)) or '0'} "
-                                "is missing")
+                problems.append(
+                    f"array `{name}`: chunk {'/'.join(map(str, coords)) or '0'} is missing"
+                )
                 continue
             try:
                 a[_chunk_region(a, coords)]
             except Exception as exc:  # noqa: BLE001 - codec errors have no common type
-                problems.append(f"array `{name}`: chunk {'/'.join(map(str, coords)) or '0'} "
-                                f"does not decode ({type(exc).__name__})")
+                problems.append(
+                    f"array `{name}`: chunk {'/'.join(map(str, coords)) or '0'} "
+                    f"does not decode ({type(exc).__name__})"
+                )
     meta = {**meta, "chunks_read": n_chunks}
     return meta, problems
 
@@ -126,15 +139,18 @@ def _unconsolidated(path, meta):
         return []  # written before jamcli consolidated its stores: jamcli reads it alike
     if isinstance((_root_attrs(path) or {}).get("consolidated_metadata"), dict):
         return []
-    return ["the consolidated metadata in its root zarr.json is missing "
-            "(xarray.open_zarr would warn and list every array)"]
+    return [
+        "the consolidated metadata in its root zarr.json is missing "
+        "(xarray.open_zarr would warn and list every array)"
+    ]
 
 
 def _group_note(nodes, name):
     """What subgroup ``name`` holds, in a few words: its arrays' naming and first array's
     units (from ``_walk``'s nodes)."""
-    first = next(((n, a) for n, a in nodes if n.startswith(name + "/")
-                  and isinstance(a, zarr.Array)), None)
+    first = next(
+        ((n, a) for n, a in nodes if n.startswith(name + "/") and isinstance(a, zarr.Array)), None
+    )
     if first is None:
         return ""
     n, a = first
@@ -154,19 +170,28 @@ def describe(path):
     g, meta = open_store(path)
     nodes, unreadable = _walk(path, g._g)
     top = [(n, a) for n, a in nodes if "/" not in n]
-    arrays = {name: {"shape": list(a.shape), "dtype": str(a.dtype),
-                     "dims": list(a.metadata.dimension_names or []),
-                     "units": a.attrs.get("units", ""),
-                     "long_name": a.attrs.get("long_name", "")}
-              for name, a in top if isinstance(a, zarr.Array)}
+    arrays = {
+        name: {
+            "shape": list(a.shape),
+            "dtype": str(a.dtype),
+            "dims": list(a.metadata.dimension_names or []),
+            "units": a.attrs.get("units", ""),
+            "long_name": a.attrs.get("long_name", ""),
+        }
+        for name, a in top
+        if isinstance(a, zarr.Array)
+    }
     subs = [name for name, a in top if isinstance(a, zarr.Group)]
-    return {**meta, "path": str(Path(path).resolve()), "arrays": arrays,
-            "groups": {name: _count_arrays(nodes, name) for name in subs},
-            "group_notes": {name: _group_note(nodes, name) for name in subs},
-            "consolidated": isinstance((_root_attrs(path) or {}).get("consolidated_metadata"),
-                                       dict),
-            "damage": _damage(nodes, unreadable, meta) + _unconsolidated(path, meta),
-            "ran": runtime_summary(meta.get("runtime"))}
+    return {
+        **meta,
+        "path": str(Path(path).resolve()),
+        "arrays": arrays,
+        "groups": {name: _count_arrays(nodes, name) for name in subs},
+        "group_notes": {name: _group_note(nodes, name) for name in subs},
+        "consolidated": isinstance((_root_attrs(path) or {}).get("consolidated_metadata"), dict),
+        "damage": _damage(nodes, unreadable, meta) + _unconsolidated(path, meta),
+        "ran": runtime_summary(meta.get("runtime")),
+    }
 
 
 def runtime_summary(rt):
@@ -174,11 +199,15 @@ def runtime_summary(rt):
     if not rt:
         return None
     walls = np.array([w for _, w in rt.get("task_log", {}).values()], float)
-    where = (f"Dask scheduler {rt['scheduler']}, {rt['workers']} workers "
-             f"({rt['workers_used']} used)" if rt["executor"] == "dask"
-             else f"this machine, {rt['workers']} worker process(es)")
+    where = (
+        f"Dask scheduler {rt['scheduler']}, {rt['workers']} workers ({rt['workers_used']} used)"
+        if rt["executor"] == "dask"
+        else f"this machine, {rt['workers']} worker process(es)"
+    )
     text = f"{where}; {rt['tasks']} tasks ({rt['resumed']} from a checkpoint)"
     if walls.size:
-        text += (f", task wall median {np.median(walls):.3g} s, max {walls.max():.3g} s, "
-                 f"sum {walls.sum():.3g} s in {rt['wall_seconds']:.3g} s")
+        text += (
+            f", task wall median {np.median(walls):.3g} s, max {walls.max():.3g} s, "
+            f"sum {walls.sum():.3g} s in {rt['wall_seconds']:.3g} s"
+        )
     return text

@@ -45,12 +45,20 @@ from .variables import AUX_COORDS, attributes, delta_attributes, trajectory_attr
 #: Store layout version of each stage; bump when arrays or their meaning change.
 #: perturb 3 / spectrum 3: trajectories named by packing and mode NUMBER (was: position in
 #: the selection), with their own dimension names; spectrum's frequency axis is ``frequency``.
-SCHEMA = {"pack": 1, "modes": 2, "deltac": 2, "scaling": 1, "perturb": 3, "spectrum": 3,
-          "effective": 1}
+SCHEMA = {
+    "pack": 1,
+    "modes": 2,
+    "deltac": 2,
+    "scaling": 1,
+    "perturb": 3,
+    "spectrum": 3,
+    "effective": 1,
+}
 #: What the current schema of a stage changed, for the refusal of an older store.
-SCHEMA_CHANGE = {("perturb", 3): "trajectories are named by packing and mode number",
-                 ("spectrum", 3): "the frequency axis is `frequency`, from a perturb "
-                                  "store of schema 3"}
+SCHEMA_CHANGE = {
+    ("perturb", 3): "trajectories are named by packing and mode number",
+    ("spectrum", 3): "the frequency axis is `frequency`, from a perturb store of schema 3",
+}
 
 # zarr skips chunks equal to the fill value unless told otherwise; a store with every chunk
 # present lets a missing chunk file be recognised as damage
@@ -81,6 +89,7 @@ def fingerprint(obj):
 
 # ----------------------------------------------------------------------------- output paths
 
+
 def _root_attrs(path):
     """The root ``zarr.json`` of ``path`` as a dict, or None if it is missing or unreadable."""
     try:
@@ -98,8 +107,11 @@ def _not_a_store(path):
     doc = _root_attrs(p)
     if doc is None:
         n = sum(1 for _ in itertools.islice(p.iterdir(), 1000))
-        return "an empty directory" if n == 0 else \
-            f"a directory ({n} {'entry' if n == 1 else 'entries'}, no zarr.json)"
+        return (
+            "an empty directory"
+            if n == 0
+            else f"a directory ({n} {'entry' if n == 1 else 'entries'}, no zarr.json)"
+        )
     meta = doc.get("attributes", {}).get("jamcli") if doc.get("node_type") == "group" else None
     if not isinstance(meta, dict) or "stage" not in meta:
         return "a zarr store not written by jamcli"
@@ -124,16 +136,20 @@ def check_output(out, inputs=(), force=False, missing_parent_ok=False):
     for inp in inputs:
         ip = Path(inp).resolve()
         if ip == res or ip.is_relative_to(res):
-            raise UsageError(f"{out} is (or contains) an input of this command ({inp}); "
-                             "write the output to another path")
+            raise UsageError(
+                f"{out} is (or contains) an input of this command ({inp}); "
+                "write the output to another path"
+            )
     for anc in res.parents:
         if (anc / "zarr.json").is_file():
             raise UsageError(f"{out} is inside the zarr store {anc}; choose a path outside it")
     if os.path.lexists(out):
         what = _not_a_store(out)
         if what:
-            raise UsageError(f"{out} exists and is {what}, not a jamcli store: refusing to "
-                             "replace it (choose another output, or remove it yourself)")
+            raise UsageError(
+                f"{out} exists and is {what}, not a jamcli store: refusing to "
+                "replace it (choose another output, or remove it yourself)"
+            )
         if not force:
             raise UsageError(f"{out} exists; pass --force to replace it")
     return out
@@ -195,8 +211,10 @@ class StoreWriter:
             self.tmp.mkdir()
             self.tmp.rmdir()
         except OSError as exc:
-            raise UsageError(f"cannot write in {self.out.parent.resolve()}: "
-                             f"{exc.strerror or exc}; choose another output") from None
+            raise UsageError(
+                f"cannot write in {self.out.parent.resolve()}: "
+                f"{exc.strerror or exc}; choose another output"
+            ) from None
 
     def __enter__(self):
         self.group = zarr.open_group(str(self.tmp), mode="w", zarr_format=3)
@@ -217,9 +235,15 @@ class StoreWriter:
         """An empty array to be filled piece by piece (e.g. one packing at a time)."""
         chunks = tuple(max(1, min(c, s)) for c, s in zip(chunks, shape))
         return (self.group if group is None else group).create_array(
-            name, shape=tuple(shape), dtype=dtype, chunks=chunks or None,
-            dimension_names=list(dims), fill_value=fill_value, compressors=COMPRESSOR,
-            attributes=jsonable(attrs) if attrs else None)
+            name,
+            shape=tuple(shape),
+            dtype=dtype,
+            chunks=chunks or None,
+            dimension_names=list(dims),
+            fill_value=fill_value,
+            compressors=COMPRESSOR,
+            attributes=jsonable(attrs) if attrs else None,
+        )
 
     def _trajectories(self):
         if self._traj is None:
@@ -235,8 +259,15 @@ class StoreWriter:
         name = trajectory_name(packing, mode, d)
         s = np.ascontiguousarray(samples, dtype=np.float64)
         dims = (f"{name}_sample", f"p{int(packing)}_backbone", "xy")
-        a = self.create(name, s.shape, s.dtype, dims, s.shape, group=self._trajectories(),
-                        attrs=trajectory_attributes(sample_dt))
+        a = self.create(
+            name,
+            s.shape,
+            s.dtype,
+            dims,
+            s.shape,
+            group=self._trajectories(),
+            attrs=trajectory_attributes(sample_dt),
+        )
         a[...] = s
         return a
 
@@ -244,21 +275,31 @@ class StoreWriter:
         """Write provenance and move the store into place. ``runtime``: where the tasks ran
         (``Checkpoint.runtime``: executor, scheduler, workers, per-task [worker, wall s])."""
         _explain(self.group, self.stage, metrics)
-        self.group.attrs["jamcli"] = jsonable({
-            "stage": self.stage, "schema": SCHEMA[self.stage], "version": __version__,
-            "id": uuid.uuid4().hex,
-            "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
-            "wall_seconds": wall_seconds, "config": self.config, "inputs": self.inputs,
-            "metrics": metrics, "layout": {**_layout(self.group), "consolidated": True},
-            **({"runtime": runtime} if runtime is not None else {})})
+        self.group.attrs["jamcli"] = jsonable(
+            {
+                "stage": self.stage,
+                "schema": SCHEMA[self.stage],
+                "version": __version__,
+                "id": uuid.uuid4().hex,
+                "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
+                "wall_seconds": wall_seconds,
+                "config": self.config,
+                "inputs": self.inputs,
+                "metrics": metrics,
+                "layout": {**_layout(self.group), "consolidated": True},
+                **({"runtime": runtime} if runtime is not None else {}),
+            }
+        )
         _fill_unwritten(self.group, self.tmp)
         _consolidate(self.tmp)
         if os.path.lexists(self.out):
             what = _not_a_store(self.out)
             if what or not self.force:  # appeared while this stage ran
                 left = kept(self.partial) or "no finished task is kept"
-                raise RunError(f"{self.out} appeared while the stage ran ({what or 'a store'}: "
-                               f"another run?); nothing written — {left}")
+                raise RunError(
+                    f"{self.out} appeared while the stage ran ({what or 'a store'}: "
+                    f"another run?); nothing written — {left}"
+                )
             trash = self.out.parent / f".{self.out.name}.old-{os.getpid()}"
             os.replace(self.out, trash)
             try:
@@ -338,18 +379,23 @@ def _consolidate(root):
 def _layout(group):
     """What a finished store holds: its top-level arrays, and the array count of each
     subgroup; ``complete_chunks`` marks that every chunk was written."""
-    groups = {name: sum(1 for _, n in sub.members(max_depth=None) if isinstance(n, zarr.Array))
-              for name, sub in group.groups()}
+    groups = {
+        name: sum(1 for _, n in sub.members(max_depth=None) if isinstance(n, zarr.Array))
+        for name, sub in group.groups()
+    }
     return {"arrays": sorted(group.array_keys()), "groups": groups, "complete_chunks": True}
 
 
 # ----------------------------------------------------------------------------- reading
 
+
 def _damaged(path, stage, what):
     if not stage:
         return StoreError(f"{path} is damaged: {what}; remake it with the stage that made it")
-    return StoreError(f"{path} is damaged: {what}; rerun `jamcli {stage}` to remake it "
-                      f"(`jamcli info --check {path}` lists all damage)")
+    return StoreError(
+        f"{path} is damaged: {what}; rerun `jamcli {stage}` to remake it "
+        f"(`jamcli info --check {path}` lists all damage)"
+    )
 
 
 def _chunk_coords(sel, shape, chunks):
@@ -358,7 +404,7 @@ def _chunk_coords(sel, shape, chunks):
     sel = sel if isinstance(sel, tuple) else (sel,)
     if any(s is Ellipsis for s in sel):
         i = next(k for k, s in enumerate(sel) if s is Ellipsis)
-        sel = sel[:i] + (slice(None),) * (len(shape) - len(sel) + 1) + sel[i + 1:]
+        sel = sel[:i] + (slice(None),) * (len(shape) - len(sel) + 1) + sel[i + 1 :]
     sel = sel + (slice(None),) * (len(shape) - len(sel))
     ranges = []
     for s, n, c in zip(sel, shape, chunks):
@@ -366,8 +412,13 @@ def _chunk_coords(sel, shape, chunks):
             ranges.append([(int(s) % n if n else 0) // c])
         elif isinstance(s, slice):
             idx = range(*s.indices(n))
-            ranges.append(sorted({i // c for i in idx}) if idx.step != 1 else
-                          range(idx.start // c, (idx.stop - 1) // c + 1) if idx else [])
+            ranges.append(
+                sorted({i // c for i in idx})
+                if idx.step != 1
+                else range(idx.start // c, (idx.stop - 1) // c + 1)
+                if idx
+                else []
+            )
         else:
             ranges.append(range(-(-n // c)))
     return itertools.product(*ranges)
@@ -416,8 +467,11 @@ class StoreArray:
         except (IndexError, TypeError):
             raise
         except Exception as exc:  # noqa: BLE001 - codec errors have no common type
-            raise _damaged(s.path, s.stage, f"array `{a.path}` has an unreadable chunk "
-                           f"({type(exc).__name__}: {exc})") from None
+            raise _damaged(
+                s.path,
+                s.stage,
+                f"array `{a.path}` has an unreadable chunk ({type(exc).__name__}: {exc})",
+            ) from None
 
 
 class StoreGroup:
@@ -426,8 +480,7 @@ class StoreGroup:
 
     def __init__(self, group, path, stage, root, complete_chunks):
         self._g = group
-        self.path, self.stage, self.root, self.complete_chunks = path, stage, root, \
-            complete_chunks
+        self.path, self.stage, self.root, self.complete_chunks = path, stage, root, complete_chunks
 
     def __getattr__(self, name):
         if name.startswith("_"):
@@ -458,8 +511,11 @@ class StoreGroup:
             where = f"{self._g.path}/{key}" if self._g.path else key
             raise _damaged(self.path, self.stage, f"`{where}` is missing") from None
         except Exception as exc:  # noqa: BLE001 - unreadable member metadata
-            raise _damaged(self.path, self.stage, f"the metadata of `{key}` is unreadable "
-                           f"({type(exc).__name__})") from None
+            raise _damaged(
+                self.path,
+                self.stage,
+                f"the metadata of `{key}` is unreadable ({type(exc).__name__})",
+            ) from None
         return self._wrap(node)
 
     def arrays(self):
@@ -506,15 +562,16 @@ def open_store(path, stage=None):
     g, meta = _open_root(p)
     wanted = (stage,) if isinstance(stage, str) else stage
     if wanted and meta["stage"] not in wanted:
-        raise StoreError(f"{p} is a `{meta['stage']}` store, "
-                         f"`{'` or `'.join(wanted)}` needed")
+        raise StoreError(f"{p} is a `{meta['stage']}` store, `{'` or `'.join(wanted)}` needed")
     have = SCHEMA.get(meta["stage"])
     if meta.get("schema") != have:
         why = SCHEMA_CHANGE.get((meta["stage"], have), "")
-        raise StoreError(f"{p}: schema {meta.get('schema')} written by jamcli "
-                         f"{meta.get('version')}, this is jamcli {__version__} "
-                         f"(reads schema {have}{': ' + why if why else ''}); "
-                         "rerun the stage that made it")
+        raise StoreError(
+            f"{p}: schema {meta.get('schema')} written by jamcli "
+            f"{meta.get('version')}, this is jamcli {__version__} "
+            f"(reads schema {have}{': ' + why if why else ''}); "
+            "rerun the stage that made it"
+        )
     complete = bool(meta.get("layout", {}).get("complete_chunks"))
     return StoreGroup(g, p, meta["stage"], str(p.resolve()), complete), meta
 
@@ -547,9 +604,12 @@ def check_disjoint_seeds(paths, seeds, what="shards"):
     if dup:
         shown = sorted(dup)[:8]
         more = f" and {len(dup) - len(shown)} more" if len(dup) > len(shown) else ""
-        raise UsageError(f"{what} overlap: seed(s) " + ", ".join(
-            f"{s} (in {' and '.join(dup[s])})" for s in shown) + more
-            + "; give each packing once")
+        raise UsageError(
+            f"{what} overlap: seed(s) "
+            + ", ".join(f"{s} (in {' and '.join(dup[s])})" for s in shown)
+            + more
+            + "; give each packing once"
+        )
 
 
 def kept(partial):
@@ -563,8 +623,10 @@ def kept(partial):
     if not files:
         return None
     n = len(files)
-    return (f"{n} finished task{'s are' if n > 1 else ' is'} kept in {Path(partial).resolve()} "
-            f"({size / 1e6:.2g} MB)")
+    return (
+        f"{n} finished task{'s are' if n > 1 else ' is'} kept in {Path(partial).resolve()} "
+        f"({size / 1e6:.2g} MB)"
+    )
 
 
 class Checkpoint:

@@ -35,7 +35,7 @@ def _common_modes(opened):
     1 … K_i, the merged store 1 … max K_i. None if the mode arrays are not such prefixes."""
     ms = [g["mode"][...] for _, g, _ in opened]
     longest = max(ms, key=len)
-    return longest if all(np.array_equal(m, longest[:m.size]) for m in ms) else None
+    return longest if all(np.array_equal(m, longest[: m.size]) for m in ms) else None
 
 
 def _pad_modes(data, k, name):
@@ -53,8 +53,11 @@ def _differences(a, b):
     """'section.key a vs b' for every key whose value differs between configs ``a``, ``b``."""
     keys = sorted({(s, k) for c in (a, b) for s, body in c.items() for k in body})
     missing = "(absent)"
-    return [f"{s}.{k} {a.get(s, {}).get(k, missing)!r} vs {b.get(s, {}).get(k, missing)!r}"
-            for s, k in keys if a.get(s, {}).get(k, missing) != b.get(s, {}).get(k, missing)]
+    return [
+        f"{s}.{k} {a.get(s, {}).get(k, missing)!r} vs {b.get(s, {}).get(k, missing)!r}"
+        for s, k in keys
+        if a.get(s, {}).get(k, missing) != b.get(s, {}).get(k, missing)
+    ]
 
 
 def merge_stores(paths, out, force=False):
@@ -67,19 +70,22 @@ def merge_stores(paths, out, force=False):
             raise UsageError(f"{p} is a `{m['stage']}` store, {paths[0]} is `{m0['stage']}`")
         diff = _differences(_strip(m0["config"]), _strip(m["config"]))
         if diff:
-            raise UsageError(f"{p} was made with a different config than {paths[0]}: "
-                             f"{'; '.join(diff)}; only {', '.join(sorted(SHARD_KEYS))} may "
-                             "differ between shards")
+            raise UsageError(
+                f"{p} was made with a different config than {paths[0]}: "
+                f"{'; '.join(diff)}; only {', '.join(sorted(SHARD_KEYS))} may "
+                "differ between shards"
+            )
         if set(g.array_keys()) != set(g0.array_keys()):
             raise UsageError(f"{p} holds different arrays than {paths[0]}")
     if m0["stage"] not in MERGEABLE:
-        raise UsageError(f"{paths[0]} is a `{m0['stage']}` store; merge joins "
-                         f"{' and '.join(MERGEABLE)} shards (merge the `modes` shards and run "
-                         "later stages on the merged store)")
+        raise UsageError(
+            f"{paths[0]} is a `{m0['stage']}` store; merge joins "
+            f"{' and '.join(MERGEABLE)} shards (merge the `modes` shards and run "
+            "later stages on the merged store)"
+        )
     seeds = [seeds_of(g, m) for _, g, m in opened]
     check_disjoint_seeds(paths, seeds)
-    order = sorted(range(len(opened)), key=lambda i: (int(seeds[i][0]) if seeds[i].size
-                                                      else 0, i))
+    order = sorted(range(len(opened)), key=lambda i: (int(seeds[i][0]) if seeds[i].size else 0, i))
     opened = [opened[i] for i in order]
     all_seeds = np.concatenate([seeds[i] for i in order])
     _, g0, m0 = opened[0]
@@ -104,16 +110,25 @@ def merge_stores(paths, out, force=False):
                 data = a0[...]
                 for p, g, _ in opened[1:]:
                     if not np.array_equal(g[name][...], data, equal_nan=True):
-                        why = ("the shards hold different modes" if name == "mode" else
-                               "it is a statistic of the whole ensemble")
-                        raise UsageError(f"{p}: array `{name}` differs from {opened[0][0]} "
-                                         f"({why}): merge the shards of the stage before "
-                                         f"`{m0['stage']}` and run it on the merged store")
+                        why = (
+                            "the shards hold different modes"
+                            if name == "mode"
+                            else "it is a statistic of the whole ensemble"
+                        )
+                        raise UsageError(
+                            f"{p}: array `{name}` differs from {opened[0][0]} "
+                            f"({why}): merge the shards of the stage before "
+                            f"`{m0['stage']}` and run it on the merged store"
+                        )
             w.array(name, data, dims, chunks=a0.chunks)
         ok = int(np.sum(w.group["ok"][...]))
-        metrics = {"merged_from": len(paths), "packings": total, "ok": ok,
-                   "seeds": all_seeds.tolist(),
-                   "seeds_contiguous": bool(np.all(np.diff(all_seeds) == 1)),
-                   "shards": [m["metrics"] for _, _, m in opened]}
+        metrics = {
+            "merged_from": len(paths),
+            "packings": total,
+            "ok": ok,
+            "seeds": all_seeds.tolist(),
+            "seeds_contiguous": bool(np.all(np.diff(all_seeds) == 1)),
+            "shards": [m["metrics"] for _, _, m in opened],
+        }
         w.finish(metrics, time.perf_counter() - t0)
-    return (f"merge: {len(paths)} `{m0['stage']}` shards, {total} packings ({ok} ok) → {out}")
+    return f"merge: {len(paths)} `{m0['stage']}` shards, {total} packings ({ok} ok) → {out}"

@@ -7,8 +7,14 @@ masses m = 1, so forces are ε/σ, frequencies √(ε/m)/σ, times σ√(m/ε); 
 every array it wrote (an attribute the stage set itself, e.g. the δ grid's, is kept).
 """
 
-SIGMA, EPS, FORCE, FREQ, TIME, ONE = ("sigma", "epsilon", "epsilon/sigma",
-                                      "sqrt(epsilon/m)/sigma", "sigma*sqrt(m/epsilon)", "1")
+SIGMA, EPS, FORCE, FREQ, TIME, ONE = (
+    "sigma",
+    "epsilon",
+    "epsilon/sigma",
+    "sqrt(epsilon/m)/sigma",
+    "sigma*sqrt(m/epsilon)",
+    "1",
+)
 LAMBDA = "epsilon/(m*sigma^2)"  # eigenvalue λ = ω²
 
 #: array name → (long_name, units); "stage.name" overrides the name for one stage.
@@ -86,18 +92,17 @@ VARIABLES = {
     "run": ("run index r = level * repeats + repeat", ONE),
     "run_level": ("index of the run's energy in the level grid", ONE),
     "run_repeat": ("repeat of the run (its random phases)", ONE),
-    "perturb.energy": ("energy per backbone particle eps_p of the thermal start (harmonic)",
-                       EPS),
+    "perturb.energy": ("energy per backbone particle eps_p of the thermal start (harmonic)", EPS),
     "energy_start": ("simulated energy per backbone particle E0/N' at the start", EPS),
     "steps": ("time steps of the run", ONE),
     "sample_stride": ("time steps between the samples of the sums", ONE),
     "samples": ("samples in the sums", ONE),
-    "sum_u": ("sum over samples of u = R - R0 on the backbone (x1, y1, x2, ...; zero-padded "
-              "beyond 2N')", SIGMA),
-    "sum_uu": ("sum over samples of u u^T (lower triangle; upper zero; zero-padded)",
-               "sigma^2"),
-    "sum_vv": ("sum over samples of v v^T (lower triangle; upper zero; zero-padded)",
-               "epsilon/m"),
+    "sum_u": (
+        "sum over samples of u = R - R0 on the backbone (x1, y1, x2, ...; zero-padded beyond 2N')",
+        SIGMA,
+    ),
+    "sum_uu": ("sum over samples of u u^T (lower triangle; upper zero; zero-padded)", "sigma^2"),
+    "sum_vv": ("sum over samples of v v^T (lower triangle; upper zero; zero-padded)", "epsilon/m"),
     "wall": ("wall time of the task", "s"),
     "perturb.E_star": ("E* = <omega_k^2 delta_c^2> of the packing (total energy)", EPS),
     "effective.E_star": ("E* = <omega_k^2 delta_c^2> of the packing (total energy)", EPS),
@@ -105,8 +110,10 @@ VARIABLES = {
     "effective.energy": ("energy per backbone particle eps_p of the thermal start", EPS),
     "omega_eff": ("effective frequency from K e = omega^2 C e (ascending)", FREQ),
     "overlap": ("best overlap max_j |e_k . e_eff,j|^2 of harmonic mode k", ONE),
-    "participation": ("participation (sum_j O_kj)^2 / sum_j O_kj^2 of harmonic mode k over "
-                      "the effective modes", ONE),
+    "participation": (
+        "participation (sum_j O_kj)^2 / sum_j O_kj^2 of harmonic mode k over the effective modes",
+        ONE,
+    ),
     "frequency_error": ("omega_eff / omega_k - 1 (both ascending)", ONE),
     "mean_shift": ("largest mean displacement max_i |u_i mean| from R0", SIGMA),
     "eigen_residual": ("max_j |P(K - omega_j^2 C) e_j| / (|K|_F + omega_j^2 |C|_F)", ONE),
@@ -130,10 +137,11 @@ VARIABLES = {
 AUX_COORDS = ("seed", "amplitude", "omega_grid", "N", "dphi", "run_level", "run_repeat")
 
 #: The perturb δ grid (``delta`` (D,)) by the kind of ``perturb.delta``.
-DELTA_GRID = {"absolute": ("amplitude delta (the perturb.delta grid)", SIGMA),
-              "ratio": ("amplitude grid delta / delta_c", ONE),
-              "offset": ("amplitude grid delta - delta_c", SIGMA)}
-
+DELTA_GRID = {
+    "absolute": ("amplitude delta (the perturb.delta grid)", SIGMA),
+    "ratio": ("amplitude grid delta / delta_c", ONE),
+    "offset": ("amplitude grid delta - delta_c", SIGMA),
+}
 
 
 def attributes(stage, name):
@@ -150,6 +158,10 @@ def delta_attributes(kind):
 
 def trajectory_attributes(sample_dt):
     """Attributes of a recorded run: u(t) [σ] of the backbone disks, every ``sample_dt``."""
-    return {"long_name": "displacements u(t) = R(t) - R0 of the backbone disks (rattlers "
-                         "removed), sampled every sample_dt", "units": SIGMA,
-            "sample_dt": float(sample_dt), "sample_dt_units": TIME}
+    return {
+        "long_name": "displacements u(t) = R(t) - R0 of the backbone disks (rattlers "
+        "removed), sampled every sample_dt",
+        "units": SIGMA,
+        "sample_dt": float(sample_dt),
+        "sample_dt_units": TIME,
+    }

@@ -56,8 +56,10 @@ def main():
     x0 = rng.random((N, 2)) * L
     lmp = system("sphere")
     for i in range(N):
-        lmp.command(f"create_atoms {1 if D[i] == 1.0 else 2} single "
-                    f"{float(x0[i, 0])!r} {float(x0[i, 1])!r} 0.0 units box")
+        lmp.command(
+            f"create_atoms {1 if D[i] == 1.0 else 2} single "
+            f"{float(x0[i, 0])!r} {float(x0[i, 1])!r} 0.0 units box"
+        )
     lmp.commands_string("""
         set type 1 diameter 1.0
         set type 2 diameter 1.4
@@ -67,14 +69,14 @@ def main():
     lmp.commands_string(f"""
         fix 2d all enforce2d
         thermo_style custom step pe fmax fnorm
-        dump traj all custom 200 {HERE / 'lammps_min.dump'} id type x y z diameter fx fy fz ix iy iz
+        dump traj all custom 200 {HERE / "lammps_min.dump"} id type x y z diameter fx fy fz ix iy iz
         dump_modify traj format float %.17g sort id
         min_style fire
         min_modify norm inf
         minimize 0.0 1e-12 1000000 10000000
         undump traj
-        write_data {HERE / 'lammps_sphere.data'}
-        write_dump all custom {HERE / 'lammps_scaled.dump'} id type xs ys zs radius &
+        write_data {HERE / "lammps_sphere.data"}
+        write_dump all custom {HERE / "lammps_scaled.dump"} id type xs ys zs radius &
             modify format float %.17g sort id
         """)
     fmax, pe = lmp.get_thermo("fmax"), lmp.get_thermo("pe")
@@ -87,14 +89,23 @@ def main():
     lmp = system("atomic")
     lmp.command("mass * 1.0")
     for i in range(N):
-        lmp.command(f"create_atoms {types[i]} single {float(x[i, 0])!r} {float(x[i, 1])!r} 0.0 "
-                    "units box")
+        lmp.command(
+            f"create_atoms {types[i]} single {float(x[i, 0])!r} {float(x[i, 1])!r} 0.0 units box"
+        )
     lmp.command(f"write_data {HERE / 'lammps_atomic.data'}")
     lmp.close()
-    info = {"lammps_version": version, "N": N, "box": L, "phi": PHI, "seed": SEED,
-            "energy_per_atom": pe, "max_force_component": fmax, "fire_steps": steps,
-            "potential": "spring: V = 1/2 (1 - r/sigma_ij)^2, sigma_ij = (d_i + d_j)/2",
-            "type_diameters": {"1": 1.0, "2": 1.4}}
+    info = {
+        "lammps_version": version,
+        "N": N,
+        "box": L,
+        "phi": PHI,
+        "seed": SEED,
+        "energy_per_atom": pe,
+        "max_force_component": fmax,
+        "fire_steps": steps,
+        "potential": "spring: V = 1/2 (1 - r/sigma_ij)^2, sigma_ij = (d_i + d_j)/2",
+        "type_diameters": {"1": 1.0, "2": 1.4},
+    }
     (HERE / "lammps_fixtures.json").write_text(json.dumps(info, indent=1) + "\n")
     print(json.dumps(info))
 

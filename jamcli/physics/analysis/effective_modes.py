@@ -84,8 +84,7 @@ class Moments:
         self.sum_v += V.sum(0)
         # C ← αAᵀA + βC with trans=1 on a C-ordered (S, D) block is the Fortran (D, S) A
         for X, acc in ((U, self.sum_uu), (V, self.sum_vv)):
-            out = dsyrk(1.0, np.asfortranarray(X), beta=1.0, c=acc, trans=1, lower=1,
-                        overwrite_c=1)
+            out = dsyrk(1.0, np.asfortranarray(X), beta=1.0, c=acc, trans=1, lower=1, overwrite_c=1)
             if out is not acc:  # syrk must have worked in place on the Fortran array
                 acc[...] = out
 
@@ -120,8 +119,9 @@ def effective_modes(C, K):
     try:
         lam, Y = sla.eigh(Kr, Cr, check_finite=False)
     except np.linalg.LinAlgError as exc:
-        raise ValueError("displacement covariance is singular: some direction never moved "
-                         f"({exc})") from None
+        raise ValueError(
+            f"displacement covariance is singular: some direction never moved ({exc})"
+        ) from None
     V = np.zeros((D, Y.shape[1]))
     V[2:] = Y
     reflect_vectors(V, wx)

@@ -38,6 +38,7 @@ _BLOCK = 1 << 22
 # grid and spectrum
 # --------------------------------------------------------------------------------------------
 
+
 def frequency_grid(omega_harmonic, t_total, omega_max, oversample=4, top=1.2):
     """Uniform grid ω_f = f Δω from 0 to ≥ ``top`` · ω_max with Δω = (2π/T)/oversample.
 
@@ -73,9 +74,15 @@ def frequency_grid(omega_harmonic, t_total, omega_max, oversample=4, top=1.2):
     else:
         min_gap, pair = float("inf"), []
     n_unres = int(np.sum(distinct & (gaps < res)))
-    info = dict(spacing=float(d_omega), resolution=float(res), min_gap=min_gap,
-                closest_pair=pair, n_unresolved=n_unres, resolved=bool(min_gap >= res),
-                t_needed=float(2.0 * np.pi / min_gap) if np.isfinite(min_gap) else 0.0)
+    info = dict(
+        spacing=float(d_omega),
+        resolution=float(res),
+        min_gap=min_gap,
+        closest_pair=pair,
+        n_unresolved=n_unres,
+        resolved=bool(min_gap >= res),
+        t_needed=float(2.0 * np.pi / min_gap) if np.isfinite(min_gap) else 0.0,
+    )
     return omega, info
 
 
@@ -121,17 +128,17 @@ def _chirp_z(xw, theta0, dtheta, F):
     k = np.arange(-(S - 1), F, dtype=float)
     kern = np.zeros(n, complex)
     ck = np.exp(-0.5j * dtheta * k * k)
-    kern[:F] = ck[S - 1:]
+    kern[:F] = ck[S - 1 :]
     if S > 1:
-        kern[n - (S - 1):] = ck[:S - 1]
+        kern[n - (S - 1) :] = ck[: S - 1]
     kern = sfft.fft(kern)
     post = np.exp(0.5j * dtheta * np.arange(F, dtype=float) ** 2)
     out = np.empty((F, C), complex)
     cb = max(1, _BLOCK // n)
     for c in range(0, C, cb):
-        a = sfft.fft(xw[:, c:c + cb] * pre[:, None], n, axis=0, workers=-1)
+        a = sfft.fft(xw[:, c : c + cb] * pre[:, None], n, axis=0, workers=-1)
         a *= kern[:, None]
-        out[:, c:c + cb] = sfft.ifft(a, axis=0, workers=-1)[:F] * post[:, None]
+        out[:, c : c + cb] = sfft.ifft(a, axis=0, workers=-1)[:F] * post[:, None]
     return out
 
 
@@ -197,8 +204,8 @@ def fourier_transform(samples, sample_dt, omega_grid, method="auto", window=None
     out = np.empty((om.size, xw.shape[1]), complex)
     nb = max(1, _BLOCK // S)
     for a in range(0, om.size, nb):
-        ph = np.outer(om[a:a + nb], t)
-        out[a:a + nb] = np.exp(1j * ph) @ xw
+        ph = np.outer(om[a : a + nb], t)
+        out[a : a + nb] = np.exp(1j * ph) @ xw
     return out
 
 
@@ -211,19 +218,22 @@ def power_spectrum(samples, sample_dt, omega_grid, method="auto", window=None):
     ``window="hann"`` tapers the signal first (see ``fourier_transform``; for the quantifiers).
     """
     R = fourier_transform(samples, sample_dt, omega_grid, method, window)
-    return (R.real ** 2 + R.imag ** 2).sum(axis=1)
+    return (R.real**2 + R.imag**2).sum(axis=1)
 
 
 # --------------------------------------------------------------------------------------------
 # quantifiers
 # --------------------------------------------------------------------------------------------
 
+
 def _grid_power(omega_grid, power):
     om = np.asarray(omega_grid, float)
     P = np.asarray(power, float)
     if om.ndim != 1 or P.shape[-1:] != om.shape:
-        raise ValueError(f"power (..., F) must end with the grid length F = {om.size}, "
-                         f"got power {P.shape} and omega_grid {om.shape}")
+        raise ValueError(
+            f"power (..., F) must end with the grid length F = {om.size}, "
+            f"got power {P.shape} and omega_grid {om.shape}"
+        )
     return om, P
 
 
@@ -259,8 +269,10 @@ def _by_delta(delta, values, name):
     d = np.asarray(delta, float)
     v = np.asarray(values, float)
     if d.ndim != 1 or v.shape[-1:] != d.shape:
-        raise ValueError(f"{name} (..., D) must end with len(delta) = {d.size}, "
-                         f"got {name} {v.shape} and delta {d.shape}")
+        raise ValueError(
+            f"{name} (..., D) must end with len(delta) = {d.size}, "
+            f"got {name} {v.shape} and delta {d.shape}"
+        )
     order = np.argsort(d, kind="stable")
     return d[order], v[..., order].reshape(-1, d.size), v.shape[:-1]
 
@@ -357,7 +369,7 @@ def line_contrast(omega_grid, power, omega_harmonic, halfwidth):
             peaks = np.log10(_line_peaks(om, row, lines, halfwidth))
             c = []
             for i in np.flatnonzero(use):
-                between = np.median(row[a[i]:b[i]])
+                between = np.median(row[a[i] : b[i]])
                 c.append(0.5 * (peaks[i] + peaks[i + 1]) - np.log10(between))
             c = np.asarray(c)
             c = c[np.isfinite(c)]

@@ -49,8 +49,14 @@ def ensemble_summary(delta_c, omega):
     w = np.asarray(omega, dtype=np.float64)
     md = ensemble_mean(d)
     me = ensemble_mean(w**2 * d**2)
-    return dict(mean_delta=md["mean"], se_delta=md["se"], E_star=me["mean"], se_E=me["se"],
-                n_packings=md["n_packings"], n_values=md["n_values"])
+    return dict(
+        mean_delta=md["mean"],
+        se_delta=md["se"],
+        E_star=me["mean"],
+        se_E=me["se"],
+        n_packings=md["n_packings"],
+        n_values=md["n_values"],
+    )
 
 
 def log_histogram(values, bins=40, range=None):
@@ -76,8 +82,13 @@ def log_histogram(values, bins=40, range=None):
         raise ValueError("histogram edges must increase strictly")
     counts, _ = np.histogram(v, bins=edges)
     density = counts / (max(v.size, 1) * widths)
-    return dict(edges=edges, centers=np.sqrt(edges[:-1] * edges[1:]), density=density,
-                counts=counts, n=int(v.size))
+    return dict(
+        edges=edges,
+        centers=np.sqrt(edges[:-1] * edges[1:]),
+        density=density,
+        counts=counts,
+        n=int(v.size),
+    )
 
 
 def weighted_lstsq(X, y, sigma=None):
@@ -103,14 +114,21 @@ def weighted_lstsq(X, y, sigma=None):
     dof = n - q
     chi2_red = chi2 / dof if dof > 0 else np.nan
     cov = np.linalg.pinv(A.T @ A) * (chi2_red if dof > 0 else np.nan)
-    return dict(params=params, cov=cov, errors=np.sqrt(np.abs(np.diag(cov))), chi2=chi2,
-                dof=dof, chi2_red=chi2_red)
+    return dict(
+        params=params,
+        cov=cov,
+        errors=np.sqrt(np.abs(np.diag(cov))),
+        chi2=chi2,
+        dof=dof,
+        chi2_red=chi2_red,
+    )
 
 
 def _points(mean, se, N, dphi):
     mean = np.asarray(mean, dtype=np.float64).ravel()
-    se = np.broadcast_to(np.asarray(np.nan if se is None else se, dtype=np.float64),
-                         mean.shape).ravel()
+    se = np.broadcast_to(
+        np.asarray(np.nan if se is None else se, dtype=np.float64), mean.shape
+    ).ravel()
     N = np.broadcast_to(np.asarray(N, dtype=np.float64), mean.shape).ravel()
     dphi = np.broadcast_to(np.asarray(dphi, dtype=np.float64), mean.shape).ravel()
     ok = np.isfinite(mean) & (mean > 0)
@@ -134,8 +152,14 @@ def fit_delta_scaling(mean, se, N, dphi):
         cols.append(-lN)
         names.append("lam")
     f = weighted_lstsq(np.column_stack(cols), y, sig)
-    out = dict(a=np.nan, a_err=np.nan, lam=np.nan, lam_err=np.nan, chi2_red=f["chi2_red"],
-               n_points=int(y.size))
+    out = dict(
+        a=np.nan,
+        a_err=np.nan,
+        lam=np.nan,
+        lam_err=np.nan,
+        chi2_red=f["chi2_red"],
+        n_points=int(y.size),
+    )
     cov = np.full((3, 3), np.nan)
     idx = [["c", "a", "lam"].index(m) for m in names]
     cov[np.ix_(idx, idx)] = f["cov"]
@@ -157,19 +181,32 @@ def fit_energy_scaling(E, se, N, dphi):
     out = dict(n_points=int(y.size))
     if np.ptp(lN) > 0:
         f = weighted_lstsq(np.column_stack([np.ones_like(y), -lN]), y - 2.0 * ld, sig)
-        out.update(c=float(f["params"][0]), c_err=float(f["errors"][0]),
-                   beta=float(f["params"][1]), beta_err=float(f["errors"][1]),
-                   chi2_red=f["chi2_red"])
+        out.update(
+            c=float(f["params"][0]),
+            c_err=float(f["errors"][0]),
+            beta=float(f["params"][1]),
+            beta_err=float(f["errors"][1]),
+            chi2_red=f["chi2_red"],
+        )
     else:
         out.update(c=np.nan, c_err=np.nan, beta=np.nan, beta_err=np.nan, chi2_red=np.nan)
     if np.ptp(lN) > 0 and np.ptp(ld) > 0 and y.size >= 3:
         f = weighted_lstsq(np.column_stack([np.ones_like(y), ld, -lN]), y, sig)
-        out.update(gamma=float(f["params"][1]), gamma_err=float(f["errors"][1]),
-                   beta_free=float(f["params"][2]), beta_free_err=float(f["errors"][2]),
-                   chi2_red_free=f["chi2_red"])
+        out.update(
+            gamma=float(f["params"][1]),
+            gamma_err=float(f["errors"][1]),
+            beta_free=float(f["params"][2]),
+            beta_free_err=float(f["errors"][2]),
+            chi2_red_free=f["chi2_red"],
+        )
     else:
-        out.update(gamma=np.nan, gamma_err=np.nan, beta_free=np.nan, beta_free_err=np.nan,
-                   chi2_red_free=np.nan)
+        out.update(
+            gamma=np.nan,
+            gamma_err=np.nan,
+            beta_free=np.nan,
+            beta_free_err=np.nan,
+            chi2_red_free=np.nan,
+        )
     return out
 
 
@@ -190,8 +227,11 @@ def tail_slope(values, bins=40, lower_quantile=0.5, upper_quantile=0.995, min_co
     if m.sum() < 3:
         return out
     x = np.log(h["centers"][m])
-    f = weighted_lstsq(np.column_stack([np.ones_like(x), x]), np.log(h["density"][m]),
-                       1.0 / np.sqrt(h["counts"][m]))
+    f = weighted_lstsq(
+        np.column_stack([np.ones_like(x), x]),
+        np.log(h["density"][m]),
+        1.0 / np.sqrt(h["counts"][m]),
+    )
     out.update(alpha=float(f["params"][1]), alpha_err=float(f["errors"][1]))
     return out
 
@@ -215,8 +255,10 @@ def bootstrap_delta_star_se(offsets, A, level, reps=400, seed=0):
     replacement ``reps`` times (seeded)."""
     rng = np.random.default_rng(seed)
     K = A.shape[0]
-    vals = [delta_star(offsets, np.nanmean(A[rng.integers(0, K, K)], axis=0), level)
-            for _ in range(reps)]
+    vals = [
+        delta_star(offsets, np.nanmean(A[rng.integers(0, K, K)], axis=0), level)
+        for _ in range(reps)
+    ]
     vals = np.asarray(vals)
     vals = vals[np.isfinite(vals)]
     return float(np.std(vals, ddof=1)) if vals.size > 1 else np.nan

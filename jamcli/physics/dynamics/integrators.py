@@ -46,6 +46,7 @@ INTEGRATORS = {
 # harmonic analysis of the integrators: exact for a normal mode of the linearised dynamics
 # --------------------------------------------------------------------------------------------
 
+
 def harmonic_propagator(x, integrator="verlet"):
     """One-step map (..., 2, 2) of ``integrator`` on a harmonic mode, z = (ω q, p), x = ω dt."""
     drifts, kicks = INTEGRATORS[integrator]
@@ -114,15 +115,17 @@ def check_step(dt, omega_max, integrator="verlet"):
             f"time step dt = {worst:.4g} is beyond the stability limit of {integrator}: "
             f"need ω_max dt < {lim:.4g}, i.e. dt < {lim / omega_max:.4g} for ω_max = "
             f"{omega_max:.4g}; set a smaller perturb.dt, or perturb.dt: 0 for the automatic "
-            f"step")
+            f"step"
+        )
 
 
 def rotation_angle(M):
     """(…) θ [rad] that a stable symmetric one-step map M (…, 2, 2) turns z by per step:
     cos θ = tr M/2, sin θ = √(−M₀₁ M₁₀) (det M = 1, M₀₀ = M₁₁), as atan2 so that θ keeps full
     relative precision at small x (arccos of tr M/2 ≈ 1 − θ²/2 would lose it)."""
-    return np.arctan2(np.sqrt(np.maximum(-M[..., 0, 1] * M[..., 1, 0], 0.0)),
-                      0.5 * (M[..., 0, 0] + M[..., 1, 1]))
+    return np.arctan2(
+        np.sqrt(np.maximum(-M[..., 0, 1] * M[..., 1, 0], 0.0)), 0.5 * (M[..., 0, 0] + M[..., 1, 1])
+    )
 
 
 _RISING = {}
@@ -163,8 +166,10 @@ def matched_x(spp, integrator="verlet"):
         lo, hi = np.where(th < target, mid, lo), np.where(th < target, hi, mid)
     x = 0.5 * (lo + hi)
     if np.any(np.abs(rotation_angle(harmonic_propagator(x, integrator)) / target - 1) > 1e-12):
-        raise ValueError(f"{integrator} cannot turn a mode by 2π/{spp.min():g} per step within "
-                         "its stability limit: too few steps per period")
+        raise ValueError(
+            f"{integrator} cannot turn a mode by 2π/{spp.min():g} per step within "
+            "its stability limit: too few steps per period"
+        )
     return x
 
 
@@ -182,6 +187,7 @@ def fewest_steps(omega, dt, integrator="verlet"):
     def ok(spp, w):
         x = _matched_x_int(spp, integrator)
         return x is not None and x / w <= dt
+
     out = np.empty(om.shape, np.int64)
     for i, w in enumerate(om):
         n = max(3, int(math.ceil(2.0 * np.pi / (w * dt) * (1 - 1e-12))))
@@ -214,6 +220,7 @@ def steps_per_period(omega_k, omega_max, integrator="verlet", energy_tol=1e-2):
             return False
         _, en, st = harmonic_errors(np.array([x * omega_max / w]), integrator)
         return bool(st[0] and en[0] <= energy_tol)
+
     out = np.array([smallest_even(functools.partial(ok, w=w)) for w in uniq], np.int64)
     return out[inv.reshape(om.shape)]
 

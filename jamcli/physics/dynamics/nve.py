@@ -99,8 +99,10 @@ class LeftBasin(ValueError):
 #: step plan of one group: drifts (S,), kicks (S+1,), dt (B,) [time], n_steps, spp,
 #: cos_tab (spp,), energy_every, half_skin2 = (skin/2)² [σ²] (0: no check), rec_stride
 #: (0: no recording), stop_early (bool), rec_v (bool: record v too, recorded steps observed).
-Plan = namedtuple("Plan", "drifts kicks dt n_steps spp cos_tab energy_every half_skin2 "
-                          "rec_stride stop_early rec_v")
+Plan = namedtuple(
+    "Plan",
+    "drifts kicks dt n_steps spp cos_tab energy_every half_skin2 rec_stride stop_early rec_v",
+)
 #: what ``_integrate`` fills per lane: sums (B, 6) = Σw qc, Σw q, Σw c, Σw c², Σw N_c, Σw;
 #: first, skin_bad (B,) int64 step of the first contact change / skin violation (−1: none);
 #: emax (B,) max |E − E₀|/E₀; e0 (B,) E₀ [ε].
@@ -221,6 +223,7 @@ def _integrator(kernel, pot, one):
     @njit(cache=True, nogil=True, error_model="numpy")
     def integrate(tab, pl, u, v, e, rec, recv, obs):
         return _integrate(tab, pl, u, v, e, rec, recv, obs, kernel, pot, one)
+
     return integrate
 
 
@@ -286,8 +289,12 @@ def _integrate(tab, pl, u, v, e, rec, recv, obs, kernel, pot, one):
             else:
                 kernel_forces(tab, u, f, brk, frm, brk, False, kernel, pot, one)
         m += 1
-        pending = not (m % pl.energy_every == 0 or m == pl.n_steps or pl.stop_early
-                       or (pl.rec_v and m % pl.rec_stride == 0))
+        pending = not (
+            m % pl.energy_every == 0
+            or m == pl.n_steps
+            or pl.stop_early
+            or (pl.rec_v and m % pl.rec_stride == 0)
+        )
         if not pending:
             for b in range(B):
                 hk[b] = kicks[S] * dt[b]
@@ -304,30 +311,63 @@ def _integrate(tab, pl, u, v, e, rec, recv, obs, kernel, pot, one):
 #: what a run asks of every group: periods n, ω_max [1/time], integrator name, record (bool),
 #: stop_early (bool), energy_every (None: ``energy_stride``), oversample of the recording,
 #: record_v (bool: record v with u), rec_stride (None: ``record_stride``; else steps).
-Settings = namedtuple("Settings", "n_periods omega_max integrator record stop_early "
-                                  "energy_every oversample record_v rec_stride",
-                      defaults=(False, None))
+Settings = namedtuple(
+    "Settings",
+    "n_periods omega_max integrator record stop_early energy_every oversample record_v rec_stride",
+    defaults=(False, None),
+)
 
 
 def _plan(omega, spp, cfg, half_skin2, dt=None):
     """``Plan`` of one group of lanes at a common spp under ``Settings``: dt_b the matched step
     of lane b (``matched_step``), or the given (B,) steps ``dt``."""
     drifts, kicks = (np.asarray(c, float) for c in INTEGRATORS[cfg.integrator])
-    dt = np.ascontiguousarray(matched_step(omega, spp, cfg.integrator) if dt is None else dt,
-                              dtype=float)
+    dt = np.ascontiguousarray(
+        matched_step(omega, spp, cfg.integrator) if dt is None else dt, dtype=float
+    )
     every = cfg.energy_every
     if every is None:
         every = energy_stride(spp, float(np.max(dt)) * cfg.omega_max)
-    stride = (0 if not cfg.record else int(cfg.rec_stride) if cfg.rec_stride
-              else record_stride(cfg.omega_max, dt, cfg.oversample))
-    return Plan(drifts, kicks, dt, int(cfg.n_periods * spp), int(spp),
-                np.cos(2.0 * np.pi * np.arange(spp) / spp), int(every), float(half_skin2),
-                stride, bool(cfg.stop_early), bool(cfg.record and cfg.record_v))
+    stride = (
+        0
+        if not cfg.record
+        else int(cfg.rec_stride)
+        if cfg.rec_stride
+        else record_stride(cfg.omega_max, dt, cfg.oversample)
+    )
+    return Plan(
+        drifts,
+        kicks,
+        dt,
+        int(cfg.n_periods * spp),
+        int(spp),
+        np.cos(2.0 * np.pi * np.arange(spp) / spp),
+        int(every),
+        float(half_skin2),
+        stride,
+        bool(cfg.stop_early),
+        bool(cfg.record and cfg.record_v),
+    )
 
 
-def integrate_batch(system, modes, omega, delta, n_periods, spp, omega_max, integrator="verlet",
-                    record=False, stop_early=False, energy_every=None, oversample=2.0,
-                    start=None, record_v=False, rec_stride=None, dt=None):
+def integrate_batch(
+    system,
+    modes,
+    omega,
+    delta,
+    n_periods,
+    spp,
+    omega_max,
+    integrator="verlet",
+    record=False,
+    stop_early=False,
+    energy_every=None,
+    oversample=2.0,
+    start=None,
+    record_v=False,
+    rec_stride=None,
+    dt=None,
+):
     """Integrate B trajectories of one ``System`` at a common ``spp`` steps per period.
 
     Lane b starts at u = δ_b ê_b, v = 0 and takes the matched step dt_b = ``matched_step``(ω_b,
@@ -349,11 +389,27 @@ def integrate_batch(system, modes, omega, delta, n_periods, spp, omega_max, inte
     instead (a start that is not one mode: ω_b and spp then only set the length and the grid).
     """
     omega = np.asarray(omega, float)
-    cfg = Settings(n_periods, omega_max, integrator, record, stop_early, energy_every,
-                   oversample, record_v, rec_stride)
-    return _group(system, system.modes_layout(modes), omega,
-                  np.broadcast_to(np.asarray(delta, float), omega.shape), int(spp), cfg, start,
-                  None if dt is None else np.broadcast_to(np.asarray(dt, float), omega.shape))
+    cfg = Settings(
+        n_periods,
+        omega_max,
+        integrator,
+        record,
+        stop_early,
+        energy_every,
+        oversample,
+        record_v,
+        rec_stride,
+    )
+    return _group(
+        system,
+        system.modes_layout(modes),
+        omega,
+        np.broadcast_to(np.asarray(delta, float), omega.shape),
+        int(spp),
+        cfg,
+        start,
+        None if dt is None else np.broadcast_to(np.asarray(dt, float), omega.shape),
+    )
 
 
 def _lanes(x, idx):
@@ -379,20 +435,31 @@ def _group(system, modes, omega, delta, spp, cfg, start=None, dt=None):
     n_rec = pl.n_steps // pl.rec_stride + 1 if record else 0
     rec = np.zeros((n_rec, system.n, 2, B)) if record else np.zeros((1, 1, 1, 1))
     recv = np.zeros((n_rec, system.n, 2, B)) if pl.rec_v else np.zeros((1, 1, 1, 1))
-    obs = Observed(np.zeros((B, 6)), np.empty(B, np.int64), np.empty(B, np.int64),
-                   np.empty(B), np.empty(B))
+    obs = Observed(
+        np.zeros((B, 6)), np.empty(B, np.int64), np.empty(B, np.int64), np.empty(B), np.empty(B)
+    )
     tab = system.tables
     done = _integrator(tab.kernel, tab.pot, B == 1)(tab, pl, u, v, e, rec, recv, obs)
     s, first = obs.sums[:nb], obs.first[:nb]
     full = done == pl.n_steps
     out = dict(
-        A=(np.abs(s[:, 0] - s[:, 1] * s[:, 2] / s[:, 5]) / (delta[:nb] * s[:, 3]) if full
-           else np.full(nb, np.nan)),
+        A=(
+            np.abs(s[:, 0] - s[:, 1] * s[:, 2] / s[:, 5]) / (delta[:nb] * s[:, 3])
+            if full
+            else np.full(nb, np.nan)
+        ),
         nc_mean=s[:, 4] / s[:, 5] if full else np.full(nb, np.nan),
-        changed=first >= 0, t_change=np.where(first >= 0, first / spp, np.nan),
-        energy_error=obs.emax[:nb], energy_start=obs.e0[:nb], skin_bad=obs.skin_bad[:nb] >= 0,
-        dt=pl.dt[:nb], steps_per_period=np.full(nb, spp), steps=np.full(nb, done),
-        u=np.transpose(u, (2, 0, 1))[:nb].copy(), v=np.transpose(v, (2, 0, 1))[:nb].copy())
+        changed=first >= 0,
+        t_change=np.where(first >= 0, first / spp, np.nan),
+        energy_error=obs.emax[:nb],
+        energy_start=obs.e0[:nb],
+        skin_bad=obs.skin_bad[:nb] >= 0,
+        dt=pl.dt[:nb],
+        steps_per_period=np.full(nb, spp),
+        steps=np.full(nb, done),
+        u=np.transpose(u, (2, 0, 1))[:nb].copy(),
+        v=np.transpose(v, (2, 0, 1))[:nb].copy(),
+    )
     if record:
         out["samples"] = np.ascontiguousarray(np.transpose(rec, (3, 0, 1, 2))[:nb])
         out["sample_dt"] = pl.dt[:nb] * pl.rec_stride
@@ -408,7 +475,7 @@ FLAG_REASONS = {
     0: "ok",
     1: "fixed step: energy error above energy_tol at the user's perturb.dt",
     2: "unresolved: energy error still above energy_tol after the automatic step was refined "
-       f"{REFINE} times",
+    f"{REFINE} times",
     3: "escaped: the displacements left the box's half (the perturbation melted the packing)",
     4: "no energy scale: E₀ ≤ 0 (the start is not above R⁰ in energy)",
 }
@@ -443,14 +510,35 @@ def _lane_spp(omega_k, omega_max, integrator, dt, spp, energy_tol):
     if dt is not None:
         check_step(dt, omega_max, integrator)
         return fewest_steps(omega_k, dt, integrator)
-    return steps_per_period(omega_k, omega_max, integrator,
-                            1e-2 if energy_tol is None else energy_tol)
+    return steps_per_period(
+        omega_k, omega_max, integrator, 1e-2 if energy_tol is None else energy_tol
+    )
 
 
-def run_batch(R0, diam, L, pot, contact, modes, omega_k, delta, n_periods, omega_max,
-              integrator="verlet", dt=None, spp=None, record=False, lanes=32,
-              stop_early=False, energy_every=None, skin=None, oversample=2.0,
-              system=None, energy_tol=None, refine=REFINE):
+def run_batch(
+    R0,
+    diam,
+    L,
+    pot,
+    contact,
+    modes,
+    omega_k,
+    delta,
+    n_periods,
+    omega_max,
+    integrator="verlet",
+    dt=None,
+    spp=None,
+    record=False,
+    lanes=32,
+    stop_early=False,
+    energy_every=None,
+    skin=None,
+    oversample=2.0,
+    system=None,
+    energy_tol=None,
+    refine=REFINE,
+):
     """Run B perturbation trajectories R(0) = R⁰ + δ_b ê_b, v(0) = 0, for n periods T_b.
 
     R0 (N, 2) [σ], diam (N,) [σ], L [σ], pot id, contact ``"one-sided"``/``"two-sided"`` (or a
@@ -493,8 +581,7 @@ def run_batch(R0, diam, L, pot, contact, modes, omega_k, delta, n_periods, omega
     auto = spp is None and dt is None
     spp = _lane_spp(omega_k, omega_max, integrator, dt, spp, energy_tol)
     check_step(matched_step(omega_k, spp, integrator), omega_max, integrator)
-    cfg = Settings(n_periods, omega_max, integrator, record, stop_early, energy_every,
-                   oversample)
+    cfg = Settings(n_periods, omega_max, integrator, record, stop_early, energy_every, oversample)
     out = _run_lanes(sysm, modes, omega_k, delta, spp, cfg, lanes)
     out["refinements"] = np.zeros(B, np.int64)
     out["steps_total"] = out["steps"].astype(np.int64)
@@ -502,13 +589,15 @@ def run_batch(R0, diam, L, pot, contact, modes, omega_k, delta, n_periods, omega
         out["flag_reason"] = np.zeros(B, np.int8)
         return out
     for _ in range(refine if auto else 0):
-        bad = np.flatnonzero(~(out["energy_error"] <= energy_tol)
-                             & ~np.isposinf(out["energy_error"]))
+        bad = np.flatnonzero(
+            ~(out["energy_error"] <= energy_tol) & ~np.isposinf(out["energy_error"])
+        )
         if bad.size == 0:
             break
         spp[bad] = refined_steps(spp[bad], out["energy_error"][bad], energy_tol)
-        _scatter(out, bad, _run_lanes(sysm, modes[bad], omega_k[bad], delta[bad], spp[bad],
-                                      cfg, lanes))
+        _scatter(
+            out, bad, _run_lanes(sysm, modes[bad], omega_k[bad], delta[bad], spp[bad], cfg, lanes)
+        )
         out["steps_total"][bad] += out["steps"][bad]
         out["refinements"][bad] += 1
     out["flag_reason"] = flag_reasons(out["energy_error"], energy_tol, not auto)
@@ -516,8 +605,19 @@ def run_batch(R0, diam, L, pot, contact, modes, omega_k, delta, n_periods, omega
 
 
 #: per-lane results of ``integrate_batch`` that ``run_batch`` returns
-_RESULTS = ("A", "nc_mean", "changed", "t_change", "energy_error", "energy_start", "skin_bad",
-            "dt", "steps_per_period", "steps", "sample_dt")
+_RESULTS = (
+    "A",
+    "nc_mean",
+    "changed",
+    "t_change",
+    "energy_error",
+    "energy_start",
+    "skin_bad",
+    "dt",
+    "steps_per_period",
+    "steps",
+    "sample_dt",
+)
 
 
 def _run_lanes(sysm, modes, omega_k, delta, spp, cfg, lanes):
@@ -526,7 +626,7 @@ def _run_lanes(sysm, modes, omega_k, delta, spp, cfg, lanes):
     order = np.argsort(-spp, kind="stable")
     out = {}
     for a in range(0, B, lanes):
-        g = order[a:a + lanes]
+        g = order[a : a + lanes]
         r = _group(sysm, modes[g], omega_k[g], delta[g], int(spp[g].max()), cfg)
         for key in _RESULTS:
             if key in r:
@@ -540,8 +640,9 @@ def _run_lanes(sysm, modes, omega_k, delta, spp, cfg, lanes):
         if sysm.skin > 0.5 * sysm.L:
             raise LeftBasin("displacements exceed half the box; the perturbation is too large")
         wide = System(sysm.R0, sysm.diam, sysm.L, sysm.pot, sysm.law, 2.0 * sysm.skin)
-        _scatter(out, bad, _run_lanes(wide, modes[bad], omega_k[bad], delta[bad], spp[bad],
-                                      cfg, lanes))
+        _scatter(
+            out, bad, _run_lanes(wide, modes[bad], omega_k[bad], delta[bad], spp[bad], cfg, lanes)
+        )
     del out["skin_bad"]
     out["nc0"] = sysm.nc0
     out["n_backbone"] = sysm.n

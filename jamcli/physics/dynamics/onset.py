@@ -21,7 +21,7 @@ def linear_delta_c(system, modes):
     Only a starting guess for ``bisect_delta_c`` (the exact δ_c is paper Eq. 5).
     """
     m = system.modes_layout(modes)
-    de = m[:, system.cj] - m[:, system.ci]                      # (K, Pc, 2)
+    de = m[:, system.cj] - m[:, system.ci]  # (K, Pc, 2)
     n0 = system.cg[:, 0:2] / system.cg[:, 2:3]
     proj = np.abs((de * n0[None]).sum(-1))
     with np.errstate(divide="ignore"):
@@ -29,9 +29,23 @@ def linear_delta_c(system, modes):
     return est.min(axis=1)
 
 
-def bisect_delta_c(R0, diam, L, pot, modes, omega_k, omega_max, n_b=2, rtol=1e-4,
-                   guess=None, integrator="verlet", spp=None, lanes=32, system=None,
-                   max_rounds=100):
+def bisect_delta_c(
+    R0,
+    diam,
+    L,
+    pot,
+    modes,
+    omega_k,
+    omega_max,
+    n_b=2,
+    rtol=1e-4,
+    guess=None,
+    integrator="verlet",
+    spp=None,
+    lanes=32,
+    system=None,
+    max_rounds=100,
+):
     """Measured δ_c^a(k) [σ]: smallest δ whose one-sided run changes the contact network
     within the first ``n_b`` periods, by geometric bisection to hi/lo − 1 ≤ ``rtol``.
 
@@ -53,9 +67,24 @@ def bisect_delta_c(R0, diam, L, pot, modes, omega_k, omega_max, n_b=2, rtol=1e-4
 
     def changes(idx, d):
         runs[idx] += 1
-        r = run_batch(None, None, None, pot, ONE_SIDED, modes[idx], omega_k[idx], d, n_b,
-                      omega_max, integrator, spp=spp[idx], lanes=lanes, stop_early=True,
-                      system=sysm, energy_every=1 << 62)
+        r = run_batch(
+            None,
+            None,
+            None,
+            pot,
+            ONE_SIDED,
+            modes[idx],
+            omega_k[idx],
+            d,
+            n_b,
+            omega_max,
+            integrator,
+            spp=spp[idx],
+            lanes=lanes,
+            stop_early=True,
+            system=sysm,
+            energy_every=1 << 62,
+        )
         return r["changed"]
 
     lo = 0.5 * np.asarray(g, float)

@@ -65,6 +65,7 @@ Tables = namedtuple("Tables", "kernel pot nc0 ci cj cg ni nj ng")
 # the backbone system
 # --------------------------------------------------------------------------------------------
 
+
 class System:
     """Backbone of a packing prepared for ``run_batch``.
 
@@ -101,22 +102,45 @@ class System:
         self.nc0 = int(c.sum())
         assert self.nc0 == nc
         self.ci, self.cj = new[i[c]], new[j[c]]
-        terms = np.array([pair_terms(self.pot, r, ss)
-                          for r, ss in zip(r0n[c], s[c], strict=True)]).reshape(-1, 3)
+        terms = np.array(
+            [pair_terms(self.pot, r, ss) for r, ss in zip(r0n[c], s[c], strict=True)]
+        ).reshape(-1, 3)
         g0 = terms[:, 1] / r0n[c]
         # c5 = V″(r⁰) − g⁰: the bond law's g − g⁰ = (dr/r) c5; for the spring 1/(s r⁰) exactly
         c5 = 1.0 / (s[c] * r0n[c]) if self.pot == SPRING else terms[:, 2] - g0
-        self.cg = np.ascontiguousarray(np.column_stack([
-            r0[c, 0], r0[c, 1], r0n[c], r0n[c] ** 2, s[c] - r0n[c], c5, g0, s[c]]))
+        self.cg = np.ascontiguousarray(
+            np.column_stack([r0[c, 0], r0[c, 1], r0n[c], r0n[c] ** 2, s[c] - r0n[c], c5, g0, s[c]])
+        )
         f = ~c if law == ONE_SIDED else np.zeros(len(c), bool)
         self.ni, self.nj = new[i[f]], new[j[f]]
-        self.ng = np.ascontiguousarray(np.column_stack([
-            r0[f, 0], r0[f, 1], r0n[f], r0n[f] ** 2, r0n[f] ** 2 - s[f] ** 2,
-            1.0 / s[f] ** 2, s[f], np.zeros(f.sum())]).reshape(-1, 8))
-        self.kernel = (_K_TWO if law == TWO_SIDED else
-                       _K_SPRING1 if self.pot == SPRING else _K_GENERIC)
-        self.tables = Tables(self.kernel, self.pot, float(self.nc0), self.ci, self.cj,
-                             self.cg, self.ni, self.nj, self.ng)
+        self.ng = np.ascontiguousarray(
+            np.column_stack(
+                [
+                    r0[f, 0],
+                    r0[f, 1],
+                    r0n[f],
+                    r0n[f] ** 2,
+                    r0n[f] ** 2 - s[f] ** 2,
+                    1.0 / s[f] ** 2,
+                    s[f],
+                    np.zeros(f.sum()),
+                ]
+            ).reshape(-1, 8)
+        )
+        self.kernel = (
+            _K_TWO if law == TWO_SIDED else _K_SPRING1 if self.pot == SPRING else _K_GENERIC
+        )
+        self.tables = Tables(
+            self.kernel,
+            self.pot,
+            float(self.nc0),
+            self.ci,
+            self.cj,
+            self.cg,
+            self.ni,
+            self.nj,
+            self.ng,
+        )
 
     def modes_layout(self, modes):
         """(B, 2N′) or (B, N′, 2) mode vectors → unit-normalised (B, N′, 2) float64."""
@@ -127,6 +151,7 @@ class System:
 # --------------------------------------------------------------------------------------------
 # kernels (no I/O). Arrays of lanes are (N′, 2, B) C-contiguous; the innermost loop is over B.
 # --------------------------------------------------------------------------------------------
+
 
 @njit(cache=True, inline="always")
 def _row(g, p):
@@ -182,6 +207,7 @@ def _stretch(u, i, j, b, x0, y0, r0, r02):
 # ``lane_forces_energy``, False in ``lane_forces``): with it, the pair's V_sim term ρ(dr) −
 # g⁰ r⁰ x of ``lane_energy`` with g⁰ r⁰ x = g⁰ (r⁰·du dr − r⁰ du²)/(r + r⁰) and one division
 # 1/(r + r⁰) for dr and x (a few ulp from ``lane_energy``'s terms), else 0.
+
 
 @njit(cache=True, inline="always")
 def _spring_body(dux, duy, rdu, du2, x0, y0, r0, r02, ov0, c5, g0, is2, energy):
@@ -267,8 +293,9 @@ def _contacts(tab, u, f, brk, pe, energy, kernel, pot, one):
             is2 = 1.0 / (s * s)
             for b in range(B):
                 dux, duy, rdu, du2 = _pair_du(u, i, j, b, x0, y0)
-                fx, fy, nb, e = _spring_body(dux, duy, rdu, du2, x0, y0, r0, r02, ov0, c5, g0,
-                                             is2, energy)
+                fx, fy, nb, e = _spring_body(
+                    dux, duy, rdu, du2, x0, y0, r0, r02, ov0, c5, g0, is2, energy
+                )
                 _add_pair(f, i, j, b, fx, fy)
                 brk[b] += nb
                 if energy:
@@ -277,8 +304,7 @@ def _contacts(tab, u, f, brk, pe, energy, kernel, pot, one):
             half_k = 0.5 * (c5 + g0)  # ½V″(r⁰)
             for b in range(B):
                 dux, duy, rdu, du2 = _pair_du(u, i, j, b, x0, y0)
-                fx, fy, e = _bond_body(dux, duy, rdu, du2, x0, y0, r0, r02, c5, g0, half_k,
-                                       energy)
+                fx, fy, e = _bond_body(dux, duy, rdu, du2, x0, y0, r0, r02, c5, g0, half_k, energy)
                 _add_pair(f, i, j, b, fx, fy)
                 if energy:
                     pe[b] += e
@@ -287,8 +313,9 @@ def _contacts(tab, u, f, brk, pe, energy, kernel, pot, one):
             kh = (ov0 / s) * np.sqrt(ov0 / s) / s
             for b in range(B):
                 dux, duy, rdu, du2 = _pair_du(u, i, j, b, x0, y0)
-                fx, fy, nb, e = _generic_body(pot, dux, duy, rdu, du2, x0, y0, r0, r02, ov0,
-                                              g0, s, inv_ov, kh, energy)
+                fx, fy, nb, e = _generic_body(
+                    pot, dux, duy, rdu, du2, x0, y0, r0, r02, ov0, g0, s, inv_ov, kh, energy
+                )
                 _add_pair(f, i, j, b, fx, fy)
                 brk[b] += nb
                 if energy:
@@ -320,15 +347,32 @@ def _contacts_one(tab, u, f, brk, pe, energy, kernel, pot):
         rdu = x0 * dux + y0 * duy
         du2 = dux * dux + duy * duy
         if kernel == _K_SPRING1:
-            fx, fy, nb, e = _spring_body(dux, duy, rdu, du2, x0, y0, r0, r02, ov0, c5, g0,
-                                         1.0 / (s * s), energy)
+            fx, fy, nb, e = _spring_body(
+                dux, duy, rdu, du2, x0, y0, r0, r02, ov0, c5, g0, 1.0 / (s * s), energy
+            )
         elif kernel == _K_TWO:
-            fx, fy, e = _bond_body(dux, duy, rdu, du2, x0, y0, r0, r02, c5, g0,
-                                   0.5 * (c5 + g0), energy)
+            fx, fy, e = _bond_body(
+                dux, duy, rdu, du2, x0, y0, r0, r02, c5, g0, 0.5 * (c5 + g0), energy
+            )
             nb = 0.0
         else:
-            fx, fy, nb, e = _generic_body(pot, dux, duy, rdu, du2, x0, y0, r0, r02, ov0, g0,
-                                          s, 1.0 / ov0, (ov0 / s) * np.sqrt(ov0 / s) / s, energy)
+            fx, fy, nb, e = _generic_body(
+                pot,
+                dux,
+                duy,
+                rdu,
+                du2,
+                x0,
+                y0,
+                r0,
+                r02,
+                ov0,
+                g0,
+                s,
+                1.0 / ov0,
+                (ov0 / s) * np.sqrt(ov0 / s) / s,
+                energy,
+            )
         fix += fx
         fiy += fy
         f[j, 0, 0] -= fx
@@ -362,8 +406,7 @@ def _nears(tab, u, f, frm, pe, energy, kernel, pot, one):
             continue
         for b in range(B):
             dux, duy, rdu, du2 = _pair_du(u, i, j, b, x0, y0)
-            fx, fy, nf, e = _near_body(kernel, pot, dux, duy, rdu, du2, x0, y0, r02, is2, s,
-                                       energy)
+            fx, fy, nf, e = _near_body(kernel, pot, dux, duy, rdu, du2, x0, y0, r02, is2, s, energy)
             _add_pair(f, i, j, b, fx, fy)
             frm[b] += nf
             if energy:
@@ -377,6 +420,7 @@ def _nears(tab, u, f, frm, pe, energy, kernel, pot, one):
 # other branches before it types them. One trajectory runs with the lane count the constant 1
 # (no lane loop: its setup and alias checks cost more than the pair body; the arithmetic is the
 # same). (One shared inlined dispatcher for both widths measured slower.)
+
 
 @njit(cache=True, inline="always")
 def forces_pass(tab, u, f, brk, frm, pe, energy, kernel, pot, one):
@@ -456,7 +500,7 @@ def energy_pass(tab, u, v, out, kernel, pot, one):
         j = tab.cj[p]
         x0, y0, r0, r02, ov0, c5, g0, s = _row(tab.cg, p)
         half_k = 0.5 * (c5 + g0)  # ½V″(r⁰)
-        g0r0 = g0 * r0            # V′(r⁰)
+        g0r0 = g0 * r0  # V′(r⁰)
         is2 = 1.0 / (s * s)
         if kernel == _K_TWO:
             for b in range(B):
@@ -485,6 +529,7 @@ def energy_pass(tab, u, v, out, kernel, pot, one):
 # the passes of one kernel, compiled on their own (called from jitted code with constant ids)
 # --------------------------------------------------------------------------------------------
 
+
 def kernel_forces(tab, u, f, brk, frm, pe, energy, kernel, pot, one):
     """``forces_pass`` compiled as a function of its own for the constants ``energy``,
     ``kernel``, ``pot`` and ``one`` only (callable from jitted code only)."""
@@ -512,6 +557,7 @@ def _kernel_forces(tab, u, f, brk, frm, pe, energy, kernel, pot, one):
 
     def impl(tab, u, f, brk, frm, pe, energy, kernel, pot, one):
         forces_pass(tab, u, f, brk, frm, pe, en, k, p, o)
+
     return impl
 
 
@@ -521,4 +567,5 @@ def _kernel_energy(tab, u, v, out, kernel, pot, one):
 
     def impl(tab, u, v, out, kernel, pot, one):
         energy_pass(tab, u, v, out, k, p, o)
+
     return impl

@@ -83,8 +83,12 @@ def min_periods(omega):
 def thermal_step(omega_max, integrator="verlet", energy_tol=1e-3):
     """Step dt [time] = T_max / spp, spp the smallest even number of steps per period of the
     fastest mode (T_max = 2π/ω_max) whose harmonic energy fluctuation is ≤ energy_tol."""
-    spp = smallest_even(lambda n: bool(
-        harmonic_errors(np.array([2.0 * np.pi / n]), integrator)[1][0] <= energy_tol), 2)
+    spp = smallest_even(
+        lambda n: bool(
+            harmonic_errors(np.array([2.0 * np.pi / n]), integrator)[1][0] <= energy_tol
+        ),
+        2,
+    )
     return 2.0 * np.pi / omega_max / spp
 
 
@@ -96,18 +100,34 @@ def _segment(system, e, state, dt, steps, stride, omega_max, integrator):
     is the same in every segment, and the step is fixed to dt (bit-identical trajectories
     whatever the segment length).
     """
-    r = integrate_batch(system, e, [2.0 * np.pi / (dt * stride)], [1.0], steps // stride,
-                        stride, omega_max, integrator, record=True, energy_every=2**62,
-                        start=(state[0][None], state[1][None]), record_v=True,
-                        rec_stride=stride, dt=[dt])
+    r = integrate_batch(
+        system,
+        e,
+        [2.0 * np.pi / (dt * stride)],
+        [1.0],
+        steps // stride,
+        stride,
+        omega_max,
+        integrator,
+        record=True,
+        energy_every=2**62,
+        start=(state[0][None], state[1][None]),
+        record_v=True,
+        rec_stride=stride,
+        dt=[dt],
+    )
     return r["samples"][0][:-1], r["velocities"][0][:-1], (r["u"][0], r["v"][0]), r
 
 
 def _energies(system, U, V):
     """(S,) energies [ε] of samples U, V (S, N′, 2) with the kernel's exact energy."""
     out = np.empty(len(U))
-    lane_energy(system.tables, np.ascontiguousarray(np.moveaxis(U, 0, -1)),
-                np.ascontiguousarray(np.moveaxis(V, 0, -1)), out)
+    lane_energy(
+        system.tables,
+        np.ascontiguousarray(np.moveaxis(U, 0, -1)),
+        np.ascontiguousarray(np.moveaxis(V, 0, -1)),
+        out,
+    )
     return out
 
 
@@ -133,8 +153,19 @@ def _integrate_run(system, start, dt, n_steps, stride, omega_max, integrator, se
     return mom, e0, err, changed, False
 
 
-def thermal_moments(system, modes, omega, energy, n_periods, seed, integrator="verlet",
-                    dt=None, energy_tol=1e-3, oversample=2.0, segment_samples=SEGMENT_SAMPLES):
+def thermal_moments(
+    system,
+    modes,
+    omega,
+    energy,
+    n_periods,
+    seed,
+    integrator="verlet",
+    dt=None,
+    energy_tol=1e-3,
+    oversample=2.0,
+    segment_samples=SEGMENT_SAMPLES,
+):
     """The running sums of one thermal run (``effective_run`` up to, not including, C, K).
 
     Arguments as ``effective_run``; ``seed`` anything ``numpy.random.default_rng`` takes (an
@@ -147,8 +178,10 @@ def thermal_moments(system, modes, omega, energy, n_periods, seed, integrator="v
     modes = system.modes_layout(modes)
     omega = np.asarray(omega, float)
     if len(modes) != 2 * system.n - 2 or omega.shape != (len(modes),):
-        raise ValueError(f"need all {2 * system.n - 2} backbone modes and frequencies, got "
-                         f"{len(modes)} modes, {omega.shape} frequencies")
+        raise ValueError(
+            f"need all {2 * system.n - 2} backbone modes and frequencies, got "
+            f"{len(modes)} modes, {omega.shape} frequencies"
+        )
     w_min, w_max = float(omega.min()), float(omega.max())
     flat = modes.reshape(len(modes), -1)
     u0, v0 = thermal_start(flat, omega, energy * system.n, np.random.default_rng(seed))
@@ -158,20 +191,29 @@ def thermal_moments(system, modes, omega, energy, n_periods, seed, integrator="v
     stride = record_stride(w_max, dt, oversample)
     n_steps = stride * math.ceil(n_periods * 2.0 * np.pi / w_min / dt / stride)
     for _ in range(SKIN_RETRIES + 1):
-        mom, e0, err, changed, bad = _integrate_run(system, start, dt, n_steps, stride, w_max,
-                                                    integrator, segment_samples)
+        mom, e0, err, changed, bad = _integrate_run(
+            system, start, dt, n_steps, stride, w_max, integrator, segment_samples
+        )
         if not bad:
             break
         if system.law != ONE_SIDED or 2.0 * system.skin > 0.5 * system.L:
             raise LeftBasin("displacements exceed half the box; the energy melts the packing")
-        system = System(system.R0, system.diam, system.L, system.pot, system.law,
-                        2.0 * system.skin)
+        system = System(system.R0, system.diam, system.L, system.pot, system.law, 2.0 * system.skin)
     else:
         raise LeftBasin(f"displacements outgrew the skin {SKIN_RETRIES} times")
-    return mom, dict(energy_error=err, energy_start=e0, energy_harmonic=energy * system.n,
-                     changed=changed, steps=n_steps, stride=stride, dt=dt,
-                     sample_dt=dt * stride, periods=n_steps * dt * w_min / (2.0 * np.pi),
-                     skin=system.skin, system=system)
+    return mom, dict(
+        energy_error=err,
+        energy_start=e0,
+        energy_harmonic=energy * system.n,
+        changed=changed,
+        steps=n_steps,
+        stride=stride,
+        dt=dt,
+        sample_dt=dt * stride,
+        periods=n_steps * dt * w_min / (2.0 * np.pi),
+        skin=system.skin,
+        system=system,
+    )
 
 
 def moments_modes(mom, harmonic, omega, duration):
@@ -189,17 +231,36 @@ def moments_modes(mom, harmonic, omega, duration):
     try:
         w_eff, vecs = effective_modes(C, K)
     except ValueError as exc:
-        raise ValueError(f"{exc}; a run of T = {duration:.4g} spans only about "
-                         f"T Δω/π = {duration * (w_max - w_min) / np.pi:.0f} independent "
-                         f"directions of the {len(omega)} (time-bandwidth count): run "
-                         f"≫ {min_periods(omega):.3g} periods of the slowest mode") from None
+        raise ValueError(
+            f"{exc}; a run of T = {duration:.4g} spans only about "
+            f"T Δω/π = {duration * (w_max - w_min) / np.pi:.0f} independent "
+            f"directions of the {len(omega)} (time-bandwidth count): run "
+            f"≫ {min_periods(omega):.3g} periods of the slowest mode"
+        ) from None
     best, part = overlaps(harmonic, vecs)
-    return dict(omega_eff=w_eff, vectors=vecs, overlap=best, participation=part,
-                mean_shift=mean_shift(ubar), residual=generalised_residual(C, K, w_eff, vecs))
+    return dict(
+        omega_eff=w_eff,
+        vectors=vecs,
+        overlap=best,
+        participation=part,
+        mean_shift=mean_shift(ubar),
+        residual=generalised_residual(C, K, w_eff, vecs),
+    )
 
 
-def effective_run(system, modes, omega, energy, n_periods, seed, integrator="verlet", dt=None,
-                  energy_tol=1e-3, oversample=2.0, segment_samples=SEGMENT_SAMPLES):
+def effective_run(
+    system,
+    modes,
+    omega,
+    energy,
+    n_periods,
+    seed,
+    integrator="verlet",
+    dt=None,
+    energy_tol=1e-3,
+    oversample=2.0,
+    segment_samples=SEGMENT_SAMPLES,
+):
     """One thermal run of ``system`` and its effective modes.
 
     system ``System``; modes (2N′−2, 2N′) or (2N′−2, N′, 2) harmonic backbone modes (ordering
@@ -217,8 +278,19 @@ def effective_run(system, modes, omega, energy, n_periods, seed, integrator="ver
     ``skin`` [σ], ``wall`` [s].
     """
     t0 = time.perf_counter()
-    mom, info = thermal_moments(system, modes, omega, energy, n_periods, seed, integrator, dt,
-                                energy_tol, oversample, segment_samples)
+    mom, info = thermal_moments(
+        system,
+        modes,
+        omega,
+        energy,
+        n_periods,
+        seed,
+        integrator,
+        dt,
+        energy_tol,
+        oversample,
+        segment_samples,
+    )
     system = info.pop("system")
     info.pop("stride")
     flat = system.modes_layout(modes).reshape(len(omega), -1)

@@ -181,9 +181,14 @@ def first_events(pairs, hi, lo, c, vectors, use, parallel=True):
     if idx.size == 0:  # no candidate pair: nothing ever changes
         nk = vectors.shape[0]
         return np.full(nk, np.inf), np.full(nk, -1, np.int64), np.zeros(nk, np.int8)
-    args = (np.ascontiguousarray(pairs[idx, 0]), np.ascontiguousarray(pairs[idx, 1]),
-            np.ascontiguousarray(hi[idx]), np.ascontiguousarray(lo[idx]),
-            np.ascontiguousarray(c[idx]), np.ascontiguousarray(vectors))
+    args = (
+        np.ascontiguousarray(pairs[idx, 0]),
+        np.ascontiguousarray(pairs[idx, 1]),
+        np.ascontiguousarray(hi[idx]),
+        np.ascontiguousarray(lo[idx]),
+        np.ascontiguousarray(c[idx]),
+        np.ascontiguousarray(vectors),
+    )
     nthreads = numba.get_num_threads()
     if not parallel:
         numba.set_num_threads(1)
@@ -267,9 +272,19 @@ def critical_amplitudes(pos, L, diam, vectors, omega=None, rattler=None, max_rea
         energy = np.full(nk, np.nan)
     else:
         energy = 0.5 * np.asarray(omega, dtype=np.float64) ** 2 * delta_c**2
-    return dict(delta_break=d_b, delta_form=d_f, delta_c=delta_c, event=event, pair=pair,
-                sign=sign, energy_c=energy, break_pair=bpair, form_pair=fpair, reach=reach,
-                n_contacts=int(use_c.sum()))
+    return dict(
+        delta_break=d_b,
+        delta_form=d_f,
+        delta_c=delta_c,
+        event=event,
+        pair=pair,
+        sign=sign,
+        energy_c=energy,
+        break_pair=bpair,
+        form_pair=fpair,
+        reach=reach,
+        n_contacts=int(use_c.sum()),
+    )
 
 
 # --------------------------------------------------------------------------------------------
@@ -343,9 +358,9 @@ def second_order_projection(pos, L, diam, vectors, k, pairs):
     _, _, cc = pair_geometry(pos, L, diam, cp)
     cp = cp[(cc < 0.0) & active[cp[:, 0]] & active[cp[:, 1]] & (cp[:, 0] != cp[:, 1])]
     g = 0.25 * force_curvature(pos, L, diam, vectors[k], cp)
-    gj = np.einsum("jnd,nd->j", vectors, g)                       # (J,)
+    gj = np.einsum("jnd,nd->j", vectors, g)  # (J,)
     r0 = pos[pairs[:, 1]] - pos[pairs[:, 0]] + pairs[:, 2:4] * L  # (P, 2)
-    ej = vectors[:, pairs[:, 1]] - vectors[:, pairs[:, 0]]        # (J, P, 2)
+    ej = vectors[:, pairs[:, 1]] - vectors[:, pairs[:, 0]]  # (J, P, 2)
     return np.einsum("jpd,pd->pj", ej, r0) * gj[None, :], g
 
 
@@ -366,8 +381,9 @@ def _positive_root(A, B, c):
         return np.where((D >= 0.0) & (q > 0.0), np.abs(c) / q, np.inf)
 
 
-def second_order_delta_c(pos, L, diam, vectors, omega, k, n_b=2.0, window=1.25,
-                         samples_per_period=32):
+def second_order_delta_c(
+    pos, L, diam, vectors, omega, k, n_b=2.0, window=1.25, samples_per_period=32
+):
     """δ_c^(2)(k) [σ]: the smallest δ at which some pair touches or opens within n_b periods on
     the second-order path (see the block comment above), against the straight-line δ_c.
 
@@ -405,8 +421,13 @@ def second_order_delta_c(pos, L, diam, vectors, omega, k, n_b=2.0, window=1.25,
     step = max(1, (1 << 22) // max(len(omega), 1))  # time chunks: (J, chunk) ≤ 4M doubles
 
     def roots(tt):
-        rw = np.concatenate([C @ second_order_weights(omega, wk, tt[i:i + step])
-                             for i in range(0, len(tt), step)], axis=1)
+        rw = np.concatenate(
+            [
+                C @ second_order_weights(omega, wk, tt[i : i + step])
+                for i in range(0, len(tt), step)
+            ],
+            axis=1,
+        )
         cs = np.cos(wk * tt)[None, :]
         return _positive_root(a[:, None] * cs**2 + 2.0 * rw, b[:, None] * cs, c[:, None])
 
@@ -420,6 +441,11 @@ def second_order_delta_c(pos, L, diam, vectors, omega, k, n_b=2.0, window=1.25,
         lo, hi = (lo, x2) if r[0] <= r[1] else (x1, hi)
     tb = 0.5 * (lo + hi)
     best = min(float(R[p, it]), float(roots(np.array([tb]))[p, 0]))
-    return dict(delta_c2=best, delta_c1=d1, pair=(int(pairs[p, 0]), int(pairs[p, 1])),
-                t_event=(tb if best < R[p, it] else t[it]) / T, candidates=int(cand.sum()),
-                at_window=bool(lin[p] > window * d1 / 1.1))
+    return dict(
+        delta_c2=best,
+        delta_c1=d1,
+        pair=(int(pairs[p, 0]), int(pairs[p, 1])),
+        t_event=(tb if best < R[p, it] else t[it]) / T,
+        candidates=int(cand.sum()),
+        at_window=bool(lin[p] > window * d1 / 1.1),
+    )

@@ -106,11 +106,15 @@ def ms_check(lam_min, lam_max, n_negative, n_zero, zero_tol=ZERO_TOL):
     if not np.isfinite(lam_max) or lam_max <= 0.0:
         return False, f"not MS: largest eigenvalue {lam_max:.3e} is not positive"
     if n_negative > 0:
-        return False, (f"not MS: {n_negative} negative eigenvalue(s), lowest {lam_min:.3e} "
-                       f"= {lam_min / lam_max:.2e} lambda_max")
+        return False, (
+            f"not MS: {n_negative} negative eigenvalue(s), lowest {lam_min:.3e} "
+            f"= {lam_min / lam_max:.2e} lambda_max"
+        )
     if n_zero > 0:
-        return False, (f"not MS: {n_zero} extra zero mode(s) (|lambda| <= {zero_tol:.0e} "
-                       f"lambda_max), lowest {lam_min:.3e}")
+        return False, (
+            f"not MS: {n_zero} extra zero mode(s) (|lambda| <= {zero_tol:.0e} "
+            f"lambda_max), lowest {lam_min:.3e}"
+        )
     return True, ""
 
 
@@ -150,10 +154,23 @@ def normal_modes(pos, L, diam, pot, select=None, zero_tol=ZERO_TOL, pairs=None):
         if mode.size and mode[0] < 1:
             raise ValueError(f"mode numbers start at 1, got {mode[0]}")
     K = mode.size
-    out = dict(rattler=rattler, n_backbone=nb, n_contacts=int(nc), n_modes=nmodes, mode=mode,
-               eigenvalues=np.full(K, np.nan), omega=np.full(K, np.nan),
-               vectors=np.zeros((K, n, 2)), lambda_min=np.nan, lambda_max=np.nan,
-               residual=np.nan, orthonormality=np.nan, ok=False, reason="", solver="")
+    out = dict(
+        rattler=rattler,
+        n_backbone=nb,
+        n_contacts=int(nc),
+        n_modes=nmodes,
+        mode=mode,
+        eigenvalues=np.full(K, np.nan),
+        omega=np.full(K, np.nan),
+        vectors=np.zeros((K, n, 2)),
+        lambda_min=np.nan,
+        lambda_max=np.nan,
+        residual=np.nan,
+        orthonormality=np.nan,
+        ok=False,
+        reason="",
+        solver="",
+    )
     if nmodes < 1:
         out["reason"] = f"not MS: backbone of {nb} particle(s) has no vibrational modes"
         return out
@@ -164,8 +181,9 @@ def normal_modes(pos, L, diam, pot, select=None, zero_tol=ZERO_TOL, pairs=None):
     have = mode[mode <= nmodes]
     top = int(have[-1]) if have.size else 1
     if top <= SUBSET_FRACTION * nmodes:
-        lam, U = sla.eigh(Dp, subset_by_index=[0, top - 1], driver="evr",
-                          overwrite_a=True, check_finite=False)
+        lam, U = sla.eigh(
+            Dp, subset_by_index=[0, top - 1], driver="evr", overwrite_a=True, check_finite=False
+        )
         out["solver"] = f"evr[1..{top}]"
     else:
         lam, U = sla.eigh(Dp, driver="evd", overwrite_a=True, check_finite=False)
@@ -175,13 +193,21 @@ def normal_modes(pos, L, diam, pot, select=None, zero_tol=ZERO_TOL, pairs=None):
         lam_max = float(lam[-1])
     else:
         rng = np.random.default_rng(0)
-        lam_max = float(spla.eigsh(H, k=1, which="LA", tol=0.0,
-                                   v0=rng.standard_normal(H.shape[0]),
-                                   return_eigenvectors=False)[0])
+        lam_max = float(
+            spla.eigsh(
+                H,
+                k=1,
+                which="LA",
+                tol=0.0,
+                v0=rng.standard_normal(H.shape[0]),
+                return_eigenvectors=False,
+            )[0]
+        )
     tau = zero_tol * abs(lam_max)
     out["lambda_min"], out["lambda_max"] = float(lam[0]), lam_max
-    out["ok"], out["reason"] = ms_check(float(lam[0]), lam_max, int((lam < -tau).sum()),
-                                        int((np.abs(lam) <= tau).sum()), zero_tol)
+    out["ok"], out["reason"] = ms_check(
+        float(lam[0]), lam_max, int((lam < -tau).sum()), int((np.abs(lam) <= tau).sum()), zero_tol
+    )
 
     idx = have - 1  # sorted indices into lam
     lam_k = lam[idx]

@@ -109,8 +109,16 @@ def backbone_hessian(pos, L, diam, pot, pairs=None):
 def lambda_max_estimate(H):
     """λ_max of H by Lanczos (the same call as ``normal_modes`` for a subset)."""
     rng = np.random.default_rng(0)
-    return float(spla.eigsh(H, k=1, which="LA", tol=0.0, v0=rng.standard_normal(H.shape[0]),
-                            return_eigenvectors=False)[0])
+    return float(
+        spla.eigsh(
+            H,
+            k=1,
+            which="LA",
+            tol=0.0,
+            v0=rng.standard_normal(H.shape[0]),
+            return_eigenvectors=False,
+        )[0]
+    )
 
 
 def _project(Y, nb):
@@ -128,8 +136,9 @@ class Factor:
         n = H.shape[0]
         self.H, self.sigma, self.nb = H, float(sigma), n // 2
         self.A = (H - self.sigma * sp.identity(n, format="csr")).tocsc()
-        self.lu = spla.splu(self.A, permc_spec=permc_spec, diag_pivot_thresh=0.0,
-                            options=dict(SymmetricMode=True))
+        self.lu = spla.splu(
+            self.A, permc_spec=permc_spec, diag_pivot_thresh=0.0, options=dict(SymmetricMode=True)
+        )
         self.norm = max(abs(lam_max - self.sigma), abs(self.sigma))
         self._count = None
 
@@ -151,8 +160,12 @@ class Factor:
         b = rng.standard_normal((self.A.shape[0], nprobe))
         z = self.lu.solve(b)
         r = self.A @ z - b
-        return float((np.linalg.norm(r, axis=0) / (self.norm * np.linalg.norm(z, axis=0)
-                                                   + np.linalg.norm(b, axis=0))).max())
+        return float(
+            (
+                np.linalg.norm(r, axis=0)
+                / (self.norm * np.linalg.norm(z, axis=0) + np.linalg.norm(b, axis=0))
+            ).max()
+        )
 
     def negatives(self):
         """Negative eigenvalues of H − σI (translations included), or ``InertiaError``."""
@@ -164,16 +177,25 @@ class Factor:
             raise InertiaError(f"sigma = {s:.6e}: a zero or non-finite pivot")
         eta = self.backward_error()
         if not eta <= BACKWARD_TOL:
-            raise InertiaError(f"sigma = {s:.6e}: LDL^T backward error {eta:.1e} > "
-                               f"{BACKWARD_TOL:.0e} (element growth)")
-        nu = spla.eigsh(spla.LinearOperator(self.A.shape, matvec=self.lu.solve, dtype=float),
-                        k=1, which="LM", tol=1e-3, v0=np.random.default_rng(2).standard_normal(
-                            self.A.shape[0]), return_eigenvectors=False)[0]
+            raise InertiaError(
+                f"sigma = {s:.6e}: LDL^T backward error {eta:.1e} > "
+                f"{BACKWARD_TOL:.0e} (element growth)"
+            )
+        nu = spla.eigsh(
+            spla.LinearOperator(self.A.shape, matvec=self.lu.solve, dtype=float),
+            k=1,
+            which="LM",
+            tol=1e-3,
+            v0=np.random.default_rng(2).standard_normal(self.A.shape[0]),
+            return_eigenvectors=False,
+        )[0]
         self.dist = dist = 1.0 / abs(nu)
         self.bound = bound = SAFETY * max(eta, _EPS) * self.norm
         if dist <= bound:
-            raise AmbiguousCount(f"sigma = {s:.6e}: an eigenvalue within {dist:.1e} of sigma "
-                               f"(<= {bound:.1e}): the count is ambiguous there")
+            raise AmbiguousCount(
+                f"sigma = {s:.6e}: an eigenvalue within {dist:.1e} of sigma "
+                f"(<= {bound:.1e}): the count is ambiguous there"
+            )
         return int((d < 0.0).sum())
 
     def count(self):
@@ -244,8 +266,16 @@ def _lanczos(F, k, nb):
             reflect_vectors(Y, w)
         return lam, Y
     v0 = _project(np.random.default_rng(0).standard_normal(2 * nb), nb)
-    _, Y = spla.eigsh(F.A, k=k, sigma=F.sigma, which="LM", OPinv=F.op(), v0=v0, tol=0.0,
-                      ncv=min(max(2 * k + 1, 20), nmodes))
+    _, Y = spla.eigsh(
+        F.A,
+        k=k,
+        sigma=F.sigma,
+        which="LM",
+        OPinv=F.op(),
+        v0=v0,
+        tol=0.0,
+        ncv=min(max(2 * k + 1, 20), nmodes),
+    )
     Q, _ = np.linalg.qr(_project(Y, nb))
     lam, U = sla.eigh(Q.T @ (F.H @ Q))
     return lam, _project(Q @ U, nb)
@@ -319,8 +349,9 @@ def _window(S, lo, hi):
     hi, n_hi = S.edge_count(hi, +1)
     n_in = n_hi - n_lo
     if n_in == 0:
-        raise ValueError(f"the window lambda in [{lo:.6e}, {hi:.6e}] holds no modes ({n_lo} "
-                         "modes lie below it)")
+        raise ValueError(
+            f"the window lambda in [{lo:.6e}, {hi:.6e}] holds no modes ({n_lo} modes lie below it)"
+        )
     c = 0.5 * (lo + hi)
     k = n_in + max(4, n_in // 10)
     for _ in range(6):
@@ -334,10 +365,12 @@ def _window(S, lo, hi):
             m1 = n_hi + (i1 - 1 - inside[-1])
             # a computed neighbour beyond each edge cluster (else its extent is unknown), and
             # the count at the gap when the cluster reaches past the window edge
-            ok_lo = m0 == 0 or (i0 > 0 and (i0 == inside[0] or S.gap_count(lam[i0 - 1],
-                                                                             lam[i0]) == m0))
-            ok_hi = m1 == S.nmodes or (i1 < lam.size and (
-                i1 - 1 == inside[-1] or S.gap_count(lam[i1 - 1], lam[i1]) == m1))
+            ok_lo = m0 == 0 or (
+                i0 > 0 and (i0 == inside[0] or S.gap_count(lam[i0 - 1], lam[i0]) == m0)
+            )
+            ok_hi = m1 == S.nmodes or (
+                i1 < lam.size and (i1 - 1 == inside[-1] or S.gap_count(lam[i1 - 1], lam[i1]) == m1)
+            )
             if ok_lo and ok_hi:
                 return np.arange(m0 + 1, m1 + 1, dtype=np.int64), lam[i0:i1], Y[:, i0:i1]
         if k >= S.nmodes:
@@ -362,20 +395,31 @@ def sparse_modes(pos, L, diam, pot, lowest=None, window=None, zero_tol=ZERO_TOL,
     if window is not None:
         w_lo, w_hi = (float(w) for w in window)
         if not (np.isfinite(w_lo) and np.isfinite(w_hi) and 0.0 <= w_lo < w_hi):
-            raise ValueError(f"a window needs 0 <= omega_lo < omega_hi (finite), got "
-                             f"[{w_lo}, {w_hi}]")
+            raise ValueError(
+                f"a window needs 0 <= omega_lo < omega_hi (finite), got [{w_lo}, {w_hi}]"
+            )
     elif int(lowest) != lowest or lowest < 1:
         raise ValueError(f"lowest must be a positive integer, got {lowest}")
     bk = backbone_hessian(pos, L, diam, pot, pairs)
     n, nb = len(bk["rattler"]), bk["nb"]
     nmodes = max(2 * nb - 2, 0)
-    out = dict(rattler=bk["rattler"], n_backbone=nb, n_contacts=bk["nc"], n_modes=nmodes,
-               lambda_min=np.nan, lambda_max=np.nan, ok=False, reason="")
+    out = dict(
+        rattler=bk["rattler"],
+        n_backbone=nb,
+        n_contacts=bk["nc"],
+        n_modes=nmodes,
+        lambda_min=np.nan,
+        lambda_max=np.nan,
+        ok=False,
+        reason="",
+    )
     if nmodes < 1:
         raise ValueError(f"the backbone of {nb} particle(s) has no vibrational modes")
     if lowest is not None and lowest > nmodes:
-        raise ValueError(f"lowest = {lowest} modes asked for, but the backbone has {nmodes} "
-                         f"(2N' - 2, N' = {nb} disks without rattlers)")
+        raise ValueError(
+            f"lowest = {lowest} modes asked for, but the backbone has {nmodes} "
+            f"(2N' - 2, N' = {nb} disks without rattlers)"
+        )
     S = _Solver(bk, zero_tol)
     lam, Y, n_neg = _lowest(S, int(lowest) if lowest is not None else 1)
     lam1 = float(lam[0])
@@ -389,8 +433,9 @@ def sparse_modes(pos, L, diam, pot, lowest=None, window=None, zero_tol=ZERO_TOL,
         lo = max(w_lo * w_lo, S.tau)
         hi = w_hi * w_hi
         if hi <= lo:
-            raise ValueError(f"the window [{w_lo}, {w_hi}] lies within the zero modes "
-                             f"(omega^2 <= {S.tau:.1e})")
+            raise ValueError(
+                f"the window [{w_lo}, {w_hi}] lies within the zero modes (omega^2 <= {S.tau:.1e})"
+            )
         mode, lam, Y = _window(S, lo, hi)
         out["solver"] = f"lanczos-si[{mode[0]}..{mode[-1]}]"
     big = np.argmax(np.abs(Y), axis=0)
@@ -404,6 +449,12 @@ def sparse_modes(pos, L, diam, pot, lowest=None, window=None, zero_tol=ZERO_TOL,
     cl = _clusters(lam, S.lam_max)
     with np.errstate(invalid="ignore"):
         omega = np.where(lam >= 0.0, np.sqrt(np.maximum(lam, 0.0)), np.nan)
-    out.update(mode=mode, eigenvalues=lam, omega=omega, vectors=vec, cluster=cl,
-               degenerate=np.bincount(cl)[cl] > 1)
+    out.update(
+        mode=mode,
+        eigenvalues=lam,
+        omega=omega,
+        vectors=vec,
+        cluster=cl,
+        degenerate=np.bincount(cl)[cl] > 1,
+    )
     return out

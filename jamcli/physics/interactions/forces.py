@@ -68,8 +68,15 @@ def table_buffers(cap):
     """Preallocated pair table (``pair_table``) of at most ``cap`` entries: (ii, jj) uint32
     (unsigned: no negative-index wraparound in the force loop), (shx, shy, s, s2, inv_s)
     float64."""
-    return (np.empty(cap, np.uint32), np.empty(cap, np.uint32), np.empty(cap), np.empty(cap),
-            np.empty(cap), np.empty(cap), np.empty(cap))
+    return (
+        np.empty(cap, np.uint32),
+        np.empty(cap, np.uint32),
+        np.empty(cap),
+        np.empty(cap),
+        np.empty(cap),
+        np.empty(cap),
+        np.empty(cap),
+    )
 
 
 @njit(cache=True)

@@ -43,10 +43,22 @@ def hessian_triplets(pos, L, diam, pairs, pot):
         for a in range(2):
             for b in range(2):
                 k = blk[a][b]
-                rows[m] = 2 * i + a; cols[m] = 2 * i + b; vals[m] = k; m += 1
-                rows[m] = 2 * j + a; cols[m] = 2 * j + b; vals[m] = k; m += 1
-                rows[m] = 2 * i + a; cols[m] = 2 * j + b; vals[m] = -k; m += 1
-                rows[m] = 2 * j + a; cols[m] = 2 * i + b; vals[m] = -k; m += 1
+                rows[m] = 2 * i + a
+                cols[m] = 2 * i + b
+                vals[m] = k
+                m += 1
+                rows[m] = 2 * j + a
+                cols[m] = 2 * j + b
+                vals[m] = k
+                m += 1
+                rows[m] = 2 * i + a
+                cols[m] = 2 * j + b
+                vals[m] = -k
+                m += 1
+                rows[m] = 2 * j + a
+                cols[m] = 2 * i + b
+                vals[m] = -k
+                m += 1
     return rows[:m], cols[:m], vals[:m]
 
 

@@ -93,8 +93,14 @@ def build_pairs(pos, diam, L, skin):
                             if dx * dx + dy * dy < c * c:
                                 if cnt == buf.shape[0]:
                                     buf = _grown(buf)
-                                _put(buf, cnt, i, j, np.int64(sx) - img[j, 0] + img[i, 0],
-                                     np.int64(sy) - img[j, 1] + img[i, 1])
+                                _put(
+                                    buf,
+                                    cnt,
+                                    i,
+                                    j,
+                                    np.int64(sx) - img[j, 0] + img[i, 0],
+                                    np.int64(sy) - img[j, 1] + img[i, 1],
+                                )
                                 cnt += 1
                             j = nxt[j]
                         i = nxt[i]
@@ -139,5 +145,4 @@ def pair_vector(pos, L, pairs, p):
     """Separation r_ij = x_j − x_i + s L of pair entry p, as (dx, dy)."""
     i = pairs[p, 0]
     j = pairs[p, 1]
-    return (pos[j, 0] - pos[i, 0] + pairs[p, 2] * L,
-            pos[j, 1] - pos[i, 1] + pairs[p, 3] * L)
+    return (pos[j, 0] - pos[i, 0] + pairs[p, 2] * L, pos[j, 1] - pos[i, 1] + pairs[p, 3] * L)

@@ -49,8 +49,9 @@ RATTLER_SKIN = 0.3
 NEWTON_HALVINGS = 6
 
 
-def fire(pos, L, diam, pot, mobile, ftol, etol, max_steps, dt_max, skin, frel=0.0,
-         fcoef=2.0, fpow=1.0):
+def fire(
+    pos, L, diam, pot, mobile, ftol, etol, max_steps, dt_max, skin, frel=0.0, fcoef=2.0, fpow=1.0
+):
     """Relax ``pos`` (N, 2, modified in place) by FIRE 2.0.
 
     Stops when the largest force on a mobile particle is below ``ftol`` [ε/σ] or below
@@ -74,9 +75,21 @@ def fire(pos, L, diam, pot, mobile, ftol, etol, max_steps, dt_max, skin, frel=0.
     The scalars are passed on as float64 / int64 whatever their Python type, so the kernel
     (``_fire``) is compiled once, not once per combination of types and omitted defaults.
     """
-    return _fire(pos, float(L), diam, int(pot), mobile, float(ftol), float(etol),
-                 int(max_steps), float(dt_max), float(skin), float(frel), float(fcoef),
-                 float(fpow))
+    return _fire(
+        pos,
+        float(L),
+        diam,
+        int(pot),
+        mobile,
+        float(ftol),
+        float(etol),
+        int(max_steps),
+        float(dt_max),
+        float(skin),
+        float(frel),
+        float(fcoef),
+        float(fpow),
+    )
 
 
 @njit(cache=True)
@@ -256,8 +269,18 @@ def newton_polish(pos, L, diam, pot, ftol, max_iter=12, dt_max=0.2):
         rattler, _ = find_rattlers(n, pairs, touching)
         if rattler.any() and max_force(f[rattler]) > rattler_ftol:
             # rattlers only touch through near-zero overlaps: FIRE pushes them free
-            fire(pos, L, diam, pot, rattler.copy(), rattler_ftol, 0.0, RATTLER_STEPS, dt_max,
-                 RATTLER_SKIN)
+            fire(
+                pos,
+                L,
+                diam,
+                pot,
+                rattler.copy(),
+                rattler_ftol,
+                0.0,
+                RATTLER_STEPS,
+                dt_max,
+                RATTLER_SKIN,
+            )
             e, w, f, pairs, touching = state(pos, L, diam, pot)
             rattler, _ = find_rattlers(n, pairs, touching)
         fcur = max_force(f)

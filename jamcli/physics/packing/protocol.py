@@ -108,11 +108,18 @@ class _Jammer:
         self.ftol_target = proto.ftol
         # soft start: remove the random overlaps with the spring potential first, so stiff
         # potentials (rlj diverges as r → 0) never see near-coincident disks
-        status, steps, *_ = fire(self.pos, self.L, self.diam, SPRING, self.mobile,
-                                 ftol=proto.fire_ftol, etol=SOFT_START_ETOL,
-                                 max_steps=proto.max_fire_steps,
-                                 dt_max=DT_FACTOR / math.sqrt(STIFFNESS[SPRING]),
-                                 skin=proto.skin)
+        status, steps, *_ = fire(
+            self.pos,
+            self.L,
+            self.diam,
+            SPRING,
+            self.mobile,
+            ftol=proto.fire_ftol,
+            etol=SOFT_START_ETOL,
+            max_steps=proto.max_fire_steps,
+            dt_max=DT_FACTOR / math.sqrt(STIFFNESS[SPRING]),
+            skin=proto.skin,
+        )
         self.fire_steps += steps
 
     def set_target(self, dphi_ref):
@@ -125,8 +132,9 @@ class _Jammer:
         # FIRE's step is set by the stiffest contact but capped at 0.5/sqrt(k_floor): the
         # stiffness at the target's overlap, and at most 4× the contact-law step (Hertz
         # contacts at overlap 1e-8 are 10⁴ times softer than at 1)
-        self.k_floor = min(pair_terms(self.pot, 1.0 - 0.5 * dphi_ref, 1.0)[2],
-                           STIFFNESS[self.pot] / 16.0)
+        self.k_floor = min(
+            pair_terms(self.pot, 1.0 - 0.5 * dphi_ref, 1.0)[2], STIFFNESS[self.pot] / 16.0
+        )
         self.set_force_scale(dphi_ref)
 
     def set_force_scale(self, dphi):
@@ -175,18 +183,31 @@ class _Jammer:
         for attempt, tol in enumerate(tolerances):
             budget = proto.max_fire_steps if attempt < 2 else min(proto.max_fire_steps, 200_000)
             fcoef, fpow = force_scale_law(self.pot)
-            status, steps, e, w, fm = fire(self.pos, self.L, self.diam, self.pot, self.mobile,
-                                           ftol=tol, etol=self.jam_energy, max_steps=budget,
-                                           dt_max=self.dt_max, skin=proto.skin, frel=frel,
-                                           fcoef=fcoef, fpow=fpow)
+            status, steps, e, w, fm = fire(
+                self.pos,
+                self.L,
+                self.diam,
+                self.pot,
+                self.mobile,
+                ftol=tol,
+                etol=self.jam_energy,
+                max_steps=budget,
+                dt_max=self.dt_max,
+                skin=proto.skin,
+                frel=frel,
+                fcoef=fcoef,
+                fpow=fpow,
+            )
             self.fire_steps += steps
             if status == ZERO_ENERGY or e < self.jam_energy * self.n:
                 return False, False, e, pressure(w, self.L), fm
             if status == MAX_STEPS:
                 if attempt:  # a tightened round: report unstable, let the caller move φ
                     break
-                raise PackingFailed(f"FIRE did not converge in {proto.max_fire_steps} steps "
-                                    f"(max force {fm:.2e} at phi={self.phi:.10f})")
+                raise PackingFailed(
+                    f"FIRE did not converge in {proto.max_fire_steps} steps "
+                    f"(max force {fm:.2e} at phi={self.phi:.10f})"
+                )
             if not full:
                 return True, False, e, pressure(w, self.L), fm
             if attempt == 2:
@@ -196,8 +217,9 @@ class _Jammer:
                 if fm <= ftol and nc >= 2 * int((~rattler).sum()) - 1:
                     stable = lowest_mode(self.pos, self.L, self.diam, self.pot, rattler)[0] > 0
                 break
-            fm, it, rattler = newton_polish(self.pos, self.L, self.diam, self.pot, self.ftol_target,
-                                            dt_max=self.dt_max)
+            fm, it, rattler = newton_polish(
+                self.pos, self.L, self.diam, self.pot, self.ftol_target, dt_max=self.dt_max
+            )
             self.newton_steps += it
             if rattler.all():
                 return False, False, e, pressure(w, self.L), fm
@@ -244,8 +266,9 @@ class _Jammer:
                         if failures > proto.max_unstable:
                             raise PackingFailed(
                                 f"no stable MS packing near dphi={dphi_ref:.1e}: {failures} "
-                                f"force-balanced states were floppy or saddles")
-                        self.set_phi(phi + dphi_ref * 2.0 ** failures)
+                                f"force-balanced states were floppy or saddles"
+                            )
+                        self.set_phi(phi + dphi_ref * 2.0**failures)
                         continue
             if jammed:
                 hi = phi if hi is None else min(hi, phi)
@@ -300,17 +323,27 @@ class _Jammer:
         # the stored positions live in [0, L): wrap, then choose their last bits
         pos = self.pos - np.floor(self.pos / self.L) * self.L
         pos[pos >= self.L] = 0.0
-        ulp_polish(pos, self.L, self.diam, build_pairs(pos, self.diam, self.L, 0.0), self.pot,
-                   20)
+        ulp_polish(pos, self.L, self.diam, build_pairs(pos, self.diam, self.L, 0.0), self.pot, 20)
         self.pos = pos
         e, w, f, pairs, touching = state(pos, self.L, self.diam, self.pot)
         fm = float(np.sqrt((f**2).sum(1)).max())
         rattler, nc = find_rattlers(self.n, pairs, touching)
         nb = int((~rattler).sum())
-        out = dict(positions=pos, diameters=self.diam, box=self.L, phi=self.phi, phi_J=phi_j,
-                   energy=e, pressure=pressure(w, self.L), max_force=fm,
-                   n_backbone=nb, n_contacts=nc, fire_steps=self.fire_steps,
-                   newton_steps=self.newton_steps, minimisations=self.minimisations)
+        out = dict(
+            positions=pos,
+            diameters=self.diam,
+            box=self.L,
+            phi=self.phi,
+            phi_J=phi_j,
+            energy=e,
+            pressure=pressure(w, self.L),
+            max_force=fm,
+            n_backbone=nb,
+            n_contacts=nc,
+            fire_steps=self.fire_steps,
+            newton_steps=self.newton_steps,
+            minimisations=self.minimisations,
+        )
         if not stable:
             out["reason"] = "not a stable minimum: Hessian has a negative eigenvalue"
         elif fm > self.ftol * 10:
@@ -348,8 +381,11 @@ def make_packing(n, dphi, pot, seed, proto=None):
         failures.append(f"attempt {attempt}: {res['reason']}")
     res.update(work, attempts=attempt + 1, attempt_failures=failures)
     if "positions" not in res:
-        exc = PackingFailed(res["reason"] if attempt == 0 else
-                            f"{attempt + 1} attempts failed; last: {res['reason']}")
+        exc = PackingFailed(
+            res["reason"]
+            if attempt == 0
+            else f"{attempt + 1} attempts failed; last: {res['reason']}"
+        )
         exc.attempts, exc.attempt_failures = attempt + 1, failures
         raise exc
     return res
