@@ -68,4 +68,4 @@ docs-serve: $(DOCS_STAMP)
 
 # the generated reference's coverage and a strict build (which runs every tutorial)
 docs-test: $(DOCS_STAMP)
-	$(BIN)/python -m pytest -q tests/test_docs.py
+	$(BIN)/python -m pytest -q tests/system/test_docs.py

@@ -50,7 +50,6 @@ import click
 import numpy as np
 import scipy.linalg as sla
 import zarr
-from jamcli.store.io.io import COMPRESSOR
 from threadpoolctl import threadpool_info, threadpool_limits
 
 from jamcli.physics.dynamics.onset import root_residual
@@ -62,6 +61,7 @@ from jamcli.physics.interactions.neighbors import build_pairs
 from jamcli.physics.interactions.potentials import POTENTIALS
 from jamcli.physics.interactions.rattlers import find_rattlers
 from jamcli.physics.packing.protocol import PackingFailed, make_packing
+from jamcli.store.io import COMPRESSOR
 
 TARGETS = {"modes": 30.0, "deltac": 1.0}  # seconds at N = 1920
 

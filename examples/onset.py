@@ -16,7 +16,6 @@ import csv
 
 import click
 import numpy as np
-from jamcli.store.io.io import open_store
 
 from jamcli.physics.harmonic.delta_c import (
     second_order_delta_c,
@@ -24,6 +23,7 @@ from jamcli.physics.harmonic.delta_c import (
     second_order_weights,
 )
 from jamcli.physics.interactions.neighbors import build_pairs
+from jamcli.store.io import open_store
 
 
 def _modes_of(gp, meta):

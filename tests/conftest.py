@@ -1,9 +1,15 @@
 """Shared fixtures: a session-wide cache of packings so each one is made once per test run;
-and the hypothesis profiles of the property layer (``tests/test_properties.py``)."""
+and the hypothesis profiles of the property layer (``tests/system/test_properties.py``)."""
 
 import os
+import sys
+from pathlib import Path
 
 import pytest
+
+# tests/{unit,physics,system}/ import the shared helpers at tests/ (reference, processes,
+# strategies) by their plain module names
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 from hypothesis import HealthCheck, Phase, settings
 
 _SLOW_OK = [HealthCheck.too_slow, HealthCheck.data_too_large, HealthCheck.filter_too_much]

@@ -1,4 +1,4 @@
-"""Hypothesis strategies for random small scenes (used by ``tests/test_properties.py``).
+"""Hypothesis strategies for random small scenes (used by ``tests/system/test_properties.py``).
 
 A :class:`Scene` is everything a study chooses: the packings (N, Δφ, potential, ensemble size,
 seed), the modes to compute, the deltac search, and the perturbation runs (packings, modes,

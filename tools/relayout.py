@@ -60,6 +60,19 @@ def relative(from_mod, from_is_pkg, target):
 
 def rewrite_file(path, root, mapping, new_mod, new_is_pkg, in_pkg):
     src = path.read_text()
+    # dotted strings and attribute paths naming moved modules (longest first)
+    short = {
+        o.removeprefix("jamcli."): n.removeprefix("jamcli.")
+        for o, n in mapping.items()
+        if o.count(".") >= 2
+    }
+    # (before the import pass, which then sees the new names: running it after would rename
+    # the rewritten imports again, jamcli.store.check → jamcli.store.io.check)
+    # one pass per table, so a rewritten name is never rewritten again (jamcli.storecheck →
+    # jamcli.store.check must not then match jamcli.store)
+    for table in (mapping, short):
+        alts = "|".join(re.escape(o) for o in sorted(table, key=len, reverse=True))
+        src = re.sub(rf"(?<![\w.])(?:{alts})(?![\w])", lambda m, t=table: t[m.group(0)], src)
     tree = ast.parse(src)
     cur_old = modname(root, path) if in_pkg else None
     lines = src.splitlines(keepends=True)
@@ -144,17 +157,6 @@ def rewrite_file(path, root, mapping, new_mod, new_is_pkg, in_pkg):
                 edits.append((start, end, "import " + ", ".join(parts)))
     for start, end, txt in sorted(edits, reverse=True):
         src = src[:start] + txt + src[end:]
-    # dotted strings and attribute paths naming moved modules (longest first)
-    short = {
-        o.removeprefix("jamcli."): n.removeprefix("jamcli.")
-        for o, n in mapping.items()
-        if o.count(".") >= 2
-    }
-    # one pass per table, so a rewritten name is never rewritten again (jamcli.storecheck →
-    # jamcli.store.check must not then match jamcli.store)
-    for table in (mapping, short):
-        alts = "|".join(re.escape(o) for o in sorted(table, key=len, reverse=True))
-        src = re.sub(rf"(?<![\w.])(?:{alts})(?![\w])", lambda m, t=table: t[m.group(0)], src)
     return src
 
 

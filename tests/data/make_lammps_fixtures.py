@@ -1,4 +1,4 @@
-"""Make the LAMMPS fixture files of ``tests/test_formats.py`` with the real LAMMPS (run once;
+"""Make the LAMMPS fixture files of ``tests/unit/test_formats.py`` with the real LAMMPS (run once;
 the files are committed, so ``make test`` does not need LAMMPS).
 
     pip install "lammps[mpi]>=2025.7.22"      # the ``bench`` extra

@@ -15,9 +15,9 @@ import pytest
 from jamcli import docgen
 from jamcli.cli import main
 from jamcli.config import SCHEMA
-from jamcli.store.io import variables
+from jamcli.store import variables
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def test_config_reference_lists_every_key_with_default_and_range():

@@ -1,14 +1,13 @@
 """Contact laws, energy conditioning and the automatic step of ``physics.dynamics.nve`` for every
 potential, against independent truth: 60-digit ``decimal`` arithmetic of the pair energies,
 central finite differences of the energy, the dense-Hessian modes (A_k^k = 1 in the harmonic
-limit) and brute-force δ_c (tests/test_nve.py)."""
+limit) and brute-force δ_c (tests/physics/test_nve.py)."""
 
 from decimal import Decimal, localcontext
 
 import numpy as np
 import pytest
 from click.testing import CliRunner
-from jamcli.store.io.io import open_store
 from test_nve import brute_delta_c
 
 from jamcli.cli import main
@@ -23,6 +22,7 @@ from jamcli.physics.interactions.potentials import (
     pair_terms,
     taylor_remainder,
 )
+from jamcli.store.io import open_store
 
 POTS = {"spring": SPRING, "hertz": HERTZ, "rlj": RLJ}
 _CACHE = {}

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-_PATH = Path(__file__).parent.parent / "examples" / "effective_threshold.py"
+_PATH = Path(__file__).resolve().parents[2] / "examples" / "effective_threshold.py"
 _spec = importlib.util.spec_from_file_location("effective_threshold", _PATH)
 et = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(et)

@@ -14,11 +14,11 @@ import numpy as np
 import pytest
 import xarray as xr
 from click.testing import CliRunner
-from jamcli.store.io.check import check_store, describe
-from jamcli.store.io.io import open_store, trajectory_name
 
 from jamcli.cli import main
 from jamcli.errors import StoreError
+from jamcli.store.check import check_store, describe
+from jamcli.store.io import open_store, trajectory_name
 
 N = 12
 MODES = (2, 5)
@@ -280,7 +280,7 @@ def test_force_replaces_a_consolidated_store_and_old_schemas_are_refused(stores,
 def test_explore_example_reads_a_study(stores, tmp_path, monkeypatch, capsys):
     """examples/explore.py on the stores: ⟨δ_c⟩ as deltac reports it, a figure written."""
     png = tmp_path / "explore.png"
-    script = Path(__file__).parent.parent / "examples" / "explore.py"
+    script = Path(__file__).resolve().parents[2] / "examples" / "explore.py"
     monkeypatch.setattr(
         sys, "argv", [str(script), str(stores["deltac"]), str(stores["perturb"]), str(png)]
     )

@@ -7,9 +7,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from jamcli.store.io.io import open_store
 
-ROOT = Path(__file__).resolve().parents[1]
+from jamcli.store.io import open_store
+
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def test_quickstart_scene_end_to_end(tmp_path):

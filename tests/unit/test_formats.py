@@ -24,7 +24,7 @@ from jamcli import formats as F
 from jamcli.errors import UsageError
 from jamcli.formats.common import Frame, Packings, ensemble, in_sigma
 
-DATA = Path(__file__).parent / "data"
+DATA = Path(__file__).resolve().parents[1] / "data"
 EXT = {
     "lammps-data": ".data",
     "lammps-dump": ".dump",
@@ -684,7 +684,7 @@ def test_write_refusals(tmp_path):
 
 
 def test_example_files_hold_one_packing():
-    ex = Path(__file__).parent.parent / "examples" / "packings"
+    ex = Path(__file__).resolve().parents[2] / "examples" / "packings"
     ref = F.read(DATA / "lammps_sphere.data").frames[0]
     names = sorted(p.name for p in ex.glob("bidisperse16.*"))
     assert [Path(n).suffix for n in names] == [".csv", ".data", ".dump", ".gsd", ".npz", ".xyz"]
