@@ -148,7 +148,10 @@ def _local(fn, todo, checkpoint, workers, bar, log):
         return _in_process(fn, todo, checkpoint, bar, log)
     nw = n_workers(workers, len(todo))
     share = None if nw == 1 else max(1, n_workers(0, 1 << 30) // nw)  # a worker's cores
-    pool = _pool(nw, fn)
+    # the pool has the requested size whatever this stage's task count, so that the next
+    # stage of this process (``jamcli run``, a test session) finds it with its workers'
+    # kernels loaded; a stage with fewer tasks leaves the other workers idle
+    pool = _pool(n_workers(workers, 1 << 30), fn)
     try:
         futs = {pool.submit(call, fn, args, share): name for name, args in todo}
         for fut in as_completed(futs):
