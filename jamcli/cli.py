@@ -716,5 +716,155 @@ def show_config(config_path, sets):
             click.echo(f"  {k}: {val:<14} # {key.doc}; {key.range_text()}")
 
 
+# --- packing files in and out (issue 24): `jamcli import`, `jamcli export` -------------------
+
+
+def _type_diameters(ctx, param, values):
+    """--diameter TYPE=D (repeatable) → {type: D}; a bad item is a usage error."""
+    out = {}
+    for item in values:
+        t, sep, d = item.partition("=")
+        try:
+            if not sep:
+                raise ValueError
+            key = int(t) if t.strip().lstrip("-").isdigit() else t.strip()
+            out[key] = float(d)
+        except ValueError:
+            raise click.BadParameter(f"{item!r}: give TYPE=DIAMETER, e.g. 1=1.0") from None
+        if not 0 < out[key] < float("inf"):
+            raise click.BadParameter(f"{item!r}: a diameter must be finite and > 0")
+    return out
+
+
+def _box(ctx, param, value):
+    """--box L or LX,LY (file units) → float or (Lx, Ly)."""
+    if value is None:
+        return None
+    try:
+        v = [float(x) for x in value.split(",")]
+    except ValueError:
+        raise click.BadParameter(f"{value!r}: give L or LX,LY (file units)") from None
+    if len(v) not in (1, 2):
+        raise click.BadParameter(f"{value!r}: give L or LX,LY (file units)")
+    return v[0] if len(v) == 1 else tuple(v)
+
+
+def _int_list(ctx, param, value):
+    """'1,6,40' → [1, 6, 40] (None stays None)."""
+    if value is None:
+        return None
+    try:
+        return [int(x) for x in value.split(",") if x.strip()]
+    except ValueError:
+        raise click.BadParameter(f"{value!r}: give integers separated by commas") from None
+
+
+@main.command("import")
+@click.argument("file", type=click.Path())
+@_stage_options(config=False)
+@click.option("--format", "fmt", default=None, help="File format (default: from the suffix).")
+@click.option(
+    "--frames",
+    default="all",
+    show_default=True,
+    help="Frames of a dump / GSD / XYZ file: all, last, or indices and ranges 0,3,5-9 "
+    "(several frames become an ensemble).",
+)
+@click.option(
+    "--diameter",
+    "diameters",
+    multiple=True,
+    metavar="TYPE=D",
+    callback=_type_diameters,
+    help="Diameter of an atom type in file units (LAMMPS `atomic` style, GSD or dumps "
+    "without diameters). Repeatable.",
+)
+@click.option("--box", default=None, callback=_box, help="Box L or LX,LY for CSV / NPZ.")
+@click.option(
+    "--unit",
+    type=float,
+    default=None,
+    help="File length units per σ (default: the smallest diameter is σ).",
+)
+@click.option(
+    "--potential",
+    type=click.Choice(["spring", "hertz", "rlj"]),
+    default="spring",
+    show_default=True,
+    help="Pair potential of the packing (every later stage uses it).",
+)
+@click.option(
+    "--polish",
+    is_flag=True,
+    help="Relax at fixed φ with pack's FIRE and Newton to --ftol; reports how far disks moved.",
+)
+@click.option(
+    "--ftol",
+    type=click.FloatRange(1e-17, 1e-3),
+    default=1e-11,
+    show_default=True,
+    help="Largest net force [ε/σ] of a force-balanced packing (ok = false above it).",
+)
+@click.option("--workers", type=click.IntRange(0, 1024), default=0, help="0: one per core.")
+def import_(
+    file, out, force, quiet, fmt, frames, diameters, box, unit, potential, polish, ftol, workers
+):
+    """Import the packings of FILE (LAMMPS data / dump, GSD, extended XYZ, CSV, NPZ) into a
+    `pack` store that every later stage reads.
+
+    Square periodic 2D boxes only for now. Per packing the store and the summary report
+    max|F| [ε/σ] for the potential, overlaps, rattlers, mechanical stability (ok = false with
+    the reason if not) and Δφ estimated from the state (α V φ / (p A)). The store records the
+    file, its sha256 and the unit mapping.
+    """
+    from .stages import importer
+
+    _check_out(out, force, file)
+    _say(
+        importer.run(
+            file,
+            out,
+            format=fmt,
+            frames=frames,
+            type_diameters=diameters,
+            box=box,
+            unit=unit,
+            potential=potential,
+            polish=polish,
+            ftol=ftol,
+            workers=workers,
+            force=force,
+            quiet=quiet,
+        )
+    )
+
+
+@main.command("export")
+@click.argument("store", type=click.Path())
+@click.option("-o", "--out", required=True, type=click.Path(), help="Output file.")
+@click.option("--format", "fmt", default=None, help="File format (default: from the suffix).")
+@click.option(
+    "--modes",
+    default=None,
+    callback=_int_list,
+    help="Mode numbers k (e.g. 1,6) whose ê_k are attached as per-particle vectors "
+    "(a modes store).",
+)
+@click.option(
+    "--packings", default=None, callback=_int_list, help="Packing indices (default: all)."
+)
+@click.option(
+    "--run", "run_name", default=None, help="A perturb store's recorded run, e.g. p0_k3_d0."
+)
+@click.option("--force", is_flag=True, help="Replace an existing file.")
+def export_(store, out, fmt, modes, packings, run_name, force):
+    """Export the packings of STORE (pack, modes, deltac), their modes ê_k, or a perturb
+    store's recorded run (as frames) to a LAMMPS data / dump, GSD, extended XYZ, CSV or NPZ
+    file. `jamcli import` of the file gives back the same positions and diameters."""
+    from .formats.export import export
+
+    _say(export(store, out, fmt, modes=modes, packings=packings, run=run_name, force=force))
+
+
 if __name__ == "__main__":  # pragma: no cover
     sys.exit(main())

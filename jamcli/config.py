@@ -36,7 +36,14 @@ FORMS = {
     "{offset: [...]} (δ − δ_c [σ])",
     "energy": "a list of energies per backbone particle > 0 [ε], {from, to, num} (log range) "
     "or {ratio: [...]} (E/E* > 0, E* of the packing from --deltac)",
+    "sizes": "bidisperse, a list of diameters > 0 [σ] (N of them, or k values in equal shares), "
+    "{file: PATH} (N diameters, one a line), {dist: uniform, width: w} (d in [1, 1 + w], "
+    "0 < w ≤ 4) or {dist: lognormal, width: s} (ln d normal, median 1, 0 < s ≤ 1)",
 }
+
+#: Largest widths of the named size distributions (``pack.sizes``): uniform d ∈ [1, 1 + w]
+#: up to 1:5; log-normal up to s = 1 (the middle 95 % of diameters span a factor e^{3.9} ≈ 50).
+SIZE_WIDTH_MAX = {"uniform": 4.0, "lognormal": 1.0}
 
 #: Largest Δφ: the paper's range ends at 1e-1, and that is as far as the packer reliably goes
 #: (measured, 10 seeds each: every packing MS for spring, hertz and rlj at N = 12 and 58 at
@@ -77,7 +84,19 @@ class Key:
 
 SCHEMA = {
     "pack": {
-        "N": Key(12, "int", "number of disks (N/3 of diameter 1.4σ, the rest σ)", lo=4, hi=100000),
+        "N": Key(
+            12,
+            "int",
+            "number of disks (bidisperse: N/3 of diameter 1.4σ, the rest σ)",
+            lo=4,
+            hi=100000,
+        ),
+        "sizes": Key(
+            "bidisperse",
+            "sizes",
+            "disk diameters: bidisperse (1:1.4, the paper's), a list, a file, or a "
+            "distribution drawn per packing from its seed",
+        ),
         "dphi": Key(
             1e-5,
             "float",
@@ -519,8 +538,53 @@ def energy_grid(value):
     return delta_grid(value)
 
 
+class Sizes(NamedTuple):
+    """The size distribution of ``pack.sizes``: kind ``bidisperse`` (the paper's 1:1.4),
+    ``list`` (``values`` (k,) diameters [σ], read-only; k = N, or k values in equal shares),
+    ``uniform`` or ``lognormal`` (``width``: see ``FORMS['sizes']``; drawn per packing)."""
+
+    kind: str
+    values: np.ndarray | None = None
+    width: float = 0.0
+
+
+def _diameter_list(values, what):
+    vals = _positive_floats(values) if isinstance(values, list | tuple | np.ndarray) else None
+    if not vals:
+        raise ValueError(f"{what} must hold diameters > 0 [σ]")
+    return Sizes("list", _frozen(np.array(vals, float)))
+
+
+def parse_sizes(value):
+    """``pack.sizes`` → ``Sizes``; ValueError naming the problem."""
+    if value == "bidisperse":
+        return Sizes("bidisperse")
+    if isinstance(value, list):
+        return _diameter_list(value, "the list")
+    if isinstance(value, dict) and set(value) == {"file"}:
+        path = value["file"]
+        try:
+            vals = np.loadtxt(str(path), dtype=float, ndmin=1, comments="#")
+        except (OSError, ValueError) as exc:
+            raise ValueError(f"cannot be read as diameters, one a line ({exc})") from None
+        return _diameter_list(vals.ravel().tolist(), f"file {path}")
+    if isinstance(value, dict) and set(value) == {"dist", "width"}:
+        dist, width = value["dist"], value["width"]
+        if dist not in SIZE_WIDTH_MAX:
+            raise ValueError(
+                f"dist must be one of {', '.join(SIZE_WIDTH_MAX)}"
+                + (_closest(dist, SIZE_WIDTH_MAX) if isinstance(dist, str) else "")
+            )
+        ok = isinstance(width, int | float) and not isinstance(width, bool)
+        if not ok or not 0 < width <= SIZE_WIDTH_MAX[dist]:
+            raise ValueError(f"width must be a number in (0, {SIZE_WIDTH_MAX[dist]:g}] for {dist}")
+        return Sizes(dist, None, float(width))
+    raise ValueError(f"is not a size distribution: use {FORMS['sizes']}")
+
+
 #: Parsers of the keys whose values have a form of their own (ValueError if malformed).
 PARSERS = {
+    "sizes": parse_sizes,
     "select": parse_select,
     "packings": parse_packings,
     "delta": delta_grid,
@@ -677,6 +741,13 @@ def _check_pack(sec, problems):
         problems.append(
             f"pack.seed: {sec['seed']} + pack.packings {sec['packings']} − 1 = "
             f"{last} exceeds the largest seed 2^63 − 1; lower pack.seed"
+        )
+    sizes = parse_sizes(sec["sizes"])
+    if sizes.kind == "list" and sec["N"] % sizes.values.size:
+        k = sizes.values.size
+        problems.append(
+            f"pack.sizes: {k} diameters do not split N = {sec['N']} disks into equal shares; "
+            f"give N diameters or a number of values that divides N"
         )
     if sec["ftol"] > sec["fire_ftol"]:
         problems.append(

@@ -1,4 +1,7 @@
-"""`pack` stage: an ensemble of MS bidisperse disk packings at φ = φ_J + Δφ.
+"""`pack` stage: an ensemble of MS disk packings at φ = φ_J + Δφ.
+
+Sizes (``pack.sizes``): bidisperse 1:1.4 (the paper's, the default), a list or file of
+diameters, or a distribution drawn per packing from its seed (``packing_diameters``).
 
 Packings with seeds seed … seed+M−1 are made in parallel; each is independent, so large
 ensembles can be made in shards (disjoint seed ranges, by separate processes or machines) and
@@ -17,7 +20,7 @@ import numpy as np
 
 from ..errors import RunError
 from ..physics.interactions.potentials import potential_id
-from ..physics.packing.protocol import PackingFailed, Protocol, bidisperse_diameters, make_packing
+from ..physics.packing.protocol import PackingFailed, Protocol, make_packing, packing_diameters
 from .runner import Stage, Task
 
 SCALARS = ("box", "phi", "phi_J", "energy", "pressure", "max_force")
@@ -29,11 +32,21 @@ def protocol_from(c):
     return Protocol(**{f.name: getattr(c, f.name) for f in fields(Protocol) if f.name in c.raw})
 
 
-def one_packing(n, dphi, pot, seed, proto):
-    """Make one packing; failures come back as a result with ``reason`` (never raised)."""
+def diameters_of(c, seed):
+    """(N,) diameters of packing ``seed`` for the ``pack`` section ``c``; None for the default
+    bidisperse sizes (the packer's own, so its packings stay what they were)."""
+    s = c.sizes
+    if s.kind == "bidisperse":
+        return None
+    return packing_diameters(s.kind, c.N, seed, s.values, s.width)
+
+
+def one_packing(n, dphi, pot, seed, proto, diam=None):
+    """Make one packing (diameters ``diam`` (N,), None: bidisperse); failures come back as a
+    result with ``reason`` (never raised)."""
     t0 = time.perf_counter()
     try:
-        res = make_packing(n, dphi, pot, seed, proto)
+        res = make_packing(n, dphi, pot, seed, proto, diam)
     except PackingFailed as exc:
         res = {
             "reason": str(exc),
@@ -45,7 +58,7 @@ def one_packing(n, dphi, pot, seed, proto):
     if "positions" not in res:
         res.update(
             positions=np.full((n, 2), np.nan),
-            diameters=bidisperse_diameters(n),
+            diameters=packing_diameters("bidisperse", n, seed) if diam is None else diam,
             **{k: math.nan for k in SCALARS},
         )
     res.setdefault("reason", "")
@@ -72,7 +85,7 @@ class Pack(Stage):
         c = self.c
         proto, pot = protocol_from(c), potential_id(c.potential)
         return [
-            Task(f"seed-{s}", (c.N, c.dphi, pot, s, proto))
+            Task(f"seed-{s}", (c.N, c.dphi, pot, s, proto, diameters_of(c, s)))
             for s in range(c.seed, c.seed + c.packings)
         ]
 
@@ -121,13 +134,22 @@ class Pack(Stage):
     def summary(self, m, wall):
         c, M, ok, again = self.c, m["packings"], m["ok"], self.restarted
         return (
-            f"pack: {ok}/{M} packings ok (N={c.N}, {c.potential}, "
+            f"pack: {ok}/{M} packings ok (N={c.N}, {c.potential}{sizes_text(c.sizes)}, "
             f"Δφ={c.dphi:g}){f', {M - ok} FAILED (see jamcli info)' if M - ok else ''}"
             f"{f', {again} restarted' if again else ''}; "
             f"max|F|={m['max_force']:.1e} ε/σ, |Δφ/target−1|≤{m['dphi_rel_error']:.1e}; "
             f"wall {wall:.2f} s (task median {m['wall_per_packing_median']:.2f} s per "
             f"packing) → {self.out}"
         )
+
+
+def sizes_text(s):
+    """', <the size distribution in a few words>' for the summary line ('' if bidisperse)."""
+    if s.kind == "bidisperse":
+        return ""
+    if s.kind == "list":
+        return f", {s.values.size} given diameters"
+    return f", {s.kind} width {s.width:g}"
 
 
 def run(cfg, out, force=False, quiet=False):

@@ -21,7 +21,7 @@ LAMBDA = "epsilon/(m*sigma^2)"  # eigenvalue λ = ω²
 VARIABLES = {
     # packings (pack; copied into modes)
     "positions": ("disk centres R0 in [0, L) at the energy minimum", SIGMA),
-    "diameters": ("disk diameters (bidisperse: 1 and 1.4)", SIGMA),
+    "diameters": ("disk diameters d_i (bidisperse: 1 and 1.4)", SIGMA),
     "box": ("side length L of the periodic square box", SIGMA),
     "phi": ("packing fraction phi", ONE),
     "phi_J": ("packing fraction phi_J at jamming", ONE),

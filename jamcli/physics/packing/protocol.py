@@ -69,6 +69,33 @@ def bidisperse_diameters(n):
     return np.concatenate([np.ones(n - nl), np.full(nl, LARGE_DIAMETER)])
 
 
+#: spawn key of the random stream the drawn diameters of a packing come from (far from the
+#: attempts' keys 0 … max_attempts − 2, so drawing sizes never shifts a start)
+SIZE_STREAM = 2**32
+
+
+def packing_diameters(kind, n, seed, values=None, width=0.0):
+    """(N,) diameters [σ] of the packing with ``seed`` for a size distribution ``kind``:
+    ``bidisperse`` (``bidisperse_diameters``); ``list``: ``values`` (N,) as given, or k values
+    each repeated N/k times in order; ``uniform``: d = 1 + width·U[0, 1); ``lognormal``:
+    d = exp(width·Z), Z standard normal (median 1). Drawn diameters come from the stream
+    SeedSequence(seed, spawn_key=(SIZE_STREAM,)): a pure function of the seed, the same for
+    every attempt of the packing."""
+    if kind == "bidisperse":
+        return bidisperse_diameters(n)
+    if kind == "list":
+        v = np.asarray(values, dtype=np.float64)
+        if n % v.size:
+            raise ValueError(f"{v.size} diameters do not split {n} disks into equal shares")
+        return v.copy() if v.size == n else np.repeat(v, n // v.size)
+    rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(SIZE_STREAM,)))
+    if kind == "uniform":
+        return 1.0 + width * rng.random(n)
+    if kind == "lognormal":
+        return np.exp(width * rng.standard_normal(n))
+    raise ValueError(f"unknown size distribution {kind!r}")
+
+
 def box_side(diam, phi):
     """Side L [σ] of the square box holding disks ``diam`` at packing fraction φ."""
     return math.sqrt(np.pi * np.sum(diam**2) / 4.0 / phi)
@@ -88,9 +115,9 @@ def attempt_rng(seed, attempt):
 
 
 class _Jammer:
-    def __init__(self, n, pot, seed, proto, attempt=0):
+    def __init__(self, n, pot, seed, proto, attempt=0, diam=None):
         self.n, self.pot, self.proto = n, pot, proto
-        self.diam = bidisperse_diameters(n)
+        self.diam = bidisperse_diameters(n) if diam is None else np.array(diam, dtype=np.float64)
         self.area = np.pi * np.sum(self.diam**2) / 4.0
         rng = attempt_rng(seed, attempt)
         self.L = box_side(self.diam, proto.phi_init)
@@ -353,8 +380,9 @@ class _Jammer:
         return out
 
 
-def make_packing(n, dphi, pot, seed, proto=None):
-    """One MS packing of N bidisperse disks at φ = φ_J + Δφ (potential id ``pot``).
+def make_packing(n, dphi, pot, seed, proto=None, diameters=None):
+    """One MS packing of N disks at φ = φ_J + Δφ (potential id ``pot``): bidisperse, or of
+    the given ``diameters`` (N,) [σ] (``packing_diameters``).
 
     Returns a dict with positions (N, 2) in [0, L), diameters (N,), box L, phi, phi_J,
     energy V [ε], pressure p [ε/σ²], max_force [ε/σ], backbone size N′ and contacts N_c,
@@ -369,7 +397,7 @@ def make_packing(n, dphi, pot, seed, proto=None):
     failures = []
     work = dict.fromkeys(("fire_steps", "newton_steps", "minimisations"), 0)
     for attempt in range(max(1, proto.max_attempts)):
-        jam = _Jammer(n, pot, seed, proto, attempt)
+        jam = _Jammer(n, pot, seed, proto, attempt, diameters)
         try:
             res = jam.run(dphi)
         except PackingFailed as exc:
