@@ -66,7 +66,9 @@ nav:
   - Tutorials:
       - tutorials/index.md
       - Your first ensemble study: tutorials/first-ensemble.py
-  - How-to guides: how-to/index.md
+  - How-to guides:
+      - how-to/index.md
+      - Bring your own packing: how-to/bring-your-own-packing.md
   - Concepts: concepts/index.md
   - Reference:
       - reference/index.md

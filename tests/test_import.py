@@ -211,11 +211,11 @@ def test_length_unit_given_and_default(tmp_path):
 
 
 def test_multi_frame_ensemble_with_failed_frames_through_modes_and_deltac(tmp_path):
-    """Frames 9, 8, 10 of LAMMPS's FIRE run: frame 8 is not force-balanced yet (ok = false
-    with the reason) between two that are; modes and deltac run on the good ones only."""
-    ok(cli("import", DATA / "lammps_min.dump", "--frames", "9,8,10", "-o", tmp_path / "p.zarr"))
+    """Frames 9, 6, 10 of LAMMPS's FIRE run: frame 6 is not force-balanced yet (max|F| 3e-5,
+    ok = false with the reason) between two that are; modes and deltac skip it."""
+    ok(cli("import", DATA / "lammps_min.dump", "--frames", "9,6,10", "-o", tmp_path / "p.zarr"))
     a, meta = arrays(tmp_path / "p.zarr")
-    assert a["seed"].tolist() == [9, 8, 10] and a["ok"].tolist() == [True, False, True]
+    assert a["seed"].tolist() == [9, 6, 10] and a["ok"].tolist() == [True, False, True]
     assert "not force-balanced" in meta["metrics"]["failures"]["1"]
     ok(cli("modes", tmp_path / "p.zarr", "-o", tmp_path / "m.zarr", "-q"))
     ok(cli("deltac", tmp_path / "m.zarr", "-o", tmp_path / "d.zarr", "-q"))
@@ -235,13 +235,13 @@ def test_polish_balances_a_frame_and_says_how_far_it_moved(tmp_path):
             "import",
             DATA / "lammps_min.dump",
             "--frames",
-            "8",
+            "6",
             "--polish",
             "-o",
             tmp_path / "p.zarr",
         )
     )
-    ok(cli("import", DATA / "lammps_min.dump", "--frames", "8", "-o", tmp_path / "r.zarr"))
+    ok(cli("import", DATA / "lammps_min.dump", "--frames", "6", "-o", tmp_path / "r.zarr"))
     a, meta = arrays(tmp_path / "p.zarr")
     raw, _ = arrays(tmp_path / "r.zarr")
     assert a["ok"][0] and a["max_force"][0] <= 1e-11 and not raw["ok"][0]
@@ -343,7 +343,7 @@ create_box 2 box
 ''')
 for i in range(n):
     t = 1 if d[i] == 1.0 else 2
-    lmp.command(f"create_atoms {t} single {x[i, 0]!r} {x[i, 1]!r} 0.0 units box")
+    lmp.command(f"create_atoms {t} single {float(x[i, 0])!r} {float(x[i, 1])!r} 0.0 units box")
 lmp.commands_string('''
 set type 1 diameter 1.0
 set type 2 diameter 1.4
@@ -369,6 +369,10 @@ def test_live_lammps_packing_imported_then_modes_and_deltac(tmp_path):
     F ≤ 1e-12): imported, its max|F| agrees with LAMMPS's own; modes → deltac run on it."""
     pytest.importorskip("lammps", reason="the real LAMMPS needs the bench extra")
     env = dict(os.environ, LD_LIBRARY_PATH=str(Path(sys.prefix) / "lib"))
+    probe = "from lammps import lammps; lammps(cmdargs=['-log', 'none', '-screen', 'none'])"
+    p = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, env=env)
+    if p.returncode:
+        pytest.skip(f"the lammps module does not run here: {p.stderr.strip().splitlines()[-1]}")
     data = tmp_path / "lmp.data"
     p = subprocess.run(
         [sys.executable, "-c", LAMMPS_RUN, str(data), "24", "0.88", "3"],
@@ -377,8 +381,7 @@ def test_live_lammps_packing_imported_then_modes_and_deltac(tmp_path):
         env=env,
         timeout=600,
     )
-    if p.returncode:
-        pytest.skip(f"the lammps module does not run here: {p.stderr.strip().splitlines()[-1]}")
+    assert p.returncode == 0, p.stderr
     lmp = json.loads(p.stdout.strip().splitlines()[-1])
     assert lmp["fmax"] <= 1e-12
     ok(cli("import", data, "-o", tmp_path / "p.zarr", "-q"))

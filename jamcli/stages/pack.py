@@ -46,7 +46,8 @@ def one_packing(n, dphi, pot, seed, proto, diam=None):
     result with ``reason`` (never raised)."""
     t0 = time.perf_counter()
     try:
-        res = make_packing(n, dphi, pot, seed, proto, diam)
+        extra = {} if diam is None else {"diameters": diam}
+        res = make_packing(n, dphi, pot, seed, proto, **extra)
     except PackingFailed as exc:
         res = {
             "reason": str(exc),

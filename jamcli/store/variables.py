@@ -33,6 +33,12 @@ VARIABLES = {
     "n_backbone": ("backbone disks N' (rattlers removed)", ONE),
     "attempts": ("attempts the packing took (fresh random start each)", ONE),
     "ok": ("packing made: jammed at phi_J + dphi and force-balanced", ONE),
+    # pack stores written by `jamcli import` (besides the arrays above)
+    "pack.dphi": ("dphi = phi - phi_J estimated from the state: alpha V phi / (p A)", ONE),
+    "dphi_trusted": ("the dphi estimate holds (force-balanced MS, dphi <= 1e-2)", ONE),
+    "max_overlap": ("deepest overlap 1 - r_ij / sigma_ij of the packing", ONE),
+    "moved": ("largest displacement of a disk by --polish (0 without)", SIGMA),
+    "n_rattlers": ("rattlers (< 3 contacts, removed iteratively)", ONE),
     # modes
     "mode": ("mode number k (1-based, ascending omega_k)", ONE),
     "omega": ("eigenfrequency omega_k", FREQ),
