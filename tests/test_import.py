@@ -259,6 +259,7 @@ def _edit(text, old, new):
 
 SPHERE = (DATA / "lammps_sphere.data").read_text()
 XYZ = (HERE.parent / "examples/packings/bidisperse16.xyz").read_text()
+CSV = (HERE.parent / "examples/packings/bidisperse16.csv").read_text()
 
 
 def _hostile():
@@ -277,7 +278,7 @@ def _hostile():
         "truncated.data": ("\n".join(lines[: atoms + 5]), "truncated"),
         "wrong-columns.data": (
             "\n".join(lines[:atoms] + [" ".join(first[:3])] + lines[atoms + 1 :]),
-            "",
+            "columns",
         ),
         "nan.data": ("\n".join(nan), "NaN"),
         "near-duplicate.data": ("\n".join(dup), "overlap by"),
@@ -291,6 +292,8 @@ def _hostile():
         "tilted.data": (_edit(SPHERE, ylo, ylo + "\n0.1 0.0 0.0 xy xz yz"), "tilted"),
         "open.xyz": (_edit(XYZ, 'pbc="T T F"', 'pbc="T F F"'), "open boundaries"),
         "binary.data": (b"\x00\xff" * 40, "not a text file"),
+        "ragged-frames.xyz": (XYZ + "15\n" + "\n".join(XYZ.splitlines()[1:-1]) + "\n", "same N"),
+        "no-box.csv": (CSV, "box"),
     }
 
 
@@ -405,3 +408,20 @@ def test_deepest_overlap_and_its_pair():
     diam = np.ones(3)
     u, ij = max_overlap(pos, 5.0, diam, build_pairs(pos, diam, 5.0, 0.0))
     assert u == pytest.approx(0.51, rel=1e-12) and sorted(ij) == [0, 1]
+
+
+def test_square_crystal_is_force_balanced_but_not_ms(tmp_path):
+    """A square lattice of equal disks, compressed by 1 %: every force cancels by symmetry and
+    no disk is a rattler, but a compressed contact's transverse stiffness is −f/r < 0 and
+    nothing else holds the rows, so sliding a row lowers the energy: a saddle, not MS
+    (negative eigenvalues), ok = false with the reason."""
+    a = 0.99
+    g = (np.arange(4) + 0.5) * a
+    pos = np.stack(np.meshgrid(g, g), -1).reshape(-1, 2)
+    np.savez(tmp_path / "sq.npz", positions=pos, diameters=np.ones(16), box=[4 * a, 4 * a])
+    out = cli("import", tmp_path / "sq.npz", "-o", tmp_path / "sq.zarr", "-q")
+    assert out.exit_code == 0 and "0/1 packings MS" in out.output, out.output
+    s, meta = arrays(tmp_path / "sq.zarr")
+    assert s["max_force"][0] < 1e-15 and s["n_rattlers"][0] == 0 and not s["ok"][0]
+    assert "not MS" in meta["metrics"]["failures"]["0"]
+    assert "negative eigenvalue" in meta["metrics"]["failures"]["0"]

@@ -120,6 +120,13 @@ def test_polydisperse_ensemble_through_pack_modes_deltac_perturb(tmp_path, monke
         f = ref.forces(p["positions"][m], d, float(p["box"][m]), 0)
         assert np.sqrt((f**2).sum(1)).max() < 1e-12
         assert ref.packing_fraction(d, float(p["box"][m])) == pytest.approx(p["phi"][m], rel=1e-14)
+    # out and back in: the same packings bit for bit (σ kept: the smallest diameter is not 1)
+    ok(cli("export", tmp_path / "p.zarr", "-o", tmp_path / "p.gsd"))
+    ok(cli("import", tmp_path / "p.gsd", "--unit", "1", "-o", tmp_path / "back.zarr", "-q"))
+    back, _ = arrays(tmp_path / "back.zarr")
+    for k in ("positions", "diameters", "box", "phi", "energy", "max_force"):
+        np.testing.assert_array_equal(back[k], p[k], err_msg=k)
+    assert back["ok"].all()
     ok(cli("modes", tmp_path / "p.zarr", "-o", tmp_path / "m.zarr", "-q"))
     mo, _ = arrays(tmp_path / "m.zarr")
     for m in range(2):
