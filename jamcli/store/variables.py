@@ -21,7 +21,7 @@ LAMBDA = "epsilon/(m*sigma^2)"  # eigenvalue λ = ω²
 VARIABLES = {
     # packings (pack; copied into modes)
     "positions": ("disk centres R0 in [0, L) at the energy minimum", SIGMA),
-    "diameters": ("disk diameters (bidisperse: 1 and 1.4)", SIGMA),
+    "diameters": ("disk diameters d_i (bidisperse: 1 and 1.4)", SIGMA),
     "box": ("side length L of the periodic square box", SIGMA),
     "phi": ("packing fraction phi", ONE),
     "phi_J": ("packing fraction phi_J at jamming", ONE),
@@ -33,6 +33,12 @@ VARIABLES = {
     "n_backbone": ("backbone disks N' (rattlers removed)", ONE),
     "attempts": ("attempts the packing took (fresh random start each)", ONE),
     "ok": ("packing made: jammed at phi_J + dphi and force-balanced", ONE),
+    # pack stores written by `jamcli import` (besides the arrays above)
+    "pack.dphi": ("dphi = phi - phi_J estimated from the state: alpha V phi / (p A)", ONE),
+    "dphi_trusted": ("the dphi estimate holds (force-balanced MS, dphi <= 1e-2)", ONE),
+    "max_overlap": ("deepest overlap 1 - r_ij / sigma_ij of the packing", ONE),
+    "moved": ("largest displacement of a disk by --polish (0 without)", SIGMA),
+    "n_rattlers": ("rattlers (< 3 contacts, removed iteratively)", ONE),
     # modes
     "mode": ("mode number k (1-based, ascending omega_k)", ONE),
     "omega": ("eigenfrequency omega_k", FREQ),
