@@ -18,7 +18,7 @@ from click.testing import CliRunner
 from jamcli.cli import main
 from jamcli.physics.interactions.neighbors import build_pairs
 
-HERE = Path(__file__).parent
+HERE = Path(__file__).resolve().parents[1]  # tests/
 DATA = HERE / "data"
 FIX = json.loads((DATA / "lammps_fixtures.json").read_text())
 L16 = FIX["box"]

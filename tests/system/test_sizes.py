@@ -79,7 +79,10 @@ def test_bidisperse_pack_is_bit_identical_to_the_start_commit(tmp_path, monkeypa
         )
     )
     a, _ = arrays(tmp_path / "p.zarr")
-    old = np.load(__import__("pathlib").Path(__file__).parent / "data/pack_bidisperse_11cee9f.npz")
+    old = np.load(
+        __import__("pathlib").Path(__file__).resolve().parents[1]
+        / "data/pack_bidisperse_11cee9f.npz"
+    )
     assert sorted(a) == sorted(old.files)
     for k in old.files:
         np.testing.assert_array_equal(a[k], old[k], err_msg=k)
