@@ -1,5 +1,7 @@
-"""Command-line interface: one thin command per stage. Stage modules are imported lazily so
-that ``jamcli --help`` never compiles numba kernels.
+"""Command-line interface: one thin command per stage of ``stages.registry`` (its inputs,
+options and help from the registry, its config keys' help from ``config.SCHEMA``), and
+``plot``, ``run``, ``info``, ``merge``, ``config``. Stage modules and the config are imported
+lazily so that ``jamcli --help`` never imports numba.
 
 Errors: jamcli's own exceptions (``errors.py``, free of Click) are mapped here to one
 ``Error: …`` line on stderr and their exit code (2 a user mistake, 1 a failed run); a
@@ -10,6 +12,7 @@ finished ones in ``OUT.partial/`` for a rerun; the message names that directory.
 
 import errno
 import functools
+import inspect
 import json
 import signal
 import sys
@@ -20,16 +23,7 @@ import click
 
 from . import __version__
 from .errors import JamcliError, UsageError
-
-#: Config sections each stage command reads (the others only need to be valid).
-READS = {
-    "pack": ("pack",),
-    "modes": ("modes",),
-    "deltac": ("deltac",),
-    "perturb": ("perturb",),
-    "spectrum": ("spectrum",),
-    "effective": ("effective",),
-}
+from .stages.registry import STAGES, chain
 
 
 class _Exit(click.ClickException):
@@ -231,13 +225,14 @@ def _check_out(out, force, *inputs):
     check_output(out, [p for p in inputs if p], force)
 
 
-def _load(command, config_path, sets, upstream=None):
-    """The validated config for ``command``; warns (stderr) about each ``--set`` no section
-    this command reads would see. ``upstream`` names where other sections come from."""
+def _load(spec, config_path, sets, upstream=None):
+    """The validated config for the command of stage ``spec``; warns (stderr) about each
+    ``--set`` no section it reads would see. ``upstream`` names where other sections come
+    from."""
     from . import config
 
     cfg = config.load(config_path, sets)
-    reads = READS[command]
+    command, reads = spec.name, spec.reads
     for item in sets:
         (sec, key), _ = config.parse_set(item)
         if sec not in reads:
@@ -260,7 +255,8 @@ def main():
     pack → modes → deltac → perturb → spectrum (mode starts) or effective (thermal starts).
 
     Exit codes: 0 success, 1 a run that failed, 2 a usage mistake (config, paths, stores),
-    130 interrupted (finished tasks are kept for a rerun).
+    130 interrupted (Ctrl-C), 143 terminated (SIGTERM); after both, finished tasks are kept
+    for a rerun.
     """
 
 
@@ -272,121 +268,73 @@ def _run_stage(name, cfg, stores, out, force, quiet, **extra):
     return stage.run(cfg, *stores, out, force=force, quiet=quiet, **extra)
 
 
-def stage_command(name, *stores, options=(), passes=(), cluster=True, check=None, then=None):
-    """Decorator making the command of stage ``name`` from a function that holds its help.
+def _key_help(key):
+    """One config key's line in a command's help: its meaning, allowed values (numbers and
+    choices; the other forms are in the meaning) and default."""
+    import yaml
 
-    ``stores``: names of its input store arguments; ``options``: its own click options, those
-    named in ``passes`` go to the stage's ``run`` by keyword (and are inputs the output must
-    not overwrite); then the options every stage shares and, with ``cluster``, --scheduler.
-    ``check(params)`` runs after the output check, ``then(params)`` after the stage.
-    """
-
-    def make(f):
-        def command(config_path, sets, out, force, quiet, **params):
-            paths = [params[s] for s in stores]
-            extra = {k: params[k] for k in passes}
-            cfg = _load(name, config_path, sets, upstream=paths[0] if paths else None)
-            _check_out(out, force, *paths, *extra.values())
-            params["out"] = out
-            if check:
-                check(params)
-            _say(_run_stage(name, cfg, paths, out, force, quiet, **extra))
-            if then:
-                then(params)
-
-        command.__name__, command.__doc__ = f.__name__, f.__doc__
-        if cluster:
-            command = CLUSTER(command)
-        command = _stage_options()(command)
-        for opt in reversed(options):
-            command = opt(command)
-        for arg in reversed(stores):
-            command = click.argument(arg, type=click.Path())(command)
-        return main.command(name)(command)
-
-    return make
+    allowed = f"; {key.range_text()}" if key.choices or key.kind in ("int", "float") else ""
+    default = yaml.safe_dump(key.default, default_flow_style=True).removesuffix("...\n")
+    return f"{key.doc}{allowed}  [default: {default.strip()}]"
 
 
-@stage_command("pack")
-def pack():
-    """Make MS bidisperse disk packings at φ = φ_J + Δφ.
+class StageCommand(click.Command):
+    """A stage's command; its help ends with the keys of its config ``section``, generated
+    from ``config.SCHEMA`` (imported only when the help is shown)."""
 
-    Config section `pack`: N (disks), dphi (Δφ, dimensionless, 1e-8 ≤ Δφ ≤ 0.1), potential
-    (spring | hertz | rlj), packings (ensemble size M), seed (first seed), tolerances
-    ftol / fire_ftol (largest force, ε/σ). See `jamcli config --help`.
-    """
+    def __init__(self, *args, section=None, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.section = section
 
+    def format_epilog(self, ctx, formatter):
+        if self.section:
+            from .config import SCHEMA
 
-@stage_command("modes", "pack_store")
-def modes():
-    """Eigenfrequencies ω_k [√(ε/m)/σ] and unit eigenmodes ê_k of the packings in PACK_STORE.
-
-    Rattlers (< 3 contacts) are removed iteratively; the dynamical matrix is the analytic
-    Hessian [ε/σ²] (unit masses) with the two translations projected out. Config section
-    `modes`: select (all | [k, …] | 'a-b', 1-based from the lowest ω), zero_tol.
-    """
+            with formatter.section(f"Config section `{self.section}` (--set {self.section}.KEY=…)"):
+                formatter.write_dl([(k, _key_help(key)) for k, key in SCHEMA[self.section].items()])
+        super().format_epilog(ctx, formatter)
 
 
-@stage_command("deltac", "modes_store")
-def deltac():
-    """Critical amplitudes δ_c(k) [σ] of the modes in MODES_STORE, and their statistics.
+def _stage_command(spec, options=(), check=None, then=None):
+    """The command of the registered stage ``spec`` (``registry.StageSpec``): its input stores
+    as arguments (``many``: any number of them), its optional inputs as options that go to the
+    stage's ``run`` by keyword (and that the output must not overwrite), ``options`` of the
+    CLI's own, then the options every stage shares (config ones only with a config section)
+    and, for a stage with tasks, --scheduler. ``check(params)`` runs after the output check,
+    ``then(params)`` after the stage."""
+    stores = [f"{up}_store{'s' if spec.many else ''}" for up in spec.upstream]
+    passes = [i.keyword for i in spec.inputs]
 
-    δ_break: first existing contact to break along ±ê_k (Eq. 3, cancellation-free);
-    δ_form: first new contact to form; δ_c the smaller; energy_c = ½ω_k²δ_c² [ε].
-    Config section `deltac`: form (search new contacts), bins (log bins of P(δ_c)).
-    """
+    def command(out, force, config_path=None, sets=(), quiet=False, **params):
+        paths = [params[s] for s in stores]
+        extra = {k: params[k] for k in passes}
+        cfg = None
+        if spec.section:
+            cfg = _load(spec, config_path, sets, upstream=paths[0] if paths else None)
+        given = [p for s in paths for p in ((s,) if isinstance(s, str) else s)]
+        _check_out(out, force, *given, *extra.values())
+        params["out"] = out
+        if check:
+            check(params)
+        _say(_run_stage(spec.name, cfg, paths, out, force, quiet, **extra))
+        if then:
+            then(params)
 
-
-@main.command()
-@click.argument("deltac_stores", nargs=-1, required=True, type=click.Path())
-@_stage_options(config=False, quiet=False)
-def scaling(deltac_stores, out, force):
-    """Fit ⟨δ_c⟩ ∝ Δφ^a N^-λ and E* = ⟨ω²δ_c²⟩ ∝ Δφ² N^-β over DELTAC_STORES.
-
-    Stores are grouped by (N, Δφ) from their provenance (a packing given twice is refused);
-    prints a table and the fits with their uncertainties. An exponent is fitted only where
-    the groups vary in its variable (a, γ: ≥ 2 values of Δφ; λ, β: ≥ 2 values of N).
-    """
-    from .stages import scaling as stage
-
-    _say(stage.run(deltac_stores, out, force=force))
-
-
-@stage_command(
-    "perturb",
-    "modes_store",
-    passes=("deltac_path",),
-    options=(
-        click.option(
-            "--deltac",
-            "deltac_path",
-            type=click.Path(),
-            help="deltac store of MODES_STORE: needed for δ grids relative to δ_c and bisect.",
-        ),
-    ),
-)
-def perturb():
-    """Constant-energy runs from R⁰ + δ ê_k [σ]: harmonicity A_k^k, contact changes, δ_c^a.
-
-    Config section `perturb`: packings, modes, delta (list [σ] | {from, to, num} |
-    {ratio: […]} δ/δ_c | {offset: […]} δ − δ_c [σ]), oscillations n, contact
-    (one-sided | two-sided), integrator (verlet | bm4 | fr4), dt [σ√(m/ε)] (0 = automatic),
-    bisect, record. Time in σ√(m/ε). With initial: thermal, every mode at equal energy and
-    random phases instead: energy (ε per backbone particle: list | {from, to, num} |
-    {ratio: […]} E/E*, E* from --deltac), repeats; the store holds the running sums that
-    `jamcli effective` reads.
-    """
-
-
-@stage_command("effective", "perturb_store")
-def effective():
-    """Effective modes K ê = ω² C ê [√(ε/m)/σ] of the thermal runs in PERTURB_STORE.
-
-    Per run: C = ⟨(u − ū)(u − ū)ᵀ⟩ and K = ⟨v vᵀ⟩ on the backbone (translations removed),
-    ω_eff, the best overlap |ê_k · ê_eff|² and participation of each harmonic mode k, and
-    the mean shift max|ū − R⁰| [σ]. Needs a perturb store made with perturb.initial: thermal.
-    Config section `effective`: workers.
-    """
+    command.__name__ = spec.name
+    if spec.tasks:
+        command = CLUSTER(command)
+    has_config = spec.section is not None
+    command = _stage_options(config=has_config, quiet=has_config)(command)
+    for opt in reversed(options):
+        command = opt(command)
+    for i in reversed(spec.inputs):
+        command = click.option(i.flag, i.keyword, type=click.Path(), help=i.help)(command)
+    for arg in reversed(stores):
+        kind = dict(nargs=-1, required=True) if spec.many else {}
+        command = click.argument(arg, type=click.Path(), **kind)(command)
+    return main.command(
+        spec.name, cls=StageCommand, section=spec.section, help=inspect.cleandoc(spec.help)
+    )(command)
 
 
 def _spectrum_png(p):
@@ -404,36 +352,25 @@ def _draw_spectrum(p):
         _say(draw([p["out"]], p["png"]))
 
 
-@stage_command(
-    "spectrum",
-    "perturb_store",
-    passes=("reference",),
-    cluster=False,
-    check=_spectrum_png,
-    then=_draw_spectrum,
-    options=(
-        click.option(
-            "--reference",
-            "reference",
-            type=click.Path(),
-            help="Another spectrum store of the same modes (e.g. two-sided contacts): "
-            "stores the ratio of its onset amplitude to this one's.",
+#: What the CLI adds to a stage's command beyond its registry entry: options of its own, and
+#: their ``check`` (before the stage runs) and ``then`` (after).
+EXTRAS = {
+    "spectrum": dict(
+        options=(
+            click.option(
+                "--png",
+                type=click.Path(),
+                help="Also draw log10|R(ω)|² over (log10 δ, ω) into this file, its format "
+                "named by its suffix (.png, .pdf, …; needs the `plot` extra).",
+            ),
         ),
-        click.option(
-            "--png",
-            type=click.Path(),
-            help="Also draw log10|R(ω)|² over (log10 δ, ω) into this file, its format "
-            "named by its suffix (.png, .pdf, …; needs the `plot` extra).",
-        ),
+        check=_spectrum_png,
+        then=_draw_spectrum,
     ),
-)
-def spectrum():
-    """Power spectra |R(ω)|² [σ⁴m/ε] of the runs recorded in PERTURB_STORE, ω in √(ε/m)/σ.
+}
 
-    Config section `spectrum`: window (hann | none), oversample (grid points per 2π/(nT_k)),
-    drop (onset threshold on the power fraction at ω_k), contrast (band threshold, decades).
-    (The spectra take seconds and draw no progress bar; -q is accepted like every stage's.)
-    """
+for _spec in STAGES.values():
+    _stage_command(_spec, **EXTRAS.get(_spec.name, {}))
 
 
 def _check_png(png, stores):
@@ -503,54 +440,6 @@ def plot(stores, out, packing, mode):
     _say(draw(stores, out, packing=packing, mode=mode))
 
 
-#: Stages in pipeline order: (name, upstream stage whose store it reads).
-PIPELINE = (
-    ("pack", None),
-    ("modes", "pack"),
-    ("deltac", "modes"),
-    ("perturb", "modes"),
-    ("spectrum", "perturb"),
-    ("effective", "perturb"),
-)
-
-
-def _check_chain(scene, wanted, cfg):
-    """Refuse a scene whose stages cannot run in a chain (before anything runs)."""
-    names = [n for n, _ in PIPELINE]
-    if not wanted:
-        raise UsageError(f"{scene} names no stage ({', '.join(names)})")
-    for name, upstream in PIPELINE:
-        if name in wanted and upstream and upstream not in wanted:
-            raise UsageError(
-                f"{scene}: `{name}` needs `{upstream}`, which the scene has no "
-                f"section for; add `{upstream}:` (an empty section takes the "
-                "defaults)"
-            )
-    thermal = cfg.perturb.initial == "thermal"
-    if "effective" in wanted and not thermal:
-        raise UsageError(f"{scene}: `effective` needs thermal runs; set perturb.initial: thermal")
-    if "spectrum" in wanted and thermal:
-        raise UsageError(
-            f"{scene}: `spectrum` needs recorded trajectories, which thermal "
-            "runs (perturb.initial: thermal) do not keep; drop `spectrum:`"
-        )
-    if "perturb" in wanted and "deltac" not in wanted and thermal:
-        if cfg.perturb.energy.kind == "ratio":
-            raise UsageError(
-                f"{scene}: `perturb` with a {{ratio: [...]}} energy grid needs "
-                "E* from `deltac`, which the scene has no section for; add "
-                "`deltac:`"
-            )
-    elif "perturb" in wanted and "deltac" not in wanted:
-        kind = cfg.perturb.delta.kind
-        if kind != "absolute" or cfg.perturb.bisect:
-            why = "bisect" if cfg.perturb.bisect else f"a {kind} δ grid"
-            raise UsageError(
-                f"{scene}: `perturb` with {why} needs δ_c from `deltac`, which "
-                "the scene has no section for; add `deltac:`"
-            )
-
-
 def _remove_empty(dirs):
     """Remove the directories in ``dirs`` (deepest first) that are empty."""
     for d in sorted(dirs, key=lambda p: len(p.parts), reverse=True):
@@ -583,41 +472,45 @@ def _remove_empty(dirs):
 def run(scene, outdir, sets, force, quiet):
     """Run every stage the SCENE file has a section for, in pipeline order.
 
-    The chain is checked before anything runs: each stage needs the one it reads (modes
-    needs pack, deltac and perturb need modes, spectrum and effective need perturb).
+    The chain is checked before anything runs: each stage needs the ones it reads (modes
+    needs pack, deltac and perturb need modes, spectrum and effective need perturb), and what
+    its config asks for (perturb's bisect or relative δ grid needs deltac).
     """
     from . import config
     from .store.io import check_output
 
     wanted = set(config.read_yaml(scene)) | {config.parse_set(s)[0][0] for s in sets}
     cfg = config.load(scene, sets)
-    _check_chain(scene, wanted, cfg)
-    if "spectrum" in wanted:  # a spectrum needs trajectories: only then are they recorded
-        cfg = config.load(scene, (*sets, "perturb.record=true"))
+    stages = chain(scene, wanted, cfg)
+    added = [s for spec in stages for s in spec.sets]  # a spectrum: perturb.record=true
+    if added:
+        cfg = config.load(scene, (*sets, *added))
     d = Path(outdir)
-    chain = [(n, up, d / f"{n}.zarr") for n, up in PIPELINE if n in wanted]
+    outs = [(spec, d / f"{spec.name}.zarr") for spec in stages]
     if d.exists() and not d.is_dir():
         raise UsageError(f"{d} is a file; -d needs a directory")
-    for out in [o for _, _, o in chain] if d.exists() else [d]:
+    for out in [o for _, o in outs] if d.exists() else [d]:
         check_output(out, force=force, missing_parent_ok=not d.exists())
     created = [p for p in (d, *d.parents) if not p.exists()]
     try:
         d.mkdir(parents=True, exist_ok=True)
-        _run_chain(cfg, chain, force, quiet)
+        _run_chain(cfg, outs, force, quiet)
     except BaseException:
         _remove_empty(created)
         raise
 
 
-def _run_chain(cfg, chain, force, quiet):
+def _run_chain(cfg, outs, force, quiet):
+    """Run the stages ``outs`` ((spec, store path) in chain order): each on its upstream's
+    store, with the chain's stores of its optional inputs; then the last one's figure."""
     done = {}
-    for name, upstream, out in chain:
-        extra = {"deltac_path": done.get("deltac")} if name == "perturb" else {}
-        stores = [done[upstream]] if upstream else []
-        _say(_run_stage(name, cfg, stores, str(out), force, quiet, **extra))
-        done[name] = str(out)
+    for spec, out in outs:
+        extra = {i.keyword: done.get(i.stage) for i in spec.inputs}
+        stores = [done[up] for up in spec.upstream]
+        _say(_run_stage(spec.name, cfg, stores, str(out), force, quiet, **extra))
+        done[spec.name] = str(out)
     outputs = list(done.values())
-    last = chain[-1][0]
+    last = outs[-1][0].name
     try:
         from .figures.stores import draw
 

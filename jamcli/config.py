@@ -22,6 +22,7 @@ from .errors import ConfigError
 from .physics.dynamics.nve import CONTACTS, INTEGRATORS
 from .physics.interactions.potentials import POTENTIALS
 from .physics.packing.settings import Protocol
+from .stages.registry import sections as stage_sections
 
 _P = Protocol()
 
@@ -56,7 +57,7 @@ class Key:
     """One configuration key: default, type, allowed range/choices and a one-line doc."""
 
     default: object
-    kind: str  # int | float | str | bool | select
+    kind: str  # int | float | str | bool, or a form of FORMS: select | packings | delta | energy
     doc: str
     lo: float | None = None
     hi: float | None = None
@@ -75,7 +76,8 @@ class Key:
         return f"{'(' if self.lo_open else '['}{lo}, {hi}{')' if self.hi_open else ']'}"
 
 
-SCHEMA = {
+#: The keys of each stage's config section (``stages.registry`` says which stages have one).
+KEYS = {
     "pack": {
         "N": Key(12, "int", "number of disks (N/3 of diameter 1.4σ, the rest σ)", lo=4, hi=100000),
         "dphi": Key(
@@ -241,6 +243,21 @@ SCHEMA = {
         ),
     },
 }
+
+
+def _schema():
+    """The sections of ``KEYS`` in the registry's order; refuses (at import) a stage section
+    without keys or keys of a section no stage reads."""
+    wanted = stage_sections()
+    if set(wanted) != set(KEYS):
+        raise ValueError(
+            f"config.KEYS has sections {sorted(KEYS)}, the stage registry {sorted(wanted)}"
+        )
+    return {sec: KEYS[sec] for sec in wanted}
+
+
+#: Every key of every section: default, type, range and meaning (the one place they live).
+SCHEMA = _schema()
 
 
 class DeltaGrid(NamedTuple):

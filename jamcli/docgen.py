@@ -1,6 +1,7 @@
 """The docs site's reference pages, generated from the code at build time so they cannot drift.
 
-``cli_reference()`` walks the Click commands of ``jamcli.cli.main``; ``config_reference()``
+``cli_reference()`` walks the Click commands of ``jamcli.cli.main`` (and the stage registry,
+``stages.registry.STAGES``: what each stage reads and writes); ``config_reference()``
 lists every key of ``config.SCHEMA`` (default, type, allowed values, meaning);
 ``stores_reference()`` every array name of ``variables.VARIABLES`` (meaning, units). Each
 returns Markdown. This file is also the MkDocs hook of ``mkdocs.yml`` (``on_files`` adds the
@@ -13,6 +14,7 @@ import yaml
 
 from jamcli.cli import main
 from jamcli.config import SCHEMA
+from jamcli.stages.registry import STAGES
 
 from .store import variables
 
@@ -59,6 +61,7 @@ def cli_reference():
         "",
         _help_block(main.help),
         "",
+        *_stages_table(),
     ]
     for name, cmd in commands():
         ctx = click.Context(cmd, info_name=name, parent=root)
@@ -86,7 +89,34 @@ def cli_reference():
             names, help_ = p.get_help_record(ctx)
             out.append(f"| `{_cell(names)}` | {_cell(help_)} |")
         out.append("")
+        sec = getattr(cmd, "section", None)
+        if sec:
+            keys = ", ".join(f"[`{k}`](config.md#{sec}.{k})" for k in SCHEMA[sec])
+            out += [f"Config section [`{sec}`](config.md#{sec}): {keys}.", ""]
     return "\n".join(out)
+
+
+def _stages_table():
+    """Markdown lines: the stages of ``stages.registry.STAGES``, what each reads and writes."""
+    out = [
+        "## Stages",
+        "",
+        "_Generated from `jamcli.stages.registry`._ Each stage reads the stores of the stages "
+        "before it and writes one store; `jamcli run` chains the stages that have a config "
+        "section.",
+        "",
+        "| stage | reads | optional inputs | config section | store schema | shards merge |",
+        "|---|---|---|---|---|---|",
+    ]
+    for s in STAGES.values():
+        reads = ", ".join(f"`{u}`" + (" (several)" if s.many else "") for u in s.upstream)
+        extra = ", ".join(f"`{i.flag}` (`{i.stage}`)" for i in s.inputs)
+        sec = f"[`{s.section}`](config.md#{s.section})" if s.section else "none"
+        out.append(
+            f"| `{s.name}` | {reads or 'nothing'} | {extra} | {sec} | {s.schema} | "
+            f"{'yes' if s.mergeable else ''} |"
+        )
+    return [*out, ""]
 
 
 def _help_block(text):

@@ -8,7 +8,6 @@ from decimal import Decimal, localcontext
 import numpy as np
 import pytest
 from click.testing import CliRunner
-from jamcli.store.io.io import open_store
 from test_nve import brute_delta_c
 
 from jamcli.cli import main
@@ -23,6 +22,7 @@ from jamcli.physics.interactions.potentials import (
     pair_terms,
     taylor_remainder,
 )
+from jamcli.store.io import open_store
 
 POTS = {"spring": SPRING, "hertz": HERTZ, "rlj": RLJ}
 _CACHE = {}

@@ -9,9 +9,12 @@ import subprocess
 import numpy as np
 import pytest
 import zarr
-from jamcli.store.io.check import check_store, describe
-from jamcli.store.io.io import (
-    SCHEMA,
+
+from jamcli import __version__
+from jamcli.errors import StoreError, UsageError
+from jamcli.stages.registry import STAGES
+from jamcli.store.check import check_store, describe
+from jamcli.store.io import (
     Checkpoint,
     StoreWriter,
     _chunk_coords,
@@ -21,9 +24,6 @@ from jamcli.store.io.io import (
     open_store,
     seeds_of,
 )
-
-from jamcli import __version__
-from jamcli.errors import StoreError, UsageError
 
 
 def make(path, stage="pack", **kw):
@@ -36,7 +36,7 @@ def make(path, stage="pack", **kw):
 def test_roundtrip_and_provenance(tmp_path):
     p = make(tmp_path / "a.zarr")
     g, meta = open_store(p, "pack")
-    assert meta["stage"] == "pack" and meta["schema"] == SCHEMA["pack"]
+    assert meta["stage"] == "pack" and meta["schema"] == STAGES["pack"].schema
     assert meta["version"] == __version__ and meta["metrics"]["bad"] == "nan"
     assert g["x"].metadata.dimension_names == ("packing", "mode")
     d = describe(p)
@@ -76,7 +76,7 @@ def test_wrong_stage_foreign_missing_and_old_schema(tmp_path):
         open_store(tmp_path / "file.zarr")
     g = zarr.open_group(str(p), mode="a", zarr_format=3)
     meta = dict(g.attrs["jamcli"])
-    meta.update(schema=SCHEMA["pack"] + 1, version="9.9")
+    meta.update(schema=STAGES["pack"].schema + 1, version="9.9")
     g.attrs["jamcli"] = meta
     with pytest.raises(StoreError, match=r"schema \d+ written by jamcli 9.9, this is jamcli"):
         open_store(p)

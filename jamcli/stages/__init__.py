@@ -1,1 +1,2 @@
-"""One module per subcommand: read inputs, call physics, write a store."""
+"""The stages: one module per stage, each a ``runner.Stage`` that reads its input stores, calls
+the physics and writes its store; ``registry`` says what each stage reads, writes and needs."""

@@ -26,6 +26,7 @@ from ..physics.dynamics.nve import FLAG_REASONS
 from ..physics.dynamics.thermal import moments_modes
 from ..store.io import open_store
 from .common import flag_counts, flagged_text, worst, write_flags
+from .registry import thermal_start
 from .runner import Stage, Task
 
 #: flag reasons: the perturb store's (1–4) and the effective stage's own
@@ -92,7 +93,7 @@ class Effective(Stage):
 
     def prepare(self, perturb_path):
         g, meta = self.open(perturb_path, "perturb")
-        if meta["config"]["perturb"].get("initial", "mode") != "thermal":
+        if not thermal_start(meta["config"]["perturb"]):
             raise UsageError(
                 f"{perturb_path} holds runs from a mode start (perturb.initial: "
                 "mode); effective needs thermal runs: rerun perturb with --set "

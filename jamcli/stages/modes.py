@@ -76,7 +76,6 @@ class Modes(Stage):
     """Tasks: one packing each. Error: the eigen-residual and the orthonormality defect."""
 
     name = "modes"
-    carries = ("pack",)
 
     @property
     def task(self):  # looked up when the stage runs (a test may replace it)

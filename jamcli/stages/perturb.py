@@ -42,6 +42,7 @@ from .common import (
     worst,
     write_flags,
 )
+from .registry import perturb_needs, thermal_start
 from .runner import Stage, Task
 
 #: modes per task at most: one task = one checkpoint unit and one SIMD-batched run.
@@ -281,7 +282,7 @@ class Perturb(Stage):
 
     def _delta_c(self, deltac_path, meta, want):
         """δ_c (M, K) [σ] of the chosen modes from the deltac store, or None (not needed)."""
-        if deltac_path is None and self.c.delta.kind == "absolute" and not self.c.bisect:
+        if deltac_path is None and perturb_needs(self.c) is None:
             return None
         if deltac_path is None:
             raise UsageError(
@@ -462,7 +463,7 @@ def _metrics(res, reason, present, c):
 
 def run(cfg, modes_path, out, deltac_path=None, force=False, quiet=False):
     """Run the stage (``perturb.initial: thermal``: ``stages.thermal``); the summary text."""
-    if cfg.perturb.initial == "thermal":
+    if thermal_start(cfg.perturb.raw):
         from .thermal import Thermal
 
         return Thermal(cfg, out, force, quiet).run(modes_path, deltac_path)

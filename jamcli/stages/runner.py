@@ -4,7 +4,8 @@ reload their results, write arrays and metrics, finish the store, build the summ
 
 A stage is a ``Stage`` subclass that supplies what is its own:
 
-* ``name``: the stage, its store's ``stage`` and its config section;
+* ``name``: the stage, its store's ``stage`` and its config section, registered in
+  ``registry.STAGES`` (which also says what its store carries and its schema);
 * ``prepare(*paths)``: read and check its inputs (``self.open``), return its ``Task`` list
   (or None: a stage without tasks, such as ``spectrum``) — everything that can be refused is
   refused here, before a task runs;
@@ -28,6 +29,7 @@ from typing import Any
 from ..errors import RunError
 from ..execution.tasks import run_tasks
 from ..store.io import Checkpoint, StoreWriter, fingerprint, input_ref, open_store
+from .registry import STAGES
 
 
 @dataclass(frozen=True)
@@ -77,8 +79,6 @@ class Stage:
     name: str = ""
     task: Callable[..., dict[str, Any]] | None = None
     fixed: tuple[str, ...] = ("workers",)
-    #: upstream config sections the store records (None: all of its first input's).
-    carries: tuple[str, ...] | None = None
 
     def __init__(self, cfg: Any, out: str, force: bool = False, quiet: bool = False) -> None:
         self.t0 = time.perf_counter()
@@ -86,6 +86,11 @@ class Stage:
         self.out, self.force, self.quiet = out, force, quiet
         self.inputs: list[dict[str, Any]] = []
         self.upstream: dict[str, Any] = {}
+
+    @property
+    def carries(self) -> tuple[str, ...] | None:
+        """The upstream config sections the store records (``StageSpec.carries``)."""
+        return STAGES[self.name].carries
 
     def open(self, path: str, stage: str) -> tuple[Any, dict[str, Any]]:
         """Open the input store at ``path`` (must be a ``stage`` store); record it as an input

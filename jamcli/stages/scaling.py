@@ -217,8 +217,9 @@ class Scaling(Stage):
         )
 
 
-def run(paths, out, force=False):
-    """Fit the scaling laws across the deltac stores ``paths``; return the summary text."""
+def run(cfg, paths, out, force=False, quiet=False):
+    """Fit the scaling laws across the deltac stores ``paths`` (no config, no tasks: ``cfg``
+    and ``quiet`` are accepted like every stage's); return the summary text."""
     return Scaling(None, out, force).run(paths)
 
 

@@ -42,6 +42,7 @@ from .common import (
     worst,
     write_flags,
 )
+from .registry import perturb_needs
 from .runner import Stage, Task
 
 #: per-run results stored as (P, R) arrays, with their fill for an escaped run
@@ -137,12 +138,12 @@ class Thermal(Stage):
         self.present, self.n_backbone = present, (n_modes + 2) // 2
         self.e_star = self._e_star(deltac_path, meta)
         grid = c.energy
+        if perturb_needs(c) is not None and self.e_star is None:
+            raise UsageError(
+                "perturb.energy: a {ratio: [...]} grid needs E* of each "
+                "packing: pass --deltac DELTAC.zarr"
+            )
         if grid.kind == "ratio":
-            if self.e_star is None:
-                raise UsageError(
-                    "perturb.energy: a {ratio: [...]} grid needs E* of each "
-                    "packing: pass --deltac DELTAC.zarr"
-                )
             bad = ~np.isfinite(self.e_star)
             if bad.any():
                 raise UsageError(

@@ -40,25 +40,8 @@ from zarr.codecs import ZstdCodec
 
 from .. import __version__
 from ..errors import RunError, StoreError, UsageError
+from ..stages.registry import STAGES
 from .variables import AUX_COORDS, attributes, delta_attributes, trajectory_attributes
-
-#: Store layout version of each stage; bump when arrays or their meaning change.
-#: perturb 3 / spectrum 3: trajectories named by packing and mode NUMBER (was: position in
-#: the selection), with their own dimension names; spectrum's frequency axis is ``frequency``.
-SCHEMA = {
-    "pack": 1,
-    "modes": 2,
-    "deltac": 2,
-    "scaling": 1,
-    "perturb": 3,
-    "spectrum": 3,
-    "effective": 1,
-}
-#: What the current schema of a stage changed, for the refusal of an older store.
-SCHEMA_CHANGE = {
-    ("perturb", 3): "trajectories are named by packing and mode number",
-    ("spectrum", 3): "the frequency axis is `frequency`, from a perturb store of schema 3",
-}
 
 # zarr skips chunks equal to the fill value unless told otherwise; a store with every chunk
 # present lets a missing chunk file be recognised as damage
@@ -278,7 +261,7 @@ class StoreWriter:
         self.group.attrs["jamcli"] = jsonable(
             {
                 "stage": self.stage,
-                "schema": SCHEMA[self.stage],
+                "schema": STAGES[self.stage].schema,
                 "version": __version__,
                 "id": uuid.uuid4().hex,
                 "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
@@ -563,9 +546,10 @@ def open_store(path, stage=None):
     wanted = (stage,) if isinstance(stage, str) else stage
     if wanted and meta["stage"] not in wanted:
         raise StoreError(f"{p} is a `{meta['stage']}` store, `{'` or `'.join(wanted)}` needed")
-    have = SCHEMA.get(meta["stage"])
+    spec = STAGES.get(meta["stage"])
+    have = spec.schema if spec else None
     if meta.get("schema") != have:
-        why = SCHEMA_CHANGE.get((meta["stage"], have), "")
+        why = spec.schema_note if spec else ""
         raise StoreError(
             f"{p}: schema {meta.get('schema')} written by jamcli "
             f"{meta.get('version')}, this is jamcli {__version__} "

@@ -16,13 +16,13 @@ import time
 import numpy as np
 
 from ..errors import UsageError
+from ..stages.registry import mergeable
 from .io import StoreWriter, check_disjoint_seeds, input_ref, open_store, seeds_of
 
 SHARD_KEYS = {"seed", "packings", "workers"}
-#: Stages whose stores are one row per packing (and nothing else along other axes). A
-#: `deltac` store also holds P(δ_c), a statistic of its whole ensemble: merge the `modes`
-#: shards and run `deltac` on the merged store.
-MERGEABLE = ("pack", "modes")
+# The stages whose shards merge (``StageSpec.mergeable``) are those whose stores are one row
+# per packing and nothing else along other axes. A `deltac` store also holds P(δ_c), a
+# statistic of its whole ensemble: merge the `modes` shards and run `deltac` on the merged one.
 
 
 #: Value of an absent mode (a packing with fewer modes than the ensemble's most) in a `modes`
@@ -77,10 +77,10 @@ def merge_stores(paths, out, force=False):
             )
         if set(g.array_keys()) != set(g0.array_keys()):
             raise UsageError(f"{p} holds different arrays than {paths[0]}")
-    if m0["stage"] not in MERGEABLE:
+    if m0["stage"] not in mergeable():
         raise UsageError(
             f"{paths[0]} is a `{m0['stage']}` store; merge joins "
-            f"{' and '.join(MERGEABLE)} shards (merge the `modes` shards and run "
+            f"{' and '.join(mergeable())} shards (merge the `modes` shards and run "
             "later stages on the merged store)"
         )
     seeds = [seeds_of(g, m) for _, g, m in opened]
