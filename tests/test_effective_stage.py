@@ -303,7 +303,7 @@ def test_store_holds_the_sums_and_nothing_else(two):
 
 
 def test_thermal_perturb_interrupted_and_resumed_is_identical(two, tmp_path, monkeypatch):
-    from jamcli.store.io import io as store
+    from jamcli.store import io as store
 
     args = (
         "perturb",

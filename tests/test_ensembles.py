@@ -536,7 +536,7 @@ def test_plots_of_an_ensemble(ens, tmp_path):
 def test_interrupted_ensemble_perturb_resumes_identically(ens, tmp_path):
     """A run stopped after two tasks resumes with only the missing ones (task names follow the
     present modes of each packing) and gives the uninterrupted store bit for bit."""
-    from jamcli.store.io import io as store
+    from jamcli.store import io as store
 
     save, calls = store.Checkpoint.save, []
 
