@@ -15,8 +15,7 @@ import yaml
 from jamcli.cli import main
 from jamcli.config import SCHEMA
 from jamcli.stages.registry import STAGES
-
-from .store import variables
+from jamcli.store import variables
 
 #: Generated page (path under docs/) → the function that writes it.
 PAGES = {}
