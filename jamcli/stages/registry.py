@@ -101,7 +101,7 @@ def thermal_start(perturb: Mapping[str, Any]) -> bool:
 def perturb_needs(c: Any) -> Need | None:
     """The deltac store a parsed ``perturb`` section needs: δ_c for a ratio/offset δ grid or
     bisect (mode starts), E* for a ``{ratio: [...]}`` energy grid (thermal starts)."""
-    if c.initial == "thermal":
+    if thermal_start(c.raw):
         return (
             Need("deltac", "a {ratio: [...]} energy grid", "E*")
             if c.energy.kind == "ratio"
@@ -241,7 +241,7 @@ def _check(specs: Iterable[StageSpec]) -> None:
     seen: set[str] = set()
     for s in specs:
         later = [u for u in (*s.upstream, *(i.stage for i in s.inputs)) if u not in seen]
-        if [u for u in later if u != s.name]:
+        if [u for u in later if u != s.name]:  # a stage may read its own kind (a reference)
             raise ValueError(f"stage {s.name} reads {later}, not registered before it")
         seen.add(s.name)
 
