@@ -22,6 +22,7 @@ from .errors import ConfigError
 from .physics.dynamics.nve import CONTACTS, INTEGRATORS
 from .physics.interactions.potentials import POTENTIALS
 from .physics.packing.settings import Protocol
+from .stages.registry import sections as stage_sections
 
 _P = Protocol()
 
@@ -52,7 +53,7 @@ SIZE_WIDTH_MAX = {"uniform": 4.0, "lognormal": 1.0}
 #: hexagonal close packing 0.9069: soft disks overlap by ~5 % of σ, far from the jamming point.
 DPHI_MAX = 0.1
 #: Smallest Δφ: the low end of the range the README promises, the smallest the packer is tested at
-#: (tests/test_pack_physics.py, test_pack_potentials.py: Δφ within 5 % of the target at 1e-8
+#: (tests/physics/test_pack_physics.py, test_pack_potentials.py: Δφ within 5 % of the target at 1e-8
 #: for every potential). Below it nothing is tested, and far below it the packer's energy
 #: and force scales (∝ Δφ², Δφ) underflow: Δφ = 1e-300 ended in a traceback.
 DPHI_MIN = 1e-8
@@ -63,7 +64,7 @@ class Key:
     """One configuration key: default, type, allowed range/choices and a one-line doc."""
 
     default: object
-    kind: str  # int | float | str | bool | select
+    kind: str  # int | float | str | bool, or a form of FORMS: select | packings | delta | energy
     doc: str
     lo: float | None = None
     hi: float | None = None
@@ -82,7 +83,8 @@ class Key:
         return f"{'(' if self.lo_open else '['}{lo}, {hi}{')' if self.hi_open else ']'}"
 
 
-SCHEMA = {
+#: The keys of each stage's config section (``stages.registry`` says which stages have one).
+KEYS = {
     "pack": {
         "N": Key(
             12,
@@ -260,6 +262,21 @@ SCHEMA = {
         ),
     },
 }
+
+
+def _schema():
+    """The sections of ``KEYS`` in the registry's order; refuses (at import) a stage section
+    without keys or keys of a section no stage reads."""
+    wanted = stage_sections()
+    if set(wanted) != set(KEYS):
+        raise ValueError(
+            f"config.KEYS has sections {sorted(KEYS)}, the stage registry {sorted(wanted)}"
+        )
+    return {sec: KEYS[sec] for sec in wanted}
+
+
+#: Every key of every section: default, type, range and meaning (the one place they live).
+SCHEMA = _schema()
 
 
 class DeltaGrid(NamedTuple):

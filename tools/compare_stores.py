@@ -54,8 +54,10 @@ def main(a_dir, b_dir):
             else:
                 print(f"{rel}/{name}: differs")
                 differ += 1
-    print(f"{same} arrays bit-identical, {differ} differ, {missing} stores missing, "
-          f"{timing} timing arrays not compared")
+    print(
+        f"{same} arrays bit-identical, {differ} differ, {missing} stores missing, "
+        f"{timing} timing arrays not compared"
+    )
     return 1 if differ or missing else 0
 
 
