@@ -8,11 +8,6 @@ site_description: Vibrational physics of jammed disk packings from the command l
 docs_dir: docs
 site_dir: site
 strict: true
-# the old reports are linked from results/index.md until they are restructured into it
-not_in_nav: |
-  /benchmarks.md
-  /reproduction.md
-  /deltac_scaling.md
 exclude_docs: |
   /data/
 validation:
@@ -30,6 +25,9 @@ theme:
     - content.code.copy
   palette:
     scheme: default
+
+extra_css:
+  - css/equations.css
 
 hooks:
   - jamcli/docgen.py
@@ -66,12 +64,40 @@ nav:
   - Tutorials:
       - tutorials/index.md
       - Your first ensemble study: tutorials/first-ensemble.py
-  - How-to guides: how-to/index.md
-  - Concepts: concepts/index.md
+      - Reproducing Fig. 3: tutorials/fig3.py
+      - Effective modes from dynamics: tutorials/effective-modes.py
+  - How-to guides:
+      - how-to/index.md
+      - Run on a Dask cluster: how-to/dask-cluster.md
+      - Chain stages in Make: how-to/make.md
+      - Resume an interrupted run: how-to/resume.md
+      - Shard and merge an ensemble: how-to/shard-merge.md
+      - Choose the integrator and time step: how-to/integrator.md
+  - Concepts:
+      - concepts/index.md
+      - δ_c, break and form: concepts/deltac.md
+      - The second-order onset: concepts/second-order.md
+      - A_k^k and the matched step: concepts/harmonicity.md
+      - Conventions for λ and β: concepts/conventions.md
+      - Effective modes: concepts/effective-modes.md
+  - User guide:
+      - guide/index.md
+      - Commands and exit codes: guide/commands.md
+      - Scenes: guide/scenes.md
+      - How the stages work: guide/pipeline.md
+      - Effective modes from the dynamics: guide/effective.md
+      - Stores: guide/stores.md
   - Reference:
       - reference/index.md
       - Command line: reference/cli.md
       - Configuration keys: reference/config.md
       - Store arrays: reference/stores.md
       - Python API: reference/api.md
-  - Results: results/index.md
+  - Results:
+      - results/index.md
+      - Reproduction of the paper: reproduction.md
+      - δ_c scaling: deltac_scaling.md
+      - Accuracy and cost: results/accuracy-and-cost.md
+      - Known limits: results/known-limits.md
+      - Benchmarks: benchmarks.md
+  - Development: development.md

@@ -13,8 +13,7 @@ import yaml
 
 from jamcli.cli import main
 from jamcli.config import SCHEMA
-
-from .store import variables
+from jamcli.store import variables
 
 #: Generated page (path under docs/) → the function that writes it.
 PAGES = {}

@@ -5,6 +5,7 @@ strict build also executes every tutorial notebook, so a tutorial that stops wor
 """
 
 import importlib.util
+import re
 import shutil
 import subprocess
 import sys
@@ -15,7 +16,7 @@ import pytest
 from jamcli import docgen
 from jamcli.cli import main
 from jamcli.config import SCHEMA
-from jamcli.store.io import variables
+from jamcli.store import variables
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -93,12 +94,30 @@ def test_site_builds_strictly_and_runs_the_tutorials(tmp_path):
     for page in (
         "getting-started",
         "tutorials/first-ensemble",
+        "tutorials/fig3",
+        "tutorials/effective-modes",
+        "how-to/dask-cluster",
+        "concepts/deltac",
+        "guide/scenes",
         "reference/cli",
         "reference/config",
         "reference/stores",
         "reference/api",
     ):
         assert (site / page / "index.html").is_file(), page
-    tutorial = (site / "tutorials/first-ensemble/index.html").read_text()
-    assert "spectrum.zarr" in tutorial and "data:image/png" in tutorial  # executed, with a plot
+    for page, output in (
+        ("first-ensemble", "spectrum.zarr"),
+        ("fig3", "scaling: 4 groups"),
+        ("effective-modes", "effective: 14 runs"),
+    ):
+        tutorial = (site / f"tutorials/{page}/index.html").read_text()
+        assert output in tutorial and "data:image/png" in tutorial, page  # executed, plotted
     shutil.rmtree(site)
+
+
+def test_readme_is_short_and_links_only_existing_pages():
+    readme = (ROOT / "README.md").read_text()
+    assert len(readme.splitlines()) <= 150
+    for target in re.findall(r"\]\(([^)#]+)\)", readme):
+        if not target.startswith("http"):
+            assert (ROOT / target).exists(), target
