@@ -50,7 +50,7 @@ clean:
 
 # The docs site (mkdocs.yml): the docs extra in the same .venv; the build executes the tutorials
 DOCS_STAMP := $(VENV)/.docs-installed
-.PHONY: docs docs-serve docs-test
+.PHONY: docs docs-serve docs-test docs-figures
 # (MkDocs' own banner about its 2.0 says nothing about this site)
 docs docs-serve docs-test: export NO_MKDOCS_2_WARNING = 1
 
@@ -69,3 +69,7 @@ docs-serve: $(DOCS_STAMP)
 # the generated reference's coverage and a strict build (which runs every tutorial)
 docs-test: $(DOCS_STAMP)
 	$(BIN)/python -m pytest -q tests/test_docs.py
+
+# the concept pages' own figures (docs/figures/concept-*.png; the others come from examples/)
+docs-figures: $(STAMP)
+	$(BIN)/python tools/concept_figures.py

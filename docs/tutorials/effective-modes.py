@@ -17,14 +17,14 @@
 # integrates at constant energy; from the run's displacement covariance C = ⟨(u − ū)(u − ū)ᵀ⟩
 # and velocity covariance K = ⟨v vᵀ⟩, the `effective` stage solves
 #
-#     K ê = ω² C ê
+# <div class="equation">K ê = ω² C ê</div>
 #
 # (for a harmonic system this gives back the harmonic modes exactly) and compares each
 # effective mode with the harmonic ones. Below an energy of order E* — the energy at which the
 # first contact changes — they agree; above it they do not. The physics is on the
 # [effective modes](../../concepts/effective-modes/) concept page.
 #
-# It takes about 10 s of CPU on a quiet core (source: `docs/tutorials/effective-modes.py`).
+# It takes about 20 s of CPU (source: `docs/tutorials/effective-modes.py`).
 
 # %%
 import os

@@ -15,13 +15,14 @@
 # ensembles of packings: (a) its distribution P(δ_c), which collapses when δ_c is scaled by
 # Δφ/N, and (b) how its mean ⟨δ_c⟩ and the energy scale E* = ⟨ω_k² δ_c²⟩ go with Δφ and N,
 #
-#     ⟨δ_c⟩ ∝ Δφ^a N^−λ,        E* ∝ Δφ² N^−β .
+# <div class="equation">⟨δ<sub>c</sub>⟩ ∝ Δφ<sup>a</sup> N<sup>−λ</sup>,&emsp;
+# E* ∝ Δφ² N<sup>−β</sup></div>
 #
 # `examples/Makefile` makes it with the CLI: one `pack → modes → deltac` chain per (N, Δφ)
 # cell, then `jamcli scaling` over all cells and `jamcli plot` for the two panels. This page
 # reads that Makefile, shows what `SIZE=small` (the default) and `SIZE=paper` run, and then
 # runs the same recipe on a much smaller grid here, so the figure below is computed when this
-# page is built (about half a minute), not pasted.
+# page is built (under a minute of CPU), not pasted.
 #
 # Source: `docs/tutorials/fig3.py` (jupytext percent format; run it with `python`).
 
@@ -51,7 +52,7 @@ def jamcli(*args):
 
 
 # %% [markdown]
-# ## `SIZE=small` and `SIZE=paper`
+# ## SIZE=small against SIZE=paper
 #
 # The Makefile picks the grid of the sweep by `SIZE`. Here is the block that sets it, as it
 # is in the repository today:
