@@ -209,8 +209,8 @@ KEYS = {
         "record": Key(
             False,
             "bool",
-            "record ΔR(t) samples for a power spectrum (set "
-            "automatically when a scene has a spectrum section)",
+            "record ΔR(t) samples for a power spectrum (`jamcli run` sets it for a "
+            "scene with a spectrum section; a lone `jamcli perturb` needs it set)",
         ),
         "initial": Key(
             "mode",

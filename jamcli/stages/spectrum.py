@@ -121,8 +121,8 @@ class Spectrum(Stage):
         if "trajectories" not in list(g.group_keys()):
             raise UsageError(
                 f"{perturb_path} holds no trajectories: rerun perturb with "
-                "--set perturb.record=true (a scene with a spectrum section sets "
-                "it)"
+                "--set perturb.record=true (`jamcli run` sets it for a scene with a "
+                "spectrum section)"
             )
         self.g, c = g, self.c
         amp = g["amplitude"][...]
