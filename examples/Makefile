@@ -5,8 +5,12 @@
 #   make -C examples            all figures at the small sizes (≈ 1 h on 2 cores)
 #   make -C examples SIZE=paper the paper's sizes (N up to 1920; ≈ 10 h on 2 quiet cores)
 #   make -C examples fig1b fig1c fig2 fig3
-#   make -C examples SIZE=paper fig3-data convention onset new-contacts smooth
-#                               the tables of docs/reproduction.md (docs/data/*.csv)
+#   make -C examples SIZE=paper fig3-data fig2c-data onset smooth potentials-data \
+#                               effective-threshold effective-convergence
+#                               the tables of docs/reproduction.md (docs/data/*.csv, one target
+#                               each; every row carries the jamcli_version that made it)
+#   make -C examples check-data [QUICK=1]
+#                               remake the cheapest row of each table and compare (check_data.py)
 #
 JAMCLI ?= $(abspath ../.venv/bin/jamcli)
 CONFIGS := $(abspath ../configs)
@@ -39,6 +43,9 @@ ifeq ($(SIZE),paper)
   POT_PACKINGS_240 := 10
   POT_PACKINGS_960 := 4
   POT_PACKINGS_1920 := 4
+  # issue 25: N = 960 and 1920 as one store per packing (seed shards), 10 seeds each
+  POT_SHARD_NS := 960 1920
+  POT_SEEDS := 10
 else
   NS := 30 60 120 240
   DPHIS := 1e-7 1e-5 1e-3 1e-2
@@ -57,8 +64,8 @@ N_of = $(word 1,$(subst _, ,$(1)))
 D_of = $(word 2,$(subst _, ,$(1)))
 RUN = $(JAMCLI)
 
-.PHONY: all fig1b fig1c fig2 fig3 fig3-data convention onset new-contacts smooth effective \
-	effective-threshold clean
+.PHONY: all fig1b fig1c fig2 fig3 fig3-data fig2c-data convention onset new-contacts smooth \
+	potentials-data effective effective-threshold effective-convergence check-data clean
 .SECONDARY:
 
 all: fig1b fig1c fig2 fig3
@@ -105,6 +112,10 @@ fig2: $(OUT)/fig2/a.zarr $(FIG2C)
 	$(RUN) plot $(OUT)/fig2/a.zarr -o $(OUT)/fig2a.png
 	$(RUN) plot $(OUT)/fig2/perturb.zarr -o $(OUT)/fig2b.png
 	$(PY) delta_star.py $(FIG2C) --png $(OUT)/fig2c.png --csv $(OUT)/fig2/fig2c.csv | tee $(OUT)/fig2/delta_star.txt
+# docs/data/fig2c.csv (SIZE=paper: n = 1, 1e2, 1e3, 1e4 over every mode)
+fig2c-data: $(FIG2C)
+	@mkdir -p $(DOCDATA)
+	$(PY) delta_star.py $^ --csv $(DOCDATA)/fig2c.csv
 
 # ---- Fig. 3: δ_c statistics over N and Δφ ------------------------------------------------
 $(OUT)/fig3/pack_%.zarr: $(CONFIGS)/fig3.yaml
@@ -168,9 +179,38 @@ $(OUT)/pot/smooth_%.zarr: $(OUT)/pot/deltac_%.zarr
 	$(RUN) perturb $(OUT)/pot/modes_$*.zarr --deltac $< --set perturb.packings=[0] \
 	  --set "perturb.delta={ratio: [0.5, 0.1, 0.01]}" --set perturb.oscillations=100 -q -o $@ --force
 POT_DELTAC := $(foreach P,$(POTS),$(foreach N,$(POT_NS),$(foreach D,1e-2 1e-5,$(OUT)/pot/deltac_$(P)_$(N)_$(D).zarr)))
-smooth: $(POT_DELTAC) $(foreach P,$(POTS),$(foreach D,1e-2 1e-5,$(OUT)/pot/smooth_$(P)_60_$(D).zarr))
-	$(PY) fig3_groups.py $(POT_DELTAC)
-	$(PY) smooth.py $(filter %.zarr,$(filter $(OUT)/pot/smooth_%,$^))
+SMOOTH := $(foreach P,$(POTS),$(foreach D,1e-2 1e-5,$(OUT)/pot/smooth_$(P)_60_$(D).zarr))
+smooth: $(SMOOTH)
+	@mkdir -p $(DOCDATA)
+	$(PY) smooth.py $^ --csv $(DOCDATA)/smooth.csv
+
+# One store per packing (issue 25): stem POT_N_DPHI_sSEED, e.g. hertz_1920_1e-2_s3 is seed 3 alone,
+# so an ensemble grows a seed at a time and a sweep stopped midway keeps every finished packing
+# (fig3_groups.py pools the shards of a group). One worker per stage: run lanes with make -j.
+word_of = $(word $(2),$(subst _, ,$(1)))
+$(OUT)/seed/pack_%.zarr: $(CONFIGS)/fig3.yaml
+	@mkdir -p $(OUT)/seed
+	$(RUN) pack -c $< --set pack.potential=$(call word_of,$*,1) --set pack.N=$(call word_of,$*,2) \
+	  --set pack.dphi=$(call word_of,$*,3) --set pack.seed=$(patsubst s%,%,$(call word_of,$*,4)) \
+	  --set pack.packings=1 --set pack.workers=1 -q -o $@ --force
+$(OUT)/seed/modes_%.zarr: $(OUT)/seed/pack_%.zarr
+	$(RUN) modes $< --set modes.workers=1 -q -o $@ --force
+$(OUT)/seed/deltac_%.zarr: $(OUT)/seed/modes_%.zarr
+	$(RUN) deltac $< --set deltac.workers=1 -q -o $@ --force
+
+# docs/data/potentials.csv (one row per group), potentials_packings.csv (per packing: ⟨δ_c⟩, the
+# form-first fraction) and potential_fits.csv (λ_T, scaled errors, the difference from the
+# spring with its significance): N in POT_SHARD_NS as seed shards, the smaller N as one store.
+# EXISTING=1 writes the tables from the stores that exist (what a stopped sweep finished).
+POT_SEED_LIST := $(shell seq 0 $$(( $(or $(POT_SEEDS),1) - 1 )))
+POT_WANT := $(foreach P,$(POTS),$(foreach D,1e-2 1e-5,\
+  $(foreach N,$(filter-out $(POT_SHARD_NS),$(POT_NS)),$(OUT)/pot/deltac_$(P)_$(N)_$(D).zarr) \
+  $(foreach N,$(POT_SHARD_NS),$(foreach s,$(POT_SEED_LIST),$(OUT)/seed/deltac_$(P)_$(N)_$(D)_s$(s).zarr))))
+potentials-data: $(if $(EXISTING),$(wildcard $(POT_WANT)),$(POT_WANT))
+	@mkdir -p $(DOCDATA)
+	$(PY) potentials.py groups $^ --csv $(DOCDATA)/potentials.csv \
+	  --packings-csv $(DOCDATA)/potentials_packings.csv
+	$(PY) potentials.py fits $(DOCDATA)/potentials.csv --csv $(DOCDATA)/potential_fits.csv
 
 # Past the paper (issue 14): effective modes K ê = ω² C ê of thermal runs against the harmonic
 # ones, E/E* = 1e-3 … 1e3 (N = 32, Δφ = 1e-3, one- and two-sided springs; < 1 min each).
@@ -190,6 +230,25 @@ effective-threshold:
 	$(PY) effective_threshold.py run --N 256 --dphi 1e-3 --dphi 1e-2 -o $(OUT)/eff
 	$(PY) effective_threshold.py analyse $(OUT)/eff/*.csv --csv $(DOCDATA)/effective_threshold.csv \
 	  --png $(abspath ../docs/figures)/effective_threshold.png
+# ε_m/E*_p against run length (10, 50, 250 periods of the slowest mode) and energy grid (16
+# points per decade, read also at 4 and 1), N = 16, Δφ = 1e-3, seeds 0–4 one at a time
+# (issue 25; docs/data/effective_convergence.csv).
+EFF_CONV_SEEDS ?= 3 0 1 2 4
+EFF_CONV_PERIODS ?= 10 50 250
+EFF_CONV := $(foreach P,$(EFF_CONV_PERIODS),$(foreach s,$(EFF_CONV_SEEDS),$(OUT)/effthr/N16_P$(P)_s$(s)/runs_N16_dphi0.001.csv))
+$(OUT)/effthr/N16_P%/runs_N16_dphi0.001.csv:
+	$(PY) effective_threshold.py run --N 16 --dphi 1e-3 --packings 1 \
+	  --seed $(lastword $(subst _s, ,$*)) --periods $(firstword $(subst _s, ,$*)) --per-decade 16 \
+	  -o $(OUT)/effthr/N16_P$*
+effective-convergence: $(if $(EXISTING),$(wildcard $(EFF_CONV)),$(EFF_CONV))
+	@mkdir -p $(DOCDATA)
+	$(PY) effective_threshold.py convergence $^ --per-decade 16 --per-decade 4 \
+	  --per-decade 1 --csv $(DOCDATA)/effective_convergence.csv
+
+# every table's cheapest row remade with this jamcli and compared (QUICK=1: the seconds-long
+# ones, what `make test` runs)
+check-data:
+	$(PY) check_data.py $(if $(QUICK),--quick)
 
 clean:
 	rm -rf $(OUT)

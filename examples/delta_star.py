@@ -5,15 +5,17 @@ Usage: python delta_star.py C-N1.zarr C-N100.zarr … [--png FIG.png] [--level 0
 Each store is a `perturb` store over the same modes with an offset grid (δ − δ_c [σ]). The
 standard error of δ* − δ_c is a bootstrap over modes (modes resampled with replacement, 400
 times); the slope is fitted in logs weighted by those errors (its error: from those errors,
-not rescaled by the scatter).
+not rescaled by the scatter). The CSV carries each store's jamcli_version; rows of run
+lengths not given are kept (tables.write_table).
 """
 
 import argparse
 
 import numpy as np
-from jamcli.store.io.io import open_store
+from tables import VERSION_COLUMN, write_table
 
 from jamcli.physics.analysis.statistics import bootstrap_delta_star_se, delta_star
+from jamcli.store.io import open_store
 
 
 def main():
@@ -35,7 +37,7 @@ def main():
         ds = delta_star(off, mean_a, a.level)
         have = np.isfinite(A).all(axis=1)
         se = bootstrap_delta_star_se(off, A[have], a.level)
-        rows.append((n, ds, se, int(have.sum())))
+        rows.append((n, ds, se, int(have.sum()), str(meta.get("version"))))
         curves.append((n, off, A))
         print(
             f"n = {n:>6}: ⟨A_k^k⟩ = "
@@ -54,11 +56,9 @@ def main():
             f"from {ok.sum()} run lengths"
         )
     if a.csv:
-        with open(a.csv, "w") as fh:
-            fh.write("n,modes,delta_star_minus_delta_c,se\n")
-            for r in rows:
-                fh.write(f"{r[0]},{r[3]},{r[1]:.6e},{r[2]:.3e}\n")
-        print(f"table → {a.csv}")
+        cols = ("n", "modes", "delta_star_minus_delta_c", "se", VERSION_COLUMN)
+        out = [dict(zip(cols, (r[0], r[3], f"{r[1]:.6e}", f"{r[2]:.3e}", r[4]))) for r in rows]
+        write_table(a.csv, cols, out, key=("n",))
     if a.png:
         from jamcli.figures import arrays as array_figures
 

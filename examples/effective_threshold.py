@@ -33,9 +33,11 @@ import time
 
 import click
 import numpy as np
+from tables import VERSION_COLUMN, write_table
 
+from jamcli import __version__
 from jamcli.physics import api
-from jamcli.physics.analysis.statistics import weighted_lstsq
+from jamcli.physics.analysis.statistics import sample_mean, weighted_lstsq
 from jamcli.physics.dynamics.nve import LeftBasin
 from jamcli.physics.dynamics.thermal import discrete_frequency, effective_run, min_periods
 from jamcli.physics.harmonic.delta_c import critical_amplitudes
@@ -67,6 +69,7 @@ RUN_COLUMNS = (
     "samples",
     "cpu",
     "wall",
+    VERSION_COLUMN,
 )
 GROUP_COLUMNS = (
     "N",
@@ -101,6 +104,25 @@ GROUP_COLUMNS = (
     "energies",
     "cpu_s",
     "wall_s",
+    VERSION_COLUMN,
+)
+CONVERGENCE_COLUMNS = (
+    "N",
+    "dphi",
+    "periods",
+    "per_decade",
+    "level",
+    "packings",
+    "seeds",
+    "ratio",
+    "se_log_ratio",
+    "ci_lo",
+    "ci_hi",
+    "interval",
+    "ratios",
+    "energy_error_max",
+    "control_overlap_min",
+    VERSION_COLUMN,
 )
 #: energy error max |E − E₀|/E₀ promised (``effective_run``'s default step choice)
 ENERGY_TOL = 1e-3
@@ -293,6 +315,13 @@ def main():
     show_default=True,
     help="run length in units of min_periods (time-bandwidth floor)",
 )
+@click.option(
+    "--periods",
+    "periods_fixed",
+    type=float,
+    default=None,
+    help="run length in periods of the slowest mode (instead of --factor; ≥ 2 × min_periods)",
+)
 @click.option("--ratio-from", default=1e-2, show_default=True, help="lowest ε_p/E*_p")
 @click.option("--ratio-to", default=1e2, show_default=True, help="highest ε_p/E*_p")
 @click.option("--per-decade", default=4, show_default=True, help="grid points per decade")
@@ -305,6 +334,7 @@ def run_cmd(
     repeats,
     control_repeats,
     factor,
+    periods_fixed,
     ratio_from,
     ratio_to,
     per_decade,
@@ -330,7 +360,12 @@ def run_cmd(
                     continue
                 made += 1
                 om = pk["omega"]
-                periods = factor * min_periods(om)
+                periods = factor * min_periods(om) if periods_fixed is None else periods_fixed
+                if periods < 2.0 * min_periods(om):
+                    raise click.UsageError(
+                        f"--periods {periods:g} is below 2 × min_periods = "
+                        f"{2 * min_periods(om):.3g} (N={n}, seed {s - 1}): C is near-singular"
+                    )
                 for law, reps in (("one-sided", repeats), ("two-sided", control_repeats)):
                     system = api.System(pk["R0"], pk["d"], pk["L"], SPRING, law)
                     if not np.array_equal(system.keep, ~pk["rattler"]):
@@ -352,6 +387,7 @@ def run_cmd(
                                     repeat=rep,
                                     min_periods=min_periods(om),
                                     **res,
+                                    **{VERSION_COLUMN: __version__},
                                 )
                             )
                 click.echo(
@@ -389,11 +425,21 @@ def read_runs(paths):
             for r in reader:
                 rows.append(
                     {
-                        k: (v if k == "law" else int(v) if k in _INT else float(v))
+                        k: (
+                            v if k in ("law", VERSION_COLUMN) else int(v) if k in _INT else float(v)
+                        )
                         for k, v in r.items()
                     }
                 )
     return rows
+
+
+def one_version(runs):
+    """The one jamcli version that made ``runs`` (click error if they mix versions)."""
+    v = sorted({r[VERSION_COLUMN] for r in runs})
+    if len(v) != 1:
+        raise click.UsageError(f"runs made by jamcli {' and '.join(v)}: rerun with one version")
+    return v[0]
 
 
 def group_row(runs, level, werr_level):
@@ -467,6 +513,7 @@ def group_row(runs, level, werr_level):
         energies=len(curves[seeds[0]][0]),
         cpu_s=float(sum(r["cpu"] for r in runs)),
         wall_s=float(sum(r["wall"] for r in runs)),
+        **{VERSION_COLUMN: one_version(runs)},
         scatter=scatter,
     ), curves
 
@@ -567,16 +614,135 @@ def analyse_cmd(run_files, level, werr_level, csv_path, png):
             )
     click.echo(f"total cpu {sum(r['cpu'] for r in runs):.0f} s over {len(runs)} runs")
     if csv_path:
-        with open(csv_path, "w", newline="") as fh:
-            w = csv.DictWriter(fh, fieldnames=GROUP_COLUMNS, lineterminator="\n")
-            w.writeheader()
-            w.writerows(
+        write_table(
+            csv_path,
+            GROUP_COLUMNS,
+            [
                 {c: (f"{r[c]:.4e}" if isinstance(r[c], float) else r[c]) for c in GROUP_COLUMNS}
                 for r in rows
-            )
-        click.echo(f"{len(rows)} groups → {csv_path}")
+            ],
+            key=("N", "dphi"),
+        )
     if png:
         _figure(rows, curves, level, png)
+
+
+def subgrid(ratios, per_decade, every):
+    """Mask of the grid points kept when a grid of ``per_decade`` points per decade is thinned
+    to ``per_decade/every``: the points at whole multiples of ``every`` steps from ratio 1."""
+    k = np.rint(np.log10(np.asarray(ratios, float)) * per_decade).astype(int)
+    return k % every == 0
+
+
+def convergence_rows(runs, level, levels_per_decade):
+    """ε_m/E*_p (crossing of ``level``) per (N, Δφ, run length) and grid resolution: one row per
+    grid, the per-packing ratios, their geometric mean with the standard error of the log over
+    packings and its ±1σ-level interval (``sample_mean``: Student-t below 10 packings)."""
+    out = []
+    keys = sorted({(r["N"], r["dphi"], round(r["periods"], 1)) for r in runs})
+    for n, dphi, per in keys:
+        sel = [r for r in runs if (r["N"], r["dphi"], round(r["periods"], 1)) == (n, dphi, per)]
+        seeds = sorted({r["seed"] for r in sel})
+        q_all = sorted({r["ratio"] for r in sel})
+        base = round(1.0 / np.median(np.diff(np.log10(q_all))))
+        for pd in levels_per_decade:
+            if base % pd:
+                continue
+            keep = set(np.array(q_all)[subgrid(q_all, base, base // pd)].tolist())
+            ratios = []
+            for s in seeds:
+                one = [
+                    r
+                    for r in sel
+                    if r["seed"] == s and r["law"] == "one-sided" and r["ratio"] in keep
+                ]
+                q, _, y = packing_curve(one)
+                ratios.append(crossing(q, y, level))
+            logs = np.log(np.array(ratios))
+            m = sample_mean(logs)
+            two = [r for r in sel if r["law"] == "two-sided" and r["ratio"] in keep]
+            e_max, _ = tolerance_below(
+                [r for r in sel if r["law"] == "one-sided"], math.inf, ENERGY_TOL
+            )
+            out.append(
+                dict(
+                    N=n,
+                    dphi=f"{dphi:g}",
+                    periods=f"{per:g}",
+                    per_decade=pd,
+                    level=level,
+                    packings=m["n"],  # packings whose curve crosses the level inside the grid
+                    seeds=";".join(str(s) for s in seeds),
+                    ratio=f"{math.exp(m['mean']):.4f}",
+                    se_log_ratio=f"{m['se']:.4f}",
+                    ci_lo=f"{math.exp(m['lo']):.4f}",
+                    ci_hi=f"{math.exp(m['hi']):.4f}",
+                    interval=m["interval"],
+                    ratios=";".join(f"{x:.4f}" for x in ratios),
+                    energy_error_max=f"{e_max:.2e}",
+                    control_overlap_min=(
+                        f"{min(r['overlap_median'] for r in two):.4f}" if two else ""
+                    ),
+                    **{VERSION_COLUMN: one_version(sel)},
+                )
+            )
+    return out
+
+
+@main.command("convergence")
+@click.argument("run_files", nargs=-1, required=True)
+@click.option("--level", default=0.9, show_default=True, help="median best overlap level")
+@click.option(
+    "--per-decade",
+    "grids",
+    multiple=True,
+    type=int,
+    default=(16, 4, 1),
+    show_default=True,
+    help="grid resolutions to read the runs at (thinned from the runs' own grid)",
+)
+@click.option("--csv", "csv_path", type=click.Path(dir_okay=False))
+def convergence_cmd(run_files, level, grids, csv_path):
+    """ε_m/E*_p against run length and energy grid (issue 25): one row per (N, Δφ, periods,
+    grid); the systematic error is the change between the two longest runs at the finest grid
+    plus the change between the two finest grids at the longest run."""
+    paths = sorted({p for f in run_files for p in (glob.glob(f) or [f])})
+    runs = read_runs(paths)
+    ids = [
+        (r["N"], r["dphi"], r["seed"], r["law"], r["ratio"], r["repeat"], round(r["periods"], 1))
+        for r in runs
+    ]
+    if len(set(ids)) != len(ids):
+        raise click.UsageError("the run files hold the same run twice (shards with one seed?)")
+    rows = convergence_rows(runs, level, sorted(set(grids), reverse=True))
+    click.echo(
+        f"{'N':>4} {'Δφ':>6} {'periods':>7} {'/dec':>4} {'M':>2} {'ε_m/E*_p':>9} "
+        f"{'interval':>17}  per packing"
+    )
+    for r in rows:
+        click.echo(
+            f"{r['N']:>4} {r['dphi']:>6} {r['periods']:>7} {r['per_decade']:>4} "
+            f"{r['packings']:>2} {r['ratio']:>9} [{r['ci_lo']}, {r['ci_hi']}]  {r['ratios']}"
+        )
+    for n, d in sorted({(r["N"], r["dphi"]) for r in rows}):
+        g = [r for r in rows if (r["N"], r["dphi"]) == (n, d)]
+        lengths = sorted({float(r["periods"]) for r in g})
+        fine = max(r["per_decade"] for r in g)
+        at = {(float(r["periods"]), r["per_decade"]): float(r["ratio"]) for r in g}
+        if len(lengths) < 2:
+            continue
+        best = at[(lengths[-1], fine)]
+        d_len = best - at[(lengths[-2], fine)]
+        grids_long = sorted(pd for (p, pd) in at if p == lengths[-1])
+        d_grid = best - at[(lengths[-1], grids_long[-2])] if len(grids_long) > 1 else math.nan
+        click.echo(
+            f"N={n} Δφ={d}: ε_m/E*_p = {best:.3f} at {lengths[-1]:g} periods, {fine}/decade; "
+            f"run length {lengths[-2]:g} → {lengths[-1]:g} moves it by {d_len:+.3f}, grid "
+            f"{grids_long[-2] if len(grids_long) > 1 else '-'} → {fine}/decade by {d_grid:+.3f}; "
+            f"systematic ±{abs(d_len) + abs(d_grid):.3f}"
+        )
+    if csv_path:
+        write_table(csv_path, CONVERGENCE_COLUMNS, rows, key=("N", "dphi", "periods", "per_decade"))
 
 
 def _log_bars(m, se):

@@ -9,7 +9,11 @@ seed), modes (present modes with a finite δ_c), mean_delta_c, se_delta_c [σ] (
 modes, standard error over packings), E_star, se_E_star [ε] (E* = ⟨ω_k² δ_c²⟩, total energy with
 Σ_i |e_i|² = 1, as the `deltac` stage), tail_slope (slope of log P(δ_c) over its upper half,
 24 log bins, as the `deltac` stage), form_first (modes where a new contact forms before any
-existing one breaks).
+existing one breaks), jamcli_version (the version that made the group's stores).
+
+With --csv, rows of groups without stores here are kept from the existing table with their own
+jamcli_version (tables.write_table): a table can be brought to the current version group by
+group.
 """
 
 import csv
@@ -17,10 +21,11 @@ import sys
 
 import click
 import numpy as np
-from jamcli.store.io.io import check_disjoint_seeds, open_store, seeds_of
+from tables import VERSION_COLUMN, write_table
 
 from jamcli.errors import UsageError
 from jamcli.physics.analysis.statistics import ensemble_mean, tail_slope
+from jamcli.store.io import check_disjoint_seeds, open_store, seeds_of
 
 COLUMNS = (
     "potential",
@@ -35,6 +40,7 @@ COLUMNS = (
     "se_E_star",
     "tail_slope",
     "form_first",
+    VERSION_COLUMN,
 )
 
 
@@ -59,7 +65,17 @@ def load_groups(paths):
             key,
             {
                 k: []
-                for k in ("delta_c", "w2d2", "event", "present", "seeds", "ok", "paths", "asked")
+                for k in (
+                    "delta_c",
+                    "w2d2",
+                    "event",
+                    "present",
+                    "seeds",
+                    "ok",
+                    "paths",
+                    "asked",
+                    "versions",
+                )
             },
         )
         r["delta_c"].append(np.atleast_2d(g["delta_c"][...]))
@@ -70,6 +86,7 @@ def load_groups(paths):
         r["ok"].append(g["ok"][...])
         r["paths"].append(str(p))
         r["asked"].append(int(pk["packings"]))
+        r["versions"].append(str(meta.get("version")))
     groups = {}
     for key, r in sorted(raw.items()):
         check_disjoint_seeds(r["paths"], r["seeds"], f"stores of group {key}")
@@ -84,6 +101,7 @@ def load_groups(paths):
             "nprime": (present.sum(axis=1) + 2) / 2.0,
             "asked": sum(r["asked"]),
             "paths": r["paths"],
+            "versions": sorted(set(r["versions"])),
         }
     return groups
 
@@ -114,7 +132,18 @@ def group_row(key, grp):
         "se_E_star": f"{me['se']:.3e}",
         "tail_slope": f"{t['alpha']:.3f}",
         "form_first": int((grp["event"] == 1).sum()),
+        VERSION_COLUMN: group_version(key, grp),
     }
+
+
+def group_version(key, grp):
+    """The one jamcli version of a group's stores (click error if its shards differ)."""
+    if len(grp["versions"]) != 1:
+        raise click.ClickException(
+            f"group {key}: stores made by jamcli {' and '.join(grp['versions'])}; "
+            "remake them with one version"
+        )
+    return grp["versions"][0]
 
 
 @click.command(help=__doc__.split("\n\n")[0])
@@ -134,15 +163,12 @@ def main(stores, csv_path):
                 "in `packings`)",
                 err=True,
             )
-    fh = open(csv_path, "w", newline="") if csv_path else sys.stdout
-    try:
-        w = csv.DictWriter(fh, fieldnames=COLUMNS, lineterminator="\n")
-        w.writeheader()
-        w.writerows(rows)
-    finally:
-        if csv_path:
-            fh.close()
-            click.echo(f"{len(rows)} groups → {csv_path}", err=True)
+    if csv_path:
+        write_table(csv_path, COLUMNS, rows, key=("potential", "N", "dphi"))
+        return
+    w = csv.DictWriter(sys.stdout, fieldnames=COLUMNS, lineterminator="\n")
+    w.writeheader()
+    w.writerows(rows)
 
 
 if __name__ == "__main__":

@@ -9,14 +9,13 @@ and, with --second-order, the same against δ_c^(2) (`breaking.second_order_delt
 contact change on the path expanded to second order in δ about R⁰ + δ ê_k cos ω_k t, within the
 same n_b periods; spring packings). The worst mode is explained with numbers: the breaking
 pair's largest overlap change along the straight line at δ_c^a, the opening the second-order
-path adds, and when. The CSV has one row per mode.
+path adds, and when. The CSV has one row per mode and the jamcli_version of its perturb store;
+rows of cells without a store here are kept (tables.write_table).
 """
-
-import csv
 
 import click
 import numpy as np
-from jamcli.store.io.io import open_store
+from tables import VERSION_COLUMN, write_table
 
 from jamcli.physics.harmonic.delta_c import (
     second_order_delta_c,
@@ -24,6 +23,7 @@ from jamcli.physics.harmonic.delta_c import (
     second_order_weights,
 )
 from jamcli.physics.interactions.neighbors import build_pairs
+from jamcli.store.io import open_store
 
 
 def _modes_of(gp, meta):
@@ -98,6 +98,7 @@ def main(stores, csv_path, second_order, png):
                     delta_c=float(dc[c]),
                     delta_ca=float(dca[c]),
                     miss=float(dca[c] / dc[c] - 1),
+                    **{VERSION_COLUMN: str(meta.get("version"))},
                 )
                 if second_order:
                     kk = int(np.searchsorted(allk, k))
@@ -162,15 +163,16 @@ def main(stores, csv_path, second_order, png):
                 "delta_c2",
                 "miss2",
                 "t_event",
+                VERSION_COLUMN,
             )
             if c in rows[0]
         ]
-        with open(csv_path, "w", newline="") as fh:
-            wr = csv.DictWriter(fh, fieldnames=cols, extrasaction="ignore", lineterminator="\n")
-            wr.writeheader()
-            for r in rows:
-                wr.writerow({c: (f"{r[c]:.6e}" if isinstance(r[c], float) else r[c]) for c in cols})
-        click.echo(f"{len(rows)} modes → {csv_path}")
+        write_table(
+            csv_path,
+            cols,
+            [{c: (f"{r[c]:.6e}" if isinstance(r[c], float) else r[c]) for c in cols} for r in rows],
+            key=("N", "dphi", "packing", "mode"),
+        )
 
 
 def _figure(rows, second_order, png):

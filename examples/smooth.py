@@ -5,14 +5,15 @@ Usage: python smooth.py PERTURB.zarr … [--csv F.csv]
 Each store is a `perturb` run with a ratio grid δ/δ_c < 1 (no contact changes). Prints one row
 per (potential, Δφ, δ/δ_c, n): modes run, max and median |A_k^k − 1| over the modes whose run
 kept the contact network, and how many changed it anyway (the onset on the real path lies a
-little below δ_c: see onset.py) or were flagged.
+little below δ_c: see onset.py) or were flagged. The CSV carries each store's jamcli_version;
+rows of stores not given are kept (tables.write_table).
 """
-
-import csv
 
 import click
 import numpy as np
-from jamcli.store.io.io import open_store
+from tables import VERSION_COLUMN, write_table
+
+from jamcli.store.io import open_store
 
 
 @click.command(help=__doc__.split("\n\n")[0])
@@ -44,6 +45,7 @@ def main(stores, csv_path):
                     median_dev=float(np.median(dev)) if dev.size else float("nan"),
                     changed=int((have & ch[..., d]).sum()),
                     flagged=int((have & fl[..., d]).sum()),
+                    **{VERSION_COLUMN: str(meta.get("version"))},
                 )
             )
     click.echo(
@@ -57,10 +59,7 @@ def main(stores, csv_path):
             f"{r['changed']:>8} {r['flagged']:>8}"
         )
     if csv_path:
-        with open(csv_path, "w", newline="") as fh:
-            w = csv.DictWriter(fh, fieldnames=list(rows[0]), lineterminator="\n")
-            w.writeheader()
-            w.writerows(rows)
+        write_table(csv_path, list(rows[0]), rows, key=("potential", "N", "dphi", "ratio", "n"))
 
 
 if __name__ == "__main__":

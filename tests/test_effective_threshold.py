@@ -8,6 +8,7 @@ numbers, power laws fitted from noise-free synthetic data; the end-to-end check 
 import csv
 import importlib.util
 import math
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -15,6 +16,7 @@ import pytest
 from click.testing import CliRunner
 
 _PATH = Path(__file__).parent.parent / "examples" / "effective_threshold.py"
+sys.path.insert(0, str(_PATH.parent))  # the script imports examples/tables.py
 _spec = importlib.util.spec_from_file_location("effective_threshold", _PATH)
 et = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(et)

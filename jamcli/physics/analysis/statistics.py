@@ -13,9 +13,24 @@ with σ_log = se/mean per point. Parameter covariances are (XᵀWX)⁻¹ scaled 
 (``scipy.optimize.curve_fit``'s default, absolute_sigma=False), so errors reflect the scatter
 about the power law as well as the ensemble noise. The E* fit is also done with the Δφ
 exponent free (``gamma``). Natural logs; exponents do not depend on the base.
+
+The tables of docs/data/ (issue 25) use one set of helpers: ``sample_mean`` (mean, standard
+error and a confidence interval over independent samples — packings, never modes — with
+Student-t quantiles below ``T_BELOW`` samples), ``power_law_fit`` (weighted or unweighted, errors
+scaled by √χ²_red only when it exceeds 1) and ``difference_test`` / ``welch_test`` (the
+significance of a claimed difference: Welch's t with Welch–Satterthwaite degrees of freedom,
+its two-sided p and the difference in σ).
 """
 
+import math
+
 import numpy as np
+from scipy import stats
+
+#: below this many independent samples an interval uses Student-t quantiles (normal above)
+T_BELOW = 10
+#: the confidence of a ±1σ normal interval, the default level of ``sample_mean``
+ONE_SIGMA = math.erf(1.0 / math.sqrt(2.0))
 
 
 def ensemble_mean(values):
@@ -91,13 +106,18 @@ def log_histogram(values, bins=40, range=None):
     )
 
 
-def weighted_lstsq(X, y, sigma=None):
+def weighted_lstsq(X, y, sigma=None, scale="always"):
     """Weighted linear least squares y ≈ X p.
 
-    X (n, q); y (n,); sigma (n,) standard errors of y (None: equal weights). Returns
-    dict(params (q,), cov (q, q) scaled by the reduced χ², errors (q,), chi2, dof,
-    chi2_red). With n = q the fit is exact and the errors are NaN.
+    X (n, q); y (n,); sigma (n,) standard errors of y (None: equal weights). ``scale``:
+    "always" multiplies the covariance (XᵀWX)⁻¹ by the reduced χ² (curve_fit's
+    absolute_sigma=False; the only sensible choice without sigma), "above1" only when
+    χ²_red > 1 (the errors of sigma are trusted when the points scatter less than they say).
+    Returns dict(params (q,), cov (q, q), errors (q,), chi2, dof, chi2_red, scaled (bool)).
+    With n = q the fit is exact and the errors are NaN.
     """
+    if scale not in ("always", "above1"):
+        raise ValueError(f"scale must be 'always' or 'above1', not {scale!r}")
     X = np.asarray(X, dtype=np.float64)
     y = np.asarray(y, dtype=np.float64)
     n, q = X.shape
@@ -113,7 +133,8 @@ def weighted_lstsq(X, y, sigma=None):
     chi2 = float(r @ r)
     dof = n - q
     chi2_red = chi2 / dof if dof > 0 else np.nan
-    cov = np.linalg.pinv(A.T @ A) * (chi2_red if dof > 0 else np.nan)
+    factor = chi2_red if scale == "always" or sigma is None else max(chi2_red, 1.0)
+    cov = np.linalg.pinv(A.T @ A) * (factor if dof > 0 else np.nan)
     return dict(
         params=params,
         cov=cov,
@@ -121,7 +142,120 @@ def weighted_lstsq(X, y, sigma=None):
         chi2=chi2,
         dof=dof,
         chi2_red=chi2_red,
+        scaled=bool(dof > 0 and factor != 1.0),
     )
+
+
+def sample_mean(values, confidence=ONE_SIGMA):
+    """Mean of independent samples (e.g. one value per packing) with its standard error and a
+    two-sided confidence interval.
+
+    values (n,) (non-finite entries dropped). se = std(ddof=1)/√n; the interval is mean ±
+    q·se with q the Student-t quantile of n − 1 degrees of freedom when n < ``T_BELOW``, the
+    normal one otherwise (at the default confidence, 68.27 %, q = 1 for large n: the ±se).
+    Returns dict(mean, se, n, dof, q, lo, hi, interval ('t' or 'normal'); NaN se and bounds
+    for n < 2).
+    """
+    v = np.asarray(values, dtype=np.float64).ravel()
+    v = v[np.isfinite(v)]
+    n = int(v.size)
+    if not 0.0 < confidence < 1.0:
+        raise ValueError(f"confidence must lie in (0, 1), not {confidence}")
+    mean = float(v.mean()) if n else math.nan
+    if n < 2:
+        return dict(
+            mean=mean,
+            se=math.nan,
+            n=n,
+            dof=n - 1,
+            q=math.nan,
+            lo=math.nan,
+            hi=math.nan,
+            interval="t",
+        )
+    se = float(v.std(ddof=1) / math.sqrt(n))
+    p = 0.5 * (1.0 + confidence)
+    kind = "t" if n < T_BELOW else "normal"
+    q = float(stats.t.ppf(p, n - 1) if kind == "t" else stats.norm.ppf(p))
+    return dict(
+        mean=mean, se=se, n=n, dof=n - 1, q=q, lo=mean - q * se, hi=mean + q * se, interval=kind
+    )
+
+
+def packing_means(values):
+    """(M,) mean over the finite entries of each row of an (M, K) packings × modes array:
+    the independent samples of an ensemble (rows with no finite entry dropped)."""
+    v = np.atleast_2d(np.asarray(values, dtype=np.float64))
+    ok = np.isfinite(v)
+    rows = ok.any(axis=1)
+    return np.array([v[i, ok[i]].mean() for i in np.flatnonzero(rows)])
+
+
+def power_law_fit(x, y, se=None):
+    """Fit y = A x^p, i.e. log y = log A + p log x, by least squares in logs.
+
+    x, y (n,) positive (other points dropped); se (n,) standard errors of y (None:
+    unweighted). Weighted: σ_log = se/y, and the errors are scaled by √χ²_red when χ²_red > 1
+    (the points scatter more than their errors allow) and left alone otherwise. Unweighted:
+    the residual scatter sets the errors (ordinary least squares, as scipy.stats.linregress).
+    Returns dict(p, p_err, A, log_A, log_A_err, chi2_red, dof, n, scaled, weighted).
+    """
+    x = np.asarray(x, dtype=np.float64).ravel()
+    y = np.asarray(y, dtype=np.float64).ravel()
+    weighted = se is not None
+    s = np.broadcast_to(np.asarray(np.nan if se is None else se, np.float64), y.shape).ravel()
+    ok = np.isfinite(x) & (x > 0) & np.isfinite(y) & (y > 0)
+    if weighted:
+        ok &= np.isfinite(s) & (s > 0)
+    if ok.sum() < 2 or np.ptp(np.log(x[ok])) == 0:
+        raise ValueError("a power law needs two points at different x")
+    lx = np.log(x[ok])
+    f = weighted_lstsq(
+        np.column_stack([np.ones_like(lx), lx]),
+        np.log(y[ok]),
+        s[ok] / y[ok] if weighted else None,
+        scale="above1",
+    )
+    return dict(
+        p=float(f["params"][1]),
+        p_err=float(f["errors"][1]),
+        A=float(np.exp(f["params"][0])),
+        log_A=float(f["params"][0]),
+        log_A_err=float(f["errors"][0]),
+        chi2_red=float(f["chi2_red"]),
+        dof=int(f["dof"]),
+        n=int(ok.sum()),
+        scaled=f["scaled"],
+        weighted=weighted,
+    )
+
+
+def difference_test(a, se_a, dof_a, b, se_b, dof_b):
+    """Significance of a − b from two estimates with standard errors and degrees of freedom
+    (sample sizes − 1, or fit dofs; inf for a known σ): Welch's t = (a − b)/√(se_a² + se_b²)
+    with Welch–Satterthwaite ν = (se_a² + se_b²)² / (se_a⁴/ν_a + se_b⁴/ν_b).
+
+    Returns dict(diff, se, sigma (|a − b| in units of se), t, dof, p (two-sided, Student-t
+    of ν)).
+    """
+    va, vb = float(se_a) ** 2, float(se_b) ** 2
+    se = math.sqrt(va + vb)
+    diff = float(a) - float(b)
+    if not (se > 0 and math.isfinite(se)):
+        return dict(diff=diff, se=se, sigma=math.nan, t=math.nan, dof=math.nan, p=math.nan)
+    den = (va * va / dof_a if va else 0.0) + (vb * vb / dof_b if vb else 0.0)
+    nu = (va + vb) ** 2 / den if den > 0 else math.inf
+    t = diff / se
+    p = float(2.0 * (stats.t.sf(abs(t), nu) if math.isfinite(nu) else stats.norm.sf(abs(t))))
+    return dict(diff=diff, se=se, sigma=abs(t), t=t, dof=nu, p=p)
+
+
+def welch_test(x, y):
+    """Welch's two-sample t test on independent samples x (n,), y (m,) (non-finite dropped):
+    ``difference_test`` of the two sample means with their standard errors, dofs n − 1, m − 1.
+    The same t and p as scipy.stats.ttest_ind(x, y, equal_var=False)."""
+    mx, my = sample_mean(x), sample_mean(y)
+    return difference_test(mx["mean"], mx["se"], mx["dof"], my["mean"], my["se"], my["dof"])
 
 
 def _points(mean, se, N, dphi):
