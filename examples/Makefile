@@ -231,15 +231,13 @@ effective-threshold:
 	$(PY) effective_threshold.py analyse $(OUT)/eff/*.csv --csv $(DOCDATA)/effective_threshold.csv \
 	  --png $(abspath ../docs/figures)/effective_threshold.png
 # ε_m/E*_p against run length (10, 50, 250 periods of the slowest mode) and energy grid (16
-# points per decade, read also at 4 and 1), N = 16, Δφ = 1e-3, seeds 0–4 one at a time
-# (issue 25; docs/data/effective_convergence.csv).
-EFF_CONV_SEEDS ?= 3 0 1 2 4
+# points per decade over ε_p/E*_p = 0.1 … 10, read also at 4 and 1 per decade), N = 16,
+# Δφ = 1e-3, packings from seeds 0–4 (issue 25; docs/data/effective_convergence.csv).
 EFF_CONV_PERIODS ?= 10 50 250
-EFF_CONV := $(foreach P,$(EFF_CONV_PERIODS),$(foreach s,$(EFF_CONV_SEEDS),$(OUT)/effthr/N16_P$(P)_s$(s)/runs_N16_dphi0.001.csv))
-$(OUT)/effthr/N16_P%/runs_N16_dphi0.001.csv:
-	$(PY) effective_threshold.py run --N 16 --dphi 1e-3 --packings 1 \
-	  --seed $(lastword $(subst _s, ,$*)) --periods $(firstword $(subst _s, ,$*)) --per-decade 16 \
-	  -o $(OUT)/effthr/N16_P$*
+EFF_CONV := $(foreach P,$(EFF_CONV_PERIODS),$(OUT)/effconv/P$(P)/runs_N16_dphi0.001.csv)
+$(OUT)/effconv/P%/runs_N16_dphi0.001.csv:
+	$(PY) effective_threshold.py run --N 16 --dphi 1e-3 --packings 5 --seed 0 --periods $* \
+	  --per-decade 16 --ratio-from 0.1 --ratio-to 10 -o $(OUT)/effconv/P$*
 effective-convergence: $(if $(EXISTING),$(wildcard $(EFF_CONV)),$(EFF_CONV))
 	@mkdir -p $(DOCDATA)
 	$(PY) effective_threshold.py convergence $^ --per-decade 16 --per-decade 4 \

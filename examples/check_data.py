@@ -267,8 +267,16 @@ def check_onset(work):
     if c.same_version:
         c.equal(new, row, [x for x in new if x not in (VERSION_COLUMN, "packing")])
     else:
-        c.within_tol("δ_c", float(new["delta_c"]), float(row["delta_c"]), float(row["rtol"]))
-        c.within_tol("δ_c^a", float(new["delta_ca"]), float(row["delta_ca"]), float(row["rtol"]))
+        # the row's result is the miss δ_c^a/δ_c − 1, resolved to the bisection's rtol; δ_c
+        # itself moves with the packing's rounding (0.2.0), which is reported, not judged
+        rtol = float(row["rtol"])
+        d = abs(float(new["miss"]) - float(row["miss"]))
+        c.ok &= d <= 2 * rtol
+        c.notes.append(
+            f"miss {float(new['miss']):+.2e} vs {float(row['miss']):+.2e}: Δ {d:.1e} "
+            f"(tol 2 × rtol = {2 * rtol:g}); δ_c moved by "
+            f"{float(new['delta_c']) / float(row['delta_c']) - 1:+.1e} (the packing's rounding)"
+        )
     return [c]
 
 
@@ -276,7 +284,7 @@ def _eff_group(work, N, dphi, packings, seed, extra=()):
     et = _script("effective_threshold")
     from click.testing import CliRunner
 
-    runs = work / f"eff_{N}_{dphi}_{seed}_{packings}_{'_'.join(extra)}"
+    runs = work / f"eff_{N}_{dphi}_{seed}_{packings}_{'_'.join(map(str, extra))}"
     r = CliRunner().invoke(
         et.main,
         [
@@ -328,12 +336,20 @@ def check_effective_convergence(work):
     if not rows:
         return []
     row = min(rows, key=lambda r: (float(r["periods"]), int(r["N"]), -int(r["per_decade"])))
-    runs = []
-    for s in row["seeds"].split(";"):
-        finest = str(max(int(r["per_decade"]) for r in rows))
-        extra = ("--periods", row["periods"], "--per-decade", finest)
-        et, d = _eff_group(work, row["N"], row["dphi"], 1, s, extra)
-        runs += list(d.glob("*.csv"))
+    # the runs of `make effective-convergence` (examples/Makefile) for this run length
+    seeds = [int(x) for x in row["seeds"].split(";")]
+    extra = (
+        "--periods",
+        row["periods"],
+        "--per-decade",
+        "16",
+        "--ratio-from",
+        "0.1",
+        "--ratio-to",
+        "10",
+    )
+    et, d = _eff_group(work, row["N"], row["dphi"], len(seeds), seeds[0], extra)
+    runs = list(d.glob("*.csv"))
     new = et.convergence_rows(et.read_runs(runs), float(row["level"]), [int(row["per_decade"])])
     c = Check(
         "effective_convergence.csv",

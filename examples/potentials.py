@@ -22,6 +22,7 @@ p, difference in σ).
 
 import csv
 import math
+import sys
 
 import click
 import numpy as np
@@ -159,7 +160,7 @@ def groups(stores, csv_path, packings_csv):
     if csv_path:
         write_table(csv_path, GROUP_COLUMNS, rows, key=("potential", "N", "dphi"))
     else:
-        w = csv.DictWriter(click.get_text_stream("stdout"), GROUP_COLUMNS, lineterminator="\n")
+        w = csv.DictWriter(sys.stdout, GROUP_COLUMNS, lineterminator="\n")
         w.writeheader()
         w.writerows(rows)
     if packings_csv:
@@ -231,7 +232,7 @@ def fits(table, csv_path):
     if csv_path:
         write_table(csv_path, FIT_COLUMNS, out)
     else:
-        w = csv.DictWriter(click.get_text_stream("stdout"), FIT_COLUMNS, lineterminator="\n")
+        w = csv.DictWriter(sys.stdout, FIT_COLUMNS, lineterminator="\n")
         w.writeheader()
         w.writerows(out)
 
