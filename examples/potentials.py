@@ -189,6 +189,8 @@ def fit_rows(table_rows, version=__version__):
                     [float(r["se_delta_c"]) for r in sel],
                 )
                 Ns = "-".join(r["N"] for r in sel)
+                if (pot, dphi, Ns) in fits:
+                    continue  # every N is ≤ 960: the same fit
                 fits[(pot, dphi, Ns)] = f
                 out.append(
                     {
