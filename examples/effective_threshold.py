@@ -637,7 +637,9 @@ def subgrid(ratios, per_decade, every):
 def convergence_rows(runs, level, levels_per_decade):
     """ε_m/E*_p (crossing of ``level``) per (N, Δφ, run length) and grid resolution: one row per
     grid, the per-packing ratios, their geometric mean with the standard error of the log over
-    packings and its ±1σ-level interval (``sample_mean``: Student-t below 10 packings)."""
+    packings and its ±1σ-level interval (``sample_mean``: Student-t below 10 packings), the
+    largest energy error of the runs that decide the crossings (up to the grid point above) and
+    the two-sided control's lowest median overlap."""
     out = []
     keys = sorted({(r["N"], r["dphi"], round(r["periods"], 1)) for r in runs})
     for n, dphi, per in keys:
@@ -649,7 +651,7 @@ def convergence_rows(runs, level, levels_per_decade):
             if base % pd:
                 continue
             keep = set(np.array(q_all)[subgrid(q_all, base, base // pd)].tolist())
-            ratios = []
+            ratios, e_max = [], 0.0
             for s in seeds:
                 one = [
                     r
@@ -658,12 +660,13 @@ def convergence_rows(runs, level, levels_per_decade):
                 ]
                 q, _, y = packing_curve(one)
                 ratios.append(crossing(q, y, level))
+                # the runs that decide it: every energy up to the grid point above the crossing
+                top = q[q >= ratios[-1]][0] if np.isfinite(ratios[-1]) else q[-1]
+                e = tolerance_below([dict(r, eps=r["ratio"]) for r in one], top, ENERGY_TOL)[0]
+                e_max = max(e_max, e)
             logs = np.log(np.array(ratios))
             m = sample_mean(logs)
             two = [r for r in sel if r["law"] == "two-sided" and r["ratio"] in keep]
-            e_max, _ = tolerance_below(
-                [r for r in sel if r["law"] == "one-sided"], math.inf, ENERGY_TOL
-            )
             out.append(
                 dict(
                     N=n,
