@@ -4,6 +4,7 @@ packing and per group, λ_T with scaled errors, and each potential's difference 
 Usage:
   python potentials.py groups DELTAC.zarr … [--csv potentials.csv] [--packings-csv F.csv]
   python potentials.py fits potentials.csv [--csv potential_fits.csv]
+  python potentials.py compare potentials_packings.csv
 
 `groups` pools the `deltac` stores of a (potential, N, Δφ) group (shards of one packing each,
 or stores of several, disjoint seeds) and writes one row per group and, with --packings-csv, one
@@ -12,6 +13,9 @@ packings' mean δ_c (over the modes with a finite δ_c), its error the standard 
 packings, its interval ``sample_mean``'s ±1σ-level one (Student-t below 10 packings); the same
 for the fraction of modes whose first event is a new contact (``event`` = 1, `form_first`).
 Rows of groups without stores here are kept from the existing table (tables.write_table).
+
+`compare` reads the per-packing table and prints, per (N, Δφ), each potential's ⟨δ_c⟩ and
+form-first fraction against the spring's (``welch_test`` over packings: difference, σ, p).
 
 `fits` reads that table and fits ⟨δ_c⟩ ∝ N^(−λ_T) per potential and Δφ over every N of the
 current jamcli version and over N ≤ 960 (``power_law_fit``: weighted by the standard errors,
@@ -30,7 +34,12 @@ from fig3_groups import group_version, load_groups
 from tables import VERSION_COLUMN, read_table, write_table
 
 from jamcli import __version__
-from jamcli.physics.analysis.statistics import difference_test, power_law_fit, sample_mean
+from jamcli.physics.analysis.statistics import (
+    difference_test,
+    power_law_fit,
+    sample_mean,
+    welch_test,
+)
 
 GROUP_COLUMNS = (
     "potential",
@@ -237,6 +246,35 @@ def fits(table, csv_path):
         w = csv.DictWriter(sys.stdout, FIT_COLUMNS, lineterminator="\n")
         w.writeheader()
         w.writerows(out)
+
+
+@main.command()
+@click.argument("table", type=click.Path(exists=True, dir_okay=False))
+def compare(table):
+    """Each potential against the spring per (N, Δφ), from a potentials_packings.csv table
+    (rows of this jamcli version): Welch's t over packings."""
+    _, rows = read_table(table)
+    rows = [r for r in rows if r[VERSION_COLUMN] == __version__]
+    groups = {}
+    for r in rows:
+        groups.setdefault((r["potential"], int(r["N"]), float(r["dphi"])), []).append(r)
+    click.echo(
+        f"{'potential':>9} {'N':>5} {'Δφ':>6} {'M':>3} {'M_s':>3} {'quantity':>10} "
+        f"{'mean':>10} {'spring':>10} {'diff':>10} {'σ':>5} {'p':>7}"
+    )
+    for (pot, n, d), g in sorted(groups.items()):
+        s = groups.get(("spring", n, d))
+        if pot == "spring" or not s or len(g) < 2 or len(s) < 2:
+            continue
+        for q in ("mean_delta_c", "form_first_fraction"):
+            x = [float(r[q]) for r in g]
+            y = [float(r[q]) for r in s]
+            w = welch_test(x, y)
+            click.echo(
+                f"{pot:>9} {n:>5} {d:>6g} {len(x):>3} {len(y):>3} {q[:10]:>10} "
+                f"{np.mean(x):>10.3e} {np.mean(y):>10.3e} {w['diff']:>+10.3e} "
+                f"{w['sigma']:>5.2f} {w['p']:>7.3g}"
+            )
 
 
 if __name__ == "__main__":
