@@ -20,8 +20,9 @@ form-first fraction against the spring's (``welch_test`` over packings: differen
 `fits` reads that table and fits ⟨δ_c⟩ ∝ N^(−λ_T) per potential and Δφ over every N of the
 current jamcli version and over N ≤ 960 (``power_law_fit``: weighted by the standard errors,
 scaled by √χ²_red when it is above 1); each potential's λ_T is compared with the spring's at the
-same Δφ and N set (``difference_test``: Welch's t with the fits' degrees of freedom, two-sided
-p, difference in σ).
+same Δφ and N set (``difference_test``: Welch's t, two-sided p, difference in σ; an error scaled
+by the scatter has the fit's degrees of freedom, an unscaled one those of the least-sampled
+point's standard error, packings − 1).
 """
 
 import csv
@@ -78,6 +79,7 @@ FIT_COLUMNS = (
     "chi2_red",
     "dof",
     "scaled",
+    "err_dof",
     "diff_vs_spring",
     "se_diff",
     "sigma",
@@ -178,7 +180,9 @@ def groups(stores, csv_path, packings_csv):
 
 def fit_rows(table_rows, version=__version__):
     """λ_T fits (dicts over FIT_COLUMNS) from potentials.csv rows of ``version``."""
-    rows = [r for r in table_rows if r[VERSION_COLUMN] == version]
+    rows = [
+        dict(r, dphi=f"{float(r['dphi']):g}") for r in table_rows if r[VERSION_COLUMN] == version
+    ]
     out = []
     fits = {}
     for nmax in (math.inf, 960):
@@ -200,6 +204,9 @@ def fit_rows(table_rows, version=__version__):
                 Ns = "-".join(r["N"] for r in sel)
                 if (pot, dphi, Ns) in fits:
                     continue  # every N is ≤ 960: the same fit
+                # degrees of freedom of λ_T's error: the fit's when it is scaled by the scatter
+                # about the power law, else those of the least-sampled point's standard error
+                f["err_dof"] = f["dof"] if f["scaled"] else min(int(r["packings"]) for r in sel) - 1
                 fits[(pot, dphi, Ns)] = f
                 out.append(
                     {
@@ -212,6 +219,7 @@ def fit_rows(table_rows, version=__version__):
                         "chi2_red": f"{f['chi2_red']:.3f}",
                         "dof": f["dof"],
                         "scaled": int(f["scaled"]),
+                        "err_dof": f["err_dof"],
                         VERSION_COLUMN: version,
                     }
                 )
@@ -221,7 +229,7 @@ def fit_rows(table_rows, version=__version__):
             r.update(diff_vs_spring="", se_diff="", sigma="", p="")
             continue
         f = fits[(r["potential"], float(r["dphi"]), r["Ns"])]
-        d = difference_test(-f["p"], f["p_err"], f["dof"], -s["p"], s["p_err"], s["dof"])
+        d = difference_test(-f["p"], f["p_err"], f["err_dof"], -s["p"], s["p_err"], s["err_dof"])
         r.update(
             diff_vs_spring=f"{d['diff']:.4f}",
             se_diff=f"{d['se']:.4f}",
@@ -234,12 +242,22 @@ def fit_rows(table_rows, version=__version__):
 @main.command()
 @click.argument("table", type=click.Path(exists=True, dir_okay=False))
 @click.option("--csv", "csv_path", type=click.Path(), help="write the fits here (else stdout)")
-def fits(table, csv_path):
-    """λ_T per potential and Δφ from a potentials.csv table (rows of this jamcli version)."""
-    _, rows = read_table(table)
-    out = fit_rows(rows)
+@click.option(
+    "--version",
+    "version",
+    default=__version__,
+    show_default=True,
+    help="fit the rows of this version (a table without the column: all its rows, e.g. the "
+    "0.1.0 table of `git show 11cee9f:docs/data/potentials.csv`)",
+)
+def fits(table, csv_path, version):
+    """λ_T per potential and Δφ from a potentials.csv table (rows of one jamcli version)."""
+    cols, rows = read_table(table)
+    if VERSION_COLUMN not in cols:
+        rows = [dict(r, **{VERSION_COLUMN: version}) for r in rows]
+    out = fit_rows(rows, version)
     if not out:
-        raise click.ClickException(f"{table}: no potential with 3 N of jamcli {__version__}")
+        raise click.ClickException(f"{table}: no potential with 3 N of jamcli {version}")
     if csv_path:
         write_table(csv_path, FIT_COLUMNS, out)
     else:
