@@ -163,10 +163,14 @@ def groups(stores, csv_path, packings_csv):
     rows, prow = [], []
     for key, grp in load_groups(stores).items():
         per = packing_rows(key, grp)
-        if len(per) < 2:
-            click.echo(f"{key}: {len(per)} MS packing(s), no standard error: left out", err=True)
-            continue
         prow += per
+        if len(per) < 2:
+            click.echo(
+                f"{key}: {len(per)} MS packing(s), no standard error: in the per-packing table "
+                "only",
+                err=True,
+            )
+            continue
         rows.append(group_row(key, grp, per))
     if csv_path:
         write_table(csv_path, GROUP_COLUMNS, rows, key=("potential", "N", "dphi"))
