@@ -40,8 +40,11 @@ def _window(nmodes, lam_max):
     return 0.5 * wmax - half, 0.5 * wmax + half
 
 
-def _agreement(s, d):
-    """(max relative ω difference, min overlap / principal-angle cosine) of sparse vs dense."""
+def _agreement(s, d, pos, L, diam):
+    """(max relative ω difference, min overlap / principal-angle cosine, modes in degenerate
+    clusters, max relative δ_c difference over the non-degenerate modes) of sparse vs dense."""
+    from jamcli.physics.harmonic.delta_c import critical_amplitudes
+
     idx = s["mode"] - 1
     rel = float(np.max(np.abs(s["omega"] / d["omega"][idx] - 1.0)))
     vs = s["vectors"].reshape(idx.size, -1)
@@ -50,7 +53,15 @@ def _agreement(s, d):
         np.linalg.svd(vd[k] @ vs[k].T, compute_uv=False).min()
         for k in (s["cluster"] == c for c in np.unique(s["cluster"]))
     ]
-    return rel, float(min(cos)), int(s["degenerate"].sum())
+    nd = ~s["degenerate"]  # δ_c of a mode inside a cluster depends on the basis chosen there
+    dc = [
+        critical_amplitudes(pos, L, diam, v[nd], rattler=s["rattler"])["delta_c"]
+        for v in (s["vectors"], d["vectors"][idx])
+    ]
+    both = np.isfinite(dc[0]) & np.isfinite(dc[1])
+    same_inf = bool(np.array_equal(np.isfinite(dc[0]), np.isfinite(dc[1])))
+    rel_dc = float(np.max(np.abs(dc[0][both] / dc[1][both] - 1.0), initial=0.0))
+    return rel, float(min(cos)), int(s["degenerate"].sum()), rel_dc if same_inf else np.inf
 
 
 def _child(job):
@@ -85,7 +96,7 @@ def _child(job):
             out = {}
             for name, sel in (("lowest", dict(lowest=100)), ("window", dict(window=win))):
                 s = sparse_modes(pos, L, diam, pot, **sel)
-                out[name] = _agreement(s, d) + (s["mode"].size, s["ok"] == d["ok"])
+                out[name] = _agreement(s, d, pos, L, diam) + (s["mode"].size, s["ok"] == d["ok"])
         out.update(wall=time.perf_counter() - t0, rss=_rss_mb(), nmodes=nmodes)
     return out
 
@@ -127,19 +138,20 @@ def main(ns, checks, dphi, seed, dense_max, cache_dir):
     if checks:
         print(
             "\n# sparse vs dense: max |ω_s/ω_d − 1|, min |<v_d, v_s>| (principal-angle cosine "
-            "in degenerate clusters), modes in degenerate clusters, same MS verdict"
+            "in degenerate clusters), modes in degenerate clusters, max |δ_c,s/δ_c,d − 1| over "
+            "the non-degenerate modes, same MS verdict"
         )
         print(
             f"{'N':>6} {'sel':>7} {'k':>5} {'max rel ω':>10} {'1 − min ov':>11} {'degen':>6} "
-            f"{'verdict':>8} {'wall s':>7}"
+            f"{'max rel δc':>10} {'verdict':>8} {'wall s':>7}"
         )
     for n in checks:
         pos, diam, L, s, made = load_or_make(n, dphi, 0, seed, cache_dir)
         c = _run(("check", pos, L, diam, 0))
         for name in ("lowest", "window"):
-            rel, ov, deg, k, same = c[name]
+            rel, ov, deg, rel_dc, k, same = c[name]
             print(
-                f"{n:6d} {name:>7} {k:5d} {rel:10.1e} {1 - ov:11.1e} {deg:6d} "
+                f"{n:6d} {name:>7} {k:5d} {rel:10.1e} {1 - ov:11.1e} {deg:6d} {rel_dc:10.1e} "
                 f"{'same' if same else 'DIFF':>8} {c['wall']:7.1f}",
                 flush=True,
             )

@@ -20,6 +20,12 @@ import yaml
 
 from .errors import ConfigError
 from .physics.dynamics.nve import CONTACTS, INTEGRATORS
+from .physics.harmonic.selection import (
+    AUTO_SPARSE_FRACTION,
+    AUTO_SPARSE_MODES,
+    SOLVERS,
+    Selection,
+)
 from .physics.interactions.potentials import POTENTIALS
 from .physics.packing.settings import Protocol
 
@@ -31,6 +37,10 @@ FORMS = {
     "bool": "true or false",
     "str": "a string",
     "select": "all, a list of mode numbers ≥ 1 like [1, 6, 40], or a range like '1-10'",
+    "spectrum": "all, a list of mode numbers ≥ 1 like [1, 6, 40], a range like '1-10', "
+    "{lowest: K} (K ≥ 1: modes 1 … K and the rest of mode K's degenerate cluster) or "
+    "{window: [ω_lo, ω_hi]} (0 ≤ ω_lo < ω_hi [√(ε/m)/σ]: every mode with ω in it, edge "
+    "clusters whole)",
     "packings": "all, or a list of packing indices ≥ 0 like [0, 2]",
     "delta": "a list of amplitudes > 0 [σ], {from, to, num}, {ratio: [...]} (δ/δ_c > 0) or "
     "{offset: [...]} (δ − δ_c [σ])",
@@ -126,9 +136,20 @@ SCHEMA = {
     "modes": {
         "select": Key(
             "all",
-            "select",
-            "modes k (1-based, ascending ω) to compute and store: "
-            "all, a list [1, 6, 40] or a range '1-10'",
+            "spectrum",
+            "modes k (1-based, ascending ω) to compute and store: all, a list [1, 6, 40], a "
+            "range '1-10', the lowest K {lowest: K} or a frequency window "
+            "{window: [ω_lo, ω_hi]} (mode numbers exact by inertia counts; degenerate "
+            "clusters whole)",
+        ),
+        "solver": Key(
+            "auto",
+            "str",
+            "eigensolver: dense (LAPACK, all modes or a list), sparse (shift-invert Lanczos, "
+            "{lowest: K} or {window}; O(N) memory), auto (sparse for lowest/window from "
+            f"{AUTO_SPARSE_MODES} backbone modes on and K ≤ {AUTO_SPARSE_FRACTION:g} of them, "
+            "else dense)",
+            choices=SOLVERS,
         ),
         "zero_tol": Key(
             1e-12, "float", "|λ| ≤ zero_tol·λ_max counts as a zero mode (not MS)", lo=1e-16, hi=1e-3
@@ -426,6 +447,34 @@ def parse_select(value):
     )
 
 
+def parse_spectrum(value):
+    """``modes.select`` → ``Selection``: all, a list or range (``parse_select``), {lowest: K}
+    or {window: [ω_lo, ω_hi]} [√(ε/m)/σ]."""
+    if isinstance(value, dict):
+        if set(value) == {"lowest"}:
+            K = value["lowest"]
+            if isinstance(K, bool) or not isinstance(K, int) or K < 1:
+                raise ValueError("needs lowest: K with K an integer ≥ 1")
+            return Selection("lowest", lowest=int(K))
+        if set(value) == {"window"}:
+            w = value["window"]
+            try:
+                lo, hi = (float(x) for x in w)
+            except (TypeError, ValueError):
+                lo = hi = math.nan
+            if not (math.isfinite(lo) and math.isfinite(hi) and 0.0 <= lo < hi):
+                raise ValueError(
+                    "needs window: [ω_lo, ω_hi] with 0 ≤ ω_lo < ω_hi, finite [√(ε/m)/σ]"
+                )
+            return Selection("window", window=(lo, hi))
+        raise ValueError(
+            "is not a mode selection: a mapping is {lowest: K} or {window: [ω_lo, ω_hi]}"
+            + _closest(str(next(iter(value), "")), ("lowest", "window"))
+        )
+    modes = parse_select(value)
+    return Selection("all") if modes is None else Selection("list", tuple(int(k) for k in modes))
+
+
 def parse_packings(value):
     """Packing selection → None (all packings) or a sorted array of 0-based indices."""
     if value == "all":
@@ -522,6 +571,7 @@ def energy_grid(value):
 #: Parsers of the keys whose values have a form of their own (ValueError if malformed).
 PARSERS = {
     "select": parse_select,
+    "spectrum": parse_spectrum,
     "packings": parse_packings,
     "delta": delta_grid,
     "energy": energy_grid,
@@ -706,7 +756,17 @@ def _check_perturb(sec, problems):
             )
 
 
-CHECKS = {"pack": _check_pack, "perturb": _check_perturb}
+def _check_modes(sec, problems):
+    """The sparse solver computes the lowest K or a window, nothing else."""
+    kind = parse_spectrum(sec["select"]).kind
+    if sec["solver"] == "sparse" and kind not in ("lowest", "window"):
+        problems.append(
+            f"modes.solver: sparse computes modes.select {{lowest: K}} or {{window: [ω_lo, "
+            f"ω_hi]}}, not {sec['select']!r}: use modes.solver dense (or auto)"
+        )
+
+
+CHECKS = {"pack": _check_pack, "modes": _check_modes, "perturb": _check_perturb}
 
 #: The frozen section classes, one per stage section (``PackSection``, ``ModesSection``, …).
 SECTIONS = {sec: _section_class(sec, keys) for sec, keys in SCHEMA.items()}

@@ -5,6 +5,13 @@ built from the analytic Hessian of the packing's potential, the two uniform tran
 projected out exactly, and the selected modes k (1-based, ascending ω) are computed. A packing
 with a negative eigenvalue or an extra zero mode is flagged ``ok = false`` with the reason.
 
+Selection and solver (``physics.harmonic.selection``): all modes or a list by the dense solver;
+the lowest K or a frequency window by either (``modes.solver``; ``auto`` picks by the backbone's
+mode count), degenerate clusters whole, mode numbers exact (inertia counts on the sparse path).
+``degenerate`` (M, K) flags modes in a cluster of two or more (only their span is determined);
+the metrics record the solver of each packing (``solvers``) and the residual and orthonormality
+errors as for every selection.
+
 Absent modes. A packing has n_modes = 2N′ − 2 modes (N′ backbone disks), and N′ differs
 between the packings of an ensemble, so the mode axis (K,) runs to the largest count (or is the
 selection). ``present`` (M, K) bool says which (packing, mode) entries hold a result: mode k
@@ -12,7 +19,9 @@ exists in packing m (k ≤ n_modes[m]) and packing m was computed (not failed in
 entries are NaN in ``omega``/``eigenvalue`` and zero in ``vectors``; every downstream stage
 skips them, stores NaN there and carries ``present`` on. A selection with a mode that no
 packing has is refused (exit 2, naming the mode counts); one that only some packings lack is
-run, and the summary says how many entries are absent.
+run, and the summary says how many entries are absent. A ``lowest`` or ``window`` selection
+gives each packing its own mode numbers (a window's depend on the packing): the mode axis is
+their union and ``present`` says which are a packing's.
 """
 
 import time
@@ -20,7 +29,7 @@ import time
 import numpy as np
 
 from ..errors import UsageError
-from ..physics.harmonic.eigen import normal_modes
+from ..physics.harmonic.selection import packing_modes
 from ..physics.interactions.forces import contact_mask
 from ..physics.interactions.neighbors import build_pairs
 from ..physics.interactions.potentials import potential_id
@@ -35,10 +44,11 @@ from .runner import Stage, Task
 VECTOR_CHUNK = 16
 
 
-def one_packing(pos, L, diam, pot, select, zero_tol):
-    """Normal modes of one packing as a dict of arrays (``physics.harmonic.eigen.normal_modes``)."""
+def one_packing(pos, L, diam, pot, select, zero_tol, solver="auto"):
+    """The modes ``select`` (``selection.Selection``) of one packing as a dict of arrays
+    (``physics.harmonic.selection.packing_modes``)."""
     t0 = time.perf_counter()
-    res = normal_modes(pos, L, diam, pot, select=select, zero_tol=zero_tol)
+    res = packing_modes(pos, L, diam, pot, select, solver=solver, zero_tol=zero_tol)
     res["wall"] = time.perf_counter() - t0
     return res
 
@@ -53,8 +63,11 @@ def mode_count(pos, L, diam):
     return max(2 * int((~rattler).sum()) - 2, 0)
 
 
-def check_selection(select, counts, path):
+def check_selection(sel, counts, path):
     """Refuse a selection with a mode that none of the packings (mode ``counts``) has."""
+    select = sel.numbers() if sel.kind == "list" else None
+    if sel.kind == "lowest" and counts.size:
+        select = np.array([sel.lowest])
     if select is None or not counts.size or select[-1] <= counts.max():
         return
     lo, hi = int(counts.min()), int(counts.max())
@@ -107,6 +120,7 @@ class Modes(Stage):
                     pot,
                     select,
                     self.c.zero_tol,
+                    self.c.solver,
                 ),
                 m,
             )
@@ -114,10 +128,9 @@ class Modes(Stage):
         ]
 
     def reduce(self, w, results):
-        pk, todo, select = self.pk, self.todo, self.c.select
+        pk, todo, sel = self.pk, self.todo, self.c.select
         M, N = pk["diameters"].shape
-        kmax = max([int(r["mode"].size) for _, r in results] or [0])
-        modes = np.arange(1, kmax + 1) if select is None else select
+        modes = _mode_axis(sel, results)
         K = modes.size
         copy_packings(w, pk)
         w.array("mode", modes.astype(np.int64), ("mode",), chunks=(max(K, 1),))
@@ -129,15 +142,16 @@ class Modes(Stage):
             chunks=(1, VECTOR_CHUNK, N, 2),
             fill_value=0.0,
         )
-        a = _gather(results, M, K, N, vec)
+        a = _gather(results, modes, N, vec)
         failures = {str(m): "packing failed in `pack`" for m in range(M) if not pk["ok"][m]}
         failures.update(a.pop("failures"))
         ok, ints, errs = a["ok"], a["ints"], a["errs"]
         w.array("omega", a["omega"], ("packing", "mode"), chunks=(1, max(K, 1)))
         w.array("eigenvalue", a["lam"], ("packing", "mode"), chunks=(1, max(K, 1)))
         w.array("rattler", a["rattler"], ("packing", "particle"), chunks=(1, N))
-        present = modes[None, :] <= ints["n_modes"][:, None]  # n_modes = -1: not computed
+        present = a["present"]
         w.array("present", present, ("packing", "mode"), chunks=(1, max(K, 1)))
+        w.array("degenerate", a["degenerate"], ("packing", "mode"), chunks=(1, max(K, 1)))
         for name, v in ints.items():
             w.array(name, v, ("packing",), chunks=(M,))
         for name in ("residual", "orthonormality", "lambda_min", "lambda_max"):
@@ -154,18 +168,32 @@ class Modes(Stage):
             "eigen_residual": worst(errs["residual"][ok]),
             "orthonormality": worst(errs["orthonormality"][ok]),
             "wall_per_packing_median": float(np.nanmedian(errs["wall"])) if todo else float("nan"),
+            "selection": sel.kind,
+            "solver": self.c.solver,
+            "solvers": a["solvers"],
+            "degenerate": int(a["degenerate"].sum()),
         }
 
     def summary(self, m, wall):
         M, ok, absent, counts = m["packings"], m["ok"], m["absent"], self.counts
-        gaps = (
-            f" ({absent} absent: the packings have {counts.min()} to {counts.max()} modes)"
-            if absent
-            else ""
+        why = (
+            "the packings have their own mode numbers in the window"
+            if m["selection"] == "window"
+            else f"the packings have {counts.min()} to {counts.max()} modes"
+            + (" or clusters ending past K" if m["selection"] == "lowest" else "")
         )
+        gaps = f" ({absent} absent: {why})" if absent else ""
         skipped, not_ms = M - len(self.todo), len(self.todo) - ok
+        n_sparse = sum(v.startswith("sparse:") for v in m["solvers"].values())
+        how = (
+            f"{len(m['solvers']) - n_sparse} dense"
+            if not n_sparse
+            else f"{n_sparse} sparse"
+            + (f", {len(m['solvers']) - n_sparse} dense" if n_sparse < len(m["solvers"]) else "")
+        )
+        deg = f", {m['degenerate']} in degenerate clusters" if m["degenerate"] else ""
         return (
-            f"modes: {ok}/{M} packings MS, {m['modes']} modes{gaps}"
+            f"modes: {ok}/{M} packings MS ({how}), {m['modes']} modes{gaps}{deg}"
             f"{f', {skipped} packing(s) that failed in `pack` skipped' if skipped else ''}"
             f"{f', {not_ms} not MS (see jamcli info)' if not_ms else ''}; "
             f"eigen-residual ≤ {m['eigen_residual']:.1e}, orthonormality ≤ "
@@ -173,9 +201,24 @@ class Modes(Stage):
         )
 
 
-def _gather(results, M, K, N, vec):
-    """The packings' results as (M, K) / (M, N) / (M,) arrays; eigenvectors into ``vec``."""
+def _mode_axis(sel, results):
+    """The stored mode numbers (K,): the list; for all, 1 … the largest count; for lowest and
+    window, the union of the packings' mode numbers (one result in memory at a time)."""
+    if sel.kind == "list":
+        return sel.numbers()
+    if sel.kind == "all":
+        return np.arange(1, max([int(r["n_modes"]) for _, r in results] or [0]) + 1)
+    have = [r["mode"][r["mode"] <= r["n_modes"]] for _, r in results]
+    return np.unique(np.concatenate(have)).astype(np.int64) if have else np.zeros(0, np.int64)
+
+
+def _gather(results, modes, N, vec):
+    """The packings' results as (M, K) / (M, N) / (M,) arrays on the mode axis ``modes`` (K,);
+    eigenvectors into ``vec``, one packing at a time."""
+    M, K = vec.shape[:2]
     omega, lam = np.full((M, K), np.nan), np.full((M, K), np.nan)
+    present, degenerate = np.zeros((M, K), bool), np.zeros((M, K), bool)
+    solvers = {}
     rattler = np.zeros((M, N), bool)
     ints = {k: np.full(M, -1, np.int64) for k in ("n_contacts", "n_backbone", "n_modes")}
     errs = {
@@ -184,8 +227,14 @@ def _gather(results, M, K, N, vec):
     }
     ok, failures = np.zeros(M, bool), {}
     for t, r in results:
-        m, k = t.slot, r["mode"].size
-        omega[m, :k], lam[m, :k], rattler[m] = r["omega"], r["eigenvalues"], r["rattler"]
+        m, have = t.slot, r["mode"] <= r["n_modes"]
+        col = np.searchsorted(modes, r["mode"][have])  # the packing's modes on the axis
+        k = col.size
+        cols = slice(col[0], col[0] + k) if k and col[-1] - col[0] == k - 1 else col
+        omega[m, cols], lam[m, cols] = r["omega"][have], r["eigenvalues"][have]
+        present[m, cols], degenerate[m, cols] = True, r["degenerate"][have]
+        rattler[m] = r["rattler"]
+        solvers[str(m)] = f"{r['method']}:{r['solver']}"
         for name in ints:
             ints[name][m] = r[name]
         for name in errs:
@@ -194,8 +243,11 @@ def _gather(results, M, K, N, vec):
         if not ok[m]:
             failures[str(m)] = str(r["reason"])
         if k:
-            vec[m, :k] = r["vectors"]
+            vec[m, cols] = r["vectors"][have]
     return {
+        "present": present,
+        "degenerate": degenerate,
+        "solvers": solvers,
         "omega": omega,
         "lam": lam,
         "rattler": rattler,

@@ -40,6 +40,7 @@ VARIABLES = {
     "vectors": ("unit eigenvector e_k (zero on rattlers)", ONE),
     "rattler": ("disk is a rattler (< 3 contacts, removed iteratively)", ONE),
     "present": ("mode k exists in the packing and was computed", ONE),
+    "degenerate": ("mode k lies in a degenerate cluster (only the cluster's span is defined)", ONE),
     "n_modes": ("vibrational modes 2N' - 2 of the packing", ONE),
     "residual": ("eigen-residual max_k |D e_k - lambda_k e_k| / lambda_max", ONE),
     "orthonormality": ("orthonormality error max |W^T W - I| of the eigenvectors", ONE),

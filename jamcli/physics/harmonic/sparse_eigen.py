@@ -89,6 +89,10 @@ class AmbiguousCount(InertiaError):
     """An eigenvalue of H lies within the factorisation's error of σ."""
 
 
+class EmptyWindow(ValueError):
+    """A frequency window that holds no modes."""
+
+
 def backbone_hessian(pos, L, diam, pot, pairs=None):
     """The backbone's dynamical matrix as in ``normal_modes``: dict H (2N′, 2N′) CSR, dof (2N′,)
     indices into the 2N coordinates, rattler (N,) bool, nb N′, nc backbone contacts."""
@@ -349,7 +353,7 @@ def _window(S, lo, hi):
     hi, n_hi = S.edge_count(hi, +1)
     n_in = n_hi - n_lo
     if n_in == 0:
-        raise ValueError(
+        raise EmptyWindow(
             f"the window lambda in [{lo:.6e}, {hi:.6e}] holds no modes ({n_lo} modes lie below it)"
         )
     c = 0.5 * (lo + hi)
@@ -379,7 +383,9 @@ def _window(S, lo, hi):
     raise RuntimeError(f"Lanczos did not find the {n_in} modes of the window (count check)")
 
 
-def sparse_modes(pos, L, diam, pot, lowest=None, window=None, zero_tol=ZERO_TOL, pairs=None):
+def sparse_modes(
+    pos, L, diam, pot, lowest=None, window=None, zero_tol=ZERO_TOL, pairs=None, empty_ok=False
+):
     """Part of the spectrum of a packing: the ``lowest`` K modes, or the modes with ω in
     ``window`` = (ω_lo, ω_hi) [√(ε/m)/σ], 0 ≤ ω_lo < ω_hi (λ = ω² below ZERO_TOL λ_max counts
     from ZERO_TOL λ_max: zero modes are not vibrations). Exactly one of the two.
@@ -388,7 +394,8 @@ def sparse_modes(pos, L, diam, pot, lowest=None, window=None, zero_tol=ZERO_TOL,
     eigenvalues, omega, vectors (K, N, 2), rattler, n_backbone, n_contacts, n_modes, lambda_min,
     lambda_max, residual, orthonormality, ok, reason, solver) and cluster (K,) int64 labels,
     degenerate (K,) bool (module docstring). ``ValueError`` for a bad selection (K < 1 or above
-    the mode count; a window that is negative, of zero width or holds no modes).
+    the mode count; a window that is negative, of zero width or holds no modes — with
+    ``empty_ok`` the last gives K = 0 modes instead, the rest of the dict filled).
     """
     if (lowest is None) == (window is None):
         raise ValueError("give exactly one of lowest=K or window=(omega_lo, omega_hi)")
@@ -436,8 +443,13 @@ def sparse_modes(pos, L, diam, pot, lowest=None, window=None, zero_tol=ZERO_TOL,
             raise ValueError(
                 f"the window [{w_lo}, {w_hi}] lies within the zero modes (omega^2 <= {S.tau:.1e})"
             )
-        mode, lam, Y = _window(S, lo, hi)
-        out["solver"] = f"lanczos-si[{mode[0]}..{mode[-1]}]"
+        try:
+            mode, lam, Y = _window(S, lo, hi)
+        except EmptyWindow:
+            if not empty_ok:
+                raise
+            mode, lam, Y = np.zeros(0, np.int64), np.zeros(0), np.zeros((2 * nb, 0))
+        out["solver"] = f"lanczos-si[{mode[0]}..{mode[-1]}]" if mode.size else "lanczos-si[]"
     big = np.argmax(np.abs(Y), axis=0)
     Y *= np.where(Y[big, np.arange(Y.shape[1])] < 0.0, -1.0, 1.0)
     res = S.H @ Y - Y * lam
