@@ -43,19 +43,21 @@ def test_config_is_frozen():
         cfg.pack.N = 3
     with pytest.raises(TypeError):
         cfg.pack.raw["N"] = 3
-    with pytest.raises(ValueError):  # a parsed selection is a read-only array
-        cfg.modes.select[0] = 2
+    with pytest.raises(AttributeError):  # a parsed selection is an immutable Selection
+        cfg.modes.select.kind = "lowest"
+    assert cfg.modes.select.modes == (1, 3)
 
 
 def test_sections_are_parsed_once():
-    """Stages get parsed values: a selection is an index array, the δ grid a DeltaGrid."""
+    """Stages get parsed values: a selection a Selection (its numbers an index array), the δ
+    grid a DeltaGrid."""
     cfg = config.validate(
         {
             "modes": {"select": "2-4"},
             "perturb": {"packings": [2, 0], "delta": {"from": 1e-9, "to": 1e-7, "num": 3}},
         }
     )
-    assert cfg.modes.select.tolist() == [2, 3, 4] and cfg.modes.raw["select"] == "2-4"
+    assert cfg.modes.select.numbers().tolist() == [2, 3, 4] and cfg.modes.raw["select"] == "2-4"
     assert cfg.perturb.packings.tolist() == [0, 2] and cfg.perturb.modes is None
     assert cfg.perturb.delta.kind == "absolute"
     np.testing.assert_allclose(cfg.perturb.delta.values, [1e-9, 1e-8, 1e-7], rtol=1e-12)

@@ -26,10 +26,13 @@ import numpy as np
 from .eigen import ZERO_TOL, normal_modes
 from .sparse_eigen import DEGEN_TOL, EmptyWindow, _clusters, backbone_hessian, sparse_modes
 
-#: ``auto`` uses the sparse solver from this many backbone modes on (docs/benchmarks.md §8)
+#: ``auto`` uses the sparse solver from this many backbone modes on: measured (one BLAS thread,
+#: loaded machine, docs/benchmarks.md §8) dense 0.9 s against 2.8 s (lowest 100) and 3.1 s (a
+#: 115-mode window) at 460 modes, 6.9 s against 3.4 s and 4.8 s at 924 modes
 AUTO_SPARSE_MODES = 900
-#: ... and, for ``lowest`` K, when K is at most this fraction of the modes
-AUTO_SPARSE_FRACTION = 0.1
+#: ... and, for ``lowest`` K, when K is at most this fraction of the modes (measured: sparse
+#: 2× faster at K = 100 of 924, K/n = 0.108; larger K/n not measured)
+AUTO_SPARSE_FRACTION = 0.125
 SOLVERS = ("auto", "dense", "sparse")
 KINDS = ("all", "list", "lowest", "window")
 
