@@ -8,7 +8,10 @@ handled by Dask itself: the scheduler reruns its tasks elsewhere (up to
 tasks are deterministic). Results stream into the checkpoint as futures finish. When the
 workers see the checkpoint directory (a shared filesystem, found by a probe file), they write
 their result there themselves and only a receipt travels back, so large results (the modes
-vectors) never pass through the client.
+vectors) never pass through the client. Inputs that a task reads from a store
+(``store.slices.StoreSlice``) are read by the worker where it sees the store; a worker that
+does not answers so, and from then on the client reads each task's inputs just before it
+submits it (at most two tasks per worker thread in flight), never the ensemble's at once.
 """
 
 import logging
@@ -24,6 +27,7 @@ from distributed import Client, KilledWorker, as_completed, get_worker
 from distributed.comm.core import CommClosedError
 
 from ..errors import RunError, UsageError
+from ..store.slices import NotVisible, inline
 from .taskcall import call
 
 #: Seconds to wait for the scheduler before giving up (exit 2).
@@ -90,9 +94,14 @@ def _quiet_logs():
 
 def _remote(fn, name, args, checkpoint, probe):
     """Worker side of a task: run it; if the checkpoint directory is visible here (``probe``
-    exists), save the result into it and return only a receipt."""
-    res, wall = call(fn, args, 1)
+    exists), save the result into it and return only a receipt. An input store this worker
+    does not see gives the marker ``(NotVisible, reason, where)``: the client sends the
+    inputs."""
     where = get_worker().address
+    try:
+        res, wall = call(fn, args, 1)
+    except NotVisible as exc:
+        return NotVisible, str(exc), where
     if probe is not None and os.path.exists(probe):
         checkpoint.save(name, res)
         return None, wall, where
@@ -196,8 +205,8 @@ class DaskCluster:
         queue = list(reversed(todo))
         with client.as_current():
             pending = as_completed()
-        names = {}
-        shared = 0
+        names, sent = {}, {}
+        shared, inline_inputs = 0, False
 
         def lost(name):
             return RunError(
@@ -211,6 +220,8 @@ class DaskCluster:
                 nthreads = sum(client.nthreads().values()) if queue else 0
                 while queue and pending.count() < 2 * max(nthreads, 1):
                     name, args = queue.pop()
+                    if inline_inputs:  # read here, one task at a time
+                        args = inline(args)
                     fut = client.submit(
                         _remote,
                         fn,
@@ -223,6 +234,7 @@ class DaskCluster:
                         retries=0,
                     )
                     names[fut.key] = name
+                    sent[name] = args
                     pending.add(fut)
             except _LOST as exc:
                 raise lost(last) from exc
@@ -240,6 +252,13 @@ class DaskCluster:
                     ) from None
                 except (CancelledError, *_LOST):
                     raise lost(name) from None
+                args = sent.pop(name)
+                if res is NotVisible:  # the worker does not see an input store
+                    inline_inputs = True
+                    queue.append((name, args))
+                    fut.release()
+                    submit_more(name)
+                    continue
                 if res is None:
                     shared += 1
                     _wait_visible(checkpoint, name)

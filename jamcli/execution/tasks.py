@@ -24,7 +24,7 @@ from concurrent.futures.process import BrokenProcessPool
 from tqdm import tqdm
 
 from ..errors import RunError
-from .taskcall import call
+from .taskcall import call_and_save
 
 #: The cluster executor of the ``executor(...)`` block around this context; None: local worker
 #: processes.
@@ -131,8 +131,7 @@ IN_PROCESS = "JAMCLI_IN_PROCESS"
 def _in_process(fn, todo, checkpoint, bar, log):
     """``todo`` run here, in order (``IN_PROCESS``); runtime dict."""
     for name, args in todo:
-        res, wall = call(fn, args, None)
-        checkpoint.save(name, res)
+        wall = call_and_save(fn, name, args, None, checkpoint)
         log[name] = ["local", round(wall, 6)]
         bar.update()
     return {"executor": "in-process", "workers": 1}
@@ -141,7 +140,9 @@ def _in_process(fn, todo, checkpoint, bar, log):
 def _local(fn, todo, checkpoint, workers, bar, log):
     """Run ``todo`` in worker processes of this machine (also a single task: the driver
     stays free to stop it at once on Ctrl-C or SIGTERM); fill ``log`` (name → [where,
-    wall]); runtime dict."""
+    wall]); runtime dict. Each worker saves its result into the checkpoint itself, so no
+    result passes through the driver; the tasks' arguments are references
+    (``store.slices.StoreSlice``) where they are large, read by the worker."""
     if not todo:
         return {"executor": "local", "workers": 0}
     if os.environ.get(IN_PROCESS) == "1":
@@ -153,11 +154,13 @@ def _local(fn, todo, checkpoint, workers, bar, log):
     # kernels loaded; a stage with fewer tasks leaves the other workers idle
     pool = _pool(n_workers(workers, 1 << 30), fn)
     try:
-        futs = {pool.submit(call, fn, args, share): name for name, args in todo}
+        futs = {
+            pool.submit(call_and_save, fn, name, args, share, checkpoint): name
+            for name, args in todo
+        }
         for fut in as_completed(futs):
-            res, wall = fut.result()
-            checkpoint.save(futs[fut], res)
-            log[futs[fut]] = ["local", round(wall, 6)]
+            name = futs.pop(fut)
+            log[name] = ["local", round(fut.result(), 6)]
             bar.update()
     except BrokenProcessPool:  # killed from outside (OOM killer, kill -9)
         _stop(pool)

@@ -1,8 +1,11 @@
 """Helpers shared by the stages: reading packings from an upstream store, failure bookkeeping."""
 
+from pathlib import Path
+
 import numpy as np
 
 from ..errors import UsageError
+from ..store.slices import StoreSlice, columns
 
 #: Arrays describing the packings, copied into every downstream store so a stage needs only
 #: its direct input.
@@ -12,6 +15,19 @@ PACKING_ARRAYS = ("positions", "diameters", "box", "phi", "phi_J", "seed")
 def read_packings(g):
     """Dict of the packing arrays of store group ``g`` (numpy, loaded)."""
     return {k: g[k][...] for k in PACKING_ARRAYS + ("ok",)}
+
+
+def vector_slices(path, meta):
+    """``slices(m, mask)``: the ``StoreSlice`` of packing m's vectors at the modes ``mask``
+    (bool (K,) or column indices) of the modes store at ``path`` (``meta`` its attributes):
+    a task reads them where it runs, so the driver never holds an ensemble's vectors."""
+    src = (str(Path(path).resolve()), meta["id"])
+
+    def slices(m, mask):
+        cols = columns(mask) if np.asarray(mask).dtype == bool else np.asarray(mask, np.int64)
+        return StoreSlice(*src, "vectors", int(m), cols)
+
+    return slices
 
 
 def copy_packings(w, pk):

@@ -7,7 +7,10 @@ bins and its tail slope) are stored and printed. Each event is verified in plain
 pair's gap at R⁰ ± δ_c ê_k divided by the distance it moved bounds the relative error of δ_c.
 Only the present modes of MS packings are computed (``present`` (M, K), carried over from the
 modes store; see ``stages.modes``): elsewhere δ_c and energy_c are NaN, event −1, and they
-enter no statistic. δ_c = inf is a present mode whose contacts never change.
+enter no statistic. δ_c = inf is a present mode whose contacts never change. From a modes
+store that holds a part of the spectrum (a list, the lowest K, a window) the means are over
+the computed modes only: the metrics say so (``all_modes`` false, ``modes_missing``), the
+summary line too, and ``scaling`` refuses such a store (no all-mode estimate is made).
 
 With ``deltac.second_order`` (one-sided springs, all modes stored) also δ_c^(2) (``delta_c2``):
 the smallest δ at which a pair touches or opens within n_b = 2 periods on the path
@@ -25,7 +28,7 @@ from ..physics.analysis.statistics import ensemble_summary, log_histogram, tail_
 from ..physics.dynamics.onset import root_residual
 from ..physics.harmonic.delta_c import critical_amplitudes, second_order_delta_c
 from ..physics.interactions.potentials import SPRING, potential_id
-from .common import worst
+from .common import vector_slices, worst
 from .runner import Stage, Task
 
 FIELDS = ("delta_break", "delta_form", "delta_c", "energy_c")
@@ -54,7 +57,8 @@ def one_packing(pos, L, diam, vectors, omega, rattler, form, second_order=False)
 
 
 class Deltac(Stage):
-    """Tasks: the present modes of one MS packing each. Error: the root residual."""
+    """Tasks: the present modes of one MS packing each (its vectors read by the worker from
+    the modes store: the driver holds no packing's vectors). Error: the root residual."""
 
     name = "deltac"
     fixed = ("workers", "bins")
@@ -69,8 +73,12 @@ class Deltac(Stage):
         self.pk = meta["config"]["pack"]
         self.ok = g["ok"][...]
         self.present = present = g["present"][...] & self.ok[:, None]
+        # every mode of every MS packing present? else the means are over a part of the
+        # spectrum (a selection), not the all-mode ⟨δ_c⟩ and E* of the paper
+        self.missing = int((g["n_modes"][...][self.ok] - present.sum(1)[self.ok]).sum())
         if self.c.second_order:
             self._check_second_order(g, modes_path)
+        vectors = vector_slices(modes_path, meta)
         return [
             Task(
                 f"packing-{m}",
@@ -78,7 +86,7 @@ class Deltac(Stage):
                     g["positions"][m],
                     float(g["box"][m]),
                     g["diameters"][m],
-                    g["vectors"][m][present[m]],
+                    vectors(m, present[m]),
                     g["omega"][m][present[m]],
                     g["rattler"][m],
                     self.c.form,
@@ -149,6 +157,8 @@ class Deltac(Stage):
             "N": pk["N"],
             "dphi": pk["dphi"],
             "potential": pk["potential"],
+            "all_modes": self.missing == 0,
+            "modes_missing": self.missing,
             "mean_delta_c": summ["mean_delta"],
             "se_delta_c": summ["se_delta"],
             "E_star": summ["E_star"],
@@ -180,9 +190,15 @@ class Deltac(Stage):
             + (f"{tail['alpha']:>6.2f}" if np.isfinite(tail["alpha"]) else f"{'—':>6}")
             + f" {n_form:>10d}"
         )
+        part = (
+            ""
+            if m["all_modes"]
+            else f" (over the {m['present']} computed modes only, {m['modes_missing']} "
+            "not computed: not an all-mode mean)"
+        )
         return (
             f"deltac: {m['ok']}/{m['packings']} packings, {m['modes']} modes, "
-            f"{m['present']} present; ⟨δ_c⟩ = {summ['mean_delta']:.3e} σ, E* = "
+            f"{m['present']} present; ⟨δ_c⟩{part} = {summ['mean_delta']:.3e} σ, E* = "
             f"{summ['E_star']:.3e} ε, {n_form} new-contact-first; root residual ≤ "
             f"{m['root_residual']:.1e}{self._second_order_note(m)}; wall {wall:.2f} s → "
             f"{self.out}\n{table}"

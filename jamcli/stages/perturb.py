@@ -39,6 +39,7 @@ from .common import (
     flag_counts,
     flagged_text,
     open_deltac_of,
+    vector_slices,
     worst,
     write_flags,
 )
@@ -263,7 +264,7 @@ class Perturb(Stage):
     def prepare(self, modes_path, deltac_path=None):
         c = self.c
         g, meta = self.open(modes_path, "modes")
-        self.g = g
+        self.g, self.vectors = g, vector_slices(modes_path, meta)
         packs = chosen_ms_packings(g, c, modes_path)
         want, col, present = _chosen_modes(g, c, packs, modes_path)
         delta_c = self._delta_c(deltac_path, meta, want)
@@ -276,7 +277,9 @@ class Perturb(Stage):
         self._announce(len(tasks))
         if c.contact == "one-sided":
             for t in tasks:
-                check_reach(t.args[5], t.args[8], t.args[2], packs[t.slot[0]], want[t.slot[1]])
+                check_reach(
+                    t.args[5].load(), t.args[8], t.args[2], packs[t.slot[0]], want[t.slot[1]]
+                )
         return tasks
 
     def _delta_c(self, deltac_path, meta, want):
@@ -312,7 +315,7 @@ class Perturb(Stage):
         (``split_by_cost``); a task's slot is (packing row, mode columns). Sets ``plan``:
         (planned lane-steps, particle-lane-steps) before any refinement."""
         g, c, col, tasks = self.g, self.c, self.col, []
-        omega, vec = g["omega"][...], g["vectors"]
+        omega = g["omega"][...]
         D, plan = self.amp.shape[2], np.zeros(2)
         for a, p in enumerate(self.packs):
             have = np.flatnonzero(self.present[a])
@@ -330,7 +333,7 @@ class Perturb(Stage):
                             float(g["box"][p]),
                             pot,
                             c,
-                            np.stack([vec[p, col[k]] for k in ks]),
+                            self.vectors(p, col[ks]),
                             g["rattler"][p],
                             omega[p, col[ks]],
                             self.amp[a, ks],

@@ -39,6 +39,7 @@ from .common import (
     flag_counts,
     flagged_text,
     open_deltac_of,
+    vector_slices,
     worst,
     write_flags,
 )
@@ -126,7 +127,7 @@ class Thermal(Stage):
     def prepare(self, modes_path, deltac_path=None):
         c = self.c
         g, meta = self.open(modes_path, "modes")
-        self.g = g
+        self.g, self.vectors = g, vector_slices(modes_path, meta)
         self.packs = packs = chosen_ms_packings(g, c, modes_path)
         n_modes, present = g["n_modes"][...][packs], g["present"][...][packs]
         if np.any(present.sum(1) != n_modes):
@@ -172,7 +173,7 @@ class Thermal(Stage):
         seeds = g["seed"][...]
         for a, p in enumerate(self.packs):
             have = self.present[a]
-            vec, om = g["vectors"][p][have], g["omega"][p][have]
+            vec, om = self.vectors(p, have), g["omega"][p][have]
             base = (
                 g["positions"][p],
                 g["diameters"][p],
