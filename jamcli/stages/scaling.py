@@ -5,8 +5,10 @@ together; a packing, identified by its seed, given twice in a group is refused: 
 counted twice); per group ⟨δ_c⟩ and E* = ⟨ω_k² δ_c²⟩ with standard errors over packings, the
 tail slope α of P(δ_c) (the deltac stage's estimate on its ``deltac.bins``: one store gives the
 α of its own summary); then the fits ⟨δ_c⟩ ∝ Δφ^a N^(−λ) and E* ∝ Δφ² N^(−β) (and Δφ^γ
-free). An exponent whose variable takes one value over the groups is not fitted and says so
-(stored as null with the reason); one group alone fits nothing and is refused (exit 2).
+free). A deltac store made from a part of the spectrum (``all_modes`` false) is refused: its
+means are not the all-mode ⟨δ_c⟩ and E*. An exponent whose variable takes one value over the
+groups is not fitted and says so (stored as null with the reason); one group alone fits
+nothing and is refused (exit 2).
 """
 
 import math
@@ -45,6 +47,13 @@ def _read_groups(stage, paths):
     groups = {}
     for p in paths:
         g, meta = stage.open(p, "deltac")
+        missing = meta["metrics"].get("modes_missing", 0)
+        if missing:
+            raise UsageError(
+                f"{p}: its modes store holds a part of the spectrum ({missing} modes of its "
+                "MS packings not computed), so its ⟨δ_c⟩ and E* are not means over all "
+                "modes; rerun modes with modes.select: all"
+            )
         pk = meta["config"]["pack"]
         key = (pk["N"], pk["dphi"], pk["potential"])
         grp = groups.setdefault(
