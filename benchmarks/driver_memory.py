@@ -26,8 +26,10 @@ PEAK_RSS = "/work/shared/tools/peak_rss.py"
 MAIN = "from jamcli.cli import main; main()"
 
 
-def _peak(cmd, tree):
-    """(peak RSS MB of the driver, wall s) of ``jamcli cmd`` with ``tree`` first on the path."""
+def _peak(cmd, tree, cwd):
+    """(peak RSS MB of the driver, wall s) of ``jamcli cmd`` with ``tree`` first on the path,
+    run in ``cwd`` (not the repository: ``python -c`` puts the working directory first on the
+    path, which would import this tree's jamcli whatever ``tree`` is)."""
     env = dict(os.environ)
     if tree is not None:
         env["PYTHONPATH"] = f"{tree}:{env.get('PYTHONPATH', '')}".rstrip(":")
@@ -35,6 +37,7 @@ def _peak(cmd, tree):
     r = subprocess.run(
         [sys.executable, PEAK_RSS, sys.executable, "-c", MAIN, *cmd],
         env=env,
+        cwd=cwd,
         capture_output=True,
         text=True,
     )
@@ -48,10 +51,12 @@ def _peak(cmd, tree):
 @click.option("--before", default=None, help="git revision to compare with (e.g. main)")
 @click.option("--workers", default=2, type=int)
 @click.option("--out", default=None, type=click.Path(), help="where the stores go (temp dir)")
-def main(packs, before, workers, out):
-    work = Path(out or tempfile.mkdtemp(prefix="driver-memory-"))
+@click.option("--this/--no-this", "this", default=True, help="also run this tree")
+def main(packs, before, workers, out, this):
+    work = Path(out or tempfile.mkdtemp(prefix="driver-memory-")).resolve()
     work.mkdir(parents=True, exist_ok=True)
-    trees = [("this", None)]
+    packs = [str(Path(p).resolve()) for p in packs]
+    trees = [("this", None)] if this else []
     if before:
         src = work / f"tree-{before.replace('/', '_')}"
         if not src.exists():
@@ -74,9 +79,9 @@ def main(packs, before, workers, out):
             tag = f"{name.replace('/', '_')}-{Path(p).stem}"
             m, d = work / f"modes-{tag}.zarr", work / f"deltac-{tag}.zarr"
             w = [f"--set=modes.workers={workers}"]
-            rm, tm = _peak(["modes", str(p), "-q", "--force", "-o", str(m), *w], tree)
+            rm, tm = _peak(["modes", p, "-q", "--force", "-o", str(m), *w], tree, work)
             w = [f"--set=deltac.workers={workers}"]
-            rd, td = _peak(["deltac", str(m), "-q", "--force", "-o", str(d), *w], tree)
+            rd, td = _peak(["deltac", str(m), "-q", "--force", "-o", str(d), *w], tree, work)
             gm, _ = open_store(m, "modes")
             vec_mb = gm["vectors"].nbytes / 2**20
             print(

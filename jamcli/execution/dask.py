@@ -27,7 +27,7 @@ from distributed import Client, KilledWorker, as_completed, get_worker
 from distributed.comm.core import CommClosedError
 
 from ..errors import RunError, UsageError
-from ..store.slices import NotVisible, inline
+from ..store.slices import NotVisible, resolve
 from .taskcall import call
 
 #: Seconds to wait for the scheduler before giving up (exit 2).
@@ -220,8 +220,8 @@ class DaskCluster:
                 nthreads = sum(client.nthreads().values()) if queue else 0
                 while queue and pending.count() < 2 * max(nthreads, 1):
                     name, args = queue.pop()
-                    if inline_inputs:  # read here, one task at a time
-                        args = inline(args)
+                    if inline_inputs:  # read here, one task at a time (large: scattered)
+                        args = resolve(args)
                     fut = client.submit(
                         _remote,
                         fn,

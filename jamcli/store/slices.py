@@ -6,7 +6,8 @@ Where it is read: ``execution.taskcall.call`` replaces every ``StoreSlice`` amon
 arguments by its array just before the task runs, in the worker. Local workers share the
 driver's filesystem, so a reference travels as a few bytes. A Dask worker may not see the
 store: it then reports so (``NotVisible``) and the driver resubmits the task with its slices
-``inline()`` (read on the driver, one task at a time: the in-flight tasks are bounded).
+read on the driver (``resolve``, one task at a time: the in-flight tasks are bounded).
+``inline()`` gives a slice that carries its data (pickled with it).
 A store replaced after the stage started (another id at the path) is not read: ``NotVisible``.
 """
 
@@ -72,8 +73,3 @@ def columns(mask):
 def resolve(args):
     """``args`` with every ``StoreSlice`` replaced by its array."""
     return tuple(a.load() if isinstance(a, StoreSlice) else a for a in args)
-
-
-def inline(args):
-    """``args`` with every ``StoreSlice`` inlined (read here)."""
-    return tuple(a.inline() if isinstance(a, StoreSlice) else a for a in args)
