@@ -22,12 +22,12 @@ from pathlib import Path
 
 import click
 import numpy as np
-from jamcli.store.io.io import Checkpoint
 
 from jamcli import config
 from jamcli.execution import tasks
-from jamcli.physics.interactions.potentials import potential_id
+from jamcli.physics.api import potential_id
 from jamcli.stages import pack
+from jamcli.store.io import Checkpoint
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -105,9 +105,8 @@ def fig3_ensemble(outdir, N, dphi, M, scheduler):
     walls) [s]}
     (the task phase is ``run_tasks`` from the store's runtime provenance; the rest of a stage,
     reading inputs and writing the store, runs on the client)."""
-    from jamcli.store.io.io import open_store
-
     from jamcli.stages import deltac, modes
+    from jamcli.store.io import open_store
 
     cfg = config.load(None, [f"pack.N={N}", f"pack.dphi={dphi}", f"pack.packings={M}"])
     out = {s: str(Path(outdir) / f"{s}.zarr") for s in ("pack", "modes", "deltac")}
@@ -392,9 +391,8 @@ def modes_once(which, d):
     and the median task wall [s]."""
     import importlib.util
 
-    from jamcli.store.io.io import open_store
-
     from jamcli.stages import modes, runner
+    from jamcli.store.io import open_store
 
     if which == "old":
         src = subprocess.run(

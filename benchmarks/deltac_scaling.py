@@ -37,7 +37,7 @@ import click
 import numpy as np
 import zarr
 
-from jamcli.physics.analysis.statistics import fit_delta_scaling, fit_energy_scaling, tail_slope
+from jamcli.physics.api import fit_delta_scaling, fit_energy_scaling, tail_slope
 
 PAPER = {
     "a": "≈ 1 (⟨δ_c⟩ ∼ Δφ/N^λ)",
@@ -363,7 +363,7 @@ def main(**kw):
         if s.sum() >= 3:
             fd = fit_delta_scaling(R["mean"][s], R["se"][s], R["N"][s], R["dphi"][s])
             # γ from a plain fit of log E* on log Δφ at fixed N
-            from jamcli.physics.analysis.statistics import weighted_lstsq
+            from jamcli.physics.api import weighted_lstsq
 
             ld = np.log(R["dphi"][s])
             f = weighted_lstsq(

@@ -26,11 +26,11 @@ import time
 
 import click
 import numpy as np
-from jamcli.store.io.io import open_store
 
 from jamcli import config
-from jamcli.physics.analysis.statistics import bootstrap_delta_star_se, delta_star
+from jamcli.physics.api import bootstrap_delta_star_se, delta_star
 from jamcli.stages import deltac, modes, pack, perturb
+from jamcli.store.io import open_store
 
 SCENE = os.path.join(
     os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "configs", "fig2.yaml"

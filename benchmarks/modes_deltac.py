@@ -50,18 +50,22 @@ import click
 import numpy as np
 import scipy.linalg as sla
 import zarr
-from jamcli.store.io.io import COMPRESSOR
 from threadpoolctl import threadpool_info, threadpool_limits
 
-from jamcli.physics.dynamics.onset import root_residual
-from jamcli.physics.harmonic.delta_c import critical_amplitudes
-from jamcli.physics.harmonic.eigen import normal_modes, reduced_matrix
-from jamcli.physics.interactions.forces import contact_mask
-from jamcli.physics.interactions.hessian import hessian_csr
-from jamcli.physics.interactions.neighbors import build_pairs
-from jamcli.physics.interactions.potentials import POTENTIALS
-from jamcli.physics.interactions.rattlers import find_rattlers
-from jamcli.physics.packing.protocol import PackingFailed, make_packing
+from jamcli.physics.api import (
+    POTENTIALS,
+    PackingFailed,
+    build_pairs,
+    contact_mask,
+    critical_amplitudes,
+    find_rattlers,
+    hessian_csr,
+    make_packing,
+    normal_modes,
+    reduced_matrix,
+    root_residual,
+)
+from jamcli.store.io import COMPRESSOR
 
 TARGETS = {"modes": 30.0, "deltac": 1.0}  # seconds at N = 1920
 
@@ -163,7 +167,7 @@ SOLVERS = {
 
 def reduced_problem(pos, L, diam, pot):
     """(H sparse 2N′×2N′, D′ dense, w_x, w_y, dof, N′) exactly as `normal_modes` builds them."""
-    pairs = build_pairs(pos, diam, float(L), 0.0)
+    pairs = build_pairs(pos, float(L), diam, 0.0)
     touching = contact_mask(pos, float(L), diam, pairs)
     rattler, _ = find_rattlers(pos.shape[0], pairs, touching)
     keep = ~rattler
@@ -195,7 +199,7 @@ def phase_walls(pos, L, diam, pot, chunks, walls):
         return time.perf_counter()
 
     t = time.perf_counter()
-    pairs = build_pairs(pos, diam, float(L), 0.0)
+    pairs = build_pairs(pos, float(L), diam, 0.0)
     touching = contact_mask(pos, float(L), diam, pairs)
     rattler, _ = find_rattlers(pos.shape[0], pairs, touching)
     keep = ~rattler

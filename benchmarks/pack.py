@@ -19,8 +19,7 @@ from types import SimpleNamespace
 import click
 import numpy as np
 
-from jamcli.physics.api import make_packing
-from jamcli.physics.interactions.potentials import POTENTIALS
+from jamcli.physics.api import POTENTIALS, make_packing
 from tests import reference as ref
 
 TARGETS = "targets (2-core machine): N = 1920 at Δφ = 1e-7 ≤ 60 s per packing; N = 58 ≤ 1 s"

@@ -53,9 +53,7 @@ import traceback
 import click
 import numpy as np
 
-from jamcli.physics.api import System, integrate_batch, minimise_packing
-from jamcli.physics.interactions.potentials import SPRING
-from jamcli.physics.packing.fire import state
+from jamcli.physics.api import SPRING, System, integrate_batch, minimise_packing, pair_state
 
 from .perturb import cached_packing
 
@@ -66,7 +64,7 @@ FTOL = 1e-10
 
 def system(n):
     p, _ = cached_packing(n, 1e-5, 0)
-    s0 = System(p["positions"], p["diameters"], p["box"], SPRING, "one-sided")
+    s0 = System(p["positions"], p["box"], p["diameters"], SPRING, "one-sided")
     R, d, L = p["positions"][s0.keep].copy(), p["diameters"][s0.keep].copy(), float(p["box"])
     rng = np.random.default_rng(0)
     return dict(
@@ -94,7 +92,7 @@ class Jamcli:
 
     def __init__(self, S):
         self.S = S
-        self.sysm = System(S["R"], S["d"], S["L"], SPRING, "one-sided", skin=0.1)
+        self.sysm = System(S["R"], S["L"], S["d"], SPRING, "one-sided", skin=0.1)
         assert self.sysm.n == S["n"], "the backbone-only packing has rattlers"
 
     def _run(self, steps, lanes):
@@ -312,7 +310,7 @@ class JaxMD:
 
 
 def maxforce(S, pos):
-    _, _, f, _, _ = state(np.ascontiguousarray(pos % S["L"]), S["L"], S["d"], SPRING)
+    _, _, f, _, _ = pair_state(np.ascontiguousarray(pos % S["L"]), S["L"], S["d"], SPRING)
     return float(np.sqrt((f**2).sum(1)).max())
 
 

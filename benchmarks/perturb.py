@@ -15,11 +15,17 @@ import click
 import numpy as np
 import scipy.sparse.linalg as sla
 
-from jamcli.physics.api import System, bisect_delta_c, run_batch, steps_per_period
-from jamcli.physics.interactions.hessian import hessian_csr
-from jamcli.physics.interactions.neighbors import build_pairs
-from jamcli.physics.interactions.potentials import SPRING
-from jamcli.physics.packing.protocol import make_packing
+from jamcli.physics.api import (
+    SPRING,
+    RunOptions,
+    System,
+    bisect_delta_c,
+    build_pairs,
+    hessian_csr,
+    make_packing,
+    run_batch,
+    steps_per_period,
+)
 
 CACHE = os.path.join(os.path.dirname(os.path.abspath(__file__)), ".cache")
 
@@ -53,25 +59,25 @@ def packing(n, seed=0):
 
 def hessian(p, sysm):
     R0, d, L = p["positions"], p["diameters"], p["box"]
-    H, _ = hessian_csr(R0, L, d, build_pairs(R0, d, L, 0.0), SPRING, sysm.keep)
+    H, _ = hessian_csr(R0, L, d, build_pairs(R0, L, d, 0.0), SPRING, sysm.keep)
     return H
 
 
 def throughput(n, lanes, reps=3, target=3e7):
     p = packing(n)
-    sysm = System(p["positions"], p["diameters"], p["box"], SPRING, "one-sided")
+    sysm = System(p["positions"], p["box"], p["diameters"], SPRING, "one-sided")
     wmax = float(np.sqrt(sla.eigsh(hessian(p, sysm), k=1, which="LA")[0][0]))
     rng = np.random.default_rng(0)
     modes = rng.normal(size=(lanes, 2 * sysm.n))
     w = np.full(lanes, wmax / 10)
     spp = steps_per_period(w[:1], wmax)[0]
     nper = max(1, int(round(target / (sysm.n * lanes * spp))))
-    kw = dict(spp=spp, lanes=lanes, system=sysm)
-    run_batch(None, None, None, SPRING, "one-sided", modes, w, 1e-10, 1, wmax, **kw)
+    run_batch(sysm, modes, w, 1e-10, RunOptions(1, wmax, spp=spp, lanes=lanes))
+    opts = RunOptions(nper, wmax, spp=spp, lanes=lanes)
     ts = []
     for _ in range(reps):
         t = time.perf_counter()
-        r = run_batch(None, None, None, SPRING, "one-sided", modes, w, 1e-10, nper, wmax, **kw)
+        r = run_batch(sysm, modes, w, 1e-10, opts)
         ts.append(time.perf_counter() - t)
         assert not r["changed"].any()
     return sysm.n, sysm.n * lanes * spp * nper / np.median(ts), r["energy_error"].max()
@@ -102,15 +108,15 @@ def brute_delta_c(sysm, modes):
 
 def bisection(n=58, rtol=1e-4):
     p = packing(n)
-    sysm = System(p["positions"], p["diameters"], p["box"], SPRING, "one-sided")
+    sysm = System(p["positions"], p["box"], p["diameters"], SPRING, "one-sided")
     H = hessian(p, sysm).toarray()
     w2, V = np.linalg.eigh(H)
     w, V = np.sqrt(w2[2:]), V[:, 2:].T.copy()
     dc = brute_delta_c(sysm, V)
     t = time.perf_counter()
-    b = bisect_delta_c(None, None, None, SPRING, V, w, w.max(), n_b=2, rtol=rtol, system=sysm)
+    b = bisect_delta_c(sysm, V, w, w.max(), n_b=2, rtol=rtol)
     wall = time.perf_counter() - t
-    return wall, np.abs(b["delta_ca"] / dc - 1.0), b, dc
+    return wall, np.abs(b["hi"] / dc - 1.0), b, dc
 
 
 @click.command(help=__doc__.splitlines()[0])

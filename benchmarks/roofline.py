@@ -32,9 +32,7 @@ import click
 import numpy as np
 from numba import njit
 
-from jamcli.physics.api import System, integrate_batch
-from jamcli.physics.dynamics.integrators import energy_stride
-from jamcli.physics.interactions.potentials import SPRING
+from jamcli.physics.api import SPRING, System, energy_stride, integrate_batch
 
 from .peers import DT, system
 
@@ -85,7 +83,7 @@ def _triad_job(nbytes):
 def _kernel_job(n, lanes, steps):
     """(job, model dict) of B = ``lanes`` lanes for ``steps`` steps on the peers packing n."""
     S = system(n)
-    sysm = System(S["R"], S["d"], S["L"], SPRING, "one-sided", skin=0.1)
+    sysm = System(S["R"], S["L"], S["d"], SPRING, "one-sided", skin=0.1)
     rng = np.random.default_rng(1)
     modes = 1e-6 * rng.normal(size=(lanes, S["n"] * 2))
     delta = np.sqrt((modes**2).sum(1))

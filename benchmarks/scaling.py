@@ -26,11 +26,15 @@ for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_
 import click  # noqa: E402
 import numpy as np  # noqa: E402
 
-from jamcli.physics.api import System, run_batch  # noqa: E402
-from jamcli.physics.harmonic.delta_c import critical_amplitudes  # noqa: E402
-from jamcli.physics.harmonic.eigen import normal_modes  # noqa: E402
-from jamcli.physics.interactions.potentials import SPRING  # noqa: E402
-from jamcli.physics.packing.protocol import make_packing  # noqa: E402
+from jamcli.physics.api import (  # noqa: E402
+    SPRING,
+    RunOptions,
+    System,
+    critical_amplitudes,
+    make_packing,
+    normal_modes,
+    run_batch,
+)
 
 STAGES = ("pack", "modes", "deltac", "perturb")
 
@@ -67,24 +71,12 @@ def one_size(n, reps, pack_reps):
     )
     K = m["n_modes"]
     sel = np.arange(max(0, K - 32), K)
-    sysm = System(R, d, L, SPRING, "one-sided")
+    sysm = System(R, L, d, SPRING, "one-sided")
     V = m["vectors"][sel][:, sysm.keep].reshape(len(sel), -1)
     om, wmax = m["omega"][sel], float(m["omega"][-1])
 
     def perturb():
-        return run_batch(
-            None,
-            None,
-            None,
-            SPRING,
-            "one-sided",
-            V,
-            om,
-            0.5 * ca["delta_c"][sel],
-            10,
-            wmax,
-            system=sysm,
-        )
+        return run_batch(sysm, V, om, 0.5 * ca["delta_c"][sel], RunOptions(10, wmax))
 
     t_pt, r = med_time(perturb, reps)
     work = sysm.n * float(np.sum(r["steps"]))  # lane-particle-steps of the 32 lanes

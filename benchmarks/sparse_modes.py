@@ -56,12 +56,7 @@ def _agreement(s, d):
 def _child(job):
     from threadpoolctl import threadpool_limits
 
-    from jamcli.physics.harmonic.eigen import normal_modes
-    from jamcli.physics.harmonic.sparse_eigen import (
-        backbone_hessian,
-        lambda_max_estimate,
-        sparse_modes,
-    )
+    from jamcli.physics.api import backbone_hessian, lambda_max_estimate, normal_modes, sparse_modes
 
     kind, pos, L, diam, pot = job
     with threadpool_limits(1):

@@ -27,17 +27,18 @@ import numpy as np
 from numba import njit
 
 from jamcli.physics.api import (
+    REFINE,
+    SPRING,
+    RunOptions,
     System,
+    build_pairs,
+    hessian_csr,
     lane_count,
     lane_energy,
     lane_forces,
     run_batch,
     steps_per_period,
 )
-from jamcli.physics.dynamics.nve import REFINE
-from jamcli.physics.interactions.hessian import hessian_csr
-from jamcli.physics.interactions.neighbors import build_pairs
-from jamcli.physics.interactions.potentials import SPRING
 
 from .perturb import brute_delta_c, cached_packing
 
@@ -45,8 +46,8 @@ from .perturb import brute_delta_c, cached_packing
 def setup(n, seed=1):
     p = cached_packing(n, 1e-5, seed)[0]
     R0, d, L = p["positions"], p["diameters"], p["box"]
-    sysm = System(R0, d, L, SPRING, "one-sided", skin=0.2)
-    H, _ = hessian_csr(R0, L, d, build_pairs(R0, d, L, 0.0), SPRING, sysm.keep)
+    sysm = System(R0, L, d, SPRING, "one-sided", skin=0.2)
+    H, _ = hessian_csr(R0, L, d, build_pairs(R0, L, d, 0.0), SPRING, sysm.keep)
     w2, V = np.linalg.eigh(H.toarray())
     w, V = np.sqrt(w2[2:]), np.ascontiguousarray(V[:, 2:].T)
     return sysm, w, V, brute_delta_c(sysm, V)
@@ -194,18 +195,7 @@ def refine_table(sysm, w, V, dc, n, ratios=(0.5, 2.0, 5.0, 20.0), tol=1e-3):
         err = np.empty(len(om))
         for _ in range(REFINE + 1):
             rr = run_batch(
-                None,
-                None,
-                None,
-                SPRING,
-                "one-sided",
-                modes[idx],
-                om[idx],
-                delta[idx],
-                n,
-                w[-1],
-                spp=spp[idx],
-                system=sysm,
+                sysm, modes[idx], om[idx], delta[idx], RunOptions(n, w[-1], spp=spp[idx])
             )
             steps += padded_steps(spp[idx], n)
             err[idx] = rr["energy_error"]

@@ -41,18 +41,19 @@ import click
 import numpy as np
 
 from jamcli.physics.api import (
+    SPRING,
+    Protocol,
     System,
     bisect_delta_c,
     check_step,
+    critical_amplitudes,
     integrate_batch,
     make_packing,
+    newton_polish,
+    normal_modes,
+    pair_state,
     steps_per_period,
 )
-from jamcli.physics.harmonic.delta_c import critical_amplitudes
-from jamcli.physics.harmonic.eigen import normal_modes
-from jamcli.physics.interactions.potentials import SPRING
-from jamcli.physics.packing.fire import newton_polish, state
-from jamcli.physics.packing.settings import Protocol
 
 from .perturb import CACHE, cached_packing
 
@@ -70,7 +71,7 @@ def setup(n=58, dphi=1e-5, seed=0):
     ca = critical_amplitudes(
         p["positions"], p["box"], p["diameters"], m["vectors"], m["omega"], m["rattler"]
     )
-    sysm = System(p["positions"], p["diameters"], p["box"], SPRING, "one-sided")
+    sysm = System(p["positions"], p["box"], p["diameters"], SPRING, "one-sided")
     assert np.array_equal(sysm.keep, ~m["rattler"])
     K = m["n_modes"]
     V = m["vectors"][:, sysm.keep].reshape(K, -1)
@@ -310,7 +311,7 @@ def pack_table(quick=False, n=58):
                 if p.get("reason"):
                     fails += 1
                     continue
-                _, _, f, _, _ = state(p["positions"], p["box"], p["diameters"], SPRING)
+                _, _, f, _, _ = pair_state(p["positions"], p["box"], p["diameters"], SPRING)
                 fmax.append(float(np.sqrt((f**2).sum(1)).max()))
                 r = refs[s]
                 if not _same_minimum(p, r):
@@ -400,31 +401,17 @@ def bisect_table(S, quick=False):
     sysm, V, om, wmax, dc = S["sysm"], S["V"], S["m"]["omega"], S["wmax"], S["dc"]
     rtols = (1e-2, 1e-3, 1e-4, 1e-6) if not quick else (1e-2, 1e-4)
     nbs = (1, 2, 4) if not quick else (2,)
-    bisect_delta_c(
-        None, None, None, SPRING, V[:4], om[:4], wmax, n_b=1, rtol=1e-2, system=sysm
-    )  # warm-up
+    bisect_delta_c(sysm, V[:4], om[:4], wmax, n_b=1, rtol=1e-2)  # warm-up
     rows = []
     for nb in nbs:
         spp = steps_per_period(om, wmax)
-        ref = bisect_delta_c(
-            None,
-            None,
-            None,
-            SPRING,
-            V,
-            om,
-            wmax,
-            n_b=nb,
-            rtol=1e-9,
-            steps_per_period=4 * spp,
-            system=sysm,
-        )["delta_ca"]
+        ref = bisect_delta_c(sysm, V, om, wmax, n_b=nb, rtol=1e-9, spp=4 * spp)["hi"]
         for rt in rtols:
             t = time.perf_counter()
-            b = bisect_delta_c(None, None, None, SPRING, V, om, wmax, n_b=nb, rtol=rt, system=sysm)
+            b = bisect_delta_c(sysm, V, om, wmax, n_b=nb, rtol=rt)
             wall = time.perf_counter() - t
-            es = np.abs(b["delta_ca"] / dc - 1)
-            ed = np.abs(b["delta_ca"] / ref - 1)
+            es = np.abs(b["hi"] / dc - 1)
+            ed = np.abs(b["hi"] / ref - 1)
             rows.append(
                 dict(
                     n_b=nb,

@@ -21,12 +21,7 @@ import click
 import numpy as np
 from fig3_groups import load_groups
 
-from jamcli.physics.analysis.statistics import (
-    ensemble_mean,
-    fit_delta_scaling,
-    fit_energy_scaling,
-    weighted_lstsq,
-)
+from jamcli.physics.api import ensemble_mean, fit_delta_scaling, fit_energy_scaling, weighted_lstsq
 
 
 def reading(grp, name):

@@ -11,9 +11,9 @@ not rescaled by the scatter).
 import argparse
 
 import numpy as np
-from jamcli.store.io.io import open_store
 
-from jamcli.physics.analysis.statistics import bootstrap_delta_star_se, delta_star
+from jamcli.physics.api import bootstrap_delta_star_se, delta_star
+from jamcli.store.io import open_store
 
 
 def main():

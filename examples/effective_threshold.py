@@ -35,13 +35,17 @@ import click
 import numpy as np
 
 from jamcli.physics import api
-from jamcli.physics.analysis.statistics import weighted_lstsq
-from jamcli.physics.dynamics.nve import LeftBasin
-from jamcli.physics.dynamics.thermal import discrete_frequency, effective_run, min_periods
-from jamcli.physics.harmonic.delta_c import critical_amplitudes
-from jamcli.physics.harmonic.eigen import normal_modes
-from jamcli.physics.interactions.potentials import SPRING
-from jamcli.physics.packing.protocol import PackingFailed
+from jamcli.physics.api import (
+    SPRING,
+    LeftBasin,
+    PackingFailed,
+    critical_amplitudes,
+    discrete_frequency,
+    effective_run,
+    min_periods,
+    normal_modes,
+    weighted_lstsq,
+)
 
 RUN_COLUMNS = (
     "N",
@@ -332,7 +336,7 @@ def run_cmd(
                 om = pk["omega"]
                 periods = factor * min_periods(om)
                 for law, reps in (("one-sided", repeats), ("two-sided", control_repeats)):
-                    system = api.System(pk["R0"], pk["d"], pk["L"], SPRING, law)
+                    system = api.System(pk["R0"], pk["L"], pk["d"], SPRING, law)
                     if not np.array_equal(system.keep, ~pk["rattler"]):
                         raise click.ClickException("System and normal_modes disagree on rattlers")
                     V = pk["vectors"][:, system.keep].reshape(len(om), -1)

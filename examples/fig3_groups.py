@@ -17,10 +17,10 @@ import sys
 
 import click
 import numpy as np
-from jamcli.store.io.io import check_disjoint_seeds, open_store, seeds_of
 
 from jamcli.errors import UsageError
-from jamcli.physics.analysis.statistics import ensemble_mean, tail_slope
+from jamcli.physics.api import ensemble_mean, tail_slope
+from jamcli.store.io import check_disjoint_seeds, open_store, seeds_of
 
 COLUMNS = (
     "potential",

@@ -18,7 +18,8 @@ one of the original contacts opens (forming ignored). It prints the pair, its ga
 import click
 import numpy as np
 from fig3_groups import load_groups
-from jamcli.store.io.io import open_store, seeds_of
+
+from jamcli.store.io import open_store, seeds_of
 
 
 @click.group()

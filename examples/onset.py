@@ -16,14 +16,14 @@ import csv
 
 import click
 import numpy as np
-from jamcli.store.io.io import open_store
 
-from jamcli.physics.harmonic.delta_c import (
+from jamcli.physics.api import (
+    build_pairs,
     second_order_delta_c,
     second_order_projection,
     second_order_weights,
 )
-from jamcli.physics.interactions.neighbors import build_pairs
+from jamcli.store.io import open_store
 
 
 def _modes_of(gp, meta):
@@ -38,7 +38,7 @@ def explain(pos, L, diam, V, w, k, pair, d_ca, d_c, n_b):
     change, which equals |h⁰| only at δ_c), and the second-order move δ² n̂·w_ij towards the
     event (opening a breaking pair, closing a forming one) at the time it peaks."""
     i, j = pair
-    cand = build_pairs(pos, diam, L, 0.5)  # a forming pair is within ~δ of contact
+    cand = build_pairs(pos, L, diam, 0.5)  # a forming pair is within ~δ of contact
     cand = cand[((cand[:, 0] == i) & (cand[:, 1] == j)) | ((cand[:, 0] == j) & (cand[:, 1] == i))]
     p = cand[:1]
     r0 = pos[p[0, 1]] - pos[p[0, 0]] + p[0, 2:4] * L

@@ -12,7 +12,8 @@ import csv
 
 import click
 import numpy as np
-from jamcli.store.io.io import open_store
+
+from jamcli.store.io import open_store
 
 
 @click.command(help=__doc__.split("\n\n")[0])

@@ -39,10 +39,9 @@ FORMS = {
 }
 
 #: Largest Δφ: the paper's range ends at 1e-1, and that is as far as the packer reliably goes
-#: (measured, 10 seeds each: every packing MS for spring, hertz and rlj at N = 12 and 58 at
-#: Δφ = 0.1; at 0.15 one in ten N = 12 packings of each potential ends at a saddle, at 0.2 two
-#: of three rlj packings at N = 58). φ = φ_J + Δφ ≈ 0.93–0.94 there (φ_J ≈ 0.83–0.84), past
-#: hexagonal close packing 0.9069: soft disks overlap by ~5 % of σ, far from the jamming point.
+#: (measured: docs/benchmarks.md §8, "The packer's reach in Δφ"). φ = φ_J + Δφ ≈ 0.93–0.94
+#: there (φ_J ≈ 0.83–0.84), past hexagonal close packing 0.9069: soft disks overlap by ~5 % of
+#: σ, far from the jamming point.
 DPHI_MAX = 0.1
 #: Smallest Δφ: the low end of the range the README promises, the smallest the packer is tested at
 #: (tests/test_pack_physics.py, test_pack_potentials.py: Δφ within 5 % of the target at 1e-8
@@ -244,8 +243,11 @@ SCHEMA = {
 
 
 class DeltaGrid(NamedTuple):
-    """The amplitude grid of ``perturb.delta``: kind ``absolute`` (values δ [σ]), ``ratio``
-    (δ/δ_c) or ``offset`` (δ − δ_c [σ]); values (D,) float64, read-only."""
+    """A grid of starts, values (D,) float64, read-only: the amplitudes of ``perturb.delta``
+    (kind ``absolute``: δ [σ], ``ratio``: δ/δ_c, ``offset``: δ − δ_c [σ]) or the thermal
+    energies of ``perturb.energy`` (kind ``absolute``: ε_p per backbone particle [ε],
+    ``ratio``: E/E* of the packing; never ``offset``). ``amplitudes`` is for an amplitude
+    grid only."""
 
     kind: str
     values: np.ndarray

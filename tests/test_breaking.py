@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import reference
 
-from jamcli.physics.harmonic.delta_c import BREAK, FORM, critical_amplitudes, event_root
+from jamcli.physics.harmonic.delta_c import ContactEvent, critical_amplitudes, event_root
 from jamcli.physics.harmonic.eigen import normal_modes
 from jamcli.physics.interactions.potentials import SPRING
 
@@ -128,7 +128,7 @@ def test_delta_break_matches_brute_force(packings, dphi):
     assert np.all(dc == np.minimum(res["delta_break"], res["delta_form"]))
     assert np.all(res["reach"] >= dc)
     np.testing.assert_allclose(res["energy_c"], 0.5 * m["omega"] ** 2 * dc**2, rtol=1e-15)
-    assert set(np.unique(res["event"])) <= {BREAK, FORM}
+    assert set(np.unique(res["event"])) <= {ContactEvent.BREAK, ContactEvent.FORM}
     assert np.all(np.abs(res["sign"]) == 1)
     # the reported break is of a real contact on the reported side
     for k in range(0, dc.size, 7):
@@ -169,7 +169,7 @@ def test_tiny_overlap_radial():
         R = (2.0 + (1.0 - ov)) - 2.0  # the separation the kernel sees (exact: Sterbenz)
         ref = _exact_root([R, 0.0], [2 * c, 0.0])
         assert res["delta_break"][0] == pytest.approx(ref, rel=1e-15)
-        assert res["event"][0] == BREAK and res["sign"][0] == 1
+        assert res["event"][0] == ContactEvent.BREAK and res["sign"][0] == 1
         assert tuple(res["pair"][0]) == (0, 1)
 
 
@@ -254,12 +254,12 @@ def test_forming_comes_first():
     brk = _exact_root(R_ab, [c, 0.0])
     assert res["delta_form"][0] == pytest.approx(form, rel=1e-9)
     assert res["delta_break"][0] == pytest.approx(brk, rel=1e-14)
-    assert res["event"][0] == FORM and res["sign"][0] == 1
+    assert res["event"][0] == ContactEvent.FORM and res["sign"][0] == 1
     assert sorted(res["pair"][0]) == [1, 2]
     assert res["delta_c"][0] == res["delta_form"][0]
     # the mirrored mode: same amplitudes, opposite side
     assert res["delta_form"][1] == res["delta_form"][0] and res["sign"][1] == -1
-    assert res["event"][1] == FORM
+    assert res["event"][1] == ContactEvent.FORM
     # C sliding alone: no contact changes within the reach, nothing reported
     assert np.isinf(res["delta_break"][2]) and np.isinf(res["delta_form"][2])
     assert res["reach"][2] >= 5.0 - 1e-12

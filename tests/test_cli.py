@@ -8,10 +8,10 @@ import sys
 import numpy as np
 import pytest
 from click.testing import CliRunner
-from jamcli.store.io.io import Checkpoint, fingerprint, open_store
 
 from jamcli import __version__
 from jamcli.cli import main
+from jamcli.store.io import Checkpoint, fingerprint, open_store
 
 
 def cli(*args):
@@ -321,7 +321,7 @@ def test_scaling_refuses_a_packing_given_twice(deltac_groups, tmp_path):
 
 def fake_deltac(path, n, dphi, seed=0, m=3, k=4):
     """A deltac store with δ_c ∝ Δφ N^-0.8 exactly (no physics: only what scaling reads)."""
-    from jamcli.store.io.io import StoreWriter
+    from jamcli.store.io import StoreWriter
 
     rng = np.random.default_rng(seed)
     dc = dphi * n**-0.8 * (1 + 0.1 * rng.standard_normal((m, k)))

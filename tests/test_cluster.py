@@ -13,10 +13,10 @@ import numpy as np
 import pytest
 import zarr
 from click.testing import CliRunner
-from jamcli.store.io.io import Checkpoint, open_store
 from processes import running, stop, wait_for
 
 from jamcli.cli import main
+from jamcli.store.io import Checkpoint, open_store
 
 distributed = pytest.importorskip("distributed")
 

@@ -18,8 +18,8 @@ from jamcli.physics.interactions.hessian import hessian_csr
 from jamcli.physics.interactions.neighbors import build_pairs
 d = np.load(sys.argv[1])
 R0, diam, L = d["positions"], d["diameters"], float(d["box"])
-sysm = nve.System(R0, diam, L, potentials.SPRING, "one-sided")
-H, _ = hessian_csr(R0, L, diam, build_pairs(R0, diam, L, 0.0), potentials.SPRING, sysm.keep)
+sysm = nve.System(R0, L, diam, potentials.SPRING, "one-sided")
+H, _ = hessian_csr(R0, L, diam, build_pairs(R0, L, diam, 0.0), potentials.SPRING, sysm.keep)
 w2, V = np.linalg.eigh(H.toarray())
 k = 3
 B = 5

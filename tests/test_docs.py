@@ -15,7 +15,7 @@ import pytest
 from jamcli import docgen
 from jamcli.cli import main
 from jamcli.config import SCHEMA
-from jamcli.store.io import variables
+from jamcli.store import variables
 
 ROOT = Path(__file__).resolve().parent.parent
 

@@ -24,7 +24,7 @@ def _setup(packings, law, n=20, dphi=1e-2):
         p = packings.ms(n, dphi, SPRING)
         R0, d, L = p["positions"], p["diameters"], p["box"]
         nm = normal_modes(R0, L, d, SPRING)
-        sysm = api.System(R0, d, L, SPRING, law)
+        sysm = api.System(R0, L, d, SPRING, law)
         V = nm["vectors"][:, sysm.keep].reshape(len(nm["omega"]), -1)
         e_star = float(
             np.nanmin(critical_amplitudes(R0, L, d, nm["vectors"], nm["omega"])["energy_c"])

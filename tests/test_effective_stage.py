@@ -10,7 +10,6 @@ made alone with seed + j; the store holds the sums and nothing else (no trajecto
 
 import numpy as np
 import pytest
-from jamcli.store.io.io import open_store
 from test_ensembles import cli, ok, refused
 
 import jamcli.stages.pack as pack_stage
@@ -19,6 +18,7 @@ from jamcli.errors import ConfigError
 from jamcli.physics.analysis.effective_modes import Moments, effective_modes
 from jamcli.physics.dynamics.thermal import discrete_frequency
 from jamcli.physics.packing.protocol import PackingFailed
+from jamcli.store.io import open_store
 
 N, SEED, M, FAILED = 16, 6, 4, 7  # as tests/test_ensembles.py: seeds 6, 8, 9 have 1, 2, 0
 RATTLERS = {6: 1, 8: 2, 9: 0}  # rattlers; seed 7 fails
@@ -303,7 +303,7 @@ def test_store_holds_the_sums_and_nothing_else(two):
 
 
 def test_thermal_perturb_interrupted_and_resumed_is_identical(two, tmp_path, monkeypatch):
-    from jamcli.store.io import io as store
+    from jamcli.store import io as store
 
     args = (
         "perturb",

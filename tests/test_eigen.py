@@ -105,7 +105,7 @@ def test_packing_with_contacts_removed_is_not_ms(packings, dphi):
     repulsive stress term −Σ|V′|/r |δr⊥|² pushes negative (by ~Δφ relative)."""
     p = packings.ms(58, dphi)
     pos, L, diam = p["positions"], p["box"], p["diameters"]
-    pairs = build_pairs(pos, diam, L, 0.0)
+    pairs = build_pairs(pos, L, diam, 0.0)
     pairs = pairs[contact_mask(pos, L, diam, pairs)]
     full = normal_modes(pos, L, diam, SPRING, pairs=pairs)
     assert full["ok"]
@@ -176,7 +176,7 @@ def test_reduced_matrix_is_explicit_reflection_product(packings):
 
     p = packings.ms(58, 1e-4)
     pos, L, d = p["positions"], p["box"], p["diameters"]
-    pairs = build_pairs(pos, d, L, 0.0)
+    pairs = build_pairs(pos, L, d, 0.0)
     touch = contact_mask(pos, L, d, pairs)
     ratt, _ = find_rattlers(pos.shape[0], pairs, touch)
     keep = ~ratt

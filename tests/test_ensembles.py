@@ -7,13 +7,13 @@ ensemble must equal, bit for bit, the packing made alone with seed + j — and s
 import numpy as np
 import pytest
 from click.testing import CliRunner
-from jamcli.store.io.io import open_store, trajectory_name
 
 import jamcli.stages.pack as pack_stage
 from jamcli.cli import main
 from jamcli.physics.harmonic.delta_c import critical_amplitudes
 from jamcli.physics.harmonic.eigen import normal_modes
 from jamcli.physics.packing.protocol import PackingFailed
+from jamcli.store.io import open_store, trajectory_name
 
 N, SEED, M = 16, 6, 4
 #: seeds 6, 8, 9 have 1, 2, 0 rattlers at N = 16, Δφ = 1e-5 (28, 26, 30 modes); seed 7 fails
@@ -536,7 +536,7 @@ def test_plots_of_an_ensemble(ens, tmp_path):
 def test_interrupted_ensemble_perturb_resumes_identically(ens, tmp_path):
     """A run stopped after two tasks resumes with only the missing ones (task names follow the
     present modes of each packing) and gives the uninterrupted store bit for bit."""
-    from jamcli.store.io import io as store
+    from jamcli.store import io as store
 
     save, calls = store.Checkpoint.save, []
 

@@ -55,7 +55,7 @@ def relaxed(pos, diam, L, ftol):
 
 def table_state(pos, diam, L, pot, skin=0.3):
     """(V, W, contacts, forces) from ``table_energy_forces`` on a fresh pair table."""
-    pairs = build_pairs(pos, diam, L, skin)
+    pairs = build_pairs(pos, L, diam, skin)
     table = table_buffers(pairs.shape[0])
     m = pair_table(L, diam, pairs, *table)
     f = np.full_like(pos, np.nan)
@@ -89,7 +89,7 @@ def list_energy_forces(pos, L, diam, pairs, pot, forces):
 
 
 def list_state(pos, diam, L, pot, skin=0.3):
-    pairs = build_pairs(pos, diam, L, skin)
+    pairs = build_pairs(pos, L, diam, skin)
     f = np.full_like(pos, np.nan)
     e, w, nc = list_energy_forces(pos, L, diam, pairs, pot, f)
     return e, w, nc, f
@@ -122,7 +122,7 @@ def test_table_kernel_agrees_with_list_kernel(pot, n, phi):
         assert abs(a[0] - b[0]) <= 1e-15 * a[0] and abs(a[1] - b[1]) <= 1e-15 * a[1]
         np.testing.assert_allclose(b[3], a[3], rtol=0, atol=2e-15 * np.abs(a[3]).max())
         f = np.empty_like(pos)
-        assert energy_forces(pos, L, diam, build_pairs(pos, diam, L, 0.3), pot, f) == b[:3]
+        assert energy_forces(pos, L, diam, build_pairs(pos, L, diam, 0.3), pot, f) == b[:3]
         assert np.array_equal(f, b[3])
         assert b[2] > 0  # the configuration has contacts
         st = ref.evaluate(pos, diam, L, pot)
@@ -167,7 +167,7 @@ def test_empty_pair_table():
     """No entry: zero forces (the buffer is overwritten), V = W = 0."""
     pos = np.array([[1.0, 1.0], [5.0, 5.0]])
     diam = np.ones(2)
-    pairs = build_pairs(pos, diam, 10.0, 0.3)
+    pairs = build_pairs(pos, 10.0, diam, 0.3)
     assert pairs.shape[0] == 0
     table = table_buffers(0)
     assert pair_table(10.0, diam, pairs, *table) == 0
@@ -180,7 +180,7 @@ def test_pair_table_columns():
     """The table holds each list entry's particles, image shift · L, σ_ij, σ_ij² and 1/σ_ij, in
     list order (entries past m are never read: a larger buffer works the same)."""
     pos, diam, L = random_disks(60, 0.85, 7)
-    pairs = build_pairs(pos, diam, L, 0.3)
+    pairs = build_pairs(pos, L, diam, 0.3)
     table = table_buffers(pairs.shape[0] + 5)
     m = pair_table(L, diam, pairs, *table)
     s = 0.5 * (diam[pairs[:, 0]] + diam[pairs[:, 1]])
@@ -198,7 +198,7 @@ def test_table_forces_are_minus_energy_gradient(pot):
     """F = −∂V/∂x by central differences of the kernel's own V (step 1e-6σ, list fixed)."""
     pos, diam, L = random_disks(30, 0.88, 3)
     pos = with_touching_pair(relaxed(pos, diam, L, 1e-2), diam, L)
-    pairs = build_pairs(pos, diam, L, 0.3)
+    pairs = build_pairs(pos, L, diam, 0.3)
     table = table_buffers(pairs.shape[0])
     m = pair_table(L, diam, pairs, *table)
     f = np.empty_like(pos)
@@ -229,7 +229,7 @@ def textbook_fire(
     idx = np.nonzero(mobile)[0]
 
     def neighbours():
-        pairs = build_pairs(pos, diam, L, skin)
+        pairs = build_pairs(pos, L, diam, skin)
         keep = np.zeros(pairs.shape[0], dtype=np.bool_)
         for p in range(pairs.shape[0]):
             keep[p] = mobile[pairs[p, 0]] or mobile[pairs[p, 1]]

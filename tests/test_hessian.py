@@ -43,7 +43,7 @@ def fd_hessian(pos, L, diam, pot):
     for b in range(n):
         q = pos - pos[b]
         q -= L * np.round(q / L)  # b at the origin, neighbours unwrapped around it
-        pairs = build_pairs(q, diam, L, SKIN)
+        pairs = build_pairs(q, L, diam, SKIN)
         H, _ = hessian_csr(q, L, diam, pairs, pot)
         an[:, 2 * b : 2 * b + 2] = H[:, 2 * b : 2 * b + 2].toarray()
         mine = (pairs[:, 0] == b) | (pairs[:, 1] == b)
@@ -84,7 +84,7 @@ def test_hessian_matches_finite_difference(packings, pot, n, dphi):
         f"FD relative error {err.max():.2e} in columns {np.flatnonzero(bad)} (steps {steps[bad]})"
     )
     # and the analytic matrix is symmetric and annihilates the translations
-    pairs = build_pairs(p["positions"], p["diameters"], p["box"], 0.0)
+    pairs = build_pairs(p["positions"], p["box"], p["diameters"], 0.0)
     H, _ = hessian_csr(p["positions"], p["box"], p["diameters"], pairs, pot)
     assert abs(H - H.T).max() <= 1e-15 * scale
     t = np.zeros((2 * n, 2))

@@ -446,7 +446,7 @@ def test_read_only_output_directory(tmp_path):
 def test_permission_error_mid_run_is_one_line(tmp_path, monkeypatch):
     """A PermissionError from inside a run (here: creating the checkpoint) is mapped to
     exit 2 naming the path, never a traceback, and the half-built store is removed."""
-    from jamcli.store.io import io as store
+    from jamcli.store import io as store
 
     def refuse(self, out, key):
         raise PermissionError(13, "Permission denied", f"{out}.partial")
@@ -468,7 +468,7 @@ def test_interrupt_wrapped_by_numba_is_an_interrupt(tmp_path, monkeypatch, signa
     line; a SystemError without an interrupt behind it is not swallowed. (Raised where the
     driver runs: saving a finished task; the tasks themselves run in worker processes.)"""
     from jamcli import cli as jcli
-    from jamcli.store.io import io as store
+    from jamcli.store import io as store
 
     intr = jcli.Terminated if signal_exc == "Terminated" else signal_exc
 

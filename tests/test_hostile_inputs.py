@@ -4,12 +4,12 @@ numbers that must agree do (scaling's α, the spectrum at ω = 0)."""
 import numpy as np
 import pytest
 from click.testing import CliRunner
-from jamcli.store.io.io import open_store
 
 from jamcli.cli import main
 from jamcli.physics.analysis import spectra
 from jamcli.physics.packing.protocol import PackingFailed
 from jamcli.stages import pack as pack_stage
+from jamcli.store.io import open_store
 
 
 def cli(*args):

@@ -147,7 +147,7 @@ def test_a_long_task_stops_on_signal(modes, tmp_path, started, sig, to, workers,
 def test_interrupt_names_the_kept_checkpoint(modes, tmp_path, monkeypatch):
     """Interrupted after two finished tasks: the line says how many, where (the real path)
     and their size; a rerun resumes with only the rest."""
-    from jamcli.store.io import io as store
+    from jamcli.store import io as store
 
     save, n = store.Checkpoint.save, []
 
@@ -184,7 +184,7 @@ def test_interrupt_names_the_kept_checkpoint(modes, tmp_path, monkeypatch):
 def test_full_disk_names_the_path_and_the_kept_checkpoint(modes, tmp_path, monkeypatch):
     """ENOSPC while saving the third task: exit 1, one line naming the file being written,
     the checkpoint kept (its path and size) and what to do."""
-    from jamcli.store.io import io as store
+    from jamcli.store import io as store
 
     save, n = store.Checkpoint.save, []
 
@@ -240,7 +240,7 @@ def test_a_concurrent_identical_run_that_won_is_reported_truly(modes, tmp_path, 
     claims no checkpoint that is gone."""
     import shutil
 
-    from jamcli.store.io import io as store
+    from jamcli.store import io as store
 
     out, save = tmp_path / "p.zarr", store.Checkpoint.save
     first = tmp_path / "first.zarr"

@@ -18,7 +18,7 @@ DELTAS = (1e-12, 1e-9, 1e-6, 1e-3, 3e-2, 1e-1, 0.3)
 
 def _system(packings, name, law, n=24, dphi=1e-3):
     p = packings.ms(n, dphi, POTS[name], seeds=(2, 3, 4, 5))
-    return nve.System(p["positions"], p["diameters"], p["box"], POTS[name], law)
+    return nve.System(p["positions"], p["box"], p["diameters"], POTS[name], law)
 
 
 def _lanes(sysm, seed=0):

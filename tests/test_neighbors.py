@@ -56,7 +56,7 @@ def test_build_pairs_is_brute_force(n, phi, skin):
     L = np.sqrt(np.pi * np.sum(diam**2) / 4 / phi)
     pos = rng.uniform(0, L, (n, 2)) + rng.integers(-3, 4, (n, 2)) * L
     pos[:3] = [[0.0, 0.0], [L, 0.5 * L], [-1e-17, L - 1e-15]]
-    pairs = build_pairs(pos, diam, L, skin)
+    pairs = build_pairs(pos, L, diam, skin)
     got = canonical(pairs)
     assert len(got) == len(pairs)  # no entry twice
     assert got == brute_pairs(pos, diam, L, skin)

@@ -30,8 +30,8 @@ def packing(n, dphi=1e-5, pot=SPRING, seed=1):
         else:
             pytest.skip(f"protocol made no packing for N={n}, dphi={dphi}, pot={pot}")
         R0, d, L = p["positions"], p["diameters"], p["box"]
-        sysm = nve.System(R0, d, L, pot, "one-sided")
-        H, _ = hessian_csr(R0, L, d, build_pairs(R0, d, L, 0.0), pot, sysm.keep)
+        sysm = nve.System(R0, L, d, pot, "one-sided")
+        H, _ = hessian_csr(R0, L, d, build_pairs(R0, L, d, 0.0), pot, sysm.keep)
         nb = sysm.n
         T = np.zeros((2 * nb, 2))
         T[0::2, 0] = T[1::2, 1] = 1.0 / np.sqrt(nb)
@@ -69,9 +69,10 @@ def run(p, modes, w, delta, n, contact="one-sided", pot=SPRING, omega_max=None, 
     """run_batch on packing p; omega_max defaults to the packing's largest frequency."""
     if omega_max is None:
         omega_max = p["omega_max"]
-    return nve.run_batch(
-        p["positions"], p["diameters"], p["box"], pot, contact, modes, w, delta, n, omega_max, **kw
-    )
+    skin = kw.pop("skin", None)
+    skin = nve.start_skin(delta) if skin is None else skin
+    sysm = nve.System(p["positions"], p["box"], p["diameters"], pot, contact, skin)
+    return nve.run_batch(sysm, modes, w, delta, nve.RunOptions(n, omega_max, **kw))
 
 
 @pytest.mark.parametrize("n", [12, pytest.param(58, marks=pytest.mark.slow)])
@@ -201,20 +202,12 @@ def test_one_sided_threshold_every_mode():
 def test_bisection_matches_brute_force():
     p, w, V, sysm = packing(12)
     dc = brute_delta_c(sysm, V)
-    b = bisect_delta_c(
-        p["positions"],
-        p["diameters"],
-        p["box"],
-        SPRING,
-        V,
-        w,
-        w.max(),
-        n_b=2,
-        rtol=1e-5,
-        system=sysm,
-    )
-    assert np.all(np.abs(b["delta_ca"] / dc - 1.0) < 1e-3), np.abs(b["delta_ca"] / dc - 1)
-    assert np.all(b["lo"] < b["delta_ca"])
+    b = bisect_delta_c(sysm, V, w, w.max(), n_b=2, rtol=1e-5)
+    assert np.all(np.abs(b["hi"] / dc - 1.0) < 1e-3), np.abs(b["hi"] / dc - 1)
+    assert np.all(b["lo"] < b["hi"])
+    # δ_c^a is the bracket's geometric centre, within rtol of both ends
+    assert np.array_equal(b["delta_ca"], np.sqrt(b["lo"] * b["hi"]))
+    assert np.all(b["hi"] / b["lo"] - 1.0 <= 1e-5)
 
 
 @pytest.mark.parametrize("dphi,pot", [(1e-8, SPRING), (1e-1, SPRING), (1e-5, RLJ)])
@@ -225,7 +218,7 @@ def test_extremes_finite(dphi, pot):
     wmax = p["omega_max"]
     if pot == RLJ:
         R0, d, L = p["positions"], p["diameters"], p["box"]
-        H, _ = hessian_csr(R0, L, d, build_pairs(R0, d, L, 0.0), RLJ, sysm.keep)
+        H, _ = hessian_csr(R0, L, d, build_pairs(R0, L, d, 0.0), RLJ, sysm.keep)
         w2, V = np.linalg.eigh(H.toarray())
         V, w = V[:, 2:].T.copy(), np.sqrt(np.abs(w2[2:]))
         wmax = w.max()

@@ -8,7 +8,6 @@ from decimal import Decimal, localcontext
 import numpy as np
 import pytest
 from click.testing import CliRunner
-from jamcli.store.io.io import open_store
 from test_nve import brute_delta_c
 
 from jamcli.cli import main
@@ -23,6 +22,7 @@ from jamcli.physics.interactions.potentials import (
     pair_terms,
     taylor_remainder,
 )
+from jamcli.store.io import open_store
 
 POTS = {"spring": SPRING, "hertz": HERTZ, "rlj": RLJ}
 _CACHE = {}
@@ -35,19 +35,17 @@ def system(packings, name, law, n=12, dphi=1e-5):
         pot = POTS[name]
         p = packings.ms(n, dphi, pot, seeds=(2, 3, 4, 5))
         R0, d, L = p["positions"], p["diameters"], p["box"]
-        sysm = nve.System(R0, d, L, pot, law)
-        H, _ = hessian_csr(R0, L, d, build_pairs(R0, d, L, 0.0), pot, sysm.keep)
+        sysm = nve.System(R0, L, d, pot, law)
+        H, _ = hessian_csr(R0, L, d, build_pairs(R0, L, d, 0.0), pot, sysm.keep)
         w2, V = np.linalg.eigh(H.toarray())
         w, V = np.sqrt(w2[2:]), np.ascontiguousarray(V[:, 2:].T)
-        one = sysm if law == "one-sided" else nve.System(R0, d, L, pot, "one-sided")
+        one = sysm if law == "one-sided" else nve.System(R0, L, d, pot, "one-sided")
         _CACHE[key] = (sysm, w, V, brute_delta_c(one, V), float(w[-1]))
     return _CACHE[key]
 
 
 def run(sysm, modes, w, delta, n, wmax, **kw):
-    return nve.run_batch(
-        None, None, None, sysm.pot, sysm.law, modes, w, delta, n, wmax, system=sysm, **kw
-    )
+    return nve.run_batch(sysm, modes, w, delta, nve.RunOptions(n, wmax, **kw))
 
 
 # ---- exact references ---------------------------------------------------------------------

@@ -50,11 +50,11 @@ from hypothesis import event as _event
 from hypothesis import example, given, note
 from hypothesis import strategies as st
 from hypothesis.control import currently_in_test_context
-from jamcli.store.io.io import open_store
 from strategies import INTEGRATORS, Scene, scene, scenes
 
 from jamcli.cli import main
 from jamcli.config import delta_grid, parse_select
+from jamcli.store.io import open_store
 
 #: A_k^k = 1 ± A_TOL in the harmonic limit, checked at δ = A_SMALL δ_c. Below δ_c the smooth
 #: nonlinearity of the potential (and the geometry) alone makes A_k^k − 1 grow linearly with δ,

@@ -7,7 +7,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from jamcli.store.io.io import open_store
+
+from jamcli.store.io import open_store
 
 ROOT = Path(__file__).resolve().parents[1]
 

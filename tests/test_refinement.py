@@ -41,8 +41,8 @@ def test_one_rerun_suffices_where_the_error_is_dt_squared(packings, monkeypatch)
     # it after ONE rerun at the spp its error asks for, and its steps over both attempts add up
     p = packings.ms(12, 1e-5, SPRING, seeds=(2, 3, 4, 5))
     R0, d, L = p["positions"], p["diameters"], p["box"]
-    sysm = nve.System(R0, d, L, SPRING, "two-sided")
-    H, _ = hessian_csr(R0, L, d, build_pairs(R0, d, L, 0.0), SPRING, sysm.keep)
+    sysm = nve.System(R0, L, d, SPRING, "two-sided")
+    H, _ = hessian_csr(R0, L, d, build_pairs(R0, L, d, 0.0), SPRING, sysm.keep)
     w2, V = np.linalg.eigh(H.toarray())
     w, V = np.sqrt(w2[2:]), np.ascontiguousarray(V[:, 2:].T)
     guess = nve.steps_per_period
@@ -50,20 +50,7 @@ def test_one_rerun_suffices_where_the_error_is_dt_squared(packings, monkeypatch)
         nve, "steps_per_period", lambda om, wm, integ, tol: guess(om, wm, integ, 1e-1)
     )
     n = 20
-    r = nve.run_batch(
-        None,
-        None,
-        None,
-        SPRING,
-        "two-sided",
-        V,
-        w,
-        1e-3,
-        n,
-        float(w[-1]),
-        system=sysm,
-        energy_tol=1e-3,
-    )
+    r = nve.run_batch(sysm, V, w, 1e-3, nve.RunOptions(n, float(w[-1]), energy_tol=1e-3))
     first = guess(w, float(w[-1]), "verlet", 1e-1)
     refined = r["refinements"] > 0
     assert refined.any() and r["refinements"].max() == 1

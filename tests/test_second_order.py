@@ -8,8 +8,8 @@ import reference
 
 from jamcli.physics.harmonic.delta_c import (
     critical_amplitudes,
+    exact_separations,
     force_curvature,
-    pair_geometry,
     second_order_delta_c,
     second_order_path,
     second_order_weights,
@@ -28,8 +28,8 @@ def _setup(packings, n=58, dphi=1e-2):
 
 
 def _contacts(pos, L, diam, active):
-    cp = build_pairs(pos, diam, L, 1e-9)
-    _, _, c = pair_geometry(pos, L, diam, cp)
+    cp = build_pairs(pos, L, diam, 1e-9)
+    _, _, c = exact_separations(pos, L, diam, cp)
     return cp[(c < 0) & active[cp[:, 0]] & active[cp[:, 1]] & (cp[:, 0] != cp[:, 1])]
 
 
@@ -108,7 +108,7 @@ def test_second_order_path_matches_integration(packings):
     k = 40
     e, wk = m["vectors"][k], m["omega"][k]
     res = critical_amplitudes(pos, L, diam, e[None], rattler=m["rattler"])
-    near = build_pairs(pos, diam, L, 0.05)
+    near = build_pairs(pos, L, diam, 0.05)
     near = near[keep[near[:, 0]] & keep[near[:, 1]] & (near[:, 0] != near[:, 1])]
     pr = [p for p in near if {p[0], p[1]} == set(res["pair"][0])][:1]
     errs = []
@@ -135,7 +135,7 @@ def test_second_order_delta_c_brackets_the_dynamics(packings):
     pos, L, diam, m = _setup(packings)
     keep = ~m["rattler"]
     V, w = m["vectors"], m["omega"]
-    near = build_pairs(pos, diam, L, 0.05)
+    near = build_pairs(pos, L, diam, 0.05)
     near = near[keep[near[:, 0]] & keep[near[:, 1]] & (near[:, 0] != near[:, 1])]
     dc = critical_amplitudes(pos, L, diam, V, rattler=m["rattler"])["delta_c"]
     best = None

@@ -193,7 +193,7 @@ def test_not_ms_same_verdict_as_dense(packings):
     # a packing with two contacts fewer than needed: a floppy (zero or negative) mode
     p = packings.ms(58, 1e-8)
     pos, L, diam = p["positions"], p["box"], p["diameters"]
-    pairs = build_pairs(pos, diam, L, 0.0)
+    pairs = build_pairs(pos, L, diam, 0.0)
     pairs = pairs[contact_mask(pos, L, diam, pairs)]
     full = normal_modes(pos, L, diam, SPRING, pairs=pairs)
     z = np.bincount(pairs[:, :2].ravel(), minlength=len(pos))

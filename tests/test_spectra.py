@@ -196,19 +196,10 @@ def test_real_two_sided_run_is_one_line(packings):
     k = 5  # mode 6, as in the paper's Fig. 1
     wk, wmax = m["omega"][k], float(np.nanmax(m["omega"]))
     vec = m["vectors"][k][~m["rattler"]]
-    r = nve.run_batch(
-        p["positions"],
-        p["diameters"],
-        p["box"],
-        0,
-        "two-sided",
-        vec[None],
-        [wk],
-        [1e-9],
-        100,
-        wmax,
-        record=True,
+    sysm = nve.System(
+        p["positions"], p["box"], p["diameters"], 0, "two-sided", nve.start_skin(1e-9)
     )
+    r = nve.run_batch(sysm, vec[None], [wk], [1e-9], nve.RunOptions(100, wmax, record=True))
     u, dt = r["samples"][0], float(r["sample_dt"][0])
     spp = int(r["steps_per_period"][0])  # 100 discrete periods at the matched step
     run_T = float(r["steps"][0] * r["dt"][0])

@@ -10,11 +10,11 @@ import pytest
 from click.testing import CliRunner
 from hypothesis import given
 from hypothesis import strategies as st
-from jamcli.store.io.io import open_store
 
 from jamcli.cli import main
 from jamcli.physics.harmonic.delta_c import critical_amplitudes
 from jamcli.physics.harmonic.eigen import normal_modes
+from jamcli.store.io import open_store
 
 
 def cli(*args):
@@ -233,9 +233,9 @@ def test_a_task_whose_every_run_leaves_the_basin_is_flagged_not_a_crash(tmp_path
     """δ = 0.9σ along mode 1 of an N = 12 packing (below the L/4 refusal, far above any
     basin): the one run escapes; the stage finishes with it NaN, escaped and flagged."""
     from click.testing import CliRunner
-    from jamcli.store.io.io import open_store
 
     from jamcli.cli import main
+    from jamcli.store.io import open_store
 
     def cli(*args):
         r = CliRunner().invoke(main, [str(a) for a in args])

@@ -9,8 +9,11 @@ import subprocess
 import numpy as np
 import pytest
 import zarr
-from jamcli.store.io.check import check_store, describe
-from jamcli.store.io.io import (
+
+from jamcli import __version__
+from jamcli.errors import StoreError, UsageError
+from jamcli.store.check import check_store, describe
+from jamcli.store.io import (
     SCHEMA,
     Checkpoint,
     StoreWriter,
@@ -21,9 +24,6 @@ from jamcli.store.io.io import (
     open_store,
     seeds_of,
 )
-
-from jamcli import __version__
-from jamcli.errors import StoreError, UsageError
 
 
 def make(path, stage="pack", **kw):

@@ -14,11 +14,11 @@ import numpy as np
 import pytest
 import xarray as xr
 from click.testing import CliRunner
-from jamcli.store.io.check import check_store, describe
-from jamcli.store.io.io import open_store, trajectory_name
 
 from jamcli.cli import main
 from jamcli.errors import StoreError
+from jamcli.store.check import check_store, describe
+from jamcli.store.io import open_store, trajectory_name
 
 N = 12
 MODES = (2, 5)

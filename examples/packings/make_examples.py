@@ -12,7 +12,7 @@ on rattlers) where the format carries vectors. Run from the repository root:
 from pathlib import Path
 
 from jamcli import formats
-from jamcli.physics.harmonic.eigen import normal_modes
+from jamcli.physics.api import normal_modes
 
 HERE = Path(__file__).parent
 ROOT = HERE.parent.parent

@@ -56,13 +56,20 @@ def bisection_metrics(err):
     )
 
 
+def codes_attr(members):
+    """{name: code} of IntEnum ``members`` (lower-case names): the ``codes`` attribute a store
+    keeps beside an array of such codes."""
+    return {m.name.lower(): int(m) for m in members}
+
+
 def write_flags(w, reason, dims, chunks, legend):
-    """Write ``flag`` (reason ≠ 0) and ``flag_reason`` (int codes, their ``legend`` {code: text}
-    as an attribute) of a stage's runs into StoreWriter ``w``."""
+    """Write ``flag`` (reason ≠ 0) and ``flag_reason`` (int8 ``FlagReason`` codes) of a stage's
+    runs into StoreWriter ``w``, with the attributes ``legend`` {code: text} (``legend``
+    {FlagReason: text}) and ``codes`` {name: code} of the reasons the stage can give."""
     w.array("flag", reason != 0, dims, chunks=chunks)
-    w.array("flag_reason", reason, dims, chunks=chunks).attrs["legend"] = {
-        str(k): v for k, v in legend.items()
-    }
+    arr = w.array("flag_reason", reason, dims, chunks=chunks)
+    arr.attrs["legend"] = {str(int(k)): v for k, v in legend.items()}
+    arr.attrs["codes"] = codes_attr(legend)
 
 
 def flag_counts(reason, legend):

@@ -21,11 +21,17 @@ import time
 import numpy as np
 
 from ..errors import UsageError
-from ..physics.analysis.statistics import ensemble_summary, log_histogram, tail_slope
-from ..physics.dynamics.onset import root_residual
-from ..physics.harmonic.delta_c import critical_amplitudes, second_order_delta_c
-from ..physics.interactions.potentials import SPRING, potential_id
-from .common import worst
+from ..physics.analysis.statistics import ensemble_summary, log_histogram
+from ..physics.api import (
+    SPRING,
+    ContactEvent,
+    critical_amplitudes,
+    potential_id,
+    root_residual,
+    second_order_delta_c,
+    tail_slope,
+)
+from .common import codes_attr, worst
 from .runner import Stage, Task
 
 FIELDS = ("delta_break", "delta_form", "delta_c", "energy_c")
@@ -109,7 +115,7 @@ class Deltac(Stage):
         M, K = present.shape
         fields = FIELDS + (("delta_c2",) if self.c.second_order else ())
         arr = {k: np.full((M, K), np.nan) for k in fields}
-        event = np.full((M, K), -1, np.int8)
+        event = np.full((M, K), ContactEvent.NONE, np.int8)
         sign = np.zeros((M, K), np.int8)
         pair = np.full((M, K, 2), -1, np.int64)
         resid, walls = [], []
@@ -123,7 +129,9 @@ class Deltac(Stage):
         w.array("mode", g["mode"][...], ("mode",), chunks=(max(K, 1),))
         for k in fields:
             w.array(k, arr[k], ("packing", "mode"), chunks=(M, max(K, 1)))
-        w.array("event", event, ("packing", "mode"), chunks=(M, max(K, 1)))
+        w.array("event", event, ("packing", "mode"), chunks=(M, max(K, 1))).attrs["codes"] = (
+            codes_attr(ContactEvent)
+        )
         w.array("sign", sign, ("packing", "mode"), chunks=(M, max(K, 1)))
         w.array("pair", pair, ("packing", "mode", "end"), chunks=(M, max(K, 1), 2))
         w.array("ok", ok_in, ("packing",), chunks=(M,))
@@ -155,8 +163,8 @@ class Deltac(Stage):
             "se_E_star": summ["se_E"],
             "tail_slope": tail["alpha"],
             "tail_slope_err": tail["alpha_err"],
-            "events_form_first": int((event == 1).sum()),
-            "events_total": int((event >= 0).sum()),
+            "events_form_first": int((event == ContactEvent.FORM).sum()),
+            "events_total": int((event != ContactEvent.NONE).sum()),
             "root_residual": worst(resid, 0.0),
             "wall_per_packing_median": float(np.median(walls)) if walls else float("nan"),
         }

@@ -22,18 +22,13 @@ import numpy as np
 
 from ..errors import UsageError
 from ..physics.analysis.effective_modes import Moments
-from ..physics.dynamics.nve import FLAG_REASONS
-from ..physics.dynamics.thermal import moments_modes
+from ..physics.api import EFFECTIVE_REASONS, FlagReason, moments_modes
 from ..store.io import open_store
 from .common import flag_counts, flagged_text, worst, write_flags
 from .runner import Stage, Task
 
-#: flag reasons: the perturb store's (1–4) and the effective stage's own
-REASONS = {
-    **FLAG_REASONS,
-    5: "singular: the displacement covariance C is singular (run too "
-    "short for the time-bandwidth count)",
-}
+#: flag reasons: the perturb store's (1–4) and the effective stage's own (SINGULAR)
+REASONS = EFFECTIVE_REASONS
 PER_MODE = ("omega_eff", "overlap", "participation", "frequency_error")
 
 
@@ -60,7 +55,8 @@ class RunSums:
 def one_run(sums, count, harmonic, omega, duration):
     """Effective modes of one run: sums a ``RunSums``, count samples, harmonic (K, D) unit
     backbone modes, omega (K,) ascending [√(ε/m)/σ], duration [σ√(m/ε)]. Returns PER_MODE
-    (K,), mean_shift [σ], residual, reason (0, or 5: C singular), wall [s]."""
+    (K,), mean_shift [σ], residual, reason (``FlagReason`` OK, or SINGULAR: C singular),
+    wall [s]."""
     t0 = time.perf_counter()
     su, suu, svv = sums.arrays()
     K = len(omega)
@@ -68,14 +64,14 @@ def one_run(sums, count, harmonic, omega, duration):
         r = moments_modes(Moments.from_sums(count, su, suu, svv), harmonic, omega, duration)
     except ValueError:
         out = {k: np.full(K, np.nan) for k in PER_MODE}
-        out.update(mean_shift=np.nan, residual=np.nan, reason=5)
+        out.update(mean_shift=np.nan, residual=np.nan, reason=FlagReason.SINGULAR)
     else:
         out = {k: r[k] for k in ("omega_eff", "overlap", "participation")}
         out.update(
             frequency_error=r["omega_eff"] / omega - 1.0,
             mean_shift=r["mean_shift"],
             residual=r["residual"],
-            reason=0,
+            reason=FlagReason.OK,
         )
     out["wall"] = time.perf_counter() - t0
     return out
@@ -110,7 +106,7 @@ class Effective(Stage):
             vec = g["vectors"][a][have][:, ~rattler[a], :].reshape(int(have.sum()), -1)
             om = g["omega"][a][have]
             for r in range(self.flag0.shape[1]):
-                if self.flag0[a, r] == 3:  # escaped: no sums
+                if self.flag0[a, r] == FlagReason.ESCAPED:  # no sums
                     continue
                 tasks.append(
                     Task(

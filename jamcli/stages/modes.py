@@ -20,11 +20,7 @@ import time
 import numpy as np
 
 from ..errors import UsageError
-from ..physics.harmonic.eigen import normal_modes
-from ..physics.interactions.forces import contact_mask
-from ..physics.interactions.neighbors import build_pairs
-from ..physics.interactions.potentials import potential_id
-from ..physics.interactions.rattlers import find_rattlers
+from ..physics.api import build_pairs, contact_mask, find_rattlers, normal_modes, potential_id
 from .common import copy_packings, read_packings, worst
 from .runner import Stage, Task
 
@@ -48,7 +44,7 @@ def mode_count(pos, L, diam):
     iteratively as in ``normal_modes``); cheap next to the eigensolve."""
     pos = np.ascontiguousarray(pos, dtype=np.float64)
     diam = np.ascontiguousarray(diam, dtype=np.float64)
-    pairs = build_pairs(pos, diam, float(L), 0.0)
+    pairs = build_pairs(pos, float(L), diam, 0.0)
     rattler, _ = find_rattlers(pos.shape[0], pairs, contact_mask(pos, float(L), diam, pairs))
     return max(2 * int((~rattler).sum()) - 2, 0)
 

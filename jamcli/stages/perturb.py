@@ -8,8 +8,9 @@ whether and when (in periods) the contact network first changed, and the energy 
 max|E(t) − E₀|/E₀, which is the stage's error measure: runs above ``energy_tol`` are flagged.
 Optionally δ_c^a(k) by bisection, compared with the analytic δ_c(k) of a deltac store.
 Trajectory samples ΔR(t) are stored only when ``record`` is set (for a power spectrum).
-A run whose displacements grow beyond half the box (a perturbation energy far above the
-packing's own, which melts it) is kept as NaN with ``escaped`` and ``flag`` set.
+A run in which a disk moves more than L/4 from R⁰ (beyond every neighbour list the box allows,
+``System.widened``: a perturbation energy far above the packing's own, which melts it) is kept
+as NaN with ``escaped`` and ``flag`` set.
 Only the present modes of each packing are run (``present`` (P, K), from the modes store; see
 ``stages.modes``): an absent mode's results are NaN (``changed``, ``escaped``, ``flag`` false)
 and it enters no count, error or flag. Amplitudes are checked before any task starts: δ must
@@ -22,16 +23,19 @@ import time
 import numpy as np
 
 from ..errors import UsageError
-from ..physics.dynamics.nve import (
+from ..physics.api import (
     FLAG_REASONS,
+    ONE_SIDED,
     LeftBasin,
+    RunOptions,
     System,
+    bisect_delta_c,
     flag_reasons,
+    potential_id,
     run_batch,
+    start_skin,
     steps_per_period,
 )
-from ..physics.dynamics.onset import bisect_delta_c
-from ..physics.interactions.potentials import potential_id
 from .common import (
     bisection_metrics,
     check_user_step,
@@ -67,33 +71,29 @@ RESULTS = (
 )
 
 
-def _runs(R0, diam, L, pot, c, modes, omega, amp, omega_max):
+def _runs(R0, L, diam, pot, c, modes, omega, amp, omega_max):
     """Every (mode, δ) run of one task: modes (k, N′, 2), omega (k,), amp (k, D) [σ].
 
     One SIMD batch; if a run leaves its basin (``LeftBasin``: the perturbation melted the
     packing) the lanes run one by one, the others are kept and the escaped ones are NaN,
-    ``changed`` and ``escaped`` (all of them may be). Returns (run_batch results, escaped).
+    ``changed`` and ``escaped`` (all of them may be). Each batch starts on a ``System`` with
+    the ``start_skin`` of its amplitudes. Returns (run_batch results, escaped).
     """
     k, D = amp.shape
     lanes = np.repeat(np.arange(k), D)
+    opts = RunOptions(
+        c.oscillations,
+        omega_max,
+        integrator=c.integrator,
+        dt=c.dt or None,
+        energy_tol=c.energy_tol,
+        record=c.record,
+    )
 
     def batch(sel):
-        return run_batch(
-            R0,
-            diam,
-            L,
-            pot,
-            c.contact,
-            modes[lanes[sel]],
-            omega[lanes[sel]],
-            amp.ravel()[sel],
-            c.oscillations,
-            omega_max,
-            integrator=c.integrator,
-            dt=c.dt or None,
-            energy_tol=c.energy_tol,
-            record=c.record,
-        )
+        d = amp.ravel()[sel]
+        system = System(R0, L, diam, pot, c.contact, start_skin(d))
+        return run_batch(system, modes[lanes[sel]], omega[lanes[sel]], d, opts)
 
     escaped = np.zeros(k * D, bool)
     try:
@@ -108,7 +108,7 @@ def _runs(R0, diam, L, pot, c, modes, omega, amp, omega_max):
             escaped[b] = True
             parts.append(None)
     ref = next((r for r in parts if r is not None), None)
-    nc0 = ref["nc0"] if ref is not None else System(R0, diam, L, pot, c.contact).nc0
+    nc0 = ref["nc0"] if ref is not None else System(R0, L, diam, pot, c.contact).nc0
     res = {"nc0": nc0}
     for name in RESULTS + ("steps_total",):
         res[name] = np.array([np.nan if r is None else r[name][0] for r in parts])
@@ -121,13 +121,13 @@ def _runs(R0, diam, L, pot, c, modes, omega, amp, omega_max):
     return res, escaped
 
 
-def one_task(R0, diam, L, pot, c, vectors, rattler, omega, amp, omega_max, delta_c):
+def one_task(R0, L, diam, pot, c, vectors, rattler, omega, amp, omega_max, delta_c):
     """All amplitudes of a few modes of one packing. vectors (k, N, 2); amp (k, D) [σ];
     c the ``perturb`` config section; delta_c (k,) [σ] (NaN: unknown)."""
     t0 = time.perf_counter()
     modes = vectors[:, ~rattler, :]
     k, D = amp.shape
-    res, escaped = _runs(R0, diam, L, pot, c, modes, omega, amp, omega_max)
+    res, escaped = _runs(R0, L, diam, pot, c, modes, omega, amp, omega_max)
     out = {name: np.asarray(res[name]).reshape(k, D) for name in RESULTS}
     out["escaped"] = escaped.reshape(k, D)
     out["nc0"] = res["nc0"]
@@ -141,10 +141,7 @@ def one_task(R0, diam, L, pot, c, vectors, rattler, omega, amp, omega_max, delta
         # δ_c^a is the geometric centre of the final bracket [lo, hi] (hi/lo − 1 ≤ rtol)
         guess = 1.1 * delta_c if np.all(np.isfinite(delta_c)) else None
         bis = bisect_delta_c(
-            R0,
-            diam,
-            L,
-            pot,
+            System(R0, L, diam, pot, ONE_SIDED),
             modes,
             omega,
             omega_max,
@@ -153,7 +150,7 @@ def one_task(R0, diam, L, pot, c, vectors, rattler, omega, amp, omega_max, delta
             guess=guess,
             integrator=c.integrator,
         )
-        out["delta_ca"] = np.sqrt(bis["lo"] * bis["delta_ca"])
+        out["delta_ca"] = bis["delta_ca"]
     out["wall"] = time.perf_counter() - t0
     return out
 
@@ -187,8 +184,8 @@ def check_reach(vectors, amp, L, packing, modes):
     """Refuse (exit 2) amplitudes whose start R⁰ + δ ê_k moves a disk by L/4 or more.
 
     A one-sided run follows the contacts on a neighbour list built at R⁰ with a skin; it is
-    valid while every disk stays within skin/2 of R⁰, and the skin is at most about half the
-    box (``physics.dynamics.nve``), so such a start cannot be run. vectors (k, N, 2),
+    valid while every disk stays within skin/2 of R⁰, and the skin is at most half the box
+    (``System.widened``), so such a start cannot be run. vectors (k, N, 2),
     amp (k, D) [σ].
     """
     reach = np.sqrt((vectors * vectors).sum(axis=2)).max(axis=1)  # max_i |ê_k,i|
@@ -276,7 +273,7 @@ class Perturb(Stage):
         self._announce(len(tasks))
         if c.contact == "one-sided":
             for t in tasks:
-                check_reach(t.args[5], t.args[8], t.args[2], packs[t.slot[0]], want[t.slot[1]])
+                check_reach(t.args[5], t.args[8], t.args[1], packs[t.slot[0]], want[t.slot[1]])
         return tasks
 
     def _delta_c(self, deltac_path, meta, want):
@@ -326,8 +323,8 @@ class Perturb(Stage):
                         f"p{p}-k{ks[0]}",
                         (
                             g["positions"][p],
-                            g["diameters"][p],
                             float(g["box"][p]),
+                            g["diameters"][p],
                             pot,
                             c,
                             np.stack([vec[p, col[k]] for k in ks]),

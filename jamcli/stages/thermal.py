@@ -28,11 +28,16 @@ import time
 import numpy as np
 
 from ..errors import UsageError
-from ..physics.dynamics.integrators import refine_factor
-from ..physics.dynamics.nve import FLAG_REASONS, REFINE, LeftBasin, flag_reasons
-from ..physics.dynamics.system import System
-from ..physics.dynamics.thermal import thermal_moments
-from ..physics.interactions.potentials import potential_id
+from ..physics.api import (
+    FLAG_REASONS,
+    REFINE,
+    LeftBasin,
+    System,
+    flag_reasons,
+    potential_id,
+    refine_factor,
+    thermal_moments,
+)
 from .common import (
     check_user_step,
     chosen_ms_packings,
@@ -59,13 +64,13 @@ RUN_FIELDS = {
 }
 
 
-def thermal_task(R0, diam, L, pot, c, vectors, rattler, omega, energy, seed):
+def thermal_task(R0, L, diam, pot, c, vectors, rattler, omega, energy, seed):
     """One thermal run of one packing: vectors (K, N, 2) all its unit modes (zero on
     rattlers), rattler (N,), omega (K,) [√(ε/m)/σ], energy ε_p [ε per backbone particle],
     seed (packing seed, energy index, repeat); c the ``perturb`` section. Returns the sums
     Σu (D,), Σuuᵀ, Σvvᵀ (D, D) lower triangles (D = 2N′) and the run's RUN_FIELDS."""
     t0 = time.perf_counter()
-    system = System(R0, diam, L, pot, c.contact)
+    system = System(R0, L, diam, pot, c.contact)
     if not np.array_equal(system.keep, ~np.asarray(rattler, bool)):
         raise RuntimeError(
             "the backbone of the packing differs from the modes store's "
@@ -175,8 +180,8 @@ class Thermal(Stage):
             vec, om = g["vectors"][p][have], g["omega"][p][have]
             base = (
                 g["positions"][p],
-                g["diameters"][p],
                 float(g["box"][p]),
+                g["diameters"][p],
                 pot,
                 c,
                 vec,

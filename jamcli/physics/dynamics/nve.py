@@ -41,10 +41,12 @@ whose step the user fixed, carry a ``flag_reason``.
 
 import functools
 from collections import namedtuple
+from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
 
+from .flags import FLAG_REASONS, REFINE, FlagReason, flag_reasons  # noqa: F401  (re-exported)
 from .integrators import (  # noqa: F401  (check_step, harmonic_*: re-exported for callers)
     INTEGRATORS,
     check_step,
@@ -62,6 +64,7 @@ from .system import (  # noqa: F401  (System, CONTACTS, …: the names callers u
     CONTACTS,
     ONE_SIDED,
     TWO_SIDED,
+    LeftBasin,
     System,
     Tables,
     add_kinetic,
@@ -70,16 +73,15 @@ from .system import (  # noqa: F401  (System, CONTACTS, …: the names callers u
     lane_energy,
     lane_forces,
     lane_forces_energy,
+    start_skin,
 )
 
 #: the lane loop is SIMD in blocks of PAD (LLVM vectorises it 4 × 4 wide, then 4 wide); of the
 #: r = B mod PAD lanes left over, whole fours run as vectors and the last r mod 4 scalar, at
-#: ≈ 2× a vector lane's cost. Wall of r lanes / wall of 16 (5 interleaved rounds, N′ = 57 /
-#: 227 / 1834, 2026-12-15): r = 1 0.17 / 0.16 / 0.14, 4 0.56 / 0.53 / 0.51, 8 0.95 / 0.95 /
-#: 0.97, 9 1.06 / 1.05 / 1.07, 10 1.17 / 1.17 / 1.21, 11 1.28 / 1.28 / 1.33, 12 0.82 / 0.85 /
-#: 0.87, 13 1.04 / 1.02 / 1.08, 15 1.22 / 1.26 / 1.30. So a group is padded up to a multiple of
-#: PAD exactly when r > PAD_ABOVE and r is not a multiple of 4 (r = 9, 10, 11, 13, 14, 15);
-#: results are the same bit for bit either way (padding lanes repeat lane 0 and are dropped).
+#: ≈ 2× a vector lane's cost (measured: docs/benchmarks.md §8, "Padding a group of lanes").
+#: So a group is padded up to a multiple of PAD exactly when r > PAD_ABOVE and r is not a
+#: multiple of 4 (r = 9, 10, 11, 13, 14, 15); results are the same bit for bit either way
+#: (padding lanes repeat lane 0 and are dropped).
 PAD = 16
 PAD_ABOVE = 8
 
@@ -89,11 +91,6 @@ def lane_count(nb):
     ``PAD`` when r = nb mod PAD > ``PAD_ABOVE`` and r mod 4 ≠ 0 (see ``PAD``)."""
     r = nb % PAD
     return nb + PAD - r if r > PAD_ABOVE and r % 4 else nb
-
-
-class LeftBasin(ValueError):
-    """A one-sided run whose displacements outgrew every neighbour list the box allows (skin
-    beyond L/2): the perturbation melted the packing, the run has no result."""
 
 
 #: step plan of one group: drifts (S,), kicks (S+1,), dt (B,) [time], n_steps, spp,
@@ -468,30 +465,6 @@ def _group(system, modes, omega, delta, spp, cfg, start=None, dt=None):
     return out
 
 
-#: times a run missing energy_tol is rerun at a finer automatic step (``refined_steps``).
-REFINE = 3
-#: ``flag_reason`` codes of a run (``flag_reasons``); 0 = not flagged.
-FLAG_REASONS = {
-    0: "ok",
-    1: "fixed step: energy error above energy_tol at the user's perturb.dt",
-    2: "unresolved: energy error still above energy_tol after the automatic step was refined "
-    f"{REFINE} times",
-    3: "escaped: the displacements left the box's half (the perturbation melted the packing)",
-    4: "no energy scale: E₀ ≤ 0 (the start is not above R⁰ in energy)",
-}
-
-
-def flag_reasons(energy_error, energy_tol, fixed_step, escaped=None):
-    """(…) int8 reason codes (``FLAG_REASONS``) from energy errors, the tolerance, whether the
-    user fixed the step, and an optional ``escaped`` mask. inf = E₀ ≤ 0; NaN counts as a miss."""
-    err = np.asarray(energy_error, float)
-    out = np.where(err <= energy_tol, 0, 1 if fixed_step else 2).astype(np.int8)
-    out[np.isposinf(err)] = 4
-    if escaped is not None:
-        out[np.asarray(escaped, bool)] = 3
-    return out
-
-
 def _scatter(out, idx, part):
     """out[key][idx] = part[key] for every per-lane result (lists of samples included)."""
     for key, val in part.items():
@@ -515,92 +488,99 @@ def _lane_spp(omega_k, omega_max, integrator, dt, spp, energy_tol):
     )
 
 
-def run_batch(
-    R0,
-    diam,
-    L,
-    pot,
-    contact,
-    modes,
-    omega_k,
-    delta,
-    n_periods,
-    omega_max,
-    integrator="verlet",
-    dt=None,
-    spp=None,
-    record=False,
-    lanes=32,
-    stop_early=False,
-    energy_every=None,
-    skin=None,
-    oversample=2.0,
-    system=None,
-    energy_tol=None,
-    refine=REFINE,
-):
-    """Run B perturbation trajectories R(0) = R⁰ + δ_b ê_b, v(0) = 0, for n periods T_b.
+@dataclass(frozen=True)
+class RunOptions:
+    """How ``run_batch`` runs its lanes (every field but the first two has a default).
 
-    R0 (N, 2) [σ], diam (N,) [σ], L [σ], pot id, contact ``"one-sided"``/``"two-sided"`` (or a
-    prepared ``system``, then R0, diam, L may be None); modes (B, 2N′) or (B, N′, 2) backbone
-    eigenvectors (ordering of ``System``), omega_k (B,) their frequencies, delta (B,)
-    amplitudes [σ]; omega_max the largest backbone frequency (sets the step bound and the
-    sampling rate). Step (every lane takes the matched step of its spp, ``matched_step``):
-    ``spp`` steps per period (int or (B,)), or ``dt`` (each lane takes the fewest spp whose
-    matched step is ≤ dt), or by default automatic: first ``steps_per_period(...)`` for
-    ``energy_tol`` (the harmonic bound on the fastest mode), then
+    n_periods: run length n in periods T_b = 2π/ω_b of each lane's mode.
+    omega_max: the largest backbone frequency [1/time]: the step bound and the sampling rate.
+    integrator: a name of ``INTEGRATORS``.
+    dt: a fixed step [time] (each lane takes the fewest spp whose matched step is ≤ dt), or
+    spp: fixed steps per period (int or (B,)); neither (default): automatic, first
+    ``steps_per_period`` for ``energy_tol`` (the harmonic bound on the fastest mode), then
     every lane whose measured energy error misses ``energy_tol`` (contact changes are not
     harmonic) is rerun at the finer spp its error asks for (``refined_steps``), up to
-    ``refine`` times. Raises ValueError if any
-    lane's ω_max dt_b is beyond the integrator's stability limit.
+    ``refine`` times.
+    energy_tol: the energy error a run must meet (None: no refinement, no flags).
+    refine: most refinements of the automatic step (``REFINE``).
+    record: keep u(t) samples (for a power spectrum) every ``record_stride`` step at
+    ``oversample`` × Nyquist of omega_max.
+    lanes: trajectories per SIMD group (grouped by descending spp).
+    stop_early: end a group once every lane has seen a contact change (A, nc_mean NaN).
+    energy_every: steps between energy samples (None: ``energy_stride``).
+    """
 
-    Lanes are grouped ``lanes`` at a time by descending spp (each group takes the largest spp of
-    its members). ``stop_early`` ends a group once every lane has seen a contact change (A,
-    nc_mean are then NaN). Lanes whose motion exceeds skin/2 are rerun with twice the skin
-    (default skin max(0.1σ, 4 max δ)); ``LeftBasin`` if that exceeds half the box.
+    n_periods: float
+    omega_max: float
+    integrator: str = "verlet"
+    dt: float | None = None
+    spp: int | np.ndarray | None = None
+    energy_tol: float | None = None
+    refine: int = REFINE
+    record: bool = False
+    oversample: float = 2.0
+    lanes: int = 32
+    stop_early: bool = False
+    energy_every: int | None = None
+
+
+def run_batch(system, modes, omega_k, delta, options):
+    """Run B perturbation trajectories R(0) = R⁰ + δ_b ê_b, v(0) = 0, for n periods T_b.
+
+    system a ``System`` (its skin is the first neighbour list's, ``start_skin`` is the usual
+    choice); modes (B, 2N′) or (B, N′, 2) backbone eigenvectors (ordering of ``System``),
+    omega_k (B,) their frequencies [1/time], delta (B,) amplitudes [σ]; options a
+    ``RunOptions``. Every lane takes the matched step of its spp (``matched_step``). Raises
+    ValueError if any lane's ω_max dt_b is beyond the integrator's stability limit.
+
+    Lanes are grouped ``options.lanes`` at a time by descending spp (each group takes the
+    largest spp of its members). Lanes whose motion exceeds skin/2 are rerun from scratch on
+    ``System.widened`` (twice the skin, at most L/2; ``LeftBasin`` beyond).
 
     Returns dict of (B,) arrays in input order: ``A`` (Eq. 4), ``nc_mean`` ⟨N_c⟩_t, ``changed``
     bool, ``t_change`` [periods] (NaN if unchanged), ``energy_error`` max_t|E − E₀|/E₀ with
     E₀ > 0 the energy put in (relative to R⁰; inf if E₀ ≤ 0), sampled every ``energy_every``
     steps (default ``energy_stride``), ``energy_start`` E₀ [ε], ``dt``, ``steps_per_period``,
     ``steps``, ``steps_total`` (steps over every attempt), ``refinements`` (reruns),
-    ``flag_reason`` int8 (``FLAG_REASONS``; all 0 when ``energy_tol`` is None); plus ``nc0``,
+    ``flag_reason`` int8 (``FlagReason``; all 0 when ``energy_tol`` is None); plus ``nc0``,
     ``n_backbone``; with ``record`` also ``samples`` list of (n_s, N′, 2) displacement samples u(t)
     = R − R⁰ (subtract the time mean for ΔR) and ``sample_dt`` (B,).
     """
+    o = options
     delta = np.atleast_1d(np.asarray(delta, float))
     omega_k = np.atleast_1d(np.asarray(omega_k, float))
     B = len(omega_k)
     delta = np.broadcast_to(delta, (B,)).copy()
-    if skin is None:
-        skin = max(0.1, 4.0 * float(np.max(delta)))
-    sysm = system if system is not None else System(R0, diam, L, pot, contact, skin)
-    modes = sysm.modes_layout(modes)
+    modes = system.modes_layout(modes)
     if len(modes) != B:
         raise ValueError(f"{len(modes)} modes but {B} frequencies")
-    auto = spp is None and dt is None
-    spp = _lane_spp(omega_k, omega_max, integrator, dt, spp, energy_tol)
-    check_step(matched_step(omega_k, spp, integrator), omega_max, integrator)
-    cfg = Settings(n_periods, omega_max, integrator, record, stop_early, energy_every, oversample)
-    out = _run_lanes(sysm, modes, omega_k, delta, spp, cfg, lanes)
+    auto = o.spp is None and o.dt is None
+    spp = _lane_spp(omega_k, o.omega_max, o.integrator, o.dt, o.spp, o.energy_tol)
+    check_step(matched_step(omega_k, spp, o.integrator), o.omega_max, o.integrator)
+    cfg = Settings(
+        o.n_periods, o.omega_max, o.integrator, o.record, o.stop_early, o.energy_every, o.oversample
+    )
+    out = _run_lanes(system, modes, omega_k, delta, spp, cfg, o.lanes)
     out["refinements"] = np.zeros(B, np.int64)
     out["steps_total"] = out["steps"].astype(np.int64)
-    if energy_tol is None:
+    if o.energy_tol is None:
         out["flag_reason"] = np.zeros(B, np.int8)
         return out
-    for _ in range(refine if auto else 0):
+    for _ in range(o.refine if auto else 0):
         bad = np.flatnonzero(
-            ~(out["energy_error"] <= energy_tol) & ~np.isposinf(out["energy_error"])
+            ~(out["energy_error"] <= o.energy_tol) & ~np.isposinf(out["energy_error"])
         )
         if bad.size == 0:
             break
-        spp[bad] = refined_steps(spp[bad], out["energy_error"][bad], energy_tol)
+        spp[bad] = refined_steps(spp[bad], out["energy_error"][bad], o.energy_tol)
         _scatter(
-            out, bad, _run_lanes(sysm, modes[bad], omega_k[bad], delta[bad], spp[bad], cfg, lanes)
+            out,
+            bad,
+            _run_lanes(system, modes[bad], omega_k[bad], delta[bad], spp[bad], cfg, o.lanes),
         )
         out["steps_total"][bad] += out["steps"][bad]
         out["refinements"][bad] += 1
-    out["flag_reason"] = flag_reasons(out["energy_error"], energy_tol, not auto)
+    out["flag_reason"] = flag_reasons(out["energy_error"], o.energy_tol, not auto)
     return out
 
 
@@ -637,9 +617,7 @@ def _run_lanes(sysm, modes, omega_k, delta, spp, cfg, lanes):
                 out["samples"][b] = r["samples"][a_]
     bad = np.flatnonzero(out["skin_bad"])
     if bad.size and sysm.law == ONE_SIDED:
-        if sysm.skin > 0.5 * sysm.L:
-            raise LeftBasin("displacements exceed half the box; the perturbation is too large")
-        wide = System(sysm.R0, sysm.diam, sysm.L, sysm.pot, sysm.law, 2.0 * sysm.skin)
+        wide = sysm.widened()
         _scatter(
             out, bad, _run_lanes(wide, modes[bad], omega_k[bad], delta[bad], spp[bad], cfg, lanes)
         )

@@ -3,16 +3,15 @@
 Units: σ for amplitudes, ε and unit masses otherwise. ``bisect_delta_c`` measures δ_c^a(k), the
 smallest amplitude whose one-sided constant-energy run along mode k changes the contact network
 within n_b periods (the dynamic counterpart of paper Eq. 5), by geometric bisection over
-``nve.run_batch`` rounds; ``linear_delta_c`` is its first-order starting guess.
-``root_residual`` checks an analytic δ_c (``breaking.critical_amplitudes``) by the pair gap at the
-root.
+``nve.run_batch`` rounds, reported as the geometric centre √(lo·hi) of the final bracket;
+``linear_delta_c`` is its first-order starting guess. ``root_residual`` checks an analytic δ_c
+(``harmonic.delta_c.critical_amplitudes``) by the pair gap at the root.
 """
 
 import numpy as np
 
 from .integrators import steps_per_period
-from .nve import run_batch
-from .system import ONE_SIDED, System
+from .nve import RunOptions, run_batch
 
 
 def linear_delta_c(system, modes):
@@ -30,10 +29,7 @@ def linear_delta_c(system, modes):
 
 
 def bisect_delta_c(
-    R0,
-    diam,
-    L,
-    pot,
+    system,
     modes,
     omega_k,
     omega_max,
@@ -43,23 +39,24 @@ def bisect_delta_c(
     integrator="verlet",
     spp=None,
     lanes=32,
-    system=None,
     max_rounds=100,
 ):
     """Measured δ_c^a(k) [σ]: smallest δ whose one-sided run changes the contact network
     within the first ``n_b`` periods, by geometric bisection to hi/lo − 1 ≤ ``rtol``.
 
-    All modes are bisected together: each round is one ``run_batch`` (with ``stop_early``)
-    over the modes still open, so lanes of similar ω share a SIMD batch. The bracket starts
-    at [guess/2, 2 guess] (``guess`` default ``linear_delta_c``) and widens by 4× until
-    valid. Returns dict of (K,) arrays ``delta_ca`` (= hi, a δ that changed), ``lo`` (a δ that
-    did not), and ``runs`` (trajectories per mode), plus ``rounds``.
+    system a one-sided ``System`` (the stage's: skin 0.1σ); modes (K, 2N′) or (K, N′, 2)
+    backbone modes, omega_k (K,) their frequencies, omega_max [1/time] the largest. All modes
+    are bisected together: each round is one ``run_batch`` (with ``stop_early``) over the modes
+    still open, so lanes of similar ω share a SIMD batch. The bracket starts at
+    [guess/2, 2 guess] (``guess`` default ``linear_delta_c``) and widens by 4× until valid.
+    Returns dict of (K,) arrays ``delta_ca`` = √(lo·hi), the geometric centre of the final
+    bracket (within rtol/2 of either end), ``hi`` (a δ that changed the network), ``lo`` (one
+    that did not) and ``runs`` (trajectories per mode), plus ``rounds``.
     """
     omega_k = np.atleast_1d(np.asarray(omega_k, float))
     K = len(omega_k)
-    sysm = system if system is not None else System(R0, diam, L, pot, ONE_SIDED)
-    modes = sysm.modes_layout(modes)
-    g = linear_delta_c(sysm, modes) if guess is None else np.broadcast_to(guess, (K,))
+    modes = system.modes_layout(modes)
+    g = linear_delta_c(system, modes) if guess is None else np.broadcast_to(guess, (K,))
     if spp is None:
         spp = steps_per_period(omega_k, omega_max, integrator)
     spp = np.broadcast_to(np.asarray(spp, np.int64), (K,))
@@ -67,25 +64,16 @@ def bisect_delta_c(
 
     def changes(idx, d):
         runs[idx] += 1
-        r = run_batch(
-            None,
-            None,
-            None,
-            pot,
-            ONE_SIDED,
-            modes[idx],
-            omega_k[idx],
-            d,
+        opts = RunOptions(
             n_b,
             omega_max,
             integrator,
             spp=spp[idx],
             lanes=lanes,
             stop_early=True,
-            system=sysm,
             energy_every=1 << 62,
         )
-        return r["changed"]
+        return run_batch(system, modes[idx], omega_k[idx], d, opts)["changed"]
 
     lo = 0.5 * np.asarray(g, float)
     hi = 2.0 * np.asarray(g, float)
@@ -110,14 +98,14 @@ def bisect_delta_c(
         hi[open_] = np.where(c, mid, hi[open_])
         lo[open_] = np.where(c, lo[open_], mid)
         rounds += 1
-    return dict(delta_ca=hi, lo=lo, runs=runs, rounds=rounds)
+    return dict(delta_ca=np.sqrt(lo * hi), hi=hi, lo=lo, runs=runs, rounds=rounds)
 
 
 def root_residual(pos, L, diam, vectors, res):
     """Largest relative error of δ_c implied by the first event's geometry (float64).
 
     pos (N, 2) [σ], L [σ], diam (N,) [σ], vectors (K, N, 2) unit modes, res the dict of
-    ``breaking.critical_amplitudes`` (``pair`` (K, 2), ``delta_c`` (K,) [σ], ``sign`` (K,)).
+    ``delta_c.critical_amplitudes`` (``pair`` (K, 2), ``delta_c`` (K,) [σ], ``sign`` (K,)).
     Returns max_k of the pair's gap | |R⁰ + δ_c e| − σ_ij | at the root divided by the distance
     δ_c |e_j − e_i| it moved (0 if no mode has a finite event): an exact root gives ~1e-16.
     """

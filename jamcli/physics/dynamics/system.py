@@ -23,7 +23,8 @@ Contact laws. ``one-sided`` (id 0): the potential of ``potentials.pair_terms`` o
 of the neighbour list built at R⁰ with a skin; contacts of R⁰ and near pairs (gaps < skin) are
 looped separately, a near pair costing only a gap test until it overlaps in some trajectory.
 The list is valid while max_i |u_i| < skin/2, checked every step; a trajectory that violates it
-is rerun from scratch with twice the skin (so results never depend on a stale list).
+is rerun from scratch with twice the skin, at most L/2 (``System.widened``: so results never
+depend on a stale list); a violation at skin L/2 is ``LeftBasin``.
 ``two-sided`` (id 1): the contact network of R⁰ frozen (paper, comparison runs), each contact
 a bond whose energy is the second-order Taylor expansion of the packing's own potential about
 its R⁰ length, V_b(r) = V(r⁰) + V′(r⁰)(r − r⁰) + ½V″(r⁰)(r − r⁰)² for all r (it also pulls).
@@ -66,8 +67,23 @@ Tables = namedtuple("Tables", "kernel pot nc0 ci cj cg ni nj ng")
 # --------------------------------------------------------------------------------------------
 
 
+class LeftBasin(ValueError):
+    """A one-sided run whose displacements outgrew every neighbour list the box allows: some
+    disk moved more than L/4 from R⁰, skin/2 of the largest skin a retry may take, L/2
+    (``System.widened``); the perturbation melted the packing, the run has no result."""
+
+
+def start_skin(delta):
+    """Skin [σ] of a run's first neighbour list: max(0.1σ, 4 max δ) for amplitudes δ [σ]."""
+    return max(0.1, 4.0 * float(np.max(delta)))
+
+
 class System:
     """Backbone of a packing prepared for ``run_batch``.
+
+    R0 (N, 2) positions [σ], L box side [σ], diam (N,) [σ] (the argument order of all of
+    ``physics``: positions, box, diameters), pot potential id, contact ``"one-sided"`` /
+    ``"two-sided"`` (or its id), skin [σ] of the one-sided neighbour list.
 
     Attributes: ``keep`` (N,) bool backbone mask; ``n`` = N′; ``nc0`` backbone contacts at R⁰;
     contact pair arrays ``ci, cj`` (Pc,) int64 and ``cg`` (Pc, 8) float64 =
@@ -79,14 +95,14 @@ class System:
     original index.
     """
 
-    def __init__(self, R0, diam, L, pot, contact, skin=0.1):
+    def __init__(self, R0, L, diam, pot, contact, skin=0.1):
         R0 = np.ascontiguousarray(R0, float)
         diam = np.ascontiguousarray(diam, float)
         law = CONTACTS[contact] if isinstance(contact, str) else int(contact)
         self.pot, self.law, self.skin, self.L = int(pot), law, float(skin), float(L)
         self.R0, self.diam = R0, diam
         n = R0.shape[0]
-        pairs = build_pairs(R0, diam, L, self.skin if law == ONE_SIDED else 0.0)
+        pairs = build_pairs(R0, L, diam, self.skin if law == ONE_SIDED else 0.0)
         touch = contact_mask(R0, L, diam, pairs)
         rattler, nc = find_rattlers(n, pairs, touch)
         self.keep = ~rattler
@@ -141,6 +157,28 @@ class System:
             self.nj,
             self.ng,
         )
+
+    def widened(self):
+        """This system with twice the skin, at most L/2, for a one-sided run in which some
+        disk moved more than skin/2 from R⁰ (the one skin-retry policy: ``run_batch`` and the
+        thermal runs both retry through it).
+
+        The pair table holds every image pair closer than σ_ij + skin at R⁰ with its image
+        shift fixed; it is valid while every disk stays within skin/2 of R⁰, so that no pair's
+        separation changes by skin or more. Under the minimum-image convention that change
+        must stay below L/2 (beyond it the pair's nearest image is another one), so no skin
+        above L/2 is built: the last retry takes exactly L/2, and a run that violates even
+        that one (a disk moved by more than L/4, the reach ``stages.perturb.check_reach``
+        refuses at the start) raises ``LeftBasin``.
+        """
+        half = 0.5 * self.L
+        if self.law != ONE_SIDED or self.skin >= half:
+            raise LeftBasin(
+                f"a disk moved more than skin/2 = {0.5 * self.skin:.3g} σ from R⁰ at the "
+                f"largest skin the box allows (L/2 = {half:.3g} σ): the perturbation melted "
+                "the packing"
+            )
+        return System(self.R0, self.L, self.diam, self.pot, self.law, min(2.0 * self.skin, half))
 
     def modes_layout(self, modes):
         """(B, 2N′) or (B, N′, 2) mode vectors → unit-normalised (B, N′, 2) float64."""

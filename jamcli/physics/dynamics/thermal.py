@@ -51,13 +51,11 @@ from .integrators import (
     record_stride,
     smallest_even,
 )
-from .nve import LeftBasin, integrate_batch
-from .system import ONE_SIDED, System, lane_energy
+from .nve import integrate_batch
+from .system import lane_energy
 
 #: most samples one segment holds (memory bound of a run besides the (2N′)² moments)
 SEGMENT_SAMPLES = 1024
-#: times a one-sided run whose motion exceeded skin/2 is restarted with twice the skin
-SKIN_RETRIES = 4
 
 
 def discrete_frequency(omega, dt, integrator="verlet"):
@@ -173,7 +171,8 @@ def thermal_moments(
     (``effective.Moments`` (D = 2N′), dict): ``energy_error``, ``energy_start`` E₀ [ε],
     ``energy_harmonic`` ε_p N′ [ε], ``changed``, ``steps``, ``stride`` (steps between
     samples), ``dt``, ``sample_dt``, ``periods``, ``skin`` [σ] and ``system`` (the one run,
-    its skin possibly grown). Raises ``LeftBasin`` for a run that melts the packing.
+    its skin possibly grown, ``System.widened``). Raises ``system.LeftBasin`` for a run that
+    melts the packing.
     """
     modes = system.modes_layout(modes)
     omega = np.asarray(omega, float)
@@ -190,17 +189,13 @@ def thermal_moments(
     check_step(dt, w_max, integrator)
     stride = record_stride(w_max, dt, oversample)
     n_steps = stride * math.ceil(n_periods * 2.0 * np.pi / w_min / dt / stride)
-    for _ in range(SKIN_RETRIES + 1):
+    while True:  # a run whose motion exceeded skin/2 restarts on ``System.widened``
         mom, e0, err, changed, bad = _integrate_run(
             system, start, dt, n_steps, stride, w_max, integrator, segment_samples
         )
         if not bad:
             break
-        if system.law != ONE_SIDED or 2.0 * system.skin > 0.5 * system.L:
-            raise LeftBasin("displacements exceed half the box; the energy melts the packing")
-        system = System(system.R0, system.diam, system.L, system.pot, system.law, 2.0 * system.skin)
-    else:
-        raise LeftBasin(f"displacements outgrew the skin {SKIN_RETRIES} times")
+        system = system.widened()
     return mom, dict(
         energy_error=err,
         energy_start=e0,
@@ -268,7 +263,8 @@ def effective_run(
     particle [ε] (total harmonic energy ε_p N′, equal per mode, ``thermal_start``); n_periods
     the run length in periods of the slowest mode 2π/ω_min; seed of the phases; dt None (the
     ``thermal_step`` for ``energy_tol``) or a step [time]. A one-sided run whose motion
-    exceeds skin/2 restarts with twice the skin (``LeftBasin`` beyond L/2).
+    exceeds skin/2 restarts from scratch on ``System.widened`` (``LeftBasin`` when even skin
+    L/2 is exceeded).
 
     Returns dict: ``omega_eff`` (2N′−2,) ascending, ``overlap`` and ``participation``
     (2N′−2,) of each harmonic mode (``effective.overlaps``), ``mean_shift`` [σ],

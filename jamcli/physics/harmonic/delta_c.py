@@ -17,7 +17,7 @@ non-negative terms) the small-magnitude root is |δ| = |c|/q, the other q/a ≥ 
 * e^ij = 0 (a = 0, both disks move alike, or a disk and its own image): never changes.
 
 R⁰, σ_ij and c are formed from the float64 positions and diameters by error-free
-transformations (Dekker's two-product, Knuth's two-sum; ``pair_geometry``): c is |R⁰|² − σ²
+transformations (Dekker's two-product, Knuth's two-sum; ``exact_separations``): c is |R⁰|² − σ²
 correct to ~1e-32 σ², so an overlap of 1e-12 σ keeps ~16 digits; b = e·R⁰ is summed plainly
 and redone error-free when its two terms cancel (to 1e-3). Contacts are the pairs with this
 exact c < 0 (``forces.contact_mask`` decides in plain float64; the two can differ only for
@@ -30,6 +30,7 @@ than σ_ij + √2 r, with r doubled (from the median δ_break) until it covers e
 """
 
 import math
+from enum import IntEnum
 
 import numba
 import numpy as np
@@ -37,7 +38,15 @@ from numba import njit, prange
 
 from ..interactions.neighbors import build_pairs
 
-BREAK, FORM = 0, 1
+
+class ContactEvent(IntEnum):
+    """``event`` of a mode (deltac stores): what happens first as δ grows along it."""
+
+    NONE = -1  # nothing ever changes (δ_c = inf, or an absent mode)
+    BREAK = 0  # a contact of R⁰ breaks
+    FORM = 1  # a new contact forms
+
+
 _SQRT2 = math.sqrt(2.0)
 _SPLIT = 134217729.0  # 2^27 + 1 (Veltkamp splitting)
 
@@ -66,7 +75,7 @@ def _two_sum(x, y):
 
 
 @njit(cache=True)
-def pair_geometry(pos, L, diam, pairs):
+def exact_separations(pos, L, diam, pairs):
     """Separations R⁰ = x_j − x_i + sL as double-double (hi (P, 2), lo (P, 2)) [σ], and
     c = |R⁰|² − σ_ij² (P,) [σ²] with σ_ij = (σ_i + σ_j)/2, all exact to ~1e-32 for the float64
     inputs (error-free transformations; plain float64 would leave ~ulp(L) in R⁰ and ~ulp(σ)
@@ -167,7 +176,7 @@ def _first_events_kernel(ii, jj, hi, lo, c, vectors):
 def first_events(pairs, hi, lo, c, vectors, use, parallel=True):
     """Per mode, the smallest |δ| over the pair entries where ``use`` is True.
 
-    vectors (K, N, 2) unit eigenvectors; hi, lo, c from ``pair_geometry``. Returns delta (K,)
+    vectors (K, N, 2) unit eigenvectors; hi, lo, c from ``exact_separations``. Returns delta (K,)
     [σ], the entry index (K,) int64 into ``pairs`` (−1 if none) and the sign (K,) int8 of δ.
     Modes outer (one eigenvector, N·16 bytes, stays in cache while the pairs stream past),
     threaded over modes when ``parallel`` (else one numba thread; the results are bitwise
@@ -208,7 +217,7 @@ def critical_amplitudes(pos, L, diam, vectors, omega=None, rattler=None, max_rea
     max_reach [σ] caps the forming search (default L/2).
 
     Returns a dict of (K,) arrays: delta_break [σ], delta_form [σ] (inf if no contact forms
-    within ``reach``), delta_c = min of the two, event (0 break / 1 form / −1 none), pair (K, 2)
+    within ``reach``), delta_c = min of the two, event int8 ``ContactEvent``, pair (K, 2)
     (i, j) of the first event (−1 if none), sign (+1/−1: the side of δ of the first event, 0 none),
     energy_c = ½ ω² δ_c² [ε] (NaN without omega), break_pair and form_pair (K, 2), reach (K,)
     [σ] (delta_form is exact up to it; reach ≥ delta_c whenever reach < max_reach); and the
@@ -228,8 +237,8 @@ def critical_amplitudes(pos, L, diam, vectors, omega=None, rattler=None, max_rea
     def usable(pairs):
         return active[pairs[:, 0]] & active[pairs[:, 1]] & (pairs[:, 0] != pairs[:, 1])
 
-    cp = build_pairs(pos, diam, L, 1e-9)  # contacts are then decided by the exact c < 0
-    hc, lc, cc = pair_geometry(pos, L, diam, cp)
+    cp = build_pairs(pos, L, diam, 1e-9)  # contacts are then decided by the exact c < 0
+    hc, lc, cc = exact_separations(pos, L, diam, cp)
     use_c = usable(cp) & (cc < 0.0)
     d_b, w_b, s_b = first_events(cp, hc, lc, cc, vectors, use_c)
     bpair = np.full((nk, 2), -1, dtype=np.int64)
@@ -248,8 +257,8 @@ def critical_amplitudes(pos, L, diam, vectors, omega=None, rattler=None, max_rea
     reach = np.zeros(nk)
     todo = np.flatnonzero(live)
     while todo.size:
-        near = build_pairs(pos, diam, L, _SQRT2 * r * (1.0 + 1e-9) + 1e-12)
-        hn, ln, cn = pair_geometry(pos, L, diam, near)
+        near = build_pairs(pos, L, diam, _SQRT2 * r * (1.0 + 1e-9) + 1e-12)
+        hn, ln, cn = exact_separations(pos, L, diam, near)
         use_n = usable(near) & (cn >= 0.0)
         d, w, s = first_events(near, hn, ln, cn, vectors[todo], use_n)
         hit = d <= r
@@ -264,8 +273,8 @@ def critical_amplitudes(pos, L, diam, vectors, omega=None, rattler=None, max_rea
 
     form = d_f < d_b
     delta_c = np.where(form, d_f, d_b)
-    event = np.where(form, FORM, BREAK).astype(np.int8)
-    event[~np.isfinite(delta_c)] = -1
+    event = np.where(form, ContactEvent.FORM, ContactEvent.BREAK).astype(np.int8)
+    event[~np.isfinite(delta_c)] = ContactEvent.NONE
     pair = np.where(form[:, None], fpair, bpair)
     sign = np.where(form, s_f, s_b).astype(np.int8)
     if omega is None:
@@ -354,8 +363,8 @@ def second_order_projection(pos, L, diam, vectors, k, pairs):
     force-balanced.
     """
     active = np.any(vectors != 0.0, axis=(0, 2))
-    cp = build_pairs(pos, diam, L, 1e-9)
-    _, _, cc = pair_geometry(pos, L, diam, cp)
+    cp = build_pairs(pos, L, diam, 1e-9)
+    _, _, cc = exact_separations(pos, L, diam, cp)
     cp = cp[(cc < 0.0) & active[cp[:, 0]] & active[cp[:, 1]] & (cp[:, 0] != cp[:, 1])]
     g = 0.25 * force_curvature(pos, L, diam, vectors[k], cp)
     gj = np.einsum("jnd,nd->j", vectors, g)  # (J,)
@@ -401,9 +410,9 @@ def second_order_delta_c(
     res = critical_amplitudes(pos, L, diam, e[None], rattler=~active)
     d1 = float(res["delta_c"][0])
     reach = _SQRT2 * window * d1 * (1.0 + 1e-9) + 1e-12
-    pairs = build_pairs(pos, diam, L, reach)
+    pairs = build_pairs(pos, L, diam, reach)
     pairs = pairs[active[pairs[:, 0]] & active[pairs[:, 1]] & (pairs[:, 0] != pairs[:, 1])]
-    _, _, c = pair_geometry(pos, L, diam, pairs)
+    _, _, c = exact_separations(pos, L, diam, pairs)
     r0 = pos[pairs[:, 1]] - pos[pairs[:, 0]] + pairs[:, 2:4] * L
     ew = e[pairs[:, 1]] - e[pairs[:, 0]]
     a = (ew * ew).sum(1)

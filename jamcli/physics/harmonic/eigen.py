@@ -139,7 +139,7 @@ def normal_modes(pos, L, diam, pot, select=None, zero_tol=ZERO_TOL, pairs=None):
     diam = np.ascontiguousarray(diam, dtype=np.float64)
     n = pos.shape[0]
     if pairs is None:
-        pairs = build_pairs(pos, diam, float(L), 0.0)
+        pairs = build_pairs(pos, float(L), diam, 0.0)
     pairs = np.ascontiguousarray(pairs, dtype=np.int64)
     touching = contact_mask(pos, float(L), diam, pairs)
     rattler, nc = find_rattlers(n, pairs, touching)

@@ -95,7 +95,7 @@ def backbone_hessian(pos, L, diam, pot, pairs=None):
     pos = np.ascontiguousarray(pos, dtype=np.float64)
     diam = np.ascontiguousarray(diam, dtype=np.float64)
     if pairs is None:
-        pairs = build_pairs(pos, diam, float(L), 0.0)
+        pairs = build_pairs(pos, float(L), diam, 0.0)
     pairs = np.ascontiguousarray(pairs, dtype=np.int64)
     touching = contact_mask(pos, float(L), diam, pairs)
     rattler, nc = find_rattlers(pos.shape[0], pairs, touching)

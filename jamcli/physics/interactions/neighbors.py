@@ -40,10 +40,10 @@ def _put(buf, n, i, j, sx, sy):
 
 
 @njit(cache=True)
-def build_pairs(pos, diam, L, skin):
+def build_pairs(pos, L, diam, skin):
     """(P, 4) int64 array of (i, j, sx, sy) for all image pairs with |r_ij| < σ_ij + skin.
 
-    pos (N, 2) unwrapped positions [σ]; diam (N,) [σ]; L box side [σ]; skin ≥ 0 [σ].
+    pos (N, 2) unwrapped positions [σ]; L box side [σ]; diam (N,) [σ]; skin ≥ 0 [σ].
     Uses a cell list when the box holds at least 3 cells of the interaction range, else an
     exhaustive search over images.
     """

@@ -11,6 +11,8 @@ solves H dx = F with a sparse LU factorisation and is accepted only if it lowers
 force; rattlers are relaxed separately by FIRE with the backbone frozen.
 """
 
+from enum import IntEnum
+
 import numpy as np
 import scipy.sparse.linalg as spla
 from numba import njit
@@ -35,12 +37,22 @@ _F_DEC = 0.5
 _ALPHA0 = 0.25
 _F_ALPHA = 0.99
 #: α below this is 0: after ~46 000 steps of positive power α = 0.25·0.99ⁿ nears the subnormal
-#: range, where the mixing products α|v|F̂ cost a microcode assist each (a 1.1-million-step
-#: FIRE run of pack, N = 1920, took 134 µs per step instead of 34); the term is then ≥ 10¹⁸⁴
-#: times below the velocities it is added to, so the trajectory is the same
+#: range, where the mixing products α|v|F̂ cost a microcode assist each (measured:
+#: docs/benchmarks.md §8, "Subnormal α in FIRE"); the term is then ≥ 10¹⁸⁴ times below the
+#: velocities it is added to, so the trajectory is the same
 _ALPHA_FLUSH = 1e-200
 
-CONVERGED, ZERO_ENERGY, MAX_STEPS = 0, 1, 2
+
+class FireStatus(IntEnum):
+    """How a ``fire`` run ended (``fire`` returns the plain int; ``FireStatus(status)``)."""
+
+    CONVERGED = 0  # the largest force met the tolerance
+    ZERO_ENERGY = 1  # the energy per particle fell below etol: an unjammed state
+    MAX_STEPS = 2  # the step budget ran out
+
+
+#: the codes as plain ints, the constants the numba kernel returns
+CONVERGED, ZERO_ENERGY, MAX_STEPS = (int(s) for s in FireStatus)
 
 #: FIRE budget and neighbour skin [σ] of the rattler relaxation inside ``newton_polish``
 RATTLER_STEPS = 100_000
@@ -98,7 +110,7 @@ def _fire(pos, L, diam, pot, mobile, ftol, etol, max_steps, dt_max, skin, frel, 
     n = pos.shape[0]
     idx = np.nonzero(mobile)[0]
     partial = idx.shape[0] < n
-    pairs = _fire_pairs(pos, diam, L, skin, mobile, partial)
+    pairs = _fire_pairs(pos, L, diam, skin, mobile, partial)
     table = table_buffers(pairs.shape[0])
     m = pair_table(L, diam, pairs, *table)
     ref = pos.copy()
@@ -143,7 +155,7 @@ def _fire(pos, L, diam, pot, mobile, ftol, etol, max_steps, dt_max, skin, frel, 
         mix = pw > 0.0 and ff > 0.0
         c = alpha * np.sqrt(vv / ff) if mix else 0.0
         if _drift(pos, v, f, ref, idx, partial, mix, alpha, c, dt) > half_skin2:
-            pairs = _fire_pairs(pos, diam, L, skin, mobile, partial)
+            pairs = _fire_pairs(pos, L, diam, skin, mobile, partial)
             for i in range(n):  # ref[:] = pos (see ``neighbors._grown``)
                 ref[i, 0] = pos[i, 0]
                 ref[i, 1] = pos[i, 1]
@@ -218,10 +230,10 @@ def _drift(pos, v, f, ref, idx, partial, mix, alpha, c, dt):
 
 
 @njit(cache=True)
-def _fire_pairs(pos, diam, L, skin, mobile, partial):
+def _fire_pairs(pos, L, diam, skin, mobile, partial):
     """Neighbour list for FIRE: all pairs, or (``partial``) those with a mobile particle, in
     build order."""
-    pairs = build_pairs(pos, diam, L, skin)
+    pairs = build_pairs(pos, L, diam, skin)
     if not partial:
         return pairs
     keep = np.zeros(pairs.shape[0], dtype=np.bool_)
@@ -247,7 +259,7 @@ def max_stiffness(pos, L, diam, pairs, pot):
 
 def state(pos, L, diam, pot):
     """Energy V [ε], virial W [ε], forces (N, 2), pairs, contact mask at ``pos``."""
-    pairs = build_pairs(pos, diam, L, 0.0)
+    pairs = build_pairs(pos, L, diam, 0.0)
     f = np.zeros_like(pos)
     e, w, _ = energy_forces(pos, L, diam, pairs, pot, f)
     return e, w, f, pairs, contact_mask(pos, L, diam, pairs)
@@ -322,7 +334,7 @@ def lowest_mode(pos, L, diam, pot, rattler):
     the two translations removed by pinning one particle (a negative value marks a saddle)."""
     n = pos.shape[0]
     keep = ~rattler
-    pairs = build_pairs(pos, diam, L, 0.0)
+    pairs = build_pairs(pos, L, diam, 0.0)
     H, dof = hessian_csr(pos, L, diam, pairs, pot, keep)
     A = H[2:, 2:].tocsc()
     vec = np.zeros(2 * n)

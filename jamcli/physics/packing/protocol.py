@@ -171,7 +171,7 @@ class _Jammer:
         frel = 0.0 if full else proto.frel_coarse
         stable = False
         # FIRE's step from the stiffest contact: Hertzian contacts soften as √overlap
-        pairs = build_pairs(self.pos, self.diam, self.L, 0.0)
+        pairs = build_pairs(self.pos, self.L, self.diam, 0.0)
         k = max_stiffness(self.pos, self.L, self.diam, pairs, self.pot)
         self.k_max = max(k, self.k_floor)
         self.dt_max = DT_FACTOR / math.sqrt(self.k_max) if k > 0 else self.dt_spring
@@ -323,7 +323,7 @@ class _Jammer:
         # the stored positions live in [0, L): wrap, then choose their last bits
         pos = self.pos - np.floor(self.pos / self.L) * self.L
         pos[pos >= self.L] = 0.0
-        ulp_polish(pos, self.L, self.diam, build_pairs(pos, self.diam, self.L, 0.0), self.pot, 20)
+        ulp_polish(pos, self.L, self.diam, build_pairs(pos, self.L, self.diam, 0.0), self.pot, 20)
         self.pos = pos
         e, w, f, pairs, touching = state(pos, self.L, self.diam, self.pot)
         fm = float(np.sqrt((f**2).sum(1)).max())
