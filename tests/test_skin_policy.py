@@ -1,9 +1,9 @@
 """The one skin-retry policy (``System.widened``) of the perturb and thermal runs.
 
 A one-sided run's pair table is built at R⁰ with a skin; it is valid while every disk stays
-within skin/2 of R⁰. A run that violates it restarts from scratch with twice the skin, at most
-L/2 (minimum image: a pair's separation may then change by less than L/2); a violation at
-skin L/2 (a disk moved more than L/4) is ``LeftBasin``.
+within skin/2 of R⁰. A run that violates it restarts from scratch with twice the skin while
+that is at most L/2 (minimum image: a pair's separation may then change by less than L/2),
+else ``LeftBasin``.
 """
 
 import numpy as np
@@ -18,7 +18,7 @@ def _packing(packings, n=12):
     return p["positions"], p["box"], p["diameters"]
 
 
-def test_widened_doubles_then_stops_at_half_the_box(packings):
+def test_widened_doubles_while_within_half_the_box(packings):
     R0, L, d = _packing(packings)
     s = api.System(R0, L, d, api.SPRING, "one-sided", 0.1)
     skins = [s.skin]
@@ -28,9 +28,9 @@ def test_widened_doubles_then_stops_at_half_the_box(packings):
         except api.LeftBasin:
             break
         skins.append(s.skin)
-    k = int(np.ceil(np.log2(0.5 * L / 0.1)))  # doublings until 0.1·2^k ≥ L/2
-    assert skins[:-1] == [0.1 * 2.0**i for i in range(k)]
-    assert skins[-1] == 0.5 * L and len(skins) == k + 1
+    k = int(np.floor(np.log2(0.5 * L / 0.1)))  # doublings with 0.1·2^k ≤ L/2
+    assert skins == [0.1 * 2.0**i for i in range(k + 1)]
+    assert skins[-1] <= 0.5 * L < 2 * skins[-1]
     with pytest.raises(api.LeftBasin):
         api.System(R0, L, d, api.SPRING, "two-sided").widened()
 
@@ -57,7 +57,7 @@ def test_table_holds_every_contact_within_half_skin(packings, which):
 
 
 def test_displacement_beyond_quarter_box_left_basin(packings):
-    # a start that moves a disk by more than L/4 violates even the skin L/2 at step 0
+    # a start that moves a disk by more than L/4 violates every skin ≤ L/2 at step 0
     R0, L, d = _packing(packings)
     sysm = api.System(R0, L, d, api.SPRING, "one-sided", 0.1)
     H, _ = api.hessian_csr(R0, L, d, api.build_pairs(R0, L, d, 0.0), api.SPRING, sysm.keep)

@@ -8,7 +8,7 @@ whether and when (in periods) the contact network first changed, and the energy 
 max|E(t) − E₀|/E₀, which is the stage's error measure: runs above ``energy_tol`` are flagged.
 Optionally δ_c^a(k) by bisection, compared with the analytic δ_c(k) of a deltac store.
 Trajectory samples ΔR(t) are stored only when ``record`` is set (for a power spectrum).
-A run in which a disk moves more than L/4 from R⁰ (beyond every neighbour list the box allows,
+A run whose displacements outgrow every neighbour list the box allows (no skin beyond L/2,
 ``System.widened``: a perturbation energy far above the packing's own, which melts it) is kept
 as NaN with ``escaped`` and ``flag`` set.
 Only the present modes of each packing are run (``present`` (P, K), from the modes store; see

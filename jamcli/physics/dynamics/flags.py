@@ -30,8 +30,8 @@ FLAG_REASONS = {
     FlagReason.FIXED_STEP: "fixed step: energy error above energy_tol at the user's perturb.dt",
     FlagReason.UNRESOLVED: "unresolved: energy error still above energy_tol after the automatic "
     f"step was refined {REFINE} times",
-    FlagReason.ESCAPED: "escaped: a disk moved more than L/4 from R⁰, beyond every neighbour "
-    "list the box allows (the perturbation melted the packing)",
+    FlagReason.ESCAPED: "escaped: the displacements left the box's half (the perturbation "
+    "melted the packing)",
     FlagReason.NO_ENERGY_SCALE: "no energy scale: E₀ ≤ 0 (the start is not above R⁰ in energy)",
 }
 #: the effective stage's legend: the runs' reasons and a singular covariance

@@ -23,8 +23,8 @@ Contact laws. ``one-sided`` (id 0): the potential of ``potentials.pair_terms`` o
 of the neighbour list built at R⁰ with a skin; contacts of R⁰ and near pairs (gaps < skin) are
 looped separately, a near pair costing only a gap test until it overlaps in some trajectory.
 The list is valid while max_i |u_i| < skin/2, checked every step; a trajectory that violates it
-is rerun from scratch with twice the skin, at most L/2 (``System.widened``: so results never
-depend on a stale list); a violation at skin L/2 is ``LeftBasin``.
+is rerun from scratch with twice the skin (``System.widened``: so results never depend on a
+stale list) while that is at most L/2, else ``LeftBasin``.
 ``two-sided`` (id 1): the contact network of R⁰ frozen (paper, comparison runs), each contact
 a bond whose energy is the second-order Taylor expansion of the packing's own potential about
 its R⁰ length, V_b(r) = V(r⁰) + V′(r⁰)(r − r⁰) + ½V″(r⁰)(r − r⁰)² for all r (it also pulls).
@@ -68,9 +68,9 @@ Tables = namedtuple("Tables", "kernel pot nc0 ci cj cg ni nj ng")
 
 
 class LeftBasin(ValueError):
-    """A one-sided run whose displacements outgrew every neighbour list the box allows: some
-    disk moved more than L/4 from R⁰, skin/2 of the largest skin a retry may take, L/2
-    (``System.widened``); the perturbation melted the packing, the run has no result."""
+    """A one-sided run whose displacements outgrew every neighbour list the box allows (no
+    skin beyond L/2, ``System.widened``): some disk moved more than half the largest skin
+    within L/2 from R⁰; the perturbation melted the packing, the run has no result."""
 
 
 def start_skin(delta):
@@ -159,26 +159,26 @@ class System:
         )
 
     def widened(self):
-        """This system with twice the skin, at most L/2, for a one-sided run in which some
-        disk moved more than skin/2 from R⁰ (the one skin-retry policy: ``run_batch`` and the
-        thermal runs both retry through it).
+        """This system with twice the skin, for a one-sided run in which some disk moved more
+        than skin/2 from R⁰ (the one skin-retry policy: ``run_batch`` and the thermal runs
+        both retry through it); ``LeftBasin`` if twice the skin exceeds L/2.
 
         The pair table holds every image pair closer than σ_ij + skin at R⁰ with its image
         shift fixed; it is valid while every disk stays within skin/2 of R⁰, so that no pair's
         separation changes by skin or more. Under the minimum-image convention that change
-        must stay below L/2 (beyond it the pair's nearest image is another one), so no skin
-        above L/2 is built: the last retry takes exactly L/2, and a run that violates even
-        that one (a disk moved by more than L/4, the reach ``stages.perturb.check_reach``
-        refuses at the start) raises ``LeftBasin``.
+        must stay below L/2 (beyond it the pair's nearest image is another one), so no list
+        with a skin above L/2 is built: a run that outgrows the last doubling of the skin
+        within L/2 (a disk moved by more than half that skin, i.e. > L/8) has left its
+        basin. ``stages.perturb.check_reach`` refuses starts that move a disk by L/4.
         """
-        half = 0.5 * self.L
-        if self.law != ONE_SIDED or self.skin >= half:
+        wide = 2.0 * self.skin
+        if self.law != ONE_SIDED or wide > 0.5 * self.L:
             raise LeftBasin(
-                f"a disk moved more than skin/2 = {0.5 * self.skin:.3g} σ from R⁰ at the "
-                f"largest skin the box allows (L/2 = {half:.3g} σ): the perturbation melted "
-                "the packing"
+                f"a disk moved more than skin/2 = {0.5 * self.skin:.3g} σ from R⁰ and twice "
+                f"the skin is beyond half the box (L/2 = {0.5 * self.L:.3g} σ): the "
+                "perturbation melted the packing"
             )
-        return System(self.R0, self.L, self.diam, self.pot, self.law, min(2.0 * self.skin, half))
+        return System(self.R0, self.L, self.diam, self.pot, self.law, wide)
 
     def modes_layout(self, modes):
         """(B, 2N′) or (B, N′, 2) mode vectors → unit-normalised (B, N′, 2) float64."""
