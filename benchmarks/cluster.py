@@ -25,7 +25,7 @@ import numpy as np
 
 from jamcli import config
 from jamcli.execution import tasks
-from jamcli.physics.interactions.potentials import potential_id
+from jamcli.physics.api import potential_id
 from jamcli.stages import pack
 from jamcli.store.io import Checkpoint
 

@@ -28,7 +28,7 @@ import click
 import numpy as np
 
 from jamcli import config
-from jamcli.physics.analysis.statistics import bootstrap_delta_star_se, delta_star
+from jamcli.physics.api import bootstrap_delta_star_se, delta_star
 from jamcli.stages import deltac, modes, pack, perturb
 from jamcli.store.io import open_store
 

@@ -10,7 +10,7 @@ version (column jamcli_version) must agree **within its stated error**: |new −
 σ the two rows' standard errors combined (Welch, ``difference_test``), or the stated tolerance
 where the row has one (the bisection's rtol). One line per table says which test ran and how it
 came out; exit 1 if any row fails. --quick checks the tables whose cheapest row takes seconds
-(what `make test` runs: tests/test_check_data.py).
+(what `make test` runs: tests/system/test_check_data.py).
 """
 
 import importlib.util
@@ -26,7 +26,7 @@ import numpy as np
 from tables import VERSION_COLUMN, read_table
 
 from jamcli import __version__
-from jamcli.physics.analysis.statistics import difference_test
+from jamcli.physics.api import difference_test
 
 HERE = Path(__file__).resolve().parent
 DATA = HERE.parent / "docs" / "data"

@@ -14,7 +14,7 @@ import argparse
 import numpy as np
 from tables import VERSION_COLUMN, write_table
 
-from jamcli.physics.analysis.statistics import bootstrap_delta_star_se, delta_star
+from jamcli.physics.api import bootstrap_delta_star_se, delta_star
 from jamcli.store.io import open_store
 
 

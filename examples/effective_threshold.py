@@ -37,13 +37,18 @@ from tables import VERSION_COLUMN, write_table
 
 from jamcli import __version__
 from jamcli.physics import api
-from jamcli.physics.analysis.statistics import sample_mean, weighted_lstsq
-from jamcli.physics.dynamics.nve import LeftBasin
-from jamcli.physics.dynamics.thermal import discrete_frequency, effective_run, min_periods
-from jamcli.physics.harmonic.delta_c import critical_amplitudes
-from jamcli.physics.harmonic.eigen import normal_modes
-from jamcli.physics.interactions.potentials import SPRING
-from jamcli.physics.packing.protocol import PackingFailed
+from jamcli.physics.api import (
+    SPRING,
+    LeftBasin,
+    PackingFailed,
+    critical_amplitudes,
+    discrete_frequency,
+    effective_run,
+    min_periods,
+    normal_modes,
+    sample_mean,
+    weighted_lstsq,
+)
 
 RUN_COLUMNS = (
     "N",
@@ -131,7 +136,7 @@ ALT_LEVELS = (0.8, 0.95)
 
 
 # --------------------------------------------------------------------------------------------
-# the logic (tested in tests/test_effective_threshold.py)
+# the logic (tested in tests/physics/test_effective_threshold.py)
 # --------------------------------------------------------------------------------------------
 
 
@@ -367,7 +372,7 @@ def run_cmd(
                         f"{2 * min_periods(om):.3g} (N={n}, seed {s - 1}): C is near-singular"
                     )
                 for law, reps in (("one-sided", repeats), ("two-sided", control_repeats)):
-                    system = api.System(pk["R0"], pk["d"], pk["L"], SPRING, law)
+                    system = api.System(pk["R0"], pk["L"], pk["d"], SPRING, law)
                     if not np.array_equal(system.keep, ~pk["rattler"]):
                         raise click.ClickException("System and normal_modes disagree on rattlers")
                     V = pk["vectors"][:, system.keep].reshape(len(om), -1)

@@ -24,7 +24,7 @@ import numpy as np
 from tables import VERSION_COLUMN, write_table
 
 from jamcli.errors import UsageError
-from jamcli.physics.analysis.statistics import ensemble_mean, tail_slope
+from jamcli.physics.api import ensemble_mean, tail_slope
 from jamcli.store.io import check_disjoint_seeds, open_store, seeds_of
 
 COLUMNS = (

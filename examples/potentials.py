@@ -35,7 +35,7 @@ from fig3_groups import group_version, load_groups
 from tables import VERSION_COLUMN, read_table, write_table
 
 from jamcli import __version__
-from jamcli.physics.analysis.statistics import (
+from jamcli.physics.api import (
     difference_test,
     power_law_fit,
     sample_mean,
