@@ -19,14 +19,14 @@ import numpy as np
 import yaml
 
 from .errors import ConfigError
-from .physics.dynamics.nve import CONTACTS, INTEGRATORS
-from .physics.harmonic.selection import (
+from .physics.dynamics.integrators import INTEGRATORS
+from .physics.harmonic.choice import (
     AUTO_SPARSE_FRACTION,
     AUTO_SPARSE_MODES,
     SOLVERS,
     Selection,
 )
-from .physics.interactions.potentials import POTENTIALS
+from .physics.names import CONTACTS, POTENTIALS
 from .physics.packing.settings import Protocol
 from .stages.registry import sections as stage_sections
 

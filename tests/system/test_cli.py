@@ -27,13 +27,17 @@ def test_version_and_help():
     assert "ε/σ" in cli("pack", "--help").output
 
 
-def test_help_does_not_compile_numba():
+@pytest.mark.parametrize("args", [["--help"], ["perturb", "--help"], ["modes", "--help"]])
+def test_help_does_not_import_numba(args):
+    """Help (also a stage's, which lists its config keys from config.SCHEMA) stays light:
+    neither config nor the choices it names import numba (physics/names.py, harmonic/choice.py)."""
     code = (
         "import sys; from jamcli.cli import main\n"
-        "try:\n    main(['--help'])\nexcept SystemExit:\n    pass\n"
+        f"try:\n    main({args!r})\nexcept SystemExit:\n    pass\n"
         "assert 'numba' not in sys.modules, 'numba imported by --help'"
     )
-    subprocess.run([sys.executable, "-c", code], check=True, capture_output=True)
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
 
 
 @pytest.mark.parametrize(

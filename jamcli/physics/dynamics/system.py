@@ -53,9 +53,8 @@ from ..interactions.potentials import (
     taylor_remainder,
 )
 from ..interactions.rattlers import find_rattlers
+from ..names import CONTACTS, ONE_SIDED, TWO_SIDED  # noqa: F401 (re-exported)
 
-ONE_SIDED, TWO_SIDED = 0, 1
-CONTACTS = {"one-sided": ONE_SIDED, "two-sided": TWO_SIDED}
 # kernels: 0 = one-sided spring (specialised), 1 = two-sided (any potential), 2 = one-sided generic
 _K_SPRING1, _K_TWO, _K_GENERIC = 0, 1, 2
 #: pair tables of a ``System`` as the kernels take them: kernel id, potential id, N_c⁰ (float),

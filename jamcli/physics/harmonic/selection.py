@@ -19,55 +19,18 @@ else the dense one: the crossover measured by ``benchmarks/sparse_modes.py``
 (docs/benchmarks.md §8).
 """
 
-from typing import NamedTuple
-
 import numpy as np
 
+from .choice import (  # noqa: F401 (re-exported)
+    AUTO_SPARSE_FRACTION,
+    AUTO_SPARSE_MODES,
+    KINDS,
+    SOLVERS,
+    Selection,
+    choose_solver,
+)
 from .eigen import ZERO_TOL, normal_modes
 from .sparse_eigen import DEGEN_TOL, EmptyWindow, _clusters, backbone_hessian, sparse_modes
-
-#: ``auto`` uses the sparse solver from this many backbone modes on: measured (one BLAS thread,
-#: loaded machine, docs/benchmarks.md §8) dense 0.9 s against 2.8 s (lowest 100) and 3.1 s (a
-#: 115-mode window) at 460 modes, 6.9 s against 3.4 s and 4.8 s at 924 modes
-AUTO_SPARSE_MODES = 900
-#: ... and, for ``lowest`` K, when K is at most this fraction of the modes (measured: sparse
-#: 2× faster at K = 100 of 924, K/n = 0.108; larger K/n not measured)
-AUTO_SPARSE_FRACTION = 0.125
-SOLVERS = ("auto", "dense", "sparse")
-KINDS = ("all", "list", "lowest", "window")
-
-
-class Selection(NamedTuple):
-    """A parsed ``modes.select``: kind (``KINDS``); modes (sorted 1-based numbers, ``list``);
-    lowest K (``lowest``); window (ω_lo, ω_hi) [√(ε/m)/σ] (``window``)."""
-
-    kind: str
-    modes: tuple[int, ...] = ()
-    lowest: int = 0
-    window: tuple[float, float] = (0.0, 0.0)
-
-    def numbers(self):
-        """The mode numbers of a ``list`` (int64 array), None for every other kind."""
-        return np.asarray(self.modes, np.int64) if self.kind == "list" else None
-
-
-def choose_solver(solver, sel, n_modes):
-    """'dense' or 'sparse' for ``solver`` (``SOLVERS``), selection ``sel`` and a backbone of
-    ``n_modes`` modes; ValueError for sparse with a selection it cannot compute."""
-    if solver == "sparse":
-        if sel.kind not in ("lowest", "window"):
-            raise ValueError(
-                "the sparse solver computes {lowest: K} or {window: [w_lo, w_hi]}, "
-                f"not a selection of kind {sel.kind!r}"
-            )
-        return "sparse"
-    if solver == "dense" or sel.kind not in ("lowest", "window"):
-        return "dense"
-    if n_modes < AUTO_SPARSE_MODES:
-        return "dense"
-    if sel.kind == "lowest" and sel.lowest > AUTO_SPARSE_FRACTION * n_modes:
-        return "dense"
-    return "sparse"
 
 
 def _degenerate(mode, lam, lam_max):

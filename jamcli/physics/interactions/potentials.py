@@ -25,8 +25,8 @@ R⁰ length (for the spring that is V = ε/2 u² for all r).
 import numpy as np
 from numba import njit
 
-SPRING, HERTZ, RLJ = 0, 1, 2
-POTENTIALS = {"spring": SPRING, "hertz": HERTZ, "rlj": RLJ}
+from ..names import HERTZ, POTENTIALS, RLJ, SPRING  # noqa: F401 (re-exported)
+
 #: V ∝ u^alpha near contact: used to estimate Δφ from energy and pressure.
 EXPONENT = {SPRING: 2.0, HERTZ: 2.5, RLJ: 2.0}
 #: V″ at the largest overlaps of interest, in ε/σ_ij²: sets stable time steps.
