@@ -140,3 +140,10 @@ def open_deltac_of(stage, deltac_path, modes_meta):
             f"(id {md['inputs'][0]['id']}, not {modes_meta['id']})"
         )
     return gd
+
+
+def packing_geometry(g, p):
+    """(positions (N, 2) [σ], box side L [σ], diameters (N,) [σ]) of packing ``p`` of a pack
+    or modes store ``g`` (a zarr group or a dict of its arrays): the first three arguments of
+    every physics call, in their one order."""
+    return g["positions"][p], float(g["box"][p]), g["diameters"][p]

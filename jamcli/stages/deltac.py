@@ -34,7 +34,7 @@ from ..physics.api import (
     second_order_delta_c,
     tail_slope,
 )
-from .common import codes_attr, vector_slices, worst
+from .common import codes_attr, packing_geometry, vector_slices, worst
 from .runner import Stage, Task
 
 FIELDS = ("delta_break", "delta_form", "delta_c", "energy_c")
@@ -69,9 +69,7 @@ class Deltac(Stage):
     name = "deltac"
     fixed = ("workers", "bins")
 
-    @property
-    def task(self):  # looked up when the stage runs (a test may replace it)
-        return one_packing
+    task_function = "one_packing"
 
     def prepare(self, modes_path):
         g, meta = self.open(modes_path, "modes")
@@ -89,9 +87,7 @@ class Deltac(Stage):
             Task(
                 f"packing-{m}",
                 (
-                    g["positions"][m],
-                    float(g["box"][m]),
-                    g["diameters"][m],
+                    *packing_geometry(g, m),
                     vectors(m, present[m]),
                     g["omega"][m][present[m]],
                     g["rattler"][m],

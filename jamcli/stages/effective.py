@@ -83,9 +83,7 @@ class Effective(Stage):
 
     name = "effective"
 
-    @property
-    def task(self):  # looked up when the stage runs (a test may replace it)
-        return one_run
+    task_function = "one_run"
 
     def prepare(self, perturb_path):
         g, meta = self.open(perturb_path, "perturb")

@@ -226,9 +226,7 @@ class Import(Stage):
         super().__init__(SimpleNamespace(pack=settings), out, force, quiet)
         self.rec = rec
 
-    @property
-    def task(self):
-        return check_packing
+    task_function = "check_packing"
 
     def config(self):
         """A `pack` section as downstream stages read it (N, potential, dphi: the median

@@ -31,7 +31,7 @@ import numpy as np
 from ..errors import UsageError
 from ..physics.api import build_pairs, contact_mask, find_rattlers, potential_id
 from ..physics.harmonic.selection import packing_modes
-from .common import copy_packings, read_packings, worst
+from .common import copy_packings, packing_geometry, read_packings, worst
 from .runner import Stage, Task
 
 #: modes per chunk of the stored ``vectors`` (1, VECTOR_CHUNK, N, 2). One mode per chunk
@@ -87,9 +87,7 @@ class Modes(Stage):
 
     name = "modes"
 
-    @property
-    def task(self):  # looked up when the stage runs (a test may replace it)
-        return one_packing
+    task_function = "one_packing"
 
     def prepare(self, pack_path):
         g, meta = self.open(pack_path, "pack")
@@ -101,7 +99,7 @@ class Modes(Stage):
         check_selection(
             select,
             np.array(
-                [mode_count(pk["positions"][m], pk["box"][m], pk["diameters"][m]) for m in todo],
+                [mode_count(*packing_geometry(pk, m)) for m in todo],
                 np.int64,
             ),
             pack_path,
@@ -110,9 +108,7 @@ class Modes(Stage):
             Task(
                 f"packing-{m}",
                 (
-                    pk["positions"][m],
-                    float(pk["box"][m]),
-                    pk["diameters"][m],
+                    *packing_geometry(pk, m),
                     pot,
                     select,
                     self.c.zero_tol,

@@ -78,9 +78,7 @@ class Pack(Stage):
     name = "pack"
     fixed = ("packings", "seed", "workers")  # shards of one ensemble share their packings
 
-    @property
-    def task(self):  # looked up when the stage runs (a test may replace it)
-        return one_packing
+    task_function = "one_packing"
 
     def prepare(self):
         c = self.c

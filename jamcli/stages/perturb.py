@@ -43,6 +43,7 @@ from .common import (
     flag_counts,
     flagged_text,
     open_deltac_of,
+    packing_geometry,
     vector_slices,
     worst,
     write_flags,
@@ -255,9 +256,7 @@ class Perturb(Stage):
 
     name = "perturb"
 
-    @property
-    def task(self):  # looked up when the stage runs (a test may replace it)
-        return one_task
+    task_function = "one_task"
 
     def prepare(self, modes_path, deltac_path=None):
         c = self.c
@@ -326,9 +325,7 @@ class Perturb(Stage):
                     Task(
                         f"p{p}-k{ks[0]}",
                         (
-                            g["positions"][p],
-                            float(g["box"][p]),
-                            g["diameters"][p],
+                            *packing_geometry(g, p),
                             pot,
                             c,
                             self.vectors(p, col[ks]),

@@ -21,6 +21,7 @@ key, so a rerun with another worker count resumes). Wall time runs from the stag
 
 from __future__ import annotations
 
+import sys
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
@@ -77,7 +78,9 @@ class Stage:
     """Base of a stage (see the module docstring); ``run(*paths)`` runs it."""
 
     name: str = ""
-    task: Callable[..., dict[str, Any]] | None = None
+    #: the stage's task function, by its name in the stage's module: looked up when the stage
+    #: runs (so a test may replace the module's function); "" for a stage without tasks
+    task_function: str = ""
     fixed: tuple[str, ...] = ("workers",)
 
     def __init__(self, cfg: Any, out: str, force: bool = False, quiet: bool = False) -> None:
@@ -91,6 +94,16 @@ class Stage:
     def carries(self) -> tuple[str, ...] | None:
         """The upstream config sections the store records (``StageSpec.carries``)."""
         return STAGES[self.name].carries
+
+    @property
+    def task(self) -> Callable[..., dict[str, Any]] | None:
+        """The task function ``task_function`` of the stage's module, or None."""
+        if not self.task_function:
+            return None
+        fn: Callable[..., dict[str, Any]] = getattr(
+            sys.modules[type(self).__module__], self.task_function
+        )
+        return fn
 
     def open(self, path: str, stage: str) -> tuple[Any, dict[str, Any]]:
         """Open the input store at ``path`` (must be a ``stage`` store); record it as an input

@@ -44,6 +44,7 @@ from .common import (
     flag_counts,
     flagged_text,
     open_deltac_of,
+    packing_geometry,
     vector_slices,
     worst,
     write_flags,
@@ -126,9 +127,7 @@ class Thermal(Stage):
 
     name = "perturb"
 
-    @property
-    def task(self):  # looked up when the stage runs (a test may replace it)
-        return thermal_task
+    task_function = "thermal_task"
 
     def prepare(self, modes_path, deltac_path=None):
         c = self.c
@@ -181,9 +180,7 @@ class Thermal(Stage):
             have = self.present[a]
             vec, om = self.vectors(p, have), g["omega"][p][have]
             base = (
-                g["positions"][p],
-                float(g["box"][p]),
-                g["diameters"][p],
+                *packing_geometry(g, p),
                 pot,
                 c,
                 vec,

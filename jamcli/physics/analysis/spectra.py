@@ -226,15 +226,21 @@ def power_spectrum(samples, sample_dt, omega_grid, method="auto", window=None):
 # --------------------------------------------------------------------------------------------
 
 
-def _grid_power(omega_grid, power):
-    om = np.asarray(omega_grid, float)
-    P = np.asarray(power, float)
-    if om.ndim != 1 or P.shape[-1:] != om.shape:
+def _last_axis(axis, values, axis_name, name):
+    """(axis (n,), values (..., n)) as float arrays; ValueError naming both if the last axis of
+    ``values`` is not len(axis)."""
+    x = np.asarray(axis, float)
+    v = np.asarray(values, float)
+    if x.ndim != 1 or v.shape[-1:] != x.shape:
         raise ValueError(
-            f"power (..., F) must end with the grid length F = {om.size}, "
-            f"got power {P.shape} and omega_grid {om.shape}"
+            f"{name} (..., {axis_name[0]}) must end with len({axis_name[1]}) = {x.size}, "
+            f"got {name} {v.shape} and {axis_name[1]} {x.shape}"
         )
-    return om, P
+    return x, v
+
+
+def _grid_power(omega_grid, power):
+    return _last_axis(omega_grid, power, ("F", "omega_grid"), "power")
 
 
 def _trapz_weights(om):
@@ -266,13 +272,7 @@ def power_fraction_at(omega_grid, power, omega_k, halfwidth):
 def _by_delta(delta, values, name):
     """(δ ascending (D,), values (R, D) in that order, leading shape) from delta (D,) and
     values (..., D); ValueError naming ``name`` if the last axis is not len(delta)."""
-    d = np.asarray(delta, float)
-    v = np.asarray(values, float)
-    if d.ndim != 1 or v.shape[-1:] != d.shape:
-        raise ValueError(
-            f"{name} (..., D) must end with len(delta) = {d.size}, "
-            f"got {name} {v.shape} and delta {d.shape}"
-        )
+    d, v = _last_axis(delta, values, ("D", "delta"), name)
     order = np.argsort(d, kind="stable")
     return d[order], v[..., order].reshape(-1, d.size), v.shape[:-1]
 

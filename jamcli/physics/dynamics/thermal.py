@@ -243,20 +243,9 @@ def moments_modes(mom, harmonic, omega, duration):
     )
 
 
-def effective_run(
-    system,
-    modes,
-    omega,
-    energy,
-    n_periods,
-    seed,
-    integrator="verlet",
-    dt=None,
-    energy_tol=1e-3,
-    oversample=2.0,
-    segment_samples=SEGMENT_SAMPLES,
-):
-    """One thermal run of ``system`` and its effective modes.
+def effective_run(system, modes, omega, energy, n_periods, seed, **options):
+    """One thermal run of ``system`` and its effective modes (``options``: the keywords of
+    ``thermal_moments``: integrator, dt, energy_tol, oversample, segment_samples).
 
     system ``System``; modes (2N′−2, 2N′) or (2N′−2, N′, 2) harmonic backbone modes (ordering
     of ``System``), omega (2N′−2,) their frequencies [1/time]; energy ε_p > 0 per backbone
@@ -274,19 +263,7 @@ def effective_run(
     ``skin`` [σ], ``wall`` [s].
     """
     t0 = time.perf_counter()
-    mom, info = thermal_moments(
-        system,
-        modes,
-        omega,
-        energy,
-        n_periods,
-        seed,
-        integrator,
-        dt,
-        energy_tol,
-        oversample,
-        segment_samples,
-    )
+    mom, info = thermal_moments(system, modes, omega, energy, n_periods, seed, **options)
     system = info.pop("system")
     info.pop("stride")
     flat = system.modes_layout(modes).reshape(len(omega), -1)

@@ -118,6 +118,22 @@ def ms_check(lam_min, lam_max, n_negative, n_zero, zero_tol=ZERO_TOL):
     return True, ""
 
 
+def lambda_max_estimate(H):
+    """λ_max of the symmetric (sparse) H by Lanczos from a fixed start: ``normal_modes`` for a
+    subset of the spectrum and the sparse path."""
+    rng = np.random.default_rng(0)
+    return float(
+        spla.eigsh(
+            H,
+            k=1,
+            which="LA",
+            tol=0.0,
+            v0=rng.standard_normal(H.shape[0]),
+            return_eigenvectors=False,
+        )[0]
+    )
+
+
 def normal_modes(pos, L, diam, pot, select=None, zero_tol=ZERO_TOL, pairs=None):
     """Eigenmodes of the dynamical matrix of a packing, k = 1 … 2N′ − 2, ascending.
 
@@ -192,17 +208,7 @@ def normal_modes(pos, L, diam, pot, select=None, zero_tol=ZERO_TOL, pairs=None):
     if lam.size == nmodes:
         lam_max = float(lam[-1])
     else:
-        rng = np.random.default_rng(0)
-        lam_max = float(
-            spla.eigsh(
-                H,
-                k=1,
-                which="LA",
-                tol=0.0,
-                v0=rng.standard_normal(H.shape[0]),
-                return_eigenvectors=False,
-            )[0]
-        )
+        lam_max = lambda_max_estimate(H)
     tau = zero_tol * abs(lam_max)
     out["lambda_min"], out["lambda_max"] = float(lam[0]), lam_max
     out["ok"], out["reason"] = ms_check(

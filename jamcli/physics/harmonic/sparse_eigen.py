@@ -63,6 +63,7 @@ from ..interactions.rattlers import find_rattlers
 from .eigen import (
     ZERO_TOL,
     _orthonormality,
+    lambda_max_estimate,
     ms_check,
     reduced_matrix,
     reflect_vectors,
@@ -108,21 +109,6 @@ def backbone_hessian(pos, L, diam, pot, pairs=None):
     bb = touching & keep[pairs[:, 0]] & keep[pairs[:, 1]]
     H, dof = hessian_csr(pos, float(L), diam, pairs[bb], pot, keep=keep)
     return dict(H=H, dof=dof, rattler=rattler, nb=nb, nc=int(nc))
-
-
-def lambda_max_estimate(H):
-    """λ_max of H by Lanczos (the same call as ``normal_modes`` for a subset)."""
-    rng = np.random.default_rng(0)
-    return float(
-        spla.eigsh(
-            H,
-            k=1,
-            which="LA",
-            tol=0.0,
-            v0=rng.standard_normal(H.shape[0]),
-            return_eigenvectors=False,
-        )[0]
-    )
 
 
 def _project(Y, nb):
