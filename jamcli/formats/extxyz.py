@@ -24,19 +24,7 @@ import shlex
 
 import numpy as np
 
-from .common import (
-    Frame,
-    Packings,
-    check_count,
-    check_frame,
-    check_z,
-    fail,
-    floats,
-    fmt,
-    pick,
-    read_text,
-    vector2,
-)
+from . import common
 
 _TRUE, _FALSE = {"t", "true", "1"}, {"f", "false", "0"}
 
@@ -46,7 +34,7 @@ def _info(path, line, k):
     try:
         toks = shlex.split(line)
     except ValueError as exc:
-        fail(path, f"frame {k}: comment line cannot be parsed ({exc})")
+        common.fail(path, f"frame {k}: comment line cannot be parsed ({exc})")
     out = {}
     for t in toks:
         key, _, val = t.partition("=")
@@ -58,19 +46,19 @@ def _properties(path, spec, k):
     """[(name, type, ncols)] of a ``Properties`` value."""
     p = spec.split(":")
     if len(p) % 3:
-        fail(path, f"frame {k}: Properties={spec!r} is not name:type:ncols triples")
+        common.fail(path, f"frame {k}: Properties={spec!r} is not name:type:ncols triples")
     try:
         props = [(p[i], p[i + 1].upper(), int(p[i + 2])) for i in range(0, len(p), 3)]
     except ValueError:
-        fail(path, f"frame {k}: Properties={spec!r} has a column count that is not a number")
+        common.fail(path, f"frame {k}: Properties={spec!r} has a column count that is not a number")
     if any(t not in "SRIL" or len(t) != 1 or c < 1 for _, t, c in props):
-        fail(path, f"frame {k}: Properties={spec!r} has a type other than S, R, I, L")
+        common.fail(path, f"frame {k}: Properties={spec!r} has a type other than S, R, I, L")
     return props
 
 
 def _box(path, info, k):
     if "lattice" not in info:
-        fail(
+        common.fail(
             path,
             f"frame {k} has no Lattice (the periodic box)",
             'add Lattice="Lx 0 0 0 Ly 0 0 0 1"',
@@ -78,21 +66,21 @@ def _box(path, info, k):
     try:
         a = np.array(info["lattice"].split(), dtype=np.float64)
     except ValueError:
-        fail(path, f"frame {k}: Lattice={info['lattice']!r} is not numbers")
+        common.fail(path, f"frame {k}: Lattice={info['lattice']!r} is not numbers")
     if a.size != 9:
-        fail(path, f"frame {k}: Lattice has {a.size} numbers, not 9")
+        common.fail(path, f"frame {k}: Lattice has {a.size} numbers, not 9")
     a = a.reshape(3, 3)
     if a[0, 1] or a[0, 2] or a[1, 0] or a[1, 2] or a[2, 0] or a[2, 1]:
-        fail(
+        common.fail(
             path,
             f"frame {k} has a tilted lattice {a.ravel().tolist()}",
             "jamcli takes orthogonal periodic boxes only (a along x, b along y)",
         )
     pbc = info.get("pbc", "T T T").lower().split()
     if len(pbc) != 3 or any(v not in _TRUE | _FALSE for v in pbc):
-        fail(path, f"frame {k}: pbc={info.get('pbc')!r} is not three booleans")
+        common.fail(path, f"frame {k}: pbc={info.get('pbc')!r} is not three booleans")
     if pbc[0] in _FALSE or pbc[1] in _FALSE:
-        fail(
+        common.fail(
             path,
             f"frame {k} has open boundaries (pbc={info.get('pbc')!r})",
             "jamcli takes boxes periodic in x and y",
@@ -102,7 +90,7 @@ def _box(path, info, k):
     except ValueError:
         origin = np.zeros(0)
     if origin.size != 3:
-        fail(path, f"frame {k}: Origin={info.get('origin')!r} is not three numbers")
+        common.fail(path, f"frame {k}: Origin={info.get('origin')!r} is not three numbers")
     return (a[0, 0], a[1, 1]), (origin[0], origin[1])
 
 
@@ -117,27 +105,27 @@ def _frame(path, n, comment, rows, k):
         at += c
     for i, r in enumerate(rows):
         if len(r) != width:
-            fail(
+            common.fail(
                 path,
                 f"frame {k}, particle {i + 1}: {len(r)} columns, Properties has {width}",
                 "the file is truncated or damaged",
             )
     if "pos" not in cols or cols["pos"][1].stop - cols["pos"][1].start not in (2, 3):
-        fail(path, f"frame {k} has no pos column of 2 or 3 components", "add pos:R:3")
+        common.fail(path, f"frame {k} has no pos column of 2 or 3 components", "add pos:R:3")
 
     def real(name):
         t, s = cols[name]
-        return floats(path, [r[s] for r in rows], f"frame {k} column {name!r}")
+        return common.floats(path, [r[s] for r in rows], f"frame {k} column {name!r}")
 
     pos = real("pos")
     if pos.shape[1] == 3:
-        check_z(path, pos[:, 2], f"frame {k}")
+        common.check_z(path, pos[:, 2], f"frame {k}")
     if "diameter" in cols:
         d = real("diameter")[:, 0]
     elif "radius" in cols:
         d = 2 * real("radius")[:, 0]
     else:
-        fail(path, f"frame {k} has no diameter or radius column", "add radius:R:1")
+        common.fail(path, f"frame {k} has no diameter or radius column", "add radius:R:1")
     tcol = (
         "type_id"
         if "type_id" in cols
@@ -145,21 +133,21 @@ def _frame(path, n, comment, rows, k):
     )
     types = real(tcol)[:, 0].astype(np.int64) if tcol else None
     vectors = {
-        name: vector2(real(name), n)
+        name: common.vector2(real(name), n)
         for name, (t, s) in cols.items()
         if t == "R" and name != "pos" and s.stop - s.start in (2, 3)
     }
     vectors = {k: v for k, v in vectors.items() if v is not None}
-    fr = Frame(
+    fr = common.Frame(
         np.ascontiguousarray(pos[:, :2]), np.ascontiguousarray(d), box, origin, vectors, types
     )
-    check_frame(path, fr, f"frame {k}")
+    common.check_frame(path, fr, f"frame {k}")
     return fr
 
 
 def read(path, frame=None):
     """The frames of an extended XYZ file (all, or the one numbered ``frame``)."""
-    text, digest = read_text(path)
+    text, digest = common.read_text(path)
     size = os.path.getsize(path)
     lines = text.splitlines()
     heads, i = [], 0
@@ -167,14 +155,14 @@ def read(path, frame=None):
         try:
             n = int(lines[i].strip())
         except ValueError:
-            fail(
+            common.fail(
                 path,
                 f"line {i + 1} should be a frame's particle count, not {lines[i].strip()[:60]!r}",
                 "is it an (extended) XYZ file?",
             )
-        check_count(path, n, size, 4, "particles")
+        common.check_count(path, n, size, 4, "particles")
         if i + 2 + n > len(lines):
-            fail(
+            common.fail(
                 path,
                 f"frame {len(heads)} declares {n} particles but the file ends after "
                 f"{max(len(lines) - i - 2, 0)}",
@@ -183,9 +171,11 @@ def read(path, frame=None):
         heads.append((i, n))
         i += 2 + n
     if not heads:
-        fail(path, "holds no frame", "is it an (extended) XYZ file?")
+        common.fail(path, "holds no frame", "is it an (extended) XYZ file?")
     if any(s.strip() for s in lines[i:]):
-        fail(path, f"line {i + 1} follows a blank line inside the file", "remove blank lines")
+        common.fail(
+            path, f"line {i + 1} follows a blank line inside the file", "remove blank lines"
+        )
     idx = list(range(len(heads)))
     frames = [
         _frame(
@@ -195,9 +185,9 @@ def read(path, frame=None):
             [s.split() for s in lines[heads[k][0] + 2 : heads[k][0] + 2 + heads[k][1]]],
             k,
         )
-        for k in pick(path, idx, frame)
+        for k in common.pick(path, idx, frame)
     ]
-    return Packings(frames, str(path), digest, "extxyz")
+    return common.Packings(frames, str(path), digest, "extxyz")
 
 
 def write(path, rec):
@@ -211,15 +201,15 @@ def write(path, rec):
         )
         out += [
             str(fr.n),
-            f'Lattice="{fmt(Lx)} 0.0 0.0 0.0 {fmt(Ly)} 0.0 0.0 0.0 {fmt(Lz)}" '
-            f'Origin="{fmt(x0)} {fmt(y0)} 0.0" Properties={props} pbc="T T F"',
+            f'Lattice="{common.fmt(Lx)} 0.0 0.0 0.0 {common.fmt(Ly)} 0.0 0.0 0.0 {common.fmt(Lz)}" '
+            f'Origin="{common.fmt(x0)} {common.fmt(y0)} 0.0" Properties={props} pbc="T T F"',
         ]
         types = np.ones(fr.n, np.int64) if fr.types is None else np.asarray(fr.types)
         vs = [np.asarray(v).tolist() for v in fr.vectors.values()]
         for i, ((x, y), d, t) in enumerate(
             zip(fr.positions.tolist(), fr.diameters.tolist(), types.tolist())
         ):
-            extra = "".join(f" {fmt(v[i][0])} {fmt(v[i][1])} 0.0" for v in vs)
-            out.append(f"X {fmt(x)} {fmt(y)} 0.0 {fmt(d / 2)} {t}{extra}")
+            extra = "".join(f" {common.fmt(v[i][0])} {common.fmt(v[i][1])} 0.0" for v in vs)
+            out.append(f"X {common.fmt(x)} {common.fmt(y)} 0.0 {common.fmt(d / 2)} {t}{extra}")
     with open(path, "w", encoding="utf-8") as f:
         f.write("\n".join(out) + "\n")

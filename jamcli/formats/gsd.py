@@ -19,26 +19,14 @@ import os
 
 import numpy as np
 
-from .common import (
-    Frame,
-    Packings,
-    check_count,
-    check_frame,
-    check_z,
-    diameters_of_types,
-    fail,
-    pick,
-    sha256_of,
-    vector2,
-    wrapped,
-)
+from . import common
 
 
 def _gsd(path):
     try:
         import gsd.hoomd
     except ImportError:
-        fail(
+        common.fail(
             path,
             "needs the gsd package to be read or written",
             "install it: pip install 'jamcli[formats]'",
@@ -50,7 +38,7 @@ def _frame(path, f, i, type_diameters):
     where = f"frame {i}"
     b = np.asarray(f.configuration.box, dtype=np.float64)
     if b[3:].any():
-        fail(
+        common.fail(
             path,
             f"has a tilted box, xy xz yz = {tuple(b[3:].tolist())} ({where})",
             "jamcli takes orthogonal periodic boxes only",
@@ -58,8 +46,8 @@ def _frame(path, f, i, type_diameters):
     pos = np.asarray(f.particles.position, dtype=np.float64)
     n = int(f.particles.N)
     if pos.shape != (n, 3):
-        fail(path, f"has positions of shape {pos.shape} for N = {n} ({where})")
-    check_z(path, pos[:, 2], where)
+        common.fail(path, f"has positions of shape {pos.shape} for N = {n} ({where})")
+    common.check_z(path, pos[:, 2], where)
     types = np.asarray(f.particles.typeid, dtype=np.int64)
     names = list(f.particles.types or [])
     if (
@@ -72,7 +60,9 @@ def _frame(path, f, i, type_diameters):
     d = np.asarray(f.particles.diameter, dtype=np.float64)  # the schema's default: 1
     log = f.log or {}
     vectors = {
-        k.split("/", 1)[1]: vector2(v, n) for k, v in log.items() if k.startswith("particles/")
+        k.split("/", 1)[1]: common.vector2(v, n)
+        for k, v in log.items()
+        if k.startswith("particles/")
     }
     vectors = {k: v for k, v in vectors.items() if v is not None}
     origin, box = (-b[0] / 2, -b[1] / 2), (b[0], b[1])
@@ -90,8 +80,8 @@ def _frame(path, f, i, type_diameters):
         ):
             x, d, box, origin = ex[0], ex[1], tuple(ex[2][:2]), tuple(ex[2][2:])
     if type_diameters:
-        d = diameters_of_types(path, types, type_diameters)
-    fr = Frame(
+        d = common.diameters_of_types(path, types, type_diameters)
+    fr = common.Frame(
         np.ascontiguousarray(x),
         d,
         tuple(map(float, box)),
@@ -100,7 +90,7 @@ def _frame(path, f, i, type_diameters):
         types,
         int(f.configuration.step),
     )
-    check_frame(path, fr, where)
+    common.check_frame(path, fr, where)
     return fr
 
 
@@ -108,7 +98,7 @@ def _hoomd_xy(x, box):
     """Positions wrapped into HOOMD's box [−L/2, L/2) centred on 0 (the same points, up to
     periodic images)."""
     half = np.asarray(box, dtype=np.float64) / 2
-    return wrapped(x, -half, box) - half
+    return common.wrapped(x, -half, box) - half
 
 
 def _near(a, b, box):
@@ -127,21 +117,21 @@ def read(path, frame=None, type_diameters=None):
         with hoomd.open(path, "r") as traj:
             m = len(traj)
             if m == 0:
-                fail(path, "holds no frames")
+                common.fail(path, "holds no frames")
             frames = []
-            for i in pick(path, list(range(m)), frame):
+            for i in common.pick(path, list(range(m)), frame):
                 # N before the frame: a missing position chunk would be allocated as N zeros
                 has = traj.file.chunk_exists(i, "particles/N")
                 n = int(traj.file.read_chunk(i if has else 0, "particles/N")[0])
-                check_count(path, n, size, 12, "particles")
+                common.check_count(path, n, size, 12, "particles")
                 frames.append(_frame(path, traj[i], i, type_diameters))
     except (OSError, RuntimeError, ValueError, KeyError) as exc:
-        fail(
+        common.fail(
             path,
             f"cannot be read as GSD ({' '.join(str(exc).split())[:120]})",
             "the file is damaged, truncated or not a GSD file",
         )
-    return Packings(frames, str(path), sha256_of(path), "gsd")
+    return common.Packings(frames, str(path), common.sha256_of(path), "gsd")
 
 
 def write(path, rec):

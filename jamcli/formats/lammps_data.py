@@ -22,18 +22,7 @@ import re
 
 import numpy as np
 
-from .common import (
-    Frame,
-    Packings,
-    check_count,
-    check_frame,
-    check_z,
-    diameters_of_types,
-    fail,
-    floats,
-    fmt,
-    read_text,
-)
+from . import common
 
 #: Columns of each supported atom style before the optional image flags.
 STYLES = {
@@ -63,21 +52,21 @@ def _header(path, lines):
             elif t[1:] == ["atom", "types"]:
                 head["types"] = int(t[0])
         except (ValueError, IndexError):
-            fail(path, f"header line {i + 1} is not understood: {line.strip()[:80]!r}")
+            common.fail(path, f"header line {i + 1} is not understood: {line.strip()[:80]!r}")
     return head, tilt, len(lines)
 
 
 def read(path, atom_style=None, type_diameters=None):
     """The packing of a LAMMPS data file (one frame); ``atom_style`` overrides the file's
     ``Atoms # style`` comment; ``type_diameters`` {type: diameter} for ``atomic``."""
-    text, digest = read_text(path)
+    text, digest = common.read_text(path)
     lines = text.splitlines()
     head, tilt, i = _header(path, lines)
     for k, what in (("atoms", "'N atoms' line"), ("x", "'xlo xhi' line"), ("y", "'ylo yhi' line")):
         if k not in head:
-            fail(path, f"has no {what} in its header", "is it a LAMMPS data file?")
+            common.fail(path, f"has no {what} in its header", "is it a LAMMPS data file?")
     if tilt is not None and any(tilt):
-        fail(
+        common.fail(
             path,
             f"has a tilted (triclinic) box, xy xz yz = {tilt}",
             "jamcli takes orthogonal periodic boxes only",
@@ -85,24 +74,24 @@ def read(path, atom_style=None, type_diameters=None):
     while i < len(lines) and lines[i].split("#")[0].strip() != "Atoms":
         i += 1
     if i == len(lines):
-        fail(path, "has no Atoms section", "the file is truncated or not a data file")
+        common.fail(path, "has no Atoms section", "the file is truncated or not a data file")
     comment = lines[i].partition("#")[2].strip()
     style = atom_style or (comment.split()[0] if comment else None)
     if style is None:
-        fail(
+        common.fail(
             path,
             "does not name its atom_style ('Atoms # sphere')",
             "give the atom_style (sphere or atomic)",
         )
     if style not in STYLES:
-        fail(
+        common.fail(
             path,
             f"has atom_style {style!r}, which jamcli does not read",
             f"use one of {', '.join(STYLES)} (sphere carries the diameter)",
         )
     cols = STYLES[style]
     n = head["atoms"]
-    check_count(path, n, os.path.getsize(path), 2 * len(cols))
+    common.check_count(path, n, os.path.getsize(path), 2 * len(cols))
     rows, j = [], i + 1
     while len(rows) < n and j < len(lines):
         s = lines[j].split("#")[0].split()
@@ -112,7 +101,7 @@ def read(path, atom_style=None, type_diameters=None):
                 break
             continue
         if len(s) not in (len(cols), len(cols) + 3):
-            fail(
+            common.fail(
                 path,
                 f"line {j} has {len(s)} columns, atom_style {style} has {len(cols)} "
                 f"({' '.join(cols)}) or {len(cols) + 3} with image flags",
@@ -120,43 +109,49 @@ def read(path, atom_style=None, type_diameters=None):
             )
         rows.append(s[: len(cols)])
     if len(rows) < n:
-        fail(
+        common.fail(
             path,
             f"declares {n} atoms but its Atoms section has {len(rows)}",
             "the file is truncated",
         )
-    a = floats(path, rows, "Atoms")
+    a = common.floats(path, rows, "Atoms")
     ids = a[:, 0].astype(np.int64)
     if np.unique(ids).size != n:
-        fail(path, "has duplicate atom ids in its Atoms section")
+        common.fail(path, "has duplicate atom ids in its Atoms section")
     a = a[np.argsort(ids, kind="stable")]
     c = {k: a[:, cols.index(k)] for k in cols}
-    check_z(path, c["z"])
+    common.check_z(path, c["z"])
     types = c["type"].astype(np.int64)
-    d = c["diameter"] if style == "sphere" else diameters_of_types(path, types, type_diameters)
+    d = (
+        c["diameter"]
+        if style == "sphere"
+        else common.diameters_of_types(path, types, type_diameters)
+    )
     (xlo, xhi), (ylo, yhi) = head["x"], head["y"]
-    fr = Frame(
+    fr = common.Frame(
         np.ascontiguousarray(np.stack([c["x"], c["y"]], axis=1)),
         np.ascontiguousarray(d),
         (xhi - xlo, yhi - ylo),
         (xlo, ylo),
         types=types,
     )
-    check_frame(path, fr)
-    return Packings([fr], str(path), digest, "lammps-data")
+    common.check_frame(path, fr)
+    return common.Packings([fr], str(path), digest, "lammps-data")
 
 
 def write(path, rec, atom_style="sphere", density=1.0):
     """Write the one frame of ``rec`` as a LAMMPS data file (``sphere``: with its diameters;
     ``atomic``: types only, ids 1 … N in the frame's order)."""
     if len(rec.frames) != 1:
-        fail(
+        common.fail(
             path,
             f"a LAMMPS data file holds one packing, not {len(rec.frames)}",
             "write one file per packing, or use a dump or GSD file",
         )
     if atom_style not in STYLES:
-        fail(path, f"atom_style {atom_style!r} cannot be written", f"use {' or '.join(STYLES)}")
+        common.fail(
+            path, f"atom_style {atom_style!r} cannot be written", f"use {' or '.join(STYLES)}"
+        )
     fr = rec.frames[0]
     (x0, y0), (Lx, Ly) = fr.origin, fr.box
     types = np.ones(fr.n, dtype=np.int64) if fr.types is None else np.asarray(fr.types)
@@ -166,8 +161,8 @@ def write(path, rec, atom_style="sphere", density=1.0):
         f"{fr.n} atoms",
         f"{int(types.max())} atom types",
         "",
-        f"{fmt(x0)} {fmt(x0 + Lx)} xlo xhi",
-        f"{fmt(y0)} {fmt(y0 + Ly)} ylo yhi",
+        f"{common.fmt(x0)} {common.fmt(x0 + Lx)} xlo xhi",
+        f"{common.fmt(y0)} {common.fmt(y0 + Ly)} ylo yhi",
         "-0.5 0.5 zlo zhi",
         "",
         f"Atoms # {atom_style}",
@@ -176,7 +171,7 @@ def write(path, rec, atom_style="sphere", density=1.0):
     for i, ((x, y), d, t) in enumerate(
         zip(fr.positions.tolist(), fr.diameters.tolist(), types.tolist())
     ):
-        mid = f" {fmt(d)} {fmt(density)}" if atom_style == "sphere" else ""
-        out.append(f"{i + 1} {t}{mid} {fmt(x)} {fmt(y)} 0.0")
+        mid = f" {common.fmt(d)} {common.fmt(density)}" if atom_style == "sphere" else ""
+        out.append(f"{i + 1} {t}{mid} {common.fmt(x)} {common.fmt(y)} 0.0")
     with open(path, "w", encoding="utf-8") as f:
         f.write("\n".join(out) + "\n")

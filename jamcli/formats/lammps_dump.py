@@ -25,19 +25,7 @@ import os
 
 import numpy as np
 
-from .common import (
-    Frame,
-    Packings,
-    check_count,
-    check_frame,
-    check_z,
-    diameters_of_types,
-    fail,
-    floats,
-    fmt,
-    pick,
-    read_text,
-)
+from . import common
 
 _COORDS = (
     ("x", "y", "z", False),
@@ -58,7 +46,7 @@ class _Lines:
             self.i += 1
             if s:
                 return s
-        fail(self.path, f"ends before {what} (line {self.i})", "the file is truncated")
+        common.fail(self.path, f"ends before {what} (line {self.i})", "the file is truncated")
 
     def more(self):
         """Whether a non-blank line is left (skipping blank ones)."""
@@ -69,7 +57,7 @@ class _Lines:
     def item(self, name, what):
         s = self.next(what)
         if not s.startswith(f"ITEM: {name}"):
-            fail(
+            common.fail(
                 self.path,
                 f"line {self.i}: expected 'ITEM: {name}', found {s[:60]!r}",
                 "is it a LAMMPS text dump (dump custom)?",
@@ -82,7 +70,7 @@ def _number(lines, what, kind=float):
     try:
         return [kind(v) for v in s.split()]
     except ValueError:
-        fail(lines.path, f"line {lines.i}: {what} is not a number: {s[:60]!r}")
+        common.fail(lines.path, f"line {lines.i}: {what} is not a number: {s[:60]!r}")
 
 
 def _snapshot(lines, size, parse):
@@ -93,22 +81,24 @@ def _snapshot(lines, size, parse):
         if s.startswith("ITEM: NUMBER OF ATOMS"):
             break
         if not s.startswith("ITEM: ") or s.startswith(("ITEM: ATOMS", "ITEM: BOX")):
-            fail(lines.path, f"line {lines.i}: expected 'ITEM: NUMBER OF ATOMS', found {s[:60]!r}")
+            common.fail(
+                lines.path, f"line {lines.i}: expected 'ITEM: NUMBER OF ATOMS', found {s[:60]!r}"
+            )
         lines.next(s)
     n = _number(lines, "the number of atoms", int)[0]
-    check_count(lines.path, n, size, 4)
+    common.check_count(lines.path, n, size, 4)
     flags = lines.item("BOX BOUNDS", "the box")
     tilted = flags[:3] == ["xy", "xz", "yz"]
     flags = flags[3:] if tilted else flags
     if len(flags) < 2 or flags[0] != "pp" or flags[1] != "pp":
-        fail(
+        common.fail(
             lines.path,
             f"has boundaries {' '.join(flags) or '(none given)'} in its snapshot at step {step}",
             "jamcli takes boxes periodic in x and y (pp pp)",
         )
     bounds = [_number(lines, "the box bounds") for _ in range(3)]
     if tilted and any(b[2] != 0 for b in bounds if len(b) > 2):
-        fail(
+        common.fail(
             lines.path,
             f"has a tilted (triclinic) box at step {step}",
             "jamcli takes orthogonal periodic boxes only",
@@ -117,12 +107,14 @@ def _snapshot(lines, size, parse):
     if not parse:
         lines.i += n
         if lines.i > len(lines.lines):
-            fail(lines.path, f"ends inside the snapshot at step {step}", "the file is truncated")
+            common.fail(
+                lines.path, f"ends inside the snapshot at step {step}", "the file is truncated"
+            )
         return step, n, bounds, cols, None
     rows = []
     for _ in range(n):
         if lines.i >= len(lines.lines):
-            fail(
+            common.fail(
                 lines.path,
                 f"ends after {len(rows)} of the {n} atoms of step {step}",
                 "the file is truncated",
@@ -130,24 +122,24 @@ def _snapshot(lines, size, parse):
         r = lines.lines[lines.i].split()
         lines.i += 1
         if len(r) != len(cols):
-            fail(
+            common.fail(
                 lines.path,
                 f"line {lines.i} has {len(r)} values for {len(cols)} columns ({' '.join(cols)})",
                 "the file is truncated or damaged",
             )
         rows.append(r)
-    return step, n, bounds, cols, floats(lines.path, rows, f"ATOMS (step {step})")
+    return step, n, bounds, cols, common.floats(lines.path, rows, f"ATOMS (step {step})")
 
 
 def _frame(path, step, bounds, cols, a, type_diameters):
     at = f"step {step}"
     c = {k: a[:, i] for i, k in enumerate(cols)}
     if len(c) != len(cols):
-        fail(path, f"has repeated columns in 'ITEM: ATOMS {' '.join(cols)}'")
+        common.fail(path, f"has repeated columns in 'ITEM: ATOMS {' '.join(cols)}'")
     if "id" in c:
         ids = c["id"].astype(np.int64)
         if np.unique(ids).size != ids.size:
-            fail(path, f"has duplicate atom ids ({at})")
+            common.fail(path, f"has duplicate atom ids ({at})")
         order = np.argsort(ids, kind="stable")
         c = {k: v[order] for k, v in c.items()}
     (xlo, xhi), (ylo, yhi) = (b[:2] for b in bounds[:2])
@@ -158,10 +150,10 @@ def _frame(path, step, bounds, cols, a, type_diameters):
             if scaled:
                 x, y = xlo + x * L[0], ylo + y * L[1]
             if cz in c:
-                check_z(path, c[cz], at)
+                common.check_z(path, c[cz], at)
             break
     else:
-        fail(
+        common.fail(
             path,
             f"has no coordinate columns (x y, xu yu, xs ys or xsu ysu) in "
             f"'ITEM: ATOMS {' '.join(cols)}'",
@@ -173,9 +165,9 @@ def _frame(path, step, bounds, cols, a, type_diameters):
     elif "radius" in c:
         d = 2 * c["radius"]
     elif types is not None:
-        d = diameters_of_types(path, types, type_diameters)
+        d = common.diameters_of_types(path, types, type_diameters)
     else:
-        fail(
+        common.fail(
             path,
             f"has neither a diameter, radius nor type column in 'ITEM: ATOMS {' '.join(cols)}'",
             "dump diameter (or type, with diameters)",
@@ -190,14 +182,16 @@ def _frame(path, step, bounds, cols, a, type_diameters):
         for name, (a1, a2, a3) in vectors.items()
         if a3 not in c or not c[a3].any()
     }
-    fr = Frame(np.column_stack([x, y]), np.ascontiguousarray(d), L, (xlo, ylo), vec, types, step)
-    check_frame(path, fr, at)
+    fr = common.Frame(
+        np.column_stack([x, y]), np.ascontiguousarray(d), L, (xlo, ylo), vec, types, step
+    )
+    common.check_frame(path, fr, at)
     return fr
 
 
 def read(path, frame=None, type_diameters=None):
     """The snapshots of a LAMMPS text dump (all, or the one numbered ``frame``)."""
-    text, digest = read_text(path)
+    text, digest = common.read_text(path)
     size = os.path.getsize(path)
     lines = _Lines(path, text)
     heads, frames = [], []
@@ -206,12 +200,12 @@ def read(path, frame=None, type_diameters=None):
         heads.append(lines.i)
         _snapshot(lines, size, parse=False)
     if not heads:
-        fail(path, "holds no snapshot ('ITEM: TIMESTEP')", "is it a LAMMPS text dump?")
-    for start in pick(path, heads, frame):
+        common.fail(path, "holds no snapshot ('ITEM: TIMESTEP')", "is it a LAMMPS text dump?")
+    for start in common.pick(path, heads, frame):
         lines.i = start
         step, _, bounds, cols, a = _snapshot(lines, size, parse=True)
         frames.append(_frame(path, step, bounds, cols, a, type_diameters))
-    return Packings(frames, str(path), digest, "lammps-dump")
+    return common.Packings(frames, str(path), digest, "lammps-dump")
 
 
 def write(path, rec, scaled=False):
@@ -228,8 +222,8 @@ def write(path, rec, scaled=False):
             "ITEM: NUMBER OF ATOMS",
             str(fr.n),
             "ITEM: BOX BOUNDS pp pp pp",
-            f"{fmt(x0)} {fmt(x0 + Lx)}",
-            f"{fmt(y0)} {fmt(y0 + Ly)}",
+            f"{common.fmt(x0)} {common.fmt(x0 + Lx)}",
+            f"{common.fmt(y0)} {common.fmt(y0 + Ly)}",
             "-0.5 0.5",
             f"ITEM: ATOMS id type {xyz} diameter{vcols}",
         ]
@@ -238,7 +232,7 @@ def write(path, rec, scaled=False):
             x = (x - np.asarray(fr.origin)) / np.asarray(fr.box, dtype=float)
         vs = [np.asarray(v).tolist() for v in fr.vectors.values()]
         for i, ((a, b), d, t) in enumerate(zip(x.tolist(), fr.diameters.tolist(), types.tolist())):
-            extra = "".join(f" {fmt(v[i][0])} {fmt(v[i][1])} 0.0" for v in vs)
-            out.append(f"{i + 1} {t} {fmt(a)} {fmt(b)} 0.0 {fmt(d)}{extra}")
+            extra = "".join(f" {common.fmt(v[i][0])} {common.fmt(v[i][1])} 0.0" for v in vs)
+            out.append(f"{i + 1} {t} {common.fmt(a)} {common.fmt(b)} 0.0 {common.fmt(d)}{extra}")
     with open(path, "w", encoding="utf-8") as f:
         f.write("\n".join(out) + "\n")

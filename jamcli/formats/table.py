@@ -28,31 +28,20 @@ import zipfile
 
 import numpy as np
 
-from .common import (
-    Frame,
-    Packings,
-    check_frame,
-    check_z,
-    fail,
-    floats,
-    fmt,
-    pick,
-    read_text,
-    sha256_of,
-)
+from . import common
 
 
 def _given_box(path, box, origin):
     if box is None:
-        fail(path, "carries no box", "give the box sides (Lx, Ly) of the periodic box")
+        common.fail(path, "carries no box", "give the box sides (Lx, Ly) of the periodic box")
     b = np.atleast_1d(np.asarray(box, dtype=np.float64))
     if b.size == 1:
         b = np.repeat(b, 2)
     if b.shape != (2,):
-        fail(path, f"the given box {box!r} is not one side or two sides (Lx, Ly)")
+        common.fail(path, f"the given box {box!r} is not one side or two sides (Lx, Ly)")
     o = np.asarray(origin, dtype=np.float64)
     if o.shape != (2,):
-        fail(path, f"the given origin {origin!r} is not two numbers (x0, y0)")
+        common.fail(path, f"the given origin {origin!r} is not two numbers (x0, y0)")
     return (float(b[0]), float(b[1])), (float(o[0]), float(o[1]))
 
 
@@ -61,49 +50,49 @@ def _diameters(path, get, has):
         return get("diameter")
     if has("radius"):
         return 2 * get("radius")
-    fail(path, "has no diameter (or radius) column", "name the columns x, y, diameter")
+    common.fail(path, "has no diameter (or radius) column", "name the columns x, y, diameter")
 
 
 def read_csv(path, box=None, origin=(0.0, 0.0), frame=None):
     """The packings of a CSV table (the box given by the caller)."""
-    text, digest = read_text(path)
+    text, digest = common.read_text(path)
     lines = [s for s in text.splitlines() if s.strip() and not s.lstrip().startswith("#")]
     if not lines:
-        fail(path, "holds no table", "a header row x,y,diameter and one row per particle")
+        common.fail(path, "holds no table", "a header row x,y,diameter and one row per particle")
     rows = list(csv.reader(io.StringIO("\n".join(lines))))
     head = [h.strip().lstrip("\ufeff").lower() for h in rows[0]]
     if len(set(head)) != len(head):
-        fail(path, f"has repeated column names in its header {','.join(head)}")
+        common.fail(path, f"has repeated column names in its header {','.join(head)}")
     for c in ("x", "y"):
         if c not in head:
-            fail(
+            common.fail(
                 path,
                 f"has no {c!r} column in its header {','.join(head)[:80]!r}",
                 "name the columns x, y, diameter",
             )
     body = rows[1:]
     if not body:
-        fail(path, "has a header but no particle rows", "the file is truncated")
+        common.fail(path, "has a header but no particle rows", "the file is truncated")
     for i, r in enumerate(body):
         if len(r) != len(head):
-            fail(
+            common.fail(
                 path,
                 f"row {i + 2} has {len(r)} values for {len(head)} columns",
                 "the file is truncated or damaged",
             )
-    a = floats(path, [[v.strip() for v in r] for r in body], "table")
+    a = common.floats(path, [[v.strip() for v in r] for r in body], "table")
     col = {h: a[:, i] for i, h in enumerate(head)}
     b, o = _given_box(path, box, origin)
     d = _diameters(path, col.__getitem__, col.__contains__)
     if "z" in col:
-        check_z(path, col["z"])
+        common.check_z(path, col["z"])
     fno = col["frame"] if "frame" in col else np.zeros(len(a))
     keys = list(dict.fromkeys(fno.tolist()))
     vec = [h[:-2] for h in head if h.endswith("_x") and h[:-2] + "_y" in col]
     frames = []
-    for k in pick(path, keys, frame):
+    for k in common.pick(path, keys, frame):
         s = fno == k
-        fr = Frame(
+        fr = common.Frame(
             np.column_stack([col["x"][s], col["y"][s]]),
             np.ascontiguousarray(d[s]),
             b,
@@ -111,9 +100,9 @@ def read_csv(path, box=None, origin=(0.0, 0.0), frame=None):
             {v: np.column_stack([col[v + "_x"][s], col[v + "_y"][s]]) for v in vec},
             col["type"][s].astype(np.int64) if "type" in col else None,
         )
-        check_frame(path, fr, f"frame {k:g}" if "frame" in col else "")
+        common.check_frame(path, fr, f"frame {k:g}" if "frame" in col else "")
         frames.append(fr)
-    return Packings(frames, str(path), digest, "csv")
+    return common.Packings(frames, str(path), digest, "csv")
 
 
 def write_csv(path, rec):
@@ -134,9 +123,9 @@ def write_csv(path, rec):
         for i, ((x, y), d) in enumerate(zip(fr.positions.tolist(), fr.diameters.tolist())):
             row = (
                 ([str(k)] if many else [])
-                + [fmt(x), fmt(y), fmt(d)]
+                + [common.fmt(x), common.fmt(y), common.fmt(d)]
                 + ([str(int(t[i]))] if types else [])
-                + [fmt(c) for v in vs for c in v[i]]
+                + [common.fmt(c) for v in vs for c in v[i]]
             )
             out.append(",".join(row))
     with open(path, "w", encoding="utf-8") as f:
@@ -153,7 +142,7 @@ def _npz_arrays(path):
                 if info.file_size > 64 * info.compress_size + (
                     1 << 20
                 ) or info.file_size > 16 * size + (1 << 20):
-                    fail(
+                    common.fail(
                         path,
                         f"member {info.filename} unpacks to {info.file_size} bytes from "
                         f"{info.compress_size}",
@@ -162,7 +151,7 @@ def _npz_arrays(path):
         with np.load(path, allow_pickle=False) as z:
             return {k: z[k] for k in z.files}
     except (zipfile.BadZipFile, OSError, ValueError, EOFError) as exc:
-        fail(
+        common.fail(
             path,
             f"cannot be read as .npz ({' '.join(str(exc).split())[:100]})",
             "the file is damaged, truncated or not an .npz",
@@ -175,13 +164,13 @@ def read_npz(path, box=None, origin=(0.0, 0.0), frame=None):
     if "positions" in z:
         x = np.asarray(z["positions"])
         if x.ndim not in (2, 3) or x.shape[-1] != 2:
-            fail(path, f"positions has shape {x.shape}, not (N, 2) or (M, N, 2)")
+            common.fail(path, f"positions has shape {x.shape}, not (N, 2) or (M, N, 2)")
         x = x[None] if x.ndim == 2 else x
         dk = "diameters" if "diameters" in z else ("diameter" if "diameter" in z else None)
         d = z[dk] if dk else (2 * z["radius"] if "radius" in z else None)
     elif "x" in z and "y" in z:
         if np.shape(z["x"]) != np.shape(z["y"]) or np.ndim(z["x"]) not in (1, 2):
-            fail(
+            common.fail(
                 path,
                 f"x and y have shapes {np.shape(z['x'])} and {np.shape(z['y'])}, "
                 "not one (N,) or (M, N)",
@@ -191,27 +180,27 @@ def read_npz(path, box=None, origin=(0.0, 0.0), frame=None):
         d = z.get("diameter", z.get("diameters"))
         d = 2 * z["radius"] if d is None and "radius" in z else d
     else:
-        fail(
+        common.fail(
             path,
             f"has neither positions nor x, y (arrays: {', '.join(sorted(z)) or 'none'})",
             "save positions (N, 2) and diameters (N,), or x, y, diameter",
         )
     if d is None:
-        fail(path, "has no diameters (or diameter / radius) array")
+        common.fail(path, "has no diameters (or diameter / radius) array")
     if x.dtype.kind not in "iuf" or np.asarray(d).dtype.kind not in "iuf":
-        fail(path, "has positions or diameters that are not numbers")
+        common.fail(path, "has positions or diameters that are not numbers")
     M, N = x.shape[:2]
     d = np.asarray(d, dtype=np.float64)
     d = d[None] if d.ndim == 1 else d
     if d.shape != (M, N):
-        fail(path, f"has diameters of shape {d.shape} for positions of shape {x.shape}")
+        common.fail(path, f"has diameters of shape {d.shape} for positions of shape {x.shape}")
 
     def per_frame(name, a, shape):
         a = np.asarray(a, dtype=np.float64) if np.asarray(a).dtype.kind in "iuf" else None
         if a is not None and a.shape == shape[1:]:
             a = np.broadcast_to(a, shape)
         if a is None or a.shape != shape:
-            fail(path, f"{name} has shape {np.shape(z[name])}, not {shape[1:]} or {shape}")
+            common.fail(path, f"{name} has shape {np.shape(z[name])}, not {shape[1:]} or {shape}")
         return a
 
     if "box" in z:
@@ -227,8 +216,8 @@ def read_npz(path, box=None, origin=(0.0, 0.0), frame=None):
     types = per_frame("types", z["types"], (M, N)).astype(np.int64) if "types" in z else None
     vec = {k[7:]: per_frame(k, z[k], (M, N, 2)) for k in z if k.startswith("vector_")}
     frames = []
-    for m in pick(path, list(range(M)), frame):
-        fr = Frame(
+    for m in common.pick(path, list(range(M)), frame):
+        fr = common.Frame(
             np.ascontiguousarray(x[m], dtype=np.float64),
             np.ascontiguousarray(d[m]),
             tuple(map(float, boxes[m])),
@@ -236,16 +225,16 @@ def read_npz(path, box=None, origin=(0.0, 0.0), frame=None):
             {k: np.ascontiguousarray(v[m]) for k, v in vec.items()},
             None if types is None else types[m],
         )
-        check_frame(path, fr, f"packing {m}" if M > 1 else "")
+        common.check_frame(path, fr, f"packing {m}" if M > 1 else "")
         frames.append(fr)
-    return Packings(frames, str(path), sha256_of(path), "npz")
+    return common.Packings(frames, str(path), common.sha256_of(path), "npz")
 
 
 def write_npz(path, rec):
     """Write the frames of ``rec`` (all of one N) as an ``.npz`` of float64 arrays."""
     ns = sorted({fr.n for fr in rec.frames})
     if len(ns) > 1:
-        fail(
+        common.fail(
             path,
             f"cannot hold frames of {', '.join(map(str, ns))} particles (its arrays "
             "are rectangular)",

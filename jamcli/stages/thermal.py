@@ -38,17 +38,7 @@ from ..physics.api import (
     refine_factor,
     thermal_moments,
 )
-from .common import (
-    check_user_step,
-    chosen_ms_packings,
-    flag_counts,
-    flagged_text,
-    open_deltac_of,
-    packing_geometry,
-    vector_slices,
-    worst,
-    write_flags,
-)
+from . import common
 from .registry import perturb_needs
 from .runner import Stage, Task
 
@@ -132,8 +122,8 @@ class Thermal(Stage):
     def prepare(self, modes_path, deltac_path=None):
         c = self.c
         g, meta = self.open(modes_path, "modes")
-        self.g, self.vectors = g, vector_slices(modes_path, meta)
-        self.packs = packs = chosen_ms_packings(g, c, modes_path)
+        self.g, self.vectors = g, common.vector_slices(modes_path, meta)
+        self.packs = packs = common.chosen_ms_packings(g, c, modes_path)
         n_modes, present = g["n_modes"][...][packs], g["present"][...][packs]
         if np.any(present.sum(1) != n_modes):
             raise UsageError(
@@ -161,14 +151,14 @@ class Thermal(Stage):
             scale = np.ones(len(packs))
         self.energy = np.repeat(scale[:, None] * grid.values[None, :], c.repeats, axis=1)
         self.omega_max = np.sqrt(g["lambda_max"][...][packs])
-        check_user_step(c, packs, self.omega_max)
+        common.check_user_step(c, packs, self.omega_max)
         return self._tasks(potential_id(meta["config"]["pack"]["potential"]))
 
     def _e_star(self, deltac_path, meta):
         """E* (P,) [ε] of the chosen packings from the deltac store, or None without one."""
         if deltac_path is None:
             return None
-        gd = open_deltac_of(self, deltac_path, meta)
+        gd = common.open_deltac_of(self, deltac_path, meta)
         return packing_e_star(self.g["omega"][...][self.packs], gd["delta_c"][...][self.packs])
 
     def _tasks(self, pot):
@@ -180,7 +170,7 @@ class Thermal(Stage):
             have = self.present[a]
             vec, om = self.vectors(p, have), g["omega"][p][have]
             base = (
-                *packing_geometry(g, p),
+                *common.packing_geometry(g, p),
                 pot,
                 c,
                 vec,
@@ -230,7 +220,7 @@ class Thermal(Stage):
             w.array(k, v, dims, chunks=(P, R))
         w.array("energy", self.energy, dims, chunks=(P, R))
         reason = flag_reasons(res["energy_error"], c.energy_tol, bool(c.dt), res["escaped"])
-        write_flags(w, reason, dims, (P, R), FLAG_REASONS)
+        common.write_flags(w, reason, dims, (P, R), FLAG_REASONS)
         self._coordinates(w)
         return self._metrics(res, reason)
 
@@ -280,20 +270,20 @@ class Thermal(Stage):
             "levels": int(c.energy.values.size),
             "repeats": c.repeats,
             "energy_kind": c.energy.kind,
-            "energy_error": worst(res["energy_error"].ravel()),
+            "energy_error": common.worst(res["energy_error"].ravel()),
             "flagged": int((reason != 0).sum()),
             "escaped": int(res["escaped"].sum()),
             "changed": int(res["changed"].sum()),
-            "flag_reasons": flag_counts(reason, FLAG_REASONS),
+            "flag_reasons": common.flag_counts(reason, FLAG_REASONS),
             "refined": int((res["refinements"] > 0).sum()),
-            "dt_min": -worst(-res["dt"].ravel()),
+            "dt_min": -common.worst(-res["dt"].ravel()),
             "samples_min": int(res["samples"][~res["escaped"]].min(initial=0)),
             "wall_per_task_median": float(np.nanmedian(res["wall"])),
         }
 
     def summary(self, m, wall):
         c = self.c
-        flagged = flagged_text(m)
+        flagged = common.flagged_text(m)
         refined = f", step refined in {m['refined']}" if m["refined"] else ""
         err = (
             f"≤ {m['energy_error']:.1e}"
