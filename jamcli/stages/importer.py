@@ -102,7 +102,7 @@ def relax(pos, L, diam, pot, ftol, proto=None):
     ``proto.fire_ftol`` (time step from the stiffest contact), then Newton to ``ftol``.
     Returns (max |F| reached, FIRE steps, reason ('' or why it failed))."""
     proto = proto or Protocol()
-    k = max_stiffness(pos, L, diam, build_pairs(pos, diam, L, 0.0), pot)
+    k = max_stiffness(pos, L, diam, build_pairs(pos, L, diam, 0.0), pot)
     dt = 0.5 / math.sqrt(max(k, STIFFNESS[pot] / 16.0))
     status, steps, e, _, fm = fire(
         pos,
@@ -206,7 +206,7 @@ def refuse_layout(rec):
                 "kernels take square periodic boxes only for now (rectangular boxes are a "
                 "later step)"
             )
-        pairs = build_pairs(fr.positions, fr.diameters, float(lx), 0.0)
+        pairs = build_pairs(fr.positions, float(lx), fr.diameters, 0.0)
         u, (i, j) = max_overlap(fr.positions, float(lx), fr.diameters, pairs)
         if u > DEEP_OVERLAP:
             raise UsageError(

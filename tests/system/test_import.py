@@ -406,7 +406,7 @@ def test_deepest_overlap_and_its_pair():
 
     pos = np.array([[1.0, 1.0], [1.49, 1.0], [3.0, 3.0]])
     diam = np.ones(3)
-    u, ij = max_overlap(pos, 5.0, diam, build_pairs(pos, diam, 5.0, 0.0))
+    u, ij = max_overlap(pos, 5.0, diam, build_pairs(pos, 5.0, diam, 0.0))
     assert u == pytest.approx(0.51, rel=1e-12) and sorted(ij) == [0, 1]
 
 

@@ -41,7 +41,8 @@ def graph():
                 names = [target] + [f"{target}.{a.name}" for a in node.names]
             else:
                 continue
-            deps |= {n for n in names if n in mods and n != mod}
+            # a module's own ancestor packages are initialised before it: no edge to them
+            deps |= {n for n in names if n in mods and n != mod and not mod.startswith(n + ".")}
         out[mod] = deps
     return out
 
