@@ -24,7 +24,7 @@ from concurrent.futures.process import BrokenProcessPool
 from tqdm import tqdm
 
 from ..errors import RunError
-from .taskcall import call_and_save
+from .taskcall import call, call_and_save
 
 #: The cluster executor of the ``executor(...)`` block around this context; None: local worker
 #: processes.
@@ -140,9 +140,9 @@ def _in_process(fn, todo, checkpoint, bar, log):
 def _local(fn, todo, checkpoint, workers, bar, log):
     """Run ``todo`` in worker processes of this machine (also a single task: the driver
     stays free to stop it at once on Ctrl-C or SIGTERM); fill ``log`` (name → [where,
-    wall]); runtime dict. Each worker saves its result into the checkpoint itself, so no
-    result passes through the driver; the tasks' arguments are references
-    (``store.slices.StoreSlice``) where they are large, read by the worker."""
+    wall]); runtime dict. The tasks' arguments are references (``store.slices.StoreSlice``)
+    where they are large, read by the worker; each result is saved into the checkpoint as it
+    arrives and dropped (its future too), so the driver holds one task's result at a time."""
     if not todo:
         return {"executor": "local", "workers": 0}
     if os.environ.get(IN_PROCESS) == "1":
@@ -154,13 +154,14 @@ def _local(fn, todo, checkpoint, workers, bar, log):
     # kernels loaded; a stage with fewer tasks leaves the other workers idle
     pool = _pool(n_workers(workers, 1 << 30), fn)
     try:
-        futs = {
-            pool.submit(call_and_save, fn, name, args, share, checkpoint): name
-            for name, args in todo
-        }
+        futs = {pool.submit(call, fn, args, share): name for name, args in todo}
         for fut in as_completed(futs):
             name = futs.pop(fut)
-            log[name] = ["local", round(fut.result(), 6)]
+            res, wall = fut.result()
+            del fut
+            checkpoint.save(name, res)
+            del res
+            log[name] = ["local", round(wall, 6)]
             bar.update()
     except BrokenProcessPool:  # killed from outside (OOM killer, kill -9)
         _stop(pool)

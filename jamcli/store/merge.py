@@ -42,7 +42,9 @@ def _pad_modes(data, k, name):
     """Pad the mode axis (1) of (M, K_i, …) ``data`` to ``k`` with the absent-mode value."""
     pad = [(0, 0)] * data.ndim
     pad[1] = (0, k - data.shape[1])
-    return np.pad(data, pad, constant_values=ABSENT_MODE.get(name, np.nan))
+    # an absent mode is NaN in float arrays, False in flags (``present``, ``degenerate``)
+    absent = ABSENT_MODE.get(name, False if data.dtype == np.bool_ else np.nan)
+    return np.pad(data, pad, constant_values=absent)
 
 
 def _strip(cfg):
