@@ -13,7 +13,9 @@ import pytest
 CODE = """
 import hashlib, json, sys
 import numpy as np
-from jamcli.physics import backbone, nve, potentials
+from jamcli.physics.dynamics import nve
+from jamcli.physics.dynamics import system as backbone
+from jamcli.physics.interactions import potentials
 from jamcli.physics.interactions.hessian import hessian_csr
 from jamcli.physics.interactions.neighbors import build_pairs
 d = np.load(sys.argv[1])
