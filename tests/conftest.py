@@ -2,10 +2,19 @@
 and the hypothesis profiles of the property layer (``tests/system/test_properties.py``)."""
 
 import os
+import signal
 import sys
 from pathlib import Path
 
 import pytest
+
+# The suite sends SIGINT to jamcli processes it starts and expects exit 130: a shell that runs
+# it in the background without job control (`make test &` in a script, some CI runners) starts
+# it with SIGINT ignored, and that inherited SIG_IGN would pass to every child (Python then
+# installs no KeyboardInterrupt handler, as POSIX intends for background jobs). Tests start
+# their processes with Ctrl-C as a terminal would deliver it.
+if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
 # tests/{unit,physics,system}/ import the shared helpers at tests/ (reference, processes,
 # strategies) by their plain module names
