@@ -24,11 +24,3 @@ def call(fn, args, threads):
         threadpool_limits(limits=threads)
     t0 = time.perf_counter()
     return fn(*resolve(args)), time.perf_counter() - t0
-
-
-def call_and_save(fn, name, args, threads, checkpoint):
-    """``call`` and save the result into ``checkpoint`` here (a local worker shares the
-    driver's filesystem): only the wall time travels back, never the result's arrays."""
-    res, wall = call(fn, args, threads)
-    checkpoint.save(name, res)
-    return wall

@@ -24,7 +24,7 @@ from concurrent.futures.process import BrokenProcessPool
 from tqdm import tqdm
 
 from ..errors import RunError
-from .taskcall import call, call_and_save
+from .taskcall import call
 
 #: The cluster executor of the ``executor(...)`` block around this context; None: local worker
 #: processes.
@@ -131,7 +131,8 @@ IN_PROCESS = "JAMCLI_IN_PROCESS"
 def _in_process(fn, todo, checkpoint, bar, log):
     """``todo`` run here, in order (``IN_PROCESS``); runtime dict."""
     for name, args in todo:
-        wall = call_and_save(fn, name, args, None, checkpoint)
+        res, wall = call(fn, args, None)
+        checkpoint.save(name, res)
         log[name] = ["local", round(wall, 6)]
         bar.update()
     return {"executor": "in-process", "workers": 1}

@@ -42,7 +42,7 @@ VECTOR_CHUNK = 16
 
 
 def one_packing(pos, L, diam, pot, select, zero_tol, solver="auto"):
-    """The modes ``select`` (``selection.Selection``) of one packing as a dict of arrays
+    """The modes ``select`` (``harmonic.choice.Selection``) of one packing as a dict of arrays
     (``physics.harmonic.selection.packing_modes``)."""
     t0 = time.perf_counter()
     res = packing_modes(pos, L, diam, pot, select, solver=solver, zero_tol=zero_tol)

@@ -7,14 +7,10 @@ import pytest
 
 from jamcli import config
 from jamcli.errors import ConfigError
+from jamcli.physics.harmonic.choice import AUTO_SPARSE_MODES, Selection, choose_solver
 from jamcli.physics.harmonic.delta_c import critical_amplitudes
 from jamcli.physics.harmonic.eigen import normal_modes
-from jamcli.physics.harmonic.selection import (
-    AUTO_SPARSE_MODES,
-    Selection,
-    choose_solver,
-    packing_modes,
-)
+from jamcli.physics.harmonic.selection import packing_modes
 from jamcli.physics.interactions.potentials import HERTZ, SPRING
 
 

@@ -21,14 +21,7 @@ else the dense one: the crossover measured by ``benchmarks/sparse_modes.py``
 
 import numpy as np
 
-from .choice import (  # noqa: F401 (re-exported)
-    AUTO_SPARSE_FRACTION,
-    AUTO_SPARSE_MODES,
-    KINDS,
-    SOLVERS,
-    Selection,
-    choose_solver,
-)
+from .choice import choose_solver
 from .eigen import ZERO_TOL, normal_modes
 from .sparse_eigen import DEGEN_TOL, EmptyWindow, _clusters, backbone_hessian, sparse_modes
 
@@ -113,4 +106,4 @@ def packing_modes(pos, L, diam, pot, sel, solver="auto", zero_tol=ZERO_TOL):
     return r
 
 
-__all__ = ["EmptyWindow", "Selection", "choose_solver", "packing_modes"]
+__all__ = ["EmptyWindow", "packing_modes"]
